@@ -1,0 +1,181 @@
+"""An axis-aligned box of cells in world units.
+
+Cell ``i`` along an axis covers ``[lower + i*h, lower + (i+1)*h)`` and has its
+centre at ``lower + (i + 0.5)*h`` (``h`` is ``resolution``). The *continuous
+index* of a world point is ``(x - lower)/h - 0.5``: cell centres sit on whole
+numbers, so multilinear interpolation of a cell array at a continuous index is
+exact at the centres. Arrays of points are ``(n_points, n_dims)``; cell arrays
+index as ``[i, j(, k)]`` along x, y(, z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def as_points(points, ndim: int, name: str = "points") -> np.ndarray:
+    """Validate ``points`` as a finite ``(n, ndim)`` float array (one point may be ``(ndim,)``)."""
+    array = np.asarray(points, dtype=float)
+    if array.ndim == 1:
+        array = array[None, :]
+    if array.ndim != 2 or array.shape[1] != ndim:
+        raise ValueError(
+            f"{name} must have shape (n, {ndim}) for this {ndim}-D grid, got {np.shape(points)}"
+        )
+    if not np.all(np.isfinite(array)):
+        bad = np.flatnonzero(~np.all(np.isfinite(array), axis=1))
+        raise ValueError(f"{name} contains NaN or infinite values (rows {bad[:5].tolist()})")
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """A regular grid of cubic cells over the box ``[lower, upper]``.
+
+    Args:
+        lower: corner of the box with the smallest coordinates, world units, shape (d,).
+        upper: opposite corner, shape (d,). ``upper - lower`` is rounded to a whole
+            number of cells (the box grows by less than half a cell where needed).
+        resolution: cell edge length in world units.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    resolution: float
+
+    def __init__(self, lower, upper, resolution: float):
+        lower = np.asarray(lower, dtype=float).reshape(-1)
+        upper = np.asarray(upper, dtype=float).reshape(-1)
+        if lower.shape != upper.shape or lower.size == 0:
+            raise ValueError(f"lower {lower.shape} and upper {upper.shape} must be vectors of one length")
+        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+            raise ValueError("grid bounds contain NaN or infinite values")
+        resolution = float(resolution)
+        if not np.isfinite(resolution) or resolution <= 0:
+            raise ValueError(f"resolution must be a positive number, got {resolution}")
+        if np.any(upper <= lower):
+            raise ValueError(f"upper {upper.tolist()} must exceed lower {lower.tolist()} on every axis")
+        counts = np.maximum(np.round((upper - lower) / resolution).astype(int), 1)
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", lower + counts * resolution)
+        object.__setattr__(self, "resolution", resolution)
+        object.__setattr__(self, "_shape", tuple(int(c) for c in counts))
+
+    # -- geometry ---------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self._shape
+
+    @property
+    def ndim(self) -> int:
+        return len(self._shape)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self._shape))
+
+    def axes(self) -> list[np.ndarray]:
+        """World coordinates of the cell centres along each axis."""
+        return [self.lower[a] + (np.arange(n) + 0.5) * self.resolution for a, n in enumerate(self.shape)]
+
+    def cell_centers(self) -> np.ndarray:
+        """World coordinates of every cell centre, shape ``grid.shape + (d,)``."""
+        return np.stack(np.meshgrid(*self.axes(), indexing="ij"), axis=-1)
+
+    def to_index(self, points) -> np.ndarray:
+        """Continuous (sub-cell) index of world points, shape (n, d); centres are whole numbers."""
+        points = as_points(points, self.ndim)
+        return (points - self.lower) / self.resolution - 0.5
+
+    def to_world(self, index) -> np.ndarray:
+        """World coordinates of continuous indices, shape (n, d)."""
+        index = as_points(index, self.ndim, "index")
+        return self.lower + (index + 0.5) * self.resolution
+
+    def contains(self, points) -> np.ndarray:
+        """Whether each point lies inside the box (bounds included), shape (n,)."""
+        points = as_points(points, self.ndim)
+        tolerance = 1e-9 * self.resolution
+        return np.all((points >= self.lower - tolerance) & (points <= self.upper + tolerance), axis=1)
+
+    def check_inside(self, points, name: str = "points") -> np.ndarray:
+        """Validate points and raise ``ValueError`` naming any outside the box."""
+        points = as_points(points, self.ndim, name)
+        inside = self.contains(points)
+        if not np.all(inside):
+            row = int(np.flatnonzero(~inside)[0])
+            raise ValueError(
+                f"{name} row {row} {points[row].tolist()} lies outside the grid "
+                f"[{self.lower.tolist()}, {self.upper.tolist()}]"
+            )
+        return points
+
+    def cell_of(self, points) -> np.ndarray:
+        """Integer index of the cell holding each point, shape (n, d) (clipped to the grid)."""
+        index = np.floor((as_points(points, self.ndim) - self.lower) / self.resolution).astype(np.int64)
+        return np.clip(index, 0, np.asarray(self.shape) - 1)
+
+    def check_shape(self, array, name: str) -> np.ndarray:
+        """Validate a cell array against ``grid.shape``."""
+        array = np.asarray(array)
+        if array.shape != self.shape:
+            raise ValueError(f"{name} must have the grid's shape {self.shape}, got {array.shape}")
+        return array
+
+    # -- rasterisation ------------------------------------------------------------
+    def rasterize(self, polyline, out: np.ndarray | None = None) -> np.ndarray:
+        """Mark every cell that the polyline's segments pass through.
+
+        Each segment is walked cell by cell (an Amanatides-Woo traversal), so
+        consecutive samples far apart leave no gap. Points must lie inside the box.
+
+        Args:
+            polyline: vertices, shape (n, d), world units; one vertex marks one cell.
+            out: optional bool array of ``grid.shape`` to mark into.
+
+        Returns:
+            bool array of ``grid.shape``.
+        """
+        points = self.check_inside(polyline, "polyline")
+        if out is None:
+            out = np.zeros(self.shape, dtype=bool)
+        cells = self.segment_cells(points)
+        out[tuple(cells.T)] = True
+        return out
+
+    def segment_cells(self, points: np.ndarray) -> np.ndarray:
+        """Integer indices (m, d) of all cells crossed by the polyline ``points`` (world units)."""
+        scaled = (points - self.lower) / self.resolution  # cell i spans [i, i+1)
+        upper_index = np.asarray(self.shape) - 1
+        visited = [np.clip(np.floor(scaled[:1]).astype(np.int64), 0, upper_index)]
+        for a, b in zip(scaled[:-1], scaled[1:]):
+            visited.append(_traverse(a, b, upper_index))
+        return np.concatenate(visited, axis=0)
+
+
+def _traverse(a: np.ndarray, b: np.ndarray, upper_index: np.ndarray) -> np.ndarray:
+    """Cells crossed from ``a`` to ``b`` (coordinates in cell units), in order."""
+    cell = np.clip(np.floor(a).astype(np.int64), 0, upper_index)
+    end = np.clip(np.floor(b).astype(np.int64), 0, upper_index)
+    delta = b - a
+    step = np.sign(delta).astype(np.int64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inverse = np.where(delta != 0, 1.0 / np.abs(delta), np.inf)
+    next_boundary = np.where(step > 0, cell + 1 - a, a - cell)
+    t_max = np.where(step != 0, next_boundary * inverse, np.inf)
+    t_delta = inverse
+    cells = [cell.copy()]
+    # At most one boundary crossing per axis per unit; the bound makes the loop finite.
+    for _ in range(int(np.sum(np.abs(end - cell))) + len(a) + 1):
+        if np.array_equal(cell, end):
+            break
+        axis = int(np.argmin(t_max))
+        if t_max[axis] > 1.0:
+            break
+        cell[axis] += step[axis]
+        cell = np.clip(cell, 0, upper_index)
+        t_max[axis] += t_delta[axis]
+        cells.append(cell.copy())
+    return np.asarray(cells, dtype=np.int64)
