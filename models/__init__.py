@@ -1,0 +1,94 @@
+"""Model files of fml_drake: a UR3, a table, boxes and scenario files.
+
+This directory is a Drake package named ``fml_drake_models`` (see ``package.xml``);
+model files refer to each other as ``package://fml_drake_models/<file>``.
+
+Frames used by every scenario:
+
+- ``W`` (world) is also the **grid frame** of the planner: the paper's 1.5 m workspace
+  cube spans ``[0, 1.5]^3`` m in W, so the paper's points (in cm, grid frame) are
+  world points divided by 100. The table top is at ``z = 0.80`` m.
+- ``B`` is the UR3 base (``ur3::base_link``, DH frame 0), welded to W by the scenario.
+- ``tool_tip`` is the end of a 4 cm pointer on the flange (``tool0``, DH frame 6).
+
+Scenario files (Drake model directives) live in ``scenarios/*.dmd.yaml``; each may have a
+``<name>.task.yaml`` beside it with the teaching via-points and the goal for that scene.
+Model instances whose name starts with ``late_`` are obstacles that appear only after
+teaching (the paper's "box added later" experiment).
+
+Use :func:`find_resource` for a file path and :func:`register_package` to make
+``package://fml_drake_models`` resolvable by a Drake ``Parser``; nothing here depends on
+the working directory.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import pathlib
+
+PACKAGE_NAME = "fml_drake_models"
+
+__all__ = [
+    "PACKAGE_NAME",
+    "find_resource",
+    "package_directory",
+    "register_package",
+    "scenario_names",
+    "scenario_path",
+]
+
+
+def package_directory() -> pathlib.Path:
+    """The directory holding ``package.xml`` (this package's files on disk)."""
+    root = importlib.resources.files(__name__)
+    path = pathlib.Path(str(root))
+    if not (path / "package.xml").is_file():
+        raise FileNotFoundError(f"{PACKAGE_NAME}: package.xml not found in {path}")
+    return path
+
+
+def find_resource(relative_path: str) -> pathlib.Path:
+    """Absolute path of a file inside the model package, e.g. ``"ur3.urdf"``.
+
+    Raises:
+        FileNotFoundError: naming the file and the package directory searched.
+    """
+    path = package_directory() / relative_path
+    if not path.is_file():
+        raise FileNotFoundError(f"{PACKAGE_NAME} has no file {relative_path!r} (looked in {package_directory()})")
+    return path
+
+
+def register_package(package_map) -> None:
+    """Add ``fml_drake_models`` to a ``pydrake.multibody.parsing.PackageMap`` (idempotent)."""
+    directory = str(package_directory())
+    if package_map.Contains(PACKAGE_NAME):
+        if package_map.GetPath(PACKAGE_NAME) == directory:
+            return
+        package_map.Remove(PACKAGE_NAME)
+    package_map.Add(PACKAGE_NAME, directory)
+
+
+def scenario_names() -> list[str]:
+    """Names of the shipped scenarios (``scenarios/<name>.dmd.yaml``)."""
+    directory = package_directory() / "scenarios"
+    return sorted(p.name[: -len(".dmd.yaml")] for p in directory.glob("*.dmd.yaml"))
+
+
+def scenario_path(name_or_file) -> pathlib.Path:
+    """Resolve a scenario given by shipped name (``"default"``) or by a file path.
+
+    Raises:
+        FileNotFoundError: if it is neither a shipped scenario nor an existing file;
+            the message lists the shipped names.
+    """
+    text = str(name_or_file)
+    candidate = pathlib.Path(text)
+    if candidate.suffix in (".yaml", ".yml") or candidate.is_file():
+        if candidate.is_file():
+            return candidate.resolve()
+        raise FileNotFoundError(f"scenario file {text!r} does not exist")
+    path = package_directory() / "scenarios" / f"{text}.dmd.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"unknown scenario {text!r}; shipped scenarios: {', '.join(scenario_names())}")
+    return path
