@@ -1,0 +1,801 @@
+r"""Direction-aware FML: a Riemannian metric along the demonstrations, its eikonal solver, geodesics.
+
+The isotropic learner moves a wave at speed ``F`` in every direction, so inside a
+demonstration's tube the fastest path runs like a taut string and cuts corners. Here
+travel *along* the demonstrations is made cheaper than travel *across* them: the cost
+of a small displacement ``v`` at ``x`` is :math:`\|v\|_{M(x)} = \sqrt{v^\top M(x) v}`
+with
+
+.. math::
+
+    M(x) = \frac{1}{F(x)^2}\left(\frac{t t^\top}{a^2} + (I - t t^\top)\right)
+
+inside the tube (``t`` the unit tangent of the nearby demonstrations, ``a >= 1`` the
+along/across speed ratio) and :math:`M = I / F^2` elsewhere. The arrival time ``T`` of
+a wave from the goal solves the anisotropic eikonal equation
+
+.. math::
+
+    \|\nabla T(x)\|_{M(x)^{-1}} = \sqrt{\nabla T^\top M^{-1} \nabla T} = 1,
+    \qquad T(\text{goal}) = 0,
+
+and a reproduction descends along the geodesic direction :math:`-M^{-1}\nabla T`
+(not :math:`-\nabla T`, which is only right for isotropic metrics).
+
+The four steps, one function each:
+
+1. :func:`tangent_field` — unit tangents of the demonstrations near each tube cell;
+2. :func:`riemannian_metric` — the metric tensors ``M``;
+3. :func:`riemannian_travel_time` — ``T`` from a seed point (kept at its sub-cell position);
+4. :func:`geodesic_path` — the path from a start to the goal.
+
+**The solver.** :func:`riemannian_travel_time` discretises the eikonal equation with a
+semi-Lagrangian (Hopf-Lax) update over a many-neighbour stencil,
+
+.. math::
+
+    T(x) = \min_{y \in \partial S(x)} \; T_I(y) + \|y - x\|_{M(x)},
+
+where :math:`\partial S(x)` is the polygon (2-D) or triangulated surface (3-D) through the
+stencil neighbours of ``x`` and :math:`T_I` interpolates ``T`` linearly on each of its
+segments / triangles; the minimum over a segment or a triangle has a closed form. The
+scheme is monotone and consistent for any anisotropy but not causal, so it is solved by
+a label-correcting march (an adaptive Gauss-Seidel iteration ordered by a heap): a cell
+whose value drops is queued again, until no value can drop any more. The result is the
+fixed point of the discrete equations, first-order accurate. Stencils: in 2-D all
+primitive offsets with ``max(|i|, |j|) <= stencil_radius`` (8, 16 or 32 neighbours;
+a wider stencil resolves strong anisotropy better), in 3-D the 26 neighbours with the
+cube surface cut into 48 triangles. A stencil piece is used only if no blocked cell
+touches it, so the wave never jumps a wall or cuts an obstacle's corner.
+
+Array conventions follow :mod:`fml_drake.grid`: cell arrays index ``[i, j(, k)]`` along
+x, y(, z); points are ``(n, d)`` in world units; ``h`` is ``grid.resolution``. Blocked
+cells (``F = 0``) carry an infinite metric and an infinite arrival time.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Sequence
+
+import numba
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from fml_drake.grid import Grid, as_points
+
+try:
+    from fml_drake.paths import NoPathError
+except ModuleNotFoundError as error:  # the path module lands separately
+    if error.name != "fml_drake.paths":
+        raise
+
+    class NoPathError(RuntimeError):
+        """No path from the start reaches the goal."""
+
+
+__all__ = [
+    "NoPathError",
+    "geodesic_path",
+    "riemannian_metric",
+    "riemannian_travel_time",
+    "tangent_field",
+]
+
+# ---------------------------------------------------------------------------
+# 1. Tangents of the demonstrations
+# ---------------------------------------------------------------------------
+
+
+def _sample_tangents(demonstration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and unit tangents (central differences) of one demonstration's samples.
+
+    Samples where the demonstration does not move (repeated points, a resting end)
+    have no direction and are dropped.
+    """
+    if len(demonstration) < 2:
+        return demonstration[:0], demonstration[:0]
+    difference = np.gradient(demonstration, axis=0)
+    length = np.linalg.norm(difference, axis=1)
+    scale = np.max(np.ptp(demonstration, axis=0))
+    moving = length > 1e-12 * max(scale, 1e-300)
+    return demonstration[moving], difference[moving] / length[moving, None]
+
+
+def tangent_field(
+    grid: Grid,
+    demonstrations: Sequence[np.ndarray],
+    region_mask: np.ndarray,
+    k: int = 16,
+) -> np.ndarray:
+    """Unit direction of the demonstrations near each cell of a region.
+
+    Each demonstration sample gets the unit tangent of its polyline (central
+    differences). A cell of ``region_mask`` takes the ``k`` samples nearest to its centre
+    (over all demonstrations, a :class:`scipy.spatial.cKDTree` query), flips each
+    tangent to agree in sign with the nearest sample's tangent, and averages them, so
+    that overlapping demonstrations — or one demonstration passing back the other way —
+    are smoothed instead of cancelling. Where the average vanishes the nearest sample's
+    tangent is kept. The sign of ``t`` is arbitrary: the metric only uses :math:`t t^\top`.
+
+    Parameters
+    ----------
+    grid : Grid
+        The d-dimensional grid (d = 2 or 3).
+    demonstrations : sequence of array, shape (n_i, d)
+        Demonstrated paths in world units, samples in order of travel.
+    region_mask : bool array, shape grid.shape
+        Cells that get a tangent (the tube around the demonstrations).
+    k : int
+        Number of nearest samples averaged per cell (the probe behind this module
+        used 8–32; more smooths over a wider tube).
+
+    Returns
+    -------
+    tangents : array, shape grid.shape + (d,)
+        Unit vectors inside ``region_mask``, zero outside it.
+    """
+    d = grid.ndim
+    if d not in (2, 3):
+        raise ValueError(f"tangent_field is defined in 2-D and 3-D, not {d}-D")
+    region_mask = grid.check_shape(region_mask, "region_mask").astype(bool)
+    k = int(k)
+    if k < 1:
+        raise ValueError(f"k must be a positive number of samples, got {k}")
+    positions, directions = [], []
+    for n, demonstration in enumerate(demonstrations):
+        points = as_points(demonstration, d, f"demonstrations[{n}]")
+        p, t = _sample_tangents(points)
+        positions.append(p)
+        directions.append(t)
+    positions = np.concatenate(positions, axis=0) if positions else np.zeros((0, d))
+    directions = np.concatenate(directions, axis=0) if directions else np.zeros((0, d))
+    tangents = np.zeros(grid.shape + (d,))
+    if not np.any(region_mask):
+        return tangents
+    if len(positions) == 0:
+        raise ValueError("the demonstrations have no moving samples to take a direction from")
+    k = min(k, len(positions))
+    cells = np.argwhere(region_mask)
+    centres = grid.lower + (cells + 0.5) * grid.resolution
+    _, nearest = cKDTree(positions).query(centres, k=k)
+    nearest = nearest.reshape(len(cells), k)
+    samples = directions[nearest]  # (n_cells, k, d), nearest first
+    sign = np.where(np.einsum("nkd,nd->nk", samples, samples[:, 0]) < 0.0, -1.0, 1.0)
+    mean = np.einsum("nk,nkd->nd", sign, samples)
+    length = np.linalg.norm(mean, axis=1)
+    degenerate = length < 1e-9 * k
+    mean[degenerate] = samples[degenerate, 0]
+    length[degenerate] = 1.0
+    tangents[tuple(cells.T)] = mean / length[:, None]
+    return tangents
+
+
+# ---------------------------------------------------------------------------
+# 2. The metric
+# ---------------------------------------------------------------------------
+
+
+def riemannian_metric(
+    speed: np.ndarray,
+    tangents: np.ndarray,
+    anisotropy: float,
+    region_mask: np.ndarray,
+) -> np.ndarray:
+    r"""Per-cell metric tensors that make travel along the demonstrations cheaper.
+
+    .. math::
+
+        M = \frac{1}{F^2}\left(\frac{t t^\top}{a^2} + (I - t t^\top)\right)
+        \quad\text{in the region},\qquad M = \frac{I}{F^2}\quad\text{elsewhere}.
+
+    Moving a length ``l`` along ``t`` costs ``l / (a F)``, across it ``l / F``. With
+    ``a = 1`` the result is exactly the isotropic metric :math:`I / F^2`. Region cells
+    whose tangent is zero get the isotropic metric too.
+
+    Parameters
+    ----------
+    speed : array, shape grid.shape
+        Speed map F >= 0 (world length per unit time). Cells with ``F = 0`` are blocked.
+    tangents : array, shape grid.shape + (d,)
+        Unit tangents (e.g. from :func:`tangent_field`); only read inside ``region_mask``.
+    anisotropy : float
+        ``a >= 1``, the ratio of the speed along ``t`` to the speed across it.
+    region_mask : bool array, shape grid.shape
+        Cells where the metric is anisotropic.
+
+    Returns
+    -------
+    metric : array, shape grid.shape + (d, d)
+        Symmetric positive definite tensors, units (time / length)². Blocked cells hold
+        ``+inf`` on the diagonal (and 0 off it); every solver here treats a cell with a
+        non-finite metric as an obstacle.
+    """
+    speed = np.asarray(speed, dtype=float)
+    d = speed.ndim
+    tangents = np.asarray(tangents, dtype=float)
+    region_mask = np.asarray(region_mask, dtype=bool)
+    if tangents.shape != speed.shape + (d,):
+        raise ValueError(f"tangents must have shape {speed.shape + (d,)}, got {tangents.shape}")
+    if region_mask.shape != speed.shape:
+        raise ValueError(f"region_mask must have shape {speed.shape}, got {region_mask.shape}")
+    if not np.all(np.isfinite(speed)) or np.any(speed < 0):
+        raise ValueError("speed must be finite and non-negative (0 marks obstacles)")
+    a = float(anisotropy)
+    if not np.isfinite(a) or a < 1.0:
+        raise ValueError(f"anisotropy must be a finite number >= 1, got {anisotropy}")
+    blocked = speed == 0
+    with np.errstate(divide="ignore"):
+        inverse_square = np.where(blocked, 0.0, 1.0 / np.where(blocked, 1.0, speed) ** 2)
+    metric = np.zeros(speed.shape + (d, d))
+    for axis in range(d):
+        metric[..., axis, axis] = 1.0
+    # I + (1/a² - 1) t tᵀ: the coefficient is exactly 0 at a = 1, so a = 1 is exactly I.
+    coefficient = 1.0 / (a * a) - 1.0
+    if coefficient != 0.0:
+        t = np.where(region_mask[..., None], tangents, 0.0)
+        norm = np.linalg.norm(t, axis=-1, keepdims=True)
+        t = np.divide(t, norm, out=np.zeros_like(t), where=norm > 0)
+        metric += coefficient * t[..., :, None] * t[..., None, :]
+    metric *= inverse_square[..., None, None]
+    for axis in range(d):
+        metric[..., axis, axis][blocked] = np.inf
+    return metric
+
+
+# ---------------------------------------------------------------------------
+# 3. The eikonal solver
+# ---------------------------------------------------------------------------
+
+
+def _cells_touching(simplex: np.ndarray, subdivisions: int) -> np.ndarray:
+    """Integer offsets of the cells whose closed cube meets the simplex conv(0, simplex rows).
+
+    Sampled on a barycentric lattice fine enough to hit the touch points of lattice
+    simplices of this size (they sit at half-integers), so shared corners count as
+    touching: the conservative choice for obstacles.
+    """
+    vertices = np.vstack([np.zeros(simplex.shape[1]), simplex]).astype(float)
+    m = len(vertices)
+    grids = np.meshgrid(*[np.arange(subdivisions + 1)] * (m - 1), indexing="ij")
+    weights = np.stack([g.ravel() for g in grids], axis=1)
+    weights = weights[weights.sum(axis=1) <= subdivisions]
+    weights = np.hstack([subdivisions - weights.sum(axis=1, keepdims=True), weights]) / subdivisions
+    points = weights @ vertices
+    low = np.floor(points.min(axis=0) - 0.5).astype(int)
+    high = np.ceil(points.max(axis=0) + 0.5).astype(int)
+    candidates = np.stack(
+        np.meshgrid(*[np.arange(lo, hi + 1) for lo, hi in zip(low, high)], indexing="ij"), axis=-1
+    ).reshape(-1, simplex.shape[1])
+    touching = []
+    for cell in candidates:
+        if np.any(np.max(np.abs(points - cell), axis=1) <= 0.5 + 1e-9):
+            if np.any(cell != 0):
+                touching.append(cell)
+    return np.asarray(touching, dtype=np.int64).reshape(-1, simplex.shape[1])
+
+
+def _csr(lists: list) -> tuple[np.ndarray, np.ndarray]:
+    pointer = np.zeros(len(lists) + 1, dtype=np.int64)
+    pointer[1:] = np.cumsum([len(x) for x in lists])
+    flat = np.concatenate([np.asarray(x, dtype=np.int64).reshape(-1) for x in lists]) if lists else np.zeros(0, np.int64)
+    return pointer, flat
+
+
+@functools.lru_cache(maxsize=None)
+def _stencil(ndim: int, radius: int) -> dict:
+    """Offsets, pieces (segments, triangles), their obstacle footprints and incidences."""
+    if ndim == 2:
+        r = radius
+        offsets = [
+            (i, j)
+            for i in range(-r, r + 1)
+            for j in range(-r, r + 1)
+            if (i, j) != (0, 0) and np.gcd(i, j) == 1
+        ]
+        offsets.sort(key=lambda o: np.arctan2(o[1], o[0]))
+        offsets = np.asarray(offsets, dtype=np.int64)
+        n = len(offsets)
+        edges = np.asarray([(q, (q + 1) % n) for q in range(n)], dtype=np.int64)
+        triangles = np.zeros((0, 3), dtype=np.int64)
+    elif ndim == 3:
+        if radius != 1:
+            raise ValueError("in 3-D the stencil is the 26 neighbours (stencil_radius=1)")
+        offsets = np.asarray(
+            [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)],
+            dtype=np.int64,
+        )
+        index = {tuple(o): q for q, o in enumerate(offsets)}
+        triangles = []
+        # Each face of the cube: centre c, then around it 4 edge midpoints and 4 corners;
+        # each of the 8 triangles is (centre, edge midpoint, adjacent corner).
+        for axis in range(3):
+            for side in (-1, 1):
+                centre = np.zeros(3, dtype=np.int64)
+                centre[axis] = side
+                u, v = [a for a in range(3) if a != axis]
+                for su in (-1, 1):
+                    for sv in (-1, 1):
+                        corner = centre.copy()
+                        corner[u], corner[v] = su, sv
+                        for along in (u, v):
+                            middle = centre.copy()
+                            middle[along] = corner[along]
+                            triangles.append((index[tuple(centre)], index[tuple(middle)], index[tuple(corner)]))
+        triangles = np.asarray(triangles, dtype=np.int64)
+        edge_set = set()
+        for tri in triangles:
+            for a, b in ((0, 1), (1, 2), (0, 2)):
+                edge_set.add(tuple(sorted((tri[a], tri[b]))))
+        edges = np.asarray(sorted(edge_set), dtype=np.int64)
+        n = len(offsets)
+    else:
+        raise ValueError(f"the solver works in 2-D and 3-D, not {ndim}-D")
+
+    subdivisions = 24
+    vertex_cells = [_cells_touching(offsets[[q]], subdivisions) for q in range(n)]
+    edge_cells = [_cells_touching(offsets[e], subdivisions) for e in edges]
+    triangle_cells = [_cells_touching(offsets[t], subdivisions // 2) for t in triangles]
+    edges_of = [[e for e in range(len(edges)) if q in edges[e]] for q in range(n)]
+    triangles_of = [[t for t in range(len(triangles)) if q in triangles[t]] for q in range(n)]
+    # Triangle interior solve: with O the 3x3 matrix whose columns are the vertex offsets,
+    # barycentric weights are O^{-1} v and the interpolated T is (O^{-T} t) . v.
+    inverse = np.zeros((len(triangles), 3, 3))
+    inverse_transpose_ones = np.zeros((len(triangles), 3))
+    for q, tri in enumerate(triangles):
+        o = offsets[tri].T.astype(float)
+        inv = np.linalg.inv(o)
+        inverse[q] = inv
+        inverse_transpose_ones[q] = inv.T @ np.ones(3)
+    vc_ptr, vc = _csr(vertex_cells)
+    ec_ptr, ec = _csr(edge_cells)
+    tc_ptr, tc = _csr(triangle_cells)
+    eo_ptr, eo = _csr(edges_of)
+    to_ptr, to = _csr(triangles_of)
+    return dict(
+        offsets=offsets,
+        edges=edges,
+        triangles=triangles,
+        vc_ptr=vc_ptr,
+        vc=vc.reshape(-1, ndim),
+        ec_ptr=ec_ptr,
+        ec=ec.reshape(-1, ndim),
+        tc_ptr=tc_ptr,
+        tc=tc.reshape(-1, ndim),
+        eo_ptr=eo_ptr,
+        eo=eo,
+        to_ptr=to_ptr,
+        to=to,
+        tri_inverse=inverse,
+        tri_n=inverse_transpose_ones,
+        reach=int(np.max(np.abs(offsets))),
+    )
+
+
+def _packed_metric(metric: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Upper-triangle entries of M and of M^{-1}, shape (n_cells, 3) in 2-D or (n_cells, 6) in 3-D.
+
+    Order: 2-D (xx, xy, yy); 3-D (xx, xy, xz, yy, yz, zz). Also returns which cells are
+    blocked (any non-finite entry). Raises if a free cell's tensor is not positive definite.
+    """
+    m = metric.reshape(-1, d, d)
+    blocked = ~np.all(np.isfinite(m), axis=(1, 2))
+    m = np.where(blocked[:, None, None], 0.0, m)
+    m = 0.5 * (m + np.swapaxes(m, 1, 2))
+    if d == 2:
+        xx, xy, yy = m[:, 0, 0], m[:, 0, 1], m[:, 1, 1]
+        det = xx * yy - xy * xy
+        ok = (xx > 0) & (det > 0)
+        packed = np.stack([xx, xy, yy], axis=1)
+        safe = np.where(ok, det, 1.0)
+        dual = np.stack([yy / safe, -xy / safe, xx / safe], axis=1)
+    else:
+        xx, xy, xz = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+        yy, yz, zz = m[:, 1, 1], m[:, 1, 2], m[:, 2, 2]
+        c_xx = yy * zz - yz * yz
+        c_xy = xz * yz - xy * zz
+        c_xz = xy * yz - xz * yy
+        c_yy = xx * zz - xz * xz
+        c_yz = xy * xz - xx * yz
+        c_zz = xx * yy - xy * xy
+        det = xx * c_xx + xy * c_xy + xz * c_xz
+        ok = (xx > 0) & (c_zz > 0) & (det > 0)
+        packed = np.stack([xx, xy, xz, yy, yz, zz], axis=1)
+        safe = np.where(ok, det, 1.0)
+        dual = np.stack([c_xx, c_xy, c_xz, c_yy, c_yz, c_zz], axis=1) / safe[:, None]
+    bad = ~ok & ~blocked
+    if np.any(bad):
+        cell = np.unravel_index(int(np.flatnonzero(bad)[0]), metric.shape[:-2])
+        raise ValueError(f"metric is not symmetric positive definite at cell {tuple(int(c) for c in cell)}")
+    packed[blocked] = 0.0
+    dual[blocked] = 0.0
+    return np.ascontiguousarray(packed), np.ascontiguousarray(dual), blocked
+
+
+@numba.njit(cache=True, inline="always")
+def _quad(m, cell, v0, v1, v2, d):
+    """vᵀ M v for the packed tensor of ``cell``."""
+    if d == 2:
+        return m[cell, 0] * v0 * v0 + 2.0 * m[cell, 1] * v0 * v1 + m[cell, 2] * v1 * v1
+    return (
+        m[cell, 0] * v0 * v0
+        + m[cell, 3] * v1 * v1
+        + m[cell, 5] * v2 * v2
+        + 2.0 * (m[cell, 1] * v0 * v1 + m[cell, 2] * v0 * v2 + m[cell, 4] * v1 * v2)
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _bilinear(m, cell, a0, a1, a2, b0, b1, b2, d):
+    """aᵀ M b for the packed tensor of ``cell``."""
+    if d == 2:
+        return m[cell, 0] * a0 * b0 + m[cell, 1] * (a0 * b1 + a1 * b0) + m[cell, 2] * a1 * b1
+    return (
+        m[cell, 0] * a0 * b0
+        + m[cell, 3] * a1 * b1
+        + m[cell, 5] * a2 * b2
+        + m[cell, 1] * (a0 * b1 + a1 * b0)
+        + m[cell, 2] * (a0 * b2 + a2 * b0)
+        + m[cell, 4] * (a1 * b2 + a2 * b1)
+    )
+
+
+@numba.njit(cache=True)
+def _segment_value(t1, t2, A, B, C, h):
+    r"""min over λ in [0, 1] of (1-λ) t1 + λ t2 + h sqrt(A + 2Bλ + Cλ²).
+
+    ``A, B, C`` are e1ᵀMe1, e1ᵀM(e2-e1), (e2-e1)ᵀM(e2-e1) in index units. The objective
+    is convex; its stationary point solves (B + Cλ) = -δ sqrt(q(λ)) with δ = (t2-t1)/h.
+    """
+    best = t1 + h * np.sqrt(A)
+    other = t2 + h * np.sqrt(A + 2.0 * B + C)
+    if other < best:
+        best = other
+    delta = (t2 - t1) / h
+    gap = C - delta * delta
+    if gap > 0.0:
+        cross = A * C - B * B
+        if cross < 0.0:
+            cross = 0.0
+        lam = (-B - delta * np.sqrt(cross / gap)) / C
+        if 0.0 < lam < 1.0:
+            q = A + 2.0 * B * lam + C * lam * lam
+            if q < 0.0:
+                q = 0.0
+            value = t1 + lam * (t2 - t1) + h * np.sqrt(q)
+            if value < best:
+                best = value
+    return best
+
+
+@numba.njit(cache=True)
+def _piece_clear(cells, start, stop, c0, c1, c2, shape, strides, blocked, d):
+    """Whether all footprint cells of a stencil piece, placed at (c0, c1, c2), are free."""
+    for r in range(start, stop):
+        x0 = c0 + cells[r, 0]
+        x1 = c1 + cells[r, 1]
+        if x0 < 0 or x0 >= shape[0] or x1 < 0 or x1 >= shape[1]:
+            return False
+        flat = x0 * strides[0] + x1 * strides[1]
+        if d == 3:
+            x2 = c2 + cells[r, 2]
+            if x2 < 0 or x2 >= shape[2]:
+                return False
+            flat += x2 * strides[2]
+        if blocked[flat]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _heap_push_or_decrease(heap, position, size, key, node):
+    """Insert ``node`` (or move it up after its key dropped); returns the new heap size."""
+    p = position[node]
+    if p < 0:
+        p = size
+        heap[p] = node
+        position[node] = p
+        size += 1
+    value = key[node]
+    while p > 0:
+        parent = (p - 1) >> 1
+        other = heap[parent]
+        if key[other] < value or (key[other] == value and other < node):
+            break
+        heap[p] = other
+        position[other] = p
+        p = parent
+    heap[p] = node
+    position[node] = p
+    return size
+
+
+@numba.njit(cache=True)
+def _heap_pop(heap, position, size, key):
+    """Remove and return the node with the smallest key (ties: smallest index)."""
+    top = heap[0]
+    position[top] = -1
+    size -= 1
+    if size == 0:
+        return top, size
+    node = heap[size]
+    value = key[node]
+    p = 0
+    while True:
+        child = 2 * p + 1
+        if child >= size:
+            break
+        right = child + 1
+        if right < size:
+            a, b = heap[child], heap[right]
+            if key[b] < key[a] or (key[b] == key[a] and b < a):
+                child = right
+        other = heap[child]
+        if key[other] > value or (key[other] == value and other > node):
+            break
+        heap[p] = other
+        position[other] = p
+        p = child
+    heap[p] = node
+    position[node] = p
+    return top, size
+
+
+@numba.njit(cache=True)
+def _march(
+    T, metric, dual, blocked, near, shape, strides, h,
+    offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc,
+    eo_ptr, eo, to_ptr, to, tri_inverse, tri_n, seeds, relative_tolerance,
+):
+    """Label-correcting march of the semi-Lagrangian scheme; fills ``T`` in place.
+
+    Returns the number of heap pops (>= the number of reached cells; the excess is
+    the re-visits the non-causal anisotropic stencil needs).
+    """
+    d = offsets.shape[1]
+    n_cells = T.shape[0]
+    n_off = offsets.shape[0]
+    heap = np.empty(n_cells, dtype=np.int64)
+    position = np.full(n_cells, -1, dtype=np.int64)
+    size = 0
+    for s in range(seeds.shape[0]):
+        size = _heap_push_or_decrease(heap, position, size, T, seeds[s])
+    flat_offsets = np.zeros(n_off, dtype=np.int64)
+    for q in range(n_off):
+        for a in range(d):
+            flat_offsets[q] += offsets[q, a] * strides[a]
+    pops = 0
+    while size > 0:
+        y, size = _heap_pop(heap, position, size, T)
+        pops += 1
+        ty = T[y]
+        y0 = y // strides[0]
+        rest = y - y0 * strides[0]
+        y1 = rest // strides[1]
+        y2 = rest - y1 * strides[1] if d == 3 else 0
+        for j in range(n_off):
+            # x sees y as its neighbour at offset +o_j.
+            x0 = y0 - offsets[j, 0]
+            x1 = y1 - offsets[j, 1]
+            if x0 < 0 or x0 >= shape[0] or x1 < 0 or x1 >= shape[1]:
+                continue
+            x2 = 0
+            if d == 3:
+                x2 = y2 - offsets[j, 2]
+                if x2 < 0 or x2 >= shape[2]:
+                    continue
+            x = y - flat_offsets[j]
+            if blocked[x]:
+                continue
+            check = near[x]
+            if check and not _piece_clear(vc, vc_ptr[j], vc_ptr[j + 1], x0, x1, x2, shape, strides, blocked, d):
+                continue
+            oj0 = float(offsets[j, 0])
+            oj1 = float(offsets[j, 1])
+            oj2 = float(offsets[j, 2]) if d == 3 else 0.0
+            Ajj = _quad(metric, x, oj0, oj1, oj2, d)
+            best = ty + h * np.sqrt(Ajj)
+            # segments through y
+            for r in range(eo_ptr[j], eo_ptr[j + 1]):
+                e = eo[r]
+                k = edges[e, 1] if edges[e, 0] == j else edges[e, 0]
+                z0 = x0 + offsets[k, 0]
+                z1 = x1 + offsets[k, 1]
+                if z0 < 0 or z0 >= shape[0] or z1 < 0 or z1 >= shape[1]:
+                    continue
+                if d == 3:
+                    z2 = x2 + offsets[k, 2]
+                    if z2 < 0 or z2 >= shape[2]:
+                        continue
+                z = x + flat_offsets[k]
+                tz = T[z]
+                if blocked[z] or tz == np.inf:
+                    continue
+                if check and not _piece_clear(ec, ec_ptr[e], ec_ptr[e + 1], x0, x1, x2, shape, strides, blocked, d):
+                    continue
+                ok0 = float(offsets[k, 0])
+                ok1 = float(offsets[k, 1])
+                ok2 = float(offsets[k, 2]) if d == 3 else 0.0
+                d0 = ok0 - oj0
+                d1 = ok1 - oj1
+                d2 = ok2 - oj2
+                B = _bilinear(metric, x, oj0, oj1, oj2, d0, d1, d2, d)
+                C = _quad(metric, x, d0, d1, d2, d)
+                value = _segment_value(ty, tz, Ajj, B, C, h)
+                if value < best:
+                    best = value
+            # triangle interiors through y (3-D)
+            for r in range(to_ptr[j], to_ptr[j + 1]):
+                tri = to[r]
+                t0 = 0.0
+                t1 = 0.0
+                t2 = 0.0
+                usable = True
+                for v in range(3):
+                    k = triangles[tri, v]
+                    if k == j:
+                        tk = ty
+                    else:
+                        z0 = x0 + offsets[k, 0]
+                        z1 = x1 + offsets[k, 1]
+                        z2 = x2 + offsets[k, 2]
+                        if z0 < 0 or z0 >= shape[0] or z1 < 0 or z1 >= shape[1] or z2 < 0 or z2 >= shape[2]:
+                            usable = False
+                            break
+                        z = x + flat_offsets[k]
+                        tk = T[z]
+                        if blocked[z] or tk == np.inf:
+                            usable = False
+                            break
+                    if v == 0:
+                        t0 = tk
+                    elif v == 1:
+                        t1 = tk
+                    else:
+                        t2 = tk
+                if not usable:
+                    continue
+                if check and not _piece_clear(tc, tc_ptr[tri], tc_ptr[tri + 1], x0, x1, x2, shape, strides, blocked, d):
+                    continue
+                inv = tri_inverse[tri]
+                # w' = O^{-T} t ; n' = O^{-T} 1
+                w0 = inv[0, 0] * t0 + inv[1, 0] * t1 + inv[2, 0] * t2
+                w1 = inv[0, 1] * t0 + inv[1, 1] * t1 + inv[2, 1] * t2
+                w2 = inv[0, 2] * t0 + inv[1, 2] * t1 + inv[2, 2] * t2
+                n0 = tri_n[tri, 0]
+                n1 = tri_n[tri, 1]
+                n2 = tri_n[tri, 2]
+                qa = _quad(dual, x, n0, n1, n2, d)
+                qb = _bilinear(dual, x, n0, n1, n2, w0, w1, w2, d)
+                qc = _quad(dual, x, w0, w1, w2, d) - h * h
+                disc = qb * qb - qa * qc
+                if disc < 0.0:
+                    continue
+                mu = (qb + np.sqrt(disc)) / qa
+                if mu >= best:
+                    continue
+                # direction u = D (mu n' - w'), barycentric weights O^{-1} u must be >= 0
+                g0 = mu * n0 - w0
+                g1 = mu * n1 - w1
+                g2 = mu * n2 - w2
+                u0 = dual[x, 0] * g0 + dual[x, 1] * g1 + dual[x, 2] * g2
+                u1 = dual[x, 1] * g0 + dual[x, 3] * g1 + dual[x, 4] * g2
+                u2 = dual[x, 2] * g0 + dual[x, 4] * g1 + dual[x, 5] * g2
+                inside = True
+                for v in range(3):
+                    if inv[v, 0] * u0 + inv[v, 1] * u1 + inv[v, 2] * u2 < 0.0:
+                        inside = False
+                        break
+                if inside:
+                    best = mu
+            tx = T[x]
+            if best < tx and (tx == np.inf or tx - best > relative_tolerance * tx):
+                T[x] = best
+                size = _heap_push_or_decrease(heap, position, size, T, x)
+    return pops
+
+
+def riemannian_travel_time(
+    metric: np.ndarray,
+    grid: Grid,
+    seed,
+    blocked: np.ndarray | None = None,
+    *,
+    stencil_radius: int | None = None,
+    relative_tolerance: float = 1e-12,
+    return_pops: bool = False,
+):
+    r"""Arrival time of a wave from ``seed`` under a Riemannian metric.
+
+    Solves :math:`\sqrt{\nabla T^\top M^{-1} \nabla T} = 1`, :math:`T(\text{seed}) = 0`
+    with the semi-Lagrangian scheme and label-correcting march described in the
+    module docstring (first order; the exact fixed point of the discrete equations,
+    not an approximation of it). The seed keeps its sub-cell position: the cells whose
+    centres lie within one cell (max-norm) of it start from the exact local distance
+    :math:`\|c - \text{seed}\|_{M(c)}`.
+
+    Parameters
+    ----------
+    metric : array, shape grid.shape + (d, d)
+        Symmetric positive definite tensors, (time / length)², e.g. from
+        :func:`riemannian_metric`; cells with any non-finite entry are blocked.
+    grid : Grid
+        The grid (d = 2 or 3).
+    seed : array, shape (d,)
+        Source point (the goal) in world units, inside the grid and in a free cell.
+    blocked : bool array, shape grid.shape, optional
+        Further cells the wave must not enter.
+    stencil_radius : int, optional
+        2-D: 1, 2 or 3 (8, 16 or 32 neighbours; default 2). 3-D: 1 (26 neighbours).
+    relative_tolerance : float
+        A cell is queued again only if its value drops by more than this fraction.
+    return_pops : bool
+        Also return the number of heap pops (a cost measure for benchmarks).
+
+    Returns
+    -------
+    T : array, shape grid.shape
+        Arrival time (world length × metric units; with ``M = I`` it is distance).
+        ``inf`` in blocked cells and in cells the wave cannot reach.
+    pops : int
+        Only with ``return_pops``.
+    """
+    d = grid.ndim
+    if d not in (2, 3):
+        raise ValueError(f"riemannian_travel_time works in 2-D and 3-D, not {d}-D")
+    metric = np.asarray(metric, dtype=float)
+    if metric.shape != grid.shape + (d, d):
+        raise ValueError(f"metric must have shape {grid.shape + (d, d)}, got {metric.shape}")
+    if stencil_radius is None:
+        stencil_radius = 2 if d == 2 else 1
+    stencil_radius = int(stencil_radius)
+    if d == 2 and stencil_radius not in (1, 2, 3):
+        raise ValueError(f"stencil_radius must be 1, 2 or 3 in 2-D, got {stencil_radius}")
+    seed_point = grid.check_inside(seed, "seed")[0]
+    packed, dual, blocked_cells = _packed_metric(metric, d)
+    if blocked is not None:
+        blocked_cells |= grid.check_shape(blocked, "blocked").astype(bool).reshape(-1)
+    stencil = _stencil(d, stencil_radius)
+    shape = np.asarray(grid.shape + (1,) * (3 - d), dtype=np.int64)[:d]
+    strides = np.asarray([int(np.prod(grid.shape[a + 1:])) for a in range(d)], dtype=np.int64)
+    blocked_grid = blocked_cells.reshape(grid.shape)
+    seed_cell = tuple(int(c) for c in grid.cell_of(seed_point)[0])
+    if blocked_grid[seed_cell]:
+        raise ValueError(f"seed {seed_point.tolist()} lies in a blocked cell {seed_cell}")
+    if np.any(blocked_grid):
+        # Only cells within the stencil's reach of an obstacle need the footprint checks.
+        size = 2 * stencil["reach"] + 1
+        near = ndimage.maximum_filter(blocked_grid, size=size, mode="constant", cval=False).reshape(-1)
+    else:
+        near = np.zeros(blocked_cells.shape, dtype=bool)
+
+    T = np.full(grid.size, np.inf)
+    index = grid.to_index(seed_point)[0]
+    low = np.maximum(np.ceil(index - 1.0 - 1e-12).astype(int), 0)
+    high = np.minimum(np.floor(index + 1.0 + 1e-12).astype(int), np.asarray(grid.shape) - 1)
+    block = np.stack(
+        np.meshgrid(*[np.arange(lo, hi + 1) for lo, hi in zip(low, high)], indexing="ij"), axis=-1
+    ).reshape(-1, d)
+    seeds = []
+    for cell in block:
+        flat = int(np.dot(cell, strides))
+        if blocked_cells[flat]:
+            continue
+        delta = cell - index
+        m = metric.reshape(-1, d, d)[flat]
+        T[flat] = grid.resolution * np.sqrt(max(float(delta @ (0.5 * (m + m.T)) @ delta), 0.0))
+        seeds.append(flat)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    pops = _march(
+        T, packed, dual, blocked_cells, near, shape, strides, float(grid.resolution),
+        stencil["offsets"], stencil["edges"], stencil["triangles"],
+        stencil["vc_ptr"], stencil["vc"], stencil["ec_ptr"], stencil["ec"],
+        stencil["tc_ptr"], stencil["tc"], stencil["eo_ptr"], stencil["eo"],
+        stencil["to_ptr"], stencil["to"], stencil["tri_inverse"], stencil["tri_n"],
+        seeds, float(relative_tolerance),
+    )
+    T = T.reshape(grid.shape)
+    if return_pops:
+        return T, int(pops)
+    return T

@@ -1,0 +1,502 @@
+"""The two waves of FM²: distance from a set of cells, and travel time under a speed map.
+
+Distances and times are in world units (``resolution`` is the cell edge ``h``).
+
+- :func:`distance_from` — distance of every cell centre to the nearest cell of a set:
+  an exact Euclidean distance transform by default, fast marching as an option.
+- :func:`travel_time` — arrival time ``T`` of a wave seeded at a point (at its exact
+  sub-cell position) moving with speed ``F``: the compiled :class:`ArrivalTimeSolver`
+  by default, scikit-fmm (first or second order) as the reference.
+
+:class:`ArrivalTimeSolver` is a first-order fast marching method (the upwind update
+of Eq. 2 of the paper) compiled with numba. It can stop as soon as a target cell is
+known, guiding the wave towards that target with an A*-like priority
+``T(x) + |x - target| / (sqrt(d) F_max)``. That heuristic never exceeds the true
+remaining time *and* never grows faster than the first-order update can
+(the update adds at least ``h / (sqrt(d) F)`` per cell), so a cell is accepted with
+exactly the value plain fast marching gives it; it only skips cells that cannot
+matter for the target. The march is resumable: a second target (a new start to
+the same goal) continues from where the first stopped.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+FAR, TRIAL, KNOWN = 0, 1, 2
+
+
+# -- distance wave -------------------------------------------------------------------
+def distance_from(cells: np.ndarray, resolution: float = 1.0, method: str = "edt", order: int = 1) -> np.ndarray:
+    """Distance from every cell centre to the nearest cell of a set.
+
+    Args:
+        cells: bool array (any shape, 1-D to 3-D for ``edt``/``fmm``, any for ``scipy``);
+            True marks the set the wave starts from.
+        resolution: cell edge length; the result is in the same unit.
+        method: ``"edt"`` exact Euclidean distance transform (default); ``"scipy"`` the
+            same with ``scipy.ndimage``; ``"fmm"`` fast marching (scikit-fmm), which measures
+            to the set's boundary half a cell beyond its centres, so ``h/2`` is added to agree
+            with the exact transform on face neighbours.
+        order: fast-marching order (1 or 2), only for ``method="fmm"``.
+
+    Returns:
+        float array of the same shape; 0 on the set, ``inf`` everywhere if the set is empty.
+    """
+    cells = np.asarray(cells, dtype=bool)
+    if not cells.any():
+        return np.full(cells.shape, np.inf)
+    if method == "edt" and cells.ndim <= 3:
+        import edt
+
+        # edt measures non-zero voxels to the nearest zero voxel.
+        return edt.edt(np.ascontiguousarray(~cells), black_border=False, parallel=1).astype(float) * resolution
+    if method in ("edt", "scipy"):
+        from scipy import ndimage
+
+        return ndimage.distance_transform_edt(~cells) * resolution
+    if method == "fmm":
+        import skfmm
+
+        if cells.all():
+            return np.zeros(cells.shape)
+        phi = np.where(cells, -1.0, 1.0)
+        distance = skfmm.distance(phi, dx=float(resolution), order=int(order))
+        return np.where(cells, 0.0, np.asarray(distance) + 0.5 * resolution)
+    raise ValueError(f"unknown distance method {method!r}: use 'edt', 'scipy' or 'fmm'")
+
+
+# -- travel-time wave --------------------------------------------------------------------
+def travel_time(
+    speed: np.ndarray,
+    resolution: float,
+    seed_index,
+    method: str = "fmm",
+    order: int = 1,
+) -> np.ndarray:
+    """Arrival time over the whole grid of a wave from one point under a speed map.
+
+    Args:
+        speed: speed F per cell, shape (n_1, ..., n_d), values >= 0 (0 = blocked).
+        resolution: cell edge ``h`` (world units).
+        seed_index: continuous index of the seed, shape (d,) (cell centres are whole
+            numbers, see :class:`fml_drake.grid.Grid`).
+        method: ``"fmm"`` the compiled solver (first order); ``"skfmm"`` scikit-fmm.
+        order: 1 or 2, scikit-fmm only.
+
+    Returns:
+        T, same shape as ``speed``; ``inf`` where the wave never arrives.
+    """
+    speed = np.asarray(speed, dtype=float)
+    if method == "fmm":
+        solver = ArrivalTimeSolver(speed, resolution, seed_index)
+        solver.march()
+        return solver.arrival_time
+    if method == "skfmm":
+        return _skfmm_travel_time(speed, resolution, np.asarray(seed_index, dtype=float), order)
+    raise ValueError(f"unknown travel-time method {method!r}: use 'fmm' or 'skfmm'")
+
+
+def _skfmm_travel_time(speed, resolution, seed_index, order):
+    import skfmm
+
+    # A level set whose zero contour is a small sphere around the seed: scikit-fmm
+    # initialises the cells next to it from the exact distance, so the seed keeps its
+    # sub-cell position; the sphere's radius is added back afterwards.
+    radius = 1.0 * resolution
+    index_grids = np.meshgrid(*[np.arange(n, dtype=float) for n in speed.shape], indexing="ij")
+    distance = resolution * np.sqrt(sum((g - s) ** 2 for g, s in zip(index_grids, seed_index)))
+    phi = np.ma.MaskedArray(distance - radius, mask=speed <= 0)
+    seed_speed = float(_interpolate(speed, seed_index))
+    time = skfmm.travel_time(phi, np.where(speed > 0, speed, 1.0), dx=float(resolution), order=int(order))
+    time = np.ma.filled(time, np.inf).astype(float)
+    inside = distance <= radius
+    time = np.where(inside, distance / max(seed_speed, 1e-12), time + radius / max(seed_speed, 1e-12))
+    time[speed <= 0] = np.inf
+    return time
+
+
+def _interpolate(values: np.ndarray, index: np.ndarray) -> float:
+    """Multilinear interpolation of a cell array at one continuous index (clamped)."""
+    from scipy.ndimage import map_coordinates
+
+    return float(map_coordinates(values, np.asarray(index, dtype=float).reshape(-1, 1), order=1, mode="nearest")[0])
+
+
+class ArrivalTimeSolver:
+    """Resumable first-order fast marching from one seed point under a speed map.
+
+    Args:
+        speed: F per cell, shape (n_1, ..., n_d) with d <= 3; 0 marks blocked cells.
+        resolution: cell edge ``h``.
+        seed_index: continuous index of the seed, shape (d,); it must lie in a cell with
+            positive speed. The cells of the ``2^d`` block around it are initialised with
+            their exact straight-line time to the seed.
+
+    Attributes:
+        arrival_time: T, shape of ``speed``; ``inf`` where not (yet) reached. Values of
+            cells not yet known are upper bounds (trial values) or ``inf``.
+        known: bool array, cells whose T is final.
+    """
+
+    def __init__(self, speed: np.ndarray, resolution: float, seed_index):
+        speed = np.ascontiguousarray(speed, dtype=np.float64)
+        if speed.ndim > 3:
+            raise ValueError(f"the compiled solver handles 1-D to 3-D grids, got {speed.ndim}-D; use method='skfmm'")
+        self.shape = speed.shape
+        self.resolution = float(resolution)
+        self.seed_index = np.asarray(seed_index, dtype=float).reshape(-1)
+        shape3 = np.ones(3, dtype=np.int64)
+        shape3[: speed.ndim] = speed.shape
+        self._shape3 = shape3
+        self._ndim = speed.ndim
+        self._speed = speed.reshape(-1)
+        n = self._speed.size
+        self._time = np.full(n, np.inf)
+        self._state = np.zeros(n, dtype=np.int8)
+        self._heap_cell = np.empty(n, dtype=np.int64)
+        self._heap_key = np.empty(n, dtype=np.float64)
+        self._heap_pos = np.full(n, -1, dtype=np.int64)
+        self._heap_size = np.zeros(1, dtype=np.int64)
+        self._target = np.full(3, np.nan)
+        self._inverse_max_speed = 1.0 / (math.sqrt(self._ndim) * max(float(speed.max()), 1e-300))
+        self.n_accepted = 0
+        self.heuristic_weight = 1.0
+        seed3 = np.zeros(3)
+        seed3[: self._ndim] = self.seed_index
+        self._seed3 = seed3
+        _seed(self._speed, shape3, self.resolution, seed3, self._time, self._state,
+              self._heap_cell, self._heap_key, self._heap_pos, self._heap_size)
+
+    @property
+    def arrival_time(self) -> np.ndarray:
+        return self._time.reshape(self.shape)
+
+    @property
+    def known(self) -> np.ndarray:
+        return (self._state == KNOWN).reshape(self.shape)
+
+    def flat_index(self, cells: np.ndarray) -> np.ndarray:
+        cells = np.atleast_2d(np.asarray(cells, dtype=np.int64))
+        return np.ravel_multi_index(tuple(cells.T), self.shape)
+
+    def _scale(self) -> float:
+        # heuristic weight per cell of distance to the target; 0 = plain fast marching
+        return 0.0 if np.isnan(self._target[0]) else self.resolution * self._inverse_max_speed * self.heuristic_weight
+
+    def march(self, target_index=None, until_cells=None) -> bool:
+        """Advance the wave.
+
+        Args:
+            target_index: continuous index the wave is guided towards (A* priority);
+                None marches the whole grid in plain arrival-time order.
+            until_cells: integer cell indices (m, d) that must become known before the
+                march stops; None marches until the heap is empty.
+
+        Returns:
+            True if every cell in ``until_cells`` is known (or the grid is done), False
+            if the wave ran out first (those cells are unreachable).
+        """
+        target3 = np.zeros(3)
+        if target_index is None:
+            target3[0] = np.nan  # plain arrival-time order
+        else:
+            target3[: self._ndim] = np.asarray(target_index, dtype=float).reshape(-1)
+        if not np.array_equal(target3, self._target, equal_nan=True):
+            self._target = target3
+            _rekey(self._heap_cell, self._heap_key, self._heap_pos, self._heap_size, self._time,
+                   self._shape3, target3, self._scale())
+        if until_cells is None:
+            wanted = np.empty(0, dtype=np.int64)
+        else:
+            wanted = self.flat_index(until_cells)
+        accepted = _march(self._speed, self._shape3, self.resolution, self._time, self._state,
+                          self._heap_cell, self._heap_key, self._heap_pos, self._heap_size,
+                          target3, self._scale(), wanted)
+        self.n_accepted += int(accepted)
+        return bool(np.all(self._state[wanted] == KNOWN))
+
+
+# -- compiled kernels ----------------------------------------------------------------------
+@njit(cache=True)
+def _coords(flat, shape3):
+    k = flat % shape3[2]
+    rest = flat // shape3[2]
+    j = rest % shape3[1]
+    i = rest // shape3[1]
+    return i, j, k
+
+
+@njit(cache=True)
+def _heuristic_at(i, j, k, target3, scale):
+    if scale == 0.0:
+        return 0.0
+    di = i - target3[0]
+    dj = j - target3[1]
+    dk = k - target3[2]
+    return scale * math.sqrt(di * di + dj * dj + dk * dk)
+
+
+@njit(cache=True)
+def _heuristic(flat, shape3, target3, scale):
+    if scale == 0.0:
+        return 0.0
+    i, j, k = _coords(flat, shape3)
+    return _heuristic_at(i, j, k, target3, scale)
+
+
+@njit(cache=True)
+def _sift_up(heap_cell, heap_key, heap_pos, p):
+    cell = heap_cell[p]
+    key = heap_key[p]
+    while p > 0:
+        parent = (p - 1) >> 1
+        pk = heap_key[parent]
+        # Ties broken by cell index so the march order is fully deterministic.
+        if pk < key or (pk == key and heap_cell[parent] < cell):
+            break
+        heap_cell[p] = heap_cell[parent]
+        heap_key[p] = pk
+        heap_pos[heap_cell[p]] = p
+        p = parent
+    heap_cell[p] = cell
+    heap_key[p] = key
+    heap_pos[cell] = p
+
+
+@njit(cache=True)
+def _sift_down(heap_cell, heap_key, heap_pos, size, p):
+    cell = heap_cell[p]
+    key = heap_key[p]
+    while True:
+        child = 2 * p + 1
+        if child >= size:
+            break
+        right = child + 1
+        if right < size and (heap_key[right] < heap_key[child] or
+                             (heap_key[right] == heap_key[child] and heap_cell[right] < heap_cell[child])):
+            child = right
+        ck = heap_key[child]
+        if ck > key or (ck == key and heap_cell[child] > cell):
+            break
+        heap_cell[p] = heap_cell[child]
+        heap_key[p] = ck
+        heap_pos[heap_cell[p]] = p
+        p = child
+    heap_cell[p] = cell
+    heap_key[p] = key
+    heap_pos[cell] = p
+
+
+@njit(cache=True)
+def _push_or_decrease(heap_cell, heap_key, heap_pos, heap_size, cell, key):
+    p = heap_pos[cell]
+    if p < 0:
+        p = heap_size[0]
+        heap_size[0] += 1
+        heap_cell[p] = cell
+        heap_key[p] = key
+        heap_pos[cell] = p
+        _sift_up(heap_cell, heap_key, heap_pos, p)
+    elif key < heap_key[p]:
+        heap_key[p] = key
+        _sift_up(heap_cell, heap_key, heap_pos, p)
+
+
+@njit(cache=True)
+def _pop(heap_cell, heap_key, heap_pos, heap_size):
+    cell = heap_cell[0]
+    heap_pos[cell] = -1
+    heap_size[0] -= 1
+    size = heap_size[0]
+    if size > 0:
+        heap_cell[0] = heap_cell[size]
+        heap_key[0] = heap_key[size]
+        heap_pos[heap_cell[0]] = 0
+        _sift_down(heap_cell, heap_key, heap_pos, size, 0)
+    return cell
+
+
+@njit(cache=True)
+def _rekey(heap_cell, heap_key, heap_pos, heap_size, time, shape3, target3, scale):
+    size = heap_size[0]
+    for p in range(size):
+        heap_key[p] = time[heap_cell[p]] + _heuristic(heap_cell[p], shape3, target3, scale)
+    for p in range(size // 2 - 1, -1, -1):
+        _sift_down(heap_cell, heap_key, heap_pos, size, p)
+
+
+@njit(cache=True)
+def _axis_min(time, state, flat, c, n_axis, stride):
+    best = np.inf
+    if c > 0:
+        nb = flat - stride
+        if state[nb] == KNOWN:
+            best = time[nb]
+    if c < n_axis - 1:
+        nb = flat + stride
+        if state[nb] == KNOWN and time[nb] < best:
+            best = time[nb]
+    return best
+
+
+@njit(cache=True)
+def _solve_update(speed, shape3, h, time, state, flat, i, j, k):
+    """First-order upwind update of cell ``flat`` at (i, j, k) from its known neighbours (Eq. 2)."""
+    f = speed[flat]
+    if f <= 0.0:
+        return np.inf
+    s0 = shape3[1] * shape3[2]
+    s1 = shape3[2]
+    a0 = _axis_min(time, state, flat, i, shape3[0], s0) if shape3[0] > 1 else np.inf
+    a1 = _axis_min(time, state, flat, j, shape3[1], s1) if shape3[1] > 1 else np.inf
+    a2 = _axis_min(time, state, flat, k, shape3[2], 1) if shape3[2] > 1 else np.inf
+    # sort a0 <= a1 <= a2
+    if a0 > a1:
+        a0, a1 = a1, a0
+    if a1 > a2:
+        a1, a2 = a2, a1
+    if a0 > a1:
+        a0, a1 = a1, a0
+    if a0 == np.inf:
+        return np.inf
+    rhs = h / f
+    t = a0 + rhs
+    if t <= a1:
+        return t
+    # two upwind values: 2 t^2 - 2 (a0 + a1) t + a0^2 + a1^2 - rhs^2 = 0
+    sum1 = a0 + a1
+    sum2 = a0 * a0 + a1 * a1
+    disc = sum1 * sum1 - 2.0 * (sum2 - rhs * rhs)
+    t = 0.5 * (sum1 + math.sqrt(disc))
+    if t <= a2:
+        return t
+    sum1 += a2
+    sum2 += a2 * a2
+    disc = sum1 * sum1 - 3.0 * (sum2 - rhs * rhs)
+    return (sum1 + math.sqrt(disc)) / 3.0
+
+
+@njit(cache=True)
+def _seed(speed, shape3, h, seed3, time, state, heap_cell, heap_key, heap_pos, heap_size):
+    base = np.empty(3, dtype=np.int64)
+    for axis in range(3):
+        b = int(math.floor(seed3[axis]))
+        if b > shape3[axis] - 2:
+            b = shape3[axis] - 2
+        if b < 0:
+            b = 0
+        base[axis] = b
+    strides = (shape3[1] * shape3[2], shape3[2], 1)
+    # speed at the seed by multilinear interpolation over the block
+    seed_speed = 0.0
+    weight_sum = 0.0
+    for corner in range(8):
+        flat = 0
+        w = 1.0
+        valid = True
+        for axis in range(3):
+            off = (corner >> axis) & 1
+            c = base[axis] + off
+            if c >= shape3[axis]:
+                valid = False
+                break
+            frac = seed3[axis] - base[axis]
+            if frac < 0.0:
+                frac = 0.0
+            if frac > 1.0:
+                frac = 1.0
+            w *= frac if off == 1 else 1.0 - frac
+            flat += c * strides[axis]
+        if valid and speed[flat] > 0.0:
+            seed_speed += w * speed[flat]
+            weight_sum += w
+    if weight_sum > 0.0:
+        seed_speed /= weight_sum
+    for corner in range(8):
+        flat = 0
+        dist2 = 0.0
+        valid = True
+        for axis in range(3):
+            off = (corner >> axis) & 1
+            c = base[axis] + off
+            if c >= shape3[axis]:
+                valid = False
+                break
+            flat += c * strides[axis]
+            d = (c - seed3[axis]) * h
+            dist2 += d * d
+        if not valid or speed[flat] <= 0.0 or state[flat] == KNOWN:
+            continue
+        v = 0.5 * (speed[flat] + seed_speed)
+        time[flat] = math.sqrt(dist2) / v
+        state[flat] = KNOWN
+    # the neighbours of the seed block become trial cells
+    for corner in range(8):
+        flat = 0
+        valid = True
+        for axis in range(3):
+            c = base[axis] + ((corner >> axis) & 1)
+            if c >= shape3[axis]:
+                valid = False
+                break
+            flat += c * strides[axis]
+        if valid and state[flat] == KNOWN:
+            _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size,
+                              flat, np.zeros(3), 0.0)
+
+
+@njit(cache=True)
+def _relax_one(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, nb, i, j, k, target3, scale):
+    if state[nb] == KNOWN or speed[nb] <= 0.0:
+        return
+    t = _solve_update(speed, shape3, h, time, state, nb, i, j, k)
+    if t < time[nb]:
+        time[nb] = t
+        state[nb] = TRIAL
+        _push_or_decrease(heap_cell, heap_key, heap_pos, heap_size, nb, t + _heuristic_at(i, j, k, target3, scale))
+
+
+@njit(cache=True)
+def _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat, target3, scale):
+    i, j, k = _coords(flat, shape3)
+    s0 = shape3[1] * shape3[2]
+    s1 = shape3[2]
+    if i > 0:
+        _relax_one(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat - s0, i - 1, j, k, target3, scale)
+    if i < shape3[0] - 1:
+        _relax_one(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat + s0, i + 1, j, k, target3, scale)
+    if j > 0:
+        _relax_one(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat - s1, i, j - 1, k, target3, scale)
+    if j < shape3[1] - 1:
+        _relax_one(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat + s1, i, j + 1, k, target3, scale)
+    if k > 0:
+        _relax_one(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat - 1, i, j, k - 1, target3, scale)
+    if k < shape3[2] - 1:
+        _relax_one(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat + 1, i, j, k + 1, target3, scale)
+
+
+@njit(cache=True)
+def _march(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, target3, scale, wanted):
+    remaining = 0
+    for w in wanted:
+        if state[w] != KNOWN:
+            remaining += 1
+    check = wanted.size > 0
+    accepted = 0
+    while heap_size[0] > 0:
+        if check and remaining == 0:
+            break
+        flat = _pop(heap_cell, heap_key, heap_pos, heap_size)
+        state[flat] = KNOWN
+        accepted += 1
+        if check:
+            for w in wanted:
+                if w == flat:
+                    remaining -= 1
+        _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size,
+                          flat, target3, scale)
+    return accepted
