@@ -88,6 +88,7 @@ Outputs of :func:`run_benchmark` (directory ``out``)
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib.util
 import math
@@ -436,7 +437,8 @@ class FmlMethod(Method):
         self._figure = None
 
     def _learner_kwargs(self) -> dict:
-        kwargs = dict(self.learner_kwargs)
+        # Auto-learning only where a variant asks for it (the learner's own default is on).
+        kwargs = {"auto_learning": False, **self.learner_kwargs}
         if "aoi_mm" in kwargs:
             kwargs["aoi"] = max(int(round(kwargs.pop("aoi_mm") / self.resolution)), 0)
         return kwargs
@@ -1175,9 +1177,53 @@ class BenchmarkResult:
     summary: str
 
 
+_BLAS_THREAD_SYMBOLS = (
+    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
+    ("openblas_set_num_threads", "openblas_get_num_threads"),
+)
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """Run the block with every loaded OpenBLAS on one thread, then restore.
+
+    The peers' small matrix products run several times slower with BLAS
+    threads competing for two cores (measured: a 3-shape run 40 s vs 5 s),
+    and the benchmark already runs one process per core. Only a speed
+    matter: where no OpenBLAS is found this does nothing.
+    """
+    import ctypes
+
+    restore = []
+    try:
+        with open("/proc/self/maps") as handle:
+            libraries = sorted({line.split()[-1] for line in handle if "openblas" in line.lower() and "/" in line})
+    except OSError:
+        libraries = []
+    for library_path in libraries:
+        try:
+            library = ctypes.CDLL(library_path)
+        except OSError:
+            continue
+        for set_name, get_name in _BLAS_THREAD_SYMBOLS:
+            if hasattr(library, set_name) and hasattr(library, get_name):
+                previous = int(getattr(library, get_name)())
+                getattr(library, set_name)(1)
+                restore.append((getattr(library, set_name), previous))
+                break
+    try:
+        yield
+    finally:
+        for setter, previous in restore:
+            setter(previous)
+
+
 def _evaluate_shape_job(arguments):
     shape_name, methods, out_dir, sat, aoi_mm, figures, data_dir = arguments
-    outcome = evaluate_shape(shape_name, methods, out_dir, sat, aoi_mm, figures, data_dir)
+    with single_threaded_blas():
+        outcome = evaluate_shape(shape_name, methods, out_dir, sat, aoi_mm, figures, data_dir)
     # Fields and reproductions stay in the worker: the parent needs only rows and timings.
     timings = {m.name: m.seconds for m in outcome.methods}
     errors = {m.name: m.error for m in outcome.methods if m.error is not None}
@@ -1292,8 +1338,9 @@ SWEEP_AOIS_MM = (0.5, 1.0, 2.5, 5.0, 10.0)
 def _sweep_job(arguments):
     shape_name, sat, aoi_mm, data_dir = arguments
     shape = load_shape(shape_name, data_dir)
-    outcome = run_method("fml-paper", shape, sat, aoi_mm)
-    rows = metric_rows(shape, outcome)
+    with single_threaded_blas():
+        outcome = run_method("fml-paper", shape, sat, aoi_mm)
+        rows = metric_rows(shape, outcome)
     return float(np.mean([r["sea"] for r in rows]))
 
 
