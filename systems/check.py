@@ -1,0 +1,100 @@
+"""The whole-arm check: the planner only knows the tool point, this looks at every link.
+
+A joint path (K, 6) is checked configuration by configuration and along every edge between
+consecutive configurations (at the checker's ``edge_step_size``) with Drake's
+``SceneGraphCollisionChecker``. When it collides, the tool positions of the colliding
+configurations, grown by a radius, become the *colliding region*: cells the planner is then
+told are obstacles (Eq. 7) so that its next path keeps the tool, and with it the arm, away.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["CheckResult", "check_joint_path", "colliding_region", "describe_collision"]
+
+
+@dataclass
+class CheckResult:
+    """Outcome of :func:`check_joint_path`.
+
+    Attributes:
+        collision_free: no configuration and no edge collides.
+        colliding_configurations: indices k whose configuration q[k] collides.
+        colliding_edges: indices k whose edge q[k] -> q[k+1] collides.
+        goal_collides: the last configuration collides.
+        first_collision: a sentence naming the first colliding pair of bodies, or "".
+        seconds: wall time of the check.
+    """
+
+    collision_free: bool
+    colliding_configurations: np.ndarray
+    colliding_edges: np.ndarray
+    goal_collides: bool
+    first_collision: str = ""
+    seconds: float = 0.0
+    colliding_indices: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+
+def describe_collision(checker, q) -> str:
+    """Name the colliding (or closest) body pair at ``q``, e.g. ``"forearm_link - box::box_link"``."""
+    plant = checker.plant()
+    clearance = checker.CalcRobotClearance(np.asarray(q, dtype=float), 0.05)
+    distances = clearance.distances()
+    if len(distances) == 0:
+        return "no bodies within 5 cm"
+    i = int(np.argmin(distances))
+    robot_body = plant.get_body(clearance.robot_indices()[i])
+    other_body = plant.get_body(clearance.other_indices()[i])
+    other = f"{plant.GetModelInstanceName(other_body.model_instance())}::{other_body.name()}"
+    return f"{robot_body.name()} - {other} (signed distance {distances[i] * 1000:.1f} mm)"
+
+
+def check_joint_path(checker, q_path) -> CheckResult:
+    """Check configurations and edges of a joint path (K, nq) against the whole scene."""
+    import time
+
+    started = time.perf_counter()
+    q_path = np.asarray(q_path, dtype=float)
+    if q_path.ndim != 2 or q_path.shape[1] != checker.plant().num_positions() or len(q_path) < 1:
+        raise ValueError(f"q_path must have shape (K >= 1, {checker.plant().num_positions()}), got {q_path.shape}")
+    free = np.asarray(checker.CheckConfigsCollisionFree(list(q_path)), dtype=bool)
+    edge_free = np.ones(max(len(q_path) - 1, 0), dtype=bool)
+    for k in range(len(q_path) - 1):
+        # both ends already checked; the edge test covers the motion in between
+        if free[k] and free[k + 1]:
+            edge_free[k] = bool(checker.CheckEdgeCollisionFree(q_path[k], q_path[k + 1]))
+    bad_configs = np.flatnonzero(~free)
+    bad_edges = np.flatnonzero(~edge_free)
+    indices = np.union1d(bad_configs, bad_edges).astype(int)
+    first = ""
+    if len(indices):
+        first = describe_collision(checker, q_path[indices[0]])
+    return CheckResult(
+        collision_free=len(indices) == 0,
+        colliding_configurations=bad_configs,
+        colliding_edges=bad_edges,
+        goal_collides=bool(not free[-1]),
+        first_collision=first,
+        seconds=time.perf_counter() - started,
+        colliding_indices=indices,
+    )
+
+
+def colliding_region(grid, tool_positions, radius: float) -> np.ndarray:
+    """Cells within ``radius`` (m) of the given tool positions (n, 3): bool ``grid.shape``."""
+    tool_positions = np.asarray(tool_positions, dtype=float).reshape(-1, 3)
+    mask = np.zeros(grid.shape, dtype=bool)
+    reach = int(np.ceil(radius / grid.resolution)) + 1
+    offsets = np.arange(-reach, reach + 1)
+    for p in tool_positions:
+        centre = grid.cell_of(p)[0]
+        ranges = [np.clip(centre[a] + offsets, 0, grid.shape[a] - 1) for a in range(3)]
+        ranges = [np.unique(r) for r in ranges]
+        axes = [grid.lower[a] + (ranges[a] + 0.5) * grid.resolution for a in range(3)]
+        d2 = (axes[0][:, None, None] - p[0]) ** 2 + (axes[1][None, :, None] - p[1]) ** 2 + (axes[2][None, None, :] - p[2]) ** 2
+        block = np.ix_(*ranges)
+        mask[block] |= d2 <= radius * radius
+    return mask

@@ -1,0 +1,379 @@
+"""Simulated kinesthetic teaching (paper section 3.1).
+
+The arm is compliant: ideal gravity compensation (gravity switched off on the arm, which is
+what a perfect compensator amounts to) and viscous joint damping only. A virtual hand, a
+spatial spring-damper between a moving grip pose and the tool, pulls the tool along the path
+a person would draw through a few via-points, at a chosen speed, optionally with a seeded
+hand tremor. A recorder samples the tool position at a fixed period ``T``, drops repeated
+points and expresses the samples in the robot base frame B, like the paper's ROS logger.
+
+Frames: W world (= grid frame), B robot base, T tool tip, G the grip (hand) pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce, SpatialVelocity
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+
+from fml_drake.systems.demonstrations import Demonstrations
+from fml_drake.systems.scene import add_scene
+
+__all__ = [
+    "HandPath",
+    "VirtualHand",
+    "ToolPositionRecorder",
+    "TeachingResult",
+    "teach",
+    "teach_many",
+    "TEACHING_JOINT_DAMPING",
+]
+
+# Viscous damping (N m s / rad) felt when moving the compensated arm by hand; larger on the
+# heavy proximal joints.
+TEACHING_JOINT_DAMPING = (3.0, 3.0, 1.5, 0.3, 0.3, 0.1)
+
+
+class HandPath:
+    """Where a person's hand is over time: through via-points at a speed, with tremor.
+
+    The hand moves along the polyline of the via-points at ``speed`` (m/s), accelerating
+    and braking smoothly over ``ramp_time`` seconds at both ends, then rests at the last
+    via-point. Tremor is a sum of three sinusoids per axis at 4-9 Hz (physiological tremor)
+    with random phases and amplitudes up to ``tremor`` metres, drawn from ``seed``.
+
+    Args:
+        via_points: (n >= 2, 3) hand positions in W, metres.
+        speed: cruising speed in m/s (> 0).
+        ramp_time: seconds to reach cruising speed (>= 0).
+        tremor: tremor amplitude in metres (>= 0).
+        seed: seed of the tremor's random phases.
+    """
+
+    def __init__(self, via_points, *, speed: float, ramp_time: float = 0.4, tremor: float = 0.0, seed: int = 0):
+        points = np.asarray(via_points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3 or len(points) < 2:
+            raise ValueError(f"via_points must have shape (n >= 2, 3), got {points.shape}")
+        if not np.all(np.isfinite(points)):
+            raise ValueError("via_points contain NaN or infinite values")
+        if not (np.isfinite(speed) and speed > 0):
+            raise ValueError(f"teaching speed must be a positive number of m/s, got {speed}")
+        if ramp_time < 0 or tremor < 0:
+            raise ValueError("ramp_time and tremor must be >= 0")
+        steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        keep = np.concatenate([[True], steps > 1e-9])
+        self.points = points[keep]
+        if len(self.points) < 2:
+            raise ValueError("via_points must contain at least two distinct points")
+        self.cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
+        self.length = float(self.cumulative[-1])
+        self.speed = float(speed)
+        # with a linear speed ramp over ramp_time at both ends, the motion lasts L/v + ramp
+        self.ramp_time = float(min(ramp_time, self.length / self.speed))
+        self.duration = self.length / self.speed + self.ramp_time
+        rng = np.random.default_rng(seed)
+        self._frequencies = rng.uniform(4.0, 9.0, size=(3, 3))
+        self._phases = rng.uniform(0, 2 * np.pi, size=(3, 3))
+        self._amplitudes = tremor * rng.uniform(0.3, 1.0, size=(3, 3)) / 3.0
+
+    def arc_length(self, t: float) -> float:
+        v, ramp, total = self.speed, self.ramp_time, self.duration
+        if t <= 0:
+            return 0.0
+        if t >= total:
+            return self.length
+        if ramp > 0 and t < ramp:
+            return 0.5 * v * t * t / ramp
+        if ramp > 0 and t > total - ramp:
+            return self.length - 0.5 * v * (total - t) ** 2 / ramp
+        return v * (t - 0.5 * ramp)
+
+    def position(self, t: float) -> np.ndarray:
+        s = self.arc_length(t)
+        i = int(np.clip(np.searchsorted(self.cumulative, s, side="right") - 1, 0, len(self.points) - 2))
+        span = self.cumulative[i + 1] - self.cumulative[i]
+        u = 0.0 if span <= 0 else (s - self.cumulative[i]) / span
+        p = (1 - u) * self.points[i] + u * self.points[i + 1]
+        if np.any(self._amplitudes):
+            # tremor fades in and out with the motion so the hand starts and ends at rest
+            envelope = np.sin(np.pi * np.clip(t / self.duration, 0.0, 1.0))
+            p = p + envelope * np.sum(self._amplitudes * np.sin(2 * np.pi * self._frequencies * t + self._phases), axis=1)
+        return p
+
+
+class VirtualHand(LeafSystem):
+    """A spatial spring-damper pulling the tool towards a moving grip pose.
+
+    .. pydrake_system::
+
+        name: VirtualHand
+        input_ports:
+        - body_poses
+        - body_spatial_velocities
+        output_ports:
+        - applied_spatial_force
+
+    The force ``K (p_WG - p_WT) - C v_WT`` and torque ``Kr theta_k - Cr w_WB`` (angle-axis
+    of the orientation error) act at the tool tip on the tool's body.
+
+    Args:
+        plant: the finalized MultibodyPlant.
+        tool_frame: frame T whose origin the hand holds.
+        hand_path: a :class:`HandPath` (grip position in W over time).
+        R_WG: grip orientation held during the demonstration (RotationMatrix).
+        stiffness, damping: translational gains (N/m, N s/m).
+        rotational_stiffness, rotational_damping: rotational gains (N m/rad, N m s/rad).
+    """
+
+    def __init__(
+        self,
+        *,
+        plant,
+        tool_frame,
+        hand_path: HandPath,
+        R_WG: RotationMatrix,
+        stiffness: float = 600.0,
+        damping: float = 40.0,
+        rotational_stiffness: float = 3.0,
+        rotational_damping: float = 0.04,
+    ):
+        super().__init__()
+        self._body = tool_frame.body()
+        self._body_index = self._body.index()
+        self._p_BT = tool_frame.GetFixedPoseInBodyFrame().translation()
+        self._hand_path = hand_path
+        self._R_WG = RotationMatrix(R_WG)
+        self._gains = (stiffness, damping, rotational_stiffness, rotational_damping)
+        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._velocities_port = self.DeclareAbstractInputPort(
+            "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])
+        )
+        self.DeclareAbstractOutputPort(
+            "applied_spatial_force",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_force,
+        )
+
+    def _calc_force(self, context, output):
+        X_WB = self._poses_port.Eval(context)[int(self._body_index)]
+        V_WB = self._velocities_port.Eval(context)[int(self._body_index)]
+        K, C, Kr, Cr = self._gains
+        p_WT = X_WB.multiply(self._p_BT)
+        w_WB = V_WB.rotational()
+        v_WT = V_WB.translational() + np.cross(w_WB, X_WB.rotation().multiply(self._p_BT))
+        p_WG = self._hand_path.position(context.get_time())
+        force = K * (p_WG - p_WT) - C * v_WT
+        angle_axis = (self._R_WG @ X_WB.rotation().inverse()).ToAngleAxis()
+        torque = Kr * angle_axis.angle() * angle_axis.axis() - Cr * w_WB
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self._body_index
+        applied.p_BoBq_B = self._p_BT
+        applied.F_Bq_W = SpatialForce(tau=torque, f=force)
+        output.set_value([applied])
+
+
+class ToolPositionRecorder(LeafSystem):
+    """Samples the tool position at a fixed period, in the robot base frame, without repeats.
+
+    .. pydrake_system::
+
+        name: ToolPositionRecorder
+        input_ports:
+        - robot_state
+        output_ports:
+        - demonstration
+
+    Every ``period`` seconds the tool position ``p_BT`` is computed from the robot state
+    (positions then velocities of the robot model instance). A sample closer than
+    ``repeat_tolerance`` to the last kept sample counts as a repeated point and is dropped.
+    The ``demonstration`` output is an array (N, 4) of rows ``t, x, y, z``.
+
+    Args:
+        plant: the finalized MultibodyPlant holding the robot.
+        robot: the robot's model instance.
+        base_frame: frame B the samples are expressed in.
+        tool_frame: frame T whose origin is recorded.
+        period: sampling period T in seconds.
+        repeat_tolerance: distance (m) under which a sample repeats the previous one.
+    """
+
+    def __init__(self, *, plant, robot, base_frame, tool_frame, period: float = 0.02, repeat_tolerance: float = 1e-4):
+        super().__init__()
+        if not (np.isfinite(period) and period > 0):
+            raise ValueError(f"recorder period must be a positive number of seconds, got {period}")
+        if not (np.isfinite(repeat_tolerance) and repeat_tolerance >= 0):
+            raise ValueError(f"repeat_tolerance must be >= 0 metres, got {repeat_tolerance}")
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._robot = robot
+        self._base_frame = base_frame
+        self._tool_frame = tool_frame
+        self._tolerance = float(repeat_tolerance)
+        self.period = float(period)
+        n = plant.num_positions(robot) + plant.num_velocities(robot)
+        self._state_port = self.DeclareVectorInputPort("robot_state", BasicVector(n))
+        self._samples_index = self.DeclareAbstractState(AbstractValue.Make(np.zeros((0, 4))))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._sample)
+        self.DeclareAbstractOutputPort(
+            "demonstration", lambda: AbstractValue.Make(np.zeros((0, 4))), self._output_samples
+        )
+
+    def _sample(self, context, state):
+        x = self._state_port.Eval(context)
+        self._plant.SetPositions(self._plant_context, self._robot, x[: self._plant.num_positions(self._robot)])
+        p_BT = self._plant.CalcRelativeTransform(self._plant_context, self._base_frame, self._tool_frame).translation()
+        samples = context.get_abstract_state(self._samples_index).get_value()
+        if len(samples) and np.linalg.norm(samples[-1, 1:] - p_BT) <= self._tolerance:
+            return EventStatus.DidNothing()
+        row = np.concatenate([[context.get_time()], p_BT])[None, :]
+        state.get_mutable_abstract_state(self._samples_index).set_value(np.vstack([samples, row]))
+        return EventStatus.Succeeded()
+
+    def _output_samples(self, context, output):
+        output.set_value(context.get_abstract_state(self._samples_index).get_value().copy())
+
+
+@dataclass
+class TeachingResult:
+    """One simulated demonstration.
+
+    Attributes:
+        points_B: recorded tool positions in the base frame, (N, 3).
+        times: sample times (N,), seconds.
+        points_W: the same points in W, (N, 3).
+        tool_trace_W: the tool's simulated position at every plant step, (M, 3), in W.
+        hand_W: the hand (grip) position at those steps, (M, 3).
+        X_WB: base pose (4x4).
+        q_final: joint positions at the end, (6,).
+    """
+
+    points_B: np.ndarray
+    times: np.ndarray
+    points_W: np.ndarray
+    tool_trace_W: np.ndarray
+    hand_W: np.ndarray
+    X_WB: np.ndarray
+    q_final: np.ndarray
+
+
+def teach(
+    scenario,
+    via_points_W,
+    *,
+    speed: float = 0.10,
+    period: float = 0.02,
+    tremor: float = 0.0,
+    seed: int = 0,
+    q_start=None,
+    include_late: bool = False,
+    time_step: float = 0.002,
+    repeat_tolerance: float = 1e-4,
+    settle_time: float = 0.3,
+) -> TeachingResult:
+    """Simulate one kinesthetic demonstration.
+
+    The hand grips the tool where it is (at ``q_start``, default the scenario's home pose),
+    then moves through ``via_points_W`` at ``speed``; the grip keeps the tool orientation it
+    found. The simulation runs until the hand has rested ``settle_time`` s at the end.
+
+    Args:
+        scenario: shipped scenario name or file.
+        via_points_W: (n, 3) via-points in W, metres; the hand's path starts at the tool.
+        speed: teaching speed, m/s (slower teaching gives more samples, paper Fig. 10).
+        period: recorder sampling period T, s.
+        tremor: hand tremor amplitude, m.
+        seed: tremor seed.
+        q_start: initial joint positions (6,), default the scenario's home.
+        include_late: whether ``late_*`` obstacles are present while teaching.
+        time_step: plant time step, s.
+        repeat_tolerance: recorder's repeated-point distance, m.
+        settle_time: seconds simulated after the hand stops.
+    """
+    builder = DiagramBuilder()
+
+    def compliant(plant, robot):
+        plant.set_gravity_enabled(robot, False)
+        for joint_index, damping in zip(plant.GetJointIndices(robot), TEACHING_JOINT_DAMPING):
+            joint = plant.get_joint(joint_index)
+            if joint.num_velocities() == 1:
+                joint.set_default_damping_vector([damping])
+
+    scene = add_scene(builder, scenario, time_step=time_step, include_late=include_late, before_finalize=compliant)
+    plant = scene.plant
+    q0 = scene.q_home if q_start is None else np.asarray(q_start, dtype=float)
+    if q0.shape != (plant.num_positions(scene.robot),):
+        raise ValueError(f"q_start must have shape ({plant.num_positions(scene.robot)},), got {q0.shape}")
+    context0 = plant.CreateDefaultContext()
+    plant.SetPositions(context0, scene.robot, q0)
+    X_WT0 = scene.tool_frame.CalcPoseInWorld(context0)
+    via = np.asarray(via_points_W, dtype=float)
+    hand_path = HandPath(np.vstack([X_WT0.translation()[None, :], via]), speed=speed, tremor=tremor, seed=seed)
+    hand = builder.AddSystem(VirtualHand(plant=plant, tool_frame=scene.tool_frame, hand_path=hand_path, R_WG=X_WT0.rotation()))
+    hand.set_name("virtual_hand")
+    builder.Connect(plant.get_body_poses_output_port(), hand.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_spatial_velocities_output_port(), hand.GetInputPort("body_spatial_velocities"))
+    builder.Connect(hand.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
+    recorder = builder.AddSystem(
+        ToolPositionRecorder(
+            plant=plant,
+            robot=scene.robot,
+            base_frame=scene.base_frame,
+            tool_frame=scene.tool_frame,
+            period=period,
+            repeat_tolerance=repeat_tolerance,
+        )
+    )
+    recorder.set_name("recorder")
+    builder.Connect(plant.get_state_output_port(scene.robot), recorder.GetInputPort("robot_state"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, scene.robot, q0)
+    plant.get_actuation_input_port(scene.robot).FixValue(plant_context, np.zeros(plant.num_actuated_dofs(scene.robot)))
+
+    trace, hand_trace = [], []
+    steps = int(np.ceil((hand_path.duration + settle_time) / time_step))
+    simulator.Initialize()
+    for step in range(1, steps + 1):
+        simulator.AdvanceTo(step * time_step)
+        trace.append(scene.tool_frame.CalcPoseInWorld(plant_context).translation())
+        hand_trace.append(hand_path.position(step * time_step))
+    samples = recorder.GetOutputPort("demonstration").Eval(recorder.GetMyContextFromRoot(context))
+    X_WB = scene.X_WB
+    points_B = samples[:, 1:]
+    points_W = points_B @ X_WB.rotation().matrix().T + X_WB.translation()
+    return TeachingResult(
+        points_B=points_B,
+        times=samples[:, 0],
+        points_W=points_W,
+        tool_trace_W=np.asarray(trace),
+        hand_W=np.asarray(hand_trace),
+        X_WB=X_WB.GetAsMatrix4(),
+        q_final=plant.GetPositions(plant_context, scene.robot).copy(),
+    )
+
+
+def teach_many(scenario, tasks, **kwargs) -> tuple[list, Demonstrations]:
+    """Teach several demonstrations; ``tasks`` is a list of dicts with ``via_points`` and
+    optional ``speed``, ``tremor``, ``seed``. Returns the results and a
+    :class:`Demonstrations` in the base frame (with ``X_WB``)."""
+    results = []
+    for i, task in enumerate(tasks):
+        options = dict(kwargs)
+        options.update({k: v for k, v in task.items() if k != "via_points"})
+        options.setdefault("seed", i)
+        results.append(teach(scenario, task["via_points"], **options))
+    demonstrations = Demonstrations(
+        paths=[r.points_B for r in results],
+        times=[r.times for r in results],
+        frame="base",
+        X_WB=results[0].X_WB if results else None,
+    )
+    return results, demonstrations
