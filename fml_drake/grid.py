@@ -164,7 +164,8 @@ def _traverse(a: np.ndarray, b: np.ndarray, upper_index: np.ndarray) -> np.ndarr
     with np.errstate(divide="ignore", invalid="ignore"):
         inverse = np.where(delta != 0, 1.0 / np.abs(delta), np.inf)
     next_boundary = np.where(step > 0, cell + 1 - a, a - cell)
-    t_max = np.where(step != 0, next_boundary * inverse, np.inf)
+    with np.errstate(invalid="ignore"):
+        t_max = np.where(step != 0, next_boundary * inverse, np.inf)
     t_delta = inverse
     cells = [cell.copy()]
     # At most one boundary crossing per axis per unit; the bound makes the loop finite.

@@ -1053,18 +1053,19 @@ def _draw_demonstrations(axes, demonstrations, color="tab:red", size=1.5):
         axes.scatter(points[:, 0], points[:, 1], s=size, color=color, linewidths=0, zorder=2)
 
 
-def _draw_field(axes, field_data, arrows: int = 22):
-    """The velocity map as a grey background and -∇T as arrows scaled by F."""
+def _draw_field(axes, field_data, arrows: int = 24):
+    """The velocity map F as a grey background (darker is faster) and the
+    descent direction -∇T as unit arrows on a coarse lattice."""
     grid, speed_map, directions = field_data
     extent = (grid.lower[0], grid.upper[0], grid.lower[1], grid.upper[1])
-    axes.imshow(speed_map.T, origin="lower", extent=extent, cmap="Greys", vmin=0, vmax=1.6, alpha=0.9, zorder=0)
+    axes.imshow(speed_map.T, origin="lower", extent=extent, cmap="Greys", vmin=0, vmax=2.0, zorder=0)
     step = max(1, int(round(max(grid.shape) / arrows)))
     xs, ys = grid.axes()
     sub = (slice(step // 2, None, step), slice(step // 2, None, step))
     gx, gy = np.meshgrid(xs[sub[0]], ys[sub[1]], indexing="ij")
-    u = directions[sub + (0,)] * speed_map[sub]
-    v = directions[sub + (1,)] * speed_map[sub]
-    axes.quiver(gx, gy, u, v, color="tab:gray", scale=arrows * 1.3, width=0.004, zorder=1)
+    length = 0.7 * step * grid.resolution
+    axes.quiver(gx, gy, directions[sub + (0,)] * length, directions[sub + (1,)] * length,
+                color="dimgray", angles="xy", scale_units="xy", scale=1.0, width=0.003, zorder=1)  # fmt: skip
 
 
 def render_shape_figure(path: Path, shape: Shape, outcomes: Sequence[MethodOutcome], rows: Sequence[dict]) -> None:

@@ -8,7 +8,12 @@ derived from it:
    cells: the *tube*;
 3. a wave from the cells outside the tube gives, inside it, the distance ``D`` to the
    nearest cell without experience;
-4. ``F = sat + (1 - sat) D / max D``: ``sat`` outside the tube, 1 on its spine;
+4. ``F = sat + (1 - sat) min(D / D_ref, 1)``: ``sat`` outside the tube, 1 on its spine.
+   ``depth_scale="tube"`` (default) takes ``D_ref = aoi + 1``, the depth of a straight
+   tube's centre line, so every path's spine runs at full speed however many tubes
+   merge elsewhere; ``depth_scale="max"`` takes the largest depth on the grid, the
+   literal linear rescale of Algorithm 1, under which one wide merged region slows
+   every other tube (so a freshly auto-learned path can score κ below the threshold);
 5. obstacles (known at teaching time or added later) slow F by Eq. 7;
 6. planning: a wave from the goal under F gives T; the path is the descent on T.
 
@@ -93,6 +98,8 @@ class FastMarchingLearner:
         obstacle_aoi: safety distance in cells of the obstacles' FM² map (default ``aoi``);
             Eq. 7 slows the cells where that map is below ``sat``.
         step: arc-length step of the path descent, in cells.
+        depth_scale: ``"tube"`` or ``"max"``, how the depth inside the tubes is rescaled
+            to [sat, 1] (see the module docstring).
     """
 
     def __init__(
@@ -105,6 +112,7 @@ class FastMarchingLearner:
         obstacles: np.ndarray | None = None,
         obstacle_aoi: float | None = None,
         step: float = 0.25,
+        depth_scale: str = "tube",
     ):
         if not isinstance(grid, Grid):
             raise TypeError(f"grid must be a fml_drake.Grid, got {type(grid).__name__}")
@@ -125,6 +133,9 @@ class FastMarchingLearner:
         if not self.obstacle_aoi > 0:
             raise ValueError(f"obstacle_aoi must be positive, got {self.obstacle_aoi}")
         self.step = float(step)
+        if depth_scale not in ("tube", "max"):
+            raise ValueError(f"depth_scale must be 'tube' or 'max', got {depth_scale!r}")
+        self.depth_scale = depth_scale
         self.experience = Experience()
         self._painted = np.zeros(grid.shape, dtype=bool)
         self._tube = np.zeros(grid.shape, dtype=bool)
@@ -311,7 +322,7 @@ class FastMarchingLearner:
 
         Format (numpy ``.npz``): ``format`` = "fml_drake.experience", ``version`` = 1,
         ``params`` (JSON: grid lower/upper/resolution, sat, aoi, kappa_threshold,
-        auto_learning, obstacle_aoi, step), ``auto_learned`` (bool, one per path),
+        auto_learning, obstacle_aoi, step, depth_scale), ``auto_learned`` (bool, one per path),
         ``path_<i>`` ((n_i, d) float, world units), ``times_<i>`` ((n_i,) seconds, only where
         known), ``teaching_obstacles`` and ``obstacles`` (bool, grid shape).
         """
@@ -321,6 +332,7 @@ class FastMarchingLearner:
                      "resolution": self.grid.resolution},
             "sat": self.sat, "aoi": self.aoi, "kappa_threshold": self.kappa_threshold,
             "auto_learning": self.auto_learning, "obstacle_aoi": self.obstacle_aoi, "step": self.step,
+            "depth_scale": self.depth_scale,
         }
         arrays = {
             "format": np.array(FILE_FORMAT),
@@ -372,7 +384,8 @@ class FastMarchingLearner:
             grid = Grid(**params["grid"])
             learner = cls(grid, sat=params["sat"], aoi=params["aoi"], kappa_threshold=params["kappa_threshold"],
                           auto_learning=params["auto_learning"], obstacles=contents["teaching_obstacles"],
-                          obstacle_aoi=params["obstacle_aoi"], step=params["step"])
+                          obstacle_aoi=params["obstacle_aoi"], step=params["step"],
+                          depth_scale=params["depth_scale"])
             flags = contents["auto_learned"].astype(bool).tolist()
             paths = [contents[f"path_{i}"] for i in range(len(flags))]
             times = [contents.get(f"times_{i}") for i in range(len(flags))]
@@ -439,7 +452,8 @@ class FastMarchingLearner:
     def _rescale(self) -> None:
         depth_max = float(self._depth.max()) if self._depth.size else 0.0
         if depth_max > 0:
-            learned = self.sat + (1.0 - self.sat) * (self._depth.astype(np.float64) / depth_max)
+            scale = depth_max if self.depth_scale == "max" else self.aoi + 1.0
+            learned = self.sat + (1.0 - self.sat) * np.minimum(self._depth.astype(np.float64) / scale, 1.0)
         else:
             learned = np.full(self.grid.shape, self.sat)
         self._speed = apply_obstacles(learned, self._obstacle_speed, self.sat)

@@ -267,7 +267,10 @@ def _descend(t, known, speed, shape3, start, goal, step, max_steps, out):
         for a in range(3):
             d = goal[a] - p[a]
             to_goal += d * d
-            if shape3[a] > 1 and (p[a] < block_lo[a] - 1e-9 or p[a] > block_lo[a] + 1.0 + 1e-9):
+            # the block, stretched to hold a goal that lies beyond the outer cell centres
+            lo = min(block_lo[a], goal[a])
+            hi = max(block_lo[a] + 1.0, goal[a])
+            if shape3[a] > 1 and (p[a] < lo - 1e-9 or p[a] > hi + 1e-9):
                 in_block = False
         to_goal = math.sqrt(to_goal)
         if to_goal <= step:
@@ -330,7 +333,8 @@ def _descend(t, known, speed, shape3, start, goal, step, max_steps, out):
                     candidate[a] = p[a] + step * (fallback_target[a] - p[a]) / dist
             moved = True
         for a in range(3):
-            p[a] = candidate[a]
+            # stay inside the grid's box (continuous indices -0.5 .. n - 0.5)
+            p[a] = min(max(candidate[a], -0.5), shape3[a] - 0.5) if shape3[a] > 1 else 0.0
             out[count, a] = p[a]
         count += 1
         t_here = _interpolate_known(t, known, shape3, p)

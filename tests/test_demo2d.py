@@ -1,0 +1,17 @@
+import numpy as np
+
+from fml_drake.demo2d import run_demo
+
+
+def test_the_2d_demo_runs_headless_and_shows_each_behaviour(tmp_path):
+    outcome = run_demo(str(tmp_path), resolution=0.01, show_progress=False)
+    with open(outcome.figure, "rb") as stream:
+        assert stream.read(8) == b"\x89PNG\r\n\x1a\n"
+    plans = outcome.plans
+    explored = plans["explore: start off the demonstrations, auto-learning"]
+    assert explored.auto_learned and explored.kappa < 0.6
+    assert plans["replan: same query"].kappa >= 0.6
+    assert not plans["exploit: far start, no auto-learning"].auto_learned
+    learner = outcome.learner
+    avoided = plans["dynamic obstacle across the demonstrations"]
+    assert np.all(learner.velocity_map[tuple(learner.grid.cell_of(avoided.path).T)] > 0)

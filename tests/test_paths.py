@@ -1,0 +1,101 @@
+"""Completeness and stability of planning: paths exist exactly when they should,
+never enter obstacles, advance in even steps and always end on the goal."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from fml_drake import FastMarchingLearner, Grid, NoPathError
+from fml_drake.paths import time_parametrize
+
+
+def _maze(rng, shape, door_probability):
+    """Walls every 4th cell along each axis, each wall panel pierced by a one-cell
+    door with the given probability."""
+    obstacles = np.zeros(shape, dtype=bool)
+    ndim = len(shape)
+    for axis in range(ndim):
+        for wall in range(4, shape[axis] - 1, 4):
+            index = [slice(None)] * ndim
+            index[axis] = wall
+            obstacles[tuple(index)] = True
+    # open doors: one cell in each wall panel between crossings
+    for axis in range(ndim):
+        for wall in range(4, shape[axis] - 1, 4):
+            panels = [range(0, n, 4) for n in shape]
+            panels[axis] = [wall]
+            for corner in np.stack(np.meshgrid(*panels, indexing="ij"), -1).reshape(-1, ndim):
+                if rng.random() > door_probability:
+                    continue
+                door = corner.copy()
+                for other in range(ndim):
+                    if other != axis:
+                        door[other] = min(corner[other] + 1 + rng.integers(0, 3), shape[other] - 1)
+                obstacles[tuple(door)] = False
+    return obstacles
+
+
+def _face_connected(free, a, b):
+    labels, _ = ndimage.label(free)  # default structure: face neighbours only
+    return labels[tuple(a)] == labels[tuple(b)] and labels[tuple(a)] > 0
+
+
+@pytest.mark.parametrize("ndim, shape, trials, doors", [(2, (33, 29), 30, 0.55), (3, (17, 17, 13), 16, 0.2)])
+def test_mazes_a_path_exists_exactly_when_the_cells_are_face_connected(ndim, shape, trials, doors):
+    rng = np.random.default_rng(20240 + ndim)
+    grid = Grid(np.zeros(ndim), np.asarray(shape, float), 1.0)
+    found = missing = 0
+    for _ in range(trials):
+        obstacles = _maze(rng, shape, door_probability=doors)
+        free_cells = np.argwhere(~obstacles)
+        a, b = free_cells[rng.choice(len(free_cells), 2, replace=False)]
+        start = grid.to_world(a + rng.uniform(-0.4, 0.4, ndim))[0]
+        goal = grid.to_world(b + rng.uniform(-0.4, 0.4, ndim))[0]
+        dut = FastMarchingLearner(grid, sat=0.25, aoi=3, obstacles=obstacles, auto_learning=False)
+        if _face_connected(~obstacles, grid.cell_of(start)[0], grid.cell_of(goal)[0]):
+            result = dut.plan(start, goal)
+            found += 1
+            cells = grid.cell_of(result.path)
+            assert not obstacles[tuple(cells.T)].any(), "a path point lies in an obstacle cell"
+            steps = np.linalg.norm(np.diff(result.path, axis=0), axis=1)
+            assert steps.max() <= dut.step * grid.resolution * (1 + 1e-9), "a path jumps"
+            np.testing.assert_array_equal(result.path[-1], goal)
+            np.testing.assert_array_equal(result.path[0], start)
+        else:
+            with pytest.raises(NoPathError, match="cannot be reached"):
+                dut.plan(start, goal)
+            missing += 1
+    assert found > 0 and missing > 0, "the seeded mazes must exercise both outcomes"
+
+
+def test_two_hundred_random_starts_all_converge_to_the_goal():
+    rng = np.random.default_rng(5)
+    grid = Grid((0, 0), (1, 1), 0.01)
+    obstacles = np.zeros(grid.shape, dtype=bool)
+    obstacles[30:45, 20:80] = True
+    obstacles[60:70, 0:50] = True
+    t = np.linspace(0, 1, 120)[:, None]
+    demo = (1 - t) * np.array([0.1, 0.9]) + t * np.array([0.9, 0.1]) + 0.15 * np.sin(np.pi * t) * np.array([1, 1])
+    demo = demo[~obstacles[tuple(grid.cell_of(demo).T)]]
+    dut = FastMarchingLearner(grid, sat=0.2, aoi=4, obstacles=obstacles, auto_learning=False)
+    dut.learn([demo])
+    goal = np.array([0.9, 0.1])
+    free = np.argwhere(~obstacles)
+    starts = grid.to_world(free[rng.choice(len(free), 200, replace=False)] + rng.uniform(-0.45, 0.45, (200, 2)))
+    for start in starts:
+        result = dut.plan(start, goal)
+        assert np.linalg.norm(result.path[-1] - goal) < 1e-12
+        # the last step is no longer than a step: no jump onto the goal
+        assert np.linalg.norm(result.path[-2] - goal) <= dut.step * grid.resolution * (1 + 1e-9)
+        assert not obstacles[tuple(grid.cell_of(result.path).T)].any()
+
+
+def test_time_parametrisation_integrates_the_speed():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    times = time_parametrize(path, np.array([1.0, 1.0, 3.0]))
+    # 1 m at 1 m/s, then 2 m at a mean of 2 m/s
+    np.testing.assert_allclose(times, [0.0, 1.0, 2.0])
+    with pytest.raises(ValueError, match="positive"):
+        time_parametrize(path, np.array([1.0, 0.0, 1.0]))
+    with pytest.raises(ValueError, match="one value per path point"):
+        time_parametrize(path, np.array([1.0, 1.0]))
