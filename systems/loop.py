@@ -1,0 +1,302 @@
+"""``fml-drake loop``: record -> learn -> plan -> check -> execute -> playback, headless.
+
+1. **Teach** three (or the task's) demonstrations by simulated kinesthetic teaching in the
+   scene as taught (``late_*`` obstacles absent); they are saved to ``demonstrations.csv``.
+2. **Learn** them with FML on the paper's 150^3 workspace at 1 cm; the obstacles present at
+   teaching time are known to the learner, ``late_*`` obstacles are added afterwards (Eq. 7).
+3. **Plan** from the tool's home position to the goal and turn the path into joints with
+   differential IK (tool orientation held).
+4. **Check** the whole arm along the joint path. A colliding plan is never executed: the
+   tool positions where the arm collided, grown by ``--region-radius``, are added to the
+   planner's obstacles and it plans again, up to ``--max-replans`` times; if the goal's own
+   configuration collides no tool path can help, and the loop says so.
+   A checked plan with κ below the threshold is then auto-learned (added to the experience).
+5. **Execute** the joint path on the simulated arm (PD + gravity feed-forward).
+6. **Playback**: ``loop.html`` (meshcat animation) and ``loop.rrd`` (rerun), plus
+   ``summary.json``.
+
+The scenario's task file (``<scenario>.task.yaml`` beside it) gives the via-points of the
+demonstrations and the default goal; see ``fml_drake/models/scenarios/default.task.yaml``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import time
+
+import numpy as np
+
+__all__ = ["add_arguments", "run", "run_loop", "load_task", "LoopFailure"]
+
+
+class LoopFailure(RuntimeError):
+    """The loop could not produce a collision-free plan; the message says why."""
+
+
+def load_task(scenario) -> dict:
+    """The task (demonstrations' via-points, goal) beside a scenario file."""
+    import yaml
+
+    from fml_drake.models import scenario_path
+
+    path = scenario_path(scenario)
+    name = path.name[: -len(".dmd.yaml")] if path.name.endswith(".dmd.yaml") else path.stem
+    task_path = path.with_name(f"{name}.task.yaml")
+    if not task_path.is_file():
+        raise FileNotFoundError(
+            f"scenario {str(scenario)!r} has no task file {task_path.name} beside it "
+            "(it lists the demonstrations' via-points and the goal)"
+        )
+    task = yaml.safe_load(task_path.read_text(encoding="utf-8")) or {}
+    demos = task.get("demonstrations")
+    if not demos:
+        raise ValueError(f"{task_path}: 'demonstrations' must list at least one demonstration")
+    for i, demo in enumerate(demos):
+        via = np.asarray(demo.get("via_points", []), dtype=float)
+        if via.ndim != 2 or via.shape[1] != 3 or len(via) < 1:
+            raise ValueError(f"{task_path}: demonstration {i} needs 'via_points' as a list of [x, y, z]")
+    task["path"] = str(task_path)
+    return task
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="default", help="shipped scenario name or a *.dmd.yaml file (default: default)")
+    parser.add_argument("--goal", nargs=3, type=float, metavar=("X", "Y", "Z"), default=None,
+                        help="goal of the tool in the world/grid frame, metres (default: the task's goal)")
+    parser.add_argument("--out", default="loop_output", help="directory for the playback files and summary.json")
+    parser.add_argument("--resolution", type=float, default=0.01, help="grid cell size in metres (default 0.01: 150^3 cells)")
+    parser.add_argument("--max-replans", type=int, default=3, help="replans after whole-arm collisions (default 3)")
+    parser.add_argument("--region-radius", type=float, default=0.06,
+                        help="radius (m) of the colliding region added around the tool per colliding configuration")
+    parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
+    parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
+
+
+def run(args) -> int:
+    try:
+        summary = run_loop(
+            scenario=args.scenario,
+            goal=args.goal,
+            out_dir=args.out,
+            resolution=args.resolution,
+            max_replans=args.max_replans,
+            region_radius=args.region_radius,
+            html=not args.no_html,
+            rrd=not args.no_rrd,
+        )
+    except (FileNotFoundError, ValueError) as error:
+        print(f"fml-drake loop: {error}")
+        return 2
+    print(format_summary(summary))
+    return 0 if summary["executed"] else 1
+
+
+def format_summary(summary: dict) -> str:
+    lines = [f"fml-drake loop on scenario '{summary['scenario']}'"]
+    lines.append(
+        f"  demonstrations: {summary['demonstrations']['count']} "
+        f"({', '.join(str(n) for n in summary['demonstrations']['points'])} points)"
+    )
+    if summary.get("kappa") is not None:
+        lines.append(f"  plan: kappa {summary['kappa']:.3f}, auto-learned {summary['auto_learned']}, "
+                     f"replans {summary['replans']}, collision-free {summary['collision_free']}")
+    if summary["executed"]:
+        e = summary["execution"]
+        lines.append(
+            f"  execution: tracking error max {e['tracking_error_max_mm']:.3f} mm, mean {e['tracking_error_mean_mm']:.3f} mm, "
+            f"final {e['final_error_mm']:.3f} mm, goal error {e['goal_error_mm']:.3f} mm, "
+            f"min clearance {e['min_clearance_m'] * 1000:.1f} mm, duration {e['duration_s']:.2f} s"
+        )
+    else:
+        lines.append(f"  NOT executed: {summary['reason']}")
+    stages = ", ".join(f"{k} {v:.2f}" for k, v in summary["wall_time_s"].items())
+    lines.append(f"  wall time (s): {stages}")
+    lines.append(f"  files: {', '.join(summary['files'].values())}")
+    return "\n".join(lines)
+
+
+def run_loop(
+    scenario="default",
+    goal=None,
+    out_dir="loop_output",
+    *,
+    resolution: float = 0.01,
+    max_replans: int = 3,
+    region_radius: float = 0.06,
+    html: bool = True,
+    rrd: bool = True,
+    meshcat=None,
+    task: dict | None = None,
+    learner_options: dict | None = None,
+) -> dict:
+    """Run the whole loop; returns the summary (also written to ``out_dir/summary.json``).
+
+    Args:
+        scenario: shipped scenario name or file.
+        goal: (3,) tool goal in W, metres (default: the task's ``goal``).
+        out_dir: output directory (created).
+        resolution: grid cell size, m.
+        max_replans: how many times a plan may be redone after a whole-arm collision.
+        region_radius: radius (m) of the colliding region per colliding configuration.
+        html, rrd: write ``loop.html`` / ``loop.rrd``.
+        meshcat: a Meshcat to use for the HTML recording (default: start one on localhost).
+        task: a task dict overriding the scenario's task file.
+        learner_options: extra keyword arguments for FastMarchingLearner.
+    """
+    total_start = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    def stage(name, started):
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - started
+
+    started = time.perf_counter()
+    from fml_drake import FastMarchingLearner, NoPathError
+    from fml_drake.systems.check import check_joint_path, colliding_region
+    from fml_drake.systems.demonstrations import save_demonstrations
+    from fml_drake.systems.execution import execute_joint_path
+    from fml_drake.systems.planner import plan_joint_path
+    from fml_drake.systems.scene import build_scene, make_collision_checker, obstacle_occupancy, workspace_grid
+    from fml_drake.systems.teaching import teach_many
+
+    stage("import", started)
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    task = load_task(scenario) if task is None else task
+    goal = np.asarray(task["goal"] if goal is None else goal, dtype=float).reshape(-1)
+    if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+        raise ValueError(f"goal must be three finite numbers x y z (metres, W frame), got {goal.tolist()}")
+    grid = workspace_grid(resolution)
+    if not grid.contains(goal)[0]:
+        raise ValueError(f"goal {goal.tolist()} lies outside the workspace [{grid.lower.tolist()}, {grid.upper.tolist()}]")
+
+    # 1. teach
+    started = time.perf_counter()
+    teaching, demonstrations = teach_many(scenario, task["demonstrations"], include_late=False)
+    demos_W = demonstrations.in_world()
+    files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", demonstrations))}
+    stage("teach", started)
+
+    # 2. obstacles and learning
+    started = time.perf_counter()
+    taught_obstacles = obstacle_occupancy(scenario, grid, include_late=False)
+    all_obstacles = obstacle_occupancy(scenario, grid, include_late=True)
+    stage("occupancy", started)
+    started = time.perf_counter()
+    options = dict(sat=0.25, aoi=5, kappa_threshold=0.6)
+    options.update(learner_options or {})
+    learner = FastMarchingLearner(grid, obstacles=taught_obstacles, **options)
+    learner.learn(demos_W, times=[r.times for r in teaching])
+    late = all_obstacles & ~taught_obstacles
+    if late.any():
+        learner.add_obstacles(late)
+    stage("learn", started)
+
+    # 3-4. plan, IK, whole-arm check, replan
+    diagram, scene = build_scene(scenario, include_late=True)
+    checker, _ = make_collision_checker(scenario, include_late=True)
+    q_start = scene.q_home
+    attempts, rejected_paths = [], []
+    motion, reason = None, ""
+    for attempt in range(max_replans + 1):
+        started = time.perf_counter()
+        try:
+            candidate = plan_joint_path(learner, scene.plant, scene.robot, scene.tool_frame, q_start, goal, auto_learn=False)
+        except (ValueError, NoPathError) as error:
+            stage("plan_ik", started)
+            reason = f"no plan after {attempt} replan(s): {error}"
+            break
+        stage("plan_ik", started)
+        started = time.perf_counter()
+        check = check_joint_path(checker, candidate.q)
+        stage("check", started)
+        attempts.append({
+            "kappa": candidate.plan.kappa,
+            "path_points": int(len(candidate.waypoints)),
+            "ik_error_mm": candidate.ik_error * 1000,
+            "collision_free": check.collision_free,
+            "colliding_samples": int(len(check.colliding_indices)),
+            "first_collision": check.first_collision,
+        })
+        if check.collision_free:
+            motion = candidate
+            break
+        rejected_paths.append(candidate.waypoints)
+        if check.goal_collides:
+            reason = (f"the arm collides at the goal configuration ({check.first_collision}); the tool-point "
+                      "planner cannot change the arm's configuration at the goal with the tool orientation held")
+            break
+        region = colliding_region(grid, candidate.tool_W[check.colliding_indices], region_radius)
+        learner.add_obstacles(region)
+        reason = f"whole-arm collision not resolved after {max_replans} replans ({check.first_collision})"
+
+    summary = {
+        "scenario": str(scenario),
+        "goal": goal.tolist(),
+        "grid": {"shape": list(grid.shape), "resolution_m": grid.resolution},
+        "demonstrations": {
+            "count": len(demos_W),
+            "points": [int(len(d)) for d in demos_W],
+            "ends": [d[-1].tolist() for d in demos_W],
+        },
+        "attempts": attempts,
+        "replans": max(len(attempts) - 1, 0),
+        "collision_free": motion is not None,
+        "kappa": attempts[-1]["kappa"] if attempts else None,
+        "auto_learned": False,
+        "executed": False,
+        "reason": "" if motion is not None else reason,
+        "wall_time_s": timings,
+        "files": files,
+    }
+    if motion is not None:
+        if motion.plan.kappa < learner.kappa_threshold:
+            learner.add_path(motion.waypoints, auto_learned=True)
+            summary["auto_learned"] = True
+        # 5. execute (recorded in meshcat)
+        started = time.perf_counter()
+        if html and meshcat is None:
+            from pydrake.geometry import StartMeshcat
+
+            meshcat = StartMeshcat()
+        lines = {f"demonstration_{i}": (d, (0.12, 0.47, 0.71, 1.0)) for i, d in enumerate(demos_W)}
+        lines["planned_path"] = (motion.waypoints, (1.0, 0.5, 0.05, 1.0))
+        execution = execute_joint_path(
+            scenario, motion.times, motion.q, goal=goal, include_late=True, checker=checker,
+            meshcat=meshcat if html else None, recording_path_lines=lines,
+        )
+        stage("execute", started)
+        summary["executed"] = True
+        summary["execution"] = {
+            "tracking_error_max_mm": execution.tracking_error_max * 1000,
+            "tracking_error_mean_mm": execution.tracking_error_mean * 1000,
+            "final_error_mm": execution.final_error * 1000,
+            "goal_error_mm": execution.goal_error * 1000,
+            "min_clearance_m": execution.min_clearance,
+            "duration_s": execution.duration,
+            "ik_error_mm": motion.ik_error * 1000,
+            "path_length_m": float(motion.plan.length),
+        }
+        # 6. playback
+        if html:
+            from fml_drake.systems.playback import save_meshcat_html
+
+            started = time.perf_counter()
+            files["html"] = str(save_meshcat_html(meshcat, out / "loop.html"))
+            stage("playback_html", started)
+        if rrd:
+            from fml_drake.systems.playback import write_rerun_recording
+
+            started = time.perf_counter()
+            files["rrd"] = str(write_rerun_recording(
+                out / "loop.rrd", grid=grid, velocity_map=learner.velocity_map, demonstrations_W=demos_W,
+                planned_path_W=motion.waypoints, executed_times=execution.times, executed_tool_W=execution.tool_W,
+                joint_times=execution.times, q=execution.q, q_desired=execution.q_desired, goal_W=goal,
+                obstacles=learner.obstacles, rejected_paths_W=rejected_paths,
+            ))
+            stage("playback_rrd", started)
+    timings["total"] = time.perf_counter() - total_start
+    files["summary"] = str(out / "summary.json")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    return summary
