@@ -944,7 +944,7 @@ def summarize(
     """
     shapes = list(dict.fromkeys(r["shape"] for r in rows))
     single = [s for s in shapes if s not in MULTI_PATTERN_SHAPES]
-    keys = ("sea", "vrmse", "vrmse_field", "dtw", "frechet", "final_distance", "path_length", "duration", "kappa")
+    keys = ("sea", "sea_recorded", "vrmse", "vrmse_field", "dtw", "frechet", "final_distance", "path_length", "duration", "kappa")
     means = {key: per_shape_means(rows, key) for key in keys}
     ratio_groups: dict[tuple[str, str], list[float]] = {}
     for row in rows:
@@ -963,13 +963,16 @@ def summarize(
     if settings:
         lines += [settings, ""]
     lines += [
-        "Per-demonstration metrics averaged per shape, then over shapes (protocol: `fml_drake.lasa`). "
-        "SEA in mm², Vrmse in mm/s, DTW (sum of aligned distances over 1000 points), Fréchet and "
-        "distances in mm, durations in s. `single` = the single-pattern shapes of this run.",
+        "Per-demonstration metrics averaged per shape, then over shapes (protocol: `fml_drake.lasa`, "
+        "metrics: `fml_drake.metrics`). SEA in mm² with both curves resampled evenly in arc length; "
+        "SEA rec. pairs the demonstration's recorded samples instead (the public LASA code's pairing, "
+        "29 mm² for a demonstration against itself on average). Vrmse in mm/s, DTW (sum of aligned "
+        "distances over 1000 points), Fréchet and distances in mm, durations in s. `single` = the "
+        "single-pattern shapes of this run.",
         "",
-        f"| method | shapes | SEA | SEA single ({len(single)}) | Vrmse | Vrmse field | DTW | Fréchet "
-        "| final dist (max) | length / demo | duration | SEA wins | DTW wins |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| method | shapes | SEA | SEA single ({len(single)}) | SEA rec. | SEA rec. single | Vrmse | Vrmse field "
+        "| DTW | Fréchet | final dist (max) | length / demo | duration | SEA wins | DTW wins |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for method in methods:
         sea_all, n_ran = over(shapes, means["sea"], method)
@@ -978,6 +981,8 @@ def summarize(
         auto = _is_auto(method)
         lines.append(
             f"| {method} | {n_ran}/{len(shapes)} | {_fmt(sea_all)} | {_fmt(over(single, means['sea'], method)[0])} "
+            f"| {_fmt(over(shapes, means['sea_recorded'], method)[0])} "
+            f"| {_fmt(over(single, means['sea_recorded'], method)[0])} "
             f"| {_fmt(over(shapes, means['vrmse'], method)[0], 2)} "
             f"| {_fmt(over(shapes, means['vrmse_field'], method)[0], 2)} "
             f"| {_fmt(over(shapes, means['dtw'], method)[0])} | {_fmt(over(shapes, means['frechet'], method)[0], 2)} "

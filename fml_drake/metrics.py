@@ -9,14 +9,23 @@ Protocol of each metric
 -----------------------
 - **SEA** (swept error area, world units²): the reproduction, which the
   benchmark starts at the demonstration's first point, is resampled to the
-  demonstration's number of points, evenly in arc length from its own first
-  point to its last. Point ``k`` of the demonstration (as recorded, in time
-  order) and point ``k`` of the resampled reproduction are paired;
-  SEA sums the areas of the quadrilaterals ``d_k, d_{k+1}, r_{k+1}, r_k``.
-  **Area rule**: a simple quadrilateral (convex or not) counts with its
-  shoelace area; a *crossed* (bow-tie) quadrilateral is split at the point
-  where its two crossing edges meet and counts as the sum of the two
-  triangles' areas, so the two lobes add instead of cancelling. 2-D only.
+  demonstration's number of points ``n``, evenly in arc length from its own
+  first point to its last, and so is the demonstration. Point ``k`` of one
+  is paired with point ``k`` of the other, and SEA sums the areas of the
+  quadrilaterals ``d_k, d_{k+1}, r_{k+1}, r_k``. **Area rule**: a simple
+  quadrilateral (convex or not) counts with its shoelace area; a *crossed*
+  (bow-tie) quadrilateral is split at the point where its two crossing
+  edges meet and counts as the sum of the two triangles' areas, so the two
+  lobes add instead of cancelling. 2-D only. Resampling the demonstration
+  too makes SEA a measure of shape alone, zero for a demonstration against
+  itself.
+- **SEA, demonstration as recorded** (``sea_recorded``): the same, but the
+  demonstration keeps its recorded samples (the pairing of the public LASA
+  evaluation code). LASA samples are dense where the hand moved slowly, so
+  point ``k`` of the two sequences can lie far apart along the same curve:
+  a demonstration scored against itself gets 2–125 mm² (29 mm² on average
+  over the 30 shapes), not 0. Reported for comparison with figures measured
+  that way.
 - **Vrmse, time-aligned** (world units/s): both trajectories are sampled on
   one uniform clock from 0 to the later of the two end times, with the step
   of the demonstration's mean sample interval; a trajectory rests at its last
@@ -26,13 +35,13 @@ Protocol of each metric
   root mean squared norm of the difference between the demonstration's
   velocity (central differences in time) and the field evaluated at the
   demonstration's positions.
-- **DTW** (world units): dynamic time warping between the demonstration and
-  the arc-length-resampled reproduction used for SEA (both have the
-  demonstration's number of points), with Euclidean point distance; the
-  value is the accumulated cost of the optimal alignment (the sum of the
-  paired distances), the convention of ``similaritymeasures.dtw``.
+- **DTW** (world units): dynamic time warping between the two arc-length
+  resampled sequences used for SEA (both with the demonstration's number of
+  points), with Euclidean point distance; the value is the accumulated cost
+  of the optimal alignment (the sum of the paired distances), the
+  convention of ``similaritymeasures.dtw``.
 - **Fréchet** (world units): the discrete Fréchet distance between the same
-  two point sequences.
+  two sequences.
 - **final distance to goal**, **path length** (polyline length) and
   **duration** (last time) of the reproduction, in world units and seconds.
 
@@ -56,6 +65,7 @@ __all__ = [
     "quadrilateral_areas",
     "swept_error_area",
     "sea",
+    "sea_recorded",
     "uniform_clock_velocities",
     "vrmse_time_aligned",
     "vrmse_field",
@@ -143,16 +153,16 @@ def resample_by_arc_length(points, n_points: int) -> np.ndarray:
     return out
 
 
-def resample_for_sea(demonstration, reproduction) -> np.ndarray:
-    """The reproduction as SEA sees it: the demonstration's number of points,
-    evenly in arc length along the reproduction (first and last points kept).
+def resample_for_sea(demonstration, reproduction) -> tuple[np.ndarray, np.ndarray]:
+    """The two sequences SEA pairs: both resampled evenly in arc length to the
+    demonstration's number of points (first and last points kept).
 
     Args:
         demonstration: shape (n, d).
         reproduction: shape (m, d).
 
     Returns:
-        array, shape (n, d).
+        (demonstration, reproduction) resampled, each shape (n, d).
     """
     demonstration = _as_points(demonstration, "demonstration", 2)
     reproduction = _as_points(reproduction, "reproduction")
@@ -160,7 +170,8 @@ def resample_for_sea(demonstration, reproduction) -> np.ndarray:
         raise ValueError(
             f"demonstration is {demonstration.shape[1]}-D but reproduction is {reproduction.shape[1]}-D"
         )
-    return resample_by_arc_length(reproduction, demonstration.shape[0])
+    n = demonstration.shape[0]
+    return resample_by_arc_length(demonstration, n), resample_by_arc_length(reproduction, n)
 
 
 # -- swept error area --------------------------------------------------------------
@@ -245,10 +256,26 @@ def sea(demonstration, reproduction) -> float:
         reproduction: shape (m, 2), world units; any number of points.
 
     Returns:
-        SEA, world units² (mm² for LASA).
+        SEA, world units² (mm² for LASA); 0 for a demonstration against itself.
+    """
+    return swept_error_area(*resample_for_sea(demonstration, reproduction))
+
+
+def sea_recorded(demonstration, reproduction) -> float:
+    """SEA pairing the demonstration's recorded samples with the reproduction
+    resampled evenly in arc length to their number (public LASA code's pairing).
+
+    Args:
+        demonstration: shape (n, 2), world units, in time order.
+        reproduction: shape (m, 2), world units.
+
+    Returns:
+        world units²; not 0 for a demonstration against itself unless its
+        samples are evenly spaced in arc length.
     """
     demonstration = _as_points(demonstration, "demonstration", 2)
-    return swept_error_area(demonstration, resample_for_sea(demonstration, reproduction))
+    _, paired = resample_for_sea(demonstration, reproduction)
+    return swept_error_area(demonstration, paired)
 
 
 # -- velocity errors -------------------------------------------------------------------
@@ -400,6 +427,7 @@ def final_distance(positions, goal) -> float:
 # -- one row of the benchmark table ------------------------------------------------------
 METRIC_NAMES = (
     "sea",
+    "sea_recorded",
     "vrmse",
     "vrmse_field",
     "dtw",
@@ -433,19 +461,20 @@ def reproduction_metrics(
         kappa: κ of the path (FML), passed through; NaN when None.
 
     Returns:
-        dict keyed by :data:`METRIC_NAMES`: sea (units²), vrmse and
+        dict keyed by :data:`METRIC_NAMES`: sea and sea_recorded (units²), vrmse and
         vrmse_field (units/s), dtw, frechet, final_distance, path_length,
         demo_path_length (units), duration, demo_duration (s), kappa.
     """
-    paired = resample_for_sea(demonstration.positions, reproduction.positions)
+    demo_even, paired = resample_for_sea(demonstration.positions, reproduction.positions)
     return {
-        "sea": swept_error_area(demonstration.positions, paired),
+        "sea": swept_error_area(demo_even, paired),
+        "sea_recorded": swept_error_area(demonstration.positions, paired),
         "vrmse": vrmse_time_aligned(demonstration, reproduction),
         "vrmse_field": (
             float("nan") if field_velocities is None else vrmse_field(demonstration, field_velocities)
         ),
-        "dtw": dtw_distance(demonstration.positions, paired),
-        "frechet": frechet_distance(demonstration.positions, paired),
+        "dtw": dtw_distance(demo_even, paired),
+        "frechet": frechet_distance(demo_even, paired),
         "final_distance": final_distance(reproduction.positions, goal),
         "path_length": path_length(reproduction.positions),
         "duration": reproduction.duration,
