@@ -12,7 +12,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+from numba import njit
 
 
 def as_points(points, ndim: int, name: str = "points") -> np.ndarray:
@@ -146,37 +149,64 @@ class Grid:
         return out
 
     def segment_cells(self, points: np.ndarray) -> np.ndarray:
-        """Integer indices (m, d) of all cells crossed by the polyline ``points`` (world units)."""
-        scaled = (points - self.lower) / self.resolution  # cell i spans [i, i+1)
-        upper_index = np.asarray(self.shape) - 1
-        visited = [np.clip(np.floor(scaled[:1]).astype(np.int64), 0, upper_index)]
-        for a, b in zip(scaled[:-1], scaled[1:]):
-            visited.append(_traverse(a, b, upper_index))
-        return np.concatenate(visited, axis=0)
+        """Integer indices (m, d) of all cells crossed by the polyline ``points`` (world units), in order."""
+        scaled = np.ascontiguousarray((np.asarray(points, dtype=float) - self.lower) / self.resolution)
+        upper_index = np.asarray(self.shape, dtype=np.int64) - 1
+        cells = np.clip(np.floor(scaled), 0, upper_index).astype(np.int64)
+        # each segment crosses at most one boundary per cell step along each axis
+        bound = int(np.abs(np.diff(cells, axis=0)).sum()) + len(points) * (self.ndim + 1) + 1
+        out = np.empty((bound, self.ndim), dtype=np.int64)
+        count = _traverse_polyline(scaled, upper_index, out)
+        return out[:count]
 
 
-def _traverse(a: np.ndarray, b: np.ndarray, upper_index: np.ndarray) -> np.ndarray:
-    """Cells crossed from ``a`` to ``b`` (coordinates in cell units), in order."""
-    cell = np.clip(np.floor(a).astype(np.int64), 0, upper_index)
-    end = np.clip(np.floor(b).astype(np.int64), 0, upper_index)
-    delta = b - a
-    step = np.sign(delta).astype(np.int64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inverse = np.where(delta != 0, 1.0 / np.abs(delta), np.inf)
-    next_boundary = np.where(step > 0, cell + 1 - a, a - cell)
-    with np.errstate(invalid="ignore"):
-        t_max = np.where(step != 0, next_boundary * inverse, np.inf)
-    t_delta = inverse
-    cells = [cell.copy()]
-    # At most one boundary crossing per axis per unit; the bound makes the loop finite.
-    for _ in range(int(np.sum(np.abs(end - cell))) + len(a) + 1):
-        if np.array_equal(cell, end):
-            break
-        axis = int(np.argmin(t_max))
-        if t_max[axis] > 1.0:
-            break
-        cell[axis] += step[axis]
-        cell = np.clip(cell, 0, upper_index)
-        t_max[axis] += t_delta[axis]
-        cells.append(cell.copy())
-    return np.asarray(cells, dtype=np.int64)
+@njit(cache=True)
+def _traverse_polyline(points, upper_index, out):
+    """Amanatides-Woo walk through the cells (cell i spans [i, i+1)) of every segment."""
+    ndim = points.shape[1]
+    cell = np.empty(ndim, dtype=np.int64)
+    end = np.empty(ndim, dtype=np.int64)
+    step = np.empty(ndim, dtype=np.int64)
+    t_max = np.empty(ndim)
+    t_delta = np.empty(ndim)
+    for axis in range(ndim):
+        out[0, axis] = min(max(int(math.floor(points[0, axis])), 0), upper_index[axis])
+    count = 1
+    for s in range(points.shape[0] - 1):
+        for axis in range(ndim):
+            a = points[s, axis]
+            b = points[s + 1, axis]
+            cell[axis] = min(max(int(math.floor(a)), 0), upper_index[axis])
+            end[axis] = min(max(int(math.floor(b)), 0), upper_index[axis])
+            delta = b - a
+            if delta > 0:
+                step[axis] = 1
+                t_delta[axis] = 1.0 / delta
+                t_max[axis] = (cell[axis] + 1 - a) * t_delta[axis]
+            elif delta < 0:
+                step[axis] = -1
+                t_delta[axis] = -1.0 / delta
+                t_max[axis] = (a - cell[axis]) * t_delta[axis]
+            else:
+                step[axis] = 0
+                t_delta[axis] = np.inf
+                t_max[axis] = np.inf
+        while True:
+            done = True
+            for axis in range(ndim):
+                if cell[axis] != end[axis]:
+                    done = False
+            if done:
+                break
+            axis = 0
+            for other in range(1, ndim):
+                if t_max[other] < t_max[axis]:
+                    axis = other
+            if t_max[axis] > 1.0:
+                break
+            cell[axis] = min(max(cell[axis] + step[axis], 0), upper_index[axis])
+            t_max[axis] += t_delta[axis]
+            for a2 in range(ndim):
+                out[count, a2] = cell[a2]
+            count += 1
+    return count

@@ -141,10 +141,10 @@ class FastMarchingLearner:
         self._tube = np.zeros(grid.shape, dtype=bool)
         self._depth = np.zeros(grid.shape, dtype=np.float32)  # D, cells
         self._obstacles = np.zeros(grid.shape, dtype=bool)
-        self._obstacle_speed = np.ones(grid.shape)
+        self._obstacle_speed = None  # FM² map of the obstacles; None while there are none
         if obstacles is not None:
             self._obstacles = self._check_mask(obstacles, "obstacles").copy()
-            self._obstacle_speed = fm2_velocity_map(self._obstacles, aoi=self.obstacle_aoi)
+            self._obstacle_speed = self._obstacle_map()
         self._teaching_obstacles = self._obstacles.copy()
         self._speed = None
         self._solvers: dict = {}
@@ -225,7 +225,7 @@ class FastMarchingLearner:
         """
         mask = self._check_mask(mask, "obstacle mask")
         self._obstacles = self._obstacles | mask
-        self._obstacle_speed = fm2_velocity_map(self._obstacles, aoi=self.obstacle_aoi)
+        self._obstacle_speed = self._obstacle_map()
         self._rescale()
 
     # -- planning -------------------------------------------------------------------------
@@ -397,8 +397,7 @@ class FastMarchingLearner:
         for path in paths:
             grid.rasterize(path, out=learner._painted)
         learner._obstacles = learner._check_mask(contents["obstacles"], "obstacles").astype(bool)
-        learner._obstacle_speed = fm2_velocity_map(learner._obstacles, aoi=learner.obstacle_aoi) \
-            if learner._obstacles.any() else np.ones(grid.shape)
+        learner._obstacle_speed = learner._obstacle_map()
         learner._relearn()
         return learner
 
@@ -449,6 +448,9 @@ class FastMarchingLearner:
         self._depth[tuple(slice(a, b) for a, b in zip(inner_lo, inner_hi))] = local
         self._rescale()
 
+    def _obstacle_map(self):
+        return fm2_velocity_map(self._obstacles, aoi=self.obstacle_aoi) if self._obstacles.any() else None
+
     def _rescale(self) -> None:
         depth_max = float(self._depth.max()) if self._depth.size else 0.0
         if depth_max > 0:
@@ -456,7 +458,9 @@ class FastMarchingLearner:
             learned = self.sat + (1.0 - self.sat) * np.minimum(self._depth.astype(np.float64) / scale, 1.0)
         else:
             learned = np.full(self.grid.shape, self.sat)
-        self._speed = apply_obstacles(learned, self._obstacle_speed, self.sat)
+        if self._obstacle_speed is not None:
+            learned = apply_obstacles(learned, self._obstacle_speed, self.sat)
+        self._speed = learned
         self._solvers.clear()
 
     def _solver(self, goal_index: np.ndarray) -> ArrivalTimeSolver:

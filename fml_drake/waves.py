@@ -22,6 +22,7 @@ the same goal) continues from where the first stopped.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 from numba import njit
@@ -52,8 +53,10 @@ def distance_from(cells: np.ndarray, resolution: float = 1.0, method: str = "edt
     if method == "edt" and cells.ndim <= 3:
         import edt
 
-        # edt measures non-zero voxels to the nearest zero voxel.
-        return edt.edt(np.ascontiguousarray(~cells), black_border=False, parallel=1).astype(float) * resolution
+        # edt measures non-zero voxels to the nearest zero voxel; its threads split
+        # independent lines, so the result does not depend on their number.
+        threads = min(os.cpu_count() or 1, 4)
+        return edt.edt(np.ascontiguousarray(~cells), black_border=False, parallel=threads).astype(float) * resolution
     if method in ("edt", "scipy"):
         from scipy import ndimage
 
