@@ -451,8 +451,13 @@ class FmlMethod(Method):
         learner.learn([d.positions for d in shape.demonstrations])
         goal = shape.goal
         out = []
-        for demo in shape.demonstrations:
-            result = learner.plan(demo.positions[0], goal)
+        for index, demo in enumerate(shape.demonstrations):
+            try:
+                result = learner.plan(demo.positions[0], goal)
+            except Exception as error:
+                raise RuntimeError(
+                    f"planning from the start of demonstration {index} {demo.positions[0].round(3).tolist()}: {error}"
+                ) from error
             path = np.asarray(result.path, dtype=float)
             out.append(
                 Reproduction(
