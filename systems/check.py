@@ -98,3 +98,96 @@ def colliding_region(grid, tool_positions, radius: float) -> np.ndarray:
         block = np.ix_(*ranges)
         mask[block] |= d2 <= radius * radius
     return mask
+
+
+@dataclass
+class GoalRepair:
+    """A tool orientation at the goal whose arm configuration is free.
+
+    Attributes:
+        R_WE_goal: 3x3 orientation of the tool at the goal.
+        q_goal: (nq,) the arm configuration reaching the goal with it.
+        tilt: angle (rad) between it and the orientation first tried.
+        clearance: arm-environment signed distance at ``q_goal``, m.
+        candidates_tried: how many orientations were examined.
+    """
+
+    R_WE_goal: np.ndarray
+    q_goal: np.ndarray
+    tilt: float
+    clearance: float
+    candidates_tried: int
+
+
+def _tilts(R_WE: np.ndarray, angles, directions: int):
+    """Orientations tilted from ``R_WE`` about horizontal world axes, smallest tilt first."""
+    from pydrake.common.eigen_geometry import AngleAxis
+    from pydrake.math import RotationMatrix
+
+    R0 = RotationMatrix(R_WE)
+    for angle in angles:
+        for k in range(directions):
+            phi = 2 * np.pi * k / directions
+            axis = np.array([np.cos(phi), np.sin(phi), 0.0])
+            yield float(angle), RotationMatrix(AngleAxis(angle, axis)) @ R0
+
+
+def repair_goal_orientation(
+    checker,
+    tool_frame,
+    q_goal,
+    goal,
+    R_WE,
+    *,
+    angles=(0.25, 0.5, 0.75, 1.0),
+    directions: int = 8,
+    margin: float = 0.005,
+    position_tolerance: float = 1e-4,
+):
+    """Look for a tool orientation at ``goal`` whose arm configuration clears the scene.
+
+    A 6-joint arm reaching a goal *pose* has no freedom left: if that configuration collides,
+    no tool path can help. Tilting the tool moves the wrist and the forearm, so this tries
+    orientations tilted from ``R_WE`` about horizontal axes (smallest tilts first), solves
+    inverse kinematics for each from ``q_goal`` (so the arm stays on the same branch), and
+    returns the one with the largest clearance above ``margin``, or None.
+
+    Args:
+        checker: the whole-arm SceneGraphCollisionChecker.
+        tool_frame: the tool frame T **of the checker's plant**.
+        q_goal: (nq,) the colliding goal configuration (initial guess).
+        goal: (3,) tool goal position in W.
+        R_WE: 3x3 orientation that was held.
+    """
+    from pydrake.math import RotationMatrix
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
+    from pydrake.solvers import Solve
+
+    from fml_drake.systems.execution import min_clearance
+
+    plant = checker.plant()
+    goal = np.asarray(goal, dtype=float)
+    best, tried = None, 0
+    for tilt, R_candidate in _tilts(np.asarray(R_WE), angles, directions):
+        tried += 1
+        ik = InverseKinematics(plant, with_joint_limits=True)
+        ik.AddPositionConstraint(tool_frame, np.zeros(3), plant.world_frame(),
+                                 goal - position_tolerance, goal + position_tolerance)
+        ik.AddOrientationConstraint(plant.world_frame(), R_candidate, tool_frame, RotationMatrix(), 1e-4)
+        program = ik.get_mutable_prog()
+        program.AddQuadraticErrorCost(np.eye(len(q_goal)), np.asarray(q_goal), ik.q())
+        result = Solve(program, np.asarray(q_goal))
+        if not result.is_success():
+            continue
+        q = result.GetSolution(ik.q())
+        if not checker.CheckConfigCollisionFree(q):
+            continue
+        clearance = min_clearance(checker, [q], influence_distance=0.2)
+        if clearance >= margin and (best is None or clearance > best.clearance):
+            best = GoalRepair(R_WE_goal=R_candidate.matrix(), q_goal=q, tilt=tilt, clearance=clearance,
+                              candidates_tried=tried)
+        if best is not None and tilt > best.tilt:
+            break  # prefer the smallest tilt that works
+    if best is not None:
+        best.candidates_tried = tried
+    return best

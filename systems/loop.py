@@ -6,10 +6,13 @@
    teaching time are known to the learner, ``late_*`` obstacles are added afterwards (Eq. 7).
 3. **Plan** from the tool's home position to the goal and turn the path into joints with
    differential IK (tool orientation held).
-4. **Check** the whole arm along the joint path. A colliding plan is never executed: the
-   tool positions where the arm collided, grown by ``--region-radius``, are added to the
-   planner's obstacles and it plans again, up to ``--max-replans`` times; if the goal's own
-   configuration collides no tool path can help, and the loop says so.
+4. **Check** the whole arm along the joint path. A colliding plan is never executed. If the
+   arm collides on the way, the tool positions where it collided, grown by
+   ``--region-radius``, are added to the planner's obstacles (Eq. 7) and it plans again. If
+   the arm collides *at the goal*, no tool path can help (six joints, six pose constraints):
+   the loop then looks for a tilted tool orientation whose goal configuration is free
+   (:func:`~fml_drake.systems.check.repair_goal_orientation`) and replans turning the tool to
+   it. Up to ``--max-replans`` replans; otherwise the loop reports why it cannot.
    A checked plan with κ below the threshold is then auto-learned (added to the experience).
 5. **Execute** the joint path on the simulated arm (PD + gravity feed-forward).
 6. **Playback**: ``loop.html`` (meshcat animation) and ``loop.rrd`` (rerun), plus
@@ -130,7 +133,8 @@ def run_loop(
     meshcat=None,
     task: dict | None = None,
     learner_options: dict | None = None,
-) -> dict:
+    return_details: bool = False,
+):
     """Run the whole loop; returns the summary (also written to ``out_dir/summary.json``).
 
     Args:
@@ -144,6 +148,11 @@ def run_loop(
         meshcat: a Meshcat to use for the HTML recording (default: start one on localhost).
         task: a task dict overriding the scenario's task file.
         learner_options: extra keyword arguments for FastMarchingLearner.
+        return_details: also return a dict with the learner, teaching results, every
+            planned motion (rejected and executed) and the execution result.
+
+    Returns:
+        the summary dict, or ``(summary, details)`` with ``return_details``.
     """
     total_start = time.perf_counter()
     timings: dict[str, float] = {}
@@ -153,7 +162,9 @@ def run_loop(
 
     started = time.perf_counter()
     from fml_drake import FastMarchingLearner, NoPathError
-    from fml_drake.systems.check import check_joint_path, colliding_region
+    from pydrake.math import RotationMatrix
+
+    from fml_drake.systems.check import check_joint_path, colliding_region, repair_goal_orientation
     from fml_drake.systems.demonstrations import save_demonstrations
     from fml_drake.systems.execution import execute_joint_path
     from fml_drake.systems.planner import plan_joint_path
@@ -195,19 +206,24 @@ def run_loop(
 
     # 3-4. plan, IK, whole-arm check, replan
     diagram, scene = build_scene(scenario, include_late=True)
-    checker, _ = make_collision_checker(scenario, include_late=True)
+    checker, checker_scene = make_collision_checker(scenario, include_late=True)
     q_start = scene.q_home
-    attempts, rejected_paths = [], []
-    motion, reason = None, ""
+    context = scene.plant.CreateDefaultContext()
+    scene.plant.SetPositions(context, scene.robot, q_start)
+    start = scene.tool_frame.CalcPoseInWorld(context).translation()
+    attempts, rejected_paths, motions = [], [], []
+    motion, reason, R_WE_goal = None, "", None
     for attempt in range(max_replans + 1):
         started = time.perf_counter()
         try:
-            candidate = plan_joint_path(learner, scene.plant, scene.robot, scene.tool_frame, q_start, goal, auto_learn=False)
+            candidate = plan_joint_path(learner, scene.plant, scene.robot, scene.tool_frame, q_start, goal,
+                                        auto_learn=False, R_WE_goal=R_WE_goal)
         except (ValueError, NoPathError) as error:
             stage("plan_ik", started)
             reason = f"no plan after {attempt} replan(s): {error}"
             break
         stage("plan_ik", started)
+        motions.append(candidate)
         started = time.perf_counter()
         check = check_joint_path(checker, candidate.q)
         stage("check", started)
@@ -217,19 +233,32 @@ def run_loop(
             "ik_error_mm": candidate.ik_error * 1000,
             "collision_free": check.collision_free,
             "colliding_samples": int(len(check.colliding_indices)),
+            "goal_configuration_collides": check.goal_collides,
             "first_collision": check.first_collision,
+            "tool_tilt_at_goal_rad": float((RotationMatrix(candidate.R_WE).inverse()
+                                            @ RotationMatrix(candidate.R_WE_goal)).ToAngleAxis().angle()),
         })
         if check.collision_free:
             motion = candidate
             break
         rejected_paths.append(candidate.waypoints)
-        if check.goal_collides:
-            reason = (f"the arm collides at the goal configuration ({check.first_collision}); the tool-point "
-                      "planner cannot change the arm's configuration at the goal with the tool orientation held")
-            break
-        region = colliding_region(grid, candidate.tool_W[check.colliding_indices], region_radius)
-        learner.add_obstacles(region)
         reason = f"whole-arm collision not resolved after {max_replans} replans ({check.first_collision})"
+        if check.goal_collides:
+            started = time.perf_counter()
+            repair = repair_goal_orientation(checker, checker_scene.tool_frame, candidate.q[-1], goal, candidate.R_WE)
+            stage("check", started)
+            if repair is None:
+                reason = (f"the arm collides at the goal configuration ({check.first_collision}) and no tilted "
+                          "tool orientation up to 1 rad frees it; a tool path alone cannot change the arm's "
+                          "configuration at the goal")
+                break
+            attempts[-1]["repair"] = f"tool tilted {repair.tilt:.2f} rad at the goal (clearance {repair.clearance * 1000:.1f} mm)"
+            R_WE_goal = RotationMatrix(repair.R_WE_goal)
+            continue
+        region = colliding_region(grid, candidate.tool_W[check.colliding_indices], region_radius)
+        # the start and the goal themselves must stay free for the planner
+        region &= ~colliding_region(grid, np.vstack([start, goal]), 0.03)
+        learner.add_obstacles(region)
 
     summary = {
         "scenario": str(scenario),
@@ -250,6 +279,7 @@ def run_loop(
         "wall_time_s": timings,
         "files": files,
     }
+    execution = None
     if motion is not None:
         if motion.plan.kappa < learner.kappa_threshold:
             learner.add_path(motion.waypoints, auto_learned=True)
@@ -299,4 +329,8 @@ def run_loop(
     timings["total"] = time.perf_counter() - total_start
     files["summary"] = str(out / "summary.json")
     (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    if return_details:
+        details = {"learner": learner, "teaching": teaching, "motions": motions, "executed_motion": motion,
+                   "execution": execution, "grid": grid}
+        return summary, details
     return summary

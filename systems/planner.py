@@ -1,9 +1,12 @@
 """The FML planner as a Drake system, and differential IK from its pose output to joints.
 
-Tool orientation: **held**. The planner outputs the tool position along the planned path
-with one fixed orientation ``R_WE`` (by default the tool's orientation when the plan
+Tool orientation: **held** by default. The planner outputs the tool position along the
+planned path with one fixed orientation ``R_WE`` (the tool's orientation when the plan
 starts), so the arm carries the tool without turning it, as the demonstrations did (the
-virtual hand held the grip's orientation too).
+virtual hand held the grip's orientation too). Optionally a different goal orientation
+``R_WE_goal`` is reached by interpolating (slerp) over the motion's time; the loop uses this
+only when the arm's configuration at the goal collides with the orientation held, since no
+tool path can change that configuration.
 
 Timing: the path is time-parametrised with speed ``max_speed * F`` (F the learned velocity
 map, so the arm is fast along the demonstrations and slow where it explores), limited by a
@@ -16,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsIntegrator,
@@ -81,6 +85,8 @@ class FmlPlanner(LeafSystem):
         learner: a FastMarchingLearner with its demonstrations learned.
         R_WE: orientation to hold (RotationMatrix); None holds the orientation given by
             ``initial_pose`` or, without it, the identity.
+        R_WE_goal: optional orientation at the goal; the pose turns from ``R_WE`` to it
+            (slerp) over each motion's duration. None keeps ``R_WE`` throughout.
         initial_pose: the tool pose before any plan (RigidTransform, optional).
         max_speed: tool speed in m/s where F = 1.
         max_acceleration: tool acceleration from and to rest, m/s^2.
@@ -94,6 +100,7 @@ class FmlPlanner(LeafSystem):
         *,
         learner,
         R_WE: RotationMatrix | None = None,
+        R_WE_goal: RotationMatrix | None = None,
         initial_pose: RigidTransform | None = None,
         max_speed: float = 0.12,
         max_acceleration: float = 0.25,
@@ -106,6 +113,10 @@ class FmlPlanner(LeafSystem):
         if R_WE is None:
             R_WE = initial_pose.rotation() if initial_pose is not None else RotationMatrix()
         self._R_WE = RotationMatrix(R_WE)
+        self._turn = None
+        if R_WE_goal is not None:
+            turn = (self._R_WE.inverse() @ RotationMatrix(R_WE_goal)).ToAngleAxis()
+            self._turn = (turn.angle(), turn.axis())
         self._initial_position = None if initial_pose is None else np.asarray(initial_pose.translation())
         self._max_speed = float(max_speed)
         self._max_acceleration = float(max_acceleration)
@@ -168,12 +179,21 @@ class FmlPlanner(LeafSystem):
     def _calc_pose(self, context, output):
         plan = context.get_abstract_state(self._plan_index).get_value()
         waypoints, times = plan["waypoints"], plan["times"]
+        fraction = 0.0
         if len(waypoints) == 0:
             p = self._initial_position if self._initial_position is not None else np.zeros(3)
         else:
             t = context.get_time() - plan["t0"]
             p = np.array([np.interp(t, times, waypoints[:, a]) for a in range(3)])
-        output.set_value(RigidTransform(self._R_WE, p))
+            fraction = float(np.clip(t / times[-1], 0.0, 1.0)) if times[-1] > 0 else 1.0
+        output.set_value(RigidTransform(self.orientation(fraction), p))
+
+    def orientation(self, fraction: float) -> RotationMatrix:
+        """The commanded tool orientation after ``fraction`` (0..1) of the motion."""
+        if self._turn is None:
+            return self._R_WE
+        angle, axis = self._turn
+        return self._R_WE @ RotationMatrix(AngleAxis(fraction * angle, axis))
 
     def timed_waypoints(self, context):
         """``(waypoints (M, 3), times (M,), t0)`` of the current plan; times count from ``t0``."""
@@ -229,7 +249,9 @@ class PlannedMotion:
         tool_W: (K, 3) tool positions of ``q`` (forward kinematics).
         desired_W: (K, 3) the planner's desired tool positions at those times.
         ik_error: max distance between ``tool_W`` and ``desired_W``, m.
-        R_WE: the held tool orientation (3x3).
+        R_WE: the tool orientation at the start (3x3).
+        R_WE_goal: the tool orientation at the goal (3x3).
+        orientation_error: max angle (rad) between the commanded and the IK orientation.
     """
 
     plan: object
@@ -240,6 +262,8 @@ class PlannedMotion:
     desired_W: np.ndarray
     ik_error: float
     R_WE: np.ndarray
+    R_WE_goal: np.ndarray
+    orientation_error: float
 
 
 def plan_joint_path(
@@ -255,11 +279,13 @@ def plan_joint_path(
     max_acceleration: float = 0.25,
     auto_learn: bool | None = None,
     settle_time: float = 0.1,
+    R_WE_goal=None,
 ) -> PlannedMotion:
     """Run FmlPlanner into Drake's DifferentialInverseKinematicsIntegrator and log the joints.
 
     The plant should be continuous or discrete; only its kinematics are used. The tool
-    orientation is held at its orientation at ``q_start``.
+    orientation is held at its orientation at ``q_start``, or turned to ``R_WE_goal``
+    (RotationMatrix) over the motion if given.
 
     Raises:
         the core's ValueError / NoPathError when no plan exists.
@@ -270,7 +296,7 @@ def plan_joint_path(
     X_WE0 = tool_frame.CalcPoseInWorld(plant_context)
 
     builder = DiagramBuilder()
-    planner = builder.AddSystem(FmlPlanner(learner=learner, initial_pose=X_WE0, max_speed=max_speed,
+    planner = builder.AddSystem(FmlPlanner(learner=learner, initial_pose=X_WE0, R_WE_goal=R_WE_goal, max_speed=max_speed,
                                            max_acceleration=max_acceleration, auto_learn=auto_learn))
     planner.set_name("fml_planner")
     goal_source = builder.AddSystem(ConstantVectorSource(np.asarray(goal, dtype=float)))
@@ -309,9 +335,14 @@ def plan_joint_path(
     plan = planner.GetOutputPort("plan").Eval(planner_context)
     desired = np.stack([np.interp(times - t0, plan_times, waypoints[:, a]) for a in range(3)], axis=1)
     tool = np.empty_like(desired)
+    orientation_error = 0.0
     for i, qi in enumerate(q):
         plant.SetPositions(plant_context, robot, qi)
-        tool[i] = tool_frame.CalcPoseInWorld(plant_context).translation()
+        X_WE = tool_frame.CalcPoseInWorld(plant_context)
+        tool[i] = X_WE.translation()
+        fraction = float(np.clip((times[i] - t0) / plan_times[-1], 0, 1)) if plan_times[-1] > 0 else 1.0
+        commanded = planner.orientation(fraction)
+        orientation_error = max(orientation_error, (commanded.inverse() @ X_WE.rotation()).ToAngleAxis().angle())
     return PlannedMotion(
         plan=plan,
         waypoints=np.asarray(waypoints),
@@ -321,4 +352,6 @@ def plan_joint_path(
         desired_W=desired,
         ik_error=float(np.max(np.linalg.norm(tool - desired, axis=1))),
         R_WE=X_WE0.rotation().matrix(),
+        R_WE_goal=planner.orientation(1.0).matrix(),
+        orientation_error=float(orientation_error),
     )
