@@ -353,7 +353,14 @@ def _stencil(ndim: int, radius: int) -> dict:
     tc_ptr, tc = _csr(triangle_cells)
     eo_ptr, eo = _csr(edges_of)
     to_ptr, to = _csr(triangles_of)
+    # Euclidean distance from the centre to the stencil's boundary (segments / triangles).
+    if ndim == 2:
+        a, b = offsets[edges[:, 0]].astype(float), offsets[edges[:, 1]].astype(float)
+        inner_radius = float(np.min(np.abs(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]) / np.linalg.norm(b - a, axis=1)))
+    else:
+        inner_radius = float(np.min(1.0 / np.linalg.norm(inverse_transpose_ones, axis=1)))
     return dict(
+        inner_radius=inner_radius,
         offsets=offsets,
         edges=edges,
         triangles=triangles,
@@ -442,31 +449,28 @@ def _bilinear(m, cell, a0, a1, a2, b0, b1, b2, d):
 
 
 @numba.njit(cache=True)
-def _segment_value(t1, t2, A, B, C, h):
-    r"""min over λ in [0, 1] of (1-λ) t1 + λ t2 + h sqrt(A + 2Bλ + Cλ²).
+def _segment_interior(t1, t2, A, B, C, h):
+    r"""Interior minimum of (1-λ) t1 + λ t2 + h sqrt(A + 2Bλ + Cλ²) over 0 < λ < 1.
 
     ``A, B, C`` are e1ᵀMe1, e1ᵀM(e2-e1), (e2-e1)ᵀM(e2-e1) in index units. The objective
-    is convex; its stationary point solves (B + Cλ) = -δ sqrt(q(λ)) with δ = (t2-t1)/h.
+    is convex; its stationary point solves B + Cλ = -δ sqrt(q(λ)) with δ = (t2-t1)/h.
+    Returns ``inf`` when the minimum over the closed segment is at an end point (the
+    end points are the vertex candidates, evaluated on their own).
     """
-    best = t1 + h * np.sqrt(A)
-    other = t2 + h * np.sqrt(A + 2.0 * B + C)
-    if other < best:
-        best = other
     delta = (t2 - t1) / h
     gap = C - delta * delta
-    if gap > 0.0:
-        cross = A * C - B * B
-        if cross < 0.0:
-            cross = 0.0
-        lam = (-B - delta * np.sqrt(cross / gap)) / C
-        if 0.0 < lam < 1.0:
-            q = A + 2.0 * B * lam + C * lam * lam
-            if q < 0.0:
-                q = 0.0
-            value = t1 + lam * (t2 - t1) + h * np.sqrt(q)
-            if value < best:
-                best = value
-    return best
+    if gap <= 0.0:
+        return np.inf
+    cross = A * C - B * B
+    if cross < 0.0:
+        cross = 0.0
+    lam = (-B - delta * np.sqrt(cross / gap)) / C
+    if not (0.0 < lam < 1.0):
+        return np.inf
+    q = A + 2.0 * B * lam + C * lam * lam
+    if q < 0.0:
+        q = 0.0
+    return t1 + lam * (t2 - t1) + h * np.sqrt(q)
 
 
 @numba.njit(cache=True)
@@ -544,7 +548,7 @@ def _heap_pop(heap, position, size, key):
 
 @numba.njit(cache=True)
 def _march(
-    T, metric, dual, blocked, near, shape, strides, h,
+    T, metric, dual, bound, blocked, near, shape, strides, h,
     offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc,
     eo_ptr, eo, to_ptr, to, tri_inverse, tri_n, seeds, relative_tolerance,
 ):
@@ -594,8 +598,15 @@ def _march(
             oj0 = float(offsets[j, 0])
             oj1 = float(offsets[j, 1])
             oj2 = float(offsets[j, 2]) if d == 3 else 0.0
-            Ajj = _quad(metric, x, oj0, oj1, oj2, d)
-            best = ty + h * np.sqrt(Ajj)
+            Ajj = -1.0  # computed when first needed
+            tx = T[x]
+            best = tx
+            bx = bound[x]
+            if ty + bx < best:
+                Ajj = _quad(metric, x, oj0, oj1, oj2, d)
+                vertex = ty + h * np.sqrt(Ajj)
+                if vertex < best:
+                    best = vertex
             # segments through y
             for r in range(eo_ptr[j], eo_ptr[j + 1]):
                 e = eo[r]
@@ -612,6 +623,9 @@ def _march(
                 tz = T[z]
                 if blocked[z] or tz == np.inf:
                     continue
+                # exact prune: the segment's value exceeds its lowest vertex by >= bound[x]
+                if (tz if tz < ty else ty) + bx >= best:
+                    continue
                 if check and not _piece_clear(ec, ec_ptr[e], ec_ptr[e + 1], x0, x1, x2, shape, strides, blocked, d):
                     continue
                 ok0 = float(offsets[k, 0])
@@ -620,9 +634,11 @@ def _march(
                 d0 = ok0 - oj0
                 d1 = ok1 - oj1
                 d2 = ok2 - oj2
+                if Ajj < 0.0:
+                    Ajj = _quad(metric, x, oj0, oj1, oj2, d)
                 B = _bilinear(metric, x, oj0, oj1, oj2, d0, d1, d2, d)
                 C = _quad(metric, x, d0, d1, d2, d)
-                value = _segment_value(ty, tz, Ajj, B, C, h)
+                value = _segment_interior(ty, tz, Ajj, B, C, h)
                 if value < best:
                     best = value
             # triangle interiors through y (3-D)
@@ -655,6 +671,13 @@ def _march(
                     else:
                         t2 = tk
                 if not usable:
+                    continue
+                low = t0
+                if t1 < low:
+                    low = t1
+                if t2 < low:
+                    low = t2
+                if low + bx >= best:
                     continue
                 if check and not _piece_clear(tc, tc_ptr[tri], tc_ptr[tri + 1], x0, x1, x2, shape, strides, blocked, d):
                     continue
@@ -689,11 +712,30 @@ def _march(
                         break
                 if inside:
                     best = mu
-            tx = T[x]
             if best < tx and (tx == np.inf or tx - best > relative_tolerance * tx):
                 T[x] = best
                 size = _heap_push_or_decrease(heap, position, size, T, x)
     return pops
+
+
+def _distance_bound(dual: np.ndarray, blocked: np.ndarray, d: int, inner_radius: float) -> np.ndarray:
+    """Per-cell lower bound of |v|_M over the stencil boundary (world units of T).
+
+    The boundary lies at Euclidean distance >= ``inner_radius`` from the centre, and
+    |v|_M >= |v| sqrt(lambda_min(M)) = |v| / sqrt(lambda_max(M^{-1})). lambda_max is
+    exact in 2-D; in 3-D it is bounded by the smaller of the trace and the largest
+    Gershgorin row sum.
+    """
+    if d == 2:
+        half_trace = 0.5 * (dual[:, 0] + dual[:, 2])
+        det = dual[:, 0] * dual[:, 2] - dual[:, 1] ** 2
+        largest = half_trace + np.sqrt(np.maximum(half_trace**2 - det, 0.0))
+    else:
+        xx, xy, xz, yy, yz, zz = (np.abs(dual[:, q]) for q in range(6))
+        rows = np.maximum(np.maximum(xx + xy + xz, xy + yy + yz), xz + yz + zz)
+        largest = np.minimum(dual[:, 0] + dual[:, 3] + dual[:, 5], rows)
+    largest = np.where(blocked | (largest <= 0), np.inf, largest)
+    return inner_radius / np.sqrt(largest)
 
 
 def riemannian_travel_time(
@@ -703,7 +745,7 @@ def riemannian_travel_time(
     blocked: np.ndarray | None = None,
     *,
     stencil_radius: int | None = None,
-    relative_tolerance: float = 1e-12,
+    relative_tolerance: float = 1e-8,
     return_pops: bool = False,
 ):
     r"""Arrival time of a wave from ``seed`` under a Riemannian metric.
@@ -787,8 +829,9 @@ def riemannian_travel_time(
         T[flat] = grid.resolution * np.sqrt(max(float(delta @ (0.5 * (m + m.T)) @ delta), 0.0))
         seeds.append(flat)
     seeds = np.asarray(seeds, dtype=np.int64)
+    bound = _distance_bound(dual, blocked_cells, d, grid.resolution * stencil["inner_radius"])
     pops = _march(
-        T, packed, dual, blocked_cells, near, shape, strides, float(grid.resolution),
+        T, packed, dual, bound, blocked_cells, near, shape, strides, float(grid.resolution),
         stencil["offsets"], stencil["edges"], stencil["triangles"],
         stencil["vc_ptr"], stencil["vc"], stencil["ec_ptr"], stencil["ec"],
         stencil["tc_ptr"], stencil["tc"], stencil["eo_ptr"], stencil["eo"],
@@ -799,3 +842,351 @@ def riemannian_travel_time(
     if return_pops:
         return T, int(pops)
     return T
+
+
+# ---------------------------------------------------------------------------
+# 4. Geodesics
+# ---------------------------------------------------------------------------
+
+
+def _gradient(T: np.ndarray, h: float) -> np.ndarray:
+    """Finite-difference gradient of T at the cell centres, shape T.shape + (d,).
+
+    Central differences where both neighbours are finite, one-sided where only one
+    is, zero where neither is or T itself is infinite.
+    """
+    d = T.ndim
+    gradient = np.zeros(T.shape + (d,))
+    finite = np.isfinite(T)
+    for axis in range(d):
+        padded = np.pad(T, [(1, 1) if a == axis else (0, 0) for a in range(d)], constant_values=np.inf)
+        forward = np.take(padded, np.arange(2, T.shape[axis] + 2), axis=axis)
+        backward = np.take(padded, np.arange(0, T.shape[axis]), axis=axis)
+        has_forward = np.isfinite(forward) & finite
+        has_backward = np.isfinite(backward) & finite
+        with np.errstate(invalid="ignore"):
+            central = (forward - backward) / (2.0 * h)
+            one_forward = (forward - T) / h
+            one_backward = (T - backward) / h
+        g = np.where(
+            has_forward & has_backward,
+            central,
+            np.where(has_forward, one_forward, np.where(has_backward, one_backward, 0.0)),
+        )
+        gradient[..., axis] = g
+    return gradient
+
+
+@numba.njit(cache=True)
+def _interpolate(field, valid, shape, strides, q, out):
+    """Multilinear interpolation of ``field`` (n_cells, m) at continuous index ``q``.
+
+    Corners that are not ``valid`` are left out and the weights renormalised. Returns
+    the total weight of the valid corners (0 when none).
+    """
+    d = q.shape[0]
+    m = field.shape[1]
+    for c in range(m):
+        out[c] = 0.0
+    base = np.empty(d, dtype=np.int64)
+    frac = np.empty(d)
+    for a in range(d):
+        b = int(np.floor(q[a]))
+        if b < 0:
+            b = 0
+            f = 0.0
+        elif b >= shape[a] - 1:
+            b = shape[a] - 1
+            f = 0.0
+        else:
+            f = q[a] - b
+        base[a] = b
+        frac[a] = f
+    total = 0.0
+    for corner in range(1 << d):
+        w = 1.0
+        flat = 0
+        inside = True
+        for a in range(d):
+            bit = (corner >> a) & 1
+            i = base[a] + bit
+            if i >= shape[a]:
+                inside = False
+                break
+            w *= frac[a] if bit else 1.0 - frac[a]
+            flat += i * strides[a]
+        if not inside or w <= 0.0 or not valid[flat]:
+            continue
+        total += w
+        for c in range(m):
+            out[c] += w * field[flat, c]
+    if total > 0.0:
+        for c in range(m):
+            out[c] /= total
+    return total
+
+
+@numba.njit(cache=True)
+def _cell_of(p, lower, h, shape, d, out):
+    for a in range(d):
+        i = int(np.floor((p[a] - lower[a]) / h))
+        if i < 0:
+            i = 0
+        elif i >= shape[a]:
+            i = shape[a] - 1
+        out[a] = i
+
+
+@numba.njit(cache=True)
+def _segment_free(p, q, lower, h, shape, strides, blocked, d):
+    """Whether the segment p→q stays out of blocked cells (checked every <= h/8)."""
+    length = 0.0
+    for a in range(d):
+        length += (q[a] - p[a]) ** 2
+    length = np.sqrt(length)
+    n = int(np.ceil(8.0 * length / h)) + 1
+    cell = np.empty(d, dtype=np.int64)
+    point = np.empty(d)
+    for s in range(n + 1):
+        f = s / n
+        for a in range(d):
+            point[a] = p[a] + f * (q[a] - p[a])
+        _cell_of(point, lower, h, shape, d, cell)
+        flat = 0
+        for a in range(d):
+            flat += cell[a] * strides[a]
+        if blocked[flat]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _descend(direction, T, blocked, shape, strides, lower, upper, h, start, goal, step, stop_radius, max_steps):
+    """Trace a path from ``start`` along the interpolated unit field ``direction``.
+
+    Each step moves ``step`` (world units). Where the interpolated direction is
+    missing or would enter a blocked cell, the step heads instead for the centre of
+    the free neighbouring cell (8 / 26 neighbours, corners not cut) with the lowest T
+    below the current cell's. Status: 0 reached the goal, 1 step cap, 2 stuck.
+    """
+    d = start.shape[0]
+    capacity = 1024
+    path = np.empty((capacity, d))
+    n = 0
+    p = start.copy()
+    path[0] = p
+    n = 1
+    valid = np.empty(T.shape[0], dtype=np.bool_)
+    for c in range(T.shape[0]):
+        valid[c] = (not blocked[c]) and T[c] < np.inf
+    v = np.empty(d)
+    candidate = np.empty(d)
+    cell = np.empty(d, dtype=np.int64)
+    other = np.empty(d, dtype=np.int64)
+    q = np.empty(d)
+    for it in range(max_steps):
+        distance = 0.0
+        for a in range(d):
+            distance += (p[a] - goal[a]) ** 2
+        if np.sqrt(distance) <= stop_radius and _segment_free(p, goal, lower, h, shape, strides, blocked, d):
+            if n + 1 > capacity:
+                grown = np.empty((2 * capacity, d))
+                grown[:n] = path[:n]
+                path = grown
+                capacity *= 2
+            path[n] = goal
+            return path[: n + 1], 0
+        for a in range(d):
+            q[a] = (p[a] - lower[a]) / h - 0.5
+        weight = _interpolate(direction, valid, shape, strides, q, v)
+        norm = 0.0
+        for a in range(d):
+            norm += v[a] * v[a]
+        norm = np.sqrt(norm)
+        moved = False
+        if weight > 0.0 and norm > 1e-12:
+            for a in range(d):
+                x = p[a] + step * v[a] / norm
+                candidate[a] = min(max(x, lower[a]), upper[a])
+            moved = _segment_free(p, candidate, lower, h, shape, strides, blocked, d)
+        if not moved:
+            # fallback: discrete descent towards the best free neighbouring cell
+            _cell_of(p, lower, h, shape, d, cell)
+            here = 0
+            for a in range(d):
+                here += cell[a] * strides[a]
+            best_value = T[here]
+            best = -1
+            for code in range(3**d):
+                rest = code
+                flat = 0
+                inside = True
+                zero = True
+                for a in range(d):
+                    offset = rest % 3 - 1
+                    rest //= 3
+                    other[a] = cell[a] + offset
+                    if offset != 0:
+                        zero = False
+                    if other[a] < 0 or other[a] >= shape[a]:
+                        inside = False
+                    flat += other[a] * strides[a]
+                if zero or not inside or not valid[flat]:
+                    continue
+                if T[flat] < best_value:
+                    # no corner cutting: every cell of the box spanned by the move is free
+                    free = True
+                    for sub in range(1 << d):
+                        f2 = 0
+                        for a in range(d):
+                            ca = cell[a] + (other[a] - cell[a]) * ((sub >> a) & 1)
+                            f2 += ca * strides[a]
+                        if blocked[f2]:
+                            free = False
+                            break
+                    if free:
+                        best_value = T[flat]
+                        best = flat
+            if best < 0:
+                return path[:n], 2
+            rest = best
+            norm = 0.0
+            for a in range(d):
+                i = rest // strides[a]
+                rest -= i * strides[a]
+                v[a] = lower[a] + (i + 0.5) * h - p[a]
+                norm += v[a] * v[a]
+            norm = np.sqrt(norm)
+            length = step if step < norm else norm
+            for a in range(d):
+                candidate[a] = p[a] + length * v[a] / norm
+        if n + 1 > capacity:
+            grown = np.empty((2 * capacity, d))
+            grown[:n] = path[:n]
+            path = grown
+            capacity *= 2
+        for a in range(d):
+            p[a] = candidate[a]
+        path[n] = p
+        n += 1
+    return path[:n], 1
+
+
+def geodesic_path(
+    T: np.ndarray,
+    metric: np.ndarray,
+    grid: Grid,
+    start,
+    goal,
+    step: float | None = None,
+    *,
+    stop_radius: float | None = None,
+    max_steps: int | None = None,
+    blocked: np.ndarray | None = None,
+) -> np.ndarray:
+    r"""Path from ``start`` to ``goal`` along the geodesics of the metric.
+
+    Descends along :math:`-M^{-1}\nabla T` (the direction in which ``T`` drops
+    fastest per unit of *metric* length; :math:`-\nabla T` would cut across the
+    anisotropy): the field is computed at the cell centres (finite differences of
+    ``T``), interpolated multilinearly at each point (blocked / unreached cells left
+    out), normalised, and followed in steps of fixed Euclidean length ``step``. Where
+    the field is missing or a step would enter a blocked cell, the step heads for the
+    free neighbouring cell with the lowest ``T`` instead (a discrete descent, corners
+    not cut). Once the path is within ``stop_radius`` of the goal, the goal itself is
+    appended: the last point is ``goal`` exactly.
+
+    Parameters
+    ----------
+    T : array, shape grid.shape
+        Arrival time from ``goal`` (:func:`riemannian_travel_time`).
+    metric : array, shape grid.shape + (d, d)
+        The metric ``T`` was computed with; non-finite cells are blocked.
+    grid : Grid
+    start, goal : array, shape (d,)
+        World units, inside the grid.
+    step : float, optional
+        Arc length between consecutive points, world units; default ``0.1 * h``.
+    stop_radius : float, optional
+        Distance to the goal at which the descent ends; default ``h``.
+    max_steps : int, optional
+        Step cap. The default allows twice the longest path the metric permits for
+        ``T(start)``: a path of metric length ``T`` has Euclidean length at most
+        :math:`T / \sqrt{\min_x \lambda_{\min}(M(x))}`, plus ten cells.
+    blocked : bool array, shape grid.shape, optional
+        Further cells the path must not enter.
+
+    Returns
+    -------
+    path : array, shape (m, d)
+        World units; ``path[0]`` is ``start``, ``path[-1]`` is ``goal``.
+
+    Raises
+    ------
+    NoPathError
+        If ``T`` at the start is infinite (the start is blocked or cut off from the
+        goal), or the descent is stuck or exceeds ``max_steps``.
+    """
+    d = grid.ndim
+    T = np.asarray(grid.check_shape(T, "T"), dtype=float)
+    metric = np.asarray(metric, dtype=float)
+    if metric.shape != grid.shape + (d, d):
+        raise ValueError(f"metric must have shape {grid.shape + (d, d)}, got {metric.shape}")
+    start = grid.check_inside(start, "start")[0]
+    goal = grid.check_inside(goal, "goal")[0]
+    h = float(grid.resolution)
+    step = 0.1 * h if step is None else float(step)
+    stop_radius = h if stop_radius is None else float(stop_radius)
+    if not (step > 0 and np.isfinite(step)):
+        raise ValueError(f"step must be a positive length, got {step}")
+    if not (stop_radius >= step):
+        raise ValueError(f"stop_radius ({stop_radius}) must be at least one step ({step})")
+    packed, dual, blocked_cells = _packed_metric(metric, d)
+    if blocked is not None:
+        blocked_cells |= grid.check_shape(blocked, "blocked").astype(bool).reshape(-1)
+    start_cell = tuple(int(c) for c in grid.cell_of(start)[0])
+    if blocked_cells.reshape(grid.shape)[start_cell] or not np.isfinite(T[start_cell]):
+        raise NoPathError(
+            f"no path from start {start.tolist()}: its cell {start_cell} is blocked or "
+            "not reached by the wave from the goal (T is infinite)"
+        )
+    gradient = _gradient(np.where(blocked_cells.reshape(grid.shape), np.inf, T), h).reshape(-1, d)
+    # descent direction -M^{-1} grad T, per cell
+    if d == 2:
+        direction = -np.stack(
+            [dual[:, 0] * gradient[:, 0] + dual[:, 1] * gradient[:, 1],
+             dual[:, 1] * gradient[:, 0] + dual[:, 2] * gradient[:, 1]], axis=1)
+        largest = _distance_bound(dual, blocked_cells, 2, 1.0) ** -2
+    else:
+        direction = -np.stack(
+            [dual[:, 0] * gradient[:, 0] + dual[:, 1] * gradient[:, 1] + dual[:, 2] * gradient[:, 2],
+             dual[:, 1] * gradient[:, 0] + dual[:, 3] * gradient[:, 1] + dual[:, 4] * gradient[:, 2],
+             dual[:, 2] * gradient[:, 0] + dual[:, 4] * gradient[:, 1] + dual[:, 5] * gradient[:, 2]],
+            axis=1)
+        largest = _distance_bound(dual, blocked_cells, 3, 1.0) ** -2
+    if max_steps is None:
+        # largest = an upper bound of lambda_max(M^{-1}) per cell (inf where blocked)
+        widest = float(np.max(np.where(np.isfinite(largest), largest, 0.0)))
+        T_start = float(T[start_cell])
+        longest = T_start * np.sqrt(widest) + 10.0 * h
+        max_steps = int(np.ceil(2.0 * longest / step)) + 10
+    shape = np.asarray(grid.shape, dtype=np.int64)
+    strides = np.asarray([int(np.prod(grid.shape[a + 1:])) for a in range(d)], dtype=np.int64)
+    upper = grid.upper - 1e-9 * h
+    lower = grid.lower + 1e-9 * h
+    path, status = _descend(
+        np.ascontiguousarray(direction), T.reshape(-1), blocked_cells, shape, strides,
+        grid.lower.astype(float), upper, h, np.clip(start, lower, upper), goal, step, stop_radius, int(max_steps),
+    )
+    if status == 1:
+        raise NoPathError(
+            f"the descent from {start.tolist()} did not reach the goal within {max_steps} steps "
+            f"of {step:g} (ended {np.linalg.norm(path[-1] - goal):.3g} from the goal)"
+        )
+    if status == 2:
+        raise NoPathError(
+            f"the descent from {start.tolist()} got stuck at {path[-1].tolist()}, "
+            f"{np.linalg.norm(path[-1] - goal):.3g} from the goal: no free neighbouring cell has a lower T"
+        )
+    path[0] = start
+    return path
