@@ -38,12 +38,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary on stdout")
     parser.add_argument(
         "--sweep", action="store_true",
-        help="instead of the benchmark, sweep sat x aoi for FML (Algorithm 1) on the given shapes "
-        "(default Angle CShape GShape Sine WShape) and write a heat map of mean SEA",
+        help="instead of the benchmark, sweep sat x aoi of FML (Algorithm 1, no auto-learning) on the "
+        "given shapes (default Angle CShape GShape Sine WShape) and write a heat map of mean SEA",
     )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from fml_drake import lasa
 
     shapes = _shape_list(args.shapes)
@@ -52,12 +54,14 @@ def run(args: argparse.Namespace) -> int:
             lasa.check_shape_names(shapes)
         methods = _shape_list(args.methods)
         if args.sweep:
-            table = lasa.run_sweep(
-                shapes=shapes if shapes is not None else lasa.SWEEP_SHAPES,
-                out_dir=args.out, workers=args.workers, progress=not args.quiet,
-            )  # fmt: skip
-            if not args.quiet:
-                print(f"sweep: best mean SEA {float(table.min()):.1f} mm²; wrote {args.out}/sweep/")
+            for variant in lasa.SWEEP_VARIANTS:
+                table = lasa.run_sweep(
+                    shapes=shapes if shapes is not None else lasa.SWEEP_SHAPES,
+                    out_dir=args.out, variant=variant, workers=args.workers, progress=not args.quiet,
+                )  # fmt: skip
+                if not args.quiet:
+                    print(f"{variant}: lowest mean SEA {float(np.nanmin(table)):.1f} mm²; "
+                          f"wrote {args.out}/sweep/sweep_{variant}.csv and .png")  # fmt: skip
             return 0
         result = lasa.run_benchmark(
             shapes=shapes, out_dir=args.out, methods=methods, sat=args.sat, aoi_mm=args.aoi,

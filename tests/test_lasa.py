@@ -75,7 +75,7 @@ def test_vectorised_regression_equals_gmr_predict():
 
 def test_fml_variants_are_named_configurations():
     variants = mut.fml_variants()
-    assert variants["fml-paper"] == {"sat": 0.1, "aoi_mm": 5.0, "auto_learning": False}
+    assert variants["fml-paper"] == {"sat": 0.1, "aoi_mm": 5.0, "depth_scale": "max", "auto_learning": False}
     assert variants["fml-paper-auto"]["auto_learning"] is True
     assert set(mut.IMPROVED_VARIANTS) <= set(variants)
     assert mut.fml_variants(sat=0.2, aoi_mm=1.0)["fml-paper"]["sat"] == 0.2
@@ -185,11 +185,14 @@ def test_failing_peer_is_reported_not_dropped(tmp_path, monkeypatch):
 
 
 def test_sweep_writes_table_and_heat_map(tmp_path):
-    table = mut.run_sweep(["Line"], out_dir=tmp_path, sats=(0.05, 0.3), aois_mm=(1.0,), workers=1, progress=False)
-    assert table.shape == (2, 1) and np.all(np.isfinite(table))
-    lines = (tmp_path / "sweep" / "sweep_sea.csv").read_text().splitlines()
-    assert lines[0] == "sat,aoi_mm,mean_sea_mm2" and len(lines) == 3
-    assert (tmp_path / "sweep" / "sweep_sea.png").stat().st_size > 5_000
+    table = mut.run_sweep(["Line"], out_dir=tmp_path, sats=(0.05, 0.3), aois_mm=(1.0, 0.0), variant="fml-narrow",
+                          workers=1, progress=False)  # fmt: skip
+    assert table.shape == (2, 2) and np.all(np.isfinite(table[:, 0]))
+    assert np.all(np.isnan(table[:, 1]))  # aoi 0 is refused by the learner: a blank cell, not a crash
+    lines = (tmp_path / "sweep" / "sweep_fml-narrow.csv").read_text().splitlines()
+    assert lines[0] == "sat,aoi_mm,mean_sea_mm2" and len(lines) == 5
+    assert lines[2] == "0.05,0,"
+    assert (tmp_path / "sweep" / "sweep_fml-narrow.png").stat().st_size > 5_000
 
 
 def test_cli_reports_bad_shape_names(capsys):
