@@ -1,0 +1,127 @@
+"""Simulated kinesthetic teaching, the recorder and the demonstration file format."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from fml_drake.systems import teaching as mut
+from fml_drake.systems.demonstrations import Demonstrations, load_demonstrations, save_demonstrations
+from fml_drake.systems.scene import build_scene
+
+HOME_TOOL_W = np.array([0.2514, 0.93765, 1.07365])  # tool tip at the default scene's home pose
+
+
+def test_recorder_drops_repeated_points_and_samples_the_tool_path():
+    # the recorder only needs the plant's kinematics: the plant lives in its own diagram
+    _, scene = build_scene("default")
+    builder = DiagramBuilder()
+    q0 = scene.q_home
+    q1 = q0 + np.array([0.3, -0.2, 0.25, 0.1, -0.2, 0.4])
+    # still for 0.5 s, moving for 0.5 s, still for 0.5 s
+    breaks = [0.0, 0.5, 1.0, 1.5]
+    knots = np.stack([q0, q0, q1, q1], axis=1)
+    trajectory = PiecewisePolynomial.FirstOrderHold(breaks, knots)
+    source = builder.AddSystem(TrajectorySource(trajectory, output_derivative_order=1))
+    period = 0.02
+    dut = builder.AddSystem(mut.ToolPositionRecorder(plant=scene.plant, robot=scene.robot, base_frame=scene.base_frame,
+                                                     tool_frame=scene.tool_frame, period=period, repeat_tolerance=1e-6))
+    builder.Connect(source.get_output_port(), dut.GetInputPort("robot_state"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(1.5)
+    samples = dut.GetOutputPort("demonstration").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
+    times, points = samples[:, 0], samples[:, 1:]
+    # one sample for each still phase, one per period while moving: 76 sampling instants -> 1 + 25 + 1 kept
+    assert 24 <= len(points) <= 27
+    assert np.all(np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-6)
+    assert times[0] == 0.0 and np.all(np.diff(times) > 0)
+    assert np.all(times[1:] > 0.5 - 1e-9) and np.all(times <= 1.0 + period)
+    # every kept point is the tool position, in the base frame, at its sample time
+    context = scene.plant.CreateDefaultContext()
+    for t, p in zip(times, points):
+        scene.plant.SetPositions(context, trajectory.value(t).ravel())
+        expected = scene.plant.CalcRelativeTransform(context, scene.base_frame, scene.tool_frame).translation()
+        np.testing.assert_allclose(p, expected, atol=1e-12)
+
+
+def test_recorder_rejects_bad_parameters():
+    _, scene = build_scene("default")
+    with pytest.raises(ValueError, match="period must be a positive"):
+        mut.ToolPositionRecorder(plant=scene.plant, robot=scene.robot, base_frame=scene.base_frame,
+                                 tool_frame=scene.tool_frame, period=0.0)
+
+
+VIA = [HOME_TOOL_W + [0.0, 0.12, 0.02], HOME_TOOL_W + [0.04, 0.22, -0.08]]
+
+
+@pytest.fixture(scope="module")
+def demonstration():
+    return mut.teach("default", VIA, speed=0.12, period=0.02, tremor=0.002, seed=3)
+
+
+def test_recorded_points_lie_on_the_simulated_tool_path(demonstration):
+    r = demonstration
+    assert len(r.points_B) > 20
+    # samples are taken at plant steps, so each is (to rounding) a point of the tool trace
+    gaps = np.min(np.linalg.norm(r.points_W[:, None, :] - r.tool_trace_W[None, :, :], axis=2), axis=1)
+    assert gaps.max() < 1e-9
+    # base frame and world frame agree through X_WB
+    np.testing.assert_allclose(r.points_B @ r.X_WB[:3, :3].T + r.X_WB[:3, 3], r.points_W, atol=1e-12)
+    # the hand really pulled the tool to the last via-point (within the spring's lag)
+    assert np.linalg.norm(r.tool_trace_W[-1] - VIA[-1]) < 0.02
+    assert np.all(np.linalg.norm(np.diff(r.points_B, axis=0), axis=1) > 1e-4)
+
+
+def test_slower_teaching_records_more_points():
+    counts = [len(mut.teach("default", VIA, speed=v, period=0.02).points_B) for v in (0.06, 0.18)]
+    # the same path at a third of the speed takes about three times as long to draw
+    assert counts[0] > 2.0 * counts[1]
+
+
+def test_tremor_is_seeded():
+    a = mut.HandPath(np.vstack([HOME_TOOL_W, VIA]), speed=0.1, tremor=0.003, seed=5)
+    b = mut.HandPath(np.vstack([HOME_TOOL_W, VIA]), speed=0.1, tremor=0.003, seed=5)
+    c = mut.HandPath(np.vstack([HOME_TOOL_W, VIA]), speed=0.1, tremor=0.003, seed=6)
+    smooth = mut.HandPath(np.vstack([HOME_TOOL_W, VIA]), speed=0.1)
+    ts = np.linspace(0, a.duration, 50)
+    pa, pb, pc, ps = (np.array([h.position(t) for t in ts]) for h in (a, b, c, smooth))
+    np.testing.assert_array_equal(pa, pb)
+    assert np.abs(pa - pc).max() > 1e-4
+    assert 1e-4 < np.abs(pa - ps).max() <= 0.003 + 1e-12
+    np.testing.assert_allclose(ps[-1], VIA[-1])
+
+
+def test_hand_path_rejects_bad_input():
+    with pytest.raises(ValueError, match="teaching speed must be a positive"):
+        mut.HandPath(VIA, speed=0.0)
+    with pytest.raises(ValueError, match="at least two distinct points"):
+        mut.HandPath([VIA[0], VIA[0]], speed=0.1)
+
+
+def test_demonstration_file_round_trip(tmp_path, demonstration):
+    demos = Demonstrations(paths=[demonstration.points_B, demonstration.points_B[::2]],
+                           times=[demonstration.times, None], frame="base", X_WB=demonstration.X_WB)
+    path = save_demonstrations(tmp_path / "demos.csv", demos)
+    loaded = load_demonstrations(path)
+    assert loaded.frame == "base" and len(loaded.paths) == 2
+    np.testing.assert_allclose(loaded.paths[0], demos.paths[0], atol=1e-9)
+    np.testing.assert_allclose(loaded.times[0], demos.times[0], atol=1e-6)
+    assert loaded.times[1] is None
+    np.testing.assert_allclose(loaded.X_WB, demos.X_WB, atol=1e-11)
+    np.testing.assert_allclose(loaded.in_world()[0], demonstration.points_W, atol=1e-8)
+
+
+def test_demonstration_file_errors_name_the_line(tmp_path):
+    path = tmp_path / "bad.csv"
+    path.write_text("# fml_drake demonstrations, format 1\ndemo,t,x,y,z\n0,0.0,1,2,3\n0,0.1,1,two,3\n")
+    with pytest.raises(ValueError, match=r"bad.csv:4: not numbers"):
+        load_demonstrations(path)
+    path.write_text("demo,t,x,y\n")
+    with pytest.raises(ValueError, match="expected the header"):
+        load_demonstrations(path)
+    path.write_text("# frame: base\ndemo,t,x,y,z\n0,,1,2,3\n0,,1,2,4\n")
+    with pytest.raises(ValueError, match="carry no X_WB"):
+        load_demonstrations(path).in_world()
