@@ -1271,6 +1271,8 @@ def _map_jobs(function, jobs: Sequence, workers: int, progress: bool, descriptio
         else:
             import multiprocessing
 
+            # fork: a worker starts in milliseconds with numba's compiled kernels
+            # already loaded (spawn and forkserver cost ~5 s more per run here).
             context = multiprocessing.get_context("fork")
             with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
                 futures = {pool.submit(function, job): index for index, job in enumerate(jobs)}
