@@ -454,23 +454,24 @@ def _segment_interior(t1, t2, A, B, C, h):
 
     ``A, B, C`` are e1ᵀMe1, e1ᵀM(e2-e1), (e2-e1)ᵀM(e2-e1) in index units. The objective
     is convex; its stationary point solves B + Cλ = -δ sqrt(q(λ)) with δ = (t2-t1)/h.
-    Returns ``inf`` when the minimum over the closed segment is at an end point (the
-    end points are the vertex candidates, evaluated on their own).
+    Returns ``(inf, -1)`` when the minimum over the closed segment is at an end point
+    (the end points are the vertex candidates, evaluated on their own), else
+    ``(value, λ)``.
     """
     delta = (t2 - t1) / h
     gap = C - delta * delta
     if gap <= 0.0:
-        return np.inf
+        return np.inf, -1.0
     cross = A * C - B * B
     if cross < 0.0:
         cross = 0.0
     lam = (-B - delta * np.sqrt(cross / gap)) / C
     if not (0.0 < lam < 1.0):
-        return np.inf
+        return np.inf, -1.0
     q = A + 2.0 * B * lam + C * lam * lam
     if q < 0.0:
         q = 0.0
-    return t1 + lam * (t2 - t1) + h * np.sqrt(q)
+    return t1 + lam * (t2 - t1) + h * np.sqrt(q), lam
 
 
 @numba.njit(cache=True)
@@ -547,8 +548,32 @@ def _heap_pop(heap, position, size, key):
 
 
 @numba.njit(cache=True)
+def _acute_cells(metric, offsets, edges, d):
+    """Cells whose stencil is acute for their metric: o_jᵀ M o_k >= 0 on every stencil edge.
+
+    On an acute stencil the semi-Lagrangian update is causal (its value exceeds every
+    neighbour value it interpolates), which lets the march skip work exactly.
+    """
+    n_cells = metric.shape[0]
+    out = np.zeros(n_cells, dtype=np.bool_)
+    for x in range(n_cells):
+        ok = True
+        for e in range(edges.shape[0]):
+            j = edges[e, 0]
+            k = edges[e, 1]
+            a2 = float(offsets[j, 2]) if d == 3 else 0.0
+            b2 = float(offsets[k, 2]) if d == 3 else 0.0
+            if _bilinear(metric, x, float(offsets[j, 0]), float(offsets[j, 1]), a2,
+                         float(offsets[k, 0]), float(offsets[k, 1]), b2, d) < 0.0:
+                ok = False
+                break
+        out[x] = ok
+    return out
+
+
+@numba.njit(cache=True)
 def _march(
-    T, metric, dual, bound, blocked, near, shape, strides, h,
+    T, metric, dual, bound, acute, blocked, near, shape, strides, h,
     offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc,
     eo_ptr, eo, to_ptr, to, tri_inverse, tri_n, seeds, relative_tolerance,
 ):
@@ -591,6 +616,9 @@ def _march(
                     continue
             x = y - flat_offsets[j]
             if blocked[x]:
+                continue
+            if acute[x] and T[x] <= ty:
+                # causal stencil at x: a piece through y can only give values above ty
                 continue
             check = near[x]
             if check and not _piece_clear(vc, vc_ptr[j], vc_ptr[j + 1], x0, x1, x2, shape, strides, blocked, d):
@@ -638,7 +666,7 @@ def _march(
                     Ajj = _quad(metric, x, oj0, oj1, oj2, d)
                 B = _bilinear(metric, x, oj0, oj1, oj2, d0, d1, d2, d)
                 C = _quad(metric, x, d0, d1, d2, d)
-                value = _segment_interior(ty, tz, Ajj, B, C, h)
+                value, _ = _segment_interior(ty, tz, Ajj, B, C, h)
                 if value < best:
                     best = value
             # triangle interiors through y (3-D)
@@ -745,7 +773,7 @@ def riemannian_travel_time(
     blocked: np.ndarray | None = None,
     *,
     stencil_radius: int | None = None,
-    relative_tolerance: float = 1e-8,
+    relative_tolerance: float = 1e-6,
     return_pops: bool = False,
 ):
     r"""Arrival time of a wave from ``seed`` under a Riemannian metric.
@@ -830,8 +858,9 @@ def riemannian_travel_time(
         seeds.append(flat)
     seeds = np.asarray(seeds, dtype=np.int64)
     bound = _distance_bound(dual, blocked_cells, d, grid.resolution * stencil["inner_radius"])
+    acute = _acute_cells(packed, stencil["offsets"], stencil["edges"], d)
     pops = _march(
-        T, packed, dual, bound, blocked_cells, near, shape, strides, float(grid.resolution),
+        T, packed, dual, bound, acute, blocked_cells, near, shape, strides, float(grid.resolution),
         stencil["offsets"], stencil["edges"], stencil["triangles"],
         stencil["vc_ptr"], stencil["vc"], stencil["ec_ptr"], stencil["ec"],
         stencil["tc_ptr"], stencil["tc"], stencil["eo_ptr"], stencil["eo"],
@@ -961,29 +990,176 @@ def _segment_free(p, q, lower, h, shape, strides, blocked, d):
 
 
 @numba.njit(cache=True)
-def _descend(direction, T, blocked, shape, strides, lower, upper, h, start, goal, step, stop_radius, max_steps):
-    """Trace a path from ``start`` along the interpolated unit field ``direction``.
+def _cell_direction(
+    x, T, metric, dual, blocked, near, shape, strides, h, seed_index,
+    offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc, tri_inverse, tri_n, out,
+):
+    """Unit direction, at the centre of cell ``x``, of the minimiser of its update.
 
-    Each step moves ``step`` (world units). Where the interpolated direction is
-    missing or would enter a blocked cell, the step heads instead for the centre of
-    the free neighbouring cell (8 / 26 neighbours, corners not cut) with the lowest T
-    below the current cell's. Status: 0 reached the goal, 1 step cap, 2 stuck.
+    The semi-Lagrangian update picks the point y* of the stencil boundary from which
+    the wave reached x; x → y* is the discrete characteristic, the direction in which
+    T drops fastest per unit of metric length (the discrete -M^{-1} grad T). Cells that
+    took their value from the seed (and the seed cells) point at the seed itself.
+    Writes ``out`` (d,); returns False if no usable piece exists.
+    """
+    d = offsets.shape[1]
+    n_off = offsets.shape[0]
+    c = np.zeros(3, dtype=np.int64)
+    rest = x
+    for a in range(d):
+        c[a] = rest // strides[a]
+        rest -= c[a] * strides[a]
+    tx = T[x]
+    check = near[x]
+    best = np.inf
+    v0 = 0.0
+    v1 = 0.0
+    v2 = 0.0
+    usable = np.zeros(n_off, dtype=np.bool_)
+    values = np.full(n_off, np.inf)
+    for k in range(n_off):
+        inside = True
+        for a in range(d):
+            z = c[a] + offsets[k, a]
+            if z < 0 or z >= shape[a]:
+                inside = False
+        if not inside:
+            continue
+        z = x + flat_offsets[k]
+        if blocked[z] or T[z] == np.inf:
+            continue
+        if check and not _piece_clear(vc, vc_ptr[k], vc_ptr[k + 1], c[0], c[1], c[2], shape, strides, blocked, d):
+            continue
+        usable[k] = True
+        values[k] = T[z]
+        o2 = float(offsets[k, 2]) if d == 3 else 0.0
+        value = T[z] + h * np.sqrt(_quad(metric, x, float(offsets[k, 0]), float(offsets[k, 1]), o2, d))
+        if value < best:
+            best = value
+            v0 = float(offsets[k, 0])
+            v1 = float(offsets[k, 1])
+            v2 = o2
+    for e in range(edges.shape[0]):
+        j = edges[e, 0]
+        k = edges[e, 1]
+        if not (usable[j] and usable[k]):
+            continue
+        if check and not _piece_clear(ec, ec_ptr[e], ec_ptr[e + 1], c[0], c[1], c[2], shape, strides, blocked, d):
+            continue
+        oj0 = float(offsets[j, 0])
+        oj1 = float(offsets[j, 1])
+        oj2 = float(offsets[j, 2]) if d == 3 else 0.0
+        d0 = float(offsets[k, 0]) - oj0
+        d1 = float(offsets[k, 1]) - oj1
+        d2 = (float(offsets[k, 2]) - oj2) if d == 3 else 0.0
+        A = _quad(metric, x, oj0, oj1, oj2, d)
+        B = _bilinear(metric, x, oj0, oj1, oj2, d0, d1, d2, d)
+        C = _quad(metric, x, d0, d1, d2, d)
+        value, lam = _segment_interior(values[j], values[k], A, B, C, h)
+        if value < best:
+            best = value
+            v0 = oj0 + lam * d0
+            v1 = oj1 + lam * d1
+            v2 = oj2 + lam * d2
+    for tri in range(triangles.shape[0]):
+        i0 = triangles[tri, 0]
+        i1 = triangles[tri, 1]
+        i2 = triangles[tri, 2]
+        if not (usable[i0] and usable[i1] and usable[i2]):
+            continue
+        if check and not _piece_clear(tc, tc_ptr[tri], tc_ptr[tri + 1], c[0], c[1], c[2], shape, strides, blocked, d):
+            continue
+        inv = tri_inverse[tri]
+        t0 = values[i0]
+        t1 = values[i1]
+        t2 = values[i2]
+        w0 = inv[0, 0] * t0 + inv[1, 0] * t1 + inv[2, 0] * t2
+        w1 = inv[0, 1] * t0 + inv[1, 1] * t1 + inv[2, 1] * t2
+        w2 = inv[0, 2] * t0 + inv[1, 2] * t1 + inv[2, 2] * t2
+        n0 = tri_n[tri, 0]
+        n1 = tri_n[tri, 1]
+        n2 = tri_n[tri, 2]
+        qa = _quad(dual, x, n0, n1, n2, d)
+        qb = _bilinear(dual, x, n0, n1, n2, w0, w1, w2, d)
+        qc = _quad(dual, x, w0, w1, w2, d) - h * h
+        disc = qb * qb - qa * qc
+        if disc < 0.0:
+            continue
+        mu = (qb + np.sqrt(disc)) / qa
+        if mu >= best:
+            continue
+        g0 = mu * n0 - w0
+        g1 = mu * n1 - w1
+        g2 = mu * n2 - w2
+        u0 = dual[x, 0] * g0 + dual[x, 1] * g1 + dual[x, 2] * g2
+        u1 = dual[x, 1] * g0 + dual[x, 3] * g1 + dual[x, 4] * g2
+        u2 = dual[x, 2] * g0 + dual[x, 4] * g1 + dual[x, 5] * g2
+        inside = True
+        for v in range(3):
+            if inv[v, 0] * u0 + inv[v, 1] * u1 + inv[v, 2] * u2 < 0.0:
+                inside = False
+        if inside:
+            best = mu
+            v0 = u0
+            v1 = u1
+            v2 = u2
+    if best > tx * (1.0 + 1e-9) + 1e-300 or best == np.inf:
+        # the cell's value came from the seed, not from a stencil piece
+        v0 = seed_index[0] - c[0]
+        v1 = seed_index[1] - c[1]
+        v2 = (seed_index[2] - c[2]) if d == 3 else 0.0
+    norm = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    if norm == 0.0:
+        return False
+    out[0] = v0 / norm
+    out[1] = v1 / norm
+    if d == 3:
+        out[2] = v2 / norm
+    return True
+
+
+@numba.njit(cache=True)
+def _descend(
+    field, known, T, metric, dual, blocked, near, shape, strides, lower, upper, h, seed_index,
+    offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc, tri_inverse, tri_n,
+    start, goal, step, stop_radius, max_steps, patience,
+):
+    """Trace a path from ``start`` along the interpolated unit direction field.
+
+    ``field`` (n_cells, d) holds per-cell unit directions; where ``known`` is False and
+    the field is a characteristic field (``known`` all False on entry), cells are
+    filled on first use by :func:`_cell_direction`; a precomputed field (``known``
+    True where valid) is used as given. Each step moves ``step`` (world units). If a
+    step would enter a blocked cell, the direction is missing, or the path has not
+    reached a cell of lower T for ``patience`` steps, the path heads instead for the
+    centre of the reachable free cell within the stencil with the lowest T below the
+    current cell's (a discrete descent, obstacles' corners not cut), then resumes.
+    Status: 0 reached the goal, 1 step cap, 2 stuck.
     """
     d = start.shape[0]
+    lazy = not known.any()
     capacity = 1024
     path = np.empty((capacity, d))
-    n = 0
     p = start.copy()
     path[0] = p
     n = 1
-    valid = np.empty(T.shape[0], dtype=np.bool_)
+    usable = np.empty(T.shape[0], dtype=np.bool_)
     for c in range(T.shape[0]):
-        valid[c] = (not blocked[c]) and T[c] < np.inf
+        usable[c] = (not blocked[c]) and T[c] < np.inf
     v = np.empty(d)
     candidate = np.empty(d)
     cell = np.empty(d, dtype=np.int64)
-    other = np.empty(d, dtype=np.int64)
     q = np.empty(d)
+    target = np.empty(d)
+    has_target = False
+    base = np.empty(d, dtype=np.int64)
+    reach = 0
+    for k in range(offsets.shape[0]):
+        for a in range(d):
+            if abs(offsets[k, a]) > reach:
+                reach = abs(offsets[k, a])
+    lowest = np.inf
+    since_lower = 0
     for it in range(max_steps):
         distance = 0.0
         for a in range(d):
@@ -996,70 +1172,98 @@ def _descend(direction, T, blocked, shape, strides, lower, upper, h, start, goal
                 capacity *= 2
             path[n] = goal
             return path[: n + 1], 0
+        _cell_of(p, lower, h, shape, d, cell)
+        here = 0
         for a in range(d):
-            q[a] = (p[a] - lower[a]) / h - 0.5
-        weight = _interpolate(direction, valid, shape, strides, q, v)
-        norm = 0.0
-        for a in range(d):
-            norm += v[a] * v[a]
-        norm = np.sqrt(norm)
+            here += cell[a] * strides[a]
+        if T[here] < lowest:
+            lowest = T[here]
+            since_lower = 0
+        else:
+            since_lower += 1
         moved = False
-        if weight > 0.0 and norm > 1e-12:
+        if not has_target and since_lower <= patience:
             for a in range(d):
-                x = p[a] + step * v[a] / norm
-                candidate[a] = min(max(x, lower[a]), upper[a])
-            moved = _segment_free(p, candidate, lower, h, shape, strides, blocked, d)
-        if not moved:
-            # fallback: discrete descent towards the best free neighbouring cell
-            _cell_of(p, lower, h, shape, d, cell)
-            here = 0
+                q[a] = (p[a] - lower[a]) / h - 0.5
+            if lazy:
+                # fill the corners' directions on first use
+                for a in range(d):
+                    b = int(np.floor(q[a]))
+                    base[a] = min(max(b, 0), shape[a] - 1)
+                for corner in range(1 << d):
+                    flat = 0
+                    inside = True
+                    for a in range(d):
+                        i = base[a] + ((corner >> a) & 1)
+                        if i >= shape[a]:
+                            inside = False
+                        flat += i * strides[a]
+                    if inside and usable[flat] and not known[flat]:
+                        known[flat] = _cell_direction(
+                            flat, T, metric, dual, blocked, near, shape, strides, h, seed_index,
+                            offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc,
+                            tri_inverse, tri_n, field[flat],
+                        )
+            weight = _interpolate(field, known, shape, strides, q, v)
+            norm = 0.0
             for a in range(d):
-                here += cell[a] * strides[a]
+                norm += v[a] * v[a]
+            norm = np.sqrt(norm)
+            if weight > 0.0 and norm > 1e-9:
+                for a in range(d):
+                    x = p[a] + step * v[a] / norm
+                    candidate[a] = min(max(x, lower[a]), upper[a])
+                moved = _segment_free(p, candidate, lower, h, shape, strides, blocked, d)
+        if not moved and not has_target:
+            # discrete descent: the free cell within reach with the lowest T below here's
             best_value = T[here]
             best = -1
-            for code in range(3**d):
+            width = 2 * reach + 1
+            total = 1
+            for a in range(d):
+                total *= width
+            for code in range(total):
                 rest = code
                 flat = 0
                 inside = True
-                zero = True
                 for a in range(d):
-                    offset = rest % 3 - 1
-                    rest //= 3
-                    other[a] = cell[a] + offset
-                    if offset != 0:
-                        zero = False
-                    if other[a] < 0 or other[a] >= shape[a]:
+                    i = cell[a] + rest % width - reach
+                    rest //= width
+                    if i < 0 or i >= shape[a]:
                         inside = False
-                    flat += other[a] * strides[a]
-                if zero or not inside or not valid[flat]:
+                    flat += i * strides[a]
+                if not inside or not usable[flat] or T[flat] >= best_value:
                     continue
-                if T[flat] < best_value:
-                    # no corner cutting: every cell of the box spanned by the move is free
-                    free = True
-                    for sub in range(1 << d):
-                        f2 = 0
-                        for a in range(d):
-                            ca = cell[a] + (other[a] - cell[a]) * ((sub >> a) & 1)
-                            f2 += ca * strides[a]
-                        if blocked[f2]:
-                            free = False
-                            break
-                    if free:
-                        best_value = T[flat]
-                        best = flat
+                rest = flat
+                for a in range(d):
+                    i = rest // strides[a]
+                    rest -= i * strides[a]
+                    target[a] = lower[a] + (i + 0.5) * h
+                if _segment_free(p, target, lower, h, shape, strides, blocked, d):
+                    best_value = T[flat]
+                    best = flat
             if best < 0:
                 return path[:n], 2
             rest = best
-            norm = 0.0
             for a in range(d):
                 i = rest // strides[a]
                 rest -= i * strides[a]
-                v[a] = lower[a] + (i + 0.5) * h - p[a]
+                target[a] = lower[a] + (i + 0.5) * h
+            has_target = True
+        if has_target:
+            norm = 0.0
+            for a in range(d):
+                v[a] = target[a] - p[a]
                 norm += v[a] * v[a]
             norm = np.sqrt(norm)
-            length = step if step < norm else norm
-            for a in range(d):
-                candidate[a] = p[a] + length * v[a] / norm
+            if norm <= step:
+                for a in range(d):
+                    candidate[a] = target[a]
+                has_target = False
+                since_lower = 0
+            else:
+                for a in range(d):
+                    candidate[a] = p[a] + step * v[a] / norm
         if n + 1 > capacity:
             grown = np.empty((2 * capacity, d))
             grown[:n] = path[:n]
@@ -1080,21 +1284,34 @@ def geodesic_path(
     goal,
     step: float | None = None,
     *,
+    direction: str = "characteristic",
+    stencil_radius: int | None = None,
     stop_radius: float | None = None,
     max_steps: int | None = None,
     blocked: np.ndarray | None = None,
 ) -> np.ndarray:
     r"""Path from ``start`` to ``goal`` along the geodesics of the metric.
 
-    Descends along :math:`-M^{-1}\nabla T` (the direction in which ``T`` drops
-    fastest per unit of *metric* length; :math:`-\nabla T` would cut across the
-    anisotropy): the field is computed at the cell centres (finite differences of
-    ``T``), interpolated multilinearly at each point (blocked / unreached cells left
-    out), normalised, and followed in steps of fixed Euclidean length ``step``. Where
-    the field is missing or a step would enter a blocked cell, the step heads for the
-    free neighbouring cell with the lowest ``T`` instead (a discrete descent, corners
-    not cut). Once the path is within ``stop_radius`` of the goal, the goal itself is
-    appended: the last point is ``goal`` exactly.
+    The path descends along :math:`-M^{-1}\nabla T`, the direction in which ``T``
+    drops fastest per unit of *metric* length (:math:`-\nabla T` would cut across
+    the anisotropy). Two ways to get that direction at the cell centres:
+
+    - ``"characteristic"`` (default): the minimiser of each cell's semi-Lagrangian
+      update, i.e. the point of the stencil boundary the wave came from — the
+      discrete :math:`-M^{-1}\nabla T`, exactly consistent with the solver, and
+      robust where ``T`` has kinks (a tube one or two cells wide). Computed lazily,
+      only for the cells the path passes.
+    - ``"gradient"``: :math:`-M^{-1}\nabla T` with ``\nabla T`` from central
+      differences (one-sided beside blocked / unreached cells). Finite differences
+      across a thin tube's edge mix in the slow outside, so prefer the default there.
+
+    The unit directions are interpolated multilinearly at each point (blocked and
+    unreached cells left out) and followed in steps of fixed Euclidean length
+    ``step``. If a step would enter a blocked cell, the direction is missing, or the
+    path has not entered a cell of lower ``T`` for a while (``4 h / step`` steps), it
+    heads for the reachable free cell nearby with the lowest ``T`` instead (a discrete
+    descent that cannot cycle), then resumes. Once within ``stop_radius`` of the goal,
+    the goal itself is appended: the last point is ``goal`` exactly.
 
     Parameters
     ----------
@@ -1104,22 +1321,27 @@ def geodesic_path(
         The metric ``T`` was computed with; non-finite cells are blocked.
     grid : Grid
     start, goal : array, shape (d,)
-        World units, inside the grid.
+        World units, inside the grid; ``goal`` is the seed ``T`` was computed from.
     step : float, optional
         Arc length between consecutive points, world units; default ``0.1 * h``.
+    direction : {"characteristic", "gradient"}
+        How the descent direction is computed (see above).
+    stencil_radius : int, optional
+        The stencil ``T`` was solved with (same default as the solver).
     stop_radius : float, optional
         Distance to the goal at which the descent ends; default ``h``.
     max_steps : int, optional
         Step cap. The default allows twice the longest path the metric permits for
-        ``T(start)``: a path of metric length ``T`` has Euclidean length at most
-        :math:`T / \sqrt{\min_x \lambda_{\min}(M(x))}`, plus ten cells.
+        ``T(start)`` — a path of metric length ``T`` is at most
+        :math:`T \sqrt{\max_x \lambda_{\max}(M(x)^{-1})}` long — plus ten cells.
     blocked : bool array, shape grid.shape, optional
         Further cells the path must not enter.
 
     Returns
     -------
     path : array, shape (m, d)
-        World units; ``path[0]`` is ``start``, ``path[-1]`` is ``goal``.
+        World units; ``path[0]`` is ``start``, ``path[-1]`` is ``goal``; consecutive
+        points ``step`` apart except the last pair (at most ``stop_radius``).
 
     Raises
     ------
@@ -1132,6 +1354,8 @@ def geodesic_path(
     metric = np.asarray(metric, dtype=float)
     if metric.shape != grid.shape + (d, d):
         raise ValueError(f"metric must have shape {grid.shape + (d, d)}, got {metric.shape}")
+    if direction not in ("characteristic", "gradient"):
+        raise ValueError(f"direction must be 'characteristic' or 'gradient', got {direction!r}")
     start = grid.check_inside(start, "start")[0]
     goal = grid.check_inside(goal, "goal")[0]
     h = float(grid.resolution)
@@ -1141,6 +1365,9 @@ def geodesic_path(
         raise ValueError(f"step must be a positive length, got {step}")
     if not (stop_radius >= step):
         raise ValueError(f"stop_radius ({stop_radius}) must be at least one step ({step})")
+    if stencil_radius is None:
+        stencil_radius = 2 if d == 2 else 1
+    stencil = _stencil(d, int(stencil_radius))
     packed, dual, blocked_cells = _packed_metric(metric, d)
     if blocked is not None:
         blocked_cells |= grid.check_shape(blocked, "blocked").astype(bool).reshape(-1)
@@ -1150,33 +1377,38 @@ def geodesic_path(
             f"no path from start {start.tolist()}: its cell {start_cell} is blocked or "
             "not reached by the wave from the goal (T is infinite)"
         )
-    gradient = _gradient(np.where(blocked_cells.reshape(grid.shape), np.inf, T), h).reshape(-1, d)
-    # descent direction -M^{-1} grad T, per cell
-    if d == 2:
-        direction = -np.stack(
-            [dual[:, 0] * gradient[:, 0] + dual[:, 1] * gradient[:, 1],
-             dual[:, 1] * gradient[:, 0] + dual[:, 2] * gradient[:, 1]], axis=1)
-        largest = _distance_bound(dual, blocked_cells, 2, 1.0) ** -2
+    if direction == "gradient":
+        gradient = _gradient(np.where(blocked_cells.reshape(grid.shape), np.inf, T), h).reshape(-1, d)
+        field = -np.einsum("nij,nj->ni", _unpack(dual, d), gradient)
+        norm = np.linalg.norm(field, axis=1)
+        known = (norm > 0) & np.isfinite(T.reshape(-1)) & ~blocked_cells
+        field = np.where(known[:, None], field / np.where(known, norm, 1.0)[:, None], 0.0)
     else:
-        direction = -np.stack(
-            [dual[:, 0] * gradient[:, 0] + dual[:, 1] * gradient[:, 1] + dual[:, 2] * gradient[:, 2],
-             dual[:, 1] * gradient[:, 0] + dual[:, 3] * gradient[:, 1] + dual[:, 4] * gradient[:, 2],
-             dual[:, 2] * gradient[:, 0] + dual[:, 4] * gradient[:, 1] + dual[:, 5] * gradient[:, 2]],
-            axis=1)
-        largest = _distance_bound(dual, blocked_cells, 3, 1.0) ** -2
+        field = np.zeros((grid.size, d))
+        known = np.zeros(grid.size, dtype=bool)
     if max_steps is None:
-        # largest = an upper bound of lambda_max(M^{-1}) per cell (inf where blocked)
-        widest = float(np.max(np.where(np.isfinite(largest), largest, 0.0)))
-        T_start = float(T[start_cell])
-        longest = T_start * np.sqrt(widest) + 10.0 * h
+        free = ~blocked_cells
+        widest = float(np.max(_distance_bound(dual[free], blocked_cells[free], d, 1.0) ** -2.0))
+        longest = float(T[start_cell]) * np.sqrt(widest) + 10.0 * h
         max_steps = int(np.ceil(2.0 * longest / step)) + 10
+    if np.any(blocked_cells):
+        size = 2 * stencil["reach"] + 1
+        near = ndimage.maximum_filter(blocked_cells.reshape(grid.shape), size=size, mode="constant", cval=False).reshape(-1)
+    else:
+        near = np.zeros(grid.size, dtype=bool)
     shape = np.asarray(grid.shape, dtype=np.int64)
     strides = np.asarray([int(np.prod(grid.shape[a + 1:])) for a in range(d)], dtype=np.int64)
+    flat_offsets = stencil["offsets"] @ strides
     upper = grid.upper - 1e-9 * h
     lower = grid.lower + 1e-9 * h
+    patience = int(np.ceil(4.0 * h / step)) + 2
     path, status = _descend(
-        np.ascontiguousarray(direction), T.reshape(-1), blocked_cells, shape, strides,
-        grid.lower.astype(float), upper, h, np.clip(start, lower, upper), goal, step, stop_radius, int(max_steps),
+        field, known, np.ascontiguousarray(T.reshape(-1)), packed, dual, blocked_cells, near,
+        shape, strides, grid.lower.astype(float), upper, h, grid.to_index(goal)[0],
+        stencil["offsets"], flat_offsets, stencil["edges"], stencil["triangles"],
+        stencil["vc_ptr"], stencil["vc"], stencil["ec_ptr"], stencil["ec"], stencil["tc_ptr"], stencil["tc"],
+        stencil["tri_inverse"], stencil["tri_n"],
+        np.clip(start, lower, upper), goal, step, stop_radius, int(max_steps), patience,
     )
     if status == 1:
         raise NoPathError(
@@ -1186,7 +1418,16 @@ def geodesic_path(
     if status == 2:
         raise NoPathError(
             f"the descent from {start.tolist()} got stuck at {path[-1].tolist()}, "
-            f"{np.linalg.norm(path[-1] - goal):.3g} from the goal: no free neighbouring cell has a lower T"
+            f"{np.linalg.norm(path[-1] - goal):.3g} from the goal: no free cell nearby has a lower T"
         )
     path[0] = start
     return path
+
+
+def _unpack(packed: np.ndarray, d: int) -> np.ndarray:
+    """Full (n, d, d) tensors from the packed upper triangles."""
+    if d == 2:
+        xx, xy, yy = packed.T
+        return np.stack([np.stack([xx, xy], -1), np.stack([xy, yy], -1)], -2)
+    xx, xy, xz, yy, yz, zz = packed.T
+    return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], -2)
