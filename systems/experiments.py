@@ -46,6 +46,7 @@ experiment, never from its κ:
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import pathlib
 import time
@@ -77,8 +78,23 @@ TEACHING_TIME_STEP = 0.004  # s; the teaching results match 0.002 s to ~1e-6 m
 MAX_TOOL_SPEED = 0.25  # m/s where F = 1
 MAX_TOOL_ACCELERATION = 0.5  # m/s^2
 MAX_REPLANS = 3
-REGION_RADIUS = 0.06  # m, colliding region per colliding configuration (as the loop)
+# m: radius of the colliding region added round each colliding tool position (the loop uses
+# 6 cm; near a goal that is itself free that would swallow the goal); the start and the goal
+# keep a free ball of KEEP_FREE_RADIUS so a replan can still reach them.
+REGION_RADIUS = 0.03
+KEEP_FREE_RADIUS = 0.02
+START_BRANCHES = 5  # start configurations tried when the arm cannot reach the goal collision-free
+MAX_IK_ERROR = 0.005  # m: a joint path whose tool strays further from the plan is not executed
 EXPERIMENT_5_SEED = 5
+# How far Eq. 7 slows F round the obstacles:
+# "paper": F_o,sat is the paper's FM² map with saturation sat as a fraction of the largest
+#   obstacle distance d_max on the grid, F_o,sat = min(d / (sat d_max), 1); Eq. 7 then acts
+#   where F_o,sat < sat, i.e. within sat^2 d_max (about 5.6 cm here) of every obstacle, and
+#   F there falls below sat (which is how the paper's κ of 0.21 and 0.105 can be below sat).
+#   The learner's aoi-type obstacle map gives exactly that map there with
+#   obstacle_aoi = sat d_max (cells).
+# "core": the learner's default, obstacle_aoi = aoi (Eq. 7 acts within sat aoi = 1.25 cells).
+EQ7_MARGINS = ("paper", "core")
 
 
 @dataclass(frozen=True)
@@ -172,7 +188,7 @@ def _around_the_box() -> list:
 
 def _vertical_only() -> list:
     """Experiment 4: raising and lowering the tool at five places round the pedestal arm."""
-    places = [(1.30, 0.12), (1.12, 0.22), (1.06, 0.42), (1.20, 0.64), (1.52, 0.20)]
+    places = [(1.30, 0.12), (1.12, 0.22), (1.06, 0.42), (1.20, 0.64), (1.47, 0.22)]
     demos = []
     for i, (x, y) in enumerate(places):
         top, bottom = 1.08, 0.78
@@ -217,20 +233,19 @@ def experiment_demonstrations(number: int) -> list:
 
 
 # -- inverse kinematics for a tool position ---------------------------------------------------
-def solve_tool_position_ik(diagram, scene, p_W, *, R_WT=None, q_guess=None,
-                           tolerances=(0.0, 0.15, 0.3, 0.45, 0.6), min_distance: float = 0.01,
-                           attempts: int = 6, seed: int = 0):
-    """A collision-free joint configuration putting the tool tip at ``p_W``.
+def tool_position_configurations(diagram, scene, p_W, *, R_WT=None, q_guess=None,
+                                 tolerances=(0.0, 0.15, 0.3, 0.45, 0.6), min_distance: float = 0.01,
+                                 attempts: int = 16, seed: int = 0):
+    """Collision-free joint configurations putting the tool tip at ``p_W``, best first (a generator).
 
-    The tool orientation is kept within the first angle of ``tolerances`` (rad) from ``R_WT``
-    (default: the home pose's) for which a solution is found; the configuration stays near
-    ``q_guess`` (default home). Deterministic: extra initial guesses come from a seeded RNG.
-
-    Returns:
-        ``(q (6,), tolerance used)``.
-
-    Raises:
-        ValueError: no tolerance gives a solution (``p_W`` out of reach).
+    Yields ``(q (6,), tolerance)``: configurations whose tool orientation is within
+    ``tolerance`` (rad) of ``R_WT`` (default: the home pose's, tool pointing down), all those
+    found at the smallest tolerance first, each distinct from the ones before (another arm
+    branch; joint angles compared modulo 2 pi), each kept near ``q_guess`` (default home).
+    Each candidate is first solved without collision constraints (fast); if it comes closer
+    than ``min_distance`` to the scene or to the arm itself it is solved again from there
+    with a minimum-distance constraint. Deterministic: extra initial guesses come from a
+    seeded RNG.
     """
     from pydrake.math import RotationMatrix
     from pydrake.multibody.inverse_kinematics import InverseKinematics
@@ -239,25 +254,60 @@ def solve_tool_position_ik(diagram, scene, p_W, *, R_WT=None, q_guess=None,
     plant = scene.plant
     root_context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(root_context)
+    scene_graph_context = scene.scene_graph.GetMyContextFromRoot(root_context)
     if R_WT is None:
         R_WT = scene.tool_frame.CalcPoseInWorld(plant.CreateDefaultContext()).rotation()
     q_nominal = scene.q_home if q_guess is None else np.asarray(q_guess, dtype=float)
     p_W = np.asarray(p_W, dtype=float)
     rng = np.random.default_rng(seed)
-    guesses = [q_nominal, scene.q_home] + [q_nominal + rng.uniform(-1.2, 1.2, 6) for _ in range(attempts)]
+    guesses = [q_nominal, scene.q_home] + [q_nominal + rng.uniform(-np.pi, np.pi, 6) for _ in range(attempts)]
+
+    def solve(tolerance, guess, avoid_collisions):
+        ik = InverseKinematics(plant, plant_context)
+        ik.AddPositionConstraint(scene.tool_frame, np.zeros(3), plant.world_frame(), p_W - 1e-5, p_W + 1e-5)
+        ik.AddOrientationConstraint(plant.world_frame(), R_WT, scene.tool_frame, RotationMatrix(), tolerance)
+        if avoid_collisions:
+            ik.AddMinimumDistanceLowerBoundConstraint(min_distance)
+        program = ik.get_mutable_prog()
+        program.AddQuadraticErrorCost(np.eye(6), q_nominal, ik.q())
+        program.SetInitialGuess(ik.q(), guess)
+        result = Solve(program)
+        return np.asarray(result.GetSolution(ik.q())) if result.is_success() else None
+
+    def clear(q, margin):
+        plant.SetPositions(plant_context, scene.robot, q)
+        query = scene.scene_graph.get_query_output_port().Eval(scene_graph_context)
+        return all(pair.distance >= margin for pair in query.ComputeSignedDistancePairwiseClosestPoints(margin))
+
+    def distinct(q, others):
+        return all(np.max(np.abs(np.angle(np.exp(1j * (q - other))))) > 0.3 for other in others)
+
+    found = []
     for tolerance in tolerances:
         for guess in guesses:
-            ik = InverseKinematics(plant, plant_context)
-            ik.AddPositionConstraint(scene.tool_frame, np.zeros(3), plant.world_frame(), p_W - 1e-5, p_W + 1e-5)
-            ik.AddOrientationConstraint(plant.world_frame(), R_WT, scene.tool_frame, RotationMatrix(), tolerance)
-            ik.AddMinimumDistanceLowerBoundConstraint(min_distance)
-            program = ik.get_mutable_prog()
-            program.AddQuadraticErrorCost(np.eye(6), q_nominal, ik.q())
-            program.SetInitialGuess(ik.q(), guess)
-            result = Solve(program)
-            if result.is_success():
-                return np.asarray(result.GetSolution(ik.q())), float(tolerance)
-    raise ValueError(f"no collision-free configuration puts the tool at {p_W.tolist()} m "
+            q = solve(tolerance, guess, avoid_collisions=False)
+            if q is None:
+                continue
+            if not clear(q, min_distance):
+                q = solve(tolerance, q, avoid_collisions=True)
+                # the constraint holds to the solver's tolerance: accept 1 mm less
+                if q is None or not clear(q, min_distance - 1e-3):
+                    continue
+            if distinct(q, found):
+                found.append(q)
+                yield q, float(tolerance)
+
+
+def solve_tool_position_ik(diagram, scene, p_W, **options):
+    """The first of :func:`tool_position_configurations`: ``(q (6,), tolerance)``.
+
+    Raises:
+        ValueError: no configuration within the largest tolerance (``p_W`` out of reach).
+    """
+    for solution in tool_position_configurations(diagram, scene, p_W, **options):
+        return solution
+    tolerances = options.get("tolerances", (0.6,))
+    raise ValueError(f"no collision-free configuration puts the tool at {np.asarray(p_W).tolist()} m "
                      f"(orientation within {max(tolerances):.2f} rad of the home pose's)")
 
 
@@ -469,8 +519,22 @@ def teach_experiment(number: int) -> Taught:
                   start_configurations=starts, seconds=time.perf_counter() - started, X_WB=results[0].X_WB)
 
 
+def obstacle_aoi_for(obstacles, eq7_margin: str = "paper") -> float | None:
+    """The learner's ``obstacle_aoi`` (cells) for an Eq. 7 margin (see ``EQ7_MARGINS``)."""
+    from fml_drake.waves import distance_from
+
+    if eq7_margin == "core":
+        return None
+    if eq7_margin != "paper":
+        raise ValueError(f"eq7_margin must be one of {EQ7_MARGINS}, got {eq7_margin!r}")
+    if not np.any(obstacles):
+        return None
+    return float(SAT * distance_from(obstacles).max())
+
+
 def run_experiment(number: int, out_dir="experiments_output", *, html: bool = True, rrd: bool = True,
-                   figure: bool = True, meshcat=None, taught: Taught | None = None) -> dict:
+                   figure: bool = True, meshcat=None, taught: Taught | None = None,
+                   eq7_margin: str = "paper") -> dict:
     """Run experiment ``number`` (1..5) and write its files to ``out_dir/experiment_<number>``.
 
     Args:
@@ -480,10 +544,13 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         meshcat: a Meshcat for the HTML recording (default: start one on localhost).
         taught: demonstrations already taught for this experiment's teaching source (e.g.
             experiment 1's for experiment 3); taught here if None.
+        eq7_margin: ``"paper"`` or ``"core"``, how far Eq. 7 slows F round obstacles
+            (see ``EQ7_MARGINS`` in this module).
 
     Returns:
-        the results (also written to ``results.json``); ``results["taught"]`` is not written
-        but returned for reuse.
+        the results (also written to ``results.json``); keys starting with ``_`` are not
+        written: ``_taught`` (the demonstrations, for reuse) and ``_joint_path`` (the
+        executed plan's joint path (K, 6), for checking it again).
     """
     from fml_drake import FastMarchingLearner, NoPathError
     from fml_drake.systems.check import check_joint_path, colliding_region
@@ -517,10 +584,15 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
     late_obstacles = all_obstacles & ~taught_obstacles
     timings["occupancy"] = time.perf_counter() - started
     started = time.perf_counter()
-    learner = FastMarchingLearner(grid, sat=SAT, aoi=AOI, kappa_threshold=KAPPA_THRESHOLD, obstacles=taught_obstacles)
+    obstacle_aoi = obstacle_aoi_for(all_obstacles, eq7_margin)
+    learner = FastMarchingLearner(grid, sat=SAT, aoi=AOI, kappa_threshold=KAPPA_THRESHOLD, obstacles=taught_obstacles,
+                                  obstacle_aoi=obstacle_aoi)
     learner.learn(demos_W, times=[r.times for r in taught.results])
     velocity_map_taught = np.array(learner.velocity_map) if late_obstacles.any() else None
+    kappa_before_added = None
     if late_obstacles.any():
+        # the same query on the map as taught, before the box appears (for comparison only)
+        kappa_before_added = float(learner.plan(start_W, goal_W, auto_learn=False).kappa)
         learner.add_obstacles(late_obstacles)
     timings["learn"] = time.perf_counter() - started
 
@@ -528,55 +600,109 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
     started = time.perf_counter()
     diagram, scene = build_scene(experiment.scenario, include_late=True)
     checker, _ = make_collision_checker(experiment.scenario, include_late=True)
-    q_start, start_tilt = solve_tool_position_ik(diagram, scene, start_W, seed=number)
+    # start configurations near the goal's own (collision-free) configuration first, then near
+    # the home pose: differential IK continues the start's arm branch, so a start on the goal's
+    # branch can end collision-free
+    def start_configurations():
+        yielded = []
+        guesses = []
+        try:
+            guesses.append(solve_tool_position_ik(diagram, scene, goal_W, seed=number)[0])
+        except ValueError:
+            pass
+        guesses.append(scene.q_home)
+        for guess in guesses:
+            for q, tilt in itertools.islice(tool_position_configurations(diagram, scene, start_W, q_guess=guess,
+                                                                         seed=number), START_BRANCHES):
+                if all(np.max(np.abs(np.angle(np.exp(1j * (q - other))))) > 0.3 for other in yielded):
+                    yielded.append(q)
+                    yield q, tilt
+
+    start_candidates = start_configurations()
+    branches_tried = 0
     plant_context = scene.plant.CreateDefaultContext()
-    scene.plant.SetPositions(plant_context, scene.robot, q_start)
-    R_start = scene.tool_frame.CalcPoseInWorld(plant_context).rotation()
-    q_goal, goal_tilt = solve_tool_position_ik(diagram, scene, goal_W, R_WT=R_start, q_guess=q_start, seed=number)
-    R_goal = None
-    if goal_tilt > 0:
-        scene.plant.SetPositions(plant_context, scene.robot, q_goal)
-        R_goal = scene.tool_frame.CalcPoseInWorld(plant_context).rotation()
+
+    def tool_rotation(q):
+        scene.plant.SetPositions(plant_context, scene.robot, q)
+        return scene.tool_frame.CalcPoseInWorld(plant_context).rotation()
+
     timings["ik"] = time.perf_counter() - started
 
-    # 4. plan, IK, whole-arm check, replan
+    # 4. plan, IK, whole-arm check, replan. Differential IK continues the arm's configuration
+    # from the start, so a goal configuration that collides (or a path the arm cannot follow)
+    # is retried from the next start configuration (another arm branch); a collision along
+    # the way turns the colliding tool positions into obstacles and plans again.
     attempts, rejected, motion, reason = [], [], None, ""
-    planning_time = 0.0
+    planning_times = []
     timings["plan_ik"] = timings["check"] = 0.0
-    for attempt in range(MAX_REPLANS + 1):
+    start_tilt = goal_tilt = None
+    for branch, (q_start, start_tilt) in enumerate(start_candidates):
+        branches_tried += 1
         started = time.perf_counter()
-        try:
-            learner.plan(start_W, goal_W, auto_learn=False)  # the FML plan itself, timed alone
-        except (ValueError, NoPathError) as error:
-            reason = f"no plan after {attempt} replan(s): {error}"
+        R_start = tool_rotation(q_start)
+        # goal orientations to try: the start's held throughout, then the goal's own best (turned to)
+        goal_orientations = []
+        for R_WT, tolerances in ((R_start, (0.0,)), (None, (0.0, 0.15, 0.3, 0.45, 0.6))):
+            try:
+                q_goal, tilt = solve_tool_position_ik(diagram, scene, goal_W, R_WT=R_WT, q_guess=q_start,
+                                                      tolerances=tolerances, seed=number)
+            except ValueError:
+                continue
+            R_goal = tool_rotation(q_goal)
+            if (R_start.inverse() @ R_goal).ToAngleAxis().angle() <= 1e-3:
+                R_goal = None
+            if not any((R_goal is None and other is None) or (R_goal is not None and other is not None and
+                       (other.inverse() @ R_goal).ToAngleAxis().angle() <= 1e-3) for other, _ in goal_orientations):
+                goal_orientations.append((R_goal, tilt))
+        timings["ik"] += time.perf_counter() - started
+        for R_goal, goal_tilt in goal_orientations:
+            for attempt in range(MAX_REPLANS + 1):
+                started = time.perf_counter()
+                try:
+                    learner.plan(start_W, goal_W, auto_learn=False)  # the FML plan itself, timed alone
+                except (ValueError, NoPathError) as error:
+                    reason = f"no plan after {attempt} replan(s): {error}"
+                    break
+                planning_times.append(time.perf_counter() - started)
+                started = time.perf_counter()
+                try:
+                    # same learner, same goal: the arrival-time field is reused, only the descent reruns
+                    candidate = plan_joint_path(learner, scene.plant, scene.robot, scene.tool_frame, q_start, goal_W,
+                                                max_speed=MAX_TOOL_SPEED, max_acceleration=MAX_TOOL_ACCELERATION,
+                                                auto_learn=False, R_WE_goal=R_goal)
+                except (ValueError, NoPathError) as error:
+                    reason = f"no joint path after {attempt} replan(s): {error}"
+                    break
+                timings["plan_ik"] += time.perf_counter() - started
+                started = time.perf_counter()
+                check = check_joint_path(checker, candidate.q)
+                timings["check"] += time.perf_counter() - started
+                attempts.append({"start_branch": branch, "kappa": candidate.plan.kappa, "planning_time_s": planning_times[-1],
+                                 "path_points": int(len(candidate.waypoints)), "ik_error_mm": candidate.ik_error * 1000,
+                                 "collision_free": check.collision_free,
+                                 "colliding_samples": int(len(check.colliding_indices)),
+                                 "first_collision": check.first_collision})
+                if candidate.ik_error > MAX_IK_ERROR:
+                    reason = (f"differential IK could not follow the path from start configuration {branch} "
+                              f"(error {candidate.ik_error * 1000:.1f} mm)")
+                    break
+                if check.collision_free:
+                    motion = candidate
+                    break
+                rejected.append(candidate.waypoints)
+                if check.goal_collides:
+                    reason = f"the arm collides at the goal configuration ({check.first_collision})"
+                    break
+                region = colliding_region(grid, candidate.tool_W[check.colliding_indices], REGION_RADIUS)
+                region &= ~colliding_region(grid, np.stack([start_W, goal_W]), KEEP_FREE_RADIUS)
+                learner.add_obstacles(region)
+                reason = f"whole-arm collision not resolved after {MAX_REPLANS} replans ({check.first_collision})"
+            if motion is not None:
+                break
+        if motion is not None:
             break
-        planning_time = time.perf_counter() - started
-        started = time.perf_counter()
-        try:
-            # same learner, same goal: the arrival-time field is reused, only the descent reruns
-            candidate = plan_joint_path(learner, scene.plant, scene.robot, scene.tool_frame, q_start, goal_W,
-                                        max_speed=MAX_TOOL_SPEED, max_acceleration=MAX_TOOL_ACCELERATION,
-                                        auto_learn=False, R_WE_goal=R_goal)
-        except (ValueError, NoPathError) as error:
-            reason = f"no joint path after {attempt} replan(s): {error}"
-            break
-        timings["plan_ik"] += time.perf_counter() - started
-        started = time.perf_counter()
-        check = check_joint_path(checker, candidate.q)
-        timings["check"] += time.perf_counter() - started
-        attempts.append({"kappa": candidate.plan.kappa, "planning_time_s": planning_time,
-                         "path_points": int(len(candidate.waypoints)), "ik_error_mm": candidate.ik_error * 1000,
-                         "collision_free": check.collision_free, "colliding_samples": int(len(check.colliding_indices)),
-                         "first_collision": check.first_collision})
-        if check.collision_free:
-            motion = candidate
-            break
-        rejected.append(candidate.waypoints)
-        if check.goal_collides:
-            reason = f"the arm collides at the goal configuration ({check.first_collision})"
-            break
-        learner.add_obstacles(colliding_region(grid, candidate.tool_W[check.colliding_indices], REGION_RADIUS))
-        reason = f"whole-arm collision not resolved after {MAX_REPLANS} replans ({check.first_collision})"
+    if branches_tried == 0:
+        reason = f"no collision-free configuration puts the tool at the start {start_W.tolist()} m"
 
     paper = PAPER_RESULTS[number]
     results = {
@@ -591,8 +717,11 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         "goal_W_m": goal_W.tolist(),
         "start_tool_tilt_rad": start_tilt,
         "goal_tool_tilt_rad": goal_tilt,
+        "start_configurations_tried": branches_tried,
         "parameters": {"grid_shape": list(grid.shape), "resolution_m": grid.resolution, "aoi_voxels": AOI,
-                       "sat": SAT, "kappa_threshold": KAPPA_THRESHOLD, "max_tool_speed_m_s": MAX_TOOL_SPEED},
+                       "sat": SAT, "kappa_threshold": KAPPA_THRESHOLD, "max_tool_speed_m_s": MAX_TOOL_SPEED,
+                       "eq7_margin": eq7_margin, "obstacle_aoi_voxels": learner.obstacle_aoi,
+                       "eq7_reach_voxels": SAT * learner.obstacle_aoi},
         "demonstrations": {
             "taught_for_experiment": experiment.teaching_source,
             "reused_from_previous_run": reused,
@@ -613,18 +742,21 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         timings["total"] = time.perf_counter() - total_started
         results["wall_time_s"] = timings
         results["files"] = files
-        (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
-        results["taught"] = taught
+        (out / "results.json").write_text(json.dumps(_public(results), indent=2), encoding="utf-8")
+        results["_taught"] = taught
         return results
 
     plan = motion.plan
     path = motion.waypoints
+    results["_joint_path"] = motion.q
     angles = turning_angles_per_cm(path)
     results.update({
         "kappa": float(plan.kappa),
         "kappa_side_matches_paper": None if paper["kappa"] is None else
         bool((plan.kappa < KAPPA_THRESHOLD) == (paper["kappa"] < KAPPA_THRESHOLD)),
-        "planning_time_s": planning_time,
+        # the first plan of the query (later attempts reuse its arrival-time field when the map is unchanged)
+        "planning_time_s": planning_times[0],
+        "planning_time_total_s": float(sum(planning_times)),
         "path_length_m": float(plan.length),
         "straight_line_m": float(np.linalg.norm(goal_W - start_W)),
         "planned_goal_error_m": float(np.linalg.norm(path[-1] - goal_W)),
@@ -639,6 +771,7 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
             "demonstration_points_inside": int(sum(np.count_nonzero(late_obstacles[tuple(grid.cell_of(d).T)])
                                                    for d in demos_W)),
             "path_min_distance_m": _distance_to_cells(grid, late_obstacles, path),
+            "kappa_same_query_before_it": kappa_before_added,
         }
 
     # 5. auto-learning of the checked path, and the same query again
@@ -707,17 +840,22 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
     results["wall_time_s"] = timings
     files["results"] = str(out / "results.json")
     results["files"] = files
-    (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
-    results["taught"] = taught
+    (out / "results.json").write_text(json.dumps(_public(results), indent=2), encoding="utf-8")
+    results["_taught"] = taught
     return results
 
 
+def _public(results: dict) -> dict:
+    return {k: v for k, v in results.items() if not k.startswith("_")}
+
+
 def run_all(out_dir="experiments_output", *, numbers=(1, 2, 3, 4, 5), html: bool = True, rrd: bool = True,
-            figure: bool = True, meshcat=None) -> list:
+            figure: bool = True, meshcat=None, progress=None, eq7_margin: str = "paper") -> list:
     """Run several experiments in order, teaching each demonstration set once.
 
     Experiment 3 reuses experiment 1's demonstrations (taught in the same scene: the
-    table and the arm; the late box is absent while teaching). Returns the results.
+    table and the arm; the late box is absent while teaching). ``progress``, if given, is
+    called with each experiment's results as soon as it finishes. Returns the results.
     """
     if html and meshcat is None:
         from pydrake.geometry import StartMeshcat
@@ -728,10 +866,12 @@ def run_all(out_dir="experiments_output", *, numbers=(1, 2, 3, 4, 5), html: bool
     for number in numbers:
         source = EXPERIMENTS[number].teaching_source
         results = run_experiment(number, out_dir, html=html, rrd=rrd, figure=figure, meshcat=meshcat,
-                                 taught=taught.get(source))
-        taught[source] = results.get("taught")
+                                 taught=taught.get(source), eq7_margin=eq7_margin)
+        taught[source] = results.get("_taught")
         everything.append(results)
-    summary = [{k: v for k, v in r.items() if k != "taught"} for r in everything]
+        if progress is not None:
+            progress(results)
+    summary = [_public(r) for r in everything]
     out = pathlib.Path(out_dir)
     (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
     (out / "summary.txt").write_text(format_table(everything) + "\n", encoding="utf-8")
@@ -783,6 +923,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     parser.add_argument("--no-figure", action="store_true", help="skip the matplotlib figure")
+    parser.add_argument("--eq7-margin", choices=EQ7_MARGINS, default="paper",
+                        help="how far Eq. 7 slows F round obstacles: 'paper' (within sat^2 of the largest obstacle "
+                             "distance, the paper's FM2 saturation) or 'core' (the learner's default, sat*aoi cells)")
 
 
 def run(args) -> int:
@@ -795,8 +938,14 @@ def run(args) -> int:
         print(f"fml-drake experiment: expected 1..5 or 'all', got {args.which!r}")
         return 2
     started = time.perf_counter()
+
+    def report(r):
+        state = (f"kappa {r['kappa']:.3f}, auto-learned {r['auto_learned']}" if r.get("executed")
+                 else f"not executed: {r['reason']}")
+        print(f"experiment {r['experiment']} ({r['title']}): {state}, {r['wall_time_s']['total']:.1f} s", flush=True)
+
     results = run_all(args.out, numbers=numbers, html=not args.no_html, rrd=not args.no_rrd,
-                      figure=not args.no_figure)
+                      figure=not args.no_figure, progress=report, eq7_margin=args.eq7_margin)
     print(format_table(results))
     print(f"wall time {time.perf_counter() - started:.1f} s; files in {pathlib.Path(args.out).resolve()}")
     return 0 if all(r.get("executed") for r in results) else 1
