@@ -323,7 +323,13 @@ def plan_joint_path(
     context = simulator.get_mutable_context()
     ik.get_input_port(ik.GetInputPort("use_robot_state").get_index()).FixValue(ik.GetMyContextFromRoot(context), False)
     ik.SetPositions(ik.GetMyMutableContextFromRoot(context), q_start)
-    simulator.Initialize()
+    try:
+        simulator.Initialize()
+    except RuntimeError:
+        # the planner's event failed; surface the core's own error (ValueError / NoPathError)
+        if planner.last_error is not None:
+            raise planner.last_error from None
+        raise
     if planner.last_error is not None:
         raise planner.last_error
     planner_context = planner.GetMyContextFromRoot(context)
