@@ -1,0 +1,204 @@
+"""The paper's five 3-D UR3 experiments (``fml-drake experiment``), run headless.
+
+One module-scoped run of all five (about 30-60 s on a 2-core machine) feeds the
+experiment tests; the measures and the command line have quick tests of their own.
+"""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
+os.environ.setdefault("RERUN_ANALYTICS", "false")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+pytest.importorskip("pydrake")
+
+from fml_drake.systems import experiments as mut  # noqa: E402
+
+ONE_CELL = 0.01  # m, the paper's grid resolution
+
+
+# -- measures ------------------------------------------------------------------------------
+def test_turning_angle_of_a_straight_line_is_zero():
+    line = np.linspace([0.0, 0.0, 0.0], [0.3, 0.1, 0.2], 57)
+    angles = mut.turning_angles_per_cm(line)
+    assert len(angles) > 10
+    # arccos near 1 loses precision: 1e-5 rad is ~6e-4 degrees
+    assert np.max(angles) < 1e-3
+
+
+def test_turning_angle_of_a_right_angle_corner_is_ninety_at_one_sample():
+    corner = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.1, 0.1, 0.0]])
+    angles = mut.turning_angles_per_cm(corner)
+    # the corner falls exactly on a 1 cm sample: one turn of 90 degrees, the rest straight
+    assert np.isclose(np.max(angles), 90.0, atol=1e-6)
+    assert np.count_nonzero(angles > 1e-6) == 1
+
+
+def test_resample_keeps_the_ends_and_the_spacing():
+    path = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.05, 0.05, 0.0]])
+    points = mut.resample_by_arc_length(path, 0.01)
+    np.testing.assert_allclose(points[0], path[0])
+    np.testing.assert_allclose(points[-1], path[-1])
+    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=0), axis=1)[:5], 0.01)
+
+
+def test_experiment_5_demonstrations_are_seeded_and_turn_sharply():
+    first = mut.experiment_demonstrations(5)
+    second = mut.experiment_demonstrations(5)
+    assert [d["via_points"] for d in first] == [d["via_points"] for d in second]
+    for demo in first:
+        via = np.asarray(demo["via_points"])
+        steps = np.diff(via, axis=0)
+        cosine = np.sum(steps[:-1] * steps[1:], axis=1) / (
+            np.linalg.norm(steps[:-1], axis=1) * np.linalg.norm(steps[1:], axis=1))
+        assert np.all(np.degrees(np.arccos(np.clip(cosine, -1, 1))) >= 70 - 1e-9)
+
+
+def test_experiment_3_is_taught_with_experiment_1s_demonstrations():
+    assert mut.EXPERIMENTS[3].teaching_source == 1
+    assert mut.experiment_demonstrations(3) == mut.experiment_demonstrations(1)
+
+
+def test_paper_points_are_in_the_grid_frame_in_cm():
+    np.testing.assert_allclose(mut.EXPERIMENTS[4].start_W, [1.40, 0.05, 1.20])
+    np.testing.assert_allclose(mut.EXPERIMENTS[3].goal_W, [0.25, 0.87, 0.89])
+
+
+def test_cli_rejects_an_unknown_experiment(capsys):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    mut.add_arguments(parser)
+    assert mut.run(parser.parse_args(["7"])) == 2
+    assert "expected 1..5 or 'all'" in capsys.readouterr().out
+
+
+# -- the five experiments --------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """All five experiments once, with every output file (meshcat HTML on localhost only)."""
+    out = tmp_path_factory.mktemp("experiments")
+    results = mut.run_all(out, html=True, rrd=True, figure=True)
+    return out, {r["experiment"]: r for r in results}
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
+def test_experiment_runs_headless_and_writes_its_files(runs, number):
+    out, results = runs
+    r = results[number]
+    assert r["executed"], r["reason"]
+    folder = out / f"experiment_{number}"
+    for name in ("figure.png", "playback.html", "playback.rrd", "results.json", "demonstrations.csv"):
+        assert (folder / name).stat().st_size > 0, name
+    written = json.loads((folder / "results.json").read_text())
+    # κ comes from the planner's path: the written value is the value of the executed plan
+    assert written["kappa"] == pytest.approx(r["kappa"])
+    assert written["attempts"][-1]["kappa"] == pytest.approx(r["kappa"])
+    assert written["parameters"]["grid_shape"] == [150, 150, 150]
+    assert (written["parameters"]["aoi_voxels"], written["parameters"]["sat"],
+            written["parameters"]["kappa_threshold"]) == (5, 0.25, 0.6)
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
+def test_experiment_path_is_collision_free_for_the_whole_arm(runs, number):
+    from fml_drake.systems.check import check_joint_path
+    from fml_drake.systems.scene import make_collision_checker
+
+    _, results = runs
+    r = results[number]
+    # checked again here with a fresh checker of the full scene (late box included)
+    checker, _ = make_collision_checker(r["scenario"], include_late=True)
+    check = check_joint_path(checker, r["_joint_path"])
+    assert check.collision_free, check.first_collision
+    assert r["min_clearance_m"] > 0
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
+def test_experiment_reaches_the_goal_within_one_cell(runs, number):
+    _, results = runs
+    r = results[number]
+    assert r["planned_goal_error_m"] < 1e-9
+    assert r["goal_error_m"] < ONE_CELL
+    # the executed tool followed the plan to a few millimetres
+    assert r["tracking_error_max_m"] < 0.005
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
+def test_auto_learning_follows_the_threshold(runs, number):
+    _, results = runs
+    r = results[number]
+    assert r["auto_learned"] == (r["kappa"] < mut.KAPPA_THRESHOLD)
+    assert ("replanned_same_query" in r) == r["auto_learned"]
+
+
+@pytest.mark.parametrize("number", [1, 2, 4])
+def test_kappa_is_on_the_papers_side_of_the_threshold(runs, number):
+    _, results = runs
+    r = results[number]
+    paper = mut.PAPER_RESULTS[number]
+    assert (r["kappa"] < 0.6) == (paper["kappa"] < 0.6), (r["kappa"], paper["kappa"])
+
+
+def test_experiment_3_path_avoids_the_box_placed_across_the_demonstrations(runs):
+    _, results = runs
+    added = results[3]["added_obstacle"]
+    # the box does lie across what was taught ...
+    assert added["demonstration_points_inside"] > 0
+    # ... and the planned tool path keeps out of it (more than a cell from its surface)
+    assert added["path_min_distance_m"] > ONE_CELL
+    # the box pushed the path off the learned data: the same query scored higher before it
+    assert results[3]["kappa"] < added["kappa_same_query_before_it"] - 0.1
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "paper: kappa 0.2096, auto-learned. Here kappa is about 0.64: the start and the goal lie on the "
+    "taught moves, and only the detour over the box leaves their tubes"))
+def test_experiment_3_is_auto_learned_and_then_known(runs):
+    _, results = runs
+    r = results[3]
+    assert r["auto_learned"]
+    assert r["replanned_same_query"]["kappa"] >= mut.KAPPA_THRESHOLD
+
+
+def test_experiment_4_adds_a_horizontal_component_and_learns_it(runs):
+    _, results = runs
+    r = results[4]
+    # taught: vertical moves only (the compliant arm's lag leaves at most ~2 cm sideways)
+    assert max(r["demonstrations"]["horizontal_extent_m"]) < 0.03
+    # asked: P0 -> Pf is 64 cm apart horizontally; the path covers it
+    assert r["path_horizontal_extent_m"] > 0.5
+    assert r["auto_learned"]
+    # planning the same query again: the auto-learned path is now experience
+    assert r["replanned_same_query"]["kappa"] >= mut.KAPPA_THRESHOLD
+
+
+def test_experiment_5_path_is_smooth_although_its_demonstrations_are_not(runs):
+    _, results = runs
+    r = results[5]
+    # measure: the largest angle between consecutive 1 cm chords of the resampled path.
+    # 25 deg/cm is a bend radius of about 2.3 cm; every demonstration turns at least 60 deg/cm.
+    assert r["path_max_turning_angle_deg_per_cm"] < 25.0
+    assert min(r["demonstrations"]["max_turning_angle_deg_per_cm"]) > 60.0
+
+
+def test_table_lists_the_five_next_to_the_papers_kappa(runs):
+    _, results = runs
+    table = mut.format_table([results[n] for n in range(1, 6)])
+    for paper_kappa in ("0.635", "0.7894", "0.2096", "0.105"):
+        assert paper_kappa in table
+    for n in range(1, 6):
+        assert f"{results[n]['kappa']:.3f}" in table
+
+
+@pytest.mark.slow
+def test_single_experiment_from_the_command_line(tmp_path):
+    """`fml-drake experiment 5` on its own (teaches its own demonstrations)."""
+    from fml_drake.cli import main
+
+    assert main(["experiment", "5", "--out", str(tmp_path), "--no-html"]) == 0
+    written = json.loads((tmp_path / "experiment_5" / "results.json").read_text())
+    assert written["executed"]
