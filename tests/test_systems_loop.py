@@ -1,0 +1,93 @@
+"""The whole loop on the default scene, headless, and its command line."""
+
+import base64
+import json
+import os
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from fml_drake.systems import loop as mut
+
+
+@pytest.fixture(scope="module")
+def default_loop(tmp_path_factory):
+    out = tmp_path_factory.mktemp("loop")
+    summary, details = mut.run_loop("default", out_dir=out, return_details=True)
+    return out, summary, details
+
+
+def test_default_loop_reaches_a_goal_no_demonstration_ends_at(default_loop):
+    out, summary, details = default_loop
+    assert summary["executed"] and summary["collision_free"]
+    goal = np.asarray(summary["goal"])
+    ends = np.asarray(summary["demonstrations"]["ends"])
+    assert summary["demonstrations"]["count"] == 3
+    assert np.min(np.linalg.norm(ends - goal, axis=1)) > 0.03
+    assert summary["grid"]["shape"] == [150, 150, 150]
+    execution = summary["execution"]
+    assert execution["goal_error_mm"] < 5.0
+    # targets of the loop: tool tracking within 2 mm during the motion, 1 mm at the end
+    assert execution["tracking_error_max_mm"] <= 2.0
+    assert execution["final_error_mm"] <= 1.0
+    assert execution["min_clearance_m"] > 0.0
+    assert 0.0 <= summary["kappa"] <= 1.0
+    for stage in ("teach", "occupancy", "learn", "plan_ik", "check", "execute", "playback_html", "playback_rrd", "total"):
+        assert summary["wall_time_s"][stage] >= 0.0
+    # the whole loop is meant to take under 30 s here; allow headroom for a loaded machine
+    assert summary["wall_time_s"]["total"] < 60.0
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["execution"] == execution
+
+
+def test_recorded_demonstrations_load_back(default_loop):
+    from fml_drake.systems.demonstrations import load_demonstrations
+
+    out, summary, details = default_loop
+    loaded = load_demonstrations(out / "demonstrations.csv")
+    assert [len(p) for p in loaded.paths] == summary["demonstrations"]["points"]
+    np.testing.assert_allclose(loaded.in_world()[0][-1], summary["demonstrations"]["ends"][0], atol=1e-8)
+
+
+def _meshcat_commands(html: str) -> bytes:
+    blobs = re.findall(r"data:application/octet-[a-z]+;base64,([A-Za-z0-9+/=]+)", html)
+    return b"".join(base64.b64decode(blob) for blob in blobs)
+
+
+def test_html_file_contains_the_animation(default_loop):
+    out, summary, details = default_loop
+    html = (out / "loop.html").read_text()
+    commands = _meshcat_commands(html)
+    # the recording arrives as a msgpack "set_animation" command with keyframe tracks
+    assert b"set_animation" in commands and b"animations" in commands
+    assert commands.count(b"tracks") >= 7  # one per moving link at least
+    assert b"planned_path" in commands
+
+
+@pytest.mark.skipif(shutil.which("rerun") is None, reason="the rerun command line is not installed")
+def test_rrd_passes_rerun_verify(default_loop, tmp_path):
+    out, summary, details = default_loop
+    environment = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path))  # a private config: analytics off
+    subprocess.run(["rerun", "analytics", "disable"], env=environment, check=True, capture_output=True)
+    result = subprocess.run(["rerun", "rrd", "verify", str(out / "loop.rrd")], env=environment,
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_command_line_runs_and_rejects_a_bad_goal(tmp_path, capsys):
+    from fml_drake.cli import main
+
+    code = main(["loop", "--out", str(tmp_path / "cli"), "--resolution", "0.02", "--no-html", "--no-rrd"])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "tracking error max" in text and "wall time" in text
+    assert (tmp_path / "cli" / "summary.json").is_file()
+    code = main(["loop", "--out", str(tmp_path / "bad"), "--goal", "2.0", "0.5", "0.5", "--no-html", "--no-rrd"])
+    assert code == 2
+    assert "outside the workspace" in capsys.readouterr().out
+    code = main(["loop", "--scenario", "no_such_scene", "--out", str(tmp_path / "bad2")])
+    assert code == 2
+    assert "unknown scenario 'no_such_scene'" in capsys.readouterr().out
