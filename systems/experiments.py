@@ -84,6 +84,7 @@ MAX_REPLANS = 3
 REGION_RADIUS = 0.03
 KEEP_FREE_RADIUS = 0.02
 START_BRANCHES = 5  # start configurations tried when the arm cannot reach the goal collision-free
+BLOCKED_TEACHING_GAP = 0.02  # m: a taught move ending further from its last via-point got stuck
 MAX_IK_ERROR = 0.005  # m: a joint path whose tool strays further from the plan is not executed
 EXPERIMENT_5_SEED = 5
 # How far Eq. 7 slows F round the obstacles:
@@ -173,9 +174,10 @@ def _around_the_table() -> list:
 def _around_the_box() -> list:
     """Experiment 2: the box (x 0.32-0.44, y 0.89-0.97, z <= 0.94) is taught around."""
     return [
-        # over the box, then down behind it
-        {"via_points": [[0.31, 1.28, 1.08], [0.36, 1.05, 1.05], [0.39, 0.93, 1.04], [0.40, 0.84, 0.97],
-                        [0.40, 0.79, 0.88]], "speed": 0.15},
+        # over the box, then down behind it (crossing the box 3 cm further right, the move was
+        # blocked: the upper arm came down on the box, the box being 14 cm from the base axis)
+        {"via_points": [[0.31, 1.28, 1.08], [0.33, 1.05, 1.06], [0.36, 0.93, 1.06], [0.37, 0.82, 0.97],
+                        [0.38, 0.78, 0.88]], "speed": 0.15},
         # round its left side
         {"via_points": [[0.28, 1.31, 1.04], [0.25, 1.06, 0.98], [0.24, 0.93, 0.94], [0.30, 0.82, 0.89],
                         [0.38, 0.77, 0.87]], "speed": 0.12, "tremor": 0.002},
@@ -494,6 +496,7 @@ class Taught:
     start_configurations: list
     seconds: float
     X_WB: np.ndarray = field(default_factory=lambda: np.eye(4))
+    end_gaps: list = field(default_factory=list)  # m, recorded end to last via-point, per demonstration
 
 
 def teach_experiment(number: int) -> Taught:
@@ -506,17 +509,31 @@ def teach_experiment(number: int) -> Taught:
     experiment = EXPERIMENTS[number]
     tasks = experiment_demonstrations(number)
     diagram, scene = build_scene(experiment.scenario, include_late=False)
-    results, starts = [], []
+    results, starts, end_gaps = [], [], []
     for i, task in enumerate(tasks):
         via = np.asarray(task["via_points"], dtype=float)
-        q_start, _ = solve_tool_position_ik(diagram, scene, via[0], seed=i)
-        starts.append(q_start)
-        results.append(teach(experiment.scenario, via, speed=task.get("speed", 0.12), tremor=task.get("tremor", 0.0),
-                             seed=i, q_start=q_start, include_late=False, time_step=TEACHING_TIME_STEP))
+        best = None
+        # The teacher starts with the arm in a posture near home; if the arm gets stuck on the
+        # scene on the way (the tool ends away from the last via-point), the move is taught
+        # again starting in the posture the arm needs at its end.
+        for posture in ("home", "end"):
+            guess = None if posture == "home" else solve_tool_position_ik(diagram, scene, via[-1], seed=i)[0]
+            q_start, _ = solve_tool_position_ik(diagram, scene, via[0], q_guess=guess, seed=i)
+            result = teach(experiment.scenario, via, speed=task.get("speed", 0.12), tremor=task.get("tremor", 0.0),
+                           seed=i, q_start=q_start, include_late=False, time_step=TEACHING_TIME_STEP)
+            gap = float(np.linalg.norm(result.points_W[-1] - via[-1]))
+            if best is None or gap < best[2]:
+                best = (result, q_start, gap)
+            if gap <= BLOCKED_TEACHING_GAP:
+                break
+        results.append(best[0])
+        starts.append(best[1])
+        end_gaps.append(best[2])
     demonstrations = Demonstrations(paths=[r.points_B for r in results], times=[r.times for r in results],
                                     frame="base", X_WB=results[0].X_WB)
     return Taught(source=experiment.teaching_source, results=results, demonstrations=demonstrations, tasks=tasks,
-                  start_configurations=starts, seconds=time.perf_counter() - started, X_WB=results[0].X_WB)
+                  start_configurations=starts, seconds=time.perf_counter() - started, X_WB=results[0].X_WB,
+                  end_gaps=end_gaps)
 
 
 def obstacle_aoi_for(obstacles, eq7_margin: str = "paper") -> float | None:
@@ -730,6 +747,7 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
             "via_points_W_m": [np.asarray(t["via_points"]).tolist() for t in taught.tasks],
             "max_turning_angle_deg_per_cm": [float(np.max(turning_angles_per_cm(d), initial=0.0)) for d in demos_W],
             "horizontal_extent_m": [_horizontal_extent(d) for d in demos_W],
+            "end_gap_m": [float(g) for g in taught.end_gaps],
         },
         "paper": paper,
         "attempts": attempts,
@@ -749,6 +767,14 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
     plan = motion.plan
     path = motion.waypoints
     results["_joint_path"] = motion.q
+    R_home = scene.tool_frame.CalcPoseInWorld(scene.plant.CreateDefaultContext()).rotation().matrix()
+
+    def tilt_from_home(R):
+        return float(np.arccos(np.clip((np.trace(R_home.T @ np.asarray(R)) - 1) / 2, -1.0, 1.0)))
+
+    # the tool's angle from the home pose's (pointing down) at the start and at the goal
+    results["start_tool_tilt_rad"] = tilt_from_home(motion.R_WE)
+    results["goal_tool_tilt_rad"] = tilt_from_home(motion.R_WE_goal)
     angles = turning_angles_per_cm(path)
     results.update({
         "kappa": float(plan.kappa),
