@@ -33,8 +33,7 @@ PD_DAMPING = (150.0, 150.0, 75.0, 16.0, 16.0, 6.0)
 
 
 class GravityFeedForward(LeafSystem):
-    """Joint torques that cancel gravity at the measured configuration.
-
+    """
     .. pydrake_system::
 
         name: GravityFeedForward
@@ -42,6 +41,8 @@ class GravityFeedForward(LeafSystem):
         - robot_state
         output_ports:
         - actuation
+
+    Joint torques that cancel gravity at the measured configuration.
 
     Args:
         plant: the finalized MultibodyPlant (its own context is used for the computation).

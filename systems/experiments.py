@@ -87,6 +87,7 @@ START_BRANCHES = 5  # start configurations tried when the arm cannot reach the g
 BLOCKED_TEACHING_GAP = 0.02  # m: a taught move ending further from its last via-point got stuck
 MAX_IK_ERROR = 0.005  # m: a joint path whose tool strays further from the plan is not executed
 EXPERIMENT_5_SEED = 5
+TABLE_TOP_Z = 0.80  # m, in every scenario (the pedestal's top too)
 # How far Eq. 7 slows F round the obstacles:
 # "paper": F_o,sat is the paper's FM² map with saturation sat as a fraction of the largest
 #   obstacle distance d_max on the grid, F_o,sat = min(d / (sat d_max), 1); Eq. 7 then acts
@@ -419,7 +420,10 @@ def experiment_figure(path, *, title, grid, demonstrations_W, path_W, start_W, g
     def draw_obstacles(axes):
         centres, _ = _cells_in_box(grid, surface, lower, upper, 4000, rng)
         if len(centres):
-            axes.scatter(*(centres.T * cm), s=1.5, c="0.6", alpha=0.25, depthshade=False)
+            # the table top (and lower) light, anything standing above it darker
+            above = centres[:, 2] > TABLE_TOP_Z + grid.resolution
+            axes.scatter(*(centres[~above].T * cm), s=1.5, c="0.6", alpha=0.25, depthshade=False)
+            axes.scatter(*(centres[above].T * cm), s=2.5, c="0.3", alpha=0.45, depthshade=False)
         if late_obstacles is not None:
             late_surface = late_obstacles & ~binary_erosion(late_obstacles)
             centres, _ = _cells_in_box(grid, late_surface, lower, upper, 3000, rng)

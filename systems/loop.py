@@ -289,7 +289,11 @@ def run_loop(
         if html and meshcat is None:
             from pydrake.geometry import StartMeshcat
 
-            meshcat = StartMeshcat()
+            try:
+                meshcat = StartMeshcat()  # serves on localhost only; no browser is opened
+            except RuntimeError as error:  # e.g. DRAKE_ALLOW_NETWORK=none switches Meshcat off
+                html = False
+                summary["html_skipped"] = str(error)
         lines = {f"demonstration_{i}": (d, (0.12, 0.47, 0.71, 1.0)) for i, d in enumerate(demos_W)}
         lines["planned_path"] = (motion.waypoints, (1.0, 0.5, 0.05, 1.0))
         execution = execute_joint_path(

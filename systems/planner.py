@@ -55,24 +55,28 @@ def path_times(learner, path: np.ndarray, *, max_speed: float, max_acceleration:
 
 
 class FmlPlanner(LeafSystem):
-    """Plans with a FastMarchingLearner whenever the goal changes; outputs the path and the
-    desired tool pose over time.
-
+    """
     .. pydrake_system::
 
         name: FmlPlanner
         input_ports:
         - goal_position
-        - tool_position
+        - tool_position (or robot_state)
         output_ports:
         - waypoints
         - X_WE_desired
         - plan
 
+    Plans with a FastMarchingLearner whenever the goal changes; outputs the path and the
+    desired tool pose over time.
+
     Every ``check_period`` seconds (and at initialization) the ``goal_position`` input (W,
     metres) is compared with the goal of the current plan; if it moved by more than
     ``goal_tolerance`` (or there is no plan yet) the learner plans from the current
-    ``tool_position`` input to the new goal, and the motion restarts at that time.
+    ``tool_position`` input to the new goal, and the motion restarts at that time. Given
+    ``plant``, ``robot`` and ``tool_frame``, the second input is ``robot_state`` instead (the
+    robot's positions then velocities, as the plant's state output gives them) and the tool
+    position is computed from it.
 
     ``waypoints`` is the planned path, an array (M, 3) in W. ``X_WE_desired`` is a
     ``RigidTransform``: the path point reached at the current time (linear between
@@ -93,6 +97,7 @@ class FmlPlanner(LeafSystem):
         auto_learn: passed to ``learner.plan`` (None: the learner's own setting).
         check_period: seconds between goal checks.
         goal_tolerance: metres the goal must move to trigger a replan.
+        plant, robot, tool_frame: optional; read the start from ``robot_state`` instead.
     """
 
     def __init__(
@@ -107,6 +112,9 @@ class FmlPlanner(LeafSystem):
         auto_learn: bool | None = None,
         check_period: float = 0.01,
         goal_tolerance: float = 1e-6,
+        plant=None,
+        robot=None,
+        tool_frame=None,
     ):
         super().__init__()
         self.learner = learner
@@ -125,7 +133,15 @@ class FmlPlanner(LeafSystem):
         self.last_error = None
         self.plans = []  # every PlanResult produced, in order
         self._goal_port = self.DeclareVectorInputPort("goal_position", BasicVector(3))
-        self._tool_port = self.DeclareVectorInputPort("tool_position", BasicVector(3))
+        self._fk = None
+        if plant is not None:
+            if robot is None or tool_frame is None:
+                raise ValueError("reading the robot state needs plant, robot and tool_frame together")
+            self._fk = (plant, robot, tool_frame, plant.CreateDefaultContext())
+            size = plant.num_positions(robot) + plant.num_velocities(robot)
+            self._tool_port = self.DeclareVectorInputPort("robot_state", BasicVector(size))
+        else:
+            self._tool_port = self.DeclareVectorInputPort("tool_position", BasicVector(3))
         empty = {"goal": None, "waypoints": np.zeros((0, 3)), "times": np.zeros(0), "t0": 0.0, "result": None}
         self._plan_index = self.DeclareAbstractState(AbstractValue.Make(empty))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._maybe_replan)
@@ -153,7 +169,7 @@ class FmlPlanner(LeafSystem):
         goal = np.asarray(self._goal_port.Eval(context), dtype=float).copy()
         if plan["goal"] is not None and np.linalg.norm(goal - plan["goal"]) <= self._goal_tolerance:
             return EventStatus.DidNothing()
-        start = np.asarray(self._tool_port.Eval(context), dtype=float).copy()
+        start = self._current_tool_position(context)
         new_plan = dict(plan, goal=goal)
         try:
             result = self.learner.plan(start, goal, auto_learn=self._auto_learn)
@@ -168,6 +184,14 @@ class FmlPlanner(LeafSystem):
         new_plan.update(waypoints=result.path, times=times, t0=context.get_time(), result=result)
         state.get_mutable_abstract_state(self._plan_index).set_value(new_plan)
         return EventStatus.Succeeded()
+
+    def _current_tool_position(self, context) -> np.ndarray:
+        value = np.asarray(self._tool_port.Eval(context), dtype=float).copy()
+        if self._fk is None:
+            return value
+        plant, robot, tool_frame, plant_context = self._fk
+        plant.SetPositions(plant_context, robot, value[: plant.num_positions(robot)])
+        return tool_frame.CalcPoseInWorld(plant_context).translation().copy()
 
     # -- outputs --------------------------------------------------------------------------
     def _calc_waypoints(self, context, output):
@@ -207,8 +231,7 @@ class FmlPlanner(LeafSystem):
 
 
 class ToolPosition(LeafSystem):
-    """Forward kinematics: the tool position in W from the robot's joint positions.
-
+    """
     .. pydrake_system::
 
         name: ToolPosition
@@ -216,6 +239,8 @@ class ToolPosition(LeafSystem):
         - robot_positions
         output_ports:
         - tool_position
+
+    Forward kinematics: the tool position in W from the robot's joint positions.
 
     Args:
         plant: the finalized MultibodyPlant.

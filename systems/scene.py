@@ -55,6 +55,7 @@ __all__ = [
     "load_scenario",
     "make_parser",
     "make_collision_checker",
+    "make_controller_plant",
     "obstacle_occupancy",
     "obstacle_shapes",
     "workspace_grid",
@@ -203,6 +204,25 @@ def build_scene(scenario, *, include_late: bool = True):
     builder = DiagramBuilder()
     scene = add_scene(builder, scenario, time_step=0.0, include_late=include_late)
     return builder.Build(), scene
+
+
+def make_controller_plant(scenario):
+    """A plant holding only the UR3, welded where the scenario puts it (for IK and control).
+
+    Returns:
+        ``(plant, scene)``; ``scene.obstacle_models`` is empty.
+    """
+    _, full = build_scene(scenario)
+    plant = MultibodyPlant(0.0)
+    make_parser(plant).AddModels(url="package://fml_drake_models/ur3.urdf")
+    robot = plant.GetModelInstanceByName(ROBOT_NAME)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASE_FRAME, robot), full.X_WB)
+    for joint_index, q in zip(plant.GetJointIndices(robot), full.q_home):
+        joint = plant.get_joint(joint_index)
+        if joint.num_positions() == 1:
+            joint.set_default_positions([q])
+    plant.Finalize()
+    return plant, _scene_handles(plant, None, scenario, [])
 
 
 def make_collision_checker(

@@ -108,8 +108,7 @@ class HandPath:
 
 
 class VirtualHand(LeafSystem):
-    """A spatial spring-damper pulling the tool towards a moving grip pose.
-
+    """
     .. pydrake_system::
 
         name: VirtualHand
@@ -118,6 +117,8 @@ class VirtualHand(LeafSystem):
         - body_spatial_velocities
         output_ports:
         - applied_spatial_force
+
+    A spatial spring-damper pulling the tool towards a moving grip pose.
 
     The force ``K (p_WG - p_WT) - C v_WT`` and torque ``Kr theta_k - Cr w_WB`` (angle-axis
     of the orientation error) act at the tool tip on the tool's body.
@@ -179,8 +180,7 @@ class VirtualHand(LeafSystem):
 
 
 class ToolPositionRecorder(LeafSystem):
-    """Samples the tool position at a fixed period, in the robot base frame, without repeats.
-
+    """
     .. pydrake_system::
 
         name: ToolPositionRecorder
@@ -188,6 +188,8 @@ class ToolPositionRecorder(LeafSystem):
         - robot_state
         output_ports:
         - demonstration
+
+    Samples the tool position at a fixed period, in the robot base frame, without repeats.
 
     Every ``period`` seconds the tool position ``p_BT`` is computed from the robot state
     (positions then velocities of the robot model instance). A sample closer than

@@ -145,3 +145,24 @@ def test_path_times_start_and_end_at_rest():
     assert speeds.max() > 3 * speeds[0]
     with pytest.raises(ValueError, match="must be positive"):
         mut.path_times(learner, path, max_speed=0.0, max_acceleration=0.3)
+
+
+def test_planner_can_read_the_start_from_the_robot_state():
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    _, scene = build_scene("default")
+    builder = DiagramBuilder()
+    dut = builder.AddSystem(mut.FmlPlanner(learner=make_learner(), plant=scene.plant, robot=scene.robot,
+                                           tool_frame=scene.tool_frame))
+    goal = np.array([0.24, 1.30, 0.90])
+    state = np.concatenate([scene.q_home, np.zeros(6)])
+    builder.Connect(builder.AddSystem(ConstantVectorSource(goal)).get_output_port(), dut.GetInputPort("goal_position"))
+    builder.Connect(builder.AddSystem(ConstantVectorSource(state)).get_output_port(), dut.GetInputPort("robot_state"))
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    context = scene.plant.CreateDefaultContext()
+    home_tool = scene.tool_frame.CalcPoseInWorld(context).translation()
+    waypoints = dut.GetOutputPort("waypoints").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
+    np.testing.assert_array_equal(waypoints, make_learner().plan(home_tool, goal).path)
+    with pytest.raises(ValueError, match="needs plant, robot and tool_frame"):
+        mut.FmlPlanner(learner=make_learner(), plant=scene.plant)

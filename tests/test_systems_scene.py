@@ -64,3 +64,27 @@ def test_unknown_scenario_and_missing_robot_are_named(tmp_path):
 """)
     with pytest.raises(ValueError, match="no model instance named 'ur3'"):
         mut.build_scene(path)
+
+
+def test_controller_plant_holds_only_the_arm_at_the_same_pose():
+    plant, scene = mut.make_controller_plant("default")
+    _, full = mut.build_scene("default")
+    assert plant.num_model_instances() == 3  # world, default, ur3
+    assert plant.num_positions() == 6
+    np.testing.assert_allclose(scene.X_WB.GetAsMatrix4(), full.X_WB.GetAsMatrix4())
+    np.testing.assert_allclose(scene.q_home, full.q_home)
+    q = full.q_home + 0.3
+    a, b = plant.CreateDefaultContext(), full.plant.CreateDefaultContext()
+    plant.SetPositions(a, q)
+    full.plant.SetPositions(b, q)
+    np.testing.assert_allclose(scene.tool_frame.CalcPoseInWorld(a).GetAsMatrix4(),
+                               full.tool_frame.CalcPoseInWorld(b).GetAsMatrix4(), atol=1e-14)
+
+
+def test_loop_without_meshcat_still_writes_the_rest(tmp_path, monkeypatch):
+    from fml_drake.systems.loop import run_loop
+
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "none")
+    summary = run_loop("default", out_dir=tmp_path, resolution=0.03, rrd=False)
+    assert summary["executed"] and "html" not in summary["files"]
+    assert "Meshcat has been disabled" in summary["html_skipped"]
