@@ -128,6 +128,14 @@ def test_experiment_reaches_the_goal_within_one_cell(runs, number):
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
+def test_every_taught_move_reached_its_last_via_point(runs, number):
+    _, results = runs
+    # a move the arm got stuck on would end far from where the hand went (2 cm: the
+    # compliant arm's lag at the end of a move is under 1.5 cm)
+    assert max(results[number]["demonstrations"]["end_gap_m"]) < mut.BLOCKED_TEACHING_GAP
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
 def test_auto_learning_follows_the_threshold(runs, number):
     _, results = runs
     r = results[number]
@@ -192,6 +200,27 @@ def test_table_lists_the_five_next_to_the_papers_kappa(runs):
         assert paper_kappa in table
     for n in range(1, 6):
         assert f"{results[n]['kappa']:.3f}" in table
+
+
+@pytest.mark.slow
+def test_example_script_runs_one_experiment(tmp_path):
+    import runpy
+    import sys
+
+    from fml_drake.models import package_directory
+
+    script = package_directory().parent / "examples" / "paper_experiments.py"
+    if not script.is_file():
+        pytest.skip("examples/ is not installed with the package")
+    argv = sys.argv
+    sys.argv = [str(script), "4", "--out", str(tmp_path), "--no-html"]
+    try:
+        with pytest.raises(SystemExit) as exit_info:
+            runpy.run_path(str(script), run_name="__main__")
+    finally:
+        sys.argv = argv
+    assert exit_info.value.code == 0
+    assert (tmp_path / "experiment_4" / "results.json").is_file()
 
 
 @pytest.mark.slow
