@@ -1263,8 +1263,9 @@ def _descend(
             if norm <= step:
                 for a in range(d):
                     candidate[a] = target[a]
+                # the descent goes on from cell to cell until it is below the lowest
+                # T seen so far (that resets ``since_lower``), so it cannot cycle
                 has_target = False
-                since_lower = 0
             else:
                 for a in range(d):
                     candidate[a] = p[a] + step * v[a] / norm
