@@ -793,6 +793,8 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         "path_max_turning_angle_deg_per_cm": float(np.max(angles, initial=0.0)),
         "path_p95_turning_angle_deg_per_cm": float(np.percentile(angles, 95)) if len(angles) else 0.0,
         "path_horizontal_extent_m": _horizontal_extent(path),
+        # before any auto-learning: how much of the path runs inside the demonstrations' tubes
+        "path_fraction_in_tube": float(np.mean(np.asarray(learner.tube)[tuple(grid.cell_of(path).T)])),
         "ik_error_mm": motion.ik_error * 1000,
     })
     if late_obstacles.any():

@@ -180,8 +180,28 @@ def test_experiment_4_adds_a_horizontal_component_and_learns_it(runs):
     # asked: P0 -> Pf is 64 cm apart horizontally; the path covers it
     assert r["path_horizontal_extent_m"] > 0.5
     assert r["auto_learned"]
-    # planning the same query again: the auto-learned path is now experience
+
+
+@pytest.mark.parametrize("number", [4, 5])
+def test_an_auto_learned_path_is_experience_for_the_same_query(runs, number):
+    _, results = runs
+    r = results[number]
+    assert r["auto_learned"] and r["kappa"] < mut.KAPPA_THRESHOLD
+    # planning the same query again runs on the learned path's tube
     assert r["replanned_same_query"]["kappa"] >= mut.KAPPA_THRESHOLD
+
+
+def test_playback_files_are_valid_rerun_recordings(runs):
+    import shutil
+    import subprocess
+
+    out, _ = runs
+    if shutil.which("rerun") is None:
+        pytest.skip("the rerun command line is not installed")
+    for number in (1, 3):
+        completed = subprocess.run(["rerun", "rrd", "verify", str(out / f"experiment_{number}" / "playback.rrd")],
+                                   capture_output=True, text=True, timeout=120)
+        assert completed.returncode == 0, completed.stderr
 
 
 def test_experiment_5_path_is_smooth_although_its_demonstrations_are_not(runs):
@@ -200,6 +220,14 @@ def test_table_lists_the_five_next_to_the_papers_kappa(runs):
         assert paper_kappa in table
     for n in range(1, 6):
         assert f"{results[n]['kappa']:.3f}" in table
+
+
+@pytest.mark.slow
+def test_experiments_are_deterministic(tmp_path, runs):
+    _, results = runs
+    again = mut.run_experiment(5, tmp_path, html=False, rrd=False, figure=False)
+    assert again["kappa"] == results[5]["kappa"]
+    np.testing.assert_array_equal(again["_joint_path"], results[5]["_joint_path"])
 
 
 @pytest.mark.slow
