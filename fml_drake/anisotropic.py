@@ -387,19 +387,28 @@ def _packed_metric(metric: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
     blocked (any non-finite entry). Raises if a free cell's tensor is not positive definite.
     """
     m = metric.reshape(-1, d, d)
-    blocked = ~np.all(np.isfinite(m), axis=(1, 2))
-    m = np.where(blocked[:, None, None], 0.0, m)
-    m = 0.5 * (m + np.swapaxes(m, 1, 2))
+    blocked = np.zeros(m.shape[0], dtype=bool)
+    for i in range(d):
+        for j in range(d):
+            blocked |= ~np.isfinite(m[:, i, j])
+
+    def entry(i, j):
+        # symmetrised, and 0 in blocked cells; one (n_cells,) array at a time to keep
+        # the peak memory at a few grid-sized arrays
+        value = m[:, i, i].copy() if i == j else 0.5 * (m[:, i, j] + m[:, j, i])
+        value[blocked] = 0.0
+        return value
+
     if d == 2:
-        xx, xy, yy = m[:, 0, 0], m[:, 0, 1], m[:, 1, 1]
+        xx, xy, yy = entry(0, 0), entry(0, 1), entry(1, 1)
         det = xx * yy - xy * xy
         ok = (xx > 0) & (det > 0)
         packed = np.stack([xx, xy, yy], axis=1)
         safe = np.where(ok, det, 1.0)
         dual = np.stack([yy / safe, -xy / safe, xx / safe], axis=1)
     else:
-        xx, xy, xz = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
-        yy, yz, zz = m[:, 1, 1], m[:, 1, 2], m[:, 2, 2]
+        xx, xy, xz = entry(0, 0), entry(0, 1), entry(0, 2)
+        yy, yz, zz = entry(1, 1), entry(1, 2), entry(2, 2)
         c_xx = yy * zz - yz * yz
         c_xy = xz * yz - xy * zz
         c_xz = xy * yz - xz * yy
