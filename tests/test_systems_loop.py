@@ -91,3 +91,23 @@ def test_command_line_runs_and_rejects_a_bad_goal(tmp_path, capsys):
     code = main(["loop", "--scenario", "no_such_scene", "--out", str(tmp_path / "bad2")])
     assert code == 2
     assert "unknown scenario 'no_such_scene'" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("scenario", ["default", "empty", "static_box", "box_added_later", "segregated_data", "incorrect_data"])
+def test_every_shipped_scenario_has_a_task_inside_the_workspace(scenario):
+    from fml_drake.systems.scene import workspace_grid
+
+    task = mut.load_task(scenario)
+    grid = workspace_grid()
+    assert grid.contains(task["goal"])[0]
+    for demo in task["demonstrations"]:
+        assert np.all(grid.contains(demo["via_points"]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["empty", "static_box", "box_added_later", "segregated_data", "incorrect_data"])
+def test_loop_runs_on_every_shipped_scenario(scenario, tmp_path):
+    summary = mut.run_loop(scenario, out_dir=tmp_path, html=False, rrd=False)
+    assert summary["executed"], summary["reason"]
+    assert summary["execution"]["goal_error_mm"] < 5.0
+    assert summary["execution"]["tracking_error_max_mm"] <= 2.0

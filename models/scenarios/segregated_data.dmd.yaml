@@ -1,4 +1,4 @@
-# Paper section 4.2.4: segregated data (only vertical motions taught). The paper's points
+# Paper section 4.2.4: segregated data (only vertical motions taught, see the task file). The paper's points
 # P0 = [140, 5, 120] cm and Pf = [100, 55, 70] cm are 0.81 m apart, more than one UR3 on the
 # table can span, so here the arm stands on a pedestal beside the middle of that motion, turned to face it.
 # Drake model directives. World frame W = the planner's grid frame (the paper's
