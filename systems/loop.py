@@ -166,7 +166,7 @@ def run_loop(
 
     from fml_drake.systems.check import check_joint_path, colliding_region, repair_goal_orientation
     from fml_drake.systems.demonstrations import save_demonstrations
-    from fml_drake.systems.execution import execute_joint_path
+    from fml_drake.systems.execution import execute_joint_path, min_clearance
     from fml_drake.systems.planner import plan_joint_path
     from fml_drake.systems.scene import build_scene, make_collision_checker, obstacle_occupancy, workspace_grid
     from fml_drake.systems.teaching import teach_many
@@ -207,6 +207,12 @@ def run_loop(
     # 3-4. plan, IK, whole-arm check, replan
     diagram, scene = build_scene(scenario, include_late=True)
     checker, checker_scene = make_collision_checker(scenario, include_late=True)
+    started = time.perf_counter()
+    teaching_checker, _ = make_collision_checker(scenario, include_late=False)
+    # did the taught arm itself stay clear of the scene as it was while teaching?
+    teaching_clearance = min(min_clearance(teaching_checker, r.q_trace[::20]) for r in teaching)
+    del teaching_checker
+    stage("check", started)
     q_start = scene.q_home
     context = scene.plant.CreateDefaultContext()
     scene.plant.SetPositions(context, scene.robot, q_start)
@@ -268,6 +274,7 @@ def run_loop(
             "count": len(demos_W),
             "points": [int(len(d)) for d in demos_W],
             "ends": [d[-1].tolist() for d in demos_W],
+            "min_clearance_while_teaching_m": teaching_clearance,
         },
         "attempts": attempts,
         "replans": max(len(attempts) - 1, 0),

@@ -253,6 +253,7 @@ class TeachingResult:
         hand_W: the hand (grip) position at those steps, (M, 3).
         X_WB: base pose (4x4).
         q_final: joint positions at the end, (6,).
+        q_trace: joint positions at every plant step, (M, 6).
     """
 
     points_B: np.ndarray
@@ -262,6 +263,7 @@ class TeachingResult:
     hand_W: np.ndarray
     X_WB: np.ndarray
     q_final: np.ndarray
+    q_trace: np.ndarray | None = None
 
 
 def teach(
@@ -340,13 +342,14 @@ def teach(
     plant.SetPositions(plant_context, scene.robot, q0)
     plant.get_actuation_input_port(scene.robot).FixValue(plant_context, np.zeros(plant.num_actuated_dofs(scene.robot)))
 
-    trace, hand_trace = [], []
+    trace, hand_trace, q_trace = [], [], []
     steps = int(np.ceil((hand_path.duration + settle_time) / time_step))
     simulator.Initialize()
     for step in range(1, steps + 1):
         simulator.AdvanceTo(step * time_step)
         trace.append(scene.tool_frame.CalcPoseInWorld(plant_context).translation())
         hand_trace.append(hand_path.position(step * time_step))
+        q_trace.append(plant.GetPositions(plant_context, scene.robot).copy())
     samples = recorder.GetOutputPort("demonstration").Eval(recorder.GetMyContextFromRoot(context))
     X_WB = scene.X_WB
     points_B = samples[:, 1:]
@@ -359,6 +362,7 @@ def teach(
         hand_W=np.asarray(hand_trace),
         X_WB=X_WB.GetAsMatrix4(),
         q_final=plant.GetPositions(plant_context, scene.robot).copy(),
+        q_trace=np.asarray(q_trace),
     )
 
 

@@ -27,6 +27,7 @@ def test_default_loop_reaches_a_goal_no_demonstration_ends_at(default_loop):
     ends = np.asarray(summary["demonstrations"]["ends"])
     assert summary["demonstrations"]["count"] == 3
     assert np.min(np.linalg.norm(ends - goal, axis=1)) > 0.03
+    assert summary["demonstrations"]["min_clearance_while_teaching_m"] > 0.005  # the taught arm touched nothing
     assert summary["grid"]["shape"] == [150, 150, 150]
     execution = summary["execution"]
     assert execution["goal_error_mm"] < 5.0
