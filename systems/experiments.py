@@ -5,16 +5,19 @@ Every experiment runs the same pipeline on its scenario (``fml_drake/models/scen
 1. **Teach** its demonstrations by simulated kinesthetic teaching
    (:func:`fml_drake.systems.teaching.teach`): the virtual hand grips the tool at the first
    via-point (the arm placed there by inverse kinematics, tool pointing down as in the home
-   pose) and pulls it through the via-points; ``late_*`` obstacles are absent.
+   pose) and pulls it through the via-points; ``late_*`` obstacles are absent. A move the
+   arm gets stuck on is taught again from the posture its end needs.
 2. **Learn** them with FML on the paper's grid and parameters: 150^3 cells at 1 cm,
    aoi 5 voxels, sat 0.25, κ threshold 0.6. Obstacles present while teaching are known to
-   the learner; ``late_*`` obstacles are added afterwards with Eq. 7.
+   the learner; ``late_*`` obstacles are added afterwards with Eq. 7, whose reach round the
+   obstacles follows the paper's FM² saturation by default (``EQ7_MARGINS``).
 3. **Plan** from the paper's P0 to its Pf (FML, auto-learning deferred until the plan is
    checked) and turn the tool path into joints with differential IK.
 4. **Check** the whole arm along the joint path; a colliding plan is never executed: the
-   colliding tool positions become obstacles and the planner tries again.
+   colliding tool positions become obstacles and the planner tries again, or the arm starts
+   from another configuration (:func:`plan_checked_motion`).
 5. **Auto-learn** (paper section 3.3): a checked path with κ < 0.6 is added to the
-   experience; experiments 3 and 4 then plan the same query again to show it is known.
+   experience, and the same query is planned again to show it is now known.
 6. **Execute** on the simulated arm (PD + gravity feed-forward) and measure it.
 7. **Write** ``experiment_N/``: ``figure.png`` (demonstrations, path, start point, and the
    3-D velocity map, like the paper's Figs. 23-29), ``playback.html`` (meshcat),
@@ -64,8 +67,15 @@ __all__ = [
     "run_all",
     "format_table",
     "experiment_demonstrations",
+    "teach_experiment",
+    "plan_checked_motion",
+    "CheckedMotion",
+    "experiment_figure",
     "turning_angles_per_cm",
+    "resample_by_arc_length",
+    "tool_position_configurations",
     "solve_tool_position_ik",
+    "obstacle_aoi_for",
 ]
 
 # Paper parameters (section 4.2).
@@ -341,10 +351,6 @@ def turning_angles_per_cm(path) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
-def _path_length(path) -> float:
-    return float(np.sum(np.linalg.norm(np.diff(np.asarray(path), axis=0), axis=1)))
-
-
 def _horizontal_extent(path) -> float:
     """Largest horizontal (x, y) distance of a path's points from its first point, m."""
     path = np.asarray(path)
@@ -553,88 +559,59 @@ def obstacle_aoi_for(obstacles, eq7_margin: str = "paper") -> float | None:
     return float(SAT * distance_from(obstacles).max())
 
 
-def run_experiment(number: int, out_dir="experiments_output", *, html: bool = True, rrd: bool = True,
-                   figure: bool = True, meshcat=None, taught: Taught | None = None,
-                   eq7_margin: str = "paper") -> dict:
-    """Run experiment ``number`` (1..5) and write its files to ``out_dir/experiment_<number>``.
+@dataclass
+class CheckedMotion:
+    """The outcome of :func:`plan_checked_motion`.
 
-    Args:
-        number: the experiment.
-        out_dir: parent output directory (created).
-        html, rrd, figure: write ``playback.html`` / ``playback.rrd`` / ``figure.png``.
-        meshcat: a Meshcat for the HTML recording (default: start one on localhost).
-        taught: demonstrations already taught for this experiment's teaching source (e.g.
-            experiment 1's for experiment 3); taught here if None.
-        eq7_margin: ``"paper"`` or ``"core"``, how far Eq. 7 slows F round obstacles
-            (see ``EQ7_MARGINS`` in this module).
-
-    Returns:
-        the results (also written to ``results.json``); keys starting with ``_`` are not
-        written: ``_taught`` (the demonstrations, for reuse) and ``_joint_path`` (the
-        executed plan's joint path (K, 6), for checking it again).
+    Attributes:
+        motion: the collision-free PlannedMotion (None if there is none).
+        attempts: one dict per plan tried (start branch, κ, IK error, collision summary).
+        rejected_paths: tool paths (M, 3) whose joint path collided.
+        reason: why there is no motion ("" when there is one).
+        planning_times: seconds of each FML plan.
+        start_configurations_tried: how many start configurations were tried.
+        timings: seconds spent in inverse kinematics, planning + differential IK, checks.
     """
-    from fml_drake import FastMarchingLearner, NoPathError
+
+    motion: object
+    attempts: list
+    rejected_paths: list
+    reason: str
+    planning_times: list
+    start_configurations_tried: int
+    timings: dict
+
+
+def plan_checked_motion(learner, grid, diagram, scene, checker, start_W, goal_W, *, seed: int = 0) -> CheckedMotion:
+    """Plan ``start_W -> goal_W`` with FML and return a joint path the whole arm can follow.
+
+    Start configurations come from inverse kinematics, first near the goal's own
+    collision-free configuration, then near the home pose: differential IK continues the
+    start's arm branch, so a start on the goal's branch can end collision-free. For each, the
+    tool orientation is held from the start (or, if the goal needs it, turned to the goal's
+    own). A joint path that collides is never returned: a collision along the way turns the
+    colliding tool positions (``REGION_RADIUS`` balls, the start and the goal kept free) into
+    obstacles (Eq. 7) and plans again, up to ``MAX_REPLANS`` times; a colliding goal
+    configuration or a path the arm cannot follow moves on to the next start configuration.
+    Auto-learning is left to the caller (the path is planned with ``auto_learn=False``).
+    """
+    from fml_drake import NoPathError
     from fml_drake.systems.check import check_joint_path, colliding_region
-    from fml_drake.systems.demonstrations import save_demonstrations
-    from fml_drake.systems.execution import execute_joint_path
     from fml_drake.systems.planner import plan_joint_path
-    from fml_drake.systems.scene import build_scene, make_collision_checker, obstacle_occupancy, workspace_grid
 
-    if number not in EXPERIMENTS:
-        raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {number}")
-    experiment = EXPERIMENTS[number]
-    total_started = time.perf_counter()
-    timings: dict[str, float] = {}
-    out = pathlib.Path(out_dir) / f"experiment_{number}"
-    out.mkdir(parents=True, exist_ok=True)
-    start_W, goal_W = experiment.start_W, experiment.goal_W
-
-    # 1. teach
-    reused = taught is not None and taught.source == experiment.teaching_source
-    if not reused:
-        taught = teach_experiment(number)
-    timings["teach"] = 0.0 if reused else taught.seconds
-    demos_W = taught.demonstrations.in_world()
-    files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", taught.demonstrations))}
-
-    # 2. obstacles and learning
+    timings = {"ik": 0.0, "plan_ik": 0.0, "check": 0.0}
     started = time.perf_counter()
-    grid = workspace_grid(GRID_RESOLUTION)
-    taught_obstacles = obstacle_occupancy(experiment.scenario, grid, include_late=False)
-    all_obstacles = obstacle_occupancy(experiment.scenario, grid, include_late=True)
-    late_obstacles = all_obstacles & ~taught_obstacles
-    timings["occupancy"] = time.perf_counter() - started
-    started = time.perf_counter()
-    obstacle_aoi = obstacle_aoi_for(all_obstacles, eq7_margin)
-    learner = FastMarchingLearner(grid, sat=SAT, aoi=AOI, kappa_threshold=KAPPA_THRESHOLD, obstacles=taught_obstacles,
-                                  obstacle_aoi=obstacle_aoi)
-    learner.learn(demos_W, times=[r.times for r in taught.results])
-    velocity_map_taught = np.array(learner.velocity_map) if late_obstacles.any() else None
-    kappa_before_added = None
-    if late_obstacles.any():
-        # the same query on the map as taught, before the box appears (for comparison only)
-        kappa_before_added = float(learner.plan(start_W, goal_W, auto_learn=False).kappa)
-        learner.add_obstacles(late_obstacles)
-    timings["learn"] = time.perf_counter() - started
-
-    # 3. start and goal configurations
-    started = time.perf_counter()
-    diagram, scene = build_scene(experiment.scenario, include_late=True)
-    checker, _ = make_collision_checker(experiment.scenario, include_late=True)
-    # start configurations near the goal's own (collision-free) configuration first, then near
-    # the home pose: differential IK continues the start's arm branch, so a start on the goal's
-    # branch can end collision-free
     def start_configurations():
         yielded = []
         guesses = []
         try:
-            guesses.append(solve_tool_position_ik(diagram, scene, goal_W, seed=number)[0])
+            guesses.append(solve_tool_position_ik(diagram, scene, goal_W, seed=seed)[0])
         except ValueError:
             pass
         guesses.append(scene.q_home)
         for guess in guesses:
             for q, tilt in itertools.islice(tool_position_configurations(diagram, scene, start_W, q_guess=guess,
-                                                                         seed=number), START_BRANCHES):
+                                                                         seed=seed), START_BRANCHES):
                 if all(np.max(np.abs(np.angle(np.exp(1j * (q - other))))) > 0.3 for other in yielded):
                     yielded.append(q)
                     yield q, tilt
@@ -647,16 +624,10 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         scene.plant.SetPositions(plant_context, scene.robot, q)
         return scene.tool_frame.CalcPoseInWorld(plant_context).rotation()
 
-    timings["ik"] = time.perf_counter() - started
+    timings["ik"] += time.perf_counter() - started
 
-    # 4. plan, IK, whole-arm check, replan. Differential IK continues the arm's configuration
-    # from the start, so a goal configuration that collides (or a path the arm cannot follow)
-    # is retried from the next start configuration (another arm branch); a collision along
-    # the way turns the colliding tool positions into obstacles and plans again.
     attempts, rejected, motion, reason = [], [], None, ""
     planning_times = []
-    timings["plan_ik"] = timings["check"] = 0.0
-    start_tilt = goal_tilt = None
     for branch, (q_start, start_tilt) in enumerate(start_candidates):
         branches_tried += 1
         started = time.perf_counter()
@@ -666,7 +637,7 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         for R_WT, tolerances in ((R_start, (0.0,)), (None, (0.0, 0.15, 0.3, 0.45, 0.6))):
             try:
                 q_goal, tilt = solve_tool_position_ik(diagram, scene, goal_W, R_WT=R_WT, q_guess=q_start,
-                                                      tolerances=tolerances, seed=number)
+                                                      tolerances=tolerances, seed=seed)
             except ValueError:
                 continue
             R_goal = tool_rotation(q_goal)
@@ -724,6 +695,79 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
             break
     if branches_tried == 0:
         reason = f"no collision-free configuration puts the tool at the start {start_W.tolist()} m"
+    return CheckedMotion(motion=motion, attempts=attempts, rejected_paths=rejected, reason=reason,
+                         planning_times=planning_times, start_configurations_tried=branches_tried, timings=timings)
+
+
+def run_experiment(number: int, out_dir="experiments_output", *, html: bool = True, rrd: bool = True,
+                   figure: bool = True, meshcat=None, taught: Taught | None = None,
+                   eq7_margin: str = "paper") -> dict:
+    """Run experiment ``number`` (1..5) and write its files to ``out_dir/experiment_<number>``.
+
+    Args:
+        number: the experiment.
+        out_dir: parent output directory (created).
+        html, rrd, figure: write ``playback.html`` / ``playback.rrd`` / ``figure.png``.
+        meshcat: a Meshcat for the HTML recording (default: start one on localhost).
+        taught: demonstrations already taught for this experiment's teaching source (e.g.
+            experiment 1's for experiment 3); taught here if None.
+        eq7_margin: ``"paper"`` or ``"core"``, how far Eq. 7 slows F round obstacles
+            (see ``EQ7_MARGINS`` in this module).
+
+    Returns:
+        the results (also written to ``results.json``); keys starting with ``_`` are not
+        written: ``_taught`` (the demonstrations, for reuse) and ``_joint_path`` (the
+        executed plan's joint path (K, 6), for checking it again).
+    """
+    from fml_drake import FastMarchingLearner
+    from fml_drake.systems.demonstrations import save_demonstrations
+    from fml_drake.systems.execution import execute_joint_path
+    from fml_drake.systems.scene import build_scene, make_collision_checker, obstacle_occupancy, workspace_grid
+
+    if number not in EXPERIMENTS:
+        raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {number}")
+    experiment = EXPERIMENTS[number]
+    total_started = time.perf_counter()
+    timings: dict[str, float] = {}
+    out = pathlib.Path(out_dir) / f"experiment_{number}"
+    out.mkdir(parents=True, exist_ok=True)
+    start_W, goal_W = experiment.start_W, experiment.goal_W
+
+    # 1. teach
+    reused = taught is not None and taught.source == experiment.teaching_source
+    if not reused:
+        taught = teach_experiment(number)
+    timings["teach"] = 0.0 if reused else taught.seconds
+    demos_W = taught.demonstrations.in_world()
+    files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", taught.demonstrations))}
+
+    # 2. obstacles and learning
+    started = time.perf_counter()
+    grid = workspace_grid(GRID_RESOLUTION)
+    taught_obstacles = obstacle_occupancy(experiment.scenario, grid, include_late=False)
+    all_obstacles = obstacle_occupancy(experiment.scenario, grid, include_late=True)
+    late_obstacles = all_obstacles & ~taught_obstacles
+    timings["occupancy"] = time.perf_counter() - started
+    started = time.perf_counter()
+    obstacle_aoi = obstacle_aoi_for(all_obstacles, eq7_margin)
+    learner = FastMarchingLearner(grid, sat=SAT, aoi=AOI, kappa_threshold=KAPPA_THRESHOLD, obstacles=taught_obstacles,
+                                  obstacle_aoi=obstacle_aoi)
+    learner.learn(demos_W, times=[r.times for r in taught.results])
+    velocity_map_taught = np.array(learner.velocity_map) if late_obstacles.any() else None
+    kappa_before_added = None
+    if late_obstacles.any():
+        # the same query on the map as taught, before the box appears (for comparison only)
+        kappa_before_added = float(learner.plan(start_W, goal_W, auto_learn=False).kappa)
+        learner.add_obstacles(late_obstacles)
+    timings["learn"] = time.perf_counter() - started
+
+    # 3-4. start configuration, plan, differential IK, whole-arm check, replan
+    diagram, scene = build_scene(experiment.scenario, include_late=True)
+    checker, _ = make_collision_checker(experiment.scenario, include_late=True)
+    checked = plan_checked_motion(learner, grid, diagram, scene, checker, start_W, goal_W, seed=number)
+    timings.update(checked.timings)
+    motion, attempts, rejected, reason = checked.motion, checked.attempts, checked.rejected_paths, checked.reason
+    planning_times, branches_tried = checked.planning_times, checked.start_configurations_tried
 
     paper = PAPER_RESULTS[number]
     results = {
@@ -736,8 +780,6 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         "goal_cm": list(experiment.goal_cm),
         "start_W_m": start_W.tolist(),
         "goal_W_m": goal_W.tolist(),
-        "start_tool_tilt_rad": start_tilt,
-        "goal_tool_tilt_rad": goal_tilt,
         "start_configurations_tried": branches_tried,
         "parameters": {"grid_shape": list(grid.shape), "resolution_m": grid.resolution, "aoi_voxels": AOI,
                        "sat": SAT, "kappa_threshold": KAPPA_THRESHOLD, "max_tool_speed_m_s": MAX_TOOL_SPEED,
