@@ -73,6 +73,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-replans", type=int, default=3, help="replans after whole-arm collisions (default 3)")
     parser.add_argument("--region-radius", type=float, default=0.06,
                         help="radius (m) of the colliding region added around the tool per colliding configuration")
+    parser.add_argument("--demonstrations", default=None, metavar="FILE",
+                        help="use recorded demonstrations (fml_drake CSV, e.g. from a real arm) instead of teaching")
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
 
@@ -86,6 +88,7 @@ def run(args) -> int:
             resolution=args.resolution,
             max_replans=args.max_replans,
             region_radius=args.region_radius,
+            demonstrations_file=args.demonstrations,
             html=not args.no_html,
             rrd=not args.no_rrd,
         )
@@ -134,6 +137,7 @@ def run_loop(
     task: dict | None = None,
     learner_options: dict | None = None,
     return_details: bool = False,
+    demonstrations_file=None,
 ):
     """Run the whole loop; returns the summary (also written to ``out_dir/summary.json``).
 
@@ -150,6 +154,9 @@ def run_loop(
         learner_options: extra keyword arguments for FastMarchingLearner.
         return_details: also return a dict with the learner, teaching results, every
             planned motion (rejected and executed) and the execution result.
+        demonstrations_file: a demonstrations CSV (see
+            :mod:`fml_drake.systems.demonstrations`) used instead of simulated teaching;
+            base-frame data without ``X_WB`` are placed with this scenario's base pose.
 
     Returns:
         the summary dict, or ``(summary, details)`` with ``return_details``.
@@ -182,10 +189,21 @@ def run_loop(
     if not grid.contains(goal)[0]:
         raise ValueError(f"goal {goal.tolist()} lies outside the workspace [{grid.lower.tolist()}, {grid.upper.tolist()}]")
 
-    # 1. teach
+    # 1. teach (or read what was taught elsewhere)
     started = time.perf_counter()
-    teaching, demonstrations = teach_many(scenario, task["demonstrations"], include_late=False)
+    if demonstrations_file is None:
+        teaching, demonstrations = teach_many(scenario, task["demonstrations"], include_late=False)
+        times = [r.times for r in teaching]
+    else:
+        from fml_drake.systems.demonstrations import load_demonstrations
+
+        teaching, demonstrations = [], load_demonstrations(demonstrations_file)
+        if demonstrations.frame == "base" and demonstrations.X_WB is None:
+            demonstrations.X_WB = build_scene(scenario, include_late=False)[1].X_WB.GetAsMatrix4()
+        times = demonstrations.times
     demos_W = demonstrations.in_world()
+    for i, demo in enumerate(demos_W):
+        grid.check_inside(demo, f"demonstration {i}")
     files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", demonstrations))}
     stage("teach", started)
 
@@ -198,7 +216,7 @@ def run_loop(
     options = dict(sat=0.25, aoi=5, kappa_threshold=0.6)
     options.update(learner_options or {})
     learner = FastMarchingLearner(grid, obstacles=taught_obstacles, **options)
-    learner.learn(demos_W, times=[r.times for r in teaching])
+    learner.learn(demos_W, times=times)
     late = all_obstacles & ~taught_obstacles
     if late.any():
         learner.add_obstacles(late)
@@ -207,12 +225,14 @@ def run_loop(
     # 3-4. plan, IK, whole-arm check, replan
     diagram, scene = build_scene(scenario, include_late=True)
     checker, checker_scene = make_collision_checker(scenario, include_late=True)
-    started = time.perf_counter()
-    teaching_checker, _ = make_collision_checker(scenario, include_late=False)
-    # did the taught arm itself stay clear of the scene as it was while teaching?
-    teaching_clearance = min(min_clearance(teaching_checker, r.q_trace[::20]) for r in teaching)
-    del teaching_checker
-    stage("check", started)
+    teaching_clearance = None
+    if teaching:
+        started = time.perf_counter()
+        teaching_checker, _ = make_collision_checker(scenario, include_late=False)
+        # did the taught arm itself stay clear of the scene as it was while teaching?
+        teaching_clearance = min(min_clearance(teaching_checker, r.q_trace[::20]) for r in teaching)
+        del teaching_checker
+        stage("check", started)
     q_start = scene.q_home
     context = scene.plant.CreateDefaultContext()
     scene.plant.SetPositions(context, scene.robot, q_start)

@@ -112,3 +112,19 @@ def test_loop_runs_on_every_shipped_scenario(scenario, tmp_path):
     assert summary["executed"], summary["reason"]
     assert summary["execution"]["goal_error_mm"] < 5.0
     assert summary["execution"]["tracking_error_max_mm"] <= 2.0
+
+
+def test_loop_uses_demonstrations_recorded_elsewhere(default_loop, tmp_path):
+    from fml_drake.systems.demonstrations import Demonstrations, load_demonstrations, save_demonstrations
+
+    out, summary, details = default_loop
+    recorded = load_demonstrations(out / "demonstrations.csv")
+    # as a real arm's log would come: base frame, no base pose, no times
+    stripped = save_demonstrations(tmp_path / "arm_log.csv", Demonstrations(paths=recorded.paths, frame="base"))
+    replay = mut.run_loop("default", out_dir=tmp_path / "replay", resolution=0.02, html=False, rrd=False,
+                          demonstrations_file=stripped)
+    assert replay["executed"]
+    assert replay["demonstrations"]["points"] == summary["demonstrations"]["points"]
+    np.testing.assert_allclose(replay["demonstrations"]["ends"], summary["demonstrations"]["ends"], atol=1e-8)
+    assert replay["demonstrations"]["min_clearance_while_teaching_m"] is None
+    assert replay["execution"]["goal_error_mm"] < 5.0
