@@ -350,11 +350,21 @@ def run_loop(
             from fml_drake.systems.playback import write_rerun_recording
 
             started = time.perf_counter()
+            arm_frames = ["base_link", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link",
+                          "wrist_2_link", "wrist_3_link", "tool0", "tool_tip"]
+            stride = max(1, int(round(0.05 / max(execution.times[1] - execution.times[0], 1e-9))))
+            arm_context = scene.plant.CreateDefaultContext()
+            arm_points = []
+            for q in execution.q[::stride]:
+                scene.plant.SetPositions(arm_context, scene.robot, q)
+                arm_points.append([scene.plant.GetFrameByName(name, scene.robot).CalcPoseInWorld(arm_context).translation()
+                                   for name in arm_frames])
             files["rrd"] = str(write_rerun_recording(
                 out / "loop.rrd", grid=grid, velocity_map=learner.velocity_map, demonstrations_W=demos_W,
                 planned_path_W=motion.waypoints, executed_times=execution.times, executed_tool_W=execution.tool_W,
                 joint_times=execution.times, q=execution.q, q_desired=execution.q_desired, goal_W=goal,
                 obstacles=learner.obstacles, rejected_paths_W=rejected_paths,
+                arm_times=execution.times[::stride], arm_points_W=np.asarray(arm_points),
             ))
             stage("playback_rrd", started)
     timings["total"] = time.perf_counter() - total_start

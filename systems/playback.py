@@ -13,6 +13,7 @@ The ``.rrd`` holds (entity paths):
 - ``world/planned_path`` and every rejected plan under ``world/rejected_plans/<i>``;
 - ``world/executed_tool``: the executed tool trace, also animated as ``world/tool`` over
   timeline ``time``;
+- ``world/arm``: the arm as a chain of its joint origins, animated over ``time``;
 - ``joints/q<i>`` and ``joints/q<i>_desired``: joint curves over timeline ``time``.
 """
 
@@ -55,6 +56,8 @@ def write_rerun_recording(
     goal_W=None,
     obstacles=None,
     rejected_paths_W=(),
+    arm_times=None,
+    arm_points_W=None,
     application_id: str = "fml_drake_loop",
 ) -> pathlib.Path:
     """Write the loop's data to a rerun ``.rrd`` file (see the module docstring for its layout).
@@ -69,6 +72,7 @@ def write_rerun_recording(
         goal_W: (3,) goal.
         obstacles: bool array of ``grid.shape`` (optional).
         rejected_paths_W: plans that failed the whole-arm check.
+        arm_times, arm_points_W: (F,), (F, n, 3) the arm's joint origins over time (optional).
     """
     import rerun as rr
 
@@ -124,6 +128,10 @@ def write_rerun_recording(
         if q_desired is not None:
             recording.send_columns(f"joints/q{j}_desired", indexes=[rr.TimeColumn("time", duration=joint_times)],
                                    columns=rr.Scalars.columns(scalars=np.asarray(q_desired)[:, j]))
+    if arm_points_W is not None:
+        for t, points in zip(np.asarray(arm_times, dtype=float), np.asarray(arm_points_W)):
+            recording.set_time("time", duration=float(t))
+            recording.log("world/arm", rr.LineStrips3D([points], colors=[(90, 90, 200)], radii=0.012))
     recording.flush()
     recording.disconnect()
     return path
