@@ -32,7 +32,8 @@ are 81 cm apart, more than a UR3 on that table spans, so its scenario stands the
 pedestal at (1.36, 0.43, 0.80), turned 39 degrees about z. There P0 = [140, 5, 120] cm is
 outside what the UR3 reaches with the tool pointing straight down (it is at the edge of its
 reach); the arm starts there with the tool tilted by the smallest angle that reaches it
-(0.15 rad steps) and the tool orientation is turned back to the goal's over the motion.
+(0.15 rad steps) and holds that orientation over the motion (Pf is reachable with it; where
+a goal is not, the orientation is turned to the goal's over the motion).
 
 Demonstrations (via-points in W, metres), chosen from the paper's description of each
 experiment, never from its κ:
@@ -720,6 +721,7 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         executed plan's joint path (K, 6), for checking it again).
     """
     from fml_drake import FastMarchingLearner
+    from fml_drake.paths import interpolate
     from fml_drake.systems.demonstrations import save_demonstrations
     from fml_drake.systems.execution import execute_joint_path
     from fml_drake.systems.scene import build_scene, make_collision_checker, obstacle_occupancy, workspace_grid
@@ -837,6 +839,8 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         "path_horizontal_extent_m": _horizontal_extent(path),
         # before any auto-learning: how much of the path runs inside the demonstrations' tubes
         "path_fraction_in_tube": float(np.mean(np.asarray(learner.tube)[tuple(grid.cell_of(path).T)])),
+        "path_fraction_F_above_threshold": float(np.mean(
+            interpolate(np.asarray(learner.velocity_map), grid.to_index(path)) >= KAPPA_THRESHOLD)),
         "ik_error_mm": motion.ik_error * 1000,
     })
     if late_obstacles.any():
