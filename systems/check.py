@@ -13,7 +13,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["CheckResult", "check_joint_path", "colliding_region", "describe_collision"]
+__all__ = [
+    "CheckResult",
+    "GoalRepair",
+    "check_joint_path",
+    "colliding_region",
+    "describe_collision",
+    "distance_to_polyline",
+    "repair_goal_orientation",
+]
 
 
 @dataclass
@@ -81,6 +89,24 @@ def check_joint_path(checker, q_path) -> CheckResult:
         seconds=time.perf_counter() - started,
         colliding_indices=indices,
     )
+
+
+def distance_to_polyline(points, polyline) -> np.ndarray:
+    """Distance (n,) from each point (n, 3) to the nearest point of a polyline (m, 3)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    polyline = np.asarray(polyline, dtype=float).reshape(-1, 3)
+    if len(polyline) == 1:
+        return np.linalg.norm(points - polyline[0], axis=1)
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    length2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    best = np.full(len(points), np.inf)
+    for start in range(0, len(points), 256):  # chunks keep the (chunk, segments, 3) array small
+        p = points[start:start + 256, None, :]
+        u = np.clip(np.sum((p - a) * ab, axis=2) / length2, 0.0, 1.0)
+        nearest = a + u[..., None] * ab
+        best[start:start + 256] = np.min(np.linalg.norm(p - nearest, axis=2), axis=1)
+    return best
 
 
 def colliding_region(grid, tool_positions, radius: float) -> np.ndarray:

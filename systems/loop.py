@@ -171,7 +171,12 @@ def run_loop(
     from fml_drake import FastMarchingLearner, NoPathError
     from pydrake.math import RotationMatrix
 
-    from fml_drake.systems.check import check_joint_path, colliding_region, repair_goal_orientation
+    from fml_drake.systems.check import (
+        check_joint_path,
+        colliding_region,
+        distance_to_polyline,
+        repair_goal_orientation,
+    )
     from fml_drake.systems.demonstrations import save_demonstrations
     from fml_drake.systems.execution import execute_joint_path, min_clearance
     from fml_drake.systems.planner import plan_joint_path
@@ -337,6 +342,8 @@ def run_loop(
             "min_clearance_m": execution.min_clearance,
             "duration_s": execution.duration,
             "ik_error_mm": motion.ik_error * 1000,
+            # executed tool against the planned tool path itself (adds the IK's lag)
+            "path_deviation_max_mm": float(distance_to_polyline(execution.tool_W, motion.waypoints).max() * 1000),
             "path_length_m": float(motion.plan.length),
         }
         # 6. playback

@@ -106,3 +106,9 @@ def test_a_colliding_path_is_replanned_around_the_colliding_region(tmp_path):
     assert not np.array_equal(first.waypoints.shape, last.waypoints.shape) or np.abs(first.waypoints - last.waypoints).max() > 0.01
     assert mut.check_joint_path(checker, last.q).collision_free
     assert summary["executed"] and details["execution"].goal_error < 5e-3
+
+
+def test_distance_to_polyline():
+    polyline = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]], dtype=float)
+    points = np.array([[0.5, 0.2, 0], [2, 0, 0], [1.1, 0.5, 0.3], [-1, 0, 0]])
+    np.testing.assert_allclose(mut.distance_to_polyline(points, polyline), [0.2, 1.0, np.hypot(0.1, 0.3), 1.0])

@@ -128,3 +128,10 @@ def test_loop_uses_demonstrations_recorded_elsewhere(default_loop, tmp_path):
     np.testing.assert_allclose(replay["demonstrations"]["ends"], summary["demonstrations"]["ends"], atol=1e-8)
     assert replay["demonstrations"]["min_clearance_while_teaching_m"] is None
     assert replay["execution"]["goal_error_mm"] < 5.0
+
+
+def test_a_goal_inside_an_obstacle_is_reported_not_executed(tmp_path):
+    summary = mut.run_loop("default", goal=[0.30, 1.10, 0.90], out_dir=tmp_path, resolution=0.03, html=False, rrd=False)
+    assert not summary["executed"] and not summary["collision_free"]
+    assert "goal" in summary["reason"] and "obstacle" in summary["reason"]
+    assert json.loads((tmp_path / "summary.json").read_text())["reason"] == summary["reason"]
