@@ -251,7 +251,7 @@ def run_loop(
                                         auto_learn=False, R_WE_goal=R_WE_goal)
         except (ValueError, NoPathError) as error:
             stage("plan_ik", started)
-            reason = f"no plan after {attempt} replan(s): {error}"
+            reason = f"no plan after {attempt} replan(s): {error}" if attempt else f"no plan: {error}"
             break
         stage("plan_ik", started)
         motions.append(candidate)

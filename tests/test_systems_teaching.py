@@ -75,10 +75,15 @@ def test_recorded_points_lie_on_the_simulated_tool_path(demonstration):
     assert np.all(np.linalg.norm(np.diff(r.points_B, axis=0), axis=1) > 1e-4)
 
 
-def test_slower_teaching_records_more_points():
-    counts = [len(mut.teach("default", VIA, speed=v, period=0.02).points_B) for v in (0.06, 0.18)]
-    # the same path at a third of the speed takes about three times as long to draw
-    assert counts[0] > 2.0 * counts[1]
+def test_slower_teaching_records_more_and_more_precise_points():
+    from fml_drake.systems.check import distance_to_polyline
+
+    slow, fast = (mut.teach("default", VIA, speed=v, period=0.02) for v in (0.06, 0.18))
+    # the same path at a third of the speed takes about three times as long to draw (paper, Fig. 10)
+    assert len(slow.points_B) > 2.0 * len(fast.points_B)
+    # and the arm, dragged by a spring, follows the drawn path more closely when slow
+    drawn = np.vstack([HOME_TOOL_W, VIA])
+    assert distance_to_polyline(slow.points_W, drawn).max() < distance_to_polyline(fast.points_W, drawn).max()
 
 
 def test_tremor_is_seeded():
