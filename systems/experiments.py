@@ -468,7 +468,7 @@ def experiment_figure(path, *, title, grid, demonstrations_W, path_W, start_W, g
 
     if velocity_map_before is not None:
         axes = figure.add_subplot(1, 3, 3, projection="3d")
-        draw_fast_cells(axes, velocity_map_before, "(c) before the box was added (Eq. 7)")
+        draw_fast_cells(axes, velocity_map_before, "(c) the same cells before the box was added (Eq. 7)")
     else:
         axes = figure.add_subplot(1, 3, 3)
         k = int(grid.cell_of(goal_W)[0][2])
