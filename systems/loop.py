@@ -174,6 +174,7 @@ def run_loop(
     from fml_drake.systems.check import (
         check_joint_path,
         colliding_region,
+        describe_collision,
         distance_to_polyline,
         repair_goal_orientation,
     )
@@ -244,6 +245,9 @@ def run_loop(
     start = scene.tool_frame.CalcPoseInWorld(context).translation()
     attempts, rejected_paths, motions = [], [], []
     motion, reason, R_WE_goal = None, "", None
+    if not checker.CheckConfigCollisionFree(q_start):
+        reason = f"the start configuration collides ({describe_collision(checker, q_start)})"
+        max_replans = -1  # nothing to plan from
     for attempt in range(max_replans + 1):
         started = time.perf_counter()
         try:
@@ -279,7 +283,8 @@ def run_loop(
             repair = repair_goal_orientation(checker, checker_scene.tool_frame, candidate.q[-1], goal, candidate.R_WE)
             stage("check", started)
             if repair is None:
-                reason = (f"the arm collides at the goal configuration ({check.first_collision}) and no tilted "
+                reason = (f"the arm collides at the goal configuration ({describe_collision(checker, candidate.q[-1])}) "
+                          "and no tilted "
                           "tool orientation up to 1 rad frees it; a tool path alone cannot change the arm's "
                           "configuration at the goal")
                 break

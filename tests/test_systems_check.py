@@ -112,3 +112,19 @@ def test_distance_to_polyline():
     polyline = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0]], dtype=float)
     points = np.array([[0.5, 0.2, 0], [2, 0, 0], [1.1, 0.5, 0.3], [-1, 0, 0]])
     np.testing.assert_allclose(mut.distance_to_polyline(points, polyline), [0.2, 1.0, np.hypot(0.1, 0.3), 1.0])
+
+
+def test_a_colliding_start_is_reported(tmp_path):
+    from fml_drake.systems.loop import load_task, run_loop
+    from fml_drake.systems.scene import build_scene
+
+    _, scene = build_scene("default")
+    context = scene.plant.CreateDefaultContext()
+    p_W = scene.plant.GetBodyByName("forearm_link").body_frame().CalcPoseInWorld(context).multiply([-0.10, 0, 0.0273])
+    path = scenario_with_box(tmp_path, "late_blocked", p_W)
+    # the box appears after teaching (late_ prefix), right where the forearm rests at home
+    path.write_text(path.read_text().replace("blocker", "late_blocker"))
+    summary = run_loop(path, out_dir=tmp_path / "out", resolution=0.03, html=False, rrd=False,
+                       task=load_task("default"))
+    assert not summary["executed"] and summary["attempts"] == []
+    assert "start configuration collides (forearm_link - late_blocker::box_link" in summary["reason"]
