@@ -362,10 +362,18 @@ IMPROVED_VARIANTS: dict[str, dict] = {
     # (151-178 mm² on its five shapes), sat >= 0.05 leaves it; this is its
     # middle, not its lowest cell.
     "fml-narrow": {"sat": 0.005, "aoi_mm": 1.0, "depth_scale": "max"},
+    # Direction-aware metric inside a one-cell tube: travel along the
+    # demonstrations' tangent 10 times cheaper than across it, so a path
+    # follows a demonstration's bends instead of cutting across the tube;
+    # the isotropic outside keeps sat 0.005. Settings fixed on the sweep's
+    # five shapes (133 mm² there), then used unchanged on all 30.
+    "fml-aniso": {"sat": 0.005, "aoi_mm": 0.5, "depth_scale": "max", "anisotropy": 10.0},
 }
 """Improved FML variants: name -> learner keyword arguments (``aoi_mm`` is
-converted to cells). One line adds a variant, e.g. ``"fml-aniso": {"sat":
-0.005, "aoi_mm": 0.5, "anisotropy": 10.0}``."""
+converted to cells); one line adds a variant. ``anisotropy`` (with the
+optional ``tangent_samples`` and ``stencil_radius``) goes to the learner when
+it has that option, and is otherwise composed from :mod:`fml_drake.anisotropic`
+around the learner's F and tube (see ``_ComposedAnisotropicPlanner``)."""
 
 
 def fml_variants(sat: float | None = None, aoi_mm: float | None = None) -> dict[str, dict]:
@@ -413,11 +421,20 @@ def _interpolate_cells(grid, values: np.ndarray, points: np.ndarray) -> np.ndarr
     )
 
 
-def descent_directions(grid, arrival_time: np.ndarray) -> np.ndarray:
-    """Unit vectors of ``-∇T`` per cell, shape ``grid.shape + (2,)`` (0 where flat or not finite)."""
+def descent_directions(grid, arrival_time: np.ndarray, metric: np.ndarray | None = None) -> np.ndarray:
+    """Unit descent directions per cell, shape ``grid.shape + (2,)`` (0 where flat or not finite).
+
+    ``-∇T`` for an isotropic speed map; ``-M⁻¹∇T`` (the geodesic direction) when
+    a Riemannian ``metric`` of shape ``grid.shape + (2, 2)`` is given.
+    """
     finite = np.isfinite(arrival_time)
     filled = np.where(finite, arrival_time, np.nanmax(np.where(finite, arrival_time, np.nan)))
     gradient = np.stack(np.gradient(filled, grid.resolution), axis=-1)
+    if metric is not None:
+        usable = finite & np.all(np.isfinite(metric), axis=(-2, -1))
+        safe = np.where(usable[..., None, None], metric, np.eye(grid.ndim))
+        gradient = np.linalg.solve(safe, gradient[..., None])[..., 0]
+        finite = usable
     norm = np.linalg.norm(gradient, axis=-1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         direction = np.where(norm > 0, -gradient / norm, 0.0)
@@ -450,17 +467,42 @@ class FmlMethod(Method):
             kwargs["aoi"] = max(int(round(kwargs.pop("aoi_mm") / self.resolution)), 0)
         return kwargs
 
-    def reproduce(self, shape: Shape) -> list[Reproduction]:
+    def planner(self, grid, demonstrations, goal, obstacles=None):
+        """Learn the demonstrations and return a planner to ``goal``.
+
+        Args:
+            grid: the grid.
+            demonstrations: list of (n_i, 2) arrays, mm.
+            goal: (2,) mm.
+            obstacles: optional bool array of ``grid.shape``.
+
+        Returns:
+            an object with ``plan(start)`` (a result with ``path``, ``kappa``,
+            ``auto_learned``), ``learner`` and ``field()`` -> (T, metric or None).
+        """
         from fml_drake import FastMarchingLearner
 
+        kwargs = self._learner_kwargs()
+        composed = kwargs.get("anisotropy") is not None and not _learner_has_option("anisotropy")
+        if composed:
+            kwargs = {k: v for k, v in kwargs.items() if k not in _COMPOSED_ANISOTROPY_KEYS}
+            if kwargs.get("auto_learning"):
+                raise ValueError(f"{self.name}: auto-learning is not available for the composed anisotropic metric")
+        learner = FastMarchingLearner(grid, obstacles=obstacles, **kwargs)
+        learner.learn(demonstrations)
+        if composed:
+            return _ComposedAnisotropicPlanner(learner, demonstrations, goal, self._learner_kwargs())
+        return _LearnerPlanner(learner, goal)
+
+    def reproduce(self, shape: Shape) -> list[Reproduction]:
         grid = lasa_grid(shape, self.resolution)
-        learner = FastMarchingLearner(grid, **self._learner_kwargs())
-        learner.learn([d.positions for d in shape.demonstrations])
         goal = shape.goal
+        planner = self.planner(grid, [d.positions for d in shape.demonstrations], goal)
+        learner = planner.learner
         out = []
         for index, demo in enumerate(shape.demonstrations):
             try:
-                result = learner.plan(demo.positions[0], goal)
+                result = planner.plan(demo.positions[0])
             except Exception as error:
                 raise RuntimeError(
                     f"planning from the start of demonstration {index} {demo.positions[0].round(3).tolist()}: {error}"
@@ -477,8 +519,8 @@ class FmlMethod(Method):
         # The field (for field Vrmse and figures) is the learner's final one:
         # with auto-learning it includes the paths learned on the way.
         speed_map = np.asarray(learner.velocity_map, dtype=float)
-        arrival = np.asarray(learner.arrival_time_field(goal), dtype=float)
-        directions = descent_directions(grid, arrival)
+        arrival, metric = planner.field()
+        directions = descent_directions(grid, arrival, metric)
         demo_points = np.concatenate([d.positions for d in shape.demonstrations])
         mean_speed = np.mean([np.mean(np.linalg.norm(d.velocities, axis=1)) for d in shape.demonstrations])
         v_ref = mean_speed / max(float(np.mean(_interpolate_cells(grid, speed_map, demo_points))), 1e-12)
@@ -492,6 +534,70 @@ class FmlMethod(Method):
 
     def figure_field(self):
         return self._figure
+
+
+_COMPOSED_ANISOTROPY_KEYS = ("anisotropy", "tangent_samples", "stencil_radius")
+
+
+def _learner_has_option(name: str) -> bool:
+    import inspect
+
+    from fml_drake import FastMarchingLearner
+
+    return name in inspect.signature(FastMarchingLearner.__init__).parameters
+
+
+class _LearnerPlanner:
+    """The learner's own planning (isotropic, or its own anisotropy option)."""
+
+    def __init__(self, learner, goal):
+        self.learner = learner
+        self.goal = np.asarray(goal, dtype=float)
+
+    def plan(self, start):
+        return self.learner.plan(start, self.goal)
+
+    def field(self):
+        metric = getattr(self.learner, "metric", None)
+        arrival = np.asarray(self.learner.arrival_time_field(self.goal), dtype=float)
+        return arrival, None if metric is None else np.asarray(metric, dtype=float)
+
+
+@dataclass
+class _ComposedPlan:
+    path: np.ndarray
+    kappa: float
+    auto_learned: bool = False
+
+
+class _ComposedAnisotropicPlanner:
+    """Direction-aware FML from the core's public pieces, for a learner without
+    an ``anisotropy`` option: the learner's F and tube, the tangents of the
+    demonstrations in the tube, the metric ``M = (t tᵀ/a² + I − t tᵀ)/F²``, one
+    arrival time from the goal, and geodesics along ``-M⁻¹∇T``
+    (:mod:`fml_drake.anisotropic`). No auto-learning.
+    """
+
+    def __init__(self, learner, demonstrations, goal, options: Mapping):
+        from fml_drake import anisotropic
+
+        self._anisotropic = anisotropic
+        self.learner = learner
+        self.goal = np.asarray(goal, dtype=float)
+        tube = np.asarray(learner.tube)
+        speed = np.asarray(learner.velocity_map, dtype=float)
+        tangents = anisotropic.tangent_field(learner.grid, demonstrations, tube, k=int(options.get("tangent_samples", 16)))
+        self.metric = anisotropic.riemannian_metric(speed, tangents, float(options["anisotropy"]), tube)
+        self.arrival_time = anisotropic.riemannian_travel_time(
+            self.metric, learner.grid, self.goal, stencil_radius=options.get("stencil_radius")
+        )
+
+    def plan(self, start) -> _ComposedPlan:
+        path = self._anisotropic.geodesic_path(self.arrival_time, self.metric, self.learner.grid, start, self.goal)
+        return _ComposedPlan(np.asarray(path, dtype=float), self.learner.kappa(path))
+
+    def field(self):
+        return self.arrival_time, self.metric
 
 
 # -- peers ----------------------------------------------------------------------------------------
@@ -963,6 +1069,8 @@ def summarize(
         ratio_groups.setdefault((row["shape"], row["method"]), []).append(row["path_length"] / row["demo_path_length"])
     ratio = {k: float(np.mean(v)) for k, v in ratio_groups.items()}
     compared = [m for m in methods if not _is_auto(m)]
+    # shapes on which every method ran: means over them compare like with like
+    common = [s for s in shapes if all(not math.isnan(means["sea"].get((s, m), math.nan)) for m in methods)]
     sea_win = winners(rows, "sea", compared)
     dtw_win = winners(rows, "dtw", compared)
 
@@ -982,9 +1090,10 @@ def summarize(
         "distances over 1000 points), Fréchet and distances in mm, durations in s. `single` = the "
         "single-pattern shapes of this run.",
         "",
-        f"| method | shapes | SEA | SEA single ({len(single)}) | SEA rec. | SEA rec. single | Vrmse | Vrmse field "
-        "| DTW | Fréchet | final dist (max) | length / demo | duration | SEA wins | DTW wins |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| method | shapes | SEA | SEA single ({len(single)}) | SEA common ({len(common)}) | SEA rec. "
+        "| SEA rec. single | Vrmse | Vrmse field | DTW | DTW common | Fréchet | final dist (max) | length / demo "
+        "| duration | SEA wins | DTW wins |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for method in methods:
         sea_all, n_ran = over(shapes, means["sea"], method)
@@ -993,11 +1102,13 @@ def summarize(
         auto = _is_auto(method)
         lines.append(
             f"| {method} | {n_ran}/{len(shapes)} | {_fmt(sea_all)} | {_fmt(over(single, means['sea'], method)[0])} "
+            f"| {_fmt(over(common, means['sea'], method)[0])} "
             f"| {_fmt(over(shapes, means['sea_recorded'], method)[0])} "
             f"| {_fmt(over(single, means['sea_recorded'], method)[0])} "
             f"| {_fmt(over(shapes, means['vrmse'], method)[0], 2)} "
             f"| {_fmt(over(shapes, means['vrmse_field'], method)[0], 2)} "
-            f"| {_fmt(over(shapes, means['dtw'], method)[0])} | {_fmt(over(shapes, means['frechet'], method)[0], 2)} "
+            f"| {_fmt(over(shapes, means['dtw'], method)[0])} | {_fmt(over(common, means['dtw'], method)[0])} "
+            f"| {_fmt(over(shapes, means['frechet'], method)[0], 2)} "
             f"| {_fmt(over(shapes, means['final_distance'], method)[0], 3)} ({_fmt(final_max, 3)}) "
             f"| {_fmt(over(shapes, ratio, method)[0], 3)} | {_fmt(over(shapes, means['duration'], method)[0], 2)} "
             f"| {'–' if auto else sum(w == method for w in sea_win.values())} "
@@ -1005,8 +1116,10 @@ def summarize(
         )
     lines += [
         "",
-        "Wins count the shapes where a method has the lowest per-shape mean among the methods without "
-        "auto-learning (auto-learning departs from the demonstrations by design).",
+        "Means are over the shapes where the method ran (`shapes`); `common` means are over the shapes "
+        "where every method ran. Wins count the shapes where a method has the lowest per-shape mean among "
+        "the methods without auto-learning (auto-learning departs from the demonstrations by design); a "
+        "shape where a method failed is not a win for it.",
         "",
     ]
     fml = [m for m in methods if m.startswith("fml")]

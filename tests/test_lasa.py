@@ -86,24 +86,21 @@ def test_fml_variants_are_named_configurations():
 @pytest.mark.parametrize("variant", sorted(mut.IMPROVED_VARIANTS))
 def test_improved_variants_keep_fml_guarantees(variant):
     """Every start converges to the one goal, twice the same, and no path enters an obstacle."""
-    from fml_drake import FastMarchingLearner
-
     shape = mut.load_shape("Line")
     grid = mut.lasa_grid(shape)
     method = mut.FmlMethod(variant, mut.fml_variants()[variant])
-    kwargs = method._learner_kwargs()
     # a wall across the middle of the demonstrations (they run from about (30, 45) to the origin)
     centres = grid.cell_centers()
     wall = (np.abs(centres[..., 0] + centres[..., 1] * 0.7 - 30.0) < 1.5) & (centres[..., 0] > 5) & (centres[..., 0] < 25)
-    learner = FastMarchingLearner(grid, obstacles=wall, **kwargs)
-    learner.learn([d.positions for d in shape.demonstrations])
+    demonstrations = [d.positions for d in shape.demonstrations]
+    planner = method.planner(grid, demonstrations, shape.goal, obstacles=wall)
     rng = np.random.default_rng(11)
     starts = rng.uniform(grid.lower + 1.0, grid.upper - 1.0, size=(12, 2))
     starts = [s for s in starts if not wall[tuple(grid.cell_of(s)[0])]]
     starts += [d.positions[0] for d in shape.demonstrations]
     for start in starts:
-        first = learner.plan(start, shape.goal)
-        again = learner.plan(start, shape.goal)
+        first = planner.plan(start)
+        again = method.planner(grid, demonstrations, shape.goal, obstacles=wall).plan(start)
         np.testing.assert_array_equal(first.path, again.path)
         assert np.linalg.norm(first.path[-1] - shape.goal) < 1e-9
         cells = grid.cell_of(first.path)
