@@ -896,11 +896,13 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         from fml_drake.systems.playback import write_rerun_recording
 
         started = time.perf_counter()
+        arm_times, arm_points = _arm_chain(scene, execution.times, execution.q)
         files["rrd"] = str(write_rerun_recording(
             out / "playback.rrd", grid=grid, velocity_map=learner.velocity_map, demonstrations_W=demos_W,
             planned_path_W=path, executed_times=execution.times, executed_tool_W=execution.tool_W,
             joint_times=execution.times, q=execution.q, q_desired=execution.q_desired, goal_W=goal_W,
-            obstacles=learner.obstacles, rejected_paths_W=rejected, application_id=f"fml_drake_experiment_{number}",
+            obstacles=learner.obstacles, rejected_paths_W=rejected, arm_times=arm_times, arm_points_W=arm_points,
+            application_id=f"fml_drake_experiment_{number}",
         ))
         timings["playback_rrd"] = time.perf_counter() - started
     if figure:
@@ -921,6 +923,22 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
     (out / "results.json").write_text(json.dumps(_public(results), indent=2), encoding="utf-8")
     results["_taught"] = taught
     return results
+
+
+def _arm_chain(scene, times, q, period: float = 0.05):
+    """The arm drawn as a chain: origins of the robot's body frames and the tool tip in W,
+    every ``period`` seconds. Returns ``(times (F,), points (F, n, 3))``."""
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    bodies = [plant.get_body(index) for index in plant.GetBodyIndices(scene.robot)]
+    times = np.asarray(times, dtype=float)
+    stride = max(1, int(round(period / max(float(np.median(np.diff(times))), 1e-9)))) if len(times) > 1 else 1
+    chain = []
+    for q_sample in np.asarray(q)[::stride]:
+        plant.SetPositions(context, scene.robot, q_sample)
+        frames = [body.body_frame() for body in bodies] + [scene.tool_frame]
+        chain.append([frame.CalcPoseInWorld(context).translation() for frame in frames])
+    return times[::stride], np.asarray(chain)
 
 
 def _public(results: dict) -> dict:
