@@ -1,7 +1,8 @@
 """Simulated kinesthetic teaching (paper section 3.1).
 
-The arm is compliant: ideal gravity compensation (gravity switched off on the arm, which is
-what a perfect compensator amounts to) and viscous joint damping only. A virtual hand, a
+The arm is compliant: its controller only cancels gravity at the measured configuration
+(:class:`~fml_drake.systems.execution.GravityFeedForward`), and the joints have viscous
+damping, nothing else. A virtual hand, a
 spatial spring-damper between a moving grip pose and the tool, pulls the tool along the path
 a person would draw through a few via-points, at a chosen speed, optionally with a seeded
 hand tremor. A recorder samples the tool position at a fixed period ``T``, drops repeated
@@ -23,6 +24,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
 
 from fml_drake.systems.demonstrations import Demonstrations
+from fml_drake.systems.execution import GravityFeedForward
 from fml_drake.systems.scene import add_scene
 
 __all__ = [
@@ -302,7 +304,6 @@ def teach(
     builder = DiagramBuilder()
 
     def compliant(plant, robot):
-        plant.set_gravity_enabled(robot, False)
         for joint_index, damping in zip(plant.GetJointIndices(robot), TEACHING_JOINT_DAMPING):
             joint = plant.get_joint(joint_index)
             if joint.num_velocities() == 1:
@@ -335,12 +336,16 @@ def teach(
     )
     recorder.set_name("recorder")
     builder.Connect(plant.get_state_output_port(scene.robot), recorder.GetInputPort("robot_state"))
+    # the arm's own controller cancels gravity at the measured configuration, nothing more
+    compensation = builder.AddSystem(GravityFeedForward(plant=plant, robot=scene.robot))
+    compensation.set_name("gravity_compensation")
+    builder.Connect(plant.get_state_output_port(scene.robot), compensation.GetInputPort("robot_state"))
+    builder.Connect(compensation.GetOutputPort("actuation"), plant.get_actuation_input_port(scene.robot))
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     plant.SetPositions(plant_context, scene.robot, q0)
-    plant.get_actuation_input_port(scene.robot).FixValue(plant_context, np.zeros(plant.num_actuated_dofs(scene.robot)))
 
     trace, hand_trace, q_trace = [], [], []
     steps = int(np.ceil((hand_path.duration + settle_time) / time_step))
