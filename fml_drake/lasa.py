@@ -366,7 +366,9 @@ IMPROVED_VARIANTS: dict[str, dict] = {
     # demonstrations' tangent 10 times cheaper than across it, so a path
     # follows a demonstration's bends instead of cutting across the tube;
     # the isotropic outside keeps sat 0.005. Settings fixed on the sweep's
-    # five shapes (133 mm² there), then used unchanged on all 30.
+    # five shapes, then used unchanged on all 30: there a in 5..40 with 8 or
+    # 16 tangent samples all give 122-133 mm², so a = 10 with the default 16
+    # samples was kept rather than the lowest cell.
     "fml-aniso": {"sat": 0.005, "aoi_mm": 0.5, "depth_scale": "max", "anisotropy": 10.0},
 }
 """Improved FML variants: name -> learner keyword arguments (``aoi_mm`` is
