@@ -111,8 +111,9 @@ def format_summary(summary: dict) -> str:
     if summary["executed"]:
         e = summary["execution"]
         lines.append(
-            f"  execution: tracking error max {e['tracking_error_max_mm']:.3f} mm, mean {e['tracking_error_mean_mm']:.3f} mm, "
-            f"final {e['final_error_mm']:.3f} mm, goal error {e['goal_error_mm']:.3f} mm, "
+            f"  execution: tracking error max {e['tracking_error_max_mm']:.3g} mm, mean {e['tracking_error_mean_mm']:.3g} mm, "
+            f"final {e['final_error_mm']:.3g} mm, goal error {e['goal_error_mm']:.3g} mm, "
+            f"deviation from the planned path {e['path_deviation_max_mm']:.3g} mm, "
             f"min clearance {e['min_clearance_m'] * 1000:.1f} mm, duration {e['duration_s']:.2f} s"
         )
     else:
