@@ -41,13 +41,27 @@ def _peak_rss_mib() -> float:
 
 
 def _timed(function, repeats: int):
+    """Median wall-clock seconds of ``repeats`` calls after a warm-up, and the last result.
+
+    The process CPU time of the same calls is kept in ``_timed.cpu`` (the median): on
+    a shared machine the wall clock also counts other processes' load.
+    """
     function()  # warm-up: JIT compile / cache load
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = function()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times)), result
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    _timed.cpu = float(np.median(cpu))
+    return float(np.median(wall)), result
+
+
+def _record(out: dict, label: str, function, repeats: int):
+    """Time ``function`` into ``out[label + ' [s]']`` (wall) and ``[s cpu]``; return its result."""
+    out[f"{label} [s]"], result = _timed(function, repeats)
+    out[f"{label} [s cpu]"] = _timed.cpu
+    return result
 
 
 def _tube_scene(grid: Grid, demonstration: np.ndarray, aoi_cells: float, sat: float, a: float, k: int = 16):
@@ -67,30 +81,31 @@ def case_2d(repeats: int) -> dict:
     out = {"grid": list(grid.shape)}
     metric, speed = _tube_scene(grid, demonstration, aoi_cells=1.0, sat=0.1, a=10.0)
     for radius in (1, 2, 3):
-        seconds, (T, pops) = _timed(
+        T, pops = _record(
+            out, f"anisotropic a=10 radius {radius}",
             lambda: anisotropic.riemannian_travel_time(metric, grid, goal, stencil_radius=radius, return_pops=True),
             repeats,
         )
-        out[f"anisotropic a=10 radius {radius} [s]"] = seconds
         out[f"anisotropic a=10 radius {radius} pops/cell"] = pops / grid.size
     isotropic = anisotropic.riemannian_metric(speed, np.zeros(grid.shape + (2,)), 1.0, np.zeros(grid.shape, bool))
-    out["isotropic a=1 radius 2 [s]"], _ = _timed(lambda: anisotropic.riemannian_travel_time(isotropic, grid, goal), repeats)
+    for radius in (1, 2):
+        _record(out, f"isotropic a=1 radius {radius}",
+                lambda: anisotropic.riemannian_travel_time(isotropic, grid, goal, stencil_radius=radius), repeats)
     try:
         import skfmm
 
         x = grid.cell_centers()
         phi = np.linalg.norm(x - goal, axis=-1) - grid.resolution
-        out["scikit-fmm travel_time order 1 [s]"], _ = _timed(
-            lambda: skfmm.travel_time(phi, speed, dx=grid.resolution, order=1), repeats
-        )
+        _record(out, "scikit-fmm travel_time order 1",
+                lambda: skfmm.travel_time(phi, speed, dx=grid.resolution, order=1), repeats)
     except ImportError:
         pass
     T = anisotropic.riemannian_travel_time(metric, grid, goal)
     rng = np.random.default_rng(0)
     starts = np.vstack([demonstration[0], rng.uniform(5, 145, size=(6, 2))])
-    out["7 geodesics, step 0.1 h [s]"], _ = _timed(
-        lambda: [anisotropic.geodesic_path(T, metric, grid, p, goal) for p in starts], repeats
-    )
+    _record(out, "7 geodesics, step 0.1 h (one GeodesicTracer)",
+            lambda: [tracer.path(p) for tracer in [anisotropic.GeodesicTracer(T, metric, grid, goal)] for p in starts],
+            repeats)
     out["peak RSS [MiB]"] = _peak_rss_mib()
     return out
 
@@ -105,17 +120,15 @@ def case_3d(repeats: int) -> dict:
     start = time.perf_counter()
     metric, speed = _tube_scene(grid, helix, aoi_cells=2.0, sat=0.25, a=10.0, k=8)
     out["tangents + metric [s]"] = time.perf_counter() - start
-    out["anisotropic a=10 [s]"], (T, pops) = _timed(
-        lambda: anisotropic.riemannian_travel_time(metric, grid, goal, return_pops=True), repeats
-    )
+    T, pops = _record(out, "anisotropic a=10",
+                      lambda: anisotropic.riemannian_travel_time(metric, grid, goal, return_pops=True), repeats)
     out["anisotropic a=10 pops/cell"] = pops / grid.size
-    out["geodesic from the helix start [s]"], path = _timed(
-        lambda: anisotropic.geodesic_path(T, metric, grid, helix[0], goal), repeats
-    )
+    path = _record(out, "geodesic from the helix start",
+                   lambda: anisotropic.geodesic_path(T, metric, grid, helix[0], goal), repeats)
     out["geodesic points"] = len(path)
     del T
     isotropic = anisotropic.riemannian_metric(speed, np.zeros(grid.shape + (3,)), 1.0, np.zeros(grid.shape, bool))
-    out["isotropic a=1 [s]"], _ = _timed(lambda: anisotropic.riemannian_travel_time(isotropic, grid, goal), repeats)
+    _record(out, "isotropic a=1", lambda: anisotropic.riemannian_travel_time(isotropic, grid, goal), repeats)
     del isotropic, metric
     try:
         import skfmm
@@ -123,9 +136,8 @@ def case_3d(repeats: int) -> dict:
         x = grid.cell_centers()
         phi = np.linalg.norm(x - goal, axis=-1) - grid.resolution
         del x
-        out["scikit-fmm travel_time order 1 [s]"], _ = _timed(
-            lambda: skfmm.travel_time(phi, speed, dx=grid.resolution, order=1), repeats
-        )
+        _record(out, "scikit-fmm travel_time order 1",
+                lambda: skfmm.travel_time(phi, speed, dx=grid.resolution, order=1), repeats)
     except ImportError:
         pass
     out["peak RSS [MiB]"] = _peak_rss_mib()
@@ -156,10 +168,8 @@ def lasa_reproductions(shape, a: float, aoi_cells: float, sat: float, k: int = 1
     metric = anisotropic.riemannian_metric(speed, tangents, a, tube)
     goal = shape.goal
     T = anisotropic.riemannian_travel_time(metric, grid, goal, stencil_radius=stencil_radius)
-    paths = [
-        anisotropic.geodesic_path(T, metric, grid, d[0], goal, stencil_radius=stencil_radius)
-        for d in demonstrations
-    ]
+    tracer = anisotropic.GeodesicTracer(T, metric, grid, goal, stencil_radius=stencil_radius)
+    paths = [tracer.path(d[0]) for d in demonstrations]
     return paths, time.perf_counter() - start
 
 

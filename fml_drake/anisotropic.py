@@ -43,9 +43,12 @@ scheme is monotone and consistent for any anisotropy but not causal, so it is so
 a label-correcting march (an adaptive Gauss-Seidel iteration ordered by a heap): a cell
 whose value drops is queued again, until no value can drop any more. The result is the
 fixed point of the discrete equations, first-order accurate. Stencils: in 2-D all
-primitive offsets with ``max(|i|, |j|) <= stencil_radius`` (8, 16 or 32 neighbours;
-a wider stencil resolves strong anisotropy better), in 3-D the 26 neighbours with the
-cube surface cut into 48 triangles. A stencil piece is used only if no blocked cell
+primitive offsets with ``max(|i|, |j|) <= stencil_radius`` (8, 16 or 32 neighbours),
+in 3-D the 26 neighbours with the cube surface cut into 48 triangles. A wider stencil
+resolves strong anisotropy better where the metric is smooth; but each update prices
+the whole step with the metric of the cell it updates, so in a tube only one or two
+cells wide a long step can cross slow cells at the tube's price — there the
+8-neighbour stencil (``stencil_radius=1``) follows the demonstrations more closely. A stencil piece is used only if no blocked cell
 touches it, so the wave never jumps a wall or cuts an obstacle's corner.
 
 Array conventions follow :mod:`fml_drake.grid`: cell arrays index ``[i, j(, k)]`` along
@@ -65,17 +68,10 @@ from scipy.spatial import cKDTree
 
 from fml_drake.grid import Grid, as_points
 
-try:
-    from fml_drake.paths import NoPathError
-except ModuleNotFoundError as error:  # the path module lands separately
-    if error.name != "fml_drake.paths":
-        raise
-
-    class NoPathError(RuntimeError):
-        """No path from the start reaches the goal."""
-
+from fml_drake.paths import NoPathError
 
 __all__ = [
+    "GeodesicTracer",
     "NoPathError",
     "geodesic_path",
     "riemannian_metric",
@@ -811,6 +807,8 @@ def riemannian_travel_time(
         Further cells the wave must not enter.
     stencil_radius : int, optional
         2-D: 1, 2 or 3 (8, 16 or 32 neighbours; default 2). 3-D: 1 (26 neighbours).
+        Use 1 for tubes one or two cells wide (see the module docstring); at very
+        strong anisotropy (a ≳ 50) on it, cells are revisited more often.
     relative_tolerance : float
         A cell is queued again only if its value drops by more than this fraction.
     return_pops : bool
@@ -1135,14 +1133,13 @@ def _cell_direction(
 def _descend(
     field, known, T, metric, dual, blocked, near, shape, strides, lower, upper, h, seed_index,
     offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc, tri_inverse, tri_n,
-    start, goal, step, stop_radius, max_steps, patience,
+    start, goal, step, stop_radius, max_steps, patience, lazy,
 ):
     """Trace a path from ``start`` along the interpolated unit direction field.
 
-    ``field`` (n_cells, d) holds per-cell unit directions; where ``known`` is False and
-    the field is a characteristic field (``known`` all False on entry), cells are
-    filled on first use by :func:`_cell_direction`; a precomputed field (``known``
-    True where valid) is used as given. Each step moves ``step`` (world units). If a
+    ``field`` (n_cells, d) holds per-cell unit directions where ``known``. With
+    ``lazy``, missing cells are filled on first use by :func:`_cell_direction` (and
+    stay filled for later paths); otherwise the field is used as given. Each step moves ``step`` (world units). If a
     step would enter a blocked cell, the direction is missing, or the path has not
     reached a cell of lower T for ``patience`` steps, the path heads instead for the
     centre of the reachable free cell within the stencil with the lowest T below the
@@ -1150,7 +1147,6 @@ def _descend(
     Status: 0 reached the goal, 1 step cap, 2 stuck.
     """
     d = start.shape[0]
-    lazy = not known.any()
     capacity = 1024
     path = np.empty((capacity, d))
     p = start.copy()
@@ -1363,79 +1359,121 @@ def geodesic_path(
         If ``T`` at the start is infinite (the start is blocked or cut off from the
         goal), or the descent is stuck or exceeds ``max_steps``.
     """
-    d = grid.ndim
-    T = np.asarray(grid.check_shape(T, "T"), dtype=float)
-    metric = np.asarray(metric, dtype=float)
-    if metric.shape != grid.shape + (d, d):
-        raise ValueError(f"metric must have shape {grid.shape + (d, d)}, got {metric.shape}")
-    if direction not in ("characteristic", "gradient"):
-        raise ValueError(f"direction must be 'characteristic' or 'gradient', got {direction!r}")
-    start = grid.check_inside(start, "start")[0]
-    goal = grid.check_inside(goal, "goal")[0]
-    h = float(grid.resolution)
-    step = 0.1 * h if step is None else float(step)
-    stop_radius = h if stop_radius is None else float(stop_radius)
-    if not (step > 0 and np.isfinite(step)):
-        raise ValueError(f"step must be a positive length, got {step}")
-    if not (stop_radius >= step):
-        raise ValueError(f"stop_radius ({stop_radius}) must be at least one step ({step})")
-    if stencil_radius is None:
-        stencil_radius = 2 if d == 2 else 1
-    stencil = _stencil(d, int(stencil_radius))
-    packed, dual, blocked_cells = _packed_metric(metric, d)
-    if blocked is not None:
-        blocked_cells |= grid.check_shape(blocked, "blocked").astype(bool).reshape(-1)
-    start_cell = tuple(int(c) for c in grid.cell_of(start)[0])
-    if blocked_cells.reshape(grid.shape)[start_cell] or not np.isfinite(T[start_cell]):
-        raise NoPathError(
-            f"no path from start {start.tolist()}: its cell {start_cell} is blocked or "
-            "not reached by the wave from the goal (T is infinite)"
-        )
-    if direction == "gradient":
-        gradient = _gradient(np.where(blocked_cells.reshape(grid.shape), np.inf, T), h).reshape(-1, d)
-        field = -np.einsum("nij,nj->ni", _unpack(dual, d), gradient)
-        norm = np.linalg.norm(field, axis=1)
-        known = (norm > 0) & np.isfinite(T.reshape(-1)) & ~blocked_cells
-        field = np.where(known[:, None], field / np.where(known, norm, 1.0)[:, None], 0.0)
-    else:
-        field = np.zeros((grid.size, d))
-        known = np.zeros(grid.size, dtype=bool)
-    if max_steps is None:
+    tracer = GeodesicTracer(T, metric, grid, goal, direction=direction,
+                            stencil_radius=stencil_radius, blocked=blocked)
+    return tracer.path(start, step, stop_radius=stop_radius, max_steps=max_steps)
+
+
+class GeodesicTracer:
+    """:func:`geodesic_path` for many starts and one ``T``: the set-up is done once.
+
+    ``GeodesicTracer(T, metric, grid, goal, ...)`` takes the arguments of
+    :func:`geodesic_path` that do not depend on the start; :meth:`path` takes the
+    rest. Directions computed for one path are kept for the next.
+    """
+
+    def __init__(
+        self,
+        T: np.ndarray,
+        metric: np.ndarray,
+        grid: Grid,
+        goal,
+        *,
+        direction: str = "characteristic",
+        stencil_radius: int | None = None,
+        blocked: np.ndarray | None = None,
+    ):
+        d = grid.ndim
+        T = np.asarray(grid.check_shape(T, "T"), dtype=float)
+        metric = np.asarray(metric, dtype=float)
+        if metric.shape != grid.shape + (d, d):
+            raise ValueError(f"metric must have shape {grid.shape + (d, d)}, got {metric.shape}")
+        if direction not in ("characteristic", "gradient"):
+            raise ValueError(f"direction must be 'characteristic' or 'gradient', got {direction!r}")
+        self.grid = grid
+        self.goal = grid.check_inside(goal, "goal")[0]
+        self.direction = direction
+        h = float(grid.resolution)
+        if stencil_radius is None:
+            stencil_radius = 2 if d == 2 else 1
+        self._stencil = stencil = _stencil(d, int(stencil_radius))
+        self._packed, self._dual, blocked_cells = _packed_metric(metric, d)
+        if blocked is not None:
+            blocked_cells |= grid.check_shape(blocked, "blocked").astype(bool).reshape(-1)
+        self._blocked = blocked_cells
+        self._T = np.ascontiguousarray(T.reshape(-1))
+        if direction == "gradient":
+            gradient = _gradient(np.where(blocked_cells.reshape(grid.shape), np.inf, T), h).reshape(-1, d)
+            field = -np.einsum("nij,nj->ni", _unpack(self._dual, d), gradient)
+            norm = np.linalg.norm(field, axis=1)
+            known = (norm > 0) & np.isfinite(self._T) & ~blocked_cells
+            self._field = np.where(known[:, None], field / np.where(known, norm, 1.0)[:, None], 0.0)
+            self._known = known
+        else:
+            self._field = np.zeros((grid.size, d))
+            self._known = np.zeros(grid.size, dtype=bool)
         free = ~blocked_cells
-        widest = float(np.max(_distance_bound(dual[free], blocked_cells[free], d, 1.0) ** -2.0))
-        longest = float(T[start_cell]) * np.sqrt(widest) + 10.0 * h
-        max_steps = int(np.ceil(2.0 * longest / step)) + 10
-    if np.any(blocked_cells):
-        size = 2 * stencil["reach"] + 1
-        near = ndimage.maximum_filter(blocked_cells.reshape(grid.shape), size=size, mode="constant", cval=False).reshape(-1)
-    else:
-        near = np.zeros(grid.size, dtype=bool)
-    shape = np.asarray(grid.shape, dtype=np.int64)
-    strides = np.asarray([int(np.prod(grid.shape[a + 1:])) for a in range(d)], dtype=np.int64)
-    flat_offsets = stencil["offsets"] @ strides
-    upper = grid.upper - 1e-9 * h
-    lower = grid.lower + 1e-9 * h
-    patience = int(np.ceil(4.0 * h / step)) + 2
-    path, status = _descend(
-        field, known, np.ascontiguousarray(T.reshape(-1)), packed, dual, blocked_cells, near,
-        shape, strides, grid.lower.astype(float), upper, h, grid.to_index(goal)[0],
-        stencil["offsets"], flat_offsets, stencil["edges"], stencil["triangles"],
-        stencil["vc_ptr"], stencil["vc"], stencil["ec_ptr"], stencil["ec"], stencil["tc_ptr"], stencil["tc"],
-        stencil["tri_inverse"], stencil["tri_n"],
-        np.clip(start, lower, upper), goal, step, stop_radius, int(max_steps), patience,
-    )
-    if status == 1:
-        raise NoPathError(
-            f"the descent from {start.tolist()} did not reach the goal within {max_steps} steps "
-            f"of {step:g} (ended {np.linalg.norm(path[-1] - goal):.3g} from the goal)"
+        # an upper bound of lambda_max(M^{-1}) over the free cells, for the step cap
+        self._widest = float(np.max(_distance_bound(self._dual[free], blocked_cells[free], d, 1.0) ** -2.0)) if np.any(free) else 0.0
+        if np.any(blocked_cells):
+            size = 2 * stencil["reach"] + 1
+            self._near = ndimage.maximum_filter(
+                blocked_cells.reshape(grid.shape), size=size, mode="constant", cval=False
+            ).reshape(-1)
+        else:
+            self._near = np.zeros(grid.size, dtype=bool)
+        self._shape = np.asarray(grid.shape, dtype=np.int64)
+        self._strides = np.asarray([int(np.prod(grid.shape[a + 1:])) for a in range(d)], dtype=np.int64)
+        self._flat_offsets = stencil["offsets"] @ self._strides
+
+    def path(self, start, step: float | None = None, *, stop_radius: float | None = None,
+             max_steps: int | None = None) -> np.ndarray:
+        """The path from ``start`` to the goal; parameters and result as :func:`geodesic_path`."""
+        grid = self.grid
+        h = float(grid.resolution)
+        start = grid.check_inside(start, "start")[0]
+        step = 0.1 * h if step is None else float(step)
+        stop_radius = h if stop_radius is None else float(stop_radius)
+        if not (step > 0 and np.isfinite(step)):
+            raise ValueError(f"step must be a positive length, got {step}")
+        if not (stop_radius >= step):
+            raise ValueError(f"stop_radius ({stop_radius}) must be at least one step ({step})")
+        start_cell = tuple(int(c) for c in grid.cell_of(start)[0])
+        flat = int(np.dot(start_cell, self._strides))
+        if self._blocked[flat] or not np.isfinite(self._T[flat]):
+            raise NoPathError(
+                f"no path from start {start.tolist()}: its cell {start_cell} is blocked or "
+                "not reached by the wave from the goal (T is infinite)"
+            )
+        if max_steps is None:
+            longest = float(self._T[flat]) * np.sqrt(self._widest) + 10.0 * h
+            max_steps = int(np.ceil(2.0 * longest / step)) + 10
+        upper = grid.upper - 1e-9 * h
+        lower = grid.lower + 1e-9 * h
+        patience = int(np.ceil(4.0 * h / step)) + 2
+        stencil = self._stencil
+        goal = self.goal
+        path, status = _descend(
+            self._field, self._known, self._T, self._packed, self._dual, self._blocked, self._near,
+            self._shape, self._strides, grid.lower.astype(float), upper, h, grid.to_index(goal)[0],
+            stencil["offsets"], self._flat_offsets, stencil["edges"], stencil["triangles"],
+            stencil["vc_ptr"], stencil["vc"], stencil["ec_ptr"], stencil["ec"], stencil["tc_ptr"], stencil["tc"],
+            stencil["tri_inverse"], stencil["tri_n"],
+            np.clip(start, lower, upper), goal, step, stop_radius, int(max_steps), patience,
+            self.direction == "characteristic",
         )
-    if status == 2:
-        raise NoPathError(
-            f"the descent from {start.tolist()} got stuck at {path[-1].tolist()}, "
-            f"{np.linalg.norm(path[-1] - goal):.3g} from the goal: no free cell nearby has a lower T"
-        )
-    path[0] = start
-    return path
+        if status == 1:
+            raise NoPathError(
+                f"the descent from {start.tolist()} did not reach the goal within {max_steps} steps "
+                f"of {step:g} (ended {np.linalg.norm(path[-1] - goal):.3g} from the goal)"
+            )
+        if status == 2:
+            raise NoPathError(
+                f"the descent from {start.tolist()} got stuck at {path[-1].tolist()}, "
+                f"{np.linalg.norm(path[-1] - goal):.3g} from the goal: no free cell nearby has a lower T"
+            )
+        path[0] = start
+        return path
 
 
 def _unpack(packed: np.ndarray, d: int) -> np.ndarray:

@@ -373,6 +373,16 @@ def test_no_path_from_a_walled_off_start():
         mut.geodesic_path(T, metric, grid, [0.9, 0.9], [0.1, 0.1], max_steps=5)
 
 
+def test_tracer_gives_the_paths_of_geodesic_path():
+    rng = np.random.default_rng(5)
+    grid, demo, metric, T, goal, blocked = arc_scene(10.0, aoi_cells=1.0, n=100, obstacle=True)
+    tracer = mut.GeodesicTracer(T, metric, grid, goal)
+    free = np.argwhere(~blocked)
+    for start in grid.to_world(free[rng.choice(len(free), 6, replace=False)]):
+        # directions cached from earlier paths give the same path as a fresh call
+        np.testing.assert_array_equal(tracer.path(start), mut.geodesic_path(T, metric, grid, start, goal))
+
+
 def test_results_are_deterministic():
     first = arc_scene(10.0, aoi_cells=1.0, n=120)
     second = arc_scene(10.0, aoi_cells=1.0, n=120)
