@@ -201,6 +201,42 @@ def test_wave_does_not_jump_a_thin_wall(radius):
     assert np.all(T[far_side] >= through_gap[far_side] - 0.02)
 
 
+def test_3d_wall_with_a_hole_is_passed_through_the_hole_only():
+    grid = Grid([0, 0, 0], [1, 1, 1], 1.0 / 30)
+    h = grid.resolution
+    speed = np.ones(grid.shape)
+    speed[15, :, :] = 0.0  # a one-cell wall at x = 0.5 ...
+    speed[15, 22:25, 22:25] = 1.0  # ... with a 3 x 3 hole round (0.5, 0.78, 0.78)
+    hole = grid.to_world([[15, 23, 23]])[0]
+    tangents = np.zeros(grid.shape + (3,))
+    tangents[...] = unit(0.6, 3)
+    metric = mut.riemannian_metric(speed, tangents, 3.0, np.ones(grid.shape, bool))
+    goal = np.array([0.2, 0.2, 0.3])
+    T = mut.riemannian_travel_time(metric, grid, goal)
+    blocked = speed == 0
+    assert np.all(np.isinf(T[blocked])) and np.all(np.isfinite(T[~blocked]))
+    x = grid.cell_centers()
+    M = constant_metric(3.0, unit(0.6, 3))
+
+    def metric_length(v):
+        return np.sqrt(np.einsum("...i,ij,...j->...", v, M, v))
+
+    far = (x[..., 0] > 0.55) & ~blocked
+    # every route to the far side goes through the hole (within a cell of its centre)
+    through_hole = metric_length(hole - goal) + metric_length(x - hole) - 2 * h
+    assert np.all(T[far] >= through_hole[far] - 1.6 * h)
+    tracer = mut.GeodesicTracer(T, metric, grid, goal)
+    for start in ([0.9, 0.1, 0.1], [0.8, 0.5, 0.9], [0.9, 0.9, 0.2]):
+        path = tracer.path(start)
+        np.testing.assert_array_equal(path[-1], goal)
+        dense = (path[:-1, None, :] + np.linspace(0, 1, 3)[None, :, None] * np.diff(path, axis=0)[:, None, :]).reshape(-1, 3)
+        assert not np.any(blocked[tuple(grid.cell_of(dense).T)])
+        crossing = np.flatnonzero(np.diff(np.sign(path[:, 0] - 0.5)))
+        assert len(crossing) >= 1
+        for c in crossing:  # where the path crosses the wall's plane it is in the hole
+            assert np.all(np.abs(path[c, 1:] - hole[1:]) <= 1.5 * h + 1e-12)
+
+
 def test_seed_in_blocked_cell_is_rejected():
     grid = Grid([0, 0], [1, 1], 0.1)
     metric = np.broadcast_to(np.eye(2), grid.shape + (2, 2)).copy()
