@@ -80,6 +80,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    import logging
+
+    import pydrake.common  # noqa: F401  (links Python's "drake" logger to Drake's C++ log)
+
+    # Drake's informational lines (e.g. about context parallelism) would bury the summary
+    logging.getLogger("drake").setLevel(logging.WARNING)
     try:
         summary = run_loop(
             scenario=args.scenario,
