@@ -53,7 +53,11 @@ def fm2_velocity_map(
 def apply_obstacles(speed: np.ndarray, obstacle_speed: np.ndarray, sat: float) -> np.ndarray:
     """Slow a learned velocity map near obstacles (Eq. 7).
 
-    ``F := min(F_o, F)`` on the cells where the obstacle map ``F_o`` is below ``sat``;
-    elsewhere F is kept, so the learned tubes survive away from the obstacles.
+    The obstacles' FM² map ``F_o`` (in [0, 1]) is saturated at ``sat``:
+    ``F_o,sat = sat F_o``, which rises from 0 on the obstacles to ``sat`` at the edge of
+    their area of influence. ``F := min(F_o,sat, F)`` wherever ``F_o,sat < sat``; elsewhere
+    F is kept, so the learned tubes survive away from the obstacles and, near them, F
+    falls below the speed of cells without experience.
     """
-    return np.where(obstacle_speed < sat, np.minimum(obstacle_speed, speed), speed)
+    saturated = sat * obstacle_speed
+    return np.where(saturated < sat, np.minimum(saturated, speed), speed)

@@ -14,7 +14,8 @@ derived from it:
    merge elsewhere; ``depth_scale="max"`` takes the largest depth on the grid, the
    literal linear rescale of Algorithm 1, under which one wide merged region slows
    every other tube (so a freshly auto-learned path can score κ below the threshold);
-5. obstacles (known at teaching time or added later) slow F by Eq. 7;
+5. obstacles (known at teaching time or added later) slow F by Eq. 7: within
+   ``obstacle_aoi`` cells of an obstacle F rises linearly from 0 to ``sat``;
 6. planning: a wave from the goal under F gives T; the path is the descent on T.
 
 Adding one path (auto-learning) recomputes the tube and ``D`` only in the box the new
@@ -95,8 +96,8 @@ class FastMarchingLearner:
         kappa_threshold: a planned path with κ below it is auto-learned.
         auto_learning: whether :meth:`plan` auto-learns by default.
         obstacles: bool array of ``grid.shape``, obstacles known at teaching time.
-        obstacle_aoi: safety distance in cells of the obstacles' FM² map (default ``aoi``);
-            Eq. 7 slows the cells where that map is below ``sat``.
+        obstacle_aoi: area of influence of the obstacles in cells (default ``aoi``): Eq. 7
+            slows F within it, from 0 on the obstacle to ``sat`` at this distance.
         step: arc-length step of the path descent, in cells.
         depth_scale: ``"tube"`` or ``"max"``, how the depth inside the tubes is rescaled
             to [sat, 1] (see the module docstring).

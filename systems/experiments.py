@@ -101,12 +101,12 @@ EXPERIMENT_5_SEED = 5
 TABLE_TOP_Z = 0.80  # m, in every scenario (the pedestal's top too)
 # How far Eq. 7 slows F round the obstacles:
 # "paper": F_o,sat is the paper's FM² map with saturation sat as a fraction of the largest
-#   obstacle distance d_max on the grid, F_o,sat = min(d / (sat d_max), 1); Eq. 7 then acts
-#   where F_o,sat < sat, i.e. within sat^2 d_max (about 5.6 cm here) of every obstacle, and
+#   obstacle distance d_max on the grid, F_o = min(d / (sat d_max), 1); Eq. 7 then acts
+#   where F_o < sat, i.e. within sat^2 d_max (about 5.6 cm here) of every obstacle, and
 #   F there falls below sat (which is how the paper's κ of 0.21 and 0.105 can be below sat).
-#   The learner's aoi-type obstacle map gives exactly that map there with
-#   obstacle_aoi = sat d_max (cells).
-# "core": the learner's default, obstacle_aoi = aoi (Eq. 7 acts within sat aoi = 1.25 cells).
+#   The learner gives exactly that map with obstacle_aoi = sat^2 d_max (cells): its Eq. 7
+#   acts within obstacle_aoi cells, F rising from 0 to sat there.
+# "core": the learner's default, obstacle_aoi = aoi (Eq. 7 acts within aoi = 5 cells).
 EQ7_MARGINS = ("paper", "core")
 
 
@@ -557,7 +557,7 @@ def obstacle_aoi_for(obstacles, eq7_margin: str = "paper") -> float | None:
         raise ValueError(f"eq7_margin must be one of {EQ7_MARGINS}, got {eq7_margin!r}")
     if not np.any(obstacles):
         return None
-    return float(SAT * distance_from(obstacles).max())
+    return float(SAT ** 2 * distance_from(obstacles).max())
 
 
 @dataclass
@@ -786,7 +786,7 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         "parameters": {"grid_shape": list(grid.shape), "resolution_m": grid.resolution, "aoi_voxels": AOI,
                        "sat": SAT, "kappa_threshold": KAPPA_THRESHOLD, "max_tool_speed_m_s": MAX_TOOL_SPEED,
                        "eq7_margin": eq7_margin, "obstacle_aoi_voxels": learner.obstacle_aoi,
-                       "eq7_reach_voxels": SAT * learner.obstacle_aoi},
+                       "eq7_reach_voxels": learner.obstacle_aoi},
         "demonstrations": {
             "taught_for_experiment": experiment.teaching_source,
             "reused_from_previous_run": reused,

@@ -31,10 +31,11 @@ def test_no_obstacle_means_full_speed_and_bad_parameters_are_named():
         fm2_velocity_map(_wall(), sat=1.5)
 
 
-def test_eq7_slows_only_where_the_obstacle_map_is_below_sat():
-    learned = np.full((3,), 0.9)
-    obstacle = np.array([0.0, 0.05, 0.5])
-    np.testing.assert_allclose(apply_obstacles(learned, obstacle, sat=0.1), [0.0, 0.05, 0.9])
+def test_eq7_slows_only_within_the_obstacles_area_of_influence():
+    learned = np.array([0.9, 0.9, 0.9, 0.9, 0.02])
+    obstacle = np.array([0.0, 0.5, 0.99, 1.0, 0.5])  # FM² map: 1 beyond the area of influence
+    # F_o,sat = 0.1 F_o replaces F where it is below sat (and below F)
+    np.testing.assert_allclose(apply_obstacles(learned, obstacle, sat=0.1), [0.0, 0.05, 0.099, 0.9, 0.02])
 
 
 def test_max_depth_scale_is_the_literal_linear_rescale():

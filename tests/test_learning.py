@@ -112,8 +112,9 @@ def test_obstacles_known_at_teaching_are_avoided_and_slow_the_map():
     dut = FastMarchingLearner(GRID, sat=0.1, aoi=5, obstacles=obstacles).learn([demo])
     assert np.all(dut.velocity_map[obstacles] == 0)
     expected_near = fm2_velocity_map(obstacles, aoi=5)
-    near = (expected_near < 0.1) & ~obstacles
-    np.testing.assert_allclose(dut.velocity_map[near], expected_near[near])
+    near = (expected_near < 1) & ~obstacles  # within aoi cells: F rises from 0 to sat
+    np.testing.assert_allclose(dut.velocity_map[near], 0.1 * expected_near[near])
+    assert np.all(dut.velocity_map[near] < 0.1)
     result = dut.plan([0.2, 0.45])
     assert not obstacles[tuple(GRID.cell_of(result.path).T)].any()
 
