@@ -626,7 +626,8 @@ def _march(
             x = y - flat_offsets[j]
             if blocked[x]:
                 continue
-            if acute[x] and T[x] <= ty:
+            causal = acute[x]
+            if causal and T[x] <= ty:
                 # causal stencil at x: a piece through y can only give values above ty
                 continue
             check = near[x]
@@ -659,6 +660,10 @@ def _march(
                 z = x + flat_offsets[k]
                 tz = T[z]
                 if blocked[z] or tz == np.inf:
+                    continue
+                if causal and position[z] >= 0:
+                    # z is still queued: on a causal stencil this piece is evaluated
+                    # again, with z's settled value, when z is popped
                     continue
                 # exact prune: the segment's value exceeds its lowest vertex by >= bound[x]
                 if (tz if tz < ty else ty) + bx >= best:
@@ -698,7 +703,7 @@ def _march(
                             break
                         z = x + flat_offsets[k]
                         tk = T[z]
-                        if blocked[z] or tk == np.inf:
+                        if blocked[z] or tk == np.inf or (causal and position[z] >= 0):
                             usable = False
                             break
                     if v == 0:
