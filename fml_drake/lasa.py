@@ -539,6 +539,7 @@ class FmlMethod(Method):
 
 
 _COMPOSED_ANISOTROPY_KEYS = ("anisotropy", "tangent_samples", "stencil_radius")
+_GEODESIC_STOP_CELLS = 2.0
 
 
 def _learner_has_option(name: str) -> bool:
@@ -595,7 +596,13 @@ class _ComposedAnisotropicPlanner:
         )
 
     def plan(self, start) -> _ComposedPlan:
-        path = self._anisotropic.geodesic_path(self.arrival_time, self.metric, self.learner.grid, start, self.goal)
+        # Within two cells of the goal the path ends with a straight segment to
+        # it: next to its seed the first-order T is least accurate, and a
+        # descent stopped at one cell can stall there (BendedLine, 0.54 mm out).
+        path = self._anisotropic.geodesic_path(
+            self.arrival_time, self.metric, self.learner.grid, start, self.goal,
+            stop_radius=_GEODESIC_STOP_CELLS * self.learner.grid.resolution,
+        )  # fmt: skip
         return _ComposedPlan(np.asarray(path, dtype=float), self.learner.kappa(path))
 
     def field(self):
