@@ -136,32 +136,37 @@ def _usable(t, known, flat):
 
 
 @njit(cache=True)
+def _corner(p, shape3, corner, idx):
+    """Cell ``idx`` and multilinear weight of one of the 2^d corners of the block round p.
+
+    Returns a negative weight for corners that do not exist (unused axes)."""
+    w = 1.0
+    for a in range(3):
+        off = (corner >> a) & 1
+        if shape3[a] == 1:
+            if off == 1:
+                return -1.0
+            idx[a] = 0
+            continue
+        base = _base(p[a], shape3[a])
+        idx[a] = base + off
+        frac = min(max(p[a] - base, 0.0), 1.0)
+        w *= frac if off == 1 else 1.0 - frac
+    return w
+
+
+@njit(cache=True)
 def _interpolate_known(t, known, shape3, p):
     """Multilinear interpolation of T at p over known corners (renormalised)."""
-    base = np.empty(3, dtype=np.int64)
-    for a in range(3):
-        base[a] = _base(p[a], shape3[a]) if shape3[a] > 1 else 0
+    idx = np.empty(3, dtype=np.int64)
     total = 0.0
     weight = 0.0
     for corner in range(8):
-        idx = np.empty(3, dtype=np.int64)
-        w = 1.0
-        skip = False
-        for a in range(3):
-            off = (corner >> a) & 1
-            if shape3[a] == 1:
-                if off == 1:
-                    skip = True
-                    break
-                idx[a] = 0
-                continue
-            idx[a] = base[a] + off
-            frac = min(max(p[a] - base[a], 0.0), 1.0)
-            w *= frac if off == 1 else 1.0 - frac
-        if skip:
+        w = _corner(p, shape3, corner, idx)
+        if w <= 0.0:
             continue
         flat = _flat(idx[0], idx[1], idx[2], shape3)
-        if w > 0.0 and _usable(t, known, flat):
+        if _usable(t, known, flat):
             total += w * t[flat]
             weight += w
     if weight == 0.0:
@@ -193,28 +198,13 @@ def _node_gradient(t, known, shape3, i, j, k, g):
 def _gradient(t, known, shape3, p, out):
     """Multilinear interpolation of node gradients at p; returns False if none is usable."""
     g = np.empty(3)
+    idx = np.empty(3, dtype=np.int64)
     for a in range(3):
         out[a] = 0.0
     weight = 0.0
-    base = np.empty(3, dtype=np.int64)
-    for a in range(3):
-        base[a] = _base(p[a], shape3[a]) if shape3[a] > 1 else 0
     for corner in range(8):
-        idx = np.empty(3, dtype=np.int64)
-        w = 1.0
-        skip = False
-        for a in range(3):
-            off = (corner >> a) & 1
-            if shape3[a] == 1:
-                if off == 1:
-                    skip = True
-                    break
-                idx[a] = 0
-                continue
-            idx[a] = base[a] + off
-            frac = min(max(p[a] - base[a], 0.0), 1.0)
-            w *= frac if off == 1 else 1.0 - frac
-        if skip or w == 0.0:
+        w = _corner(p, shape3, corner, idx)
+        if w <= 0.0:
             continue
         flat = _flat(idx[0], idx[1], idx[2], shape3)
         if not _usable(t, known, flat):
