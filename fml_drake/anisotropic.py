@@ -665,8 +665,11 @@ def _march(
                     # z is still queued: on a causal stencil this piece is evaluated
                     # again, with z's settled value, when z is popped
                     continue
-                # exact prune: the segment's value exceeds its lowest vertex by >= bound[x]
+                # exact prunes: the segment's value exceeds its lowest vertex by >= bound[x];
+                # on a causal stencil an interior minimum also exceeds both vertices
                 if (tz if tz < ty else ty) + bx >= best:
+                    continue
+                if causal and (tz if tz > ty else ty) >= best:
                     continue
                 if check and not _piece_clear(ec, ec_ptr[e], ec_ptr[e + 1], x0, x1, x2, shape, strides, blocked, d):
                     continue
@@ -720,6 +723,8 @@ def _march(
                 if t2 < low:
                     low = t2
                 if low + bx >= best:
+                    continue
+                if causal and (t0 >= best or t1 >= best or t2 >= best):
                     continue
                 if check and not _piece_clear(tc, tc_ptr[tri], tc_ptr[tri + 1], x0, x1, x2, shape, strides, blocked, d):
                     continue
