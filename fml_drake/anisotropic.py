@@ -103,9 +103,9 @@ def tangent_field(
     grid: Grid,
     demonstrations: Sequence[np.ndarray],
     region_mask: np.ndarray,
-    k: int = 16,
+    k: int = 8,
 ) -> np.ndarray:
-    """Unit direction of the demonstrations near each cell of a region.
+    r"""Unit direction of the demonstrations near each cell of a region.
 
     Each demonstration sample gets the unit tangent of its polyline (central
     differences). A cell of ``region_mask`` takes the ``k`` samples nearest to its centre
@@ -124,8 +124,9 @@ def tangent_field(
     region_mask : bool array, shape grid.shape
         Cells that get a tangent (the tube around the demonstrations).
     k : int
-        Number of nearest samples averaged per cell (the probe behind this module
-        used 8–32; more smooths over a wider tube).
+        Number of nearest samples averaged per cell. 8 suits tubes of 0–1 cells
+        (see the LASA study in ``benchmarks/bench_anisotropic.py``); more smooths
+        over a wider tube.
 
     Returns
     -------
@@ -799,8 +800,8 @@ def riemannian_travel_time(
 
     Solves :math:`\sqrt{\nabla T^\top M^{-1} \nabla T} = 1`, :math:`T(\text{seed}) = 0`
     with the semi-Lagrangian scheme and label-correcting march described in the
-    module docstring (first order; the exact fixed point of the discrete equations,
-    not an approximation of it). The seed keeps its sub-cell position: the cells whose
+    module docstring: first order, and the fixed point of the discrete equations up to
+    ``relative_tolerance`` (no fixed sweep count to tune). The seed keeps its sub-cell position: the cells whose
     centres lie within one cell (max-norm) of it start from the exact local distance
     :math:`\|c - \text{seed}\|_{M(c)}`.
 
@@ -827,8 +828,9 @@ def riemannian_travel_time(
     Returns
     -------
     T : array, shape grid.shape
-        Arrival time (world length × metric units; with ``M = I`` it is distance).
-        ``inf`` in blocked cells and in cells the wave cannot reach.
+        Arrival time: world length × sqrt(metric units); with ``M = I / F²`` it is the
+        travel time at speed F, with ``M = I`` the distance. ``inf`` in blocked cells
+        and in cells the wave cannot reach.
     pops : int
         Only with ``return_pops``.
     """
