@@ -378,6 +378,30 @@ def test_geodesic_3d_constant_metric_reaches_goal_straight():
     assert np.max(np.linalg.norm(offsets, axis=1)) < 1.5 * grid.resolution
 
 
+def test_3d_direction_aware_path_follows_a_helix():
+    grid = Grid([0, 0, 0], [1, 1, 1], 1.0 / 40)
+    h = grid.resolution
+    angle = np.linspace(0, 2 * np.pi, 2000)
+    helix = np.stack([0.5 + 0.3 * np.cos(angle), 0.5 + 0.3 * np.sin(angle), 0.15 + 0.7 * angle / angle[-1]], axis=1)
+    tube = ndimage.distance_transform_edt(~grid.rasterize(helix)) <= 3.0
+    speed = np.where(tube, 1.0, 0.25)
+    tangents = mut.tangent_field(grid, [helix], tube)
+    deviation, length = {}, {}
+    for a in (1.0, 10.0):
+        metric = mut.riemannian_metric(speed, tangents, a, tube)
+        T = mut.riemannian_travel_time(metric, grid, helix[-1])
+        path = mut.geodesic_path(T, metric, grid, helix[0], helix[-1])
+        np.testing.assert_array_equal(path[-1], helix[-1])
+        deviation[a] = distance_to(helix, path).mean()
+        length[a] = np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))
+    helix_length = np.sum(np.linalg.norm(np.diff(helix, axis=0), axis=1))
+    # In a 3-cell tube the isotropic taut string hugs the inside of the coil (measured
+    # 3.0 h off the helix, 19 % short); direction-aware, 1.1 h off and 7 % short.
+    assert deviation[1.0] > 2.0 * h, deviation[1.0] / h
+    assert deviation[10.0] < 1.5 * h, deviation[10.0] / h
+    assert length[10.0] > 0.9 * helix_length > length[1.0] + 0.05 * helix_length
+
+
 def test_every_start_reaches_the_goal_and_never_enters_an_obstacle():
     rng = np.random.default_rng(4)
     grid, demo, metric, T, goal, blocked = arc_scene(10.0, aoi_cells=2.0, obstacle=True)
