@@ -37,6 +37,11 @@ _EXPORTS = {
     "distance_from": "fml_drake.waves",
     "travel_time": "fml_drake.waves",
     "time_parametrize": "fml_drake.paths",
+    "tangent_field": "fml_drake.anisotropic",
+    "riemannian_metric": "fml_drake.anisotropic",
+    "riemannian_travel_time": "fml_drake.anisotropic",
+    "geodesic_path": "fml_drake.anisotropic",
+    "GeodesicTracer": "fml_drake.anisotropic",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -18,6 +18,13 @@ derived from it:
    ``obstacle_aoi`` cells of an obstacle F rises linearly from 0 to ``sat``;
 6. planning: a wave from the goal under F gives T; the path is the descent on T.
 
+Direction-aware FML (``anisotropy=a > 1``, an extension of the paper): inside the tube
+travel along the demonstrations is ``a`` times cheaper than across them, through the
+Riemannian metric ``M = (t t^T / a^2 + I - t t^T) / F^2`` (``t`` the local direction of
+the demonstrations); T solves the anisotropic eikonal equation and the path follows the
+geodesic direction ``-M^-1 grad T`` (:mod:`fml_drake.anisotropic`). κ, auto-learning and
+obstacles work as in the isotropic learner; ``a = 1`` is the paper's method.
+
 Adding one path (auto-learning) recomputes the tube and ``D`` only in the box the new
 tube can influence, and gives the same map, bit for bit, as learning everything again.
 """
@@ -96,11 +103,18 @@ class FastMarchingLearner:
         kappa_threshold: a planned path with κ below it is auto-learned.
         auto_learning: whether :meth:`plan` auto-learns by default.
         obstacles: bool array of ``grid.shape``, obstacles known at teaching time.
-        obstacle_aoi: area of influence of the obstacles in cells (default ``aoi``): Eq. 7
+        obstacle_aoi: area of influence of the obstacles in cells (default ``aoi``, or 1
+            when ``aoi`` is 0): Eq. 7
             slows F within it, from 0 on the obstacle to ``sat`` at this distance.
         step: arc-length step of the path descent, in cells.
         depth_scale: ``"tube"`` or ``"max"``, how the depth inside the tubes is rescaled
             to [sat, 1] (see the module docstring).
+        anisotropy: along/across speed ratio ``a >= 1`` of direction-aware FML; 1 (the
+            default) is the paper's isotropic FML.
+        tangent_neighbours: demonstration samples averaged into each tube cell's direction
+            (direction-aware FML only).
+        stencil_radius: neighbourhood of the anisotropic solver (2-D: 1, 2 or 3; 3-D: 1);
+            None takes 1, which keeps a step from pricing slow cells at a tube's speed.
     """
 
     def __init__(
@@ -114,6 +128,9 @@ class FastMarchingLearner:
         obstacle_aoi: float | None = None,
         step: float = 0.25,
         depth_scale: str = "tube",
+        anisotropy: float = 1.0,
+        tangent_neighbours: int = 8,
+        stencil_radius: int | None = None,
     ):
         if not isinstance(grid, Grid):
             raise TypeError(f"grid must be a fml_drake.Grid, got {type(grid).__name__}")
@@ -130,13 +147,20 @@ class FastMarchingLearner:
         self.aoi = float(aoi)
         self.kappa_threshold = float(kappa_threshold)
         self.auto_learning = bool(auto_learning)
-        self.obstacle_aoi = float(aoi if obstacle_aoi is None else obstacle_aoi)
+        self.obstacle_aoi = float((aoi if aoi > 0 else 1.0) if obstacle_aoi is None else obstacle_aoi)
         if not self.obstacle_aoi > 0:
             raise ValueError(f"obstacle_aoi must be positive, got {self.obstacle_aoi}")
         self.step = float(step)
         if depth_scale not in ("tube", "max"):
             raise ValueError(f"depth_scale must be 'tube' or 'max', got {depth_scale!r}")
         self.depth_scale = depth_scale
+        if not (np.isfinite(anisotropy) and anisotropy >= 1.0):
+            raise ValueError(f"anisotropy must be a number >= 1, got {anisotropy}")
+        if int(tangent_neighbours) < 1:
+            raise ValueError(f"tangent_neighbours must be at least 1, got {tangent_neighbours}")
+        self.anisotropy = float(anisotropy)
+        self.tangent_neighbours = int(tangent_neighbours)
+        self.stencil_radius = 1 if stencil_radius is None else int(stencil_radius)
         self.experience = Experience()
         self._painted = np.zeros(grid.shape, dtype=bool)
         self._tube = np.zeros(grid.shape, dtype=bool)
@@ -148,6 +172,7 @@ class FastMarchingLearner:
             self._obstacle_speed = self._obstacle_map()
         self._teaching_obstacles = self._obstacles.copy()
         self._speed = None
+        self._metric = None
         self._solvers: dict = {}
         self._rescale()
 
@@ -217,6 +242,10 @@ class FastMarchingLearner:
         self.experience.auto_learned.append(bool(auto_learned))
         self.experience.times.append(times)
         self._update_incrementally(new_cells)
+        if self.anisotropy > 1.0:
+            # the new path's directions enter the metric even where the tube did not grow
+            self._metric = None
+            self._solvers.clear()
 
     def add_obstacles(self, mask) -> None:
         """Add obstacles after teaching (Eq. 7): later plans avoid them.
@@ -248,23 +277,13 @@ class FastMarchingLearner:
         start = self._check_free_point(start, "start")
         goal = self.default_goal if goal is None else goal
         goal = self._check_free_point(goal, "goal")
-        start_index = self.grid.to_index(start)[0]
-        goal_index = self.grid.to_index(goal)[0]
-        solver = self._solver(goal_index)
-        reached = solver.march(until_cells=self._neighbourhood(start_index))
-        if not reached and not solver.known[tuple(self.grid.cell_of(start)[0])]:
-            raise NoPathError(
-                f"the goal {goal.tolist()} cannot be reached from the start {start.tolist()}: "
-                "obstacles enclose one of them"
-            )
-        index_path = descend(solver.arrival_time, solver.known, self._speed, start_index, goal_index,
-                             step=self.step, resolution=self.grid.resolution)
-        path = self.grid.to_world(index_path)
-        path[0], path[-1] = start, goal
+        if self.anisotropy > 1.0:
+            path, arrival = self._plan_geodesic(start, goal)
+        else:
+            path, arrival = self._plan_isotropic(start, goal)
         kappa = self.kappa(path)
         learn = self.auto_learning if auto_learn is None else bool(auto_learn)
         added = learn and kappa < self.kappa_threshold
-        arrival = _interpolate_finite(solver.arrival_time, solver.known, start_index)
         if added:
             self.add_path(path, auto_learned=True)
         return PlanResult(
@@ -277,6 +296,57 @@ class FastMarchingLearner:
             length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))),
         )
 
+    def _plan_isotropic(self, start: np.ndarray, goal: np.ndarray):
+        start_index = self.grid.to_index(start)[0]
+        goal_index = self.grid.to_index(goal)[0]
+        solver = self._solver(goal_index)
+        reached = solver.march(until_cells=self._neighbourhood(start_index))
+        if not reached and not solver.known[tuple(self.grid.cell_of(start)[0])]:
+            raise self._unreachable(start, goal)
+        index_path = descend(solver.arrival_time, solver.known, self._speed, start_index, goal_index,
+                             step=self.step, resolution=self.grid.resolution)
+        path = self.grid.to_world(index_path)
+        path[0], path[-1] = start, goal
+        return path, _interpolate_finite(solver.arrival_time, solver.known, start_index)
+
+    def _plan_geodesic(self, start: np.ndarray, goal: np.ndarray):
+        time, tracer = self._geodesic_solution(goal)
+        arrival = float(interpolate(np.where(np.isfinite(time), time, 1e300), self.grid.to_index(start))[0])
+        if not np.isfinite(time[tuple(self.grid.cell_of(start)[0])]):
+            raise self._unreachable(start, goal)
+        path = tracer.path(start, step=self.step * self.grid.resolution)
+        path[0] = start
+        return path, arrival
+
+    def _geodesic_solution(self, goal: np.ndarray):
+        """T under the direction-aware metric and its geodesic tracer, cached per goal."""
+        from fml_drake import anisotropic
+
+        key = ("geodesic",) + tuple(np.asarray(goal, dtype=float).tolist())
+        cached = self._solvers.get(key)
+        if cached is not None:
+            return cached
+        if self._metric is None:
+            tangents = anisotropic.tangent_field(self.grid, self.experience.paths, self._tube,
+                                                 k=self.tangent_neighbours) if len(self.experience) else \
+                np.zeros(self.grid.shape + (self.grid.ndim,))
+            self._metric = anisotropic.riemannian_metric(self._speed, tangents, self.anisotropy, self._tube)
+        blocked = self._speed <= 0
+        radius = self.stencil_radius
+        time = anisotropic.riemannian_travel_time(self._metric, self.grid, goal, blocked=blocked,
+                                                  stencil_radius=radius)
+        tracer = anisotropic.GeodesicTracer(time, self._metric, self.grid, goal, stencil_radius=radius,
+                                            blocked=blocked)
+        self._solvers = {key: (time, tracer)}
+        return time, tracer
+
+    @staticmethod
+    def _unreachable(start, goal) -> NoPathError:
+        return NoPathError(
+            f"the goal {np.asarray(goal).tolist()} cannot be reached from the start {np.asarray(start).tolist()}: "
+            "obstacles enclose one of them"
+        )
+
     def kappa(self, path) -> float:
         """κ of a path: the mean of F at its points (Eq. 6), F interpolated multilinearly."""
         path = self.grid.check_inside(path, "path")
@@ -285,6 +355,8 @@ class FastMarchingLearner:
     def arrival_time_field(self, goal=None) -> np.ndarray:
         """T over the whole grid for a goal (default :attr:`default_goal`); inf where unreachable."""
         goal = self._check_free_point(self.default_goal if goal is None else goal, "goal")
+        if self.anisotropy > 1.0:
+            return self._geodesic_solution(goal)[0].copy()
         solver = self._solver(self.grid.to_index(goal)[0])
         solver.march()
         return solver.arrival_time.copy()
@@ -323,7 +395,8 @@ class FastMarchingLearner:
 
         Format (numpy ``.npz``): ``format`` = "fml_drake.experience", ``version`` = 1,
         ``params`` (JSON: grid lower/upper/resolution, sat, aoi, kappa_threshold,
-        auto_learning, obstacle_aoi, step, depth_scale), ``auto_learned`` (bool, one per path),
+        auto_learning, obstacle_aoi, step, depth_scale, anisotropy, tangent_neighbours,
+        stencil_radius), ``auto_learned`` (bool, one per path),
         ``path_<i>`` ((n_i, d) float, world units), ``times_<i>`` ((n_i,) seconds, only where
         known), ``teaching_obstacles`` and ``obstacles`` (bool, grid shape).
         """
@@ -333,7 +406,8 @@ class FastMarchingLearner:
                      "resolution": self.grid.resolution},
             "sat": self.sat, "aoi": self.aoi, "kappa_threshold": self.kappa_threshold,
             "auto_learning": self.auto_learning, "obstacle_aoi": self.obstacle_aoi, "step": self.step,
-            "depth_scale": self.depth_scale,
+            "depth_scale": self.depth_scale, "anisotropy": self.anisotropy,
+            "tangent_neighbours": self.tangent_neighbours, "stencil_radius": self.stencil_radius,
         }
         arrays = {
             "format": np.array(FILE_FORMAT),
@@ -386,7 +460,9 @@ class FastMarchingLearner:
             learner = cls(grid, sat=params["sat"], aoi=params["aoi"], kappa_threshold=params["kappa_threshold"],
                           auto_learning=params["auto_learning"], obstacles=contents["teaching_obstacles"],
                           obstacle_aoi=params["obstacle_aoi"], step=params["step"],
-                          depth_scale=params["depth_scale"])
+                          depth_scale=params["depth_scale"], anisotropy=params["anisotropy"],
+                          tangent_neighbours=params["tangent_neighbours"],
+                          stencil_radius=params["stencil_radius"])
             flags = contents["auto_learned"].astype(bool).tolist()
             paths = [contents[f"path_{i}"] for i in range(len(flags))]
             times = [contents.get(f"times_{i}") for i in range(len(flags))]
@@ -463,6 +539,7 @@ class FastMarchingLearner:
             learned = apply_obstacles(learned, self._obstacle_speed, self.sat)
         self._speed = learned
         self._solvers.clear()
+        self._metric = None  # the direction-aware metric follows F, the tube and the paths
 
     def _solver(self, goal_index: np.ndarray) -> ArrivalTimeSolver:
         key = tuple(np.asarray(goal_index, dtype=float).tolist())
