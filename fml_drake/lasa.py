@@ -362,20 +362,18 @@ IMPROVED_VARIANTS: dict[str, dict] = {
     # (151-178 mm² on its five shapes), sat >= 0.05 leaves it; this is its
     # middle, not its lowest cell.
     "fml-narrow": {"sat": 0.005, "aoi_mm": 1.0, "depth_scale": "max"},
-    # Direction-aware metric inside a one-cell tube: travel along the
-    # demonstrations' tangent 10 times cheaper than across it, so a path
-    # follows a demonstration's bends instead of cutting across the tube;
-    # the isotropic outside keeps sat 0.005. Settings fixed on the sweep's
-    # five shapes, then used unchanged on all 30: there a in 5..40 with 8 or
-    # 16 tangent samples all give 122-133 mm², so a = 10 with the default 16
-    # samples was kept rather than the lowest cell.
+    # Direction-aware metric inside a one-cell tube (learner option
+    # ``anisotropy``): travel along the demonstrations' tangent is 10 times
+    # cheaper than across it, so a path follows a demonstration's bends instead
+    # of cutting across the tube; the isotropic outside keeps sat 0.005, and
+    # paths follow -M⁻¹∇T. Settings fixed on the sweep's five shapes, then used
+    # unchanged on all 30: there a in 5..40 gives 122-128 mm² with a one-cell
+    # tube (137-160 with two cells), so a = 10 was kept rather than the lowest
+    # cell; tangent neighbours and stencil are the learner's defaults.
     "fml-aniso": {"sat": 0.005, "aoi_mm": 0.5, "depth_scale": "max", "anisotropy": 10.0},
 }
 """Improved FML variants: name -> learner keyword arguments (``aoi_mm`` is
-converted to cells); one line adds a variant. ``anisotropy`` (with the
-optional ``tangent_samples`` and ``stencil_radius``) goes to the learner when
-it has that option, and is otherwise composed from :mod:`fml_drake.anisotropic`
-around the learner's F and tube (see ``_ComposedAnisotropicPlanner``)."""
+converted to cells); one line adds a variant."""
 
 
 def fml_variants(sat: float | None = None, aoi_mm: float | None = None) -> dict[str, dict]:
@@ -484,16 +482,8 @@ class FmlMethod(Method):
         """
         from fml_drake import FastMarchingLearner
 
-        kwargs = self._learner_kwargs()
-        composed = kwargs.get("anisotropy") is not None and not _learner_has_option("anisotropy")
-        if composed:
-            kwargs = {k: v for k, v in kwargs.items() if k not in _COMPOSED_ANISOTROPY_KEYS}
-            if kwargs.get("auto_learning"):
-                raise ValueError(f"{self.name}: auto-learning is not available for the composed anisotropic metric")
-        learner = FastMarchingLearner(grid, obstacles=obstacles, **kwargs)
+        learner = FastMarchingLearner(grid, obstacles=obstacles, **self._learner_kwargs())
         learner.learn(demonstrations)
-        if composed:
-            return _ComposedAnisotropicPlanner(learner, demonstrations, goal, self._learner_kwargs())
         return _LearnerPlanner(learner, goal)
 
     def reproduce(self, shape: Shape) -> list[Reproduction]:
@@ -538,18 +528,6 @@ class FmlMethod(Method):
         return self._figure
 
 
-_COMPOSED_ANISOTROPY_KEYS = ("anisotropy", "tangent_samples", "stencil_radius")
-_GEODESIC_STOP_CELLS = 2.0
-
-
-def _learner_has_option(name: str) -> bool:
-    import inspect
-
-    from fml_drake import FastMarchingLearner
-
-    return name in inspect.signature(FastMarchingLearner.__init__).parameters
-
-
 class _LearnerPlanner:
     """The learner's own planning (isotropic, or its own anisotropy option)."""
 
@@ -561,52 +539,16 @@ class _LearnerPlanner:
         return self.learner.plan(start, self.goal)
 
     def field(self):
-        metric = getattr(self.learner, "metric", None)
+        """(T, Riemannian metric or None) after planning, for the descent directions."""
         arrival = np.asarray(self.learner.arrival_time_field(self.goal), dtype=float)
+        metric = None
+        if getattr(self.learner, "anisotropy", 1.0) > 1.0:
+            # The learner keeps its direction-aware metric without a public accessor
+            # (it is built by the first anisotropic plan, which has run by now).
+            metric = getattr(self.learner, "metric", None)
+            if metric is None:
+                metric = getattr(self.learner, "_metric", None)
         return arrival, None if metric is None else np.asarray(metric, dtype=float)
-
-
-@dataclass
-class _ComposedPlan:
-    path: np.ndarray
-    kappa: float
-    auto_learned: bool = False
-
-
-class _ComposedAnisotropicPlanner:
-    """Direction-aware FML from the core's public pieces, for a learner without
-    an ``anisotropy`` option: the learner's F and tube, the tangents of the
-    demonstrations in the tube, the metric ``M = (t tᵀ/a² + I − t tᵀ)/F²``, one
-    arrival time from the goal, and geodesics along ``-M⁻¹∇T``
-    (:mod:`fml_drake.anisotropic`). No auto-learning.
-    """
-
-    def __init__(self, learner, demonstrations, goal, options: Mapping):
-        from fml_drake import anisotropic
-
-        self._anisotropic = anisotropic
-        self.learner = learner
-        self.goal = np.asarray(goal, dtype=float)
-        tube = np.asarray(learner.tube)
-        speed = np.asarray(learner.velocity_map, dtype=float)
-        tangents = anisotropic.tangent_field(learner.grid, demonstrations, tube, k=int(options.get("tangent_samples", 16)))
-        self.metric = anisotropic.riemannian_metric(speed, tangents, float(options["anisotropy"]), tube)
-        self.arrival_time = anisotropic.riemannian_travel_time(
-            self.metric, learner.grid, self.goal, stencil_radius=options.get("stencil_radius")
-        )
-
-    def plan(self, start) -> _ComposedPlan:
-        # Within two cells of the goal the path ends with a straight segment to
-        # it: next to its seed the first-order T is least accurate, and a
-        # descent stopped at one cell can stall there (BendedLine, 0.54 mm out).
-        path = self._anisotropic.geodesic_path(
-            self.arrival_time, self.metric, self.learner.grid, start, self.goal,
-            stop_radius=_GEODESIC_STOP_CELLS * self.learner.grid.resolution,
-        )  # fmt: skip
-        return _ComposedPlan(np.asarray(path, dtype=float), self.learner.kappa(path))
-
-    def field(self):
-        return self.arrival_time, self.metric
 
 
 # -- peers ----------------------------------------------------------------------------------------

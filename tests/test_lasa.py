@@ -182,13 +182,13 @@ def test_failing_peer_is_reported_not_dropped(tmp_path, monkeypatch):
 
 
 def test_sweep_writes_table_and_heat_map(tmp_path):
-    table = mut.run_sweep(["Line"], out_dir=tmp_path, sats=(0.05, 0.3), aois_mm=(1.0, 0.0), variant="fml-narrow",
+    table = mut.run_sweep(["Line"], out_dir=tmp_path, sats=(0.05, 1.5), aois_mm=(1.0, 0.5), variant="fml-narrow",
                           workers=1, progress=False)  # fmt: skip
-    assert table.shape == (2, 2) and np.all(np.isfinite(table[:, 0]))
-    assert np.all(np.isnan(table[:, 1]))  # aoi 0 is refused by the learner: a blank cell, not a crash
+    assert table.shape == (2, 2) and np.all(np.isfinite(table[0]))
+    assert np.all(np.isnan(table[1]))  # sat 1.5 is refused by the learner: blank cells, not a crash
     lines = (tmp_path / "sweep" / "sweep_fml-narrow.csv").read_text().splitlines()
     assert lines[0] == "sat,aoi_mm,mean_sea_mm2" and len(lines) == 5
-    assert lines[2] == "0.05,0,"
+    assert lines[3] == "1.5,1,"
     assert (tmp_path / "sweep" / "sweep_fml-narrow.png").stat().st_size > 5_000
 
 
