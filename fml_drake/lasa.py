@@ -38,7 +38,8 @@ repeats it.
    at most 5 mm. ``fml-paper-auto`` adds auto-learning with the paper's
    threshold κ < 0.6; its 7 reproductions are planned in demonstration order
    on one learner, so a path learned automatically is there for the next
-   start (the method as the paper uses it).
+   start (the method as the paper uses it). A name ending in ``-auto`` marks
+   a variant with auto-learning; those are left out of the win counts.
 5. **FML, improved variants**: named learner configurations (name -> keyword
    arguments of :class:`fml_drake.FastMarchingLearner`), listed and explained
    in :data:`IMPROVED_VARIANTS`; one parameter set for all 30 shapes.
@@ -371,6 +372,10 @@ IMPROVED_VARIANTS: dict[str, dict] = {
     # tube (137-160 with two cells), so a = 10 was kept rather than the lowest
     # cell; tangent neighbours and stencil are the learner's defaults.
     "fml-aniso": {"sat": 0.005, "aoi_mm": 0.5, "depth_scale": "max", "anisotropy": 10.0},
+    # The same with the paper's auto-learning (κ < 0.6), planned in
+    # demonstration order on one learner like fml-paper-auto.
+    "fml-aniso-auto": {"sat": 0.005, "aoi_mm": 0.5, "depth_scale": "max", "anisotropy": 10.0,
+                       "auto_learning": True, "kappa_threshold": KAPPA_THRESHOLD},  # fmt: skip
 }
 """Improved FML variants: name -> learner keyword arguments (``aoi_mm`` is
 converted to cells); one line adds a variant."""

@@ -93,14 +93,17 @@ def test_improved_variants_keep_fml_guarantees(variant):
     centres = grid.cell_centers()
     wall = (np.abs(centres[..., 0] + centres[..., 1] * 0.7 - 30.0) < 1.5) & (centres[..., 0] > 5) & (centres[..., 0] < 25)
     demonstrations = [d.positions for d in shape.demonstrations]
+    # Two learners fed the same plans in the same order (auto-learning variants
+    # change as they plan) must give the same paths.
     planner = method.planner(grid, demonstrations, shape.goal, obstacles=wall)
+    twin = method.planner(grid, demonstrations, shape.goal, obstacles=wall)
     rng = np.random.default_rng(11)
     starts = rng.uniform(grid.lower + 1.0, grid.upper - 1.0, size=(12, 2))
     starts = [s for s in starts if not wall[tuple(grid.cell_of(s)[0])]]
     starts += [d.positions[0] for d in shape.demonstrations]
     for start in starts:
         first = planner.plan(start)
-        again = method.planner(grid, demonstrations, shape.goal, obstacles=wall).plan(start)
+        again = twin.plan(start)
         np.testing.assert_array_equal(first.path, again.path)
         assert np.linalg.norm(first.path[-1] - shape.goal) < 1e-9
         cells = grid.cell_of(first.path)
