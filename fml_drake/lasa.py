@@ -546,13 +546,7 @@ class _LearnerPlanner:
     def field(self):
         """(T, Riemannian metric or None) after planning, for the descent directions."""
         arrival = np.asarray(self.learner.arrival_time_field(self.goal), dtype=float)
-        metric = None
-        if getattr(self.learner, "anisotropy", 1.0) > 1.0:
-            # The learner keeps its direction-aware metric without a public accessor
-            # (it is built by the first anisotropic plan, which has run by now).
-            metric = getattr(self.learner, "metric", None)
-            if metric is None:
-                metric = getattr(self.learner, "_metric", None)
+        metric = self.learner.metric  # None for isotropic FML
         return arrival, None if metric is None else np.asarray(metric, dtype=float)
 
 

@@ -192,6 +192,18 @@ class FastMarchingLearner:
         return view
 
     @property
+    def metric(self) -> np.ndarray | None:
+        """The direction-aware metric tensors, ``grid.shape + (d, d)``, or None for isotropic FML.
+
+        Built on first use from F, the tube and the experience's directions.
+        """
+        if self.anisotropy <= 1.0:
+            return None
+        view = self._direction_metric().view()
+        view.flags.writeable = False
+        return view
+
+    @property
     def obstacles(self) -> np.ndarray:
         """All obstacle cells, known at teaching time and added later (bool, ``grid.shape``)."""
         view = self._obstacles.view()
@@ -326,19 +338,25 @@ class FastMarchingLearner:
         cached = self._solvers.get(key)
         if cached is not None:
             return cached
-        if self._metric is None:
-            tangents = anisotropic.tangent_field(self.grid, self.experience.paths, self._tube,
-                                                 k=self.tangent_neighbours) if len(self.experience) else \
-                np.zeros(self.grid.shape + (self.grid.ndim,))
-            self._metric = anisotropic.riemannian_metric(self._speed, tangents, self.anisotropy, self._tube)
+        metric = self._direction_metric()
         blocked = self._speed <= 0
         radius = self.stencil_radius
-        time = anisotropic.riemannian_travel_time(self._metric, self.grid, goal, blocked=blocked,
-                                                  stencil_radius=radius)
-        tracer = anisotropic.GeodesicTracer(time, self._metric, self.grid, goal, stencil_radius=radius,
-                                            blocked=blocked)
+        time = anisotropic.riemannian_travel_time(metric, self.grid, goal, blocked=blocked, stencil_radius=radius)
+        tracer = anisotropic.GeodesicTracer(time, metric, self.grid, goal, stencil_radius=radius, blocked=blocked)
         self._solvers = {key: (time, tracer)}
         return time, tracer
+
+    def _direction_metric(self) -> np.ndarray:
+        from fml_drake import anisotropic
+
+        if self._metric is None:
+            if len(self.experience):
+                tangents = anisotropic.tangent_field(self.grid, self.experience.paths, self._tube,
+                                                     k=self.tangent_neighbours)
+            else:
+                tangents = np.zeros(self.grid.shape + (self.grid.ndim,))
+            self._metric = anisotropic.riemannian_metric(self._speed, tangents, self.anisotropy, self._tube)
+        return self._metric
 
     @staticmethod
     def _unreachable(start, goal) -> NoPathError:

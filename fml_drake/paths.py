@@ -176,22 +176,27 @@ def _interpolate_known(t, known, shape3, p):
 
 @njit(cache=True)
 def _node_gradient(t, known, shape3, i, j, k, g):
-    """Central-difference gradient of T at a cell centre from usable neighbours only."""
+    """Upwind gradient of T at a cell centre, from usable neighbours only.
+
+    Along each axis the difference is taken towards the lower neighbour (the one the
+    eikonal update used), and is zero if neither neighbour is lower. Central
+    differences would straddle a narrow valley of T (a thin tube between slow cells)
+    and make the descent zig-zag across it instead of running along it.
+    """
     c = (i, j, k)
     flat = _flat(i, j, k, shape3)
     strides = (shape3[1] * shape3[2], shape3[2], 1)
+    here = t[flat]
     for a in range(3):
         g[a] = 0.0
         if shape3[a] == 1:
             continue
-        lo_ok = c[a] > 0 and _usable(t, known, flat - strides[a])
-        hi_ok = c[a] < shape3[a] - 1 and _usable(t, known, flat + strides[a])
-        if lo_ok and hi_ok:
-            g[a] = 0.5 * (t[flat + strides[a]] - t[flat - strides[a]])
-        elif hi_ok:
-            g[a] = t[flat + strides[a]] - t[flat]
-        elif lo_ok:
-            g[a] = t[flat] - t[flat - strides[a]]
+        lo = t[flat - strides[a]] if c[a] > 0 and _usable(t, known, flat - strides[a]) else np.inf
+        hi = t[flat + strides[a]] if c[a] < shape3[a] - 1 and _usable(t, known, flat + strides[a]) else np.inf
+        if lo < here and lo <= hi:
+            g[a] = here - lo
+        elif hi < here:
+            g[a] = hi - here
 
 
 @njit(cache=True)

@@ -57,6 +57,9 @@ def test_direction_aware_learner_saves_and_loads(tmp_path):
     dut.save(tmp_path / "e.npz")
     loaded = FastMarchingLearner.load(tmp_path / "e.npz")
     assert (loaded.anisotropy, loaded.tangent_neighbours) == (6.0, 4)
+    np.testing.assert_array_equal(loaded.metric, dut.metric)
+    assert loaded.metric.shape == GRID.shape + (2, 2)
+    assert FastMarchingLearner(GRID).metric is None
     np.testing.assert_array_equal(loaded.plan([0.3, 0.3], auto_learn=False).path,
                                   dut.plan([0.3, 0.3], auto_learn=False).path)
 
