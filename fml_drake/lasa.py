@@ -26,8 +26,8 @@ repeats it.
    summary averages them per shape and then over shapes.
 3. **FML grid.** The box around all 7 demonstrations, grown by
    :data:`GRID_MARGIN_MM` (10 mm) on every side, split into square cells of
-   :data:`GRID_RESOLUTION_MM` (0.5 mm). A *pixel* (px) is one of these
-   cells. ``aoi`` is given in millimetres on the command line and to
+   :data:`GRID_RESOLUTION_MM` (0.5 mm; an improved variant may set its own,
+   ``resolution_mm``). A *pixel* (px) is one of these cells. ``aoi`` is given in millimetres on the command line and to
    :func:`fml_variants` and turned into whole cells (``round(aoi/0.5)``).
 4. **FML, paper-faithful** (``fml-paper``, ``fml-paper-auto``): Algorithm 1
    with ``sat = 0.1`` and ``aoi = 5 mm`` (10 px), its RESCALE taken literally
@@ -364,21 +364,24 @@ IMPROVED_VARIANTS: dict[str, dict] = {
     # middle, not its lowest cell.
     "fml-narrow": {"sat": 0.005, "aoi_mm": 1.0, "depth_scale": "max"},
     # Direction-aware metric inside a one-cell tube (learner option
-    # ``anisotropy``): travel along the demonstrations' tangent is 10 times
+    # ``anisotropy``): travel along the demonstrations' tangent is 25 times
     # cheaper than across it, so a path follows a demonstration's bends instead
     # of cutting across the tube; the isotropic outside keeps sat 0.005, and
-    # paths follow -M⁻¹∇T. Settings fixed on the sweep's five shapes, then used
-    # unchanged on all 30: there a in 5..40 gives 122-128 mm² with a one-cell
-    # tube (137-160 with two cells), so a = 10 was kept rather than the lowest
-    # cell; tangent neighbours and stencil are the learner's defaults.
-    "fml-aniso": {"sat": 0.005, "aoi_mm": 0.5, "depth_scale": "max", "anisotropy": 10.0},
+    # paths follow -M⁻¹∇T, on a 0.25 mm grid. Settings fixed on the sweep's five
+    # shapes only (``benchmarks/lasa_direction_study.py``: grid 0.5 / 0.25 mm,
+    # a 10 / 25, tube 0 / 1 / 2 cells, 8 / 16 tangent neighbours), then used
+    # unchanged on all 30: a one-cell tube is best at both grid sizes, the finer
+    # grid takes 0.5 mm's best 121.8 mm² to 113.6 mm², and a 15-50 stays within
+    # 3 % of it; tangent neighbours and stencil are the learner's defaults.
+    "fml-aniso": {"sat": 0.005, "aoi_mm": 0.25, "resolution_mm": 0.25, "depth_scale": "max",
+                  "anisotropy": 25.0},
     # The same with the paper's auto-learning (κ < 0.6), planned in
     # demonstration order on one learner like fml-paper-auto.
-    "fml-aniso-auto": {"sat": 0.005, "aoi_mm": 0.5, "depth_scale": "max", "anisotropy": 10.0,
-                       "auto_learning": True, "kappa_threshold": KAPPA_THRESHOLD},  # fmt: skip
+    "fml-aniso-auto": {"sat": 0.005, "aoi_mm": 0.25, "resolution_mm": 0.25, "depth_scale": "max",
+                       "anisotropy": 25.0, "auto_learning": True, "kappa_threshold": KAPPA_THRESHOLD},
 }
 """Improved FML variants: name -> learner keyword arguments (``aoi_mm`` is
-converted to cells); one line adds a variant."""
+converted to cells, ``resolution_mm`` sets the variant's own grid); one line adds a variant."""
 
 
 def fml_variants(sat: float | None = None, aoi_mm: float | None = None) -> dict[str, dict]:
@@ -748,7 +751,9 @@ def build_method(name: str, sat=None, aoi_mm=None) -> Method:
     """
     variants = fml_variants(sat, aoi_mm)
     if name in variants:
-        return FmlMethod(name, variants[name])
+        kwargs = dict(variants[name])
+        resolution = kwargs.pop("resolution_mm", GRID_RESOLUTION_MM)
+        return FmlMethod(name, kwargs, resolution=resolution)
     if name in PEER_FACTORIES:
         return PEER_FACTORIES[name]()
     raise ValueError(f"unknown method {name!r}; known: {', '.join(list(variants) + list(PEER_FACTORIES))}")
