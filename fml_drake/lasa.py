@@ -456,7 +456,8 @@ class FmlMethod(Method):
     Args:
         name: the variant's name in tables and figures.
         learner_kwargs: keyword arguments of ``FastMarchingLearner``; an
-            ``aoi_mm`` entry is converted to ``aoi`` in cells of the grid.
+            ``aoi_mm`` entry is converted to ``aoi`` in cells of the grid, and a
+            ``resolution_mm`` entry overrides ``resolution``.
         resolution: grid cell size, mm.
     """
 
@@ -465,7 +466,8 @@ class FmlMethod(Method):
     def __init__(self, name: str, learner_kwargs: Mapping, resolution: float = GRID_RESOLUTION_MM):
         self.name = name
         self.learner_kwargs = dict(learner_kwargs)
-        self.resolution = float(resolution)
+        # a variant may carry its own grid size
+        self.resolution = float(self.learner_kwargs.pop("resolution_mm", resolution))
         self._figure = None
 
     def _learner_kwargs(self) -> dict:
@@ -751,9 +753,7 @@ def build_method(name: str, sat=None, aoi_mm=None) -> Method:
     """
     variants = fml_variants(sat, aoi_mm)
     if name in variants:
-        kwargs = dict(variants[name])
-        resolution = kwargs.pop("resolution_mm", GRID_RESOLUTION_MM)
-        return FmlMethod(name, kwargs, resolution=resolution)
+        return FmlMethod(name, variants[name])
     if name in PEER_FACTORIES:
         return PEER_FACTORIES[name]()
     raise ValueError(f"unknown method {name!r}; known: {', '.join(list(variants) + list(PEER_FACTORIES))}")

@@ -87,8 +87,8 @@ def test_fml_variants_are_named_configurations():
 def test_improved_variants_keep_fml_guarantees(variant):
     """Every start converges to the one goal, twice the same, and no path enters an obstacle."""
     shape = mut.load_shape("Line")
-    grid = mut.lasa_grid(shape)
     method = mut.FmlMethod(variant, mut.fml_variants()[variant])
+    grid = mut.lasa_grid(shape, method.resolution)
     # a wall across the middle of the demonstrations (they run from about (30, 45) to the origin)
     centres = grid.cell_centers()
     wall = (np.abs(centres[..., 0] + centres[..., 1] * 0.7 - 30.0) < 1.5) & (centres[..., 0] > 5) & (centres[..., 0] < 25)
