@@ -172,6 +172,7 @@ class FastMarchingLearner:
             self._obstacle_speed = self._obstacle_map()
         self._teaching_obstacles = self._obstacles.copy()
         self._speed = None
+        self._speed_scale = None
         self._metric = None
         self._solvers: dict = {}
         self._rescale()
@@ -525,7 +526,7 @@ class FastMarchingLearner:
         margin = int(np.ceil(float(self._depth.max()))) + 1
         inner_lo = np.maximum(grown_cells.min(axis=0) - margin, 0)
         inner_hi = np.minimum(grown_cells.max(axis=0) + margin + 1, shape)
-        pad = margin + reach + 1
+        pad = margin + 1  # enough unless the new tube is deeper than the old; then it grows
         while True:
             outer_lo = np.maximum(inner_lo - pad, 0)
             outer_hi = np.minimum(inner_hi + pad, shape)
@@ -540,22 +541,38 @@ class FastMarchingLearner:
             if not cropped or float(local.max()) < pad - 1:
                 break
             pad *= 2
-        self._depth[tuple(slice(a, b) for a, b in zip(inner_lo, inner_hi))] = local
-        self._rescale()
+        inner = tuple(slice(a, b) for a, b in zip(inner_lo, inner_hi))
+        self._depth[inner] = local
+        self._rescale(region=inner)
 
     def _obstacle_map(self):
         return fm2_velocity_map(self._obstacles, aoi=self.obstacle_aoi) if self._obstacles.any() else None
 
-    def _rescale(self) -> None:
+    def _rescale(self, region: tuple | None = None) -> None:
+        """F from the depth (and obstacles), over the grid or only over ``region`` (slices).
+
+        A region is enough when F elsewhere cannot change: with ``depth_scale="tube"``
+        always, with ``"max"`` only while the largest depth stays the same.
+        """
         depth_max = float(self._depth.max()) if self._depth.size else 0.0
+        scale = depth_max if self.depth_scale == "max" else self.aoi + 1.0
+        if region is not None and (self._speed is None or scale != self._speed_scale):
+            region = None
+        self._speed_scale = scale
+        box = region if region is not None else tuple(slice(None) for _ in self.grid.shape)
+        depth = self._depth[box]
         if depth_max > 0:
-            scale = depth_max if self.depth_scale == "max" else self.aoi + 1.0
-            learned = self.sat + (1.0 - self.sat) * np.minimum(self._depth.astype(np.float64) / scale, 1.0)
+            learned = self.sat + (1.0 - self.sat) * np.minimum(depth.astype(np.float64) / scale, 1.0)
         else:
-            learned = np.full(self.grid.shape, self.sat)
+            learned = np.full(depth.shape, self.sat)
         if self._obstacle_speed is not None:
-            learned = apply_obstacles(learned, self._obstacle_speed, self.sat)
-        self._speed = learned
+            learned = apply_obstacles(learned, self._obstacle_speed[box], self.sat)
+        if region is None:
+            self._speed = learned
+        else:
+            # a new array, so that a velocity_map a caller holds does not change under it
+            self._speed = self._speed.copy()
+            self._speed[box] = learned
         self._solvers.clear()
         self._metric = None  # the direction-aware metric follows F, the tube and the paths
 

@@ -93,16 +93,24 @@ def test_auto_learning_adds_a_path_and_the_update_equals_a_full_relearn():
     np.testing.assert_array_equal(full.tube, dut.tube)
 
 
+@pytest.mark.parametrize("depth_scale", ["tube", "max"])
 @pytest.mark.parametrize("seed", range(4))
-def test_incremental_update_equals_full_relearn_for_random_paths(seed):
+def test_incremental_update_equals_full_relearn_for_random_paths(seed, depth_scale):
     rng = np.random.default_rng(seed)
     grid = Grid((0, 0, 0), (0.4, 0.4, 0.3), 0.01)
     paths = [rng.uniform(0.02, 0.28, size=(rng.integers(2, 6), 3)) for _ in range(4)]
-    dut = FastMarchingLearner(grid, sat=0.25, aoi=rng.integers(1, 7)).learn(paths[:1])
+    obstacles = np.zeros(grid.shape, dtype=bool)
+    obstacles[30:33, 5:35, 0:12] = True
+    dut = FastMarchingLearner(grid, sat=0.25, aoi=rng.integers(1, 7), depth_scale=depth_scale,
+                              obstacles=obstacles).learn(paths[:1])
+    held = dut.velocity_map
+    before = held.copy()
     for path in paths[1:]:
         dut.add_path(path, auto_learned=True)
-    full = FastMarchingLearner(grid, sat=0.25, aoi=dut.aoi).learn(paths)
+    full = FastMarchingLearner(grid, sat=0.25, aoi=dut.aoi, depth_scale=depth_scale,
+                               obstacles=obstacles).learn(paths)
     np.testing.assert_array_equal(full.velocity_map, dut.velocity_map)
+    np.testing.assert_array_equal(held, before)  # a map handed out earlier is not changed under the caller
 
 
 def test_obstacles_known_at_teaching_are_avoided_and_slow_the_map():
