@@ -42,7 +42,10 @@ experiment, never from its κ:
    side to in front of it (y ~ 0.8 m), plus one move on the arm's right.
 2. *a static box known while teaching*: the same kind of moves, which go over or round the
    box to reach behind it.
-3. *experiment 1's demonstrations*, then a box (``late_box``) that lies across them.
+3. *experiment 1's demonstrations*, then a box (``late_box``, 16 x 10 x 25 cm) standing
+   across the corridor of its three moves from behind the arm to its front, between P0 and
+   Pf: every one of those moves goes through it (the paper's Fig. 26), so a path from P0 to
+   Pf has to leave what was taught.
 4. *only vertical motions*: raising and lowering the tool at five places round the arm.
 5. *incorrect data*: seeded random polylines with sharp turns near the start and the goal.
 """
@@ -844,10 +847,13 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         "ik_error_mm": motion.ik_error * 1000,
     })
     if late_obstacles.any():
+        inside_each = [int(np.count_nonzero(late_obstacles[tuple(grid.cell_of(d).T)])) for d in demos_W]
         results["added_obstacle"] = {
             "cells": int(late_obstacles.sum()),
-            "demonstration_points_inside": int(sum(np.count_nonzero(late_obstacles[tuple(grid.cell_of(d).T)])
-                                                   for d in demos_W)),
+            "demonstration_points_inside": int(sum(inside_each)),
+            # recorded points of each demonstration inside the added obstacle's cells
+            "demonstration_points_inside_each": inside_each,
+            "start_goal_inside": [bool(late_obstacles[tuple(grid.cell_of(p)[0])]) for p in (start_W, goal_W)],
             "path_min_distance_m": _distance_to_cells(grid, late_obstacles, path),
             "kappa_same_query_before_it": kappa_before_added,
         }

@@ -162,14 +162,40 @@ def test_experiment_3_path_avoids_the_box_placed_across_the_demonstrations(runs)
     assert results[3]["kappa"] < added["kappa_same_query_before_it"] - 0.1
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "paper: kappa 0.2096, auto-learned. Here kappa is about 0.64: the start and the goal lie on the "
-    "taught moves, and only the detour over the box leaves their tubes"))
 def test_experiment_3_is_auto_learned_and_then_known(runs):
     _, results = runs
     r = results[3]
+    # paper: κ = 0.2096, auto-learned; the new path does not coincide with what was taught
+    assert r["kappa"] < mut.KAPPA_THRESHOLD
     assert r["auto_learned"]
     assert r["replanned_same_query"]["kappa"] >= mut.KAPPA_THRESHOLD
+
+
+def test_experiment_3_box_stands_across_every_move_from_behind_the_arm(runs):
+    _, results = runs
+    added = results[3]["added_obstacle"]
+    # experiment 1's moves 0-2 run from behind the arm to its front (move 3 is on the arm's
+    # other side): each of them goes through the box, as in the paper's Fig. 26
+    inside = added["demonstration_points_inside_each"]
+    assert len(inside) == 4
+    assert min(inside[:3]) >= 10, inside
+    # P0 and Pf (fixed by the paper) are free, on either side of the box
+    assert added["start_goal_inside"] == [False, False]
+
+
+def test_experiment_3_box_lies_across_the_taught_via_point_polylines():
+    """Without running anything: the scenario's late box cuts each of experiment 1's three
+    moves from behind the arm, and P0 and Pf are outside it."""
+    from fml_drake.systems.scene import obstacle_occupancy, workspace_grid
+
+    grid = workspace_grid(0.01)
+    late = obstacle_occupancy("box_added_later", grid) & ~obstacle_occupancy("box_added_later", grid,
+                                                                              include_late=False)
+    for task in mut.experiment_demonstrations(3)[:3]:
+        polyline = mut.resample_by_arc_length(np.asarray(task["via_points"]), 0.005)
+        assert np.count_nonzero(late[tuple(grid.cell_of(polyline).T)]) >= 10
+    for point in (mut.EXPERIMENTS[3].start_W, mut.EXPERIMENTS[3].goal_W):
+        assert not late[tuple(grid.cell_of(point)[0])]
 
 
 def test_experiment_4_adds_a_horizontal_component_and_learns_it(runs):

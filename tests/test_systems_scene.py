@@ -38,7 +38,7 @@ def test_late_obstacles_appear_only_when_asked():
     grid = mut.workspace_grid(0.02)
     taught = mut.obstacle_occupancy("box_added_later", grid, include_late=False)
     later = mut.obstacle_occupancy("box_added_later", grid, include_late=True)
-    box_cell = tuple(grid.cell_of([0.27, 1.10, 0.90])[0])
+    box_cell = tuple(grid.cell_of([0.26, 1.05, 0.90])[0])
     assert not taught[box_cell] and later[box_cell]
     assert np.all(later >= taught)
 
