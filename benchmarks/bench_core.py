@@ -13,7 +13,10 @@ Each figure is the median of ``--repeats`` runs (after one warm-up run that comp
 the kernels). Peak memory is the largest resident set of this process, and the peak of
 Python-tracked allocations during the 150³ learn + plan.
 
-    python benchmarks/bench_core.py [--repeats 5] [--only 2d|3d]
+    python benchmarks/bench_core.py [--repeats 5] [--only 2d|3d] [--anisotropic A]
+
+``--anisotropic A`` adds one direction-aware learn + plan (anisotropy A) on the same
+grids, timed once, next to the isotropic figures.
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ def _median(function, repeats):
     return statistics.median(times)
 
 
-def scenario(name, grid, demos, start, new_start, new_goal, extra_path, sat, aoi, repeats):
+def scenario(name, grid, demos, start, new_start, new_goal, extra_path, sat, aoi, repeats, anisotropic=None):
     goal = np.mean([d[-1] for d in demos], axis=0)
     print(f"\n== {name}: grid {'x'.join(map(str, grid.shape))} ({grid.size / 1e6:.1f} M cells), "
           f"{len(demos)} demonstrations, sat {sat}, aoi {aoi}")
@@ -113,6 +116,16 @@ def scenario(name, grid, demos, start, new_start, new_goal, extra_path, sat, aoi
         print(f"  {label:32s} {seconds * 1e3:9.1f} ms")
     print(f"  speed-up of learn + first plan over the naive pipeline: {t_naive / t_learn_plan:.1f}x")
     print(f"  auto-learning update / full relearn: {100 * t_update / t_relearn:.1f} %")
+    if anisotropic:
+        begin = time.perf_counter()
+        learner = FastMarchingLearner(grid, sat=sat, aoi=aoi, auto_learning=False, anisotropy=anisotropic)
+        learner.learn(demos)
+        result = learner.plan(start)
+        print(f"  direction-aware learn + first plan (a = {anisotropic:g}, once): "
+              f"{time.perf_counter() - begin:.1f} s, path {result.length:.3f} long, kappa {result.kappa:.3f}")
+        begin = time.perf_counter()
+        learner.plan(new_start)
+        print(f"  direction-aware new start, same goal: {(time.perf_counter() - begin) * 1e3:.1f} ms")
     tracemalloc.start()
     learn_and_plan()
     _, peak = tracemalloc.get_traced_memory()
@@ -124,6 +137,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--only", choices=["2d", "3d"])
+    parser.add_argument("--anisotropic", type=float, default=None, metavar="A",
+                        help="also time one direction-aware learn + plan with anisotropy A")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     if args.only in (None, "2d"):
@@ -131,13 +146,15 @@ def main():
         start, goal = np.array([0.1, 0.2]), np.array([0.85, 0.7])
         demos = _demos(rng, start, goal, np.array([-0.2, 0.25]))
         scenario("2-D", grid, demos, start, np.array([0.15, 0.3]), np.array([0.8, 0.75]),
-                 np.array([[0.5, 0.1], [0.85, 0.7]]), sat=0.1, aoi=25, repeats=args.repeats)
+                 np.array([[0.5, 0.1], [0.85, 0.7]]), sat=0.1, aoi=25, repeats=args.repeats,
+                 anisotropic=args.anisotropic)
     if args.only in (None, "3d"):
         grid = Grid((0.0, 0.0, 0.0), (1.5, 1.5, 1.5), 0.01)
         start, goal = np.array([0.30, 1.30, 1.10]), np.array([0.40, 0.78, 0.87])
         demos = _demos(rng, start, goal, np.array([0.0, 0.0, 0.2]))
         scenario("3-D", grid, demos, start, np.array([0.35, 1.2, 1.0]), np.array([0.45, 0.8, 0.9]),
-                 np.array([[0.9, 0.9, 0.5], [0.4, 0.78, 0.87]]), sat=0.25, aoi=5, repeats=args.repeats)
+                 np.array([[0.9, 0.9, 0.5], [0.4, 0.78, 0.87]]), sat=0.25, aoi=5, repeats=args.repeats,
+                 anisotropic=args.anisotropic)
     usage = resource.getrusage(resource.RUSAGE_SELF)
     print(f"\npeak resident memory of this process: {usage.ru_maxrss / 1024:.0f} MiB")
 
