@@ -484,11 +484,14 @@ def _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_p
 
 @njit(cache=True)
 def _march(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, target3, scale, wanted):
+    # count the wanted cells still unknown; a popped cell is looked up in a sorted,
+    # duplicate-free copy (a duplicate would never be counted down)
+    order = np.unique(wanted)
     remaining = 0
-    for w in wanted:
+    for w in order:
         if state[w] != KNOWN:
             remaining += 1
-    check = wanted.size > 0
+    check = order.size > 0
     accepted = 0
     while heap_size[0] > 0:
         if check and remaining == 0:
@@ -496,10 +499,10 @@ def _march(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_si
         flat = _pop(heap_cell, heap_key, heap_pos, heap_size)
         state[flat] = KNOWN
         accepted += 1
-        if check:
-            for w in wanted:
-                if w == flat:
-                    remaining -= 1
+        if check and flat >= order[0] and flat <= order[-1]:
+            p = np.searchsorted(order, flat)
+            if p < order.size and order[p] == flat:
+                remaining -= 1
         _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size,
                           flat, target3, scale)
     return accepted
