@@ -187,18 +187,18 @@ def _around_the_table() -> list:
 
 
 def _around_the_box() -> list:
-    """Experiment 2: the box (x 0.32-0.44, y 0.89-0.97, z <= 0.94) is taught around."""
+    """Experiment 2: the box (x 0.27-0.39, y 0.86-0.94, z <= 0.94) is taught around."""
     return [
-        # over the box, then down behind it (crossing the box 3 cm further right, the move was
-        # blocked: the upper arm came down on the box, the box being 14 cm from the base axis)
+        # over the box, then down behind it
         {"via_points": [[0.31, 1.28, 1.08], [0.33, 1.05, 1.06], [0.36, 0.93, 1.06], [0.37, 0.82, 0.97],
                         [0.38, 0.78, 0.88]], "speed": 0.15},
-        # round its left side
-        {"via_points": [[0.28, 1.31, 1.04], [0.25, 1.06, 0.98], [0.24, 0.93, 0.94], [0.30, 0.82, 0.89],
+        # round its left side (4 cm clear of its left edge), then along its far side
+        {"via_points": [[0.28, 1.31, 1.04], [0.25, 1.06, 0.98], [0.21, 0.93, 0.94], [0.24, 0.82, 0.89],
                         [0.38, 0.77, 0.87]], "speed": 0.12, "tremor": 0.002},
-        # higher over the box
-        {"via_points": [[0.34, 1.31, 1.12], [0.38, 1.08, 1.09], [0.41, 0.93, 1.07], [0.42, 0.83, 0.98],
-                        [0.42, 0.78, 0.90]], "speed": 0.18},
+        # higher over the box (ending 2 cm further right, at 0.42, 0.78 m, the arm taught from
+        # its start posture folded until its wrist met its shoulder)
+        {"via_points": [[0.32, 1.31, 1.12], [0.35, 1.08, 1.09], [0.37, 0.93, 1.07], [0.39, 0.83, 0.98],
+                        [0.40, 0.78, 0.90]], "speed": 0.18},
         {"via_points": [[0.70, 0.80, 0.95], [0.80, 0.95, 1.00], [0.78, 1.22, 0.95]], "speed": 0.15},
     ]
 

@@ -183,6 +183,51 @@ def test_experiment_3_box_stands_across_every_move_from_behind_the_arm(runs):
     assert added["start_goal_inside"] == [False, False]
 
 
+def _tool_down_ik(scene, diagram, p_W):
+    """Joint positions nearest home putting the tool at ``p_W`` pointing down (no collision
+    constraint), and the robot's smallest signed distance to the scene's non-robot geometry."""
+    from pydrake.math import RotationMatrix
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
+    from pydrake.solvers import Solve
+
+    plant = scene.plant
+    root = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(root)
+    R_down = scene.tool_frame.CalcPoseInWorld(plant.CreateDefaultContext()).rotation()
+    ik = InverseKinematics(plant, plant_context)
+    p_W = np.asarray(p_W, dtype=float)
+    ik.AddPositionConstraint(scene.tool_frame, np.zeros(3), plant.world_frame(), p_W - 1e-6, p_W + 1e-6)
+    ik.AddOrientationConstraint(plant.world_frame(), R_down, scene.tool_frame, RotationMatrix(), 0.0)
+    program = ik.get_mutable_prog()
+    program.AddQuadraticErrorCost(np.eye(6), scene.q_home, ik.q())
+    program.SetInitialGuess(ik.q(), scene.q_home)
+    result = Solve(program)
+    assert result.is_success()
+    plant.SetPositions(plant_context, scene.robot, result.GetSolution(ik.q()))
+    inspector = scene.scene_graph.model_inspector()
+    query = scene.scene_graph.get_query_output_port().Eval(scene.scene_graph.GetMyContextFromRoot(root))
+    to_box = [pair.distance for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.3)
+              if "box" in inspector.GetName(pair.id_A) + inspector.GetName(pair.id_B)]
+    return min(to_box)
+
+
+def test_static_box_leaves_the_arm_room_at_p0_and_pf_and_hides_pf():
+    from fml_drake.systems.scene import build_scene, obstacle_occupancy, workspace_grid
+
+    experiment = mut.EXPERIMENTS[2]
+    diagram, scene = build_scene(experiment.scenario)
+    # with the tool pointing down (the home pose's orientation) at P0 and at Pf, the arm's
+    # posture nearest home keeps clear of the box
+    for point in (experiment.start_W, experiment.goal_W):
+        assert _tool_down_ik(scene, diagram, point) > 0.01
+    # Pf is behind the box: the straight line from P0 to Pf goes through it
+    grid = workspace_grid(0.01)
+    box = obstacle_occupancy(experiment.scenario, grid) & (np.arange(150)[None, None, :] * 0.01 >= mut.TABLE_TOP_Z)
+    line = np.linspace(experiment.start_W, experiment.goal_W, 200)
+    assert np.count_nonzero(box[tuple(grid.cell_of(line).T)]) >= 3
+    assert not box[tuple(grid.cell_of(experiment.goal_W)[0])]
+
+
 def test_experiment_3_box_lies_across_the_taught_via_point_polylines():
     """Without running anything: the scenario's late box cuts each of experiment 1's three
     moves from behind the arm, and P0 and Pf are outside it."""

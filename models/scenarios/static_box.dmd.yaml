@@ -1,4 +1,8 @@
 # Paper section 4.2.2: a box present while teaching; the goal lies behind it.
+# The 12 x 8 x 14 cm box (x 0.27-0.39, y 0.86-0.94, z 0.80-0.94 m) stands between the start
+# P0 = [0.30, 1.30, 1.10] and the goal Pf = [0.40, 0.78, 0.87] (the straight line between them
+# crosses it), 19 cm from the UR3's base axis: with the tool pointing down at P0 and at Pf the
+# arm keeps 2 cm from it (at 14 cm, the shoulder housing went 3.8 cm into it at P0).
 # Drake model directives. World frame W = the planner's grid frame (the paper's
 # 1.5 m cube spans [0, 1.5]^3 m). Table top at z = 0.80 m; UR3 base welded on it.
 directives:
@@ -32,4 +36,4 @@ directives:
     parent: world
     child: box::box_link
     X_PC:
-      translation: [0.38, 0.93, 0.8]
+      translation: [0.33, 0.90, 0.8]
