@@ -109,13 +109,28 @@ def distance_to_polyline(points, polyline) -> np.ndarray:
     return best
 
 
-def colliding_region(grid, tool_positions, radius: float) -> np.ndarray:
-    """Cells within ``radius`` (m) of the given tool positions (n, 3): bool ``grid.shape``."""
+def colliding_region(grid, tool_positions, radius: float, *, keep_free=(), keep_free_radius: float = 0.0) -> np.ndarray:
+    """Cells within ``radius`` (m) of the given tool positions (n, 3): bool ``grid.shape``.
+
+    ``keep_free`` (k, 3) are points that must stay reachable (a plan's start and goal): no
+    cell within ``keep_free_radius`` of them is in the region, and a tool position closer
+    than ``radius + keep_free_radius`` to one of them gets a ball only as large as fits
+    outside that free ball (none if that is under one cell). Cutting the free ball out of
+    full-size balls is not enough: a colliding position right next to a free goal would
+    wall the goal in, leaving it a free pocket no path can enter.
+    """
     tool_positions = np.asarray(tool_positions, dtype=float).reshape(-1, 3)
+    keep = np.asarray(keep_free, dtype=float).reshape(-1, 3)
     mask = np.zeros(grid.shape, dtype=bool)
+    radii = np.full(len(tool_positions), float(radius))
+    if len(keep) and len(tool_positions):
+        gaps = np.linalg.norm(tool_positions[:, None, :] - keep[None, :, :], axis=2).min(axis=1)
+        radii = np.minimum(radii, gaps - keep_free_radius)
     reach = int(np.ceil(radius / grid.resolution)) + 1
     offsets = np.arange(-reach, reach + 1)
-    for p in tool_positions:
+    for p, radius in zip(tool_positions, radii):
+        if radius < grid.resolution:
+            continue
         centre = grid.cell_of(p)[0]
         ranges = [np.clip(centre[a] + offsets, 0, grid.shape[a] - 1) for a in range(3)]
         ranges = [np.unique(r) for r in ranges]
@@ -123,6 +138,9 @@ def colliding_region(grid, tool_positions, radius: float) -> np.ndarray:
         d2 = (axes[0][:, None, None] - p[0]) ** 2 + (axes[1][None, :, None] - p[1]) ** 2 + (axes[2][None, None, :] - p[2]) ** 2
         block = np.ix_(*ranges)
         mask[block] |= d2 <= radius * radius
+    for p in keep:
+        if keep_free_radius > 0:
+            mask &= ~colliding_region(grid, p, keep_free_radius)
     return mask
 
 

@@ -92,9 +92,9 @@ TEACHING_TIME_STEP = 0.004  # s; the teaching results match 0.002 s to ~1e-6 m
 MAX_TOOL_SPEED = 0.25  # m/s where F = 1
 MAX_TOOL_ACCELERATION = 0.5  # m/s^2
 MAX_REPLANS = 3
-# m: radius of the colliding region added round each colliding tool position (the loop uses
-# 6 cm; near a goal that is itself free that would swallow the goal); the start and the goal
-# keep a free ball of KEEP_FREE_RADIUS so a replan can still reach them.
+# m: radius of the colliding region added round each colliding tool position (the loop's
+# default is 6 cm); the start and the goal keep a free ball of KEEP_FREE_RADIUS, and balls
+# near them shrink to stay outside it, so a replan can still reach them (colliding_region).
 REGION_RADIUS = 0.03
 KEEP_FREE_RADIUS = 0.02
 START_BRANCHES = 5  # start configurations tried when the arm cannot reach the goal collision-free
@@ -689,8 +689,8 @@ def plan_checked_motion(learner, grid, diagram, scene, checker, start_W, goal_W,
                 if check.goal_collides:
                     reason = f"the arm collides at the goal configuration ({check.first_collision})"
                     break
-                region = colliding_region(grid, candidate.tool_W[check.colliding_indices], REGION_RADIUS)
-                region &= ~colliding_region(grid, np.stack([start_W, goal_W]), KEEP_FREE_RADIUS)
+                region = colliding_region(grid, candidate.tool_W[check.colliding_indices], REGION_RADIUS,
+                                          keep_free=np.stack([start_W, goal_W]), keep_free_radius=KEEP_FREE_RADIUS)
                 learner.add_obstacles(region)
                 reason = f"whole-arm collision not resolved after {MAX_REPLANS} replans ({check.first_collision})"
             if motion is not None:
@@ -899,10 +899,10 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         files["html"] = str(save_meshcat_html(meshcat, out / "playback.html"))
         timings["playback_html"] = time.perf_counter() - started
     if rrd:
-        from fml_drake.systems.playback import write_rerun_recording
+        from fml_drake.systems.playback import arm_chain, write_rerun_recording
 
         started = time.perf_counter()
-        arm_times, arm_points = _arm_chain(scene, execution.times, execution.q)
+        arm_times, arm_points = arm_chain(scene, execution.times, execution.q)
         files["rrd"] = str(write_rerun_recording(
             out / "playback.rrd", grid=grid, velocity_map=learner.velocity_map, demonstrations_W=demos_W,
             planned_path_W=path, executed_times=execution.times, executed_tool_W=execution.tool_W,
@@ -929,22 +929,6 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
     (out / "results.json").write_text(json.dumps(_public(results), indent=2), encoding="utf-8")
     results["_taught"] = taught
     return results
-
-
-def _arm_chain(scene, times, q, period: float = 0.05):
-    """The arm drawn as a chain: origins of the robot's body frames and the tool tip in W,
-    every ``period`` seconds. Returns ``(times (F,), points (F, n, 3))``."""
-    plant = scene.plant
-    context = plant.CreateDefaultContext()
-    bodies = [plant.get_body(index) for index in plant.GetBodyIndices(scene.robot)]
-    times = np.asarray(times, dtype=float)
-    stride = max(1, int(round(period / max(float(np.median(np.diff(times))), 1e-9)))) if len(times) > 1 else 1
-    chain = []
-    for q_sample in np.asarray(q)[::stride]:
-        plant.SetPositions(context, scene.robot, q_sample)
-        frames = [body.body_frame() for body in bodies] + [scene.tool_frame]
-        chain.append([frame.CalcPoseInWorld(context).translation() for frame in frames])
-    return times[::stride], np.asarray(chain)
 
 
 def _public(results: dict) -> dict:

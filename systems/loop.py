@@ -12,7 +12,13 @@
    the arm collides *at the goal*, no tool path can help (six joints, six pose constraints):
    the loop then looks for a tilted tool orientation whose goal configuration is free
    (:func:`~fml_drake.systems.check.repair_goal_orientation`) and replans turning the tool to
-   it. Up to ``--max-replans`` replans; otherwise the loop reports why it cannot.
+   it. Colliding regions never cover small balls round the start and the goal
+   (``KEEP_FREE_RADIUS``), and shrink near them, so they cannot wall in a free goal.
+   Before any of that, the joint path must follow the planned tool path: if differential
+   IK strays more than ``--max-ik-deviation`` from it (e.g. stuck at a joint limit or a
+   singularity), the plan is not executed; the tool positions it could not follow become
+   obstacles the same way and the loop plans again.
+   Up to ``--max-replans`` replans; otherwise the loop reports why it cannot.
    A checked plan with κ below the threshold is then auto-learned (added to the experience).
 5. **Execute** the joint path on the simulated arm (PD + gravity feed-forward).
 6. **Playback**: ``loop.html`` (meshcat animation) and ``loop.rrd`` (rerun), plus
@@ -31,7 +37,13 @@ import time
 
 import numpy as np
 
-__all__ = ["add_arguments", "run", "run_loop", "load_task", "LoopFailure"]
+__all__ = ["add_arguments", "run", "run_loop", "load_task", "LoopFailure", "KEEP_FREE_RADIUS", "MAX_IK_DEVIATION"]
+
+# m: no added obstacle cell lies within this distance of the start or the goal
+KEEP_FREE_RADIUS = 0.03
+# m: the largest distance allowed between the joint path's tool and the planned tool path
+# at the same instant (differential IK lags the target by ~1 mm when it follows)
+MAX_IK_DEVIATION = 0.005
 
 
 class LoopFailure(RuntimeError):
@@ -73,6 +85,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-replans", type=int, default=3, help="replans after whole-arm collisions (default 3)")
     parser.add_argument("--region-radius", type=float, default=0.06,
                         help="radius (m) of the colliding region added around the tool per colliding configuration")
+    parser.add_argument("--max-ik-deviation", type=float, default=MAX_IK_DEVIATION,
+                        help="largest distance (m) of the joint path's tool from the planned tool path before a plan "
+                             f"is rejected (default {MAX_IK_DEVIATION})")
     parser.add_argument("--demonstrations", default=None, metavar="FILE",
                         help="use recorded demonstrations (fml_drake CSV, e.g. from a real arm) instead of teaching")
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
@@ -94,6 +109,7 @@ def run(args) -> int:
             resolution=args.resolution,
             max_replans=args.max_replans,
             region_radius=args.region_radius,
+            max_ik_deviation=args.max_ik_deviation,
             demonstrations_file=args.demonstrations,
             html=not args.no_html,
             rrd=not args.no_rrd,
@@ -138,6 +154,7 @@ def run_loop(
     resolution: float = 0.01,
     max_replans: int = 3,
     region_radius: float = 0.06,
+    max_ik_deviation: float = MAX_IK_DEVIATION,
     html: bool = True,
     rrd: bool = True,
     meshcat=None,
@@ -155,6 +172,8 @@ def run_loop(
         resolution: grid cell size, m.
         max_replans: how many times a plan may be redone after a whole-arm collision.
         region_radius: radius (m) of the colliding region per colliding configuration.
+        max_ik_deviation: a joint path whose tool strays further (m) from the planned tool
+            path is not executed (see the module's step 4).
         html, rrd: write ``loop.html`` / ``loop.rrd``.
         meshcat: a Meshcat to use for the HTML recording (default: start one on localhost).
         task: a task dict overriding the scenario's task file.
@@ -269,10 +288,12 @@ def run_loop(
         started = time.perf_counter()
         check = check_joint_path(checker, candidate.q)
         stage("check", started)
+        ik_followed = bool(candidate.ik_error <= max_ik_deviation)
         attempts.append({
             "kappa": candidate.plan.kappa,
             "path_points": int(len(candidate.waypoints)),
             "ik_error_mm": candidate.ik_error * 1000,
+            "ik_followed_path": ik_followed,
             "collision_free": check.collision_free,
             "colliding_samples": int(len(check.colliding_indices)),
             "goal_configuration_collides": check.goal_collides,
@@ -280,6 +301,22 @@ def run_loop(
             "tool_tilt_at_goal_rad": float((RotationMatrix(candidate.R_WE).inverse()
                                             @ RotationMatrix(candidate.R_WE_goal)).ToAngleAxis().angle()),
         })
+        if not ik_followed:
+            rejected_paths.append(candidate.waypoints)
+            deviation = np.linalg.norm(candidate.tool_W - candidate.desired_W, axis=1)
+            strayed = candidate.desired_W[deviation > max_ik_deviation]
+            reason = (f"differential IK did not follow the planned tool path (deviation up to "
+                      f"{candidate.ik_error * 1000:.1f} mm, allowed {max_ik_deviation * 1000:.1f} mm, first at "
+                      f"{np.round(strayed[0], 3).tolist()} m)")
+            region = colliding_region(grid, strayed, region_radius, keep_free=np.vstack([start, goal]),
+                                      keep_free_radius=KEEP_FREE_RADIUS)
+            if not region.any():
+                reason += "; it strays next to the start or the goal, where no tool path can avoid it"
+                break
+            if attempt == max_replans:
+                reason += f", after {max_replans} replans"
+            learner.add_obstacles(region)
+            continue
         if check.collision_free:
             motion = candidate
             break
@@ -298,9 +335,9 @@ def run_loop(
             attempts[-1]["repair"] = f"tool tilted {repair.tilt:.2f} rad at the goal (clearance {repair.clearance * 1000:.1f} mm)"
             R_WE_goal = RotationMatrix(repair.R_WE_goal)
             continue
-        region = colliding_region(grid, candidate.tool_W[check.colliding_indices], region_radius)
-        # the start and the goal themselves must stay free for the planner
-        region &= ~colliding_region(grid, np.vstack([start, goal]), 0.03)
+        # the start and the goal themselves must stay free, and reachable, for the planner
+        region = colliding_region(grid, candidate.tool_W[check.colliding_indices], region_radius,
+                                  keep_free=np.vstack([start, goal]), keep_free_radius=KEEP_FREE_RADIUS)
         learner.add_obstacles(region)
 
     summary = {
@@ -366,24 +403,16 @@ def run_loop(
             files["html"] = str(save_meshcat_html(meshcat, out / "loop.html"))
             stage("playback_html", started)
         if rrd:
-            from fml_drake.systems.playback import write_rerun_recording
+            from fml_drake.systems.playback import arm_chain, write_rerun_recording
 
             started = time.perf_counter()
-            arm_frames = ["base_link", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link",
-                          "wrist_2_link", "wrist_3_link", "tool0", "tool_tip"]
-            stride = max(1, int(round(0.05 / max(execution.times[1] - execution.times[0], 1e-9))))
-            arm_context = scene.plant.CreateDefaultContext()
-            arm_points = []
-            for q in execution.q[::stride]:
-                scene.plant.SetPositions(arm_context, scene.robot, q)
-                arm_points.append([scene.plant.GetFrameByName(name, scene.robot).CalcPoseInWorld(arm_context).translation()
-                                   for name in arm_frames])
+            arm_times, arm_points = arm_chain(scene, execution.times, execution.q)
             files["rrd"] = str(write_rerun_recording(
                 out / "loop.rrd", grid=grid, velocity_map=learner.velocity_map, demonstrations_W=demos_W,
                 planned_path_W=motion.waypoints, executed_times=execution.times, executed_tool_W=execution.tool_W,
                 joint_times=execution.times, q=execution.q, q_desired=execution.q_desired, goal_W=goal,
                 obstacles=learner.obstacles, rejected_paths_W=rejected_paths,
-                arm_times=execution.times[::stride], arm_points_W=np.asarray(arm_points),
+                arm_times=arm_times, arm_points_W=arm_points,
             ))
             stage("playback_rrd", started)
     timings["total"] = time.perf_counter() - total_start

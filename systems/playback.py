@@ -23,7 +23,7 @@ import pathlib
 
 import numpy as np
 
-__all__ = ["save_meshcat_html", "write_rerun_recording", "velocity_slice_rgb"]
+__all__ = ["save_meshcat_html", "write_rerun_recording", "velocity_slice_rgb", "arm_chain"]
 
 
 def save_meshcat_html(meshcat, path) -> pathlib.Path:
@@ -31,6 +31,37 @@ def save_meshcat_html(meshcat, path) -> pathlib.Path:
     path = pathlib.Path(path)
     path.write_text(meshcat.StaticHtml(), encoding="utf-8")
     return path
+
+
+def arm_chain(scene, times, q, period: float = 0.05):
+    """The arm drawn as a chain, for ``write_rerun_recording``'s ``arm_points_W``.
+
+    The origins of the robot's body frames (base to flange, in the plant's body order) and
+    the tool tip, in W, for every ``period`` seconds of a joint path.
+
+    Args:
+        scene: the :class:`~fml_drake.systems.scene.Scene` of the plant the joints belong to.
+        times: (K,) sample times, s.
+        q: (K, nq) joint positions of ``scene.robot``.
+        period: seconds between drawn frames (at least one sample apart).
+
+    Returns:
+        ``(times (F,), points (F, n, 3))``: the sampled times and, per time, the n chain points.
+    """
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    bodies = [plant.get_body(index) for index in plant.GetBodyIndices(scene.robot)]
+    frames = [body.body_frame() for body in bodies] + [scene.tool_frame]
+    times = np.asarray(times, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if len(times) != len(q):
+        raise ValueError(f"times and q must have the same length, got {len(times)} and {len(q)}")
+    stride = max(1, int(round(period / max(float(np.median(np.diff(times))), 1e-9)))) if len(times) > 1 else 1
+    chain = []
+    for q_sample in q[::stride]:
+        plant.SetPositions(context, scene.robot, q_sample)
+        chain.append([frame.CalcPoseInWorld(context).translation() for frame in frames])
+    return times[::stride], np.asarray(chain).reshape(-1, len(frames), 3)
 
 
 def velocity_slice_rgb(values: np.ndarray) -> np.ndarray:

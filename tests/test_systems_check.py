@@ -52,6 +52,31 @@ def test_colliding_region_is_a_ball_around_each_tool_position():
     assert region[50, 50, 50] and not region[50, 50, 56]
 
 
+def test_colliding_region_never_walls_in_a_free_goal():
+    from scipy.ndimage import label
+
+    grid = workspace_grid(0.01)
+    goal = np.array([0.505, 0.505, 0.505])
+    # the arm collided with the tool 2 cm before the goal (the goal configuration itself is free)
+    colliding = goal + np.array([[-0.02, 0.0, 0.0], [-0.04, 0.0, 0.0], [-0.06, 0.0, 0.0], [-0.10, 0.0, 0.0]])
+
+    def goal_reachable(region):
+        components, _ = label(~region)
+        cell = tuple(grid.cell_of(goal)[0])
+        return components[cell] != 0 and components[cell] == components[0, 0, 0]
+
+    # cutting a free ball out of full 6 cm balls leaves the goal a sealed pocket
+    carved = mut.colliding_region(grid, colliding, 0.06) & ~mut.colliding_region(grid, goal, 0.03)
+    assert not carved[tuple(grid.cell_of(goal)[0])] and not goal_reachable(carved)
+    region = mut.colliding_region(grid, colliding, 0.06, keep_free=[goal], keep_free_radius=0.03)
+    assert goal_reachable(region)
+    centres = grid.lower + (np.argwhere(region) + 0.5) * grid.resolution
+    assert np.min(np.linalg.norm(centres - goal, axis=1)) > 0.03
+    # far from the goal the region is the full ball
+    far = colliding[-1]
+    assert region[tuple(grid.cell_of(far + [0, 0.045, 0])[0])]
+
+
 def _first_and_last(summary, details):
     first, last = details["motions"][0], details["motions"][-1]
     return summary["attempts"][0], summary["attempts"][-1], first, last

@@ -135,3 +135,63 @@ def test_a_goal_inside_an_obstacle_is_reported_not_executed(tmp_path):
     assert not summary["executed"] and not summary["collision_free"]
     assert "goal" in summary["reason"] and "obstacle" in summary["reason"]
     assert json.loads((tmp_path / "summary.json").read_text())["reason"] == summary["reason"]
+
+
+def _stuck_after_half(motion):
+    """The same planned motion with differential IK stuck half-way (its joints frozen)."""
+    import dataclasses
+
+    half = len(motion.q) // 2
+    q = motion.q.copy()
+    q[half:] = q[half]
+    tool = motion.tool_W.copy()
+    tool[half:] = tool[half]
+    error = float(np.max(np.linalg.norm(tool - motion.desired_W, axis=1)))
+    return dataclasses.replace(motion, q=q, tool_W=tool, ik_error=error)
+
+
+@pytest.mark.parametrize("stuck_calls", [1, 99])
+def test_a_joint_path_that_strays_from_the_planned_path_is_not_executed(default_loop, tmp_path, monkeypatch,
+                                                                         stuck_calls):
+    from fml_drake.systems import planner
+
+    out, _, _ = default_loop
+    real = planner.plan_joint_path
+    calls = []
+
+    def stuck_ik(*args, **kwargs):
+        motion = real(*args, **kwargs)
+        calls.append(motion)
+        return _stuck_after_half(motion) if len(calls) <= stuck_calls else motion
+
+    monkeypatch.setattr(planner, "plan_joint_path", stuck_ik)
+    summary, details = mut.run_loop("default", out_dir=tmp_path, resolution=0.02, html=False, rrd=False,
+                                    demonstrations_file=out / "demonstrations.csv", max_replans=2,
+                                    return_details=True)
+    first = summary["attempts"][0]
+    assert not first["ik_followed_path"] and first["ik_error_mm"] > 1000 * mut.MAX_IK_DEVIATION
+    if stuck_calls == 1:
+        # the stuck plan was replaced by one the arm followed, and only that one ran
+        assert summary["executed"] and summary["replans"] == 1
+        assert summary["attempts"][-1]["ik_followed_path"]
+        assert details["executed_motion"] is details["motions"][-1]
+        assert summary["execution"]["goal_error_mm"] < 5.0
+    else:
+        assert not summary["executed"] and len(summary["attempts"]) == 3
+        assert "differential IK did not follow the planned tool path" in summary["reason"]
+
+
+def test_arm_chain_runs_from_the_base_to_the_tool_tip():
+    from fml_drake.systems.playback import arm_chain
+    from fml_drake.systems.scene import build_scene
+
+    _, scene = build_scene("default")
+    times = np.arange(0.0, 1.0, 0.01)
+    q = scene.q_home + np.outer(times, [0.5, -0.2, 0.3, 0.0, 0.4, 0.1])
+    sampled, points = arm_chain(scene, times, q, period=0.05)
+    np.testing.assert_allclose(sampled, times[::5])
+    assert points.shape[0] == len(sampled) and points.shape[2] == 3
+    context = scene.plant.CreateDefaultContext()
+    scene.plant.SetPositions(context, scene.robot, q[-5])
+    np.testing.assert_allclose(points[-1, -1], scene.tool_frame.CalcPoseInWorld(context).translation(), atol=1e-12)
+    np.testing.assert_allclose(points[0, 0], scene.X_WB.translation(), atol=1e-12)
