@@ -98,7 +98,8 @@ MAX_REPLANS = 3
 REGION_RADIUS = 0.03
 KEEP_FREE_RADIUS = 0.02
 START_BRANCHES = 5  # start configurations tried when the arm cannot reach the goal collision-free
-BLOCKED_TEACHING_GAP = 0.02  # m: a taught move ending further from its last via-point got stuck
+# m: a taught move ending further from its last via-point got stuck (TeachingResult.stuck)
+BLOCKED_TEACHING_GAP = 0.02
 MAX_IK_ERROR = 0.005  # m: a joint path whose tool strays further from the plan is not executed
 EXPERIMENT_5_SEED = 5
 TABLE_TOP_Z = 0.80  # m, in every scenario (the pedestal's top too)
@@ -534,11 +535,11 @@ def teach_experiment(number: int) -> Taught:
             guess = None if posture == "home" else solve_tool_position_ik(diagram, scene, via[-1], seed=i)[0]
             q_start, _ = solve_tool_position_ik(diagram, scene, via[0], q_guess=guess, seed=i)
             result = teach(experiment.scenario, via, speed=task.get("speed", 0.12), tremor=task.get("tremor", 0.0),
-                           seed=i, q_start=q_start, include_late=False, time_step=TEACHING_TIME_STEP)
-            gap = float(np.linalg.norm(result.points_W[-1] - via[-1]))
-            if best is None or gap < best[2]:
-                best = (result, q_start, gap)
-            if gap <= BLOCKED_TEACHING_GAP:
+                           seed=i, q_start=q_start, include_late=False, time_step=TEACHING_TIME_STEP,
+                           stuck_gap=BLOCKED_TEACHING_GAP)
+            if best is None or result.end_gap < best[2]:
+                best = (result, q_start, result.end_gap)
+            if not result.stuck:
                 break
         results.append(best[0])
         starts.append(best[1])
@@ -799,6 +800,8 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
             "max_turning_angle_deg_per_cm": [float(np.max(turning_angles_per_cm(d), initial=0.0)) for d in demos_W],
             "horizontal_extent_m": [_horizontal_extent(d) for d in demos_W],
             "end_gap_m": [float(g) for g in taught.end_gaps],
+            # the virtual hand got stuck (TeachingResult.stuck): the move did not reach its end
+            "stuck": [bool(r.stuck) for r in taught.results],
         },
         "paper": paper,
         "attempts": attempts,

@@ -35,11 +35,16 @@ __all__ = [
     "teach",
     "teach_many",
     "TEACHING_JOINT_DAMPING",
+    "STUCK_END_GAP",
 ]
 
 # Viscous damping (N m s / rad) felt when moving the compensated arm by hand; larger on the
 # heavy proximal joints.
 TEACHING_JOINT_DAMPING = (3.0, 3.0, 1.5, 0.3, 0.3, 0.1)
+# m: a taught move whose recording ends further than this from its last via-point got stuck
+# (the arm caught on the scene or on itself); the compliant arm's lag at the end of a free
+# move is under 1.5 cm.
+STUCK_END_GAP = 0.02
 
 
 class HandPath:
@@ -256,6 +261,9 @@ class TeachingResult:
         X_WB: base pose (4x4).
         q_final: joint positions at the end, (6,).
         q_trace: joint positions at every plant step, (M, 6).
+        end_gap: distance (m) from the last recorded point to the last via-point.
+        stuck: the virtual hand got stuck: ``end_gap`` exceeds the ``stuck_gap`` the move
+            was taught with (the arm did not follow the hand to the end of its path).
     """
 
     points_B: np.ndarray
@@ -266,6 +274,8 @@ class TeachingResult:
     X_WB: np.ndarray
     q_final: np.ndarray
     q_trace: np.ndarray | None = None
+    end_gap: float = float("nan")
+    stuck: bool = False
 
 
 def teach(
@@ -281,6 +291,7 @@ def teach(
     time_step: float = 0.002,
     repeat_tolerance: float = 1e-4,
     settle_time: float = 0.3,
+    stuck_gap: float = STUCK_END_GAP,
 ) -> TeachingResult:
     """Simulate one kinesthetic demonstration.
 
@@ -300,6 +311,7 @@ def teach(
         time_step: plant time step, s.
         repeat_tolerance: recorder's repeated-point distance, m.
         settle_time: seconds simulated after the hand stops.
+        stuck_gap: end gap (m) above which the result is marked ``stuck``.
     """
     builder = DiagramBuilder()
 
@@ -359,6 +371,7 @@ def teach(
     X_WB = scene.X_WB
     points_B = samples[:, 1:]
     points_W = points_B @ X_WB.rotation().matrix().T + X_WB.translation()
+    end_gap = float(np.linalg.norm(points_W[-1] - via[-1])) if len(points_W) else float("inf")
     return TeachingResult(
         points_B=points_B,
         times=samples[:, 0],
@@ -368,6 +381,8 @@ def teach(
         X_WB=X_WB.GetAsMatrix4(),
         q_final=plant.GetPositions(plant_context, scene.robot).copy(),
         q_trace=np.asarray(q_trace),
+        end_gap=end_gap,
+        stuck=bool(end_gap > stuck_gap),
     )
 
 

@@ -133,6 +133,8 @@ def test_every_taught_move_reached_its_last_via_point(runs, number):
     # a move the arm got stuck on would end far from where the hand went (2 cm: the
     # compliant arm's lag at the end of a move is under 1.5 cm)
     assert max(results[number]["demonstrations"]["end_gap_m"]) < mut.BLOCKED_TEACHING_GAP
+    # the teaching system's own flag says the same
+    assert results[number]["demonstrations"]["stuck"] == [False] * len(results[number]["demonstrations"]["stuck"])
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])

@@ -75,6 +75,27 @@ def test_recorded_points_lie_on_the_simulated_tool_path(demonstration):
     assert np.all(np.linalg.norm(np.diff(r.points_B, axis=0), axis=1) > 1e-4)
 
 
+def test_a_free_move_is_not_stuck(demonstration):
+    r = demonstration
+    assert not r.stuck
+    assert r.end_gap == pytest.approx(np.linalg.norm(r.points_W[-1] - VIA[-1]))
+    assert r.end_gap < mut.STUCK_END_GAP
+
+
+def test_a_hand_pulling_the_tool_into_a_box_is_reported_stuck():
+    # the default scene's 10 x 10 x 20 cm box stands at (0.30, 1.10) on the table (top at
+    # z = 1.00 m); the hand goes on down into it, the arm stops on its top
+    inside = [0.30, 1.10, 0.92]
+    r = mut.teach("default", [HOME_TOOL_W + [0.03, 0.10, 0.0], inside], speed=0.12, time_step=0.004)
+    assert r.stuck
+    assert r.end_gap > 0.05
+    assert r.end_gap == pytest.approx(np.linalg.norm(r.points_W[-1] - inside))
+    # the same move with a looser threshold is not flagged
+    loose = mut.teach("default", [HOME_TOOL_W + [0.03, 0.10, 0.0], inside], speed=0.12, time_step=0.004,
+                      stuck_gap=1.0)
+    assert not loose.stuck and loose.end_gap == pytest.approx(r.end_gap)
+
+
 def test_slower_teaching_records_more_and_more_precise_points():
     from fml_drake.systems.check import distance_to_polyline
 
