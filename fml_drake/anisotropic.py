@@ -454,6 +454,40 @@ def _bilinear(m, cell, a0, a1, a2, b0, b1, b2, d):
     )
 
 
+@numba.njit(cache=True, inline="always")
+def _triangle_interior(dual, x, inv, tri_n, tri, t0, t1, t2, h, d):
+    """Closed-form minimum of ``T_lin(y) + |y - x|_M`` over the interior of one stencil triangle.
+
+    Returns ``(mu, u0, u1, u2)``: the value and the step direction ``u`` from the cell
+    to the minimiser, or ``mu = inf`` when the minimiser is not inside the triangle.
+    """
+    # w' = O^{-T} t ; n' = O^{-T} 1
+    w0 = inv[0, 0] * t0 + inv[1, 0] * t1 + inv[2, 0] * t2
+    w1 = inv[0, 1] * t0 + inv[1, 1] * t1 + inv[2, 1] * t2
+    w2 = inv[0, 2] * t0 + inv[1, 2] * t1 + inv[2, 2] * t2
+    n0 = tri_n[tri, 0]
+    n1 = tri_n[tri, 1]
+    n2 = tri_n[tri, 2]
+    qa = _quad(dual, x, n0, n1, n2, d)
+    qb = _bilinear(dual, x, n0, n1, n2, w0, w1, w2, d)
+    qc = _quad(dual, x, w0, w1, w2, d) - h * h
+    disc = qb * qb - qa * qc
+    if disc < 0.0:
+        return np.inf, 0.0, 0.0, 0.0
+    mu = (qb + np.sqrt(disc)) / qa
+    # direction u = D (mu n' - w'), barycentric weights O^{-1} u must be >= 0
+    g0 = mu * n0 - w0
+    g1 = mu * n1 - w1
+    g2 = mu * n2 - w2
+    u0 = dual[x, 0] * g0 + dual[x, 1] * g1 + dual[x, 2] * g2
+    u1 = dual[x, 1] * g0 + dual[x, 3] * g1 + dual[x, 4] * g2
+    u2 = dual[x, 2] * g0 + dual[x, 4] * g1 + dual[x, 5] * g2
+    for v in range(3):
+        if inv[v, 0] * u0 + inv[v, 1] * u1 + inv[v, 2] * u2 < 0.0:
+            return np.inf, 0.0, 0.0, 0.0
+    return mu, u0, u1, u2
+
+
 @numba.njit(cache=True)
 def _segment_interior(t1, t2, A, B, C, h):
     r"""Interior minimum of (1-λ) t1 + λ t2 + h sqrt(A + 2Bλ + Cλ²) over 0 < λ < 1.
@@ -729,36 +763,8 @@ def _march(
                     continue
                 if check and not _piece_clear(tc, tc_ptr[tri], tc_ptr[tri + 1], x0, x1, x2, shape, strides, blocked, d):
                     continue
-                inv = tri_inverse[tri]
-                # w' = O^{-T} t ; n' = O^{-T} 1
-                w0 = inv[0, 0] * t0 + inv[1, 0] * t1 + inv[2, 0] * t2
-                w1 = inv[0, 1] * t0 + inv[1, 1] * t1 + inv[2, 1] * t2
-                w2 = inv[0, 2] * t0 + inv[1, 2] * t1 + inv[2, 2] * t2
-                n0 = tri_n[tri, 0]
-                n1 = tri_n[tri, 1]
-                n2 = tri_n[tri, 2]
-                qa = _quad(dual, x, n0, n1, n2, d)
-                qb = _bilinear(dual, x, n0, n1, n2, w0, w1, w2, d)
-                qc = _quad(dual, x, w0, w1, w2, d) - h * h
-                disc = qb * qb - qa * qc
-                if disc < 0.0:
-                    continue
-                mu = (qb + np.sqrt(disc)) / qa
-                if mu >= best:
-                    continue
-                # direction u = D (mu n' - w'), barycentric weights O^{-1} u must be >= 0
-                g0 = mu * n0 - w0
-                g1 = mu * n1 - w1
-                g2 = mu * n2 - w2
-                u0 = dual[x, 0] * g0 + dual[x, 1] * g1 + dual[x, 2] * g2
-                u1 = dual[x, 1] * g0 + dual[x, 3] * g1 + dual[x, 4] * g2
-                u2 = dual[x, 2] * g0 + dual[x, 4] * g1 + dual[x, 5] * g2
-                inside = True
-                for v in range(3):
-                    if inv[v, 0] * u0 + inv[v, 1] * u1 + inv[v, 2] * u2 < 0.0:
-                        inside = False
-                        break
-                if inside:
+                mu, _, _, _ = _triangle_interior(dual, x, tri_inverse[tri], tri_n, tri, t0, t1, t2, h, d)
+                if mu < best:
                     best = mu
             if best < tx and (tx == np.inf or tx - best > relative_tolerance * tx):
                 T[x] = best
@@ -1092,36 +1098,9 @@ def _cell_direction(
             continue
         if check and not _piece_clear(tc, tc_ptr[tri], tc_ptr[tri + 1], c[0], c[1], c[2], shape, strides, blocked, d):
             continue
-        inv = tri_inverse[tri]
-        t0 = values[i0]
-        t1 = values[i1]
-        t2 = values[i2]
-        w0 = inv[0, 0] * t0 + inv[1, 0] * t1 + inv[2, 0] * t2
-        w1 = inv[0, 1] * t0 + inv[1, 1] * t1 + inv[2, 1] * t2
-        w2 = inv[0, 2] * t0 + inv[1, 2] * t1 + inv[2, 2] * t2
-        n0 = tri_n[tri, 0]
-        n1 = tri_n[tri, 1]
-        n2 = tri_n[tri, 2]
-        qa = _quad(dual, x, n0, n1, n2, d)
-        qb = _bilinear(dual, x, n0, n1, n2, w0, w1, w2, d)
-        qc = _quad(dual, x, w0, w1, w2, d) - h * h
-        disc = qb * qb - qa * qc
-        if disc < 0.0:
-            continue
-        mu = (qb + np.sqrt(disc)) / qa
-        if mu >= best:
-            continue
-        g0 = mu * n0 - w0
-        g1 = mu * n1 - w1
-        g2 = mu * n2 - w2
-        u0 = dual[x, 0] * g0 + dual[x, 1] * g1 + dual[x, 2] * g2
-        u1 = dual[x, 1] * g0 + dual[x, 3] * g1 + dual[x, 4] * g2
-        u2 = dual[x, 2] * g0 + dual[x, 4] * g1 + dual[x, 5] * g2
-        inside = True
-        for v in range(3):
-            if inv[v, 0] * u0 + inv[v, 1] * u1 + inv[v, 2] * u2 < 0.0:
-                inside = False
-        if inside:
+        mu, u0, u1, u2 = _triangle_interior(dual, x, tri_inverse[tri], tri_n, tri,
+                                            values[i0], values[i1], values[i2], h, d)
+        if mu < best:
             best = mu
             v0 = u0
             v1 = u1
