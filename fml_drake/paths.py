@@ -176,12 +176,13 @@ def _interpolate_known(t, known, shape3, p):
 
 @njit(cache=True)
 def _node_gradient(t, known, shape3, i, j, k, g):
-    """Upwind gradient of T at a cell centre, from usable neighbours only.
+    """Gradient of T at a cell centre, from usable neighbours only.
 
-    Along each axis the difference is taken towards the lower neighbour (the one the
-    eikonal update used), and is zero if neither neighbour is lower. Central
-    differences would straddle a narrow valley of T (a thin tube between slow cells)
-    and make the descent zig-zag across it instead of running along it.
+    Central differences, except where T rises through the cell ten times faster on
+    one side than on the other (a thin tube between slow cells): there the gentler
+    one-sided difference, since the central one would straddle the valley and make
+    the descent zig-zag across it. With one usable neighbour, the one-sided
+    difference towards it if it is lower.
     """
     c = (i, j, k)
     flat = _flat(i, j, k, shape3)
@@ -193,10 +194,20 @@ def _node_gradient(t, known, shape3, i, j, k, g):
             continue
         lo = t[flat - strides[a]] if c[a] > 0 and _usable(t, known, flat - strides[a]) else np.inf
         hi = t[flat + strides[a]] if c[a] < shape3[a] - 1 and _usable(t, known, flat + strides[a]) else np.inf
-        if lo < here and lo <= hi:
-            g[a] = here - lo
+        back = here - lo  # inf when lo is missing
+        forward = hi - here
+        if lo < np.inf and hi < np.inf:
+            if back * forward > 0.0 and (abs(back) > 10.0 * abs(forward) or abs(forward) > 10.0 * abs(back)):
+                # T rises through the cell ten times faster on one side: the wall of a
+                # thin tube's valley; take the gentler side, or the descent zig-zags
+                # across the valley instead of running along it
+                g[a] = back if abs(back) < abs(forward) else forward
+            else:
+                g[a] = 0.5 * (back + forward)
+        elif lo < here:
+            g[a] = back
         elif hi < here:
-            g[a] = hi - here
+            g[a] = forward
 
 
 @njit(cache=True)

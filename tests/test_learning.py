@@ -73,10 +73,15 @@ def test_no_experience_gives_the_straight_line_in_free_space():
 def test_bigger_sat_gives_shorter_paths():
     demo = _arc((0.1, 0.5), (0.9, 0.5), 0.4)
     lengths = []
-    for sat in (0.05, 0.2, 0.5, 0.9):
+    for sat in (0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9):
         dut = FastMarchingLearner(GRID, sat=sat, aoi=4, auto_learning=False).learn([demo])
         lengths.append(dut.plan(demo[0]).length)
-    assert np.all(np.diff(lengths) < 0), lengths
+    lengths = np.asarray(lengths)
+    # While the path stays in the tube its length changes only by the descent's
+    # discretisation (measured within 2e-4 of it); never longer by more than 1e-3.
+    assert np.all(lengths[1:] <= lengths[:-1] * (1 + 1e-3)), lengths
+    # once sat is high the path leaves the demonstration for the short cut
+    assert lengths[-1] < 0.8 * lengths[0], lengths
 
 
 def test_auto_learning_adds_a_path_and_the_update_equals_a_full_relearn():
