@@ -66,6 +66,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from fml_drake._heap import pop, push_or_decrease
 from fml_drake.grid import Grid, as_points
 
 from fml_drake.paths import NoPathError
@@ -534,63 +535,6 @@ def _piece_clear(cells, start, stop, c0, c1, c2, shape, strides, blocked, d):
 
 
 @numba.njit(cache=True)
-def _heap_push_or_decrease(heap, heap_key, position, size, node, value):
-    """Insert ``node`` with key ``value`` (or lower its key); returns the new heap size.
-
-    The keys live in the heap itself (``heap_key``), so sifting touches only the heap's
-    own memory, not the grid-sized arrays.
-    """
-    p = position[node]
-    if p < 0:
-        p = size
-        size += 1
-    while p > 0:
-        parent = (p - 1) >> 1
-        if heap_key[parent] <= value:
-            break
-        other = heap[parent]
-        heap[p] = other
-        heap_key[p] = heap_key[parent]
-        position[other] = p
-        p = parent
-    heap[p] = node
-    heap_key[p] = value
-    position[node] = p
-    return size
-
-
-@numba.njit(cache=True)
-def _heap_pop(heap, heap_key, position, size):
-    """Remove and return the node with the smallest key, and the new size."""
-    top = heap[0]
-    position[top] = -1
-    size -= 1
-    if size == 0:
-        return top, size
-    node = heap[size]
-    value = heap_key[size]
-    p = 0
-    while True:
-        child = 2 * p + 1
-        if child >= size:
-            break
-        right = child + 1
-        if right < size and heap_key[right] < heap_key[child]:
-            child = right
-        if heap_key[child] >= value:
-            break
-        other = heap[child]
-        heap[p] = other
-        heap_key[p] = heap_key[child]
-        position[other] = p
-        p = child
-    heap[p] = node
-    heap_key[p] = value
-    position[node] = p
-    return top, size
-
-
-@numba.njit(cache=True)
 def _acute_cells(metric, offsets, edges, d):
     """Cells whose stencil is acute for their metric: o_jᵀ M o_k >= 0 on every stencil edge.
 
@@ -631,16 +575,16 @@ def _march(
     heap = np.empty(n_cells, dtype=np.int64)
     heap_key = np.empty(n_cells)
     position = np.full(n_cells, -1, dtype=np.int64)
-    size = 0
+    size = np.zeros(1, dtype=np.int64)
     for s in range(seeds.shape[0]):
-        size = _heap_push_or_decrease(heap, heap_key, position, size, seeds[s], T[seeds[s]])
+        push_or_decrease(heap, heap_key, position, size, seeds[s], T[seeds[s]])
     flat_offsets = np.zeros(n_off, dtype=np.int64)
     for q in range(n_off):
         for a in range(d):
             flat_offsets[q] += offsets[q, a] * strides[a]
     pops = 0
-    while size > 0:
-        y, size = _heap_pop(heap, heap_key, position, size)
+    while size[0] > 0:
+        y = pop(heap, heap_key, position, size)
         pops += 1
         ty = T[y]
         y0 = y // strides[0]
@@ -768,7 +712,7 @@ def _march(
                     best = mu
             if best < tx and (tx == np.inf or tx - best > relative_tolerance * tx):
                 T[x] = best
-                size = _heap_push_or_decrease(heap, heap_key, position, size, x, best)
+                push_or_decrease(heap, heap_key, position, size, x, best)
     return pops
 
 

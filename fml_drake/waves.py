@@ -27,6 +27,10 @@ import os
 import numpy as np
 from numba import njit
 
+from fml_drake._heap import pop as _pop
+from fml_drake._heap import push_or_decrease as _push_or_decrease
+from fml_drake._heap import sift_down as _sift_down
+
 FAR, TRIAL, KNOWN = 0, 1, 2
 
 
@@ -249,78 +253,6 @@ def _heuristic(flat, shape3, target3, scale):
         return 0.0
     i, j, k = _coords(flat, shape3)
     return _heuristic_at(i, j, k, target3, scale)
-
-
-@njit(cache=True)
-def _sift_up(heap_cell, heap_key, heap_pos, p):
-    cell = heap_cell[p]
-    key = heap_key[p]
-    while p > 0:
-        parent = (p - 1) >> 1
-        pk = heap_key[parent]
-        # Ties broken by cell index so the march order is fully deterministic.
-        if pk < key or (pk == key and heap_cell[parent] < cell):
-            break
-        heap_cell[p] = heap_cell[parent]
-        heap_key[p] = pk
-        heap_pos[heap_cell[p]] = p
-        p = parent
-    heap_cell[p] = cell
-    heap_key[p] = key
-    heap_pos[cell] = p
-
-
-@njit(cache=True)
-def _sift_down(heap_cell, heap_key, heap_pos, size, p):
-    cell = heap_cell[p]
-    key = heap_key[p]
-    while True:
-        child = 2 * p + 1
-        if child >= size:
-            break
-        right = child + 1
-        if right < size and (heap_key[right] < heap_key[child] or
-                             (heap_key[right] == heap_key[child] and heap_cell[right] < heap_cell[child])):
-            child = right
-        ck = heap_key[child]
-        if ck > key or (ck == key and heap_cell[child] > cell):
-            break
-        heap_cell[p] = heap_cell[child]
-        heap_key[p] = ck
-        heap_pos[heap_cell[p]] = p
-        p = child
-    heap_cell[p] = cell
-    heap_key[p] = key
-    heap_pos[cell] = p
-
-
-@njit(cache=True)
-def _push_or_decrease(heap_cell, heap_key, heap_pos, heap_size, cell, key):
-    p = heap_pos[cell]
-    if p < 0:
-        p = heap_size[0]
-        heap_size[0] += 1
-        heap_cell[p] = cell
-        heap_key[p] = key
-        heap_pos[cell] = p
-        _sift_up(heap_cell, heap_key, heap_pos, p)
-    elif key < heap_key[p]:
-        heap_key[p] = key
-        _sift_up(heap_cell, heap_key, heap_pos, p)
-
-
-@njit(cache=True)
-def _pop(heap_cell, heap_key, heap_pos, heap_size):
-    cell = heap_cell[0]
-    heap_pos[cell] = -1
-    heap_size[0] -= 1
-    size = heap_size[0]
-    if size > 0:
-        heap_cell[0] = heap_cell[size]
-        heap_key[0] = heap_key[size]
-        heap_pos[heap_cell[0]] = 0
-        _sift_down(heap_cell, heap_key, heap_pos, size, 0)
-    return cell
 
 
 @njit(cache=True)
