@@ -3,7 +3,7 @@
 Prints, for a 2-D 1000x1000 grid and the paper's 3-D 150³ workspace at 1 cm:
 
 - learn (5 demonstrations) + first plan,
-- a new start to the goal already planned for,
+- a new start to the goal already planned for, and one far from all experience,
 - a new goal,
 - one auto-learning update (adding one path) next to a full relearn,
 - the naive pipeline: scikit-fmm distance from the demonstrations, then scikit-fmm
@@ -76,6 +76,16 @@ def scenario(name, grid, demos, start, new_start, new_goal, extra_path, sat, aoi
 
     learner = learn_and_plan()
     rows.append(("new start, same goal", _median(lambda: learner.plan(new_start), repeats)))
+    # a start in the far corner, away from all experience: the wave covers most of the grid
+    far = grid.lower + 0.97 * (grid.upper - grid.lower)
+
+    def far_start():
+        fresh = learn_and_plan()
+        begin = time.perf_counter()
+        fresh.plan(far)
+        return time.perf_counter() - begin
+
+    rows.append(("a start far from all experience", statistics.median(far_start() for _ in range(max(1, min(repeats, 3))))))
 
     def new_goal_plan():
         fresh = learn_and_plan()
