@@ -16,6 +16,10 @@ import math
 import numpy as np
 from numba import njit
 
+from fml_drake._cells import base as _base
+from fml_drake._cells import block_corner as _corner
+from fml_drake._cells import flat as _flat
+
 
 class NoPathError(RuntimeError):
     """No path joins the start to the goal (unreachable, or the descent failed)."""
@@ -116,43 +120,8 @@ def interpolate(values: np.ndarray, index: np.ndarray) -> np.ndarray:
 
 # -- compiled kernels -------------------------------------------------------------------
 @njit(cache=True)
-def _flat(i, j, k, shape3):
-    return (i * shape3[1] + j) * shape3[2] + k
-
-
-@njit(cache=True)
-def _base(p, n):
-    b = int(math.floor(p))
-    if b > n - 2:
-        b = n - 2
-    if b < 0:
-        b = 0
-    return b
-
-
-@njit(cache=True)
 def _usable(t, known, flat):
     return known[flat] and t[flat] < np.inf
-
-
-@njit(cache=True)
-def _corner(p, shape3, corner, idx):
-    """Cell ``idx`` and multilinear weight of one of the 2^d corners of the block round p.
-
-    Returns a negative weight for corners that do not exist (unused axes)."""
-    w = 1.0
-    for a in range(3):
-        off = (corner >> a) & 1
-        if shape3[a] == 1:
-            if off == 1:
-                return -1.0
-            idx[a] = 0
-            continue
-        base = _base(p[a], shape3[a])
-        idx[a] = base + off
-        frac = min(max(p[a] - base, 0.0), 1.0)
-        w *= frac if off == 1 else 1.0 - frac
-    return w
 
 
 @njit(cache=True)

@@ -27,6 +27,8 @@ import os
 import numpy as np
 from numba import njit
 
+from fml_drake._cells import block_corner
+from fml_drake._cells import flat as cell_flat
 from fml_drake._heap import pop as _pop
 from fml_drake._heap import push_or_decrease as _push_or_decrease
 from fml_drake._heap import sift_down as _sift_down
@@ -317,69 +319,39 @@ def _solve_update(speed, shape3, h, time, state, flat, i, j, k):
 
 @njit(cache=True)
 def _seed(speed, shape3, h, seed3, time, state, heap_cell, heap_key, heap_pos, heap_size):
-    base = np.empty(3, dtype=np.int64)
-    for axis in range(3):
-        b = int(math.floor(seed3[axis]))
-        if b > shape3[axis] - 2:
-            b = shape3[axis] - 2
-        if b < 0:
-            b = 0
-        base[axis] = b
-    strides = (shape3[1] * shape3[2], shape3[2], 1)
-    # speed at the seed by multilinear interpolation over the block
+    idx = np.empty(3, dtype=np.int64)
+    # speed at the seed by multilinear interpolation over its block
     seed_speed = 0.0
     weight_sum = 0.0
     for corner in range(8):
-        flat = 0
-        w = 1.0
-        valid = True
-        for axis in range(3):
-            off = (corner >> axis) & 1
-            c = base[axis] + off
-            if c >= shape3[axis]:
-                valid = False
-                break
-            frac = seed3[axis] - base[axis]
-            if frac < 0.0:
-                frac = 0.0
-            if frac > 1.0:
-                frac = 1.0
-            w *= frac if off == 1 else 1.0 - frac
-            flat += c * strides[axis]
-        if valid and speed[flat] > 0.0:
+        w = block_corner(seed3, shape3, corner, idx)
+        if w < 0.0:
+            continue
+        flat = cell_flat(idx[0], idx[1], idx[2], shape3)
+        if speed[flat] > 0.0:
             seed_speed += w * speed[flat]
             weight_sum += w
     if weight_sum > 0.0:
         seed_speed /= weight_sum
+    # the block's cells start from their straight-line time to the seed
     for corner in range(8):
-        flat = 0
-        dist2 = 0.0
-        valid = True
-        for axis in range(3):
-            off = (corner >> axis) & 1
-            c = base[axis] + off
-            if c >= shape3[axis]:
-                valid = False
-                break
-            flat += c * strides[axis]
-            d = (c - seed3[axis]) * h
-            dist2 += d * d
-        if not valid or speed[flat] <= 0.0 or state[flat] == KNOWN:
+        if block_corner(seed3, shape3, corner, idx) < 0.0:
             continue
-        v = 0.5 * (speed[flat] + seed_speed)
-        time[flat] = math.sqrt(dist2) / v
+        flat = cell_flat(idx[0], idx[1], idx[2], shape3)
+        if speed[flat] <= 0.0 or state[flat] == KNOWN:
+            continue
+        dist2 = 0.0
+        for axis in range(3):
+            d = (idx[axis] - seed3[axis]) * h
+            dist2 += d * d
+        time[flat] = math.sqrt(dist2) / (0.5 * (speed[flat] + seed_speed))
         state[flat] = KNOWN
     # the neighbours of the seed block become trial cells
     for corner in range(8):
-        flat = 0
-        valid = True
-        for axis in range(3):
-            c = base[axis] + ((corner >> axis) & 1)
-            if c >= shape3[axis]:
-                valid = False
-                break
-            flat += c * strides[axis]
-        if valid and state[flat] == KNOWN:
+        if block_corner(seed3, shape3, corner, idx) < 0.0:
+            continue
+        flat = cell_flat(idx[0], idx[1], idx[2], shape3)
+        if state[flat] == KNOWN:
             _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size,
                               flat, np.zeros(3), 0.0)
 
