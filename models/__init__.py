@@ -11,10 +11,10 @@ Frames used by every scenario:
 - ``B`` is the UR3 base (``ur3::base_link``, DH frame 0), welded to W by the scenario.
 - ``tool_tip`` is the end of a 4 cm pointer on the flange (``tool0``, DH frame 6).
 
-Scenario files (Drake model directives) live in ``scenarios/*.dmd.yaml``; each may have a
-``<name>.task.yaml`` beside it with the teaching via-points and the goal for that scene.
-Model instances whose name starts with ``late_`` are obstacles that appear only after
-teaching (the paper's "box added later" experiment).
+Scenario files live in ``scenarios/<name>.scenario.yaml``: Drake model directives and the
+task (the teaching via-points, the start, the goal, when ``late_*`` obstacles appear) in one
+typed file (schema: :mod:`fml_drake.systems.scenario`). Model instances whose name starts
+with ``late_`` are obstacles absent while teaching (the paper's "box added later" experiment).
 
 Use :func:`find_resource` for a file path and :func:`register_package` to make
 ``package://fml_drake_models`` resolvable by a Drake ``Parser``; nothing here depends on
@@ -27,9 +27,11 @@ import importlib.resources
 import pathlib
 
 PACKAGE_NAME = "fml_drake_models"
+SCENARIO_SUFFIX = ".scenario.yaml"
 
 __all__ = [
     "PACKAGE_NAME",
+    "SCENARIO_SUFFIX",
     "find_resource",
     "package_directory",
     "register_package",
@@ -70,9 +72,9 @@ def register_package(package_map) -> None:
 
 
 def scenario_names() -> list[str]:
-    """Names of the shipped scenarios (``scenarios/<name>.dmd.yaml``)."""
+    """Names of the shipped scenarios (``scenarios/<name>.scenario.yaml``)."""
     directory = package_directory() / "scenarios"
-    return sorted(p.name[: -len(".dmd.yaml")] for p in directory.glob("*.dmd.yaml"))
+    return sorted(p.name[: -len(SCENARIO_SUFFIX)] for p in directory.glob(f"*{SCENARIO_SUFFIX}"))
 
 
 def scenario_path(name_or_file) -> pathlib.Path:
@@ -88,7 +90,7 @@ def scenario_path(name_or_file) -> pathlib.Path:
         if candidate.is_file():
             return candidate.resolve()
         raise FileNotFoundError(f"scenario file {text!r} does not exist")
-    path = package_directory() / "scenarios" / f"{text}.dmd.yaml"
+    path = package_directory() / "scenarios" / f"{text}{SCENARIO_SUFFIX}"
     if not path.is_file():
         raise FileNotFoundError(f"unknown scenario {text!r}; shipped scenarios: {', '.join(scenario_names())}")
     return path

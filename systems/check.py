@@ -5,21 +5,46 @@ consecutive configurations (at the checker's ``edge_step_size``) with Drake's
 ``SceneGraphCollisionChecker``. When it collides, the tool positions of the colliding
 configurations, grown by a radius, become the *colliding region*: cells the planner is then
 told are obstacles (Eq. 7) so that its next path keeps the tool, and with it the arm, away.
+
+:class:`WholeArmCheck` does this inside the station's diagram. For every new plan it rolls the
+station's own differential IK out ahead (the same integration, from the joints it commands
+now), so the joint path it checks is the one the arm will be commanded, and it reports the
+plan free (the planner releases it) or why not. While a plan runs it keeps the predicted
+joints of the rest of the motion, and checks them again against the scene as it is now
+whenever the scene changes (a ``late_*`` obstacle appears): the planner then stops the arm
+before the first predicted collision and replans.
 """
 
 from __future__ import annotations
 
+import enum
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.planning import RobotCollisionType
+from pydrake.solvers import Solve
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from fml_drake.systems.planner import Immutable, _frozen_array
 
 __all__ = [
+    "CheckCode",
     "CheckResult",
+    "CheckStatus",
+    "CheckStage",
     "GoalRepair",
+    "Rollout",
+    "WholeArmCheck",
     "check_joint_path",
     "colliding_region",
     "describe_collision",
     "distance_to_polyline",
+    "min_clearance",
     "repair_goal_orientation",
 ]
 
@@ -35,6 +60,7 @@ class CheckResult:
         goal_collides: the last configuration collides.
         first_collision: a sentence naming the first colliding pair of bodies, or "".
         seconds: wall time of the check.
+        colliding_indices: the union of both, sorted.
     """
 
     collision_free: bool
@@ -62,8 +88,6 @@ def describe_collision(checker, q) -> str:
 
 def check_joint_path(checker, q_path) -> CheckResult:
     """Check configurations and edges of a joint path (K, nq) against the whole scene."""
-    import time
-
     started = time.perf_counter()
     q_path = np.asarray(q_path, dtype=float)
     if q_path.ndim != 2 or q_path.shape[1] != checker.plant().num_positions() or len(q_path) < 1:
@@ -144,30 +168,41 @@ def colliding_region(grid, tool_positions, radius: float, *, keep_free=(), keep_
     return mask
 
 
+def min_clearance(checker, q_samples, influence_distance: float = 0.3) -> float:
+    """Smallest signed distance (m) between the arm and the environment over ``q_samples`` (K, nq);
+    ``influence_distance`` when nothing is that close."""
+    best = np.inf
+    for q in q_samples:
+        clearance = checker.CalcRobotClearance(np.asarray(q, dtype=float), influence_distance)
+        distances = np.asarray(clearance.distances())
+        environment = np.array([t == RobotCollisionType.kEnvironmentCollision for t in clearance.collision_types()],
+                               dtype=bool)
+        if environment.any():
+            best = min(best, float(distances[environment].min()))
+    return best if np.isfinite(best) else influence_distance
+
+
 @dataclass
 class GoalRepair:
     """A tool orientation at the goal whose arm configuration is free.
 
     Attributes:
-        R_WE_goal: 3x3 orientation of the tool at the goal.
+        R_WE_goal: orientation of the tool at the goal (RotationMatrix).
         q_goal: (nq,) the arm configuration reaching the goal with it.
         tilt: angle (rad) between it and the orientation first tried.
         clearance: arm-environment signed distance at ``q_goal``, m.
         candidates_tried: how many orientations were examined.
     """
 
-    R_WE_goal: np.ndarray
+    R_WE_goal: object
     q_goal: np.ndarray
     tilt: float
     clearance: float
     candidates_tried: int
 
 
-def _tilts(R_WE: np.ndarray, angles, directions: int):
+def _tilts(R_WE, angles, directions: int):
     """Orientations tilted from ``R_WE`` about horizontal world axes, smallest tilt first."""
-    from pydrake.common.eigen_geometry import AngleAxis
-    from pydrake.math import RotationMatrix
-
     R0 = RotationMatrix(R_WE)
     for angle in angles:
         for k in range(directions):
@@ -201,18 +236,12 @@ def repair_goal_orientation(
         tool_frame: the tool frame T **of the checker's plant**.
         q_goal: (nq,) the colliding goal configuration (initial guess).
         goal: (3,) tool goal position in W.
-        R_WE: 3x3 orientation that was held.
+        R_WE: the orientation that was held (RotationMatrix).
     """
-    from pydrake.math import RotationMatrix
-    from pydrake.multibody.inverse_kinematics import InverseKinematics
-    from pydrake.solvers import Solve
-
-    from fml_drake.systems.execution import min_clearance
-
     plant = checker.plant()
     goal = np.asarray(goal, dtype=float)
     best, tried = None, 0
-    for tilt, R_candidate in _tilts(np.asarray(R_WE), angles, directions):
+    for tilt, R_candidate in _tilts(R_WE, angles, directions):
         tried += 1
         ik = InverseKinematics(plant, with_joint_limits=True)
         ik.AddPositionConstraint(tool_frame, np.zeros(3), plant.world_frame(),
@@ -228,10 +257,291 @@ def repair_goal_orientation(
             continue
         clearance = min_clearance(checker, [q], influence_distance=0.2)
         if clearance >= margin and (best is None or clearance > best.clearance):
-            best = GoalRepair(R_WE_goal=R_candidate.matrix(), q_goal=q, tilt=tilt, clearance=clearance,
+            best = GoalRepair(R_WE_goal=R_candidate, q_goal=q, tilt=tilt, clearance=clearance,
                               candidates_tried=tried)
         if best is not None and tilt > best.tilt:
             break  # prefer the smallest tilt that works
     if best is not None:
         best.candidates_tried = tried
     return best
+
+
+# -- the check inside the station's diagram ------------------------------------------------------
+class CheckCode(enum.Enum):
+    """The check's verdict on a plan (the code written to summary.json beside a sentence)."""
+
+    FREE = "free"
+    START_COLLIDES = "start_collides"
+    PATH_COLLIDES = "path_collides"
+    GOAL_CONFIGURATION_COLLIDES = "goal_configuration_collides"
+    IK_STRAYS = "ik_strays"
+    REMAINING_COLLIDES = "remaining_collides"
+
+
+@dataclass(frozen=True)
+class CheckStage(Immutable):
+    """The scene as it is from ``start`` s on: its checker and what is in it.
+
+    Attributes:
+        start: s after the motion starts.
+        checker: a whole-arm SceneGraphCollisionChecker of that scene.
+        late_models: names of the ``late_*`` models present.
+    """
+
+    start: float
+    checker: object
+    late_models: tuple = ()
+    scene: object = None  # the checker plant's Scene handles (for inverse kinematics with distance constraints)
+
+    @property
+    def label(self) -> str:
+        return "the scene with " + ", ".join(self.late_models) if self.late_models else "the scene as taught"
+
+
+@dataclass(frozen=True)
+class Rollout(Immutable):
+    """The joints differential IK will command for a plan, predicted when it was checked.
+
+    Attributes:
+        plan_id: the PLAN motion rolled out.
+        times: (K,) simulated times of the differential IK states (the first: the check's time).
+        q: (K, nq) joint positions. tool_W: (K, 3) their tool positions (forward kinematics).
+        desired_W: (K, 3) the commanded tool positions they answer.
+        arc: (K,) m along the plan's path of those commanded positions.
+    """
+
+    plan_id: int
+    times: np.ndarray
+    q: np.ndarray
+    tool_W: np.ndarray
+    desired_W: np.ndarray
+    arc: np.ndarray
+
+    def __post_init__(self):
+        for name in ("times", "q", "tool_W", "desired_W", "arc"):
+            object.__setattr__(self, name, _frozen_array(getattr(self, name)))
+
+    @property
+    def ik_error(self) -> float:
+        """Largest distance (m) between the rolled-out tool and the commanded position."""
+        return float(np.max(np.linalg.norm(self.tool_W - self.desired_W, axis=1)))
+
+
+@dataclass(frozen=True)
+class CheckStatus(Immutable):
+    """One verdict of :class:`WholeArmCheck`.
+
+    Attributes:
+        plan_id: the motion it is about. code: the verdict. text: one sentence.
+        time: simulated time of the check. stage: index of the scene stage checked against.
+        ik_error: m, differential IK's largest deviation from the commanded tool path.
+        configurations: how many configurations were checked (with their edges).
+        colliding_positions: (k, 3) tool positions of the colliding (or straying) samples.
+        first_collision_arc: m along the plan's path where the first collision would be.
+        first_collision_time: simulated time it would happen at.
+        R_WE_goal: a tilted goal orientation that frees a colliding goal configuration, or None.
+    """
+
+    plan_id: int
+    code: CheckCode
+    text: str
+    time: float
+    stage: int
+    ik_error: float = 0.0
+    configurations: int = 0
+    colliding_positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    first_collision_arc: float | None = None
+    first_collision_time: float | None = None
+    R_WE_goal: RotationMatrix | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "colliding_positions", _frozen_array(self.colliding_positions).reshape(-1, 3))
+
+
+@dataclass(frozen=True)
+class CheckState(Immutable):
+    """The check's abstract state: the latest verdict, the running plan's rollout, every verdict."""
+
+    status: CheckStatus | None = None
+    rollout: Rollout | None = None
+    history: tuple = ()
+
+
+class WholeArmCheck(LeafSystem):
+    """
+    .. pydrake_system::
+
+        name: WholeArmCheck
+        input_ports:
+        - plan
+        - X_WE_desired
+        - joint_positions_commanded
+        output_ports:
+        - check_status
+        - check_history
+
+    Checks every new plan's joint path before the planner releases it, and the rest of the
+    running motion whenever the scene changes.
+
+    Every ``policy.check_period`` seconds: a plan waiting for release (``plan`` input, a
+    :class:`~fml_drake.systems.planner.Motion` without ``released_at``) is rolled out with the
+    station's differential IK from ``joint_positions_commanded``, the pose held until the
+    planner's next update (``X_WE_desired``) and the plan's poses after it; the joint path is
+    then checked for the tool straying from the plan (more than ``policy.max_ik_deviation``),
+    and for whole-arm collisions, configuration by configuration and along every edge, against
+    the scene as it is at that time. A running motion is checked again, from where it is to its
+    end, when the scene changes (the stage of ``stages`` the time falls in) or when the planner
+    releases a stop along it.
+
+    ``check_status`` is the latest :class:`CheckStatus` (None before the first);
+    ``check_history`` the tuple of all of them.
+
+    Args:
+        stages: :class:`CheckStage` s, in time order, the first starting at 0.
+        dik: the station's :class:`~fml_drake.systems.control.DifferentialIK` (its ``step`` is reused).
+        policy: the :class:`~fml_drake.systems.planner.ReplanPolicy`.
+    """
+
+    def __init__(self, *, stages, dik, policy):
+        super().__init__()
+        self._stages = tuple(sorted(stages, key=lambda stage: stage.start))
+        if not self._stages or self._stages[0].start > 0:
+            raise ValueError("the first check stage must start at 0 s")
+        self._dik = dik
+        self._policy = policy
+        self._tool_frames = [stage.checker.plant().GetFrameByName("tool_tip") for stage in self._stages]
+        nq = dik.num_positions
+        self._plan_port = self.DeclareAbstractInputPort("plan", AbstractValue.Make(None))
+        self._pose_port = self.DeclareAbstractInputPort("X_WE_desired", AbstractValue.Make(RigidTransform()))
+        self._q_port = self.DeclareVectorInputPort("joint_positions_commanded", BasicVector(nq))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(CheckState()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(policy.check_period, 0.0, self._update)
+        ticket = {self.abstract_state_ticket(self._state_index)}
+        self.DeclareAbstractOutputPort("check_status", lambda: AbstractValue.Make(None), self._calc_status,
+                                       prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort("check_history", lambda: AbstractValue.Make(()), self._calc_history,
+                                       prerequisites_of_calc=ticket)
+
+    def state(self, context) -> CheckState:
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def stage_at(self, t: float) -> int:
+        """Index of the scene stage at simulated time ``t``."""
+        return max(i for i, stage in enumerate(self._stages) if stage.start <= t + 1e-9)
+
+    @property
+    def stages(self) -> tuple:
+        return self._stages
+
+    def _update(self, context, state):
+        motion = self._plan_port.Eval(context)
+        current = self.state(context)
+        if motion is None:
+            return EventStatus.DidNothing()
+        t = context.get_time()
+        stage = self.stage_at(t)
+        status = current.status
+        if motion.released_at is None:
+            if status is not None and status.plan_id == motion.id:
+                return EventStatus.DidNothing()
+            q0 = np.asarray(self._q_port.Eval(context), dtype=float).copy()
+            rollout = self.rollout(motion, q0, t, self._pose_port.Eval(context))
+            new = CheckState(status=self._check_plan(motion, rollout, t, stage), rollout=rollout,
+                             history=current.history)
+        elif status is None or status.plan_id != motion.id or status.stage != stage:
+            if current.rollout is None or current.rollout.plan_id != motion.root:
+                return EventStatus.DidNothing()
+            new = CheckState(status=self._check_remaining(motion, current.rollout, t, stage), rollout=current.rollout,
+                             history=current.history)
+        else:
+            return EventStatus.DidNothing()
+        new = CheckState(status=new.status, rollout=new.rollout, history=new.history + (new.status,))
+        state.get_mutable_abstract_state(self._state_index).set_value(new)
+        return EventStatus.Succeeded()
+
+    def rollout(self, motion, q0, t_check: float, X_hold: RigidTransform) -> Rollout:
+        """The joints the station's differential IK will produce for ``motion`` if the planner
+        releases it at its next update after ``t_check``, starting from ``q0``."""
+        h, period = self._dik.time_step, self._policy.check_period
+        t_release = t_check + period
+        end = t_release + motion.duration + self._policy.rollout_settle
+        times, qs, desired, arcs = [t_check], [q0], [np.asarray(X_hold.translation())], [0.0]
+        q = q0
+        for j in range(int(np.ceil((end - t_check) / h)) + 1):
+            t_j = t_check + j * h
+            # the planner's update at t_release comes before differential IK's step at that time
+            X = X_hold if t_j < t_release - 1e-9 else motion.pose_at(t_j - t_release)
+            q = self._dik.step(q, X)
+            times.append(t_j)
+            qs.append(q)
+            desired.append(np.asarray(X.translation()))
+            arcs.append(motion.arc_offset + (0.0 if t_j < t_release - 1e-9 else motion.arc_at(t_j - t_release)))
+        qs = np.asarray(qs)
+        tool = np.stack([self._dik.tool_position(qi) for qi in qs])
+        return Rollout(plan_id=motion.root, times=np.asarray(times), q=qs, tool_W=tool, desired_W=np.asarray(desired),
+                       arc=np.asarray(arcs))
+
+    def _check_plan(self, motion, rollout: Rollout, t, stage: int) -> CheckStatus:
+        checker = self._stages[stage].checker
+        base = dict(plan_id=motion.id, time=t, stage=stage, ik_error=rollout.ik_error, configurations=len(rollout.q))
+        if not checker.CheckConfigCollisionFree(rollout.q[0]):
+            return CheckStatus(code=CheckCode.START_COLLIDES, text=f"the start configuration collides "
+                               f"({describe_collision(checker, rollout.q[0])})", **base)
+        deviation = np.linalg.norm(rollout.tool_W - rollout.desired_W, axis=1)
+        if rollout.ik_error > self._policy.max_ik_deviation:
+            strayed = rollout.desired_W[deviation > self._policy.max_ik_deviation]
+            return CheckStatus(code=CheckCode.IK_STRAYS, colliding_positions=strayed, text=(
+                f"differential IK did not follow the planned tool path (deviation up to {rollout.ik_error * 1000:.1f} mm, "
+                f"allowed {self._policy.max_ik_deviation * 1000:.1f} mm, first at {np.round(strayed[0], 3).tolist()} m)"),
+                **base)
+        result = check_joint_path(checker, rollout.q)
+        if result.collision_free:
+            return CheckStatus(code=CheckCode.FREE, text=f"free: {len(rollout.q)} configurations and their edges "
+                               f"checked against {self._stages[stage].label}", **base)
+        first = int(result.colliding_indices[0])
+        collision = dict(colliding_positions=rollout.tool_W[result.colliding_indices],
+                         first_collision_arc=float(rollout.arc[first]), first_collision_time=float(rollout.times[first]))
+        if result.goal_collides:
+            return self._goal_verdict(motion, rollout, checker, stage, base, collision)
+        return CheckStatus(code=CheckCode.PATH_COLLIDES, text=f"whole-arm collision on the way "
+                           f"({result.first_collision})", **base, **collision)
+
+    def _goal_verdict(self, motion, rollout, checker, stage, base, collision) -> CheckStatus:
+        q_goal = rollout.q[-1]
+        repair = repair_goal_orientation(checker, self._tool_frames[stage], q_goal, motion.goal, motion.R_WE)
+        text = f"the arm collides at the goal configuration ({describe_collision(checker, q_goal)})"
+        if repair is None:
+            text += ("; no tilted tool orientation up to 1 rad frees it, and a tool path alone cannot change the "
+                     "arm's configuration at the goal")
+        else:
+            text += f"; the tool tilted {repair.tilt:.2f} rad at the goal clears it by {repair.clearance * 1000:.1f} mm"
+        return CheckStatus(code=CheckCode.GOAL_CONFIGURATION_COLLIDES, text=text,
+                           R_WE_goal=None if repair is None else repair.R_WE_goal, **base, **collision)
+
+    def _check_remaining(self, motion, rollout: Rollout, t, stage: int) -> CheckStatus:
+        """Check the rolled-out joints from the motion's current arc to its end."""
+        stage_info = self._stages[stage]
+        now = motion.arc_offset + motion.arc_at(t - motion.released_at)
+        end = motion.arc_offset + motion.length
+        # the samples still ahead (a plan's include the arm settling at its goal)
+        indices = np.flatnonzero((rollout.arc >= now - 1e-9) & (rollout.arc <= end + 1e-9))
+        base = dict(plan_id=motion.id, time=t, stage=stage, ik_error=rollout.ik_error, configurations=len(indices))
+        if len(indices) == 0:
+            return CheckStatus(code=CheckCode.FREE, text="nothing left to check", **base)
+        result = check_joint_path(stage_info.checker, rollout.q[indices])
+        if result.collision_free:
+            return CheckStatus(code=CheckCode.FREE, text=f"the rest of the motion ({len(indices)} configurations) stays "
+                               f"free in {stage_info.label}", **base)
+        colliding = indices[result.colliding_indices]
+        first = int(colliding[0])
+        return CheckStatus(
+            code=CheckCode.REMAINING_COLLIDES, colliding_positions=rollout.tool_W[colliding],
+            first_collision_arc=float(rollout.arc[first]), first_collision_time=float(rollout.times[first]),
+            text=(f"{stage_info.label} from {stage_info.start:.2f} s on: the rest of the motion would collide "
+                  f"({result.first_collision}) {rollout.arc[first] - now:.3f} m further along the path"), **base)
+
+    def _calc_status(self, context, output):
+        output.set_value(self.state(context).status)
+
+    def _calc_history(self, context, output):
+        output.set_value(self.state(context).history)

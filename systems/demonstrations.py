@@ -21,7 +21,7 @@ File format (UTF-8 text, one sample per line)::
   ``x y z`` the tool position in metres. Rows of one demonstration are contiguous and in
   time order.
 
-This module does not import pydrake: poses are 4x4 homogeneous matrices.
+Poses are ``RigidTransform`` s (``X_WB``: the base B in the world W).
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ import pathlib
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform
 
 __all__ = ["Demonstrations", "save_demonstrations", "load_demonstrations", "pose_from_xyz_quaternion"]
 
@@ -37,45 +39,22 @@ FORMAT_LINE = "# fml_drake demonstrations, format 1"
 FRAMES = ("base", "world")
 
 
-def pose_from_xyz_quaternion(values) -> np.ndarray:
-    """4x4 pose from ``x y z qw qx qy qz`` (the quaternion is normalised)."""
+def pose_from_xyz_quaternion(values) -> RigidTransform:
+    """The pose ``x y z qw qx qy qz`` (metres, a quaternion that is normalised here)."""
     values = np.asarray(values, dtype=float).reshape(-1)
     if values.shape != (7,):
         raise ValueError(f"X_WB needs 7 numbers 'x y z qw qx qy qz', got {values.size}")
-    w, x, y, z = values[3:] / np.linalg.norm(values[3:])
-    R = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    X = np.eye(4)
-    X[:3, :3] = R
-    X[:3, 3] = values[:3]
-    return X
+    norm = np.linalg.norm(values[3:])
+    if not (np.isfinite(norm) and norm > 0):
+        raise ValueError(f"X_WB's quaternion must be finite and non-zero, got {values[3:].tolist()}")
+    return RigidTransform(Quaternion(values[3:] / norm), values[:3])
 
 
-def _xyz_quaternion(X: np.ndarray) -> np.ndarray:
-    R = X[:3, :3]
-    # Shepperd's method, branch on the largest diagonal term for accuracy
-    trace = np.trace(R)
-    if trace > 0:
-        s = 2.0 * np.sqrt(1.0 + trace)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = [0.0] * 4
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.asarray(q)
+def _xyz_quaternion(X: RigidTransform) -> np.ndarray:
+    q = X.rotation().ToQuaternion().wxyz()
     if q[0] < 0:
         q = -q
-    return np.concatenate([X[:3, 3], q])
+    return np.concatenate([X.translation(), q])
 
 
 @dataclass
@@ -86,13 +65,13 @@ class Demonstrations:
         paths: list of arrays, each (N_i, 3), metres, in ``frame``.
         times: list of arrays (N_i,) in seconds, or None where unknown.
         frame: ``"base"`` (robot base B) or ``"world"`` (W = grid frame).
-        X_WB: pose of B in W (4x4) or None.
+        X_WB: pose of B in W (RigidTransform) or None.
     """
 
     paths: list
     times: list = field(default_factory=list)
     frame: str = "base"
-    X_WB: np.ndarray | None = None
+    X_WB: RigidTransform | None = None
 
     def __post_init__(self):
         if self.frame not in FRAMES:
@@ -114,10 +93,8 @@ class Demonstrations:
         for i, (t, path) in enumerate(zip(self.times, paths)):
             if t is not None and len(t) != len(path):
                 raise ValueError(f"demonstration {i} has {len(path)} points but {len(t)} times")
-        if self.X_WB is not None:
-            self.X_WB = np.asarray(self.X_WB, dtype=float)
-            if self.X_WB.shape != (4, 4):
-                raise ValueError(f"X_WB must be a 4x4 pose, got shape {self.X_WB.shape}")
+        if self.X_WB is not None and not isinstance(self.X_WB, RigidTransform):
+            raise TypeError(f"X_WB must be a RigidTransform, got {type(self.X_WB).__name__}")
 
     def in_world(self) -> list:
         """The paths expressed in W (the planner's grid frame), each (N_i, 3)."""
@@ -125,7 +102,7 @@ class Demonstrations:
             return [p.copy() for p in self.paths]
         if self.X_WB is None:
             raise ValueError("these demonstrations are in the base frame and carry no X_WB; cannot map them to W")
-        R, p = self.X_WB[:3, :3], self.X_WB[:3, 3]
+        R, p = self.X_WB.rotation().matrix(), self.X_WB.translation()
         return [path @ R.T + p for path in self.paths]
 
 

@@ -1,425 +1,303 @@
 """``fml-drake loop``: record -> learn -> plan -> check -> execute -> playback, headless.
 
-1. **Teach** three (or the task's) demonstrations by simulated kinesthetic teaching in the
-   scene as taught (``late_*`` obstacles absent); they are saved to ``demonstrations.csv``.
-2. **Learn** them with FML on the paper's 150^3 workspace at 1 cm; the obstacles present at
-   teaching time are known to the learner, ``late_*`` obstacles are added afterwards (Eq. 7).
-3. **Plan** from the tool's home position to the goal and turn the path into joints with
-   differential IK (tool orientation held).
-4. **Check** the whole arm along the joint path. A colliding plan is never executed. If the
-   arm collides on the way, the tool positions where it collided, grown by
-   ``--region-radius``, are added to the planner's obstacles (Eq. 7) and it plans again. If
-   the arm collides *at the goal*, no tool path can help (six joints, six pose constraints):
-   the loop then looks for a tilted tool orientation whose goal configuration is free
-   (:func:`~fml_drake.systems.check.repair_goal_orientation`) and replans turning the tool to
-   it. Colliding regions never cover small balls round the start and the goal
-   (``KEEP_FREE_RADIUS``), and shrink near them, so they cannot wall in a free goal.
-   Before any of that, the joint path must follow the planned tool path: if differential
-   IK strays more than ``--max-ik-deviation`` from it (e.g. stuck at a joint limit or a
-   singularity), the plan is not executed; the tool positions it could not follow become
-   obstacles the same way and the loop plans again.
-   Up to ``--max-replans`` replans; otherwise the loop reports why it cannot.
-   A checked plan with κ below the threshold is then auto-learned (added to the experience).
-5. **Execute** the joint path on the simulated arm (PD + gravity feed-forward).
-6. **Playback**: ``loop.html`` (meshcat animation) and ``loop.rrd`` (rerun), plus
-   ``summary.json``.
+The stages of :mod:`fml_drake.systems.pipeline`, in order:
 
-The scenario's task file (``<scenario>.task.yaml`` beside it) gives the via-points of the
-demonstrations and the default goal; see ``fml_drake/models/scenarios/default.task.yaml``.
+1. **Scene**: the scenario (``models/scenarios/<name>.scenario.yaml``, or a file of your own)
+   becomes a workcell: plants, whole-arm checkers, occupancy grids. The goal is checked to lie in
+   the workspace and in the arm's reach before anything slow runs.
+2. **Teach** the task's demonstrations by simulated kinesthetic teaching in the scene as taught
+   (``late_*`` obstacles absent), or read them from ``--demonstrations FILE``; they are saved to
+   ``demonstrations.csv``.
+3. **Learn** them with FML on the paper's 150^3 workspace at 1 cm; obstacles present while
+   teaching are known to the learner, ``late_*`` obstacles enter the map when they appear (Eq. 7).
+4. **Plan, check, execute** in one station simulation (:mod:`fml_drake.systems.station`): the
+   planner plans from the arm's start, the whole-arm check rolls differential IK out and checks
+   every link along the joint path before the motion is released; a colliding plan is replanned
+   with the colliding region added to the map, a colliding goal configuration with a tilted tool.
+   While the arm moves, an obstacle that appears across the rest of the motion (a ``late_*``
+   model with an appearance time, e.g. ``--scenario box_appears_mid_motion``) makes the station
+   stop the arm safely before it and replan from where it stopped; a goal change does the same.
+5. **Auto-learn**: the executed plan's query planned again with the learner's own κ rule.
+6. **Playback**: ``loop.html`` (meshcat animation), ``loop.rrd`` (rerun) and ``summary.json``
+   (status, every plan with the check's verdict, every stop and replan with its time, code and
+   reason, when each late obstacle appeared, the clearance after it, tracking, goal error).
 """
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import pathlib
+import sys
 import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["add_arguments", "run", "run_loop", "load_task", "LoopFailure", "KEEP_FREE_RADIUS", "MAX_IK_DEVIATION"]
-
-# m: no added obstacle cell lies within this distance of the start or the goal
-KEEP_FREE_RADIUS = 0.03
-# m: the largest distance allowed between the joint path's tool and the planned tool path
-# at the same instant (differential IK lags the target by ~1 mm when it follows)
-MAX_IK_DEVIATION = 0.005
+__all__ = ["LoopResult", "add_arguments", "format_summary", "run", "run_loop"]
 
 
-class LoopFailure(RuntimeError):
-    """The loop could not produce a collision-free plan; the message says why."""
+@dataclass
+class LoopResult:
+    """What ``run_loop`` did.
+
+    Attributes:
+        summary: the JSON record written to ``summary.json``.
+        workcell: the scenario's workcell. taught: the teaching (None for recorded demonstrations).
+        demonstrations: the Demonstrations used. learner: the learner as taught.
+        run: the :class:`~fml_drake.systems.pipeline.MotionRun`. learned: its auto-learning (or None).
+        files: output files by kind.
+    """
+
+    summary: dict
+    workcell: object
+    taught: object
+    demonstrations: object
+    learner: object
+    run: object
+    learned: object = None
+    files: dict = field(default_factory=dict)
 
 
-def load_task(scenario) -> dict:
-    """The task (demonstrations' via-points, goal) beside a scenario file."""
-    import yaml
+class _Stopwatch(dict):
+    """Wall time (s) per stage name."""
 
-    from fml_drake.models import scenario_path
+    @contextmanager
+    def __call__(self, name: str):
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self[name] = self.get(name, 0.0) + time.perf_counter() - started
 
-    path = scenario_path(scenario)
-    name = path.name[: -len(".dmd.yaml")] if path.name.endswith(".dmd.yaml") else path.stem
-    task_path = path.with_name(f"{name}.task.yaml")
-    if not task_path.is_file():
-        raise FileNotFoundError(
-            f"scenario {str(scenario)!r} has no task file {task_path.name} beside it "
-            "(it lists the demonstrations' via-points and the goal)"
-        )
-    task = yaml.safe_load(task_path.read_text(encoding="utf-8")) or {}
-    demos = task.get("demonstrations")
-    if not demos:
-        raise ValueError(f"{task_path}: 'demonstrations' must list at least one demonstration")
-    for i, demo in enumerate(demos):
-        via = np.asarray(demo.get("via_points", []), dtype=float)
-        if via.ndim != 2 or via.shape[1] != 3 or len(via) < 1:
-            raise ValueError(f"{task_path}: demonstration {i} needs 'via_points' as a list of [x, y, z]")
-    task["path"] = str(task_path)
-    return task
+
+def run_loop(scenario="default", goal=None, out_dir="loop_output", *, resolution: float | None = None, policy=None,
+             html: bool = True, rrd: bool = True, meshcat=None, demonstrations_file=None) -> LoopResult:
+    """Run the whole loop and write ``out_dir`` (created only once the inputs are accepted).
+
+    Args:
+        scenario: a shipped scenario name, a scenario file, or a Scenario.
+        goal: (3,) tool goal in W, metres (default: the task's goal).
+        out_dir: output directory.
+        resolution: grid cell size, m (default: the scenario's).
+        policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
+        html, rrd: write ``loop.html`` / ``loop.rrd``.
+        meshcat: a Meshcat for the HTML recording (default: start one on localhost).
+        demonstrations_file: a demonstrations CSV (see :mod:`fml_drake.systems.demonstrations`)
+            used instead of simulated teaching; base-frame data without ``X_WB`` are placed at
+            this scenario's base.
+
+    Raises:
+        FileNotFoundError, ValueError: a bad scenario, demonstrations file or goal (nothing written).
+        GoalOutOfReach: the arm cannot reach the goal (``summary.json`` says so).
+    """
+    from fml_drake.systems.kinematics import GoalOutOfReach, check_reach
+    from fml_drake.systems.pipeline import auto_learn, check_goal, learn, plan_checked_motion
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.station import make_workcell
+
+    timings = _Stopwatch()
+    total = time.perf_counter()
+    with timings("scene"):
+        scenario = load_scenario(scenario)
+        workcell = make_workcell(scenario, resolution=resolution)
+        goal = check_goal(workcell, scenario.task.goal if goal is None else goal)
+        recorded = None if demonstrations_file is None else _recorded_demonstrations(demonstrations_file, workcell)
+    out = pathlib.Path(out_dir)
+    try:
+        with timings("reach"):
+            check_reach(workcell.controller, workcell.scene.q_home, goal)
+    except GoalOutOfReach as error:
+        _write_summary(out, _rejected_summary(scenario, workcell, goal, error, timings))
+        raise
+    out.mkdir(parents=True, exist_ok=True)
+    taught, demonstrations = _teach(workcell, recorded, timings)
+    files = {"demonstrations": str(_save_demonstrations(out, demonstrations))}
+    with timings("learn"):
+        learner = learn(workcell, demonstrations)
+    meshcat, html_note = _meshcat(meshcat, html)
+    with timings("plan_check_execute"):
+        run = plan_checked_motion(workcell, learner, goal=goal, policy=policy, meshcat=meshcat)
+    with timings("auto_learn"):
+        learned = auto_learn(run)
+    with timings("playback"):
+        files.update(_playback(out, run, learned, learner, demonstrations, meshcat, rrd))
+    timings["total"] = time.perf_counter() - total
+    summary = _summary(scenario, workcell, demonstrations, taught, run, learned, timings, files, html_note)
+    files["summary"] = str(_write_summary(out, summary))
+    return LoopResult(summary=summary, workcell=workcell, taught=taught, demonstrations=demonstrations, learner=learner,
+                      run=run, learned=learned, files=files)
+
+
+def _recorded_demonstrations(path, workcell):
+    from fml_drake.systems.demonstrations import load_demonstrations
+
+    demonstrations = load_demonstrations(path)
+    if demonstrations.frame == "base" and demonstrations.X_WB is None:
+        demonstrations.X_WB = workcell.scene.X_WB
+    return demonstrations
+
+
+def _teach(workcell, recorded, timings):
+    from fml_drake.systems.teaching import teach_task
+
+    if recorded is not None:
+        return None, recorded
+    with timings("teach"):
+        taught = teach_task(workcell)
+    return taught, taught.demonstrations
+
+
+def _save_demonstrations(out, demonstrations):
+    from fml_drake.systems.demonstrations import save_demonstrations
+
+    return save_demonstrations(out / "demonstrations.csv", demonstrations)
+
+
+def _meshcat(meshcat, html: bool):
+    """The Meshcat to record into (None without HTML), and why HTML was skipped if it was."""
+    if not html:
+        return None, None
+    if meshcat is not None:
+        return meshcat, None
+    from pydrake.geometry import StartMeshcat
+
+    try:
+        return StartMeshcat(), None  # serves on localhost only; no browser is opened
+    except RuntimeError as error:  # e.g. DRAKE_ALLOW_NETWORK=none switches Meshcat off
+        return None, str(error)
+
+
+def _playback(out, run, learned, learner, demonstrations, meshcat, rrd: bool) -> dict:
+    from fml_drake.systems.playback import playback_of, write_playback
+
+    if run.execution is None or run.final_plan is None:
+        return {}
+    shown = learned.learner if learned is not None else learner
+    return write_playback(out, "loop", playback_of(run, shown, demonstrations.in_world()), meshcat=meshcat, rrd=rrd)
+
+
+def _late_obstacles(workcell) -> list:
+    return [{"model": name, "appears_at_s": at} for name, at in workcell.appearances.items()]
+
+
+def _summary(scenario, workcell, demonstrations, taught, run, learned, timings, files, html_note) -> dict:
+    from fml_drake.systems.pipeline import run_summary
+
+    demos_W = demonstrations.in_world()
+    summary = {
+        "scenario": scenario.name,
+        "grid": {"shape": list(workcell.grid.shape), "resolution_m": workcell.grid.resolution},
+        "demonstrations": {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
+                           "ends": [d[-1].tolist() for d in demos_W],
+                           "min_clearance_while_teaching_m": None if taught is None else taught.min_clearance},
+        "late_obstacles": _late_obstacles(workcell),
+        **run_summary(run, learned),
+        "wall_time_s": dict(timings),
+        "files": files,
+    }
+    if html_note:
+        summary["html_skipped"] = html_note
+    return summary
+
+
+def _rejected_summary(scenario, workcell, goal, error, timings) -> dict:
+    from fml_drake.systems.planner import MotionStatus
+
+    return {"scenario": scenario.name, "status": MotionStatus.GOAL_OUT_OF_REACH.value, "reached": False,
+            "reason": str(error), "goal": np.asarray(goal).tolist(), "late_obstacles": _late_obstacles(workcell),
+            "plans": [], "replans": [], "wall_time_s": dict(timings)}
+
+
+def _write_summary(out: pathlib.Path, summary: dict) -> pathlib.Path:
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "summary.json"
+    path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    return path
+
+
+# -- command line -------------------------------------------------------------------------------
+def _defaults(function) -> dict:
+    """A function's keyword defaults, so the command line and the function cannot drift apart."""
+    return {name: p.default for name, p in inspect.signature(function).parameters.items()
+            if p.default is not inspect.Parameter.empty}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="default", help="shipped scenario name or a *.dmd.yaml file (default: default)")
-    parser.add_argument("--goal", nargs=3, type=float, metavar=("X", "Y", "Z"), default=None,
+    from fml_drake.systems.planner import ReplanPolicy
+
+    loop, policy = _defaults(run_loop), ReplanPolicy()
+    parser.add_argument("--scenario", default=loop["scenario"],
+                        help=f"shipped scenario name or a *.scenario.yaml file (default: {loop['scenario']})")
+    parser.add_argument("--goal", nargs=3, type=float, metavar=("X", "Y", "Z"), default=loop["goal"],
                         help="goal of the tool in the world/grid frame, metres (default: the task's goal)")
-    parser.add_argument("--out", default="loop_output", help="directory for the playback files and summary.json")
-    parser.add_argument("--resolution", type=float, default=0.01, help="grid cell size in metres (default 0.01: 150^3 cells)")
-    parser.add_argument("--max-replans", type=int, default=3, help="replans after whole-arm collisions (default 3)")
-    parser.add_argument("--region-radius", type=float, default=0.06,
-                        help="radius (m) of the colliding region added around the tool per colliding configuration")
-    parser.add_argument("--max-ik-deviation", type=float, default=MAX_IK_DEVIATION,
+    parser.add_argument("--out", default=loop["out_dir"], help=f"output directory (default: {loop['out_dir']})")
+    parser.add_argument("--resolution", type=float, default=loop["resolution"],
+                        help="grid cell size in metres (default: the scenario's, 0.01 for the shipped ones: 150^3 cells)")
+    parser.add_argument("--max-replans", type=int, default=policy.max_replans,
+                        help=f"replans of one query after the check rejected a plan (default {policy.max_replans})")
+    parser.add_argument("--region-radius", type=float, default=policy.region_radius,
+                        help=f"radius (m) of the colliding region added round each colliding tool position "
+                             f"(default {policy.region_radius})")
+    parser.add_argument("--max-ik-deviation", type=float, default=policy.max_ik_deviation,
                         help="largest distance (m) of the joint path's tool from the planned tool path before a plan "
-                             f"is rejected (default {MAX_IK_DEVIATION})")
-    parser.add_argument("--demonstrations", default=None, metavar="FILE",
+                             f"is rejected (default {policy.max_ik_deviation})")
+    parser.add_argument("--demonstrations", default=loop["demonstrations_file"], metavar="FILE",
                         help="use recorded demonstrations (fml_drake CSV, e.g. from a real arm) instead of teaching")
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
 
 
 def run(args) -> int:
+    import dataclasses
     import logging
 
     import pydrake.common  # noqa: F401  (links Python's "drake" logger to Drake's C++ log)
 
+    from fml_drake.systems.planner import ReplanPolicy
+
     # Drake's informational lines (e.g. about context parallelism) would bury the summary
     logging.getLogger("drake").setLevel(logging.WARNING)
     try:
-        summary = run_loop(
-            scenario=args.scenario,
-            goal=args.goal,
-            out_dir=args.out,
-            resolution=args.resolution,
-            max_replans=args.max_replans,
-            region_radius=args.region_radius,
-            max_ik_deviation=args.max_ik_deviation,
-            demonstrations_file=args.demonstrations,
-            html=not args.no_html,
-            rrd=not args.no_rrd,
-        )
-    except (FileNotFoundError, ValueError) as error:
-        print(f"fml-drake loop: {error}")
+        policy = dataclasses.replace(ReplanPolicy(), max_replans=args.max_replans, region_radius=args.region_radius,
+                                     max_ik_deviation=args.max_ik_deviation)
+        result = run_loop(scenario=args.scenario, goal=args.goal, out_dir=args.out, resolution=args.resolution,
+                          policy=policy, demonstrations_file=args.demonstrations, html=not args.no_html,
+                          rrd=not args.no_rrd)
+    except (FileNotFoundError, ValueError) as error:  # GoalOutOfReach is a ValueError
+        print(f"fml-drake loop: {error}", file=sys.stderr)
         return 2
-    print(format_summary(summary))
-    return 0 if summary["executed"] else 1
+    print(format_summary(result.summary))
+    return 0 if result.summary["reached"] else 1
 
 
 def format_summary(summary: dict) -> str:
-    lines = [f"fml-drake loop on scenario '{summary['scenario']}'"]
-    lines.append(
-        f"  demonstrations: {summary['demonstrations']['count']} "
-        f"({', '.join(str(n) for n in summary['demonstrations']['points'])} points)"
-    )
+    lines = [f"fml-drake loop on scenario '{summary['scenario']}': {summary['status']}"]
+    lines.append(f"  demonstrations: {summary['demonstrations']['count']} "
+                 f"({', '.join(str(n) for n in summary['demonstrations']['points'])} points)")
+    for late in summary["late_obstacles"]:
+        lines.append(f"  {late['model']} appears at {late['appears_at_s']:.2f} s")
+    for plan in summary["plans"]:
+        check = plan.get("check", {})
+        lines.append(f"  plan {plan['id']} at {plan['created_at_s']:.2f} s ({plan['reason']}): kappa {plan['kappa']:.3f}, "
+                     f"check {check.get('code', '-')}")
+    for replan in summary["replans"]:
+        lines.append(f"  replan at {replan['time_s']:.2f} s [{replan['code']}]: {replan['text']}")
     if summary.get("kappa") is not None:
-        lines.append(f"  plan: kappa {summary['kappa']:.3f}, auto-learned {summary['auto_learned']}, "
-                     f"replans {summary['replans']}, collision-free {summary['collision_free']}")
-    if summary["executed"]:
+        lines.append(f"  executed plan: kappa {summary['kappa']:.3f}, auto-learned {summary['auto_learned']}")
+    if "execution" in summary:
         e = summary["execution"]
+        after = ", ".join(f"{k} {v * 1000:.1f} mm" for k, v in e["min_clearance_after_appearance_m"].items())
         lines.append(
             f"  execution: tracking error max {e['tracking_error_max_mm']:.3g} mm, mean {e['tracking_error_mean_mm']:.3g} mm, "
-            f"final {e['final_error_mm']:.3g} mm, goal error {e['goal_error_mm']:.3g} mm, "
-            f"deviation from the planned path {e['path_deviation_max_mm']:.3g} mm, "
-            f"min clearance {e['min_clearance_m'] * 1000:.1f} mm, duration {e['duration_s']:.2f} s"
-        )
-    else:
-        lines.append(f"  NOT executed: {summary['reason']}")
-    stages = ", ".join(f"{k} {v:.2f}" for k, v in summary["wall_time_s"].items())
-    lines.append(f"  wall time (s): {stages}")
+            f"goal error {e['goal_error_mm']:.3g} mm, deviation from the planned paths {e['path_deviation_max_mm']:.3g} mm, "
+            f"min clearance {e['min_clearance_m'] * 1000:.1f} mm{f' (after appearance: {after})' if after else ''}, "
+            f"collision-free at all {e['steps_checked']} steps: {e['collision_free_every_step']}, "
+            f"duration {e['duration_s']:.2f} s")
+    if not summary["reached"]:
+        lines.append(f"  NOT reached: {summary['reason']}")
+    lines.append("  wall time (s): " + ", ".join(f"{k} {v:.2f}" for k, v in summary["wall_time_s"].items()))
     lines.append(f"  files: {', '.join(summary['files'].values())}")
     return "\n".join(lines)
-
-
-def run_loop(
-    scenario="default",
-    goal=None,
-    out_dir="loop_output",
-    *,
-    resolution: float = 0.01,
-    max_replans: int = 3,
-    region_radius: float = 0.06,
-    max_ik_deviation: float = MAX_IK_DEVIATION,
-    html: bool = True,
-    rrd: bool = True,
-    meshcat=None,
-    task: dict | None = None,
-    learner_options: dict | None = None,
-    return_details: bool = False,
-    demonstrations_file=None,
-):
-    """Run the whole loop; returns the summary (also written to ``out_dir/summary.json``).
-
-    Args:
-        scenario: shipped scenario name or file.
-        goal: (3,) tool goal in W, metres (default: the task's ``goal``).
-        out_dir: output directory (created).
-        resolution: grid cell size, m.
-        max_replans: how many times a plan may be redone after a whole-arm collision.
-        region_radius: radius (m) of the colliding region per colliding configuration.
-        max_ik_deviation: a joint path whose tool strays further (m) from the planned tool
-            path is not executed (see the module's step 4).
-        html, rrd: write ``loop.html`` / ``loop.rrd``.
-        meshcat: a Meshcat to use for the HTML recording (default: start one on localhost).
-        task: a task dict overriding the scenario's task file.
-        learner_options: extra keyword arguments for FastMarchingLearner.
-        return_details: also return a dict with the learner, teaching results, every
-            planned motion (rejected and executed) and the execution result.
-        demonstrations_file: a demonstrations CSV (see
-            :mod:`fml_drake.systems.demonstrations`) used instead of simulated teaching;
-            base-frame data without ``X_WB`` are placed with this scenario's base pose.
-
-    Returns:
-        the summary dict, or ``(summary, details)`` with ``return_details``.
-    """
-    total_start = time.perf_counter()
-    timings: dict[str, float] = {}
-
-    def stage(name, started):
-        timings[name] = timings.get(name, 0.0) + time.perf_counter() - started
-
-    started = time.perf_counter()
-    from fml_drake import FastMarchingLearner, NoPathError
-    from pydrake.math import RotationMatrix
-
-    from fml_drake.systems.check import (
-        check_joint_path,
-        colliding_region,
-        describe_collision,
-        distance_to_polyline,
-        repair_goal_orientation,
-    )
-    from fml_drake.systems.demonstrations import save_demonstrations
-    from fml_drake.systems.execution import execute_joint_path, min_clearance
-    from fml_drake.systems.planner import plan_joint_path
-    from fml_drake.systems.scene import build_scene, make_collision_checker, obstacle_occupancy, workspace_grid
-    from fml_drake.systems.teaching import teach_many
-
-    stage("import", started)
-    out = pathlib.Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    task = load_task(scenario) if task is None else task
-    goal = np.asarray(task["goal"] if goal is None else goal, dtype=float).reshape(-1)
-    if goal.shape != (3,) or not np.all(np.isfinite(goal)):
-        raise ValueError(f"goal must be three finite numbers x y z (metres, W frame), got {goal.tolist()}")
-    grid = workspace_grid(resolution)
-    if not grid.contains(goal)[0]:
-        raise ValueError(f"goal {goal.tolist()} lies outside the workspace [{grid.lower.tolist()}, {grid.upper.tolist()}]")
-
-    # 1. teach (or read what was taught elsewhere)
-    started = time.perf_counter()
-    if demonstrations_file is None:
-        teaching, demonstrations = teach_many(scenario, task["demonstrations"], include_late=False)
-        times = [r.times for r in teaching]
-    else:
-        from fml_drake.systems.demonstrations import load_demonstrations
-
-        teaching, demonstrations = [], load_demonstrations(demonstrations_file)
-        if demonstrations.frame == "base" and demonstrations.X_WB is None:
-            demonstrations.X_WB = build_scene(scenario, include_late=False)[1].X_WB.GetAsMatrix4()
-        times = demonstrations.times
-    demos_W = demonstrations.in_world()
-    for i, demo in enumerate(demos_W):
-        grid.check_inside(demo, f"demonstration {i}")
-    files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", demonstrations))}
-    stage("teach", started)
-
-    # 2. obstacles and learning
-    started = time.perf_counter()
-    taught_obstacles = obstacle_occupancy(scenario, grid, include_late=False)
-    all_obstacles = obstacle_occupancy(scenario, grid, include_late=True)
-    stage("occupancy", started)
-    started = time.perf_counter()
-    options = dict(sat=0.25, aoi=5, kappa_threshold=0.6)
-    options.update(learner_options or {})
-    learner = FastMarchingLearner(grid, obstacles=taught_obstacles, **options)
-    learner.learn(demos_W, times=times)
-    late = all_obstacles & ~taught_obstacles
-    if late.any():
-        learner.add_obstacles(late)
-    stage("learn", started)
-
-    # 3-4. plan, IK, whole-arm check, replan
-    diagram, scene = build_scene(scenario, include_late=True)
-    checker, checker_scene = make_collision_checker(scenario, include_late=True)
-    teaching_clearance = None
-    if teaching:
-        started = time.perf_counter()
-        teaching_checker, _ = make_collision_checker(scenario, include_late=False)
-        # did the taught arm itself stay clear of the scene as it was while teaching?
-        teaching_clearance = min(min_clearance(teaching_checker, r.q_trace[::20]) for r in teaching)
-        del teaching_checker
-        stage("check", started)
-    q_start = scene.q_home
-    context = scene.plant.CreateDefaultContext()
-    scene.plant.SetPositions(context, scene.robot, q_start)
-    start = scene.tool_frame.CalcPoseInWorld(context).translation()
-    attempts, rejected_paths, motions = [], [], []
-    motion, reason, R_WE_goal = None, "", None
-    if not checker.CheckConfigCollisionFree(q_start):
-        reason = f"the start configuration collides ({describe_collision(checker, q_start)})"
-        max_replans = -1  # nothing to plan from
-    for attempt in range(max_replans + 1):
-        started = time.perf_counter()
-        try:
-            candidate = plan_joint_path(learner, scene.plant, scene.robot, scene.tool_frame, q_start, goal,
-                                        auto_learn=False, R_WE_goal=R_WE_goal)
-        except (ValueError, NoPathError) as error:
-            stage("plan_ik", started)
-            reason = f"no plan after {attempt} replan(s): {error}" if attempt else f"no plan: {error}"
-            break
-        stage("plan_ik", started)
-        motions.append(candidate)
-        started = time.perf_counter()
-        check = check_joint_path(checker, candidate.q)
-        stage("check", started)
-        ik_followed = bool(candidate.ik_error <= max_ik_deviation)
-        attempts.append({
-            "kappa": candidate.plan.kappa,
-            "path_points": int(len(candidate.waypoints)),
-            "ik_error_mm": candidate.ik_error * 1000,
-            "ik_followed_path": ik_followed,
-            "collision_free": check.collision_free,
-            "colliding_samples": int(len(check.colliding_indices)),
-            "goal_configuration_collides": check.goal_collides,
-            "first_collision": check.first_collision,
-            "tool_tilt_at_goal_rad": float((RotationMatrix(candidate.R_WE).inverse()
-                                            @ RotationMatrix(candidate.R_WE_goal)).ToAngleAxis().angle()),
-        })
-        if not ik_followed:
-            rejected_paths.append(candidate.waypoints)
-            deviation = np.linalg.norm(candidate.tool_W - candidate.desired_W, axis=1)
-            strayed = candidate.desired_W[deviation > max_ik_deviation]
-            reason = (f"differential IK did not follow the planned tool path (deviation up to "
-                      f"{candidate.ik_error * 1000:.1f} mm, allowed {max_ik_deviation * 1000:.1f} mm, first at "
-                      f"{np.round(strayed[0], 3).tolist()} m)")
-            region = colliding_region(grid, strayed, region_radius, keep_free=np.vstack([start, goal]),
-                                      keep_free_radius=KEEP_FREE_RADIUS)
-            if not region.any():
-                reason += "; it strays next to the start or the goal, where no tool path can avoid it"
-                break
-            if attempt == max_replans:
-                reason += f", after {max_replans} replans"
-            learner.add_obstacles(region)
-            continue
-        if check.collision_free:
-            motion = candidate
-            break
-        rejected_paths.append(candidate.waypoints)
-        reason = f"whole-arm collision not resolved after {max_replans} replans ({check.first_collision})"
-        if check.goal_collides:
-            started = time.perf_counter()
-            repair = repair_goal_orientation(checker, checker_scene.tool_frame, candidate.q[-1], goal, candidate.R_WE)
-            stage("check", started)
-            if repair is None:
-                reason = (f"the arm collides at the goal configuration ({describe_collision(checker, candidate.q[-1])}) "
-                          "and no tilted "
-                          "tool orientation up to 1 rad frees it; a tool path alone cannot change the arm's "
-                          "configuration at the goal")
-                break
-            attempts[-1]["repair"] = f"tool tilted {repair.tilt:.2f} rad at the goal (clearance {repair.clearance * 1000:.1f} mm)"
-            R_WE_goal = RotationMatrix(repair.R_WE_goal)
-            continue
-        # the start and the goal themselves must stay free, and reachable, for the planner
-        region = colliding_region(grid, candidate.tool_W[check.colliding_indices], region_radius,
-                                  keep_free=np.vstack([start, goal]), keep_free_radius=KEEP_FREE_RADIUS)
-        learner.add_obstacles(region)
-
-    summary = {
-        "scenario": str(scenario),
-        "goal": goal.tolist(),
-        "grid": {"shape": list(grid.shape), "resolution_m": grid.resolution},
-        "demonstrations": {
-            "count": len(demos_W),
-            "points": [int(len(d)) for d in demos_W],
-            "ends": [d[-1].tolist() for d in demos_W],
-            "min_clearance_while_teaching_m": teaching_clearance,
-        },
-        "attempts": attempts,
-        "replans": max(len(attempts) - 1, 0),
-        "collision_free": motion is not None,
-        "kappa": attempts[-1]["kappa"] if attempts else None,
-        "auto_learned": False,
-        "executed": False,
-        "reason": "" if motion is not None else reason,
-        "wall_time_s": timings,
-        "files": files,
-    }
-    execution = None
-    if motion is not None:
-        if motion.plan.kappa < learner.kappa_threshold:
-            learner.add_path(motion.waypoints, auto_learned=True)
-            summary["auto_learned"] = True
-        # 5. execute (recorded in meshcat)
-        started = time.perf_counter()
-        if html and meshcat is None:
-            from pydrake.geometry import StartMeshcat
-
-            try:
-                meshcat = StartMeshcat()  # serves on localhost only; no browser is opened
-            except RuntimeError as error:  # e.g. DRAKE_ALLOW_NETWORK=none switches Meshcat off
-                html = False
-                summary["html_skipped"] = str(error)
-        lines = {f"demonstration_{i}": (d, (0.12, 0.47, 0.71, 1.0)) for i, d in enumerate(demos_W)}
-        lines["planned_path"] = (motion.waypoints, (1.0, 0.5, 0.05, 1.0))
-        execution = execute_joint_path(
-            scenario, motion.times, motion.q, goal=goal, include_late=True, checker=checker,
-            meshcat=meshcat if html else None, recording_path_lines=lines,
-        )
-        stage("execute", started)
-        summary["executed"] = True
-        summary["execution"] = {
-            "tracking_error_max_mm": execution.tracking_error_max * 1000,
-            "tracking_error_mean_mm": execution.tracking_error_mean * 1000,
-            "final_error_mm": execution.final_error * 1000,
-            "goal_error_mm": execution.goal_error * 1000,
-            "min_clearance_m": execution.min_clearance,
-            "duration_s": execution.duration,
-            "ik_error_mm": motion.ik_error * 1000,
-            # executed tool against the planned tool path itself (adds the IK's lag)
-            "path_deviation_max_mm": float(distance_to_polyline(execution.tool_W, motion.waypoints).max() * 1000),
-            "path_length_m": float(motion.plan.length),
-        }
-        # 6. playback
-        if html:
-            from fml_drake.systems.playback import save_meshcat_html
-
-            started = time.perf_counter()
-            files["html"] = str(save_meshcat_html(meshcat, out / "loop.html"))
-            stage("playback_html", started)
-        if rrd:
-            from fml_drake.systems.playback import arm_chain, write_rerun_recording
-
-            started = time.perf_counter()
-            arm_times, arm_points = arm_chain(scene, execution.times, execution.q)
-            files["rrd"] = str(write_rerun_recording(
-                out / "loop.rrd", grid=grid, velocity_map=learner.velocity_map, demonstrations_W=demos_W,
-                planned_path_W=motion.waypoints, executed_times=execution.times, executed_tool_W=execution.tool_W,
-                joint_times=execution.times, q=execution.q, q_desired=execution.q_desired, goal_W=goal,
-                obstacles=learner.obstacles, rejected_paths_W=rejected_paths,
-                arm_times=arm_times, arm_points_W=arm_points,
-            ))
-            stage("playback_rrd", started)
-    timings["total"] = time.perf_counter() - total_start
-    files["summary"] = str(out / "summary.json")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
-    if return_details:
-        details = {"learner": learner, "teaching": teaching, "motions": motions, "executed_motion": motion,
-                   "execution": execution, "grid": grid}
-        return summary, details
-    return summary

@@ -1,37 +1,130 @@
-"""The FML planner as a Drake system, and differential IK from its pose output to joints.
+"""The FML planner as a Drake system: it plans, waits for the whole-arm check, moves, stops, replans.
 
-Tool orientation: **held** by default. The planner outputs the tool position along the
-planned path with one fixed orientation ``R_WE`` (the tool's orientation when the plan
-starts), so the arm carries the tool without turning it, as the demonstrations did (the
-virtual hand held the grip's orientation too). Optionally a different goal orientation
-``R_WE_goal`` is reached by interpolating (slerp) over the motion's time; the loop uses this
-only when the arm's configuration at the goal collides with the orientation held, since no
-tool path can change that configuration.
+Every quantity the planner decides with lives in its Context (one abstract state, a frozen
+:class:`PlannerState`): the current motion, the pose held between motions, the colliding
+regions added to the map (Eq. 7), the history of plans and replans. The learner given at
+construction is never changed: each plan is made on a fresh copy of it with the obstacles
+known at that time (the ``late_*`` obstacles that have appeared, and the colliding regions),
+so a plan is a function of the context alone and two simulations from the same context give
+the same plans bit for bit.
 
-Timing: the path is time-parametrised with speed ``max_speed * F`` (F the learned velocity
-map, so the arm is fast along the demonstrations and slow where it explores), limited by a
-constant acceleration ``max_acceleration`` from rest at the start and to rest at the goal.
+Tool orientation: **held**. A motion carries the tool along the planned path with the
+orientation it had when the motion started, or turns it (slerp, by arc length) to a goal
+orientation ``R_WE_goal`` when the arm can only reach the goal, or only reach it collision-free,
+with a tilted tool. Timing: speed ``max_speed * F`` (fast along the demonstrations, slow where
+the path explores), limited by a constant acceleration from rest at the start and to rest at
+the goal.
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import enum
+import functools
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import (
-    DifferentialInverseKinematicsIntegrator,
-    DifferentialInverseKinematicsParameters,
-)
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from fml_drake.paths import interpolate, time_parametrize
 
-__all__ = ["FmlPlanner", "ToolPosition", "PlannedMotion", "plan_joint_path", "path_times"]
+__all__ = [
+    "FmlPlanner",
+    "Immutable",
+    "Motion",
+    "MotionKind",
+    "MotionStatus",
+    "PlannerPhase",
+    "PlannerReport",
+    "PlannerState",
+    "Replan",
+    "ReplanPolicy",
+    "ReplanReason",
+    "learner_with_obstacles",
+    "path_times",
+]
+
+
+@dataclass(frozen=True)
+class ReplanPolicy:
+    """The constants of the checked-motion pipeline, in one place (the loop and the experiments share them).
+
+    Attributes:
+        max_replans: plans redone for one query after the check rejected one.
+        region_radius: m, ball round each colliding tool position added to the map (Eq. 7).
+        keep_free_radius: m, no added cell lies this close to a plan's start or goal (and balls
+            near them shrink, so a region cannot wall a free goal in).
+        max_ik_deviation: m, a joint path whose tool strays further from the planned tool path
+            at the same instant is not released (differential IK lags ~1 mm when it follows).
+        stop_margin: m of tool path kept between a safe stop and the first predicted collision.
+        emergency_deceleration: m/s^2, the hardest stop allowed when the normal one would not
+            end before the collision.
+        start_branches: arm configurations tried at a start given as a tool position.
+        check_period: s between the planner's and the check's updates.
+        rollout_settle: s of differential IK rolled out after a motion's end (the check covers
+            the arm coming to rest at the goal).
+    """
+
+    max_replans: int = 3
+    region_radius: float = 0.03
+    keep_free_radius: float = 0.02
+    max_ik_deviation: float = 0.005
+    stop_margin: float = 0.02
+    emergency_deceleration: float = 2.0
+    start_branches: int = 5
+    check_period: float = 0.01
+    rollout_settle: float = 0.1
+
+    def __post_init__(self):
+        for name in ("region_radius", "keep_free_radius", "max_ik_deviation", "stop_margin",
+                     "emergency_deceleration", "check_period", "rollout_settle"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"ReplanPolicy.{name} must be a finite number >= 0, got {value}")
+        if int(self.max_replans) < 0 or int(self.start_branches) < 1 or not self.check_period > 0:
+            raise ValueError("ReplanPolicy needs max_replans >= 0, start_branches >= 1 and check_period > 0")
+
+
+class MotionKind(enum.Enum):
+    PLAN = "plan"  # a path planned by FML
+    STOP = "stop"  # the current motion brought to rest along its own path
+
+
+class ReplanReason(enum.Enum):
+    """Why a plan was made (the code written to summary.json beside a sentence)."""
+
+    FIRST_PLAN = "first_plan"
+    PATH_COLLIDES = "path_collides"
+    GOAL_CONFIGURATION_COLLIDES = "goal_configuration_collides"
+    IK_STRAYS = "ik_strays"
+    OBSTACLE_APPEARED = "obstacle_appeared"
+    GOAL_MOVED = "goal_moved"
+
+
+class PlannerPhase(enum.Enum):
+    IDLE = "idle"  # no goal yet
+    CHECKING = "checking"  # a plan waits for the whole-arm check; the pose is held
+    MOVING = "moving"
+    STOPPING = "stopping"  # braking along the current path; a replan follows
+    ARRIVED = "arrived"
+    FAILED = "failed"
+
+
+class MotionStatus(enum.Enum):
+    """How a checked motion ended (one enum for the planner, the pipeline and the reports)."""
+
+    REACHED = "reached"
+    NO_PLAN = "no_plan"
+    START_COLLIDES = "start_collides"
+    GOAL_CONFIGURATION_COLLIDES = "goal_configuration_collides"
+    COLLISION_UNRESOLVED = "collision_unresolved"
+    IK_STRAYS = "ik_strays"
+    GOAL_OUT_OF_REACH = "goal_out_of_reach"
+    TIMED_OUT = "timed_out"
 
 
 def path_times(learner, path: np.ndarray, *, max_speed: float, max_acceleration: float, min_speed: float = 0.004):
@@ -48,10 +141,178 @@ def path_times(learner, path: np.ndarray, *, max_speed: float, max_acceleration:
         raise ValueError(f"max_speed and max_acceleration must be positive, got {max_speed}, {max_acceleration}")
     grid = learner.grid
     F = interpolate(np.asarray(learner.velocity_map), grid.to_index(grid.check_inside(path, "path")))
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    s = _arc_length(path)
     ramp = np.sqrt(2 * max_acceleration * np.minimum(s, s[-1] - s))
     speeds = np.maximum(np.minimum(max_speed * np.clip(F, 0.0, 1.0), ramp), min_speed)
     return time_parametrize(path, speeds)
+
+
+def _arc_length(path) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+
+
+class Immutable:
+    """Mixin for the frozen dataclasses kept in a Context's abstract state.
+
+    Drake copies a system's abstract state (``copy.deepcopy`` for Python values) before every
+    unrestricted update, 100 times a second here; these values never change after
+    construction (frozen, their arrays read-only), so a copy may be the value itself.
+    """
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def __copy__(self):
+        return self
+
+
+def _frozen_array(value, dtype=float) -> np.ndarray:
+    array = np.array(value, dtype=dtype)
+    array.flags.writeable = False
+    return array
+
+
+def learner_with_obstacles(learner, masks):
+    """A copy of ``learner`` with the obstacle ``masks`` added (Eq. 7); ``learner`` itself is untouched."""
+    working = copy.deepcopy(learner)
+    masks = [m for m in masks if m is not None and np.any(m)]
+    if masks:
+        working.add_obstacles(np.logical_or.reduce(masks))
+    return working
+
+
+@dataclass(frozen=True)
+class Motion(Immutable):
+    """A timed tool path: what the planner asks the arm to do.
+
+    Attributes:
+        id: 0, 1, ... in the order the planner made them.
+        kind: a planned path, or a stop along the motion ``parent``.
+        reason: why it was made.
+        waypoints: (M, 3) tool positions in W, m. times: (M,) s from the release.
+        R_WE: tool orientation at the start; R_WE_goal: at the end (None: R_WE held).
+        goal: (3,) the goal of the query.
+        created_at: simulated time it was made; released_at: when the arm began it (None
+            while it waits for the check).
+        plan: the core's PlanResult (PLAN motions).
+        parent: the motion a STOP stops. root: the PLAN whose path (and rollout) it follows.
+        arc_offset: m of the root's path before the first waypoint (0 for a PLAN).
+        regions: colliding regions in the map it was planned on.
+        text: one sentence on why it was made.
+    """
+
+    id: int
+    kind: MotionKind
+    reason: ReplanReason
+    waypoints: np.ndarray
+    times: np.ndarray
+    R_WE: RotationMatrix
+    R_WE_goal: RotationMatrix | None
+    goal: np.ndarray
+    created_at: float
+    released_at: float | None = None
+    plan: object = None
+    parent: int | None = None
+    root: int = 0
+    arc_offset: float = 0.0
+    regions: int = 0
+    text: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "waypoints", _frozen_array(self.waypoints))
+        object.__setattr__(self, "times", _frozen_array(self.times))
+        object.__setattr__(self, "goal", _frozen_array(self.goal))
+
+    @functools.cached_property
+    def arc(self) -> np.ndarray:
+        """(M,) arc length at each waypoint, m."""
+        return _arc_length(self.waypoints)
+
+    @functools.cached_property
+    def length(self) -> float:
+        return float(self.arc[-1])
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def arc_at(self, tau: float) -> float:
+        """Arc length (m, along this motion) reached ``tau`` s after the release."""
+        return float(np.interp(tau, self.times, self.arc))
+
+    def speed_at(self, tau: float) -> float:
+        """Tool speed (m/s) ``tau`` s after the release (0 once ended)."""
+        if len(self.times) < 2 or tau >= self.times[-1]:
+            return 0.0
+        j = int(np.clip(np.searchsorted(self.times, tau, side="right") - 1, 0, len(self.times) - 2))
+        step = self.times[j + 1] - self.times[j]
+        return float((self.arc[j + 1] - self.arc[j]) / step) if step > 0 else 0.0
+
+    def orientation_at_arc(self, s: float) -> RotationMatrix:
+        if self.R_WE_goal is None or self.length <= 0:
+            return self.R_WE
+        turn = (self.R_WE.inverse() @ self.R_WE_goal).ToAngleAxis()
+        fraction = float(np.clip(s / self.length, 0.0, 1.0))
+        return self.R_WE @ RotationMatrix(AngleAxis(fraction * turn.angle(), turn.axis()))
+
+    def position_at_arc(self, s: float) -> np.ndarray:
+        return np.array([np.interp(s, self.arc, self.waypoints[:, a]) for a in range(3)])
+
+    def pose_at(self, tau: float) -> RigidTransform:
+        """The commanded tool pose ``tau`` s after the release (the end pose afterwards)."""
+        position = np.array([np.interp(tau, self.times, self.waypoints[:, a]) for a in range(3)])
+        return RigidTransform(self.orientation_at_arc(self.arc_at(tau)), position)
+
+    @property
+    def end_pose(self) -> RigidTransform:
+        return self.pose_at(self.duration)
+
+
+@dataclass(frozen=True)
+class Replan(Immutable):
+    """A plan made while running: when, why (``reason`` code and a sentence), which motion."""
+
+    time: float
+    reason: ReplanReason
+    text: str
+    motion_id: int
+
+
+@dataclass(frozen=True)
+class PlannerState(Immutable):
+    """Everything the planner decides with (its one abstract state)."""
+
+    phase: PlannerPhase = PlannerPhase.IDLE
+    goal: np.ndarray | None = None
+    motion: Motion | None = None
+    hold: RigidTransform | None = None
+    R_WE_goal: RotationMatrix | None = None
+    regions: tuple = ()
+    plans: tuple = ()
+    replans: tuple = ()
+    attempts: int = 0
+    pending: Replan | None = None
+    status: MotionStatus | None = None
+    status_text: str = ""
+    arrived_at: float | None = None
+
+
+@dataclass(frozen=True)
+class PlannerReport(Immutable):
+    """The ``plan_history`` output: every motion made, every replan, how it stands."""
+
+    phase: PlannerPhase
+    status: MotionStatus | None
+    status_text: str
+    plans: tuple
+    replans: tuple
+    regions: tuple
+    arrived_at: float | None
+
+    @property
+    def released(self) -> list:
+        """The motions the arm executed (in part, for stopped ones), in order."""
+        return [m for m in self.plans if m.released_at is not None]
 
 
 class FmlPlanner(LeafSystem):
@@ -61,77 +322,54 @@ class FmlPlanner(LeafSystem):
         name: FmlPlanner
         input_ports:
         - goal_position
-        - tool_position (or robot_state)
+        - robot_state (or tool_position)
+        - check_status (optional)
         output_ports:
-        - waypoints
         - X_WE_desired
         - plan
+        - plan_history
 
-    Plans with a FastMarchingLearner whenever the goal changes; outputs the path and the
-    desired tool pose over time.
+    Plans with a FastMarchingLearner whenever the goal changes and releases each plan once the
+    whole-arm check has passed it (see :class:`~fml_drake.systems.check.WholeArmCheck`).
 
-    Every ``check_period`` seconds (and at initialization) the ``goal_position`` input (W,
-    metres) is compared with the goal of the current plan; if it moved by more than
-    ``goal_tolerance`` (or there is no plan yet) the learner plans from the current
-    ``tool_position`` input to the new goal, and the motion restarts at that time. Given
-    ``plant``, ``robot`` and ``tool_frame``, the second input is ``robot_state`` instead (the
-    robot's positions then velocities, as the plant's state output gives them) and the tool
-    position is computed from it.
+    Every ``policy.check_period`` seconds (and at initialization) the planner compares the
+    ``goal_position`` input (W, m) with its goal. A new goal is planned for from the current
+    tool position (read from ``robot_state``, the robot's positions then velocities, or from
+    ``tool_position`` without a plant); while the arm moves, it first stops along its path. If
+    ``check_status`` is connected, a new plan is only released when the check reports it free;
+    a colliding one adds the colliding region to the map (Eq. 7) and is planned again, a
+    colliding goal configuration is planned again with the tilted tool the check found, and a
+    released motion whose remaining part the check finds colliding with the scene as it is
+    now (an obstacle appeared) is stopped safely before the collision and replanned from where
+    the arm stopped. Unconnected, plans are released at once.
 
-    ``waypoints`` is the planned path, an array (M, 3) in W. ``X_WE_desired`` is a
-    ``RigidTransform``: the path point reached at the current time (linear between
-    waypoints) with the held orientation ``R_WE``; a C++ system such as
-    ``DifferentialInverseKinematicsIntegrator`` can read it. ``plan`` is the core's
-    :class:`~fml_drake.PlanResult` (None before the first plan). If planning fails the
-    error is kept in :attr:`last_error` and the pose holds at the tool position.
+    ``X_WE_desired`` is the commanded tool pose (``RigidTransform``, readable by C++ systems):
+    the released motion's pose at the current time, or the held pose. ``plan`` is the current
+    :class:`Motion` (None before the first plan); ``plan_history`` a :class:`PlannerReport`.
 
     Args:
-        learner: a FastMarchingLearner with its demonstrations learned.
-        R_WE: orientation to hold (RotationMatrix); None holds the orientation given by
-            ``initial_pose`` or, without it, the identity.
-        R_WE_goal: optional orientation at the goal; the pose turns from ``R_WE`` to it
-            (slerp) over each motion's duration. None keeps ``R_WE`` throughout.
-        initial_pose: the tool pose before any plan (RigidTransform, optional).
-        max_speed: tool speed in m/s where F = 1.
-        max_acceleration: tool acceleration from and to rest, m/s^2.
-        auto_learn: passed to ``learner.plan`` (None: the learner's own setting).
-        check_period: seconds between goal checks.
-        goal_tolerance: metres the goal must move to trigger a replan.
-        plant, robot, tool_frame: optional; read the start from ``robot_state`` instead.
+        learner: a FastMarchingLearner with its demonstrations learned (never modified).
+        initial_pose: the tool pose held before the first plan (RigidTransform; default: the
+            pose at the robot state at initialization, or the identity at the origin).
+        R_WE_goal: tool orientation at the first goal (None: the held orientation).
+        max_speed, max_acceleration: tool speed where F = 1 (m/s) and acceleration (m/s^2).
+        policy: the :class:`ReplanPolicy`.
+        obstacle_schedule: ``(appears_at, name, mask)`` triples: obstacle cells (bool arrays of
+            the learner's grid) that enter the map from ``appears_at`` s on.
+        goal_tolerance: metres the goal must move to count as a new goal.
+        plant, robot, tool_frame: optional; read the start from ``robot_state``.
     """
 
-    def __init__(
-        self,
-        *,
-        learner,
-        R_WE: RotationMatrix | None = None,
-        R_WE_goal: RotationMatrix | None = None,
-        initial_pose: RigidTransform | None = None,
-        max_speed: float = 0.12,
-        max_acceleration: float = 0.25,
-        auto_learn: bool | None = None,
-        check_period: float = 0.01,
-        goal_tolerance: float = 1e-6,
-        plant=None,
-        robot=None,
-        tool_frame=None,
-    ):
+    def __init__(self, *, learner, initial_pose: RigidTransform | None = None, R_WE_goal=None,
+                 max_speed: float = 0.12, max_acceleration: float = 0.25, policy: ReplanPolicy | None = None,
+                 obstacle_schedule=(), goal_tolerance: float = 1e-6, plant=None, robot=None, tool_frame=None):
         super().__init__()
         self.learner = learner
-        if R_WE is None:
-            R_WE = initial_pose.rotation() if initial_pose is not None else RotationMatrix()
-        self._R_WE = RotationMatrix(R_WE)
-        self._turn = None
-        if R_WE_goal is not None:
-            turn = (self._R_WE.inverse() @ RotationMatrix(R_WE_goal)).ToAngleAxis()
-            self._turn = (turn.angle(), turn.axis())
-        self._initial_position = None if initial_pose is None else np.asarray(initial_pose.translation())
-        self._max_speed = float(max_speed)
-        self._max_acceleration = float(max_acceleration)
-        self._auto_learn = auto_learn
+        self.policy = ReplanPolicy() if policy is None else policy
+        self._max_speed, self._max_acceleration = float(max_speed), float(max_acceleration)
+        self._schedule = tuple(sorted(obstacle_schedule, key=lambda item: item[0]))
         self._goal_tolerance = float(goal_tolerance)
-        self.last_error = None
-        self.plans = []  # every PlanResult produced, in order
+        self._R_WE_goal = None if R_WE_goal is None else RotationMatrix(R_WE_goal)
         self._goal_port = self.DeclareVectorInputPort("goal_position", BasicVector(3))
         self._fk = None
         if plant is not None:
@@ -142,247 +380,217 @@ class FmlPlanner(LeafSystem):
             self._tool_port = self.DeclareVectorInputPort("robot_state", BasicVector(size))
         else:
             self._tool_port = self.DeclareVectorInputPort("tool_position", BasicVector(3))
-        empty = {"goal": None, "waypoints": np.zeros((0, 3)), "times": np.zeros(0), "t0": 0.0, "result": None}
-        self._plan_index = self.DeclareAbstractState(AbstractValue.Make(empty))
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._maybe_replan)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(check_period, 0.0, self._maybe_replan)
-        state_only = {self.abstract_state_ticket(self._plan_index), self.time_ticket()}
-        self.DeclareAbstractOutputPort(
-            "waypoints",
-            lambda: AbstractValue.Make(np.zeros((0, 3))),
-            self._calc_waypoints,
-            prerequisites_of_calc={self.abstract_state_ticket(self._plan_index)},
-        )
-        self.DeclareAbstractOutputPort(
-            "X_WE_desired", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose, prerequisites_of_calc=state_only
-        )
-        self.DeclareAbstractOutputPort(
-            "plan",
-            lambda: AbstractValue.Make(object()),
-            self._calc_plan,
-            prerequisites_of_calc={self.abstract_state_ticket(self._plan_index)},
-        )
+        self._check_port = self.DeclareAbstractInputPort("check_status", AbstractValue.Make(None))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(PlannerState(hold=initial_pose)))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.policy.check_period, 0.0, self._update)
+        ticket = {self.abstract_state_ticket(self._state_index)}
+        self.DeclareAbstractOutputPort("X_WE_desired", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose,
+                                       prerequisites_of_calc=ticket | {self.time_ticket()})
+        self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(None), self._calc_plan,
+                                       prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort("plan_history", lambda: AbstractValue.Make(None), self._calc_history,
+                                       prerequisites_of_calc=ticket)
 
-    # -- events ---------------------------------------------------------------------------
-    def _maybe_replan(self, context, state):
-        plan = context.get_abstract_state(self._plan_index).get_value()
-        goal = np.asarray(self._goal_port.Eval(context), dtype=float).copy()
-        if plan["goal"] is not None and np.linalg.norm(goal - plan["goal"]) <= self._goal_tolerance:
-            return EventStatus.DidNothing()
-        start = self._current_tool_position(context)
-        new_plan = dict(plan, goal=goal)
-        try:
-            result = self.learner.plan(start, goal, auto_learn=self._auto_learn)
-        except Exception as error:  # keep the simulation alive; the caller reads last_error
-            self.last_error = error
-            new_plan.update(waypoints=start[None, :], times=np.zeros(1), t0=context.get_time(), result=None)
-            state.get_mutable_abstract_state(self._plan_index).set_value(new_plan)
-            return EventStatus.Failed(self, f"FML planning failed: {error}")
-        self.last_error = None
-        self.plans.append(result)
-        times = path_times(self.learner, result.path, max_speed=self._max_speed, max_acceleration=self._max_acceleration)
-        new_plan.update(waypoints=result.path, times=times, t0=context.get_time(), result=result)
-        state.get_mutable_abstract_state(self._plan_index).set_value(new_plan)
-        return EventStatus.Succeeded()
+    # -- reading the context ----------------------------------------------------------------
+    def state(self, context) -> PlannerState:
+        """The planner's state in ``context`` (its own context)."""
+        return context.get_abstract_state(self._state_index).get_value()
 
-    def _current_tool_position(self, context) -> np.ndarray:
+    def working_learner(self, time: float, regions=()):
+        """The map a plan made at ``time`` with colliding ``regions`` uses: the learner plus the
+        scheduled obstacles that have appeared by then, plus the regions (Eq. 7)."""
+        appeared = [mask for appears_at, _, mask in self._schedule if appears_at <= time]
+        return learner_with_obstacles(self.learner, appeared + list(regions))
+
+    def _tool_pose(self, context) -> RigidTransform:
+        """The measured tool pose (orientation: the identity when only a tool position is read)."""
         value = np.asarray(self._tool_port.Eval(context), dtype=float).copy()
         if self._fk is None:
-            return value
+            return RigidTransform(value)
         plant, robot, tool_frame, plant_context = self._fk
         plant.SetPositions(plant_context, robot, value[: plant.num_positions(robot)])
-        return tool_frame.CalcPoseInWorld(plant_context).translation().copy()
+        return tool_frame.CalcPoseInWorld(plant_context)
 
-    # -- outputs --------------------------------------------------------------------------
-    def _calc_waypoints(self, context, output):
-        output.set_value(context.get_abstract_state(self._plan_index).get_value()["waypoints"])
+    def _tool_position(self, context) -> np.ndarray:
+        return np.asarray(self._tool_pose(context).translation()).copy()
+
+    def _verdict(self, context):
+        return self._check_port.Eval(context) if self._check_port.HasValue(context) else None
+
+    # -- the update ---------------------------------------------------------------------------
+    def _update(self, context, state):
+        current = self.state(context)
+        t = context.get_time()
+        goal = _frozen_array(self._goal_port.Eval(context))
+        if current.hold is None:
+            current = dataclasses.replace(current, hold=self._tool_pose(context))
+        if current.goal is None or np.linalg.norm(goal - current.goal) > self._goal_tolerance:
+            new = self._on_new_goal(context, current, goal, t)
+        elif current.phase is PlannerPhase.CHECKING:
+            new = self._on_verdict(context, current, self._verdict(context), t)
+        elif current.phase in (PlannerPhase.MOVING, PlannerPhase.STOPPING):
+            new = self._on_moving(context, current, self._verdict(context), t)
+        else:
+            new = current
+        if new is self.state(context):
+            return EventStatus.DidNothing()
+        state.get_mutable_abstract_state(self._state_index).set_value(new)
+        return EventStatus.Succeeded()
+
+    def _on_new_goal(self, context, s: PlannerState, goal, t) -> PlannerState:
+        first = s.goal is None
+        s = dataclasses.replace(s, goal=goal, attempts=0, regions=() if first else s.regions,
+                                R_WE_goal=self._R_WE_goal if first else None, status=None, status_text="")
+        if first:
+            return self._plan(context, s, t, ReplanReason.FIRST_PLAN, "the first plan to the goal")
+        text = f"the goal moved to {np.round(goal, 4).tolist()} m"
+        if s.phase is PlannerPhase.MOVING:
+            return self._stop(s, t, limit_arc=None, pending=Replan(t, ReplanReason.GOAL_MOVED, text, -1))
+        if s.phase is PlannerPhase.STOPPING:
+            return dataclasses.replace(s, pending=Replan(t, ReplanReason.GOAL_MOVED, text, -1))
+        return self._plan(context, s, t, ReplanReason.GOAL_MOVED, text)
+
+    def _on_verdict(self, context, s: PlannerState, verdict, t) -> PlannerState:
+        from fml_drake.systems.check import CheckCode
+
+        if verdict is None or verdict.plan_id != s.motion.id:
+            return s
+        if verdict.code is CheckCode.FREE:
+            released = dataclasses.replace(s.motion, released_at=t)
+            return dataclasses.replace(s, phase=PlannerPhase.MOVING, motion=released, plans=s.plans[:-1] + (released,))
+        if verdict.code is CheckCode.START_COLLIDES:
+            return self._fail(s, MotionStatus.START_COLLIDES, verdict.text)
+        if verdict.code is CheckCode.GOAL_CONFIGURATION_COLLIDES:
+            if verdict.R_WE_goal is None:
+                return self._fail(s, MotionStatus.GOAL_CONFIGURATION_COLLIDES, verdict.text)
+            s = dataclasses.replace(s, R_WE_goal=verdict.R_WE_goal)
+            return self._replan(context, s, t, ReplanReason.GOAL_CONFIGURATION_COLLIDES, verdict.text,
+                                MotionStatus.GOAL_CONFIGURATION_COLLIDES)
+        reason, status = ((ReplanReason.IK_STRAYS, MotionStatus.IK_STRAYS) if verdict.code is CheckCode.IK_STRAYS
+                          else (ReplanReason.PATH_COLLIDES, MotionStatus.COLLISION_UNRESOLVED))
+        region = self._region(s.motion.waypoints[0], s.goal, verdict.colliding_positions)
+        if not region.any():
+            return self._fail(s, status, verdict.text + "; it lies next to the start or the goal, where no tool path "
+                                                        "can avoid it")
+        s = dataclasses.replace(s, regions=s.regions + (region,))
+        return self._replan(context, s, t, reason, verdict.text, status)
+
+    def _on_moving(self, context, s: PlannerState, verdict, t) -> PlannerState:
+        from fml_drake.systems.check import CheckCode
+
+        motion = s.motion
+        if verdict is not None and verdict.plan_id == motion.id and verdict.code is CheckCode.REMAINING_COLLIDES:
+            if s.phase is PlannerPhase.STOPPING:
+                # the stop itself would run into what appeared: halt where the arm is
+                return self._stop(s, t, limit_arc=None, pending=s.pending, halt=True)
+            here = motion.pose_at(t - motion.released_at).translation()
+            region = self._region(here, s.goal, verdict.colliding_positions)
+            s = dataclasses.replace(s, regions=s.regions + ((region,) if region.any() else ()))
+            pending = Replan(t, ReplanReason.OBSTACLE_APPEARED, verdict.text, -1)
+            return self._stop(s, t, limit_arc=verdict.first_collision_arc, pending=pending)
+        if t - motion.released_at < motion.duration:
+            return s
+        if s.phase is PlannerPhase.STOPPING:
+            pending, s = s.pending, dataclasses.replace(s, pending=None, attempts=0, hold=motion.end_pose)
+            return self._plan(context, s, t, pending.reason, pending.text)
+        return dataclasses.replace(s, phase=PlannerPhase.ARRIVED, hold=motion.end_pose, arrived_at=t,
+                                   status=MotionStatus.REACHED, status_text="the goal was reached")
+
+    # -- actions ------------------------------------------------------------------------------
+    def _plan(self, context, s: PlannerState, t, reason: ReplanReason, text: str) -> PlannerState:
+        from fml_drake import NoPathError
+
+        start = self._tool_position(context)
+        try:
+            result = self.working_learner(t, s.regions).plan(start, s.goal, auto_learn=False)
+            times = path_times(self.learner, result.path, max_speed=self._max_speed,
+                               max_acceleration=self._max_acceleration)
+        except (ValueError, NoPathError) as error:
+            return self._fail(s, MotionStatus.NO_PLAN, f"no plan after {s.attempts} replan(s): {error}"
+                              if s.attempts else f"no plan: {error}")
+        checked = self._check_port.HasValue(context)
+        motion = Motion(id=len(s.plans), kind=MotionKind.PLAN, reason=reason, waypoints=result.path, times=times,
+                        R_WE=s.hold.rotation(), R_WE_goal=s.R_WE_goal, goal=s.goal, created_at=t,
+                        released_at=None if checked else t, plan=result, root=len(s.plans), regions=len(s.regions),
+                        text=text)
+        replans = s.replans + (Replan(t, reason, text, motion.id),) if reason is not ReplanReason.FIRST_PLAN else s.replans
+        return dataclasses.replace(s, phase=PlannerPhase.CHECKING if checked else PlannerPhase.MOVING, motion=motion,
+                                   plans=s.plans + (motion,), replans=replans, attempts=s.attempts + 1, pending=None)
+
+    def _replan(self, context, s, t, reason, text, status_if_exhausted) -> PlannerState:
+        if s.attempts > self.policy.max_replans:
+            return self._fail(s, status_if_exhausted, f"{text}; not resolved after {self.policy.max_replans} replans")
+        return self._plan(context, s, t, reason, text)
+
+    def _fail(self, s: PlannerState, status: MotionStatus, text: str) -> PlannerState:
+        return dataclasses.replace(s, phase=PlannerPhase.FAILED, status=status, status_text=text)
+
+    def _region(self, start, goal, positions) -> np.ndarray:
+        from fml_drake.systems.check import colliding_region
+
+        region = colliding_region(self.learner.grid, positions, self.policy.region_radius,
+                                  keep_free=np.vstack([start, goal]), keep_free_radius=self.policy.keep_free_radius)
+        region.flags.writeable = False
+        return region
+
+    def _stop(self, s: PlannerState, t, *, limit_arc, pending: Replan, halt: bool = False) -> PlannerState:
+        """Bring the released motion to rest along its own path, before ``limit_arc`` (m along the
+        root path, minus the policy's margin) if given; ``halt`` stops it where it is."""
+        motion = s.motion
+        tau = t - motion.released_at
+        stop = stop_motion(motion, tau, t, id=len(s.plans), deceleration=np.inf if halt else self._max_acceleration,
+                           limit_arc=None if limit_arc is None else limit_arc - self.policy.stop_margin,
+                           emergency_deceleration=self.policy.emergency_deceleration, text=pending.text,
+                           reason=pending.reason)
+        return dataclasses.replace(s, phase=PlannerPhase.STOPPING, motion=stop, plans=s.plans + (stop,),
+                                   pending=pending)
+
+    # -- outputs ------------------------------------------------------------------------------
+    def _calc_pose(self, context, output):
+        s = self.state(context)
+        if s.motion is not None and s.motion.released_at is not None:
+            output.set_value(s.motion.pose_at(context.get_time() - s.motion.released_at))
+        else:
+            output.set_value(s.hold if s.hold is not None else RigidTransform())
 
     def _calc_plan(self, context, output):
-        output.set_value(context.get_abstract_state(self._plan_index).get_value()["result"])
+        output.set_value(self.state(context).motion)
 
-    def _calc_pose(self, context, output):
-        plan = context.get_abstract_state(self._plan_index).get_value()
-        waypoints, times = plan["waypoints"], plan["times"]
-        fraction = 0.0
-        if len(waypoints) == 0:
-            p = self._initial_position if self._initial_position is not None else np.zeros(3)
-        else:
-            t = context.get_time() - plan["t0"]
-            p = np.array([np.interp(t, times, waypoints[:, a]) for a in range(3)])
-            fraction = float(np.clip(t / times[-1], 0.0, 1.0)) if times[-1] > 0 else 1.0
-        output.set_value(RigidTransform(self.orientation(fraction), p))
-
-    def orientation(self, fraction: float) -> RotationMatrix:
-        """The commanded tool orientation after ``fraction`` (0..1) of the motion."""
-        if self._turn is None:
-            return self._R_WE
-        angle, axis = self._turn
-        return self._R_WE @ RotationMatrix(AngleAxis(fraction * angle, axis))
-
-    def timed_waypoints(self, context):
-        """``(waypoints (M, 3), times (M,), t0)`` of the current plan; times count from ``t0``."""
-        plan = context.get_abstract_state(self._plan_index).get_value()
-        return plan["waypoints"], plan["times"], plan["t0"]
-
-    def duration(self, context) -> float:
-        """Seconds the current plan takes (0 without a plan)."""
-        times = context.get_abstract_state(self._plan_index).get_value()["times"]
-        return float(times[-1]) if len(times) else 0.0
+    def _calc_history(self, context, output):
+        s = self.state(context)
+        output.set_value(PlannerReport(phase=s.phase, status=s.status, status_text=s.status_text, plans=s.plans,
+                                       replans=s.replans, regions=s.regions, arrived_at=s.arrived_at))
 
 
-class ToolPosition(LeafSystem):
+def stop_motion(motion: Motion, tau: float, t: float, *, id: int, deceleration: float, limit_arc=None,
+                emergency_deceleration: float = np.inf, reason=ReplanReason.OBSTACLE_APPEARED, text: str = "",
+                samples: int = 40) -> Motion:
+    """A STOP motion: ``motion``, ``tau`` s after its release, braked to rest along its own path.
+
+    The tool decelerates at ``deceleration`` (m/s^2) from its current speed; if that would pass
+    ``limit_arc`` (m along the root path) it brakes harder, up to ``emergency_deceleration``, to
+    stop there (and as hard as allowed if even that does not suffice). The stop's waypoints lie
+    on the motion's path, its orientation follows the motion's.
     """
-    .. pydrake_system::
-
-        name: ToolPosition
-        input_ports:
-        - robot_positions
-        output_ports:
-        - tool_position
-
-    Forward kinematics: the tool position in W from the robot's joint positions.
-
-    Args:
-        plant: the finalized MultibodyPlant.
-        robot: the robot's model instance.
-        tool_frame: the frame whose origin is reported.
-    """
-
-    def __init__(self, *, plant, robot, tool_frame):
-        super().__init__()
-        self._plant = plant
-        self._robot = robot
-        self._tool_frame = tool_frame
-        self._plant_context = plant.CreateDefaultContext()
-        self._positions_port = self.DeclareVectorInputPort("robot_positions", BasicVector(plant.num_positions(robot)))
-        self.DeclareVectorOutputPort("tool_position", BasicVector(3), self._calc)
-
-    def _calc(self, context, output):
-        self._plant.SetPositions(self._plant_context, self._robot, self._positions_port.Eval(context))
-        output.SetFromVector(self._tool_frame.CalcPoseInWorld(self._plant_context).translation())
-
-
-@dataclass
-class PlannedMotion:
-    """A planned tool path turned into a joint path by differential IK.
-
-    Attributes:
-        plan: the core's PlanResult.
-        waypoints: (M, 3) planned tool path in W.
-        times: (K,) sample times of the joint path, s.
-        q: (K, 6) joint positions from differential IK.
-        tool_W: (K, 3) tool positions of ``q`` (forward kinematics).
-        desired_W: (K, 3) the planner's desired tool positions at those times.
-        ik_error: max distance between ``tool_W`` and ``desired_W``, m.
-        R_WE: the tool orientation at the start (3x3).
-        R_WE_goal: the tool orientation at the goal (3x3).
-        orientation_error: max angle (rad) between the commanded and the IK orientation.
-    """
-
-    plan: object
-    waypoints: np.ndarray
-    times: np.ndarray
-    q: np.ndarray
-    tool_W: np.ndarray
-    desired_W: np.ndarray
-    ik_error: float
-    R_WE: np.ndarray
-    R_WE_goal: np.ndarray
-    orientation_error: float
-
-
-def plan_joint_path(
-    learner,
-    plant,
-    robot,
-    tool_frame,
-    q_start,
-    goal,
-    *,
-    ik_time_step: float = 0.005,
-    max_speed: float = 0.12,
-    max_acceleration: float = 0.25,
-    auto_learn: bool | None = None,
-    settle_time: float = 0.1,
-    R_WE_goal=None,
-) -> PlannedMotion:
-    """Run FmlPlanner into Drake's DifferentialInverseKinematicsIntegrator and log the joints.
-
-    The plant should be continuous or discrete; only its kinematics are used. The tool
-    orientation is held at its orientation at ``q_start``, or turned to ``R_WE_goal``
-    (RotationMatrix) over the motion if given.
-
-    Raises:
-        the core's ValueError / NoPathError when no plan exists.
-    """
-    q_start = np.asarray(q_start, dtype=float)
-    plant_context = plant.CreateDefaultContext()
-    plant.SetPositions(plant_context, robot, q_start)
-    X_WE0 = tool_frame.CalcPoseInWorld(plant_context)
-
-    builder = DiagramBuilder()
-    planner = builder.AddSystem(FmlPlanner(learner=learner, initial_pose=X_WE0, R_WE_goal=R_WE_goal, max_speed=max_speed,
-                                           max_acceleration=max_acceleration, auto_learn=auto_learn))
-    planner.set_name("fml_planner")
-    goal_source = builder.AddSystem(ConstantVectorSource(np.asarray(goal, dtype=float)))
-    goal_source.set_name("goal")
-    nq = plant.num_positions()
-    parameters = DifferentialInverseKinematicsParameters(nq, plant.num_velocities())
-    parameters.set_nominal_joint_position(q_start)
-    parameters.set_joint_position_limits((plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()))
-    velocity_limits = plant.GetVelocityUpperLimits()
-    parameters.set_joint_velocity_limits((-velocity_limits, velocity_limits))
-    ik = builder.AddSystem(DifferentialInverseKinematicsIntegrator(plant, tool_frame, ik_time_step, parameters,
-                                                                   log_only_when_result_state_changes=True))
-    ik.set_name("differential_ik")
-    fk = builder.AddSystem(ToolPosition(plant=plant, robot=robot, tool_frame=tool_frame))
-    builder.Connect(goal_source.get_output_port(), planner.GetInputPort("goal_position"))
-    builder.Connect(planner.GetOutputPort("X_WE_desired"), ik.GetInputPort("X_AE_desired"))
-    builder.Connect(ik.GetOutputPort("joint_positions"), fk.GetInputPort("robot_positions"))
-    builder.Connect(fk.GetOutputPort("tool_position"), planner.GetInputPort("tool_position"))
-    q_log = builder.AddSystem(VectorLogSink(nq, ik_time_step))
-    builder.Connect(ik.GetOutputPort("joint_positions"), q_log.get_input_port())
-    diagram = builder.Build()
-
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    ik.get_input_port(ik.GetInputPort("use_robot_state").get_index()).FixValue(ik.GetMyContextFromRoot(context), False)
-    ik.SetPositions(ik.GetMyMutableContextFromRoot(context), q_start)
-    try:
-        simulator.Initialize()
-    except RuntimeError:
-        # the planner's event failed; surface the core's own error (ValueError / NoPathError)
-        if planner.last_error is not None:
-            raise planner.last_error from None
-        raise
-    if planner.last_error is not None:
-        raise planner.last_error
-    planner_context = planner.GetMyContextFromRoot(context)
-    duration = planner.duration(planner_context)
-    simulator.AdvanceTo(duration + settle_time)
-    log = q_log.FindLog(context)
-    times, q = log.sample_times(), log.data().T
-    waypoints, plan_times, t0 = planner.timed_waypoints(planner_context)
-    plan = planner.GetOutputPort("plan").Eval(planner_context)
-    desired = np.stack([np.interp(times - t0, plan_times, waypoints[:, a]) for a in range(3)], axis=1)
-    tool = np.empty_like(desired)
-    orientation_error = 0.0
-    for i, qi in enumerate(q):
-        plant.SetPositions(plant_context, robot, qi)
-        X_WE = tool_frame.CalcPoseInWorld(plant_context)
-        tool[i] = X_WE.translation()
-        fraction = float(np.clip((times[i] - t0) / plan_times[-1], 0, 1)) if plan_times[-1] > 0 else 1.0
-        commanded = planner.orientation(fraction)
-        orientation_error = max(orientation_error, (commanded.inverse() @ X_WE.rotation()).ToAngleAxis().angle())
-    return PlannedMotion(
-        plan=plan,
-        waypoints=np.asarray(waypoints),
-        times=times,
-        q=q,
-        tool_W=tool,
-        desired_W=desired,
-        ik_error=float(np.max(np.linalg.norm(tool - desired, axis=1))),
-        R_WE=X_WE0.rotation().matrix(),
-        R_WE_goal=planner.orientation(1.0).matrix(),
-        orientation_error=float(orientation_error),
-    )
+    s_now = motion.arc_at(tau)
+    v = motion.speed_at(tau)
+    a = float(deceleration)
+    if limit_arc is not None and v > 0:
+        room = limit_arc - motion.arc_offset - s_now
+        needed = v * v / (2 * max(room, 1e-9))
+        if needed > a:
+            a = min(needed, float(emergency_deceleration))
+    distance = 0.0 if v <= 0 else min(v * v / (2 * a), motion.length - s_now)
+    arcs = s_now + distance * np.linspace(0.0, 1.0, samples if distance > 0 else 1)
+    if distance > 0:
+        times = (v - np.sqrt(np.maximum(v * v - 2 * a * (arcs - s_now), 0.0))) / a
+        times[-1] = max(times[-1], times[-2] + 1e-9)
+    else:
+        times = np.zeros(1)
+    waypoints = np.stack([motion.position_at_arc(s) for s in arcs])
+    R_start = motion.orientation_at_arc(s_now)
+    R_end = None if motion.R_WE_goal is None else motion.orientation_at_arc(arcs[-1])
+    return Motion(id=id, kind=MotionKind.STOP, reason=reason, waypoints=waypoints, times=times, R_WE=R_start,
+                  R_WE_goal=R_end, goal=motion.goal, created_at=t, released_at=t, plan=None, parent=motion.id,
+                  root=motion.root, arc_offset=motion.arc_offset + s_now, regions=motion.regions, text=text)

@@ -10,7 +10,8 @@ The ``.rrd`` holds (entity paths):
 - ``world/obstacles``: the obstacle cells as points (subsampled for size);
 - ``world/velocity_map_slice``: F on the horizontal slice through the goal, as coloured points,
   and ``velocity_map/slice`` the same slice as an image;
-- ``world/planned_path`` and every rejected plan under ``world/rejected_plans/<i>``;
+- ``world/planned_path`` (the plan that reached the goal), every plan the check rejected under
+  ``world/rejected_plans/<i>`` and every plan stopped while running under ``world/stopped_plans/<i>``;
 - ``world/executed_tool``: the executed tool trace, also animated as ``world/tool`` over
   timeline ``time``;
 - ``world/arm``: the arm as a chain of its joint origins, animated over ``time``;
@@ -20,10 +21,15 @@ The ``.rrd`` holds (entity paths):
 from __future__ import annotations
 
 import pathlib
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["save_meshcat_html", "write_rerun_recording", "velocity_slice_rgb", "arm_chain"]
+__all__ = ["Playback", "arm_chain", "playback_of", "save_meshcat_html", "velocity_slice_rgb", "write_playback",
+           "write_rerun_recording"]
+
+DEMONSTRATION_RGBA = (0.12, 0.47, 0.71, 1.0)
+PLAN_RGBA = (1.0, 0.5, 0.05, 1.0)
 
 
 def save_meshcat_html(meshcat, path) -> pathlib.Path:
@@ -34,7 +40,7 @@ def save_meshcat_html(meshcat, path) -> pathlib.Path:
 
 
 def arm_chain(scene, times, q, period: float = 0.05):
-    """The arm drawn as a chain, for ``write_rerun_recording``'s ``arm_points_W``.
+    """The arm drawn as a chain, for the recording's ``world/arm``.
 
     The origins of the robot's body frames (base to flange, in the plant's body order) and
     the tool tip, in W, for every ``period`` seconds of a joint path.
@@ -72,97 +78,140 @@ def velocity_slice_rgb(values: np.ndarray) -> np.ndarray:
     return (255 * rgba[..., :3]).astype(np.uint8)
 
 
-def write_rerun_recording(
-    path,
-    *,
-    grid,
-    velocity_map: np.ndarray,
-    demonstrations_W,
-    planned_path_W,
-    executed_times,
-    executed_tool_W,
-    joint_times,
-    q,
-    q_desired=None,
-    goal_W=None,
-    obstacles=None,
-    rejected_paths_W=(),
-    arm_times=None,
-    arm_points_W=None,
-    application_id: str = "fml_drake_loop",
-) -> pathlib.Path:
-    """Write the loop's data to a rerun ``.rrd`` file (see the module docstring for its layout).
+@dataclass
+class Playback:
+    """What a recording shows (W frame, metres, seconds).
 
-    Args:
-        grid: the planner's Grid (W frame).
-        velocity_map: F, array of ``grid.shape``.
-        demonstrations_W: list of (N_i, 3) paths in W.
-        planned_path_W: (M, 3) executed plan's path.
-        executed_times, executed_tool_W: (K,), (K, 3) the executed tool trace.
-        joint_times, q: (K,), (K, 6) executed joints; ``q_desired`` (K, 6) optional.
-        goal_W: (3,) goal.
-        obstacles: bool array of ``grid.shape`` (optional).
-        rejected_paths_W: plans that failed the whole-arm check.
-        arm_times, arm_points_W: (F,), (F, n, 3) the arm's joint origins over time (optional).
+    Attributes:
+        grid: the planner's Grid. velocity_map: F (``grid.shape``). obstacles: bool ``grid.shape``.
+        demonstrations_W: list of (N_i, 3). planned_path_W: (M, 3) the plan that reached the goal.
+        rejected_paths_W, stopped_paths_W: plans the check rejected, plans stopped while running.
+        times: (K,) s. tool_W: (K, 3) executed tool. q, q_desired: (K, 6) joints.
+        goal_W: (3,). arm_times, arm_points_W: (F,), (F, n, 3) the arm as a chain.
     """
+
+    grid: object
+    velocity_map: np.ndarray
+    obstacles: np.ndarray
+    demonstrations_W: list
+    planned_path_W: np.ndarray
+    times: np.ndarray
+    tool_W: np.ndarray
+    q: np.ndarray
+    q_desired: np.ndarray
+    goal_W: np.ndarray
+    arm_times: np.ndarray
+    arm_points_W: np.ndarray
+    rejected_paths_W: list = field(default_factory=list)
+    stopped_paths_W: list = field(default_factory=list)
+
+
+def playback_of(run, learner, demonstrations_W) -> Playback:
+    """The :class:`Playback` of a :class:`~fml_drake.systems.pipeline.MotionRun` (its last plan, the
+    check's rejections, the stopped plans, the logged motion every 10 ms)."""
+    from fml_drake.systems.check import CheckCode
+
+    execution = run.execution
+    stride = slice(None, None, 10)
+    rejected = [m.waypoints for m in run.plans
+                if run.verdict(m.id) is not None and run.verdict(m.id).code is not CheckCode.FREE]
+    stopped = [m.waypoints for m in run.plans if m.released_at is not None and m is not run.final_plan]
+    arm_times, arm_points = arm_chain(run.station.workcell.scene, execution.times, execution.q)
+    final = run.final_plan
+    return Playback(
+        grid=learner.grid, velocity_map=np.asarray(learner.velocity_map), obstacles=np.asarray(learner.obstacles),
+        demonstrations_W=list(demonstrations_W), planned_path_W=final.waypoints if final is not None else np.zeros((0, 3)),
+        times=execution.times[stride], tool_W=execution.tool_W[stride], q=execution.q[stride],
+        q_desired=execution.q_desired[stride], goal_W=np.asarray(run.goal), arm_times=arm_times,
+        arm_points_W=arm_points, rejected_paths_W=rejected, stopped_paths_W=stopped,
+    )
+
+
+def draw_paths(meshcat, playback: Playback) -> None:
+    """Static lines in meshcat: the demonstrations and the plan that reached the goal."""
+    from pydrake.geometry import Rgba
+
+    for i, demo in enumerate(playback.demonstrations_W):
+        meshcat.SetLine(f"paths/demonstration_{i}", np.asarray(demo, dtype=float).T, 2.0, Rgba(*DEMONSTRATION_RGBA))
+    if len(playback.planned_path_W):
+        meshcat.SetLine("paths/planned_path", np.asarray(playback.planned_path_W).T, 2.0, Rgba(*PLAN_RGBA))
+
+
+def write_playback(out, stem: str, playback: Playback, *, meshcat=None, rrd: bool = True,
+                   application_id: str = "fml_drake_loop") -> dict:
+    """Write ``<stem>.html`` (if ``meshcat`` holds the recording) and ``<stem>.rrd``; returns their paths."""
+    out = pathlib.Path(out)
+    files = {}
+    if meshcat is not None:
+        draw_paths(meshcat, playback)
+        files["html"] = str(save_meshcat_html(meshcat, out / f"{stem}.html"))
+    if rrd:
+        files["rrd"] = str(write_rerun_recording(out / f"{stem}.rrd", playback, application_id=application_id))
+    return files
+
+
+def write_rerun_recording(path, playback: Playback, *, application_id: str = "fml_drake_loop") -> pathlib.Path:
+    """Write a :class:`Playback` to a rerun ``.rrd`` file (see the module docstring for its layout)."""
     import rerun as rr
 
     path = pathlib.Path(path)
     recording = rr.RecordingStream(application_id, recording_id=f"{application_id}-{path.stem}")
     recording.save(str(path))
     recording.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    colours = [(31, 119, 180), (44, 160, 44), (148, 103, 189), (140, 86, 75), (227, 119, 194)]
-    for i, demo in enumerate(demonstrations_W):
-        recording.log(
-            f"world/demonstrations/{i}",
-            rr.LineStrips3D([np.asarray(demo)], colors=[colours[i % len(colours)]], radii=0.002),
-            static=True,
-        )
-    for i, rejected in enumerate(rejected_paths_W):
-        recording.log(f"world/rejected_plans/{i}", rr.LineStrips3D([np.asarray(rejected)], colors=[(214, 39, 40)], radii=0.002), static=True)
-    recording.log("world/planned_path", rr.LineStrips3D([np.asarray(planned_path_W)], colors=[(255, 127, 14)], radii=0.003), static=True)
-    recording.log("world/executed_tool", rr.LineStrips3D([np.asarray(executed_tool_W)], colors=[(23, 190, 207)], radii=0.0015), static=True)
-    if goal_W is not None:
-        recording.log("world/goal", rr.Points3D([np.asarray(goal_W)], colors=[(214, 39, 40)], radii=0.008), static=True)
-    if obstacles is not None and np.any(obstacles):
-        cells = np.argwhere(obstacles)
-        stride = max(1, len(cells) // 40000)
-        centres = grid.lower + (cells[::stride] + 0.5) * grid.resolution
-        recording.log("world/obstacles", rr.Points3D(centres, colors=[(120, 120, 120)], radii=0.3 * grid.resolution), static=True)
-    # velocity map slice through the goal's height (or the middle)
-    k = int(grid.cell_of(goal_W)[0][2]) if goal_W is not None else grid.shape[2] // 2
-    slice_values = np.asarray(velocity_map)[:, :, k]
-    rgb = velocity_slice_rgb(slice_values)
-    # image rows run along y (top = largest y), columns along x
-    recording.log("velocity_map/slice", rr.Image(np.ascontiguousarray(np.flipud(rgb.transpose(1, 0, 2)))), static=True)
-    xs, ys = grid.axes()[0], grid.axes()[1]
-    X, Y = np.meshgrid(xs, ys, indexing="ij")
-    z = grid.lower[2] + (k + 0.5) * grid.resolution
-    points = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], axis=1)
-    recording.log(
-        "world/velocity_map_slice",
-        rr.Points3D(points, colors=rgb.reshape(-1, 3), radii=0.45 * grid.resolution),
-        static=True,
-    )
-    # animated tool and joint curves
-    executed_times = np.asarray(executed_times, dtype=float)
-    recording.send_columns(
-        "world/tool",
-        indexes=[rr.TimeColumn("time", duration=executed_times)],
-        columns=rr.Points3D.columns(positions=np.asarray(executed_tool_W)).partition([1] * len(executed_times)),
-    )
-    joint_times = np.asarray(joint_times, dtype=float)
-    q = np.asarray(q)
-    for j in range(q.shape[1]):
-        recording.send_columns(f"joints/q{j}", indexes=[rr.TimeColumn("time", duration=joint_times)],
-                               columns=rr.Scalars.columns(scalars=q[:, j]))
-        if q_desired is not None:
-            recording.send_columns(f"joints/q{j}_desired", indexes=[rr.TimeColumn("time", duration=joint_times)],
-                                   columns=rr.Scalars.columns(scalars=np.asarray(q_desired)[:, j]))
-    if arm_points_W is not None:
-        for t, points in zip(np.asarray(arm_times, dtype=float), np.asarray(arm_points_W)):
-            recording.set_time("time", duration=float(t))
-            recording.log("world/arm", rr.LineStrips3D([points], colors=[(90, 90, 200)], radii=0.012))
+    _log_paths(rr, recording, playback)
+    _log_obstacles_and_map(rr, recording, playback)
+    _log_motion(rr, recording, playback)
     recording.flush()
     recording.disconnect()
     return path
+
+
+def _log_paths(rr, recording, playback: Playback) -> None:
+    colours = [(31, 119, 180), (44, 160, 44), (148, 103, 189), (140, 86, 75), (227, 119, 194)]
+    for i, demo in enumerate(playback.demonstrations_W):
+        recording.log(f"world/demonstrations/{i}", rr.LineStrips3D([np.asarray(demo)], colors=[colours[i % len(colours)]],
+                                                                   radii=0.002), static=True)
+    for group, paths, colour in (("rejected_plans", playback.rejected_paths_W, (214, 39, 40)),
+                                 ("stopped_plans", playback.stopped_paths_W, (188, 189, 34))):
+        for i, path in enumerate(paths):
+            recording.log(f"world/{group}/{i}", rr.LineStrips3D([np.asarray(path)], colors=[colour], radii=0.002),
+                          static=True)
+    recording.log("world/planned_path", rr.LineStrips3D([np.asarray(playback.planned_path_W)], colors=[(255, 127, 14)],
+                                                        radii=0.003), static=True)
+    recording.log("world/executed_tool", rr.LineStrips3D([np.asarray(playback.tool_W)], colors=[(23, 190, 207)],
+                                                         radii=0.0015), static=True)
+    recording.log("world/goal", rr.Points3D([np.asarray(playback.goal_W)], colors=[(214, 39, 40)], radii=0.008),
+                  static=True)
+
+
+def _log_obstacles_and_map(rr, recording, playback: Playback) -> None:
+    grid = playback.grid
+    if np.any(playback.obstacles):
+        cells = np.argwhere(playback.obstacles)
+        stride = max(1, len(cells) // 40000)
+        centres = grid.lower + (cells[::stride] + 0.5) * grid.resolution
+        recording.log("world/obstacles", rr.Points3D(centres, colors=[(120, 120, 120)], radii=0.3 * grid.resolution),
+                      static=True)
+    # velocity map slice through the goal's height
+    k = int(grid.cell_of(playback.goal_W)[0][2])
+    rgb = velocity_slice_rgb(np.asarray(playback.velocity_map)[:, :, k])
+    # image rows run along y (top = largest y), columns along x
+    recording.log("velocity_map/slice", rr.Image(np.ascontiguousarray(np.flipud(rgb.transpose(1, 0, 2)))), static=True)
+    X, Y = np.meshgrid(grid.axes()[0], grid.axes()[1], indexing="ij")
+    z = grid.lower[2] + (k + 0.5) * grid.resolution
+    points = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], axis=1)
+    recording.log("world/velocity_map_slice", rr.Points3D(points, colors=rgb.reshape(-1, 3), radii=0.45 * grid.resolution),
+                  static=True)
+
+
+def _log_motion(rr, recording, playback: Playback) -> None:
+    times = np.asarray(playback.times, dtype=float)
+    recording.send_columns("world/tool", indexes=[rr.TimeColumn("time", duration=times)],
+                           columns=rr.Points3D.columns(positions=np.asarray(playback.tool_W)).partition([1] * len(times)))
+    for j in range(playback.q.shape[1]):
+        for name, values in ((f"joints/q{j}", playback.q), (f"joints/q{j}_desired", playback.q_desired)):
+            recording.send_columns(name, indexes=[rr.TimeColumn("time", duration=times)],
+                                   columns=rr.Scalars.columns(scalars=np.asarray(values)[:, j]))
+    for t, points in zip(np.asarray(playback.arm_times, dtype=float), np.asarray(playback.arm_points_W)):
+        recording.set_time("time", duration=float(t))
+        recording.log("world/arm", rr.LineStrips3D([points], colors=[(90, 90, 200)], radii=0.012))

@@ -1,9 +1,9 @@
-"""Scenes: a scenario file (Drake model directives) turned into a plant, a checker, a grid.
+"""Plants from model directives: the building blocks the station and the teaching rig share.
 
 Frames: the world W is the planner's grid frame (see :mod:`fml_drake.models`); the UR3 base
-B is ``ur3::base_link``; the tool T is ``ur3::tool_tip``. Model instances whose names start
-with ``late_`` are obstacles that appear only after teaching; every builder here takes
-``include_late`` to say whether they are present.
+B is ``ur3::base_link``; the tool E is ``ur3::tool_tip`` (E as in Drake's ``X_AE_desired``).
+Every function here takes Drake ``ModelDirectives`` (a scenario's directives, with or without
+its ``late_*`` models, see :func:`scene_directives`), never a scenario name.
 """
 
 from __future__ import annotations
@@ -13,34 +13,27 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.geometry import Box as DrakeBox
+from pydrake.geometry import Capsule as DrakeCapsule
+from pydrake.geometry import Convex as DrakeConvex
+from pydrake.geometry import Cylinder as DrakeCylinder
+from pydrake.geometry import Mesh as DrakeMesh
+from pydrake.geometry import Role
+from pydrake.geometry import Sphere as DrakeSphere
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import ModelDirectives, Parser, ProcessModelDirectives
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+from pydrake.systems.framework import DiagramBuilder
 
-from pydrake.geometry import Box as DrakeBox  # noqa: E402
-from pydrake.geometry import Capsule as DrakeCapsule  # noqa: E402
-from pydrake.geometry import Convex as DrakeConvex  # noqa: E402
-from pydrake.geometry import Cylinder as DrakeCylinder  # noqa: E402
-from pydrake.geometry import Mesh as DrakeMesh  # noqa: E402
-from pydrake.geometry import Role  # noqa: E402
-from pydrake.geometry import Sphere as DrakeSphere  # noqa: E402
-from pydrake.math import RigidTransform  # noqa: E402
-from pydrake.multibody.parsing import (  # noqa: E402
-    LoadModelDirectives,
-    ModelDirectives,
-    Parser,
-    ProcessModelDirectives,
-)
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant  # noqa: E402
-from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker  # noqa: E402
-from pydrake.systems.framework import DiagramBuilder  # noqa: E402
+from fml_drake import obstacles as shapes
+from fml_drake.grid import Grid
+from fml_drake.models import register_package
+from fml_drake.systems.scenario import LATE_PREFIX, ROBOT_NAME, late_model_names
 
-from fml_drake import obstacles as shapes  # noqa: E402
-from fml_drake.grid import Grid  # noqa: E402
-from fml_drake.models import register_package, scenario_path  # noqa: E402
-
-ROBOT_NAME = "ur3"
 BASE_FRAME = "base_link"
 FLANGE_FRAME = "tool0"
 TOOL_FRAME = "tool_tip"
-LATE_PREFIX = "late_"
 
 # The paper's workspace: a 1.5 m cube at 1 cm (150^3 cells), corner at the world origin.
 WORKSPACE_LOWER = (0.0, 0.0, 0.0)
@@ -52,12 +45,11 @@ __all__ = [
     "Scene",
     "add_scene",
     "build_scene",
-    "load_scenario",
-    "make_parser",
     "make_collision_checker",
     "make_controller_plant",
-    "obstacle_occupancy",
+    "make_parser",
     "obstacle_shapes",
+    "scene_directives",
     "workspace_grid",
 ]
 
@@ -67,28 +59,27 @@ def workspace_grid(resolution: float = 0.01) -> Grid:
     return Grid(WORKSPACE_LOWER, WORKSPACE_UPPER, resolution)
 
 
-def _is_late(directive) -> bool:
+def _mentions(directive, names) -> bool:
+    """Whether a directive adds, welds or frames one of the model instances ``names``."""
     if directive.add_model is not None:
-        return directive.add_model.name.startswith(LATE_PREFIX)
+        return directive.add_model.name in names
     if directive.add_weld is not None:
-        return directive.add_weld.child.startswith(LATE_PREFIX)
+        return directive.add_weld.child.split("::")[0] in names
     if directive.add_frame is not None:
-        return directive.add_frame.name.startswith(LATE_PREFIX)
+        return directive.add_frame.name.split("::")[0] in names
     return False
 
 
-def load_scenario(scenario, include_late: bool = True) -> ModelDirectives:
-    """Model directives of a scenario given by shipped name or file path.
+def scene_directives(scenario, late_present=None) -> ModelDirectives:
+    """The scenario's directives with only the ``late_*`` models in ``late_present``.
 
     Args:
-        scenario: a shipped name (``"default"``, ``"empty"``, ...) or a ``*.dmd.yaml`` path.
-        include_late: keep the ``late_*`` obstacles (False: the scene as taught).
+        scenario: a :class:`~fml_drake.systems.scenario.Scenario`.
+        late_present: names of the late models to keep; None keeps them all, ``()`` none
+            (the scene as taught).
     """
-    path = scenario_path(scenario)
-    directives = LoadModelDirectives(str(path))
-    if not include_late:
-        directives = ModelDirectives(directives=[d for d in directives.directives if not _is_late(d)])
-    return directives
+    absent = set(late_model_names(scenario)) - set(late_model_names(scenario) if late_present is None else late_present)
+    return ModelDirectives(directives=[d for d in scenario.directives if not _mentions(d, absent)])
 
 
 @contextlib.contextmanager
@@ -123,25 +114,23 @@ def make_parser(plant: MultibodyPlant) -> Parser:
     return parser
 
 
-def _add_directives(plant: MultibodyPlant, scenario, include_late: bool):
-    parser = make_parser(plant)
-    infos = ProcessModelDirectives(load_scenario(scenario, include_late), parser)
-    if not plant.HasModelInstanceNamed(ROBOT_NAME):
-        raise ValueError(f"scenario {scenario!r} has no model instance named {ROBOT_NAME!r} (the UR3)")
+def _process(directives: ModelDirectives, parser: Parser):
+    infos = ProcessModelDirectives(directives, parser)
+    if not parser.plant().HasModelInstanceNamed(ROBOT_NAME):
+        raise ValueError(f"the scenario has no model instance named {ROBOT_NAME!r} (the UR3)")
     return infos
 
 
 @dataclass
 class Scene:
-    """Handles on a finalized plant built from a scenario.
+    """Handles on a finalized plant built from model directives.
 
     Attributes:
         plant, scene_graph: the MultibodyPlant and its SceneGraph (None for a bare plant).
         robot: model instance of the UR3.
-        base_frame, tool_frame: UR3 base (B) and tool tip (T) frames.
+        base_frame, tool_frame: UR3 base (B) and tool tip (E) frames.
         X_WB: pose of the base in the world (= grid) frame.
-        q_home: the scenario's default joint positions, shape (6,).
-        scenario: the scenario name or path this scene came from.
+        q_home: the directives' default joint positions, shape (6,).
         obstacle_models: names of the non-robot model instances.
     """
 
@@ -152,11 +141,25 @@ class Scene:
     tool_frame: object
     X_WB: RigidTransform
     q_home: np.ndarray
-    scenario: str
     obstacle_models: list = field(default_factory=list)
 
+    def X_WE(self, q) -> RigidTransform:
+        """Tool pose in W at joint positions ``q`` (6,) (forward kinematics on a scratch context)."""
+        context = self.plant.CreateDefaultContext()
+        self.plant.SetPositions(context, self.robot, np.asarray(q, dtype=float))
+        return self.tool_frame.CalcPoseInWorld(context)
 
-def _scene_handles(plant, scene_graph, scenario, infos) -> Scene:
+    def tool_positions(self, qs) -> np.ndarray:
+        """(K, 3) tool positions in W at each row of ``qs`` (K, 6)."""
+        context = self.plant.CreateDefaultContext()
+        out = np.empty((len(qs), 3))
+        for i, q in enumerate(qs):
+            self.plant.SetPositions(context, self.robot, q)
+            out[i] = self.tool_frame.CalcPoseInWorld(context).translation()
+        return out
+
+
+def _scene_handles(plant, scene_graph, infos) -> Scene:
     robot = plant.GetModelInstanceByName(ROBOT_NAME)
     context = plant.CreateDefaultContext()
     base_frame = plant.GetFrameByName(BASE_FRAME, robot)
@@ -168,71 +171,58 @@ def _scene_handles(plant, scene_graph, scenario, infos) -> Scene:
         tool_frame=plant.GetFrameByName(TOOL_FRAME, robot),
         X_WB=base_frame.CalcPoseInWorld(context),
         q_home=plant.GetPositions(context, robot).copy(),
-        scenario=str(scenario),
         obstacle_models=[info.model_name for info in infos if info.model_name != ROBOT_NAME],
     )
 
 
-def add_scene(
-    builder: DiagramBuilder,
-    scenario,
-    *,
-    time_step: float = 0.001,
-    include_late: bool = True,
-    before_finalize=None,
-) -> Scene:
-    """Add plant + SceneGraph for ``scenario`` to ``builder`` and finalize the plant.
+def add_scene(builder: DiagramBuilder, directives: ModelDirectives, *, time_step: float = 0.001,
+              before_finalize=None) -> Scene:
+    """Add plant + SceneGraph for ``directives`` to ``builder`` and finalize the plant.
 
     Args:
         builder: the DiagramBuilder to add to.
-        scenario: shipped name or scenario file.
+        directives: the models to add (see :func:`scene_directives`).
         time_step: plant time step in seconds (0 for a continuous plant).
-        include_late: whether ``late_*`` obstacles are present.
         before_finalize: optional callable ``f(plant, robot)`` run before ``Finalize()``
             (e.g. to set joint damping).
     """
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=time_step)
-    infos = _add_directives(plant, scenario, include_late)
+    infos = _process(directives, make_parser(plant))
     if before_finalize is not None:
         before_finalize(plant, plant.GetModelInstanceByName(ROBOT_NAME))
     plant.Finalize()
-    return _scene_handles(plant, scene_graph, scenario, infos)
+    return _scene_handles(plant, scene_graph, infos)
 
 
-def build_scene(scenario, *, include_late: bool = True):
-    """A standalone diagram (plant + SceneGraph) for queries; returns ``(diagram, scene)``."""
+def build_scene(directives: ModelDirectives):
+    """A standalone diagram (continuous plant + SceneGraph) for queries; returns ``(diagram, scene)``."""
     builder = DiagramBuilder()
-    scene = add_scene(builder, scenario, time_step=0.0, include_late=include_late)
+    scene = add_scene(builder, directives, time_step=0.0)
     return builder.Build(), scene
 
 
-def make_controller_plant(scenario):
-    """A plant holding only the UR3, welded where the scenario puts it (for IK and control).
+def make_controller_plant(scene: Scene, q_default=None):
+    """A plant holding only the UR3, welded where ``scene`` has it (for IK and control).
+
+    Args:
+        scene: the full scene the arm stands in.
+        q_default: the plant's default joint positions (6,); default ``scene.q_home``.
 
     Returns:
-        ``(plant, scene)``; ``scene.obstacle_models`` is empty.
+        ``(plant, controller_scene)``; ``controller_scene.obstacle_models`` is empty.
     """
-    _, full = build_scene(scenario)
     plant = MultibodyPlant(0.0)
     make_parser(plant).AddModels(url="package://fml_drake_models/ur3.urdf")
     robot = plant.GetModelInstanceByName(ROBOT_NAME)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASE_FRAME, robot), full.X_WB)
-    for joint_index, q in zip(plant.GetJointIndices(robot), full.q_home):
-        joint = plant.get_joint(joint_index)
-        if joint.num_positions() == 1:
-            joint.set_default_positions([q])
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASE_FRAME, robot), scene.X_WB)
     plant.Finalize()
-    return plant, _scene_handles(plant, None, scenario, [])
+    plant.SetDefaultPositions(robot, scene.q_home if q_default is None else np.asarray(q_default, dtype=float))
+    return plant, _scene_handles(plant, None, [])
 
 
-def make_collision_checker(
-    scenario,
-    *,
-    include_late: bool = True,
-    edge_step_size: float = 0.02,
-    env_collision_padding: float = 0.0,
-):
-    """A whole-arm ``SceneGraphCollisionChecker`` for the UR3 in ``scenario``.
+def make_collision_checker(directives: ModelDirectives, *, edge_step_size: float = 0.02,
+                           env_collision_padding: float = 0.0):
+    """A whole-arm ``SceneGraphCollisionChecker`` for the UR3 among ``directives``' models.
 
     Args:
         edge_step_size: joint-space step (rad) at which edges between configurations are checked.
@@ -243,17 +233,14 @@ def make_collision_checker(
     """
     with _package_map_construction():
         robot_builder = RobotDiagramBuilder(time_step=0.0)
-    plant = robot_builder.plant()
     parser = robot_builder.parser()
     _offline(parser.package_map())
-    infos = ProcessModelDirectives(load_scenario(scenario, include_late), parser)
-    if not plant.HasModelInstanceNamed(ROBOT_NAME):
-        raise ValueError(f"scenario {scenario!r} has no model instance named {ROBOT_NAME!r} (the UR3)")
+    infos = _process(directives, parser)
+    plant = robot_builder.plant()
     plant.Finalize()
-    scene = _scene_handles(plant, robot_builder.scene_graph(), scenario, infos)
-    diagram = robot_builder.Build()
+    scene = _scene_handles(plant, robot_builder.scene_graph(), infos)
     checker = SceneGraphCollisionChecker(
-        model=diagram,
+        model=robot_builder.Build(),
         robot_model_instances=[scene.robot],
         edge_step_size=edge_step_size,
         env_collision_padding=env_collision_padding,
@@ -262,7 +249,7 @@ def make_collision_checker(
 
 
 def _to_core_shape(shape, X_WG: RigidTransform):
-    X = X_WG.GetAsMatrix4()
+    X = X_WG.GetAsMatrix4()  # the core is numpy-only: poses cross into it as 4x4 arrays
     if isinstance(shape, DrakeBox):
         return shapes.Box((shape.width(), shape.depth(), shape.height()), X)
     if isinstance(shape, DrakeSphere):
@@ -283,33 +270,26 @@ def _to_core_shape(shape, X_WG: RigidTransform):
     raise TypeError(f"obstacle shape {type(shape).__name__} is not supported by the occupancy grid")
 
 
-def obstacle_shapes(diagram, scene: Scene, context=None) -> list:
-    """The proximity shapes of every non-robot body, as :mod:`fml_drake.obstacles` shapes in W."""
-    if context is None:
-        context = diagram.CreateDefaultContext()
-    scene_graph_context = scene.scene_graph.GetMyContextFromRoot(context)
-    query = scene.scene_graph.get_query_output_port().Eval(scene_graph_context)
+def obstacle_shapes(diagram, scene: Scene, models=None) -> list:
+    """Proximity shapes of non-robot bodies as :mod:`fml_drake.obstacles` shapes in W.
+
+    Args:
+        models: names of the model instances to take (default: every one but the robot).
+    """
+    context = diagram.CreateDefaultContext()
+    query = scene.scene_graph.get_query_output_port().Eval(scene.scene_graph.GetMyContextFromRoot(context))
     inspector = query.inspector()
     result = []
     for geometry_id in inspector.GetAllGeometryIds(Role.kProximity):
         body = scene.plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id))
         if body is None or body.model_instance() == scene.robot:
             continue
+        if models is not None and scene.plant.GetModelInstanceName(body.model_instance()) not in models:
+            continue
         result.append(_to_core_shape(inspector.GetShape(geometry_id), query.GetPoseInWorld(geometry_id)))
     return result
 
 
-def obstacle_occupancy(scenario, grid: Grid | None = None, *, include_late: bool = True, padding: float = 0.0):
-    """Occupancy grid of the scenario's obstacles (everything except the UR3).
-
-    Args:
-        grid: the grid (default: :func:`workspace_grid` at 1 cm, 150^3 cells).
-        include_late: whether the ``late_*`` obstacles count.
-        padding: grow every cell by this distance (m).
-
-    Returns:
-        bool array of ``grid.shape``.
-    """
-    grid = workspace_grid() if grid is None else grid
-    diagram, scene = build_scene(scenario, include_late=include_late)
-    return shapes.occupancy(grid, obstacle_shapes(diagram, scene), padding=padding)
+def is_late(model_name: str) -> bool:
+    """Whether a model instance is an obstacle absent while teaching (name starts with ``late_``)."""
+    return model_name.startswith(LATE_PREFIX)

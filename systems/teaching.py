@@ -8,12 +8,17 @@ a person would draw through a few via-points, at a chosen speed, optionally with
 hand tremor. A recorder samples the tool position at a fixed period ``T``, drops repeated
 points and expresses the samples in the robot base frame B, like the paper's ROS logger.
 
-Frames: W world (= grid frame), B robot base, T tool tip, G the grip (hand) pose.
+:func:`teach_task` teaches a scenario's whole task: each move starts at the arm's home pose,
+or at the move's first via-point (the arm placed there by inverse kinematics); a move the arm
+gets stuck on is taught again starting in the posture its end needs.
+
+Frames: W world (= grid frame), B robot base, E tool tip, G the grip (hand) pose.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -22,18 +27,22 @@ from pydrake.multibody.math import SpatialForce, SpatialVelocity
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.primitives import VectorLogSink
 
+from fml_drake.systems.check import min_clearance
+from fml_drake.systems.control import GravityFeedForward
 from fml_drake.systems.demonstrations import Demonstrations
-from fml_drake.systems.execution import GravityFeedForward
-from fml_drake.systems.scene import add_scene
+from fml_drake.systems.kinematics import solve_tool_position_ik
+from fml_drake.systems.scene import add_scene, scene_directives
 
 __all__ = [
     "HandPath",
     "VirtualHand",
     "ToolPositionRecorder",
+    "Taught",
     "TeachingResult",
     "teach",
-    "teach_many",
+    "teach_task",
     "TEACHING_JOINT_DAMPING",
     "STUCK_END_GAP",
 ]
@@ -88,6 +97,7 @@ class HandPath:
         self._frequencies = rng.uniform(4.0, 9.0, size=(3, 3))
         self._phases = rng.uniform(0, 2 * np.pi, size=(3, 3))
         self._amplitudes = tremor * rng.uniform(0.3, 1.0, size=(3, 3)) / 3.0
+        self._trembles = bool(np.any(self._amplitudes))
 
     def arc_length(self, t: float) -> float:
         v, ramp, total = self.speed, self.ramp_time, self.duration
@@ -103,13 +113,13 @@ class HandPath:
 
     def position(self, t: float) -> np.ndarray:
         s = self.arc_length(t)
-        i = int(np.clip(np.searchsorted(self.cumulative, s, side="right") - 1, 0, len(self.points) - 2))
+        i = min(max(int(np.searchsorted(self.cumulative, s, side="right")) - 1, 0), len(self.points) - 2)
         span = self.cumulative[i + 1] - self.cumulative[i]
         u = 0.0 if span <= 0 else (s - self.cumulative[i]) / span
         p = (1 - u) * self.points[i] + u * self.points[i + 1]
-        if np.any(self._amplitudes):
+        if self._trembles:
             # tremor fades in and out with the motion so the hand starts and ends at rest
-            envelope = np.sin(np.pi * np.clip(t / self.duration, 0.0, 1.0))
+            envelope = np.sin(np.pi * min(max(t / self.duration, 0.0), 1.0))
             p = p + envelope * np.sum(self._amplitudes * np.sin(2 * np.pi * self._frequencies * t + self._phases), axis=1)
         return p
 
@@ -127,12 +137,12 @@ class VirtualHand(LeafSystem):
 
     A spatial spring-damper pulling the tool towards a moving grip pose.
 
-    The force ``K (p_WG - p_WT) - C v_WT`` and torque ``Kr theta_k - Cr w_WB`` (angle-axis
+    The force ``K (p_WG - p_WE) - C v_WE`` and torque ``Kr theta_k - Cr w_WB`` (angle-axis
     of the orientation error) act at the tool tip on the tool's body.
 
     Args:
         plant: the finalized MultibodyPlant.
-        tool_frame: frame T whose origin the hand holds.
+        tool_frame: frame E whose origin the hand holds.
         hand_path: a :class:`HandPath` (grip position in W over time).
         R_WG: grip orientation held during the demonstration (RotationMatrix).
         stiffness, damping: translational gains (N/m, N s/m).
@@ -154,7 +164,7 @@ class VirtualHand(LeafSystem):
         super().__init__()
         self._body = tool_frame.body()
         self._body_index = self._body.index()
-        self._p_BT = tool_frame.GetFixedPoseInBodyFrame().translation()
+        self._p_BE = tool_frame.GetFixedPoseInBodyFrame().translation()
         self._hand_path = hand_path
         self._R_WG = RotationMatrix(R_WG)
         self._gains = (stiffness, damping, rotational_stiffness, rotational_damping)
@@ -172,18 +182,23 @@ class VirtualHand(LeafSystem):
         X_WB = self._poses_port.Eval(context)[int(self._body_index)]
         V_WB = self._velocities_port.Eval(context)[int(self._body_index)]
         K, C, Kr, Cr = self._gains
-        p_WT = X_WB.multiply(self._p_BT)
+        p_WE = X_WB.multiply(self._p_BE)
         w_WB = V_WB.rotational()
-        v_WT = V_WB.translational() + np.cross(w_WB, X_WB.rotation().multiply(self._p_BT))
+        v_WE = V_WB.translational() + _cross(w_WB, X_WB.rotation().multiply(self._p_BE))
         p_WG = self._hand_path.position(context.get_time())
-        force = K * (p_WG - p_WT) - C * v_WT
+        force = K * (p_WG - p_WE) - C * v_WE
         angle_axis = (self._R_WG @ X_WB.rotation().inverse()).ToAngleAxis()
         torque = Kr * angle_axis.angle() * angle_axis.axis() - Cr * w_WB
         applied = ExternallyAppliedSpatialForce()
         applied.body_index = self._body_index
-        applied.p_BoBq_B = self._p_BT
+        applied.p_BoBq_B = self._p_BE
         applied.F_Bq_W = SpatialForce(tau=torque, f=force)
         output.set_value([applied])
+
+
+def _cross(a, b) -> np.ndarray:
+    """a x b for 3-vectors (the products np.cross forms, without its array machinery)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 class ToolPositionRecorder(LeafSystem):
@@ -198,7 +213,7 @@ class ToolPositionRecorder(LeafSystem):
 
     Samples the tool position at a fixed period, in the robot base frame, without repeats.
 
-    Every ``period`` seconds the tool position ``p_BT`` is computed from the robot state
+    Every ``period`` seconds the tool position ``p_BE`` is computed from the robot state
     (positions then velocities of the robot model instance). A sample closer than
     ``repeat_tolerance`` to the last kept sample counts as a repeated point and is dropped.
     The ``demonstration`` output is an array (N, 4) of rows ``t, x, y, z``.
@@ -207,7 +222,7 @@ class ToolPositionRecorder(LeafSystem):
         plant: the finalized MultibodyPlant holding the robot.
         robot: the robot's model instance.
         base_frame: frame B the samples are expressed in.
-        tool_frame: frame T whose origin is recorded.
+        tool_frame: frame E whose origin is recorded.
         period: sampling period T in seconds.
         repeat_tolerance: distance (m) under which a sample repeats the previous one.
     """
@@ -236,11 +251,11 @@ class ToolPositionRecorder(LeafSystem):
     def _sample(self, context, state):
         x = self._state_port.Eval(context)
         self._plant.SetPositions(self._plant_context, self._robot, x[: self._plant.num_positions(self._robot)])
-        p_BT = self._plant.CalcRelativeTransform(self._plant_context, self._base_frame, self._tool_frame).translation()
+        p_BE = self._plant.CalcRelativeTransform(self._plant_context, self._base_frame, self._tool_frame).translation()
         samples = context.get_abstract_state(self._samples_index).get_value()
-        if len(samples) and np.linalg.norm(samples[-1, 1:] - p_BT) <= self._tolerance:
+        if len(samples) and np.linalg.norm(samples[-1, 1:] - p_BE) <= self._tolerance:
             return EventStatus.DidNothing()
-        row = np.concatenate([[context.get_time()], p_BT])[None, :]
+        row = np.concatenate([[context.get_time()], p_BE])[None, :]
         state.get_mutable_abstract_state(self._samples_index).set_value(np.vstack([samples, row]))
         return EventStatus.Succeeded()
 
@@ -258,7 +273,7 @@ class TeachingResult:
         points_W: the same points in W, (N, 3).
         tool_trace_W: the tool's simulated position at every plant step, (M, 3), in W.
         hand_W: the hand (grip) position at those steps, (M, 3).
-        X_WB: base pose (4x4).
+        X_WB: base pose (RigidTransform).
         q_final: joint positions at the end, (6,).
         q_trace: joint positions at every plant step, (M, 6).
         end_gap: distance (m) from the last recorded point to the last via-point.
@@ -271,81 +286,36 @@ class TeachingResult:
     points_W: np.ndarray
     tool_trace_W: np.ndarray
     hand_W: np.ndarray
-    X_WB: np.ndarray
+    X_WB: RigidTransform
     q_final: np.ndarray
     q_trace: np.ndarray | None = None
     end_gap: float = float("nan")
     stuck: bool = False
 
 
-def teach(
-    scenario,
-    via_points_W,
-    *,
-    speed: float = 0.10,
-    period: float = 0.02,
-    tremor: float = 0.0,
-    seed: int = 0,
-    q_start=None,
-    include_late: bool = False,
-    time_step: float = 0.002,
-    repeat_tolerance: float = 1e-4,
-    settle_time: float = 0.3,
-    stuck_gap: float = STUCK_END_GAP,
-) -> TeachingResult:
-    """Simulate one kinesthetic demonstration.
+def _compliant(plant, robot):
+    """The arm as a person feels it with gravity compensated: viscous joint damping only."""
+    for joint_index, damping in zip(plant.GetJointIndices(robot), TEACHING_JOINT_DAMPING):
+        joint = plant.get_joint(joint_index)
+        if joint.num_velocities() == 1:
+            joint.set_default_damping_vector([damping])
 
-    The hand grips the tool where it is (at ``q_start``, default the scenario's home pose),
-    then moves through ``via_points_W`` at ``speed``; the grip keeps the tool orientation it
-    found. The simulation runs until the hand has rested ``settle_time`` s at the end.
 
-    Args:
-        scenario: shipped scenario name or file.
-        via_points_W: (n, 3) via-points in W, metres; the hand's path starts at the tool.
-        speed: teaching speed, m/s (slower teaching gives more samples, paper Fig. 10).
-        period: recorder sampling period T, s.
-        tremor: hand tremor amplitude, m.
-        seed: tremor seed.
-        q_start: initial joint positions (6,), default the scenario's home.
-        include_late: whether ``late_*`` obstacles are present while teaching.
-        time_step: plant time step, s.
-        repeat_tolerance: recorder's repeated-point distance, m.
-        settle_time: seconds simulated after the hand stops.
-        stuck_gap: end gap (m) above which the result is marked ``stuck``.
-    """
+def _teaching_diagram(workcell, hand_path: HandPath, q0, *, time_step: float, period: float, repeat_tolerance: float):
+    """Plant (scene as taught, compliant arm) + virtual hand + recorder + gravity compensation."""
     builder = DiagramBuilder()
-
-    def compliant(plant, robot):
-        for joint_index, damping in zip(plant.GetJointIndices(robot), TEACHING_JOINT_DAMPING):
-            joint = plant.get_joint(joint_index)
-            if joint.num_velocities() == 1:
-                joint.set_default_damping_vector([damping])
-
-    scene = add_scene(builder, scenario, time_step=time_step, include_late=include_late, before_finalize=compliant)
+    scene = add_scene(builder, scene_directives(workcell.scenario, ()), time_step=time_step, before_finalize=_compliant)
     plant = scene.plant
-    q0 = scene.q_home if q_start is None else np.asarray(q_start, dtype=float)
-    if q0.shape != (plant.num_positions(scene.robot),):
-        raise ValueError(f"q_start must have shape ({plant.num_positions(scene.robot)},), got {q0.shape}")
-    context0 = plant.CreateDefaultContext()
-    plant.SetPositions(context0, scene.robot, q0)
-    X_WT0 = scene.tool_frame.CalcPoseInWorld(context0)
-    via = np.asarray(via_points_W, dtype=float)
-    hand_path = HandPath(np.vstack([X_WT0.translation()[None, :], via]), speed=speed, tremor=tremor, seed=seed)
-    hand = builder.AddSystem(VirtualHand(plant=plant, tool_frame=scene.tool_frame, hand_path=hand_path, R_WG=X_WT0.rotation()))
+    X_WE0 = scene.X_WE(q0)
+    hand = builder.AddSystem(VirtualHand(plant=plant, tool_frame=scene.tool_frame, hand_path=hand_path,
+                                         R_WG=X_WE0.rotation()))
     hand.set_name("virtual_hand")
     builder.Connect(plant.get_body_poses_output_port(), hand.GetInputPort("body_poses"))
     builder.Connect(plant.get_body_spatial_velocities_output_port(), hand.GetInputPort("body_spatial_velocities"))
     builder.Connect(hand.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
-    recorder = builder.AddSystem(
-        ToolPositionRecorder(
-            plant=plant,
-            robot=scene.robot,
-            base_frame=scene.base_frame,
-            tool_frame=scene.tool_frame,
-            period=period,
-            repeat_tolerance=repeat_tolerance,
-        )
-    )
+    recorder = builder.AddSystem(ToolPositionRecorder(plant=plant, robot=scene.robot, base_frame=scene.base_frame,
+                                                      tool_frame=scene.tool_frame, period=period,
+                                                      repeat_tolerance=repeat_tolerance))
     recorder.set_name("recorder")
     builder.Connect(plant.get_state_output_port(scene.robot), recorder.GetInputPort("robot_state"))
     # the arm's own controller cancels gravity at the measured configuration, nothing more
@@ -353,53 +323,130 @@ def teach(
     compensation.set_name("gravity_compensation")
     builder.Connect(plant.get_state_output_port(scene.robot), compensation.GetInputPort("robot_state"))
     builder.Connect(compensation.GetOutputPort("actuation"), plant.get_actuation_input_port(scene.robot))
-    diagram = builder.Build()
+    log = builder.AddSystem(VectorLogSink(plant.num_multibody_states(scene.robot), time_step))
+    builder.Connect(plant.get_state_output_port(scene.robot), log.get_input_port())
+    return builder.Build(), scene, recorder, log
+
+
+def teach(
+    workcell,
+    via_points_W,
+    *,
+    speed: float = 0.10,
+    period: float = 0.02,
+    tremor: float = 0.0,
+    seed: int = 0,
+    q_start=None,
+    time_step: float = 0.002,
+    repeat_tolerance: float = 1e-4,
+    settle_time: float = 0.3,
+    stuck_gap: float = STUCK_END_GAP,
+) -> TeachingResult:
+    """Simulate one kinesthetic demonstration in the scene as taught (no ``late_*`` model).
+
+    The hand grips the tool where it is (at ``q_start``, default the scenario's home pose),
+    then moves through ``via_points_W`` at ``speed``; the grip keeps the tool orientation it
+    found. The simulation runs until the hand has rested ``settle_time`` s at the end.
+
+    Args:
+        workcell: the scenario's :class:`~fml_drake.systems.station.Workcell`.
+        via_points_W: (n, 3) via-points in W, metres; the hand's path starts at the tool.
+        speed: teaching speed, m/s (slower teaching gives more samples, paper Fig. 10).
+        period: recorder sampling period T, s.
+        tremor: hand tremor amplitude, m.
+        seed: tremor seed.
+        q_start: initial joint positions (6,), default the scenario's home.
+        time_step: plant time step, s.
+        repeat_tolerance: recorder's repeated-point distance, m.
+        settle_time: seconds simulated after the hand stops.
+        stuck_gap: end gap (m) above which the result is marked ``stuck``.
+    """
+    home = workcell.scene.q_home
+    q0 = home if q_start is None else np.asarray(q_start, dtype=float)
+    if q0.shape != home.shape:
+        raise ValueError(f"q_start must have shape {home.shape}, got {q0.shape}")
+    via = np.asarray(via_points_W, dtype=float)
+    hand_path = HandPath(np.vstack([workcell.scene.X_WE(q0).translation()[None, :], via]), speed=speed, tremor=tremor,
+                         seed=seed)
+    diagram, scene, recorder, log = _teaching_diagram(workcell, hand_path, q0, time_step=time_step, period=period,
+                                                      repeat_tolerance=repeat_tolerance)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    plant.SetPositions(plant_context, scene.robot, q0)
-
-    trace, hand_trace, q_trace = [], [], []
+    scene.plant.SetPositions(scene.plant.GetMyMutableContextFromRoot(context), scene.robot, q0)
     steps = int(np.ceil((hand_path.duration + settle_time) / time_step))
     simulator.Initialize()
-    for step in range(1, steps + 1):
-        simulator.AdvanceTo(step * time_step)
-        trace.append(scene.tool_frame.CalcPoseInWorld(plant_context).translation())
-        hand_trace.append(hand_path.position(step * time_step))
-        q_trace.append(plant.GetPositions(plant_context, scene.robot).copy())
+    simulator.AdvanceTo(steps * time_step)
+    logged = log.FindLog(context)
+    # the state after each plant step (the log also holds the initial state, at t = 0)
+    step_times, q_trace = logged.sample_times()[1:], logged.data().T[1:, : scene.plant.num_positions(scene.robot)]
     samples = recorder.GetOutputPort("demonstration").Eval(recorder.GetMyContextFromRoot(context))
-    X_WB = scene.X_WB
     points_B = samples[:, 1:]
-    points_W = points_B @ X_WB.rotation().matrix().T + X_WB.translation()
+    points_W = points_B @ scene.X_WB.rotation().matrix().T + scene.X_WB.translation()
     end_gap = float(np.linalg.norm(points_W[-1] - via[-1])) if len(points_W) else float("inf")
     return TeachingResult(
-        points_B=points_B,
-        times=samples[:, 0],
-        points_W=points_W,
-        tool_trace_W=np.asarray(trace),
-        hand_W=np.asarray(hand_trace),
-        X_WB=X_WB.GetAsMatrix4(),
-        q_final=plant.GetPositions(plant_context, scene.robot).copy(),
-        q_trace=np.asarray(q_trace),
-        end_gap=end_gap,
-        stuck=bool(end_gap > stuck_gap),
+        points_B=points_B, times=samples[:, 0], points_W=points_W,
+        tool_trace_W=scene.tool_positions(q_trace),
+        hand_W=np.asarray([hand_path.position(t) for t in step_times]),
+        X_WB=scene.X_WB, q_final=q_trace[-1].copy(), q_trace=q_trace, end_gap=end_gap, stuck=bool(end_gap > stuck_gap),
     )
 
 
-def teach_many(scenario, tasks, **kwargs) -> tuple[list, Demonstrations]:
-    """Teach several demonstrations; ``tasks`` is a list of dicts with ``via_points`` and
-    optional ``speed``, ``tremor``, ``seed``. Returns the results and a
-    :class:`Demonstrations` in the base frame (with ``X_WB``)."""
-    results = []
-    for i, task in enumerate(tasks):
-        options = dict(kwargs)
-        options.update({k: v for k, v in task.items() if k != "via_points"})
-        options.setdefault("seed", i)
-        results.append(teach(scenario, task["via_points"], **options))
-    demonstrations = Demonstrations(
-        paths=[r.points_B for r in results],
-        times=[r.times for r in results],
-        frame="base",
-        X_WB=results[0].X_WB if results else None,
-    )
-    return results, demonstrations
+@dataclass
+class Taught:
+    """A scenario's task, taught.
+
+    Attributes:
+        results: one TeachingResult per demonstration.
+        demonstrations: the recordings, base frame, with ``X_WB``.
+        start_configurations: (6,) where the arm was when each move began.
+        seconds: wall time of the teaching.
+        min_clearance: smallest arm-environment distance (m) while teaching, every 20th step.
+    """
+
+    results: list
+    demonstrations: Demonstrations
+    start_configurations: list = field(default_factory=list)
+    seconds: float = 0.0
+    min_clearance: float | None = None
+
+    @property
+    def end_gaps(self) -> list:
+        return [r.end_gap for r in self.results]
+
+
+def teach_task(workcell) -> Taught:
+    """Teach every demonstration of ``workcell.scenario.task`` (see the module docstring)."""
+    started = time.perf_counter()
+    task = workcell.scenario.task
+    results, starts = [], []
+    for i, demo in enumerate(task.demonstrations):
+        options = dict(speed=demo.speed, tremor=demo.tremor, seed=i if demo.seed is None else demo.seed,
+                       time_step=task.teaching_time_step)
+        if task.teach_from == "home":
+            result, q_start = teach(workcell, demo.via_points, **options), workcell.scene.q_home
+        else:
+            result, q_start = _teach_from_first_via_point(workcell, demo.via_points, i, options)
+        results.append(result)
+        starts.append(q_start)
+    demonstrations = Demonstrations(paths=[r.points_B for r in results], times=[r.times for r in results],
+                                    frame="base", X_WB=workcell.scene.X_WB)
+    checker = workcell.taught.checker
+    clearance = min(min_clearance(checker, r.q_trace[::20]) for r in results)
+    return Taught(results=results, demonstrations=demonstrations, start_configurations=starts,
+                  seconds=time.perf_counter() - started, min_clearance=float(clearance))
+
+
+def _teach_from_first_via_point(workcell, via, index: int, options):
+    """The arm placed at the move's first via-point near home; if it gets stuck on the way (the
+    tool ends away from the last via-point), taught again from the posture its end needs."""
+    diagram, scene = workcell.taught.checker.model(), workcell.taught.scene
+    best = None
+    for posture in ("home", "end"):
+        guess = None if posture == "home" else solve_tool_position_ik(diagram, scene, via[-1], seed=index)[0]
+        q_start, _ = solve_tool_position_ik(diagram, scene, via[0], q_guess=guess, seed=index)
+        result = teach(workcell, via, q_start=q_start, stuck_gap=STUCK_END_GAP, **options)
+        if best is None or result.end_gap < best[0].end_gap:
+            best = (result, q_start)
+        if not result.stuck:
+            break
+    return best

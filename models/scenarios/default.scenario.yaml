@@ -1,0 +1,58 @@
+# Default scene of `fml-drake loop`: the UR3 on a table with one box beside it. Three moves are
+# taught from the home pose over the box; the goal is one no demonstration ends at.
+# World frame W = the planner's grid frame (the paper's 1.5 m cube spans [0, 1.5]^3 m); table top at
+# z = 0.80 m. Positions in metres, times in seconds (see fml_drake.systems.scenario for the schema).
+directives:
+- add_model:
+    name: table
+    file: package://fml_drake_models/table.sdf
+- add_weld:
+    parent: world
+    child: table::table_link
+    X_PC:
+      translation: [0.50, 1.00, 0.80]
+- add_model:
+    name: ur3
+    file: package://fml_drake_models/ur3.urdf
+    default_joint_positions:
+      shoulder_pan_joint: [0.0]
+      shoulder_lift_joint: [-1.5707963]
+      elbow_joint: [1.5707963]
+      wrist_1_joint: [-1.5707963]
+      wrist_2_joint: [-1.5707963]
+      wrist_3_joint: [0.0]
+- add_weld:
+    parent: world
+    child: ur3::base_link
+    X_PC:
+      translation: [0.55, 1.05, 0.8]
+- add_model:
+    name: box
+    file: package://fml_drake_models/box_10x10x20.sdf
+- add_weld:
+    parent: world
+    child: box::box_link
+    X_PC:
+      translation: [0.3, 1.1, 0.8]
+task:
+  teach_from: home
+  teaching_time_step: 0.002
+  demonstrations:
+  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06], [0.25, 1.27, 0.92]]
+    speed: 0.12
+  - via_points: [[0.29, 1.03, 1.16], [0.29, 1.23, 1.08], [0.30, 1.28, 0.90]]
+    speed: 0.08
+    tremor: 0.002
+  - via_points: [[0.21, 1.07, 1.13], [0.20, 1.23, 1.04], [0.19, 1.29, 0.94]]
+    speed: 0.16
+  goal: [0.24, 1.30, 0.88]
+learner:
+  resolution: 0.01
+  sat: 0.25
+  aoi: 5
+  kappa_threshold: 0.6
+  eq7_margin: core
+motion:
+  max_tool_speed: 0.12
+  max_tool_acceleration: 0.25
+  settle_time: 0.5

@@ -1,0 +1,155 @@
+"""The arm's controllers: differential IK from a desired tool pose, joint PD, gravity compensation.
+
+Chain in the station: desired tool pose ``X_WE_desired`` -> :class:`DifferentialIK` (5 ms
+steps) -> desired joint state -> the plant's own joint PD (``PdControllerGains``, evaluated
+implicitly inside the discrete plant step, so stiff gains stay stable), plus a gravity
+feed-forward torque computed from the measured state. The teaching rig uses only the gravity
+compensation (:class:`GravityFeedForward`): the arm is then compliant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsParameters,
+    DifferentialInverseKinematicsStatus,
+    DoDifferentialInverseKinematics,
+)
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+__all__ = ["DifferentialIK", "GravityFeedForward", "PD_DAMPING", "PD_STIFFNESS", "DIK_TIME_STEP"]
+
+# Joint PD gains (N m/rad, N m s/rad), stiff enough for millimetre tool tracking.
+PD_STIFFNESS = (6000.0, 6000.0, 3000.0, 800.0, 800.0, 400.0)
+PD_DAMPING = (150.0, 150.0, 75.0, 16.0, 16.0, 6.0)
+# s: differential IK step (a 5 ms step trails a 0.12 m/s target by under a millimetre)
+DIK_TIME_STEP = 0.005
+
+
+class GravityFeedForward(LeafSystem):
+    """
+    .. pydrake_system::
+
+        name: GravityFeedForward
+        input_ports:
+        - robot_state
+        output_ports:
+        - actuation
+
+    Joint torques that cancel gravity at the measured configuration.
+
+    Args:
+        plant: the finalized MultibodyPlant (its own context is used for the computation).
+        robot: the robot's model instance; its actuators must map one to one to its joints.
+    """
+
+    def __init__(self, *, plant, robot):
+        super().__init__()
+        self._plant = plant
+        self._robot = robot
+        self._plant_context = plant.CreateDefaultContext()
+        self._nq = plant.num_positions(robot)
+        self._state_port = self.DeclareVectorInputPort("robot_state", BasicVector(self._nq + plant.num_velocities(robot)))
+        self.DeclareVectorOutputPort("actuation", BasicVector(plant.num_actuated_dofs(robot)), self._calc)
+
+    def _calc(self, context, output):
+        x = self._state_port.Eval(context)
+        self._plant.SetPositions(self._plant_context, self._robot, x[: self._nq])
+        tau_g = self._plant.CalcGravityGeneralizedForces(self._plant_context)
+        output.SetFromVector(-self._plant.GetVelocitiesFromArray(self._robot, tau_g))
+
+
+class DifferentialIK(LeafSystem):
+    """
+    .. pydrake_system::
+
+        name: DifferentialIK
+        input_ports:
+        - X_AE_desired
+        output_ports:
+        - joint_positions
+        - desired_state
+
+    Differential inverse kinematics integrated every ``time_step`` seconds: Drake's
+    ``DoDifferentialInverseKinematics`` (the QP of ``DifferentialInverseKinematicsIntegrator``)
+    gives joint velocities moving the tool E towards ``X_AE_desired`` (a ``RigidTransform``,
+    A = W), and the joint positions advance by ``time_step`` times them.
+
+    Unlike Drake's integrator, whose state starts at zero, this one starts at ``q_start`` in
+    the default context, and its step is a pure function (:meth:`step`), so the whole-arm
+    check can roll the same integration out ahead of time and check exactly the joints the
+    arm will be commanded.
+
+    ``joint_positions`` is the integrated state q_k. ``desired_state`` is the first-order hold
+    between the last two states, ``[q_{k-1} + (q_k - q_{k-1}) (t - t_k) / h, (q_k - q_{k-1}) / h]``:
+    the commanded joints move along the straight joint-space edges between consecutive
+    states, which is what the whole-arm check's edge test covers.
+
+    Args:
+        plant: a plant holding only the arm (its context is used for the kinematics).
+        tool_frame: frame E of ``plant``.
+        q_start: (nq,) initial joint positions.
+        time_step: integration step h, s.
+    """
+
+    def __init__(self, *, plant, tool_frame, q_start, time_step: float = DIK_TIME_STEP):
+        super().__init__()
+        self._plant = plant
+        self._tool_frame = tool_frame
+        self._plant_context = plant.CreateDefaultContext()
+        self._nq = plant.num_positions()
+        q_start = np.asarray(q_start, dtype=float)
+        if q_start.shape != (self._nq,):
+            raise ValueError(f"q_start must have shape ({self._nq},), got {q_start.shape}")
+        self.time_step = float(time_step)
+        self._parameters = DifferentialInverseKinematicsParameters(self._nq, plant.num_velocities())
+        self._parameters.set_time_step(self.time_step)
+        self._parameters.set_nominal_joint_position(q_start)
+        self._parameters.set_joint_position_limits((plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()))
+        velocity_limits = plant.GetVelocityUpperLimits()
+        self._parameters.set_joint_velocity_limits((-velocity_limits, velocity_limits))
+        self._pose_port = self.DeclareAbstractInputPort("X_AE_desired", AbstractValue.Make(RigidTransform()))
+        # state: q_k, q_{k-1}, t_k
+        self._state = self.DeclareDiscreteState(np.concatenate([q_start, q_start, [0.0]]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
+        self.DeclareVectorOutputPort("joint_positions", BasicVector(self._nq), self._calc_positions,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("desired_state", BasicVector(2 * self._nq), self._calc_desired_state,
+                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+
+    @property
+    def num_positions(self) -> int:
+        return self._nq
+
+    def tool_position(self, q) -> np.ndarray:
+        """(3,) the tool position in W at joint positions ``q`` (nq,)."""
+        self._plant.SetPositions(self._plant_context, np.asarray(q, dtype=float))
+        return np.asarray(self._tool_frame.CalcPoseInWorld(self._plant_context).translation()).copy()
+
+    def step(self, q, X_WE_desired: RigidTransform) -> np.ndarray:
+        """The joint positions one step after ``q`` (nq,) when the tool is asked to be at ``X_WE_desired``."""
+        q = np.asarray(q, dtype=float)
+        self._plant.SetPositions(self._plant_context, q)
+        result = DoDifferentialInverseKinematics(self._plant, self._plant_context, X_WE_desired,
+                                                 self._plant.world_frame(), self._tool_frame, self._parameters)
+        if result.status == DifferentialInverseKinematicsStatus.kNoSolutionFound:
+            return q.copy()
+        return q + self.time_step * np.asarray(result.joint_velocities)
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).get_value()
+        q = x[: self._nq]
+        q_next = self.step(q, self._pose_port.Eval(context))
+        discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([q_next, q, [context.get_time()]]))
+
+    def _calc_positions(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[: self._nq])
+
+    def _calc_desired_state(self, context, output):
+        x = context.get_discrete_state(self._state).get_value()
+        q, q_previous, t_k = x[: self._nq], x[self._nq: 2 * self._nq], x[-1]
+        velocity = (q - q_previous) / self.time_step
+        fraction = min(max((context.get_time() - t_k) / self.time_step, 0.0), 1.0)
+        output.SetFromVector(np.concatenate([q_previous + fraction * (q - q_previous), velocity]))

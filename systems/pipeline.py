@@ -1,0 +1,513 @@
+"""The checked-motion pipeline: the stages the loop and the experiments are short lists of.
+
+::
+
+    workcell = make_workcell(scenario)              # scene, checkers, occupancy, once (station.py)
+    taught = teach_task(workcell)                   # simulated kinesthetic teaching (teaching.py)
+    learner = learn(workcell, taught.demonstrations)
+    run = plan_checked_motion(workcell, learner)    # reach check, then one station simulation:
+                                                    # plan -> check -> execute, replanning online
+    learned = auto_learn(run)                       # the learner's own κ rule on the executed plan
+
+Everything a run decided is in its :class:`MotionRun` (dataclasses, a :class:`MotionStatus`
+for how it ended; failures the user caused, such as a goal out of the workspace or out of reach,
+are exceptions, raised before anything slow runs).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.primitives import VectorLogSink
+
+from fml_drake.systems.check import CheckCode, distance_to_polyline, min_clearance
+from fml_drake.systems.kinematics import check_reach, solve_tool_position_ik, tool_position_configurations
+from fml_drake.systems.planner import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy
+from fml_drake.systems.station import MakeStation
+
+__all__ = [
+    "AutoLearning",
+    "ExecutionResult",
+    "GoalSchedule",
+    "MotionRun",
+    "auto_learn",
+    "check_goal",
+    "learn",
+    "obstacle_aoi_for",
+    "plan_checked_motion",
+    "run_checked_motion",
+    "start_configurations",
+]
+
+# s of simulated time after which a run that has not ended is reported as timed out
+TIME_LIMIT = 120.0
+# statuses another start configuration of the arm may resolve
+_RETRY_FROM_ANOTHER_START = (MotionStatus.GOAL_CONFIGURATION_COLLIDES, MotionStatus.IK_STRAYS,
+                             MotionStatus.COLLISION_UNRESOLVED)
+
+
+# -- learn ---------------------------------------------------------------------------------------
+def obstacle_aoi_for(obstacles, sat: float, eq7_margin: str = "core") -> float | None:
+    """The learner's ``obstacle_aoi`` (cells) for an Eq. 7 margin.
+
+    ``"core"``: None, the learner's default (Eq. 7 acts within ``aoi`` cells). ``"paper"``: the
+    paper's F_o,sat is the FM² map saturated at ``sat`` as a fraction of the grid's largest
+    obstacle distance d_max, so Eq. 7 acts within ``sat² d_max`` (about 5.6 cm at 1 cm, sat
+    0.25) and F there falls below sat.
+    """
+    from fml_drake.waves import distance_from
+
+    if eq7_margin == "core" or not np.any(obstacles):
+        return None
+    if eq7_margin != "paper":
+        raise ValueError(f"eq7_margin must be 'core' or 'paper', got {eq7_margin!r}")
+    return float(sat ** 2 * distance_from(obstacles).max())
+
+
+def learn(workcell, demonstrations, *, eq7_margin: str | None = None):
+    """A FastMarchingLearner on the workcell's grid, with the obstacles present while teaching
+    (``late_*`` ones enter the planner's map when they appear), learned from ``demonstrations``."""
+    from fml_drake import FastMarchingLearner
+
+    config = workcell.scenario.learner
+    margin = config.eq7_margin if eq7_margin is None else eq7_margin
+    learner = FastMarchingLearner(workcell.grid, sat=config.sat, aoi=config.aoi, kappa_threshold=config.kappa_threshold,
+                                  obstacles=workcell.taught_occupancy,
+                                  obstacle_aoi=obstacle_aoi_for(workcell.all_obstacles, config.sat, margin))
+    demos_W = demonstrations.in_world()
+    for i, demo in enumerate(demos_W):
+        workcell.grid.check_inside(demo, f"demonstration {i}")
+    return learner.learn(demos_W, times=demonstrations.times)
+
+
+# -- where the arm starts, where it goes ------------------------------------------------------------
+def check_goal(workcell, goal) -> np.ndarray:
+    """The goal as (3,) floats inside the workspace grid.
+
+    Raises:
+        ValueError: not three finite numbers, or outside the workspace.
+    """
+    goal = np.asarray(goal, dtype=float).reshape(-1)
+    if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+        raise ValueError(f"goal must be three finite numbers x y z (metres, W frame), got {goal.tolist()}")
+    grid = workcell.grid
+    if not grid.contains(goal)[0]:
+        raise ValueError(f"goal {goal.tolist()} lies outside the workspace [{grid.lower.tolist()}, {grid.upper.tolist()}]")
+    return goal
+
+
+def start_configurations(workcell, goal, *, start=None, branches: int = 5, seed: int = 0):
+    """Joint configurations to start from (a generator).
+
+    Without ``start`` (the task's tool start), the scenario's home configuration. With it,
+    collision-free configurations putting the tool there (inverse kinematics, tool pointing down
+    or the smallest tilt that reaches), first near the goal's own collision-free configuration,
+    then near home: differential IK continues the start's arm branch, so a start on the goal's
+    branch can end collision-free.
+    """
+    if start is None:
+        yield workcell.scene.q_home.copy()
+        return
+    stage = workcell.stages[0]
+    diagram, scene = stage.checker.model(), stage.scene
+    guesses = []
+    try:
+        guesses.append(solve_tool_position_ik(diagram, scene, goal, seed=seed)[0])
+    except ValueError:
+        pass
+    guesses.append(scene.q_home)
+    yielded = []
+    for guess in guesses:
+        for q, _ in itertools.islice(tool_position_configurations(diagram, scene, start, q_guess=guess, seed=seed),
+                                     branches):
+            if all(np.max(np.abs(np.angle(np.exp(1j * (q - other))))) > 0.3 for other in yielded):
+                yielded.append(q)
+                yield q
+
+
+# -- the station simulation ---------------------------------------------------------------------------
+class GoalSchedule(LeafSystem):
+    """
+    .. pydrake_system::
+
+        name: GoalSchedule
+        output_ports:
+        - goal
+
+    The goal (3, W, m): ``goal`` until the first change, then each ``(at, goal)`` change's.
+
+    Args:
+        goal: (3,) the first goal. changes: ``(at (s), goal (3,))`` pairs.
+    """
+
+    def __init__(self, goal, changes=()):
+        super().__init__()
+        self._goals = [np.asarray(goal, dtype=float)] + [np.asarray(g, dtype=float) for _, g in sorted(changes)]
+        self._times = [-np.inf] + [float(at) for at, _ in sorted(changes)]
+        self.DeclareVectorOutputPort("goal", BasicVector(3), self._calc, prerequisites_of_calc={self.time_ticket()})
+
+    def _calc(self, context, output):
+        index = max(i for i, at in enumerate(self._times) if at <= context.get_time())
+        output.SetFromVector(self._goals[index])
+
+
+@dataclass
+class ExecutionResult:
+    """What the simulated arm did (logged at every 1 ms plant step).
+
+    Attributes:
+        times: (K,) s. q: (K, 6) executed joints. q_desired: (K, 6) commanded (differential IK).
+        tool_W: (K, 3) executed tool positions. tool_desired_W: (K, 3) forward kinematics of q_desired.
+        tracking_error_max, tracking_error_mean: |tool_W - tool_desired_W|, m.
+        final_error: |tool at the end - the last commanded tool position|, m.
+        goal_error: |tool at the end - the final goal|, m.
+        collision_free: no logged step collides with the full scene (late obstacles included).
+        colliding_steps: how many logged steps do.
+        min_clearance: smallest arm-environment signed distance, every 10 ms, full scene, m.
+        min_clearance_after: ``late_*`` name -> smallest clearance after it appeared, m.
+        path_deviation_max: executed tool's largest distance from the released paths, m.
+        duration: s from the first release to the arrival (or the end of the run).
+    """
+
+    times: np.ndarray
+    q: np.ndarray
+    q_desired: np.ndarray
+    tool_W: np.ndarray
+    tool_desired_W: np.ndarray
+    tracking_error_max: float
+    tracking_error_mean: float
+    final_error: float
+    goal_error: float
+    collision_free: bool
+    colliding_steps: int
+    min_clearance: float
+    min_clearance_after: dict
+    path_deviation_max: float
+    duration: float
+
+
+@dataclass
+class MotionRun:
+    """One checked motion: everything the station decided and what the arm did.
+
+    Attributes:
+        status: how it ended. text: why, in a sentence.
+        q_start: (6,) where the arm started. goal: (3,) the final goal.
+        report: the planner's PlannerReport (every motion made, every replan), None if the
+            station never ran (the start collided).
+        checks: every CheckStatus of the whole-arm check, in order.
+        execution: the executed motion's measures (None if the station never ran).
+        station: the Station simulated (None if it never ran).
+        rollout_error: rad, largest difference between the joints the check predicted for the
+            released plans and the joints differential IK commanded.
+        start_configurations_tried: how many start configurations were simulated.
+        wall_time: seconds per stage.
+    """
+
+    status: MotionStatus
+    text: str
+    q_start: np.ndarray
+    goal: np.ndarray
+    report: object = None
+    checks: tuple = ()
+    execution: ExecutionResult | None = None
+    station: object = None
+    rollout_error: float = float("nan")
+    start_configurations_tried: int = 1
+    wall_time: dict = field(default_factory=dict)
+
+    @property
+    def reached(self) -> bool:
+        return self.status is MotionStatus.REACHED
+
+    @property
+    def plans(self) -> list:
+        """Every PLAN motion made (released or rejected)."""
+        return [] if self.report is None else [m for m in self.report.plans if m.kind is MotionKind.PLAN]
+
+    @property
+    def final_plan(self):
+        """The last released PLAN motion (the one that reached the goal), or None."""
+        released = [m for m in self.plans if m.released_at is not None]
+        return released[-1] if released else None
+
+    @property
+    def replans(self) -> tuple:
+        return () if self.report is None else self.report.replans
+
+    def verdict(self, motion_id: int):
+        """The check's first verdict on a motion (None if it got none)."""
+        return next((c for c in self.checks if c.plan_id == motion_id), None)
+
+
+def _simulation_diagram(station, goal, goal_changes):
+    builder = DiagramBuilder()
+    builder.AddSystem(station.diagram)
+    source = builder.AddSystem(GoalSchedule(goal, goal_changes))
+    source.set_name("goal_schedule")
+    builder.Connect(source.GetOutputPort("goal"), station.diagram.GetInputPort("goal"))
+    logs = {}
+    for name, size, period in (("robot_state", 12, 0.001), ("desired_state", 12, 0.001),
+                               ("joint_positions_commanded", 6, station.dik.time_step)):
+        logs[name] = builder.AddSystem(VectorLogSink(size, period))
+        logs[name].set_name(f"{name}_log")
+        builder.Connect(station.diagram.GetOutputPort(name), logs[name].get_input_port())
+    return builder.Build(), logs
+
+
+def _monitor(station, diagram, settle_time: float, last_goal_change: float):
+    def monitor(root_context):
+        state = station.planner.state(station.planner.GetMyContextFromRoot(root_context))
+        t = root_context.get_time()
+        if state.phase is PlannerPhase.FAILED:
+            return EventStatus.ReachedTermination(diagram, state.status_text)
+        if state.phase is PlannerPhase.ARRIVED and t >= max(state.arrived_at + settle_time, last_goal_change):
+            return EventStatus.ReachedTermination(diagram, "arrived")
+        return EventStatus.DidNothing()
+
+    return monitor
+
+
+def simulate_station(station, goal, *, goal_changes=(), settle_time: float = 0.5, time_limit: float = TIME_LIMIT):
+    """Simulate a station from its default context until it arrives (and settles) or fails.
+
+    Returns:
+        ``(root_context, logs)``: the final context and the VectorLogSink systems by port name.
+    """
+    diagram, logs = _simulation_diagram(station, goal, goal_changes)
+    simulator = Simulator(diagram)
+    last_change = max([at for at, _ in goal_changes], default=0.0)
+    simulator.set_monitor(_monitor(station, diagram, settle_time, last_change))
+    if station.visualizer is not None:
+        station.visualizer.StartRecording()
+    simulator.AdvanceTo(time_limit)
+    if station.visualizer is not None:
+        station.visualizer.StopRecording()
+        station.visualizer.PublishRecording()
+    return simulator.get_context(), logs
+
+
+def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, policy: ReplanPolicy | None = None,
+                       meshcat=None, goal_changes=()) -> MotionRun:
+    """One station simulation from ``q_start`` to ``goal``: plan, check, execute, replan online."""
+    started = time.perf_counter()
+    q_start = np.asarray(q_start, dtype=float)
+    checker = workcell.stages[0].checker
+    if not checker.CheckConfigCollisionFree(q_start):
+        from fml_drake.systems.check import describe_collision
+
+        return MotionRun(status=MotionStatus.START_COLLIDES, q_start=q_start, goal=np.asarray(goal),
+                         text=f"the start configuration collides ({describe_collision(checker, q_start)})")
+    station = MakeStation(workcell, learner=learner, q_start=q_start, R_WE_goal=R_WE_goal, policy=policy, meshcat=meshcat)
+    settle = workcell.scenario.motion.settle_time
+    context, logs = simulate_station(station, goal, goal_changes=goal_changes, settle_time=settle)
+    simulated = time.perf_counter() - started
+    report, checks = station.report(context), station.check_history(context)
+    final_goal = np.asarray(goal_changes[-1][1] if goal_changes else goal, dtype=float)
+    status, text = report.status or MotionStatus.TIMED_OUT, report.status_text or "the run did not end in time"
+    started = time.perf_counter()
+    execution = measure_execution(workcell, logs, context, report, final_goal)
+    return MotionRun(status=status, text=text, q_start=q_start, goal=final_goal, report=report, checks=checks,
+                     execution=execution, station=station, rollout_error=_rollout_error(station, logs, context, checks),
+                     wall_time={"station": simulated, "measure": time.perf_counter() - started})
+
+
+def plan_checked_motion(workcell, learner, *, goal=None, policy: ReplanPolicy | None = None, meshcat=None,
+                        seed: int = 0) -> MotionRun:
+    """The task's motion, checked and executed: the reach check, then the station from each start
+    configuration (:func:`start_configurations`) until one reaches the goal or a failure another
+    start cannot resolve.
+
+    Raises:
+        ValueError: the goal is outside the workspace.
+        GoalOutOfReach: the arm cannot reach the goal (a ValueError too).
+    """
+    task = workcell.scenario.task
+    policy = ReplanPolicy() if policy is None else policy
+    goal = check_goal(workcell, task.goal if goal is None else goal)
+    changes = tuple((change.at, check_goal(workcell, change.goal)) for change in task.goal_changes)
+    run, tried, reach_seconds = None, 0, 0.0
+    for q_start in start_configurations(workcell, goal, start=task.start, branches=policy.start_branches, seed=seed):
+        started = time.perf_counter()
+        reach = check_reach(workcell.controller, q_start, goal, seed=seed)
+        reach_seconds += time.perf_counter() - started
+        tried += 1
+        run = run_checked_motion(workcell, learner, q_start=q_start, goal=goal, R_WE_goal=reach.R_WE_goal,
+                                 policy=policy, meshcat=meshcat, goal_changes=changes)
+        if run.status not in _RETRY_FROM_ANOTHER_START or tried >= policy.start_branches:
+            break
+    if run is None:
+        raise ValueError(f"no collision-free configuration puts the tool at the start {np.asarray(task.start).tolist()} m")
+    run.start_configurations_tried = tried
+    run.wall_time["reach"] = reach_seconds
+    return run
+
+
+# -- measures ---------------------------------------------------------------------------------------------
+def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
+    """Tracking, goal error, collisions at every logged step and clearances of a station run."""
+    state = logs["robot_state"].FindLog(context)
+    times, q = state.sample_times(), state.data().T[:, :6]
+    q_desired = logs["desired_state"].FindLog(context).data().T[:, :6]
+    scene = workcell.scene
+    tool, tool_desired = scene.tool_positions(q), scene.tool_positions(q_desired)
+    error = np.linalg.norm(tool - tool_desired, axis=1)
+    checker = workcell.full_checker
+    free = np.asarray(checker.CheckConfigsCollisionFree(list(q)), dtype=bool)
+    every_10ms = np.arange(0, len(times), 10)
+    clearances = np.array([min_clearance(checker, [q[i]]) for i in every_10ms])
+    after = {name: float(clearances[times[every_10ms] >= at].min(initial=np.inf))
+             for name, at in workcell.appearances.items()}
+    released = report.released
+    paths = [m.waypoints for m in released]
+    deviation = float(np.min([distance_to_polyline(tool[every_10ms], p) for p in paths], axis=0).max()) if paths else np.nan
+    start = released[0].released_at if released else 0.0
+    end = report.arrived_at if report.arrived_at is not None else float(times[-1])
+    return ExecutionResult(
+        times=times, q=q, q_desired=q_desired, tool_W=tool, tool_desired_W=tool_desired,
+        tracking_error_max=float(error.max()), tracking_error_mean=float(error.mean()),
+        final_error=float(error[-1]), goal_error=float(np.linalg.norm(tool[-1] - goal)),
+        collision_free=bool(free.all()), colliding_steps=int(np.count_nonzero(~free)),
+        min_clearance=float(clearances.min()), min_clearance_after=after, path_deviation_max=deviation,
+        duration=float(end - start),
+    )
+
+
+def _rollout_error(station, logs, context, checks) -> float:
+    """rad: the check's predicted joints against differential IK's, over the released plans."""
+    log = logs["joint_positions_commanded"].FindLog(context)
+    times, q = log.sample_times(), log.data().T
+    state = station.check.state(station.check.GetMyContextFromRoot(context))
+    worst = 0.0
+    for rollout in _released_rollouts(station, context, checks, state):
+        # a publish at t logs the state before differential IK's update at t, i.e. the one after t - h
+        shifted = rollout.times + station.dik.time_step
+        inside = (times >= shifted[0] - 1e-9) & (times <= shifted[-1] + 1e-9)
+        predicted = np.stack([np.interp(times[inside], shifted, rollout.q[:, j]) for j in range(q.shape[1])], axis=1)
+        if inside.any():
+            worst = max(worst, float(np.abs(predicted - q[inside]).max()))
+    return worst
+
+
+def _released_rollouts(station, context, checks, state):
+    """The rollout of the last released plan (the check keeps the running plan's only)."""
+    if state.rollout is None:
+        return []
+    report = station.report(context)
+    last = [m for m in report.released if m.kind is MotionKind.PLAN]
+    if not last or state.rollout.plan_id != last[-1].id:
+        return []
+    # compare up to where the plan ran (a stop along it retimes the rest)
+    stops = [m for m in report.released if m.kind is MotionKind.STOP and m.root == last[-1].id]
+    rollout = state.rollout
+    if stops:
+        keep = rollout.times <= stops[0].released_at - station.dik.time_step
+        from dataclasses import replace
+
+        rollout = replace(rollout, times=rollout.times[keep], q=rollout.q[keep], tool_W=rollout.tool_W[keep],
+                          desired_W=rollout.desired_W[keep], arc=rollout.arc[keep])
+    return [rollout]
+
+
+# -- auto-learning ---------------------------------------------------------------------------------------
+@dataclass
+class AutoLearning:
+    """The learner's own κ rule applied to the executed plan (paper section 3.3).
+
+    Attributes:
+        learner: the map the plan was made on (the learner plus the obstacles known then), with
+            the plan's path added if it was auto-learned.
+        plan: the learner's PlanResult for the executed plan's query (``kappa``, ``auto_learned``).
+        same_path: the learner planned the identical path again (it must: a plan is a function
+            of the experience, the obstacles and the query).
+        seconds: wall time of that plan (a fresh map: the arrival-time wave and the descent).
+    """
+
+    learner: object
+    plan: object
+    same_path: bool
+    seconds: float = 0.0
+
+
+def auto_learn(run: MotionRun) -> AutoLearning | None:
+    """Plan the executed plan's query again with auto-learning on (None if nothing reached the goal).
+
+    The plan was made with auto-learning off so that only a checked path can be learned; the
+    same query on the same map, with ``auto_learn=True``, applies the learner's rule (κ below its
+    threshold: the path is added to the experience).
+    """
+    final = run.final_plan
+    if not run.reached or final is None:
+        return None
+    working = run.station.planner.working_learner(final.created_at, run.report.regions[: final.regions])
+    started = time.perf_counter()
+    result = working.plan(final.plan.start, final.goal, auto_learn=True)
+    return AutoLearning(learner=working, plan=result, same_path=bool(np.array_equal(result.path, final.plan.path)),
+                        seconds=time.perf_counter() - started)
+
+
+# -- reports ---------------------------------------------------------------------------------------------
+def _plan_record(run: MotionRun, motion) -> dict:
+    verdict = run.verdict(motion.id)
+    record = {
+        "id": motion.id, "reason": motion.reason.value, "text": motion.text, "created_at_s": motion.created_at,
+        "released_at_s": motion.released_at, "kappa": float(motion.plan.kappa), "path_points": int(len(motion.waypoints)),
+        "path_length_m": float(motion.plan.length),
+        "tool_tilt_at_goal_rad": 0.0 if motion.R_WE_goal is None else
+        float((motion.R_WE.inverse() @ motion.R_WE_goal).ToAngleAxis().angle()),
+    }
+    if verdict is not None:
+        record["check"] = {"code": verdict.code.value, "text": verdict.text, "time_s": verdict.time,
+                           "ik_error_mm": verdict.ik_error * 1000, "configurations": verdict.configurations,
+                           "colliding_samples": int(len(verdict.colliding_positions))}
+    return record
+
+
+def execution_summary(execution: ExecutionResult) -> dict:
+    return {
+        "tracking_error_max_mm": execution.tracking_error_max * 1000,
+        "tracking_error_mean_mm": execution.tracking_error_mean * 1000,
+        "final_error_mm": execution.final_error * 1000,
+        "goal_error_mm": execution.goal_error * 1000,
+        "collision_free_every_step": execution.collision_free,
+        "colliding_steps": execution.colliding_steps,
+        "steps_checked": int(len(execution.times)),
+        "min_clearance_m": execution.min_clearance,
+        "min_clearance_after_appearance_m": execution.min_clearance_after,
+        "path_deviation_max_mm": execution.path_deviation_max * 1000,
+        "duration_s": execution.duration,
+    }
+
+
+def run_summary(run: MotionRun, learned: AutoLearning | None) -> dict:
+    """The JSON-ready record of a run: status, every plan with the check's verdict, every stop and
+    replan (time, code, sentence), the executed motion's measures, auto-learning."""
+    report = run.report
+    stops = [] if report is None else [m for m in report.plans if m.kind is MotionKind.STOP]
+    final = run.final_plan
+    summary = {
+        "status": run.status.value,
+        "reached": run.reached,
+        "reason": "" if run.reached else run.text,
+        "goal": np.asarray(run.goal).tolist(),
+        "start_configuration": np.asarray(run.q_start).tolist(),
+        "start_configurations_tried": run.start_configurations_tried,
+        "plans": [_plan_record(run, m) for m in run.plans],
+        "stops": [{"id": m.id, "time_s": m.released_at, "stops_plan": m.root, "text": m.text,
+                   "braking_distance_m": m.length, "braking_time_s": m.duration} for m in stops],
+        "replans": [{"time_s": r.time, "code": r.reason.value, "text": r.text, "plan": r.motion_id} for r in run.replans],
+        "kappa": None if final is None else float(final.plan.kappa),
+        "auto_learned": bool(learned is not None and learned.plan.auto_learned),
+        "rollout_error_rad": run.rollout_error,
+    }
+    if learned is not None:
+        summary["auto_learning_replanned_the_same_path"] = learned.same_path
+    if run.execution is not None:
+        summary["execution"] = execution_summary(run.execution)
+        summary["collision_free"] = run.execution.collision_free
+    return summary
