@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
 from fml_drake.systems.check import CheckCode, distance_to_polyline, min_clearance
@@ -41,6 +41,8 @@ __all__ = [
     "obstacle_aoi_for",
     "plan_checked_motion",
     "run_checked_motion",
+    "simulate",
+    "simulation_diagram",
     "start_configurations",
 ]
 
@@ -168,7 +170,7 @@ class ExecutionResult:
         goal_error: |tool at the end - the final goal|, m.
         collision_free: no logged step collides with the full scene (late obstacles included).
         colliding_steps: how many logged steps do.
-        min_clearance: smallest arm-environment signed distance, every 10 ms, full scene, m.
+        min_clearance: smallest arm-environment signed distance, every 20 ms, full scene, m.
         min_clearance_after: ``late_*`` name -> smallest clearance after it appeared, m.
         path_deviation_max: executed tool's largest distance from the released paths, m.
         duration: s from the first release to the arrival (or the end of the run).
@@ -245,7 +247,13 @@ class MotionRun:
         return next((c for c in self.checks if c.plan_id == motion_id), None)
 
 
-def _simulation_diagram(station, goal, goal_changes):
+def simulation_diagram(station, goal, goal_changes=()):
+    """The station driven by a :class:`GoalSchedule`, with loggers on ``robot_state``,
+    ``desired_state`` (every 1 ms plant step) and ``joint_positions_commanded``.
+
+    Returns:
+        ``(diagram, logs)``: the Diagram and its VectorLogSink systems by port name.
+    """
     builder = DiagramBuilder()
     builder.AddSystem(station.diagram)
     source = builder.AddSystem(GoalSchedule(goal, goal_changes))
@@ -260,36 +268,36 @@ def _simulation_diagram(station, goal, goal_changes):
     return builder.Build(), logs
 
 
-def _monitor(station, diagram, settle_time: float, last_goal_change: float):
-    def monitor(root_context):
-        state = station.planner.state(station.planner.GetMyContextFromRoot(root_context))
-        t = root_context.get_time()
-        if state.phase is PlannerPhase.FAILED:
-            return EventStatus.ReachedTermination(diagram, state.status_text)
-        if state.phase is PlannerPhase.ARRIVED and t >= max(state.arrived_at + settle_time, last_goal_change):
-            return EventStatus.ReachedTermination(diagram, "arrived")
-        return EventStatus.DidNothing()
-
-    return monitor
+def _finished(station, root_context, settle_time: float, last_goal_change: float) -> bool:
+    state = station.planner.state(station.planner.GetMyContextFromRoot(root_context))
+    if state.phase is PlannerPhase.FAILED:
+        return True
+    t = root_context.get_time()
+    return state.phase is PlannerPhase.ARRIVED and t >= max(state.arrived_at + settle_time, last_goal_change)
 
 
-def simulate_station(station, goal, *, goal_changes=(), settle_time: float = 0.5, time_limit: float = TIME_LIMIT):
-    """Simulate a station from its default context until it arrives (and settles) or fails.
+def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, time_limit: float = TIME_LIMIT,
+             chunk: float = 0.05):
+    """Simulate a :func:`simulation_diagram` from its default context until the station arrives (and
+    settles) or fails; returns the final root context.
 
-    Returns:
-        ``(root_context, logs)``: the final context and the VectorLogSink systems by port name.
+    The simulation advances ``chunk`` seconds at a time and stops at the first chunk's end where
+    the planner has failed, or arrived at least ``settle_time`` earlier (and no goal change is
+    still to come).
     """
-    diagram, logs = _simulation_diagram(station, goal, goal_changes)
     simulator = Simulator(diagram)
     last_change = max([at for at, _ in goal_changes], default=0.0)
-    simulator.set_monitor(_monitor(station, diagram, settle_time, last_change))
     if station.visualizer is not None:
         station.visualizer.StartRecording()
-    simulator.AdvanceTo(time_limit)
+    simulator.Initialize()
+    for step in range(1, int(np.ceil(time_limit / chunk)) + 1):
+        simulator.AdvanceTo(step * chunk)
+        if _finished(station, simulator.get_context(), settle_time, last_change):
+            break
     if station.visualizer is not None:
         station.visualizer.StopRecording()
         station.visualizer.PublishRecording()
-    return simulator.get_context(), logs
+    return simulator.get_context()
 
 
 def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, policy: ReplanPolicy | None = None,
@@ -305,7 +313,8 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
                          text=f"the start configuration collides ({describe_collision(checker, q_start)})")
     station = MakeStation(workcell, learner=learner, q_start=q_start, R_WE_goal=R_WE_goal, policy=policy, meshcat=meshcat)
     settle = workcell.scenario.motion.settle_time
-    context, logs = simulate_station(station, goal, goal_changes=goal_changes, settle_time=settle)
+    diagram, logs = simulation_diagram(station, goal, goal_changes)
+    context = simulate(diagram, station, goal_changes=goal_changes, settle_time=settle)
     simulated = time.perf_counter() - started
     report, checks = station.report(context), station.check_history(context)
     final_goal = np.asarray(goal_changes[-1][1] if goal_changes else goal, dtype=float)
@@ -359,13 +368,13 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
     error = np.linalg.norm(tool - tool_desired, axis=1)
     checker = workcell.full_checker
     free = np.asarray(checker.CheckConfigsCollisionFree(list(q)), dtype=bool)
-    every_10ms = np.arange(0, len(times), 10)
-    clearances = np.array([min_clearance(checker, [q[i]]) for i in every_10ms])
-    after = {name: float(clearances[times[every_10ms] >= at].min(initial=np.inf))
+    sampled = np.arange(0, len(times), 20)  # every 20 ms
+    clearances = np.array([min_clearance(checker, [q[i]]) for i in sampled])
+    after = {name: float(clearances[times[sampled] >= at].min(initial=np.inf))
              for name, at in workcell.appearances.items()}
     released = report.released
     paths = [m.waypoints for m in released]
-    deviation = float(np.min([distance_to_polyline(tool[every_10ms], p) for p in paths], axis=0).max()) if paths else np.nan
+    deviation = float(np.min([distance_to_polyline(tool[sampled], p) for p in paths], axis=0).max()) if paths else np.nan
     start = released[0].released_at if released else 0.0
     end = report.arrived_at if report.arrived_at is not None else float(times[-1])
     return ExecutionResult(

@@ -1,0 +1,66 @@
+# `fml-drake loop --scenario box_appears_mid_motion`: the default scene without its box, the same
+# three moves taught from the home pose, and a post that appears while the arm moves.
+# World frame W = the planner's grid frame (the paper's 1.5 m cube spans [0, 1.5]^3 m); table top at
+# z = 0.80 m. Positions in metres, times in seconds (see fml_drake.systems.scenario for the schema).
+directives:
+- add_model:
+    name: table
+    file: package://fml_drake_models/table.sdf
+- add_weld:
+    parent: world
+    child: table::table_link
+    X_PC:
+      translation: [0.50, 1.00, 0.80]
+- add_model:
+    name: ur3
+    file: package://fml_drake_models/ur3.urdf
+    default_joint_positions:
+      shoulder_pan_joint: [0.0]
+      shoulder_lift_joint: [-1.5707963]
+      elbow_joint: [1.5707963]
+      wrist_1_joint: [-1.5707963]
+      wrist_2_joint: [-1.5707963]
+      wrist_3_joint: [0.0]
+- add_weld:
+    parent: world
+    child: ur3::base_link
+    X_PC:
+      translation: [0.55, 1.05, 0.8]
+# A 10 x 8 x 30 cm post (x 0.165-0.265, y 1.11-1.19, z 0.80-1.10) across the planned path, 15 cm
+# ahead of the tool when it appears; the goal is 11 cm behind it.
+- add_model:
+    name: late_post
+    file: package://fml_drake_models/box_10x08x30.sdf
+- add_weld:
+    parent: world
+    child: late_post::box_link
+    X_PC:
+      translation: [0.215, 1.15, 0.80]
+task:
+  teach_from: home
+  teaching_time_step: 0.004
+  demonstrations:
+  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06], [0.25, 1.27, 0.92]]
+    speed: 0.12
+  - via_points: [[0.29, 1.03, 1.16], [0.29, 1.23, 1.08], [0.30, 1.28, 0.90]]
+    speed: 0.08
+    tremor: 0.002
+  - via_points: [[0.21, 1.07, 1.13], [0.20, 1.23, 1.04], [0.19, 1.29, 0.94]]
+    speed: 0.16
+  goal: [0.24, 1.30, 0.88]
+  # The post is absent while teaching and when the first plan is made; it appears 1 s into the
+  # motion, when the tool has covered a fifth of its path (y ~1.02 m): the rest of the motion
+  # would put the wrist into it, so the station stops the arm and replans from there.
+  late_obstacles:
+  - model: late_post
+    appears_at: 1.0
+learner:
+  resolution: 0.01
+  sat: 0.25
+  aoi: 5
+  kappa_threshold: 0.6
+  eq7_margin: core
+motion:
+  max_tool_speed: 0.12
+  max_tool_acceleration: 0.25
+  settle_time: 0.5

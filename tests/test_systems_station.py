@@ -1,0 +1,163 @@
+"""The station: one Diagram with the planner, differential IK and the whole-arm check inside."""
+
+import numpy as np
+import pytest
+
+from _systems_support import hand_drawn_learner
+from fml_drake.systems import station as mut
+from fml_drake.systems.check import CheckCode, distance_to_polyline
+from fml_drake.systems.pipeline import run_checked_motion, simulate, simulation_diagram
+from fml_drake.systems.planner import MotionKind, ReplanReason
+
+GOAL = np.array([0.24, 1.30, 0.90])  # behind the default scene's box, off every demonstration's end
+OTHER_GOAL = np.array([0.33, 1.24, 0.98])
+
+
+@pytest.fixture(scope="module")
+def cell():
+    """The default scene on a 2 cm grid with a learner of three hand-drawn moves (no teaching)."""
+    workcell = mut.make_workcell("default", resolution=0.02)
+    return workcell, hand_drawn_learner(workcell)
+
+
+def test_station_exports_named_ports_and_starts_at_its_start_configuration(cell):
+    workcell, learner = cell
+    q_start = workcell.scene.q_home + np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0])
+    dut = mut.MakeStation(workcell, learner=learner, q_start=q_start)
+    diagram = dut.diagram
+    assert [diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())] == ["goal"]
+    outputs = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
+    assert {"robot_state", "X_WE", "X_WE_desired", "plan", "plan_history", "check_status", "check_history"} <= outputs
+    assert diagram.GetSubsystemByName("whole_arm_check") is dut.check
+    context = diagram.CreateDefaultContext()
+    np.testing.assert_array_equal(diagram.GetOutputPort("robot_state").Eval(context)[:6], q_start)
+    np.testing.assert_array_equal(diagram.GetOutputPort("joint_positions_commanded").Eval(context), q_start)
+    np.testing.assert_array_equal(diagram.GetOutputPort("desired_state").Eval(context), np.r_[q_start, np.zeros(6)])
+    X_WE = diagram.GetOutputPort("X_WE").Eval(context)
+    np.testing.assert_allclose(X_WE.GetAsMatrix4(), workcell.scene.X_WE(q_start).GetAsMatrix4(), atol=1e-15)
+    assert diagram.GetOutputPort("plan").Eval(context) is None  # nothing planned before initialization
+
+
+def test_station_reaches_the_goal_releasing_only_a_checked_plan(cell):
+    workcell, learner = cell
+    run = run_checked_motion(workcell, learner, q_start=workcell.scene.q_home, goal=GOAL)
+    assert run.reached, run.text
+    plan = run.final_plan
+    verdict = run.verdict(plan.id)
+    # the check passed the plan inside the diagram before the planner released it
+    assert verdict.code is CheckCode.FREE and verdict.time < plan.released_at
+    assert verdict.configurations > 500  # the whole joint path, one configuration per 5 ms
+    # what was checked is what the arm was commanded: the rollout equals differential IK's joints
+    assert run.rollout_error < 1e-9
+    execution = run.execution
+    assert execution.tracking_error_max <= 2e-3  # target: tool tracking within 2 mm
+    assert execution.goal_error <= 1e-3
+    assert execution.collision_free and execution.min_clearance > 0.005
+    np.testing.assert_allclose(np.diff(execution.times), 1e-3, atol=1e-9)  # every plant step is logged
+
+
+def test_a_goal_changed_mid_motion_is_reached_from_where_the_arm_was(cell):
+    workcell, learner = cell
+    run = run_checked_motion(workcell, learner, q_start=workcell.scene.q_home, goal=GOAL,
+                             goal_changes=((1.5, OTHER_GOAL),))
+    assert run.reached, run.text
+    assert run.execution.goal_error <= 1e-3
+    np.testing.assert_array_equal(run.goal, OTHER_GOAL)
+    (replan,) = run.replans
+    assert replan.reason is ReplanReason.GOAL_MOVED and replan.time >= 1.5
+    released = run.report.released
+    assert [m.kind for m in released] == [MotionKind.PLAN, MotionKind.STOP, MotionKind.PLAN]
+    first, stop, second = released
+    # the arm braked along the first path (no step off it) as soon as the goal moved ...
+    assert 1.5 <= stop.released_at <= 1.51
+    assert distance_to_polyline(stop.waypoints, first.waypoints).max() < 1e-9
+    # ... and the new path starts where the arm was when it was planned
+    execution = run.execution
+    here = execution.tool_W[np.searchsorted(execution.times, second.created_at)]
+    assert np.linalg.norm(second.waypoints[0] - here) < 1e-3
+    np.testing.assert_array_equal(second.waypoints[-1], OTHER_GOAL)
+    assert run.verdict(second.id).code is CheckCode.FREE
+
+
+def test_two_simulations_from_the_default_context_are_bit_identical(cell):
+    workcell, learner = cell
+    station = mut.MakeStation(workcell, learner=learner)
+    changes = ((1.0, OTHER_GOAL),)
+    diagram, logs = simulation_diagram(station, GOAL, changes)
+    runs = []
+    for _ in range(2):
+        context = simulate(diagram, station, goal_changes=changes)
+        report = station.report(context)
+        runs.append(({name: log.FindLog(context).data().copy() for name, log in logs.items()},
+                     [(m.id, m.kind, m.created_at, m.released_at, m.waypoints.copy()) for m in report.plans],
+                     report.replans, station.check_history(context)))
+    (logs_a, plans_a, replans_a, checks_a), (logs_b, plans_b, replans_b, checks_b) = runs
+    assert len(plans_a) >= 3  # the first plan, the stop, the plan to the new goal
+    for name in logs_a:
+        np.testing.assert_array_equal(logs_a[name], logs_b[name])
+    for a, b in zip(plans_a, plans_b, strict=True):
+        assert a[:4] == b[:4]
+        np.testing.assert_array_equal(a[4], b[4])
+    assert replans_a == replans_b
+    assert [(c.plan_id, c.code, c.time) for c in checks_a] == [(c.plan_id, c.code, c.time) for c in checks_b]
+    # the learner the planner was built with is untouched: every plan used a copy with its obstacles
+    assert not np.any(np.asarray(learner.obstacles) & ~workcell.taught_occupancy)
+
+
+# -- a box appears across the path while the arm moves -------------------------------------------
+@pytest.fixture(scope="module")
+def box_run():
+    """``box_appears_mid_motion`` through the whole pipeline: taught, learned at 1 cm, executed."""
+    from fml_drake.systems.pipeline import learn, plan_checked_motion
+    from fml_drake.systems.teaching import teach_task
+
+    workcell = mut.make_workcell("box_appears_mid_motion")
+    learner = learn(workcell, teach_task(workcell).demonstrations)
+    return workcell, plan_checked_motion(workcell, learner)
+
+
+def test_the_post_appears_one_second_into_the_motion(box_run):
+    workcell, run = box_run
+    assert workcell.appearances == {"late_post": 1.0}
+    first = run.report.released[0]
+    assert first.kind is MotionKind.PLAN and first.released_at < 0.1
+    # the first plan was checked (and released) against the scene without the post
+    assert run.verdict(first.id).stage == 0 and workcell.stages[0].late_models == ()
+    # its joints, rolled out again here and checked against the full scene, would hit the post
+    check = run.station.check
+    stage = workcell.stages[-1]
+    assert stage.late_models == ("late_post",) and stage.start == 1.0
+    rollout = check.rollout(first, run.q_start, 0.0, workcell.scene.X_WE(run.q_start))
+    assert not np.all(stage.checker.CheckConfigsCollisionFree(list(rollout.q)))
+
+
+def test_the_station_stops_before_the_post_and_replans_online(box_run):
+    workcell, run = box_run
+    assert run.reached, run.text
+    obstacle_replans = [r for r in run.replans if r.reason is ReplanReason.OBSTACLE_APPEARED]
+    assert len(obstacle_replans) >= 1 and obstacle_replans[0].time > 1.0
+    remaining = [c for c in run.checks if c.code is CheckCode.REMAINING_COLLIDES]
+    assert remaining and 1.0 <= remaining[0].time <= 1.02  # seen at the first check after it appeared
+    stops = [m for m in run.report.released if m.kind is MotionKind.STOP]
+    assert stops and stops[0].released_at <= 1.03
+    # the stop ends before the first predicted collision, with the policy's margin
+    policy = run.station.planner.policy
+    assert stops[0].arc_offset + stops[0].length <= remaining[0].first_collision_arc - policy.stop_margin + 1e-9
+    replanned = run.final_plan
+    assert replanned.reason is ReplanReason.OBSTACLE_APPEARED
+    assert run.verdict(replanned.id).code is CheckCode.FREE
+    assert run.execution.goal_error <= 1e-3
+    assert run.execution.tracking_error_max <= 2e-3
+
+
+def test_no_logged_step_of_the_executed_motion_collides(box_run):
+    from fml_drake.systems.scene import make_collision_checker, scene_directives
+
+    workcell, run = box_run
+    execution = run.execution
+    np.testing.assert_allclose(np.diff(execution.times), 1e-3, atol=1e-9)
+    # a fresh checker of the full scene, the post present from t = 0 (stricter than the run's)
+    checker, _ = make_collision_checker(scene_directives(workcell.scenario))
+    free = np.asarray(checker.CheckConfigsCollisionFree(list(execution.q)), dtype=bool)
+    assert free.all(), f"{np.count_nonzero(~free)} colliding steps"
+    assert execution.collision_free and execution.min_clearance_after["late_post"] > 0.0
