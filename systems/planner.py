@@ -583,6 +583,9 @@ def stop_motion(motion: Motion, tau: float, t: float, *, id: int, deceleration: 
             a = min(needed, float(emergency_deceleration))
     distance = 0.0 if v <= 0 else min(v * v / (2 * a), motion.length - s_now)
     arcs = s_now + distance * np.linspace(0.0, 1.0, samples if distance > 0 else 1)
+    # the path's own vertices in that stretch too, so the stop's polyline is the path itself
+    vertices = motion.arc[(motion.arc > s_now) & (motion.arc < s_now + distance)]
+    arcs = np.unique(np.concatenate([arcs, vertices]))
     if distance > 0:
         times = (v - np.sqrt(np.maximum(v * v - 2 * a * (arcs - s_now), 0.0))) / a
         times[-1] = max(times[-1], times[-2] + 1e-9)

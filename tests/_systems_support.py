@@ -44,3 +44,34 @@ def hand_drawn_learner(workcell, aoi=3):
     learner = FastMarchingLearner(workcell.grid, sat=0.25, aoi=aoi, kappa_threshold=0.6,
                                   obstacles=workcell.taught_occupancy, auto_learning=False)
     return learner.learn([densify(d) for d in HAND_DRAWN])
+
+
+def with_box(scenario, name, centre, *, box="box_05x05x05", half_height=0.025):
+    """``scenario`` (a name or Scenario) plus a box model ``name`` centred at ``centre`` (W, m).
+
+    A name starting with ``late_`` makes it an obstacle absent while teaching.
+    """
+    import dataclasses
+
+    from pydrake.common.schema import Transform
+    from pydrake.multibody.parsing import AddModel, AddWeld, ModelDirective
+
+    from fml_drake.systems.scenario import load_scenario
+
+    scenario = load_scenario(scenario)
+    bottom = np.asarray(centre, dtype=float) - [0.0, 0.0, half_height]
+    added = [ModelDirective(add_model=AddModel(name=name, file=f"package://fml_drake_models/{box}.sdf")),
+             ModelDirective(add_weld=AddWeld(parent="world", child=f"{name}::box_link",
+                                             X_PC=Transform(translation=bottom.tolist())))]
+    return dataclasses.replace(scenario, directives=list(scenario.directives) + added, name=f"{scenario.name}+{name}")
+
+
+def brisk(scenario):
+    """``scenario`` (a name or Scenario) with motions twice as fast as the loop's and a short settle:
+    for tests of what the station decides, where a shorter simulation tells the same."""
+    import dataclasses
+
+    from fml_drake.systems.scenario import MotionConfig, load_scenario
+
+    return dataclasses.replace(load_scenario(scenario),
+                               motion=MotionConfig(max_tool_speed=0.25, max_tool_acceleration=0.5, settle_time=0.2))

@@ -9,7 +9,8 @@ from fml_drake import models as mut
 DH_D = (0.1519, 0.0, 0.0, 0.11235, 0.08535, 0.0819)
 DH_A = (0.0, -0.24365, -0.21325, 0.0, 0.0, 0.0)
 DH_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
-SHIPPED = {"default", "empty", "static_box", "box_added_later", "segregated_data", "incorrect_data"}
+SHIPPED = {"default", "box_appears_mid_motion", "empty", "static_box", "box_added_later", "segregated_data",
+           "incorrect_data"}
 
 
 def dh_product(q):
@@ -97,45 +98,38 @@ def test_masses_limits_and_inertias(ur3_plant):
 
 @pytest.mark.parametrize("scenario", sorted(SHIPPED))
 def test_home_pose_of_every_scenario_is_collision_free(scenario):
-    from fml_drake.systems.scene import make_collision_checker
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scene import make_collision_checker, scene_directives
 
-    checker, scene = make_collision_checker(scenario)
+    # every model present, late ones included
+    checker, scene = make_collision_checker(scene_directives(load_scenario(scenario)))
     assert checker.CheckConfigCollisionFree(scene.q_home)
     # the arm sits inside the paper's 1.5 m workspace cube
-    context = scene.plant.CreateDefaultContext()
-    p_WT = scene.tool_frame.CalcPoseInWorld(context).translation()
-    assert np.all(p_WT > 0) and np.all(p_WT < 1.5)
+    p_WE = scene.X_WE(scene.q_home).translation()
+    assert np.all(p_WE > 0) and np.all(p_WE < 1.5)
 
 
-def forearm_box_scenario(tmp_path):
+def forearm_box_scenario():
     """The default scene plus a box around the forearm's middle at the home pose."""
-    from fml_drake.systems.scene import build_scene
+    from _systems_support import with_box
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scene import build_scene, scene_directives
 
-    _, scene = build_scene("default")
+    _, scene = build_scene(scene_directives(load_scenario("default")))
     context = scene.plant.CreateDefaultContext()
     forearm = scene.plant.GetBodyByName("forearm_link")
     p_W = forearm.body_frame().CalcPoseInWorld(context).multiply([-0.10, 0.0, 0.0273])
-    text = mut.scenario_path("default").read_text() + f"""- add_model:
-    name: blocker
-    file: package://fml_drake_models/box_10x10x20.sdf
-- add_weld:
-    parent: world
-    child: blocker::box_link
-    X_PC:
-      translation: [{p_W[0]}, {p_W[1]}, {p_W[2] - 0.10}]
-"""
-    path = tmp_path / "forearm_in_box.dmd.yaml"
-    path.write_text(text)
-    return path
+    return with_box("default", "blocker", p_W, box="box_10x10x20", half_height=0.10)
 
 
-def test_forearm_inside_a_box_is_reported_in_collision(tmp_path):
+def test_forearm_inside_a_box_is_reported_in_collision():
     from fml_drake.systems.check import describe_collision
-    from fml_drake.systems.scene import make_collision_checker
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scene import make_collision_checker, scene_directives
 
-    checker, scene = make_collision_checker(forearm_box_scenario(tmp_path))
+    checker, scene = make_collision_checker(scene_directives(forearm_box_scenario()))
     assert not checker.CheckConfigCollisionFree(scene.q_home)
     assert "forearm_link - blocker::box_link" in describe_collision(checker, scene.q_home)
     # the same configuration in the scene without the box is free
-    free_checker, _ = make_collision_checker("default")
+    free_checker, _ = make_collision_checker(scene_directives(load_scenario("default")))
     assert free_checker.CheckConfigCollisionFree(scene.q_home)

@@ -1,36 +1,27 @@
-"""The whole-arm check and what the loop does with a colliding plan."""
+"""The whole-arm check, and what the station does with a plan the arm cannot follow collision-free."""
 
 import numpy as np
 import pytest
 
-from fml_drake.models import scenario_path
+from _systems_support import brisk, default_taught, with_box
 from fml_drake.systems import check as mut
-from fml_drake.systems.scene import make_collision_checker, workspace_grid
+from fml_drake.systems.planner import ReplanReason
+from fml_drake.systems.scenario import load_scenario
+from fml_drake.systems.scene import build_scene, make_collision_checker, scene_directives, workspace_grid
+
+HOME_FOREARM_POINT = [-0.10, 0.0, 0.0273]  # in the forearm's body frame: the middle of its cylinder
 
 
-def scenario_with_box(tmp_path, name, centre, box="box_05x05x05", half_height=0.025):
-    """The default scene plus one box (known at teaching time) centred at ``centre``."""
-    text = scenario_path("default").read_text() + f"""- add_model:
-    name: blocker
-    file: package://fml_drake_models/{box}.sdf
-- add_weld:
-    parent: world
-    child: blocker::box_link
-    X_PC:
-      translation: [{centre[0]}, {centre[1]}, {centre[2] - half_height}]
-"""
-    path = tmp_path / f"{name}.dmd.yaml"
-    path.write_text(text)
-    return path
-
-
-def test_edges_between_free_configurations_are_checked(tmp_path):
-    from fml_drake.systems.scene import build_scene
-
-    _, scene = build_scene("default")
+def _forearm_point_at_home():
+    _, scene = build_scene(scene_directives(load_scenario("default")))
     context = scene.plant.CreateDefaultContext()
-    p_W = scene.plant.GetBodyByName("forearm_link").body_frame().CalcPoseInWorld(context).multiply([-0.10, 0, 0.0273])
-    checker, _ = make_collision_checker(scenario_with_box(tmp_path, "forearm", p_W))
+    return scene, scene.plant.GetBodyByName("forearm_link").body_frame().CalcPoseInWorld(context).multiply(
+        HOME_FOREARM_POINT)
+
+
+def test_edges_between_free_configurations_are_checked():
+    scene, p_W = _forearm_point_at_home()
+    checker, _ = make_collision_checker(scene_directives(with_box("default", "blocker", p_W)))
     # the elbow swung 0.9 rad either way moves the forearm clear of the box
     q_left, q_right = scene.q_home + [0, 0, 0.9, 0, 0, 0], scene.q_home - [0, 0, 0.9, 0, 0, 0]
     assert not checker.CheckConfigCollisionFree(scene.q_home)
@@ -73,64 +64,7 @@ def test_colliding_region_never_walls_in_a_free_goal():
     centres = grid.lower + (np.argwhere(region) + 0.5) * grid.resolution
     assert np.min(np.linalg.norm(centres - goal, axis=1)) > 0.03
     # far from the goal the region is the full ball
-    far = colliding[-1]
-    assert region[tuple(grid.cell_of(far + [0, 0.045, 0])[0])]
-
-
-def _first_and_last(summary, details):
-    first, last = details["motions"][0], details["motions"][-1]
-    return summary["attempts"][0], summary["attempts"][-1], first, last
-
-
-def test_a_plan_whose_goal_configuration_collides_is_not_executed(tmp_path):
-    """A small box where the forearm rests at the goal: the tool-point planner cannot see it."""
-    from fml_drake.systems.loop import load_task, run_loop
-
-    box_centre = np.array([0.4654, 1.2119, 1.1125])
-    scenario = scenario_with_box(tmp_path, "goal_blocked", box_centre)
-    summary, details = run_loop(scenario, out_dir=tmp_path / "out", resolution=0.02, html=False, rrd=False,
-                                task=load_task("default"), return_details=True)
-    first_attempt, last_attempt, first, last = _first_and_last(summary, details)
-    # the first plan: its tool path stays far from the box, yet the arm collides at the goal
-    assert np.min(np.linalg.norm(first.waypoints - box_centre, axis=1)) > 0.2
-    assert first_attempt["goal_configuration_collides"] and not first_attempt["collision_free"]
-    assert "forearm_link - blocker::box_link" in first_attempt["first_collision"]
-    checker, _ = make_collision_checker(scenario)
-    assert not checker.CheckConfigCollisionFree(first.q[-1])
-    # the replan turns the tool at the goal; that joint path is free and is the one executed
-    assert summary["replans"] >= 1 and "tool tilted" in first_attempt["repair"]
-    assert last_attempt["collision_free"] and details["executed_motion"] is last
-    assert mut.check_joint_path(checker, last.q).collision_free
-    assert summary["executed"]
-    execution = details["execution"]
-    assert not np.array_equal(execution.q_desired[-1], first.q[-1])
-    assert np.all(checker.CheckConfigsCollisionFree(list(execution.q)))
-    assert execution.goal_error < 5e-3
-
-
-def test_a_colliding_path_is_replanned_around_the_colliding_region(tmp_path):
-    """A box overhead that the wrist, not the tool, runs into half-way."""
-    from fml_drake.systems.loop import load_task, run_loop
-
-    box_centre = np.array([0.2559, 1.129, 1.2469])
-    scenario = scenario_with_box(tmp_path, "overhead", box_centre)
-    summary, details = run_loop(scenario, out_dir=tmp_path / "out", resolution=0.02, html=False, rrd=False,
-                                task=load_task("default"), return_details=True)
-    first_attempt, last_attempt, first, last = _first_and_last(summary, details)
-    assert not first_attempt["collision_free"] and not first_attempt["goal_configuration_collides"]
-    assert "wrist" in first_attempt["first_collision"] and "blocker::box_link" in first_attempt["first_collision"]
-    # the tool itself never came near: only the whole-arm check could catch this
-    assert np.min(np.linalg.norm(first.waypoints - box_centre, axis=1)) > 0.1
-    grid = details["grid"]
-    cells = tuple(grid.cell_of(first.waypoints).T)
-    assert not details["learner"].obstacles[cells].any() or summary["replans"] > 0
-    checker, _ = make_collision_checker(scenario)
-    assert not mut.check_joint_path(checker, first.q).collision_free
-    # the replanned path differs, is collision-free, and is what ran
-    assert summary["replans"] >= 1 and last_attempt["collision_free"]
-    assert not np.array_equal(first.waypoints.shape, last.waypoints.shape) or np.abs(first.waypoints - last.waypoints).max() > 0.01
-    assert mut.check_joint_path(checker, last.q).collision_free
-    assert summary["executed"] and details["execution"].goal_error < 5e-3
+    assert region[tuple(grid.cell_of(colliding[-1] + [0, 0.045, 0])[0])]
 
 
 def test_distance_to_polyline():
@@ -139,17 +73,58 @@ def test_distance_to_polyline():
     np.testing.assert_allclose(mut.distance_to_polyline(points, polyline), [0.2, 1.0, np.hypot(0.1, 0.3), 1.0])
 
 
-def test_a_colliding_start_is_reported(tmp_path):
-    from fml_drake.systems.loop import load_task, run_loop
-    from fml_drake.systems.scene import build_scene
+# -- the station with a box only the whole-arm check can see ---------------------------------------
+def _run(scenario):
+    """The default task in ``scenario``, learned at 2 cm from the default scene's taught moves."""
+    from fml_drake.systems.pipeline import learn, plan_checked_motion
+    from fml_drake.systems.station import make_workcell
 
-    _, scene = build_scene("default")
-    context = scene.plant.CreateDefaultContext()
-    p_W = scene.plant.GetBodyByName("forearm_link").body_frame().CalcPoseInWorld(context).multiply([-0.10, 0, 0.0273])
-    path = scenario_with_box(tmp_path, "late_blocked", p_W)
+    workcell = make_workcell(brisk(scenario), resolution=0.02)
+    return workcell, plan_checked_motion(workcell, learn(workcell, default_taught().demonstrations))
+
+
+def test_a_plan_whose_goal_configuration_collides_is_replanned_with_a_tilted_tool():
+    """A small box where the forearm rests at the goal: the tool-point planner cannot see it."""
+    box_centre = np.array([0.4654, 1.2119, 1.1125])
+    workcell, run = _run(with_box("default", "blocker", box_centre))
+    first, last = run.plans[0], run.final_plan
+    verdict = run.verdict(first.id)
+    # the first plan: its tool path stays far from the box, yet the arm collides at the goal
+    assert np.min(np.linalg.norm(first.waypoints - box_centre, axis=1)) > 0.2
+    assert verdict.code is mut.CheckCode.GOAL_CONFIGURATION_COLLIDES
+    assert "forearm_link - blocker::box_link" in verdict.text and "tool tilted" in verdict.text
+    assert first.released_at is None  # never executed
+    # the replan turns the tool at the goal; that joint path is free and is the one executed
+    assert run.reached and last.reason is ReplanReason.GOAL_CONFIGURATION_COLLIDES
+    assert last.R_WE_goal is not None and run.verdict(last.id).code is mut.CheckCode.FREE
+    assert run.execution.collision_free and run.execution.goal_error < 1e-3
+
+
+def test_a_path_the_wrist_collides_on_is_replanned_round_the_colliding_region():
+    """A box overhead that the wrist, not the tool, runs into half-way."""
+    box_centre = np.array([0.2559, 1.129, 1.2469])
+    workcell, run = _run(with_box("default", "blocker", box_centre))
+    first, last = run.plans[0], run.final_plan
+    verdict = run.verdict(first.id)
+    assert verdict.code is mut.CheckCode.PATH_COLLIDES
+    assert "wrist" in verdict.text and "blocker::box_link" in verdict.text
+    # the tool itself never came near: only the whole-arm check could catch this
+    assert np.min(np.linalg.norm(first.waypoints - box_centre, axis=1)) > 0.1
+    assert len(verdict.colliding_positions) > 0 and len(run.report.regions) >= 1
+    # the replanned path differs, is collision-free, and is what ran
+    assert run.reached and last is not first and last.reason is ReplanReason.PATH_COLLIDES
+    assert run.verdict(last.id).code is mut.CheckCode.FREE
+    assert run.execution.collision_free and run.execution.goal_error < 1e-3
+
+
+def test_a_colliding_start_is_reported_before_anything_is_planned():
+    from fml_drake.systems.pipeline import run_checked_motion
+    from fml_drake.systems.planner import MotionStatus
+    from fml_drake.systems.station import make_workcell
+
+    scene, p_W = _forearm_point_at_home()
     # the box appears after teaching (late_ prefix), right where the forearm rests at home
-    path.write_text(path.read_text().replace("blocker", "late_blocker"))
-    summary = run_loop(path, out_dir=tmp_path / "out", resolution=0.03, html=False, rrd=False,
-                       task=load_task("default"))
-    assert not summary["executed"] and summary["attempts"] == []
-    assert "start configuration collides (forearm_link - late_blocker::box_link" in summary["reason"]
+    workcell = make_workcell(with_box("default", "late_blocker", p_W), resolution=0.03)
+    run = run_checked_motion(workcell, None, q_start=scene.q_home, goal=workcell.scenario.task.goal)
+    assert run.status is MotionStatus.START_COLLIDES and run.report is None and run.plans == []
+    assert "start configuration collides (forearm_link - late_blocker::box_link" in run.text

@@ -1,43 +1,31 @@
-"""The FML planner system and differential IK."""
+"""The FML planner system on its own: outputs, replans, failures, timed motions and safe stops."""
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform, RotationMatrix, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
 
+from _systems_support import HAND_DRAWN, densify
 from fml_drake import FastMarchingLearner
 from fml_drake.systems import planner as mut
-from fml_drake.systems.scene import build_scene, workspace_grid
+from fml_drake.systems.scene import workspace_grid
 
-# Three hand-drawn tool paths in the default scene (W frame, metres), starting near home.
-DEMOS = [
-    np.array([[0.25, 0.94, 1.07], [0.25, 1.05, 1.12], [0.25, 1.20, 1.06], [0.25, 1.27, 0.93]]),
-    np.array([[0.26, 0.93, 1.07], [0.29, 1.03, 1.14], [0.30, 1.20, 1.08], [0.30, 1.25, 0.91]]),
-    np.array([[0.24, 0.95, 1.07], [0.21, 1.07, 1.12], [0.20, 1.23, 1.04], [0.19, 1.29, 0.94]]),
-]
+START, GOAL, OTHER_GOAL = np.array([0.25, 0.94, 1.07]), np.array([0.24, 1.30, 0.90]), np.array([0.30, 1.22, 0.95])
 
 
-def densify(path, step=0.005):
-    out = [path[0]]
-    for a, b in zip(path[:-1], path[1:]):
-        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
-        out += [a + (b - a) * (i / n) for i in range(1, n + 1)]
-    return np.array(out)
+def make_learner(obstacles=None):
+    learner = FastMarchingLearner(workspace_grid(0.02), sat=0.25, aoi=3, kappa_threshold=0.6, auto_learning=False,
+                                  obstacles=obstacles)
+    return learner.learn([densify(d) for d in HAND_DRAWN])
 
 
-def make_learner(grid=None):
-    grid = workspace_grid(0.02) if grid is None else grid
-    learner = FastMarchingLearner(grid, sat=0.25, aoi=3, kappa_threshold=0.6, auto_learning=False)
-    return learner.learn([densify(d) for d in DEMOS])
-
-
-def planner_diagram(learner, start, goal):
-    from pydrake.systems.primitives import ConstantVectorSource
-
+def planner_diagram(learner, start, goal, **options):
+    """FmlPlanner alone (no check connected), its inputs from constant sources."""
     builder = DiagramBuilder()
     dut = builder.AddSystem(mut.FmlPlanner(learner=learner, initial_pose=RigidTransform(start), max_speed=0.1,
-                                           max_acceleration=0.3))
+                                           max_acceleration=0.3, **options))
     goal_source = builder.AddSystem(ConstantVectorSource(np.asarray(goal, dtype=float)))
     tool_source = builder.AddSystem(ConstantVectorSource(np.asarray(start, dtype=float)))
     builder.Connect(goal_source.get_output_port(), dut.GetInputPort("goal_position"))
@@ -45,95 +33,133 @@ def planner_diagram(learner, start, goal):
     return builder.Build(), dut, goal_source, tool_source
 
 
-def test_planner_outputs_equal_the_cores_plan():
-    start, goal = np.array([0.25, 0.94, 1.07]), np.array([0.24, 1.30, 0.90])
-    diagram, dut, _, _ = planner_diagram(make_learner(), start, goal)
+def test_planner_outputs_equal_the_cores_plan_and_leave_the_learner_untouched():
+    learner = make_learner()
+    diagram, dut, _, _ = planner_diagram(learner, START, GOAL)
     simulator = Simulator(diagram)
     simulator.Initialize()
     context = dut.GetMyContextFromRoot(simulator.get_context())
-    expected = make_learner().plan(start, goal)
-    waypoints = dut.GetOutputPort("waypoints").Eval(context)
-    np.testing.assert_array_equal(waypoints, expected.path)
-    plan = dut.GetOutputPort("plan").Eval(context)
-    assert plan.kappa == pytest.approx(expected.kappa, abs=0)
-    # the pose starts at the start, ends at the goal, with the orientation held
+    expected = make_learner().plan(START, GOAL, auto_learn=False)
+    motion = dut.GetOutputPort("plan").Eval(context)
+    np.testing.assert_array_equal(motion.waypoints, expected.path)
+    assert motion.plan.kappa == expected.kappa and motion.released_at == 0.0  # no check: released at once
+    assert len(learner.experience) == len(HAND_DRAWN)  # planned on a copy, never auto-learned
     X0 = dut.GetOutputPort("X_WE_desired").Eval(context)
-    np.testing.assert_allclose(X0.translation(), start, atol=1e-12)
-    simulator.AdvanceTo(dut.duration(context) + 0.05)
-    X1 = dut.GetOutputPort("X_WE_desired").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
-    np.testing.assert_allclose(X1.translation(), goal, atol=1e-12)
-    assert X1.rotation().IsExactlyIdentity()
-    # in between, the pose lies on the planned polyline
-    _, times, t0 = dut.timed_waypoints(context)
-    assert t0 == 0.0 and np.all(np.diff(times) > 0)
+    np.testing.assert_allclose(X0.translation(), START, atol=1e-12)
+    simulator.AdvanceTo(motion.duration + 0.05)
+    context = dut.GetMyContextFromRoot(simulator.get_context())
+    X1 = dut.GetOutputPort("X_WE_desired").Eval(context)
+    np.testing.assert_allclose(X1.translation(), GOAL, atol=1e-12)
+    assert X1.rotation().IsExactlyIdentity()  # the orientation held
+    report = dut.GetOutputPort("plan_history").Eval(context)
+    assert report.phase is mut.PlannerPhase.ARRIVED and report.status is mut.MotionStatus.REACHED
+    assert np.all(np.diff(motion.times) > 0)
 
 
 def test_planner_replans_when_the_goal_changes():
-    start, goal_a, goal_b = np.array([0.25, 0.94, 1.07]), np.array([0.24, 1.30, 0.90]), np.array([0.30, 1.22, 0.95])
-    diagram, dut, goal_source, tool_source = planner_diagram(make_learner(), start, goal_a)
+    diagram, dut, goal_source, tool_source = planner_diagram(make_learner(), START, GOAL)
     simulator = Simulator(diagram)
     simulator.AdvanceTo(0.5)
     root = simulator.get_mutable_context()
-    assert len(dut.plans) == 1
     # the tool has moved somewhere; a new goal arrives
     here = np.array([0.26, 1.05, 1.10])
     tool_source.get_mutable_source_value(tool_source.GetMyMutableContextFromRoot(root)).SetFromVector(here)
-    goal_source.get_mutable_source_value(goal_source.GetMyMutableContextFromRoot(root)).SetFromVector(goal_b)
+    goal_source.get_mutable_source_value(goal_source.GetMyMutableContextFromRoot(root)).SetFromVector(OTHER_GOAL)
     simulator.AdvanceTo(0.6)
-    assert len(dut.plans) == 2
-    context = dut.GetMyContextFromRoot(root)
-    waypoints, _, t0 = dut.timed_waypoints(context)
-    assert 0.5 <= t0 <= 0.6  # the goal check at t = 0.5 sees the new inputs
-    np.testing.assert_array_equal(waypoints, make_learner().plan(here, goal_b).path)
-    simulator.AdvanceTo(1.0)
-    assert len(dut.plans) == 2  # an unchanged goal does not replan
+    report = dut.GetOutputPort("plan_history").Eval(dut.GetMyContextFromRoot(root))
+    # the moving plan is first stopped along its path, then the new goal planned from where the tool is
+    kinds = [m.kind for m in report.plans]
+    assert kinds[:2] == [mut.MotionKind.PLAN, mut.MotionKind.STOP]
+    assert [r.reason for r in report.replans] in ([], [mut.ReplanReason.GOAL_MOVED])
+    simulator.AdvanceTo(2.0)
+    report = dut.GetOutputPort("plan_history").Eval(dut.GetMyContextFromRoot(root))
+    assert [m.kind for m in report.plans] == [mut.MotionKind.PLAN, mut.MotionKind.STOP, mut.MotionKind.PLAN]
+    (replan,) = report.replans
+    assert replan.reason is mut.ReplanReason.GOAL_MOVED and "goal moved" in replan.text
+    np.testing.assert_array_equal(report.plans[-1].waypoints, make_learner().plan(here, OTHER_GOAL).path)
+    simulator.AdvanceTo(2.5)
+    assert len(dut.GetOutputPort("plan_history").Eval(dut.GetMyContextFromRoot(root)).plans) == 3
 
 
-def test_planner_reports_an_unreachable_goal_without_crashing():
+def test_an_unreachable_goal_ends_in_a_failed_status_not_an_exception():
     grid = workspace_grid(0.02)
     blocked = np.zeros(grid.shape, dtype=bool)
-    goal = np.array([0.24, 1.30, 0.90])
-    i, j, k = grid.cell_of(goal)[0]
+    i, j, k = grid.cell_of(GOAL)[0]
     blocked[i - 3:i + 4, j - 3:j + 4, k - 3:k + 4] = True
     blocked[i - 2:i + 3, j - 2:j + 3, k - 2:k + 3] = False  # a hollow shell around the goal
-    learner = FastMarchingLearner(grid, aoi=3, obstacles=blocked, auto_learning=False).learn([densify(DEMOS[0])])
-    diagram, dut, _, _ = planner_diagram(learner, np.array([0.25, 0.94, 1.07]), goal)
+    diagram, dut, _, _ = planner_diagram(make_learner(blocked), START, GOAL)
     simulator = Simulator(diagram)
-    with pytest.raises(RuntimeError, match="FML planning failed"):
-        simulator.Initialize()
-    assert "cannot be reached" in str(dut.last_error)
+    simulator.Initialize()
+    report = dut.GetOutputPort("plan_history").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
+    assert report.phase is mut.PlannerPhase.FAILED and report.status is mut.MotionStatus.NO_PLAN
+    assert "cannot be reached" in report.status_text
+    # it holds the pose it had
+    X = dut.GetOutputPort("X_WE_desired").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
+    np.testing.assert_array_equal(X.translation(), START)
 
 
-def test_differential_ik_follows_the_plan_with_the_orientation_held():
-    diagram, scene = build_scene("default")
+def test_scheduled_obstacles_enter_the_map_when_they_appear():
     learner = make_learner()
-    goal = np.array([0.24, 1.30, 0.90])
-    motion = mut.plan_joint_path(learner, scene.plant, scene.robot, scene.tool_frame, scene.q_home, goal)
-    np.testing.assert_array_equal(motion.waypoints, make_learner().plan(motion.waypoints[0], goal).path)
-    # a 5 ms Euler step trails the moving target by well under a millimetre at 0.1 m/s
-    assert motion.ik_error < 2e-3
-    assert np.linalg.norm(motion.tool_W[-1] - goal) < 1e-4
-    assert motion.orientation_error < 2e-3
-    np.testing.assert_allclose(motion.R_WE, motion.R_WE_goal)
+    grid = learner.grid
+    wall = np.zeros(grid.shape, dtype=bool)
+    wall[tuple(grid.cell_of([0.25, 1.15, 1.08])[0])] = True
+    dut = mut.FmlPlanner(learner=learner, obstacle_schedule=[(1.0, "late_wall", wall)])
+    assert not dut.working_learner(0.99).obstacles.any()
+    assert dut.working_learner(1.0).obstacles[tuple(grid.cell_of([0.25, 1.15, 1.08])[0])]
+    assert not learner.obstacles.any()
 
 
-def test_differential_ik_turns_the_tool_to_a_goal_orientation():
-    diagram, scene = build_scene("default")
-    goal = np.array([0.24, 1.30, 0.90])
-    context = scene.plant.CreateDefaultContext()
-    R0 = scene.tool_frame.CalcPoseInWorld(context).rotation()
-    R_goal = RotationMatrix(RollPitchYaw(0.3, 0.0, 0.0)) @ R0
-    motion = mut.plan_joint_path(make_learner(), scene.plant, scene.robot, scene.tool_frame, scene.q_home, goal,
-                                 R_WE_goal=R_goal)
-    scene.plant.SetPositions(context, motion.q[-1])
-    X_end = scene.tool_frame.CalcPoseInWorld(context)
-    assert (R_goal.inverse() @ X_end.rotation()).ToAngleAxis().angle() < 2e-3
-    assert np.linalg.norm(X_end.translation() - goal) < 1e-4
+def _motion(R_WE_goal=None):
+    learner = make_learner()
+    path = learner.plan(START, GOAL, auto_learn=False).path
+    times = mut.path_times(learner, path, max_speed=0.1, max_acceleration=0.3)
+    R = RotationMatrix(RollPitchYaw(np.pi, 0.0, 0.0))
+    return mut.Motion(id=0, kind=mut.MotionKind.PLAN, reason=mut.ReplanReason.FIRST_PLAN, waypoints=path, times=times,
+                      R_WE=R, R_WE_goal=R_WE_goal, goal=GOAL, created_at=0.0, released_at=0.0)
+
+
+def test_a_stop_brakes_along_the_path_at_the_deceleration_asked():
+    motion = _motion()
+    tau = 1.2
+    v, s = motion.speed_at(tau), motion.arc_at(tau)
+    assert v > 0.05
+    stop = mut.stop_motion(motion, tau, 1.2, id=1, deceleration=0.25)
+    # v^2 / (2 a) of braking, from where the motion was, on its path
+    assert stop.length == pytest.approx(v * v / (2 * 0.25), rel=1e-6)
+    assert stop.arc_offset == pytest.approx(s)
+    assert stop.duration == pytest.approx(v / 0.25, rel=1e-6)
+    np.testing.assert_allclose(stop.waypoints[0], motion.pose_at(tau).translation(), atol=1e-12)
+    from fml_drake.systems.check import distance_to_polyline
+
+    assert distance_to_polyline(stop.waypoints, motion.waypoints).max() < 1e-12
+    # the speed falls from the motion's to rest
+    assert stop.speed_at(0.0) == pytest.approx(v, rel=0.05) and stop.speed_at(stop.duration) == 0.0
+    assert stop.root == motion.id and stop.parent == motion.id and stop.released_at == 1.2
+
+
+def test_a_stop_with_little_room_brakes_harder_up_to_the_emergency_limit():
+    motion = _motion()
+    tau = 1.2
+    v, s = motion.speed_at(tau), motion.arc_at(tau)
+    room = 0.5 * v * v / (2 * 0.25)  # half the normal braking distance
+    stop = mut.stop_motion(motion, tau, 1.2, id=1, deceleration=0.25, limit_arc=s + room, emergency_deceleration=2.0)
+    assert stop.arc_offset + stop.length == pytest.approx(s + room, rel=1e-9)
+    halted = mut.stop_motion(motion, tau, 1.2, id=2, deceleration=np.inf)
+    assert halted.length == 0.0 and halted.duration == 0.0
+
+
+def test_a_turn_to_the_goal_orientation_follows_the_arc_length():
+    R_goal = RotationMatrix(RollPitchYaw(np.pi, 0.4, 0.0))
+    motion = _motion(R_goal)
+    assert (motion.pose_at(0.0).rotation().inverse() @ motion.R_WE).ToAngleAxis().angle() < 1e-12
+    assert (motion.end_pose.rotation().inverse() @ R_goal).ToAngleAxis().angle() < 1e-9
+    half = motion.orientation_at_arc(motion.length / 2)
+    assert (motion.R_WE.inverse() @ half).ToAngleAxis().angle() == pytest.approx(0.2, abs=1e-9)
 
 
 def test_path_times_start_and_end_at_rest():
     learner = make_learner()
-    path = learner.plan(np.array([0.25, 0.94, 1.07]), np.array([0.24, 1.30, 0.90])).path
+    path = learner.plan(START, GOAL).path
     times = mut.path_times(learner, path, max_speed=0.1, max_acceleration=0.3)
     speeds = np.linalg.norm(np.diff(path, axis=0), axis=1) / np.diff(times)
     assert speeds.max() <= 0.1 + 1e-9
@@ -147,22 +173,23 @@ def test_path_times_start_and_end_at_rest():
         mut.path_times(learner, path, max_speed=0.0, max_acceleration=0.3)
 
 
-def test_planner_can_read_the_start_from_the_robot_state():
-    from pydrake.systems.primitives import ConstantVectorSource
+def test_policy_and_planner_reject_bad_settings():
+    with pytest.raises(ValueError, match="ReplanPolicy.region_radius must be"):
+        mut.ReplanPolicy(region_radius=-0.01)
+    with pytest.raises(ValueError, match="max_replans >= 0"):
+        mut.ReplanPolicy(max_replans=-1)
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scene import build_scene, scene_directives
 
-    _, scene = build_scene("default")
-    builder = DiagramBuilder()
-    dut = builder.AddSystem(mut.FmlPlanner(learner=make_learner(), plant=scene.plant, robot=scene.robot,
-                                           tool_frame=scene.tool_frame))
-    goal = np.array([0.24, 1.30, 0.90])
-    state = np.concatenate([scene.q_home, np.zeros(6)])
-    builder.Connect(builder.AddSystem(ConstantVectorSource(goal)).get_output_port(), dut.GetInputPort("goal_position"))
-    builder.Connect(builder.AddSystem(ConstantVectorSource(state)).get_output_port(), dut.GetInputPort("robot_state"))
-    simulator = Simulator(builder.Build())
-    simulator.Initialize()
-    context = scene.plant.CreateDefaultContext()
-    home_tool = scene.tool_frame.CalcPoseInWorld(context).translation()
-    waypoints = dut.GetOutputPort("waypoints").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
-    np.testing.assert_array_equal(waypoints, make_learner().plan(home_tool, goal).path)
+    _, scene = build_scene(scene_directives(load_scenario("default")))
     with pytest.raises(ValueError, match="needs plant, robot and tool_frame"):
         mut.FmlPlanner(learner=make_learner(), plant=scene.plant)
+
+
+def test_planner_state_copies_are_the_values_themselves():
+    import copy
+
+    state = mut.PlannerState(motion=_motion())
+    assert copy.deepcopy(state) is state  # immutable: Drake's per-update copy costs nothing
+    with pytest.raises(ValueError):
+        state.motion.waypoints[0, 0] = 1.0  # and its arrays are read-only

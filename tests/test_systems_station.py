@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from _systems_support import hand_drawn_learner
+from _systems_support import brisk, hand_drawn_learner
 from fml_drake.systems import station as mut
 from fml_drake.systems.check import CheckCode, distance_to_polyline
 from fml_drake.systems.pipeline import run_checked_motion, simulate, simulation_diagram
@@ -18,6 +18,13 @@ def cell():
     """The default scene on a 2 cm grid with a learner of three hand-drawn moves (no teaching)."""
     workcell = mut.make_workcell("default", resolution=0.02)
     return workcell, hand_drawn_learner(workcell)
+
+
+@pytest.fixture(scope="module")
+def brisk_cell(cell):
+    """The same with motions twice as fast (shorter simulations of the same decisions)."""
+    workcell = mut.make_workcell(brisk("default"), resolution=0.02)
+    return workcell, cell[1]
 
 
 def test_station_exports_named_ports_and_starts_at_its_start_configuration(cell):
@@ -56,20 +63,20 @@ def test_station_reaches_the_goal_releasing_only_a_checked_plan(cell):
     np.testing.assert_allclose(np.diff(execution.times), 1e-3, atol=1e-9)  # every plant step is logged
 
 
-def test_a_goal_changed_mid_motion_is_reached_from_where_the_arm_was(cell):
-    workcell, learner = cell
+def test_a_goal_changed_mid_motion_is_reached_from_where_the_arm_was(brisk_cell):
+    workcell, learner = brisk_cell
     run = run_checked_motion(workcell, learner, q_start=workcell.scene.q_home, goal=GOAL,
-                             goal_changes=((1.5, OTHER_GOAL),))
+                             goal_changes=((1.0, OTHER_GOAL),))
     assert run.reached, run.text
     assert run.execution.goal_error <= 1e-3
     np.testing.assert_array_equal(run.goal, OTHER_GOAL)
     (replan,) = run.replans
-    assert replan.reason is ReplanReason.GOAL_MOVED and replan.time >= 1.5
+    assert replan.reason is ReplanReason.GOAL_MOVED and replan.time >= 1.0
     released = run.report.released
     assert [m.kind for m in released] == [MotionKind.PLAN, MotionKind.STOP, MotionKind.PLAN]
     first, stop, second = released
     # the arm braked along the first path (no step off it) as soon as the goal moved ...
-    assert 1.5 <= stop.released_at <= 1.51
+    assert 1.0 <= stop.released_at <= 1.01
     assert distance_to_polyline(stop.waypoints, first.waypoints).max() < 1e-9
     # ... and the new path starts where the arm was when it was planned
     execution = run.execution
@@ -79,14 +86,14 @@ def test_a_goal_changed_mid_motion_is_reached_from_where_the_arm_was(cell):
     assert run.verdict(second.id).code is CheckCode.FREE
 
 
-def test_two_simulations_from_the_default_context_are_bit_identical(cell):
-    workcell, learner = cell
+def test_two_simulations_from_the_default_context_are_bit_identical(brisk_cell):
+    workcell, learner = brisk_cell
     station = mut.MakeStation(workcell, learner=learner)
-    changes = ((1.0, OTHER_GOAL),)
+    changes = ((0.8, OTHER_GOAL),)
     diagram, logs = simulation_diagram(station, GOAL, changes)
     runs = []
     for _ in range(2):
-        context = simulate(diagram, station, goal_changes=changes)
+        context = simulate(diagram, station, goal_changes=changes, settle_time=0.2)
         report = station.report(context)
         runs.append(({name: log.FindLog(context).data().copy() for name, log in logs.items()},
                      [(m.id, m.kind, m.created_at, m.released_at, m.waypoints.copy()) for m in report.plans],

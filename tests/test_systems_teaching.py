@@ -9,14 +9,19 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from fml_drake.systems import teaching as mut
 from fml_drake.systems.demonstrations import Demonstrations, load_demonstrations, save_demonstrations
-from fml_drake.systems.scene import build_scene
+from fml_drake.systems.station import make_workcell
 
 HOME_TOOL_W = np.array([0.2514, 0.93765, 1.07365])  # tool tip at the default scene's home pose
 
 
-def test_recorder_drops_repeated_points_and_samples_the_tool_path():
+@pytest.fixture(scope="module")
+def workcell():
+    return make_workcell("default", resolution=0.03)
+
+
+def test_recorder_drops_repeated_points_and_samples_the_tool_path(workcell):
     # the recorder only needs the plant's kinematics: the plant lives in its own diagram
-    _, scene = build_scene("default")
+    scene = workcell.scene
     builder = DiagramBuilder()
     q0 = scene.q_home
     q1 = q0 + np.array([0.3, -0.2, 0.25, 0.1, -0.2, 0.4])
@@ -47,8 +52,8 @@ def test_recorder_drops_repeated_points_and_samples_the_tool_path():
         np.testing.assert_allclose(p, expected, atol=1e-12)
 
 
-def test_recorder_rejects_bad_parameters():
-    _, scene = build_scene("default")
+def test_recorder_rejects_bad_parameters(workcell):
+    scene = workcell.scene
     with pytest.raises(ValueError, match="period must be a positive"):
         mut.ToolPositionRecorder(plant=scene.plant, robot=scene.robot, base_frame=scene.base_frame,
                                  tool_frame=scene.tool_frame, period=0.0)
@@ -58,8 +63,8 @@ VIA = [HOME_TOOL_W + [0.0, 0.12, 0.02], HOME_TOOL_W + [0.04, 0.22, -0.08]]
 
 
 @pytest.fixture(scope="module")
-def demonstration():
-    return mut.teach("default", VIA, speed=0.12, period=0.02, tremor=0.002, seed=3)
+def demonstration(workcell):
+    return mut.teach(workcell, VIA, speed=0.12, period=0.02, tremor=0.002, seed=3)
 
 
 def test_recorded_points_lie_on_the_simulated_tool_path(demonstration):
@@ -69,7 +74,9 @@ def test_recorded_points_lie_on_the_simulated_tool_path(demonstration):
     gaps = np.min(np.linalg.norm(r.points_W[:, None, :] - r.tool_trace_W[None, :, :], axis=2), axis=1)
     assert gaps.max() < 1e-9
     # base frame and world frame agree through X_WB
-    np.testing.assert_allclose(r.points_B @ r.X_WB[:3, :3].T + r.X_WB[:3, 3], r.points_W, atol=1e-12)
+    np.testing.assert_allclose([r.X_WB.multiply(p) for p in r.points_B], r.points_W, atol=1e-12)
+    np.testing.assert_allclose(r.hand_W[-1], VIA[-1], atol=1e-12)
+    assert len(r.tool_trace_W) == len(r.hand_W) == len(r.q_trace)
     # the hand really pulled the tool to the last via-point (within the spring's lag)
     assert np.linalg.norm(r.tool_trace_W[-1] - VIA[-1]) < 0.02
     assert np.all(np.linalg.norm(np.diff(r.points_B, axis=0), axis=1) > 1e-4)
@@ -82,24 +89,24 @@ def test_a_free_move_is_not_stuck(demonstration):
     assert r.end_gap < mut.STUCK_END_GAP
 
 
-def test_a_hand_pulling_the_tool_into_a_box_is_reported_stuck():
+def test_a_hand_pulling_the_tool_into_a_box_is_reported_stuck(workcell):
     # the default scene's 10 x 10 x 20 cm box stands at (0.30, 1.10) on the table (top at
     # z = 1.00 m); the hand goes on down into it, the arm stops on its top
     inside = [0.30, 1.10, 0.92]
-    r = mut.teach("default", [HOME_TOOL_W + [0.03, 0.10, 0.0], inside], speed=0.12, time_step=0.004)
+    r = mut.teach(workcell, [HOME_TOOL_W + [0.03, 0.10, 0.0], inside], speed=0.12, time_step=0.004)
     assert r.stuck
     assert r.end_gap > 0.05
     assert r.end_gap == pytest.approx(np.linalg.norm(r.points_W[-1] - inside))
     # the same move with a looser threshold is not flagged
-    loose = mut.teach("default", [HOME_TOOL_W + [0.03, 0.10, 0.0], inside], speed=0.12, time_step=0.004,
+    loose = mut.teach(workcell, [HOME_TOOL_W + [0.03, 0.10, 0.0], inside], speed=0.12, time_step=0.004,
                       stuck_gap=1.0)
     assert not loose.stuck and loose.end_gap == pytest.approx(r.end_gap)
 
 
-def test_slower_teaching_records_more_and_more_precise_points():
+def test_slower_teaching_records_more_and_more_precise_points(workcell):
     from fml_drake.systems.check import distance_to_polyline
 
-    slow, fast = (mut.teach("default", VIA, speed=v, period=0.02) for v in (0.06, 0.18))
+    slow, fast = (mut.teach(workcell, VIA, speed=v, period=0.02, time_step=0.004) for v in (0.06, 0.18))
     # the same path at a third of the speed takes about three times as long to draw (paper, Fig. 10)
     assert len(slow.points_B) > 2.0 * len(fast.points_B)
     # and the arm, dragged by a spring, follows the drawn path more closely when slow
@@ -136,7 +143,7 @@ def test_demonstration_file_round_trip(tmp_path, demonstration):
     np.testing.assert_allclose(loaded.paths[0], demos.paths[0], atol=1e-9)
     np.testing.assert_allclose(loaded.times[0], demos.times[0], atol=1e-6)
     assert loaded.times[1] is None
-    np.testing.assert_allclose(loaded.X_WB, demos.X_WB, atol=1e-11)
+    np.testing.assert_allclose(loaded.X_WB.GetAsMatrix4(), demos.X_WB.GetAsMatrix4(), atol=1e-11)
     np.testing.assert_allclose(loaded.in_world()[0], demonstration.points_W, atol=1e-8)
 
 
@@ -151,3 +158,28 @@ def test_demonstration_file_errors_name_the_line(tmp_path):
     path.write_text("# frame: base\ndemo,t,x,y,z\n0,,1,2,3\n0,,1,2,4\n")
     with pytest.raises(ValueError, match="carry no X_WB"):
         load_demonstrations(path).in_world()
+
+
+def test_a_pose_that_is_not_a_rigid_transform_is_refused():
+    with pytest.raises(TypeError, match="X_WB must be a RigidTransform"):
+        Demonstrations(paths=[np.zeros((2, 3)) + [[0, 0, 0], [0, 0, 1]]], frame="base", X_WB=np.eye(4))
+    from fml_drake.systems.demonstrations import pose_from_xyz_quaternion
+
+    with pytest.raises(ValueError, match="quaternion must be finite and non-zero"):
+        pose_from_xyz_quaternion([0, 0, 0, 0, 0, 0, 0])
+
+
+def test_the_task_is_taught_from_home_or_from_each_first_via_point():
+    from fml_drake.systems.scenario import load_scenario
+
+    # experiment 4's five vertical moves start at their first via-point, the arm placed there by IK
+    workcell = make_workcell("segregated_data", resolution=0.03)
+    scenario = workcell.scenario
+    scenario.task.demonstrations = scenario.task.demonstrations[:2]
+    taught = mut.teach_task(workcell)
+    for demo, result, q_start in zip(scenario.task.demonstrations, taught.results, taught.start_configurations):
+        np.testing.assert_allclose(workcell.scene.X_WE(q_start).translation(), demo.via_points[0], atol=2e-5)
+        assert not result.stuck
+    assert taught.demonstrations.frame == "base" and taught.demonstrations.X_WB is workcell.scene.X_WB
+    assert taught.min_clearance > 0.0
+    assert load_scenario("default").task.teach_from == "home"

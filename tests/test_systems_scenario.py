@@ -1,0 +1,108 @@
+"""Typed scenario files: the scene and the task in one file, validated at load time."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fml_drake.models import scenario_names, scenario_path
+from fml_drake.systems import scenario as mut
+
+SHIPPED = ("default", "box_appears_mid_motion", "empty", "static_box", "box_added_later", "segregated_data",
+           "incorrect_data")
+
+
+def test_every_shipped_scenario_loads_with_its_task_inside_the_workspace():
+    from fml_drake.systems.scene import workspace_grid
+
+    assert set(scenario_names()) == set(SHIPPED)
+    grid = workspace_grid()
+    for name in SHIPPED:
+        dut = mut.load_scenario(name)
+        assert dut.name == name
+        assert any(d.add_model is not None and d.add_model.name == "ur3" for d in dut.directives)
+        assert grid.contains(dut.task.goal)[0], name
+        for demo in dut.task.demonstrations:
+            assert demo.via_points.shape[1] == 3 and np.all(grid.contains(demo.via_points)), name
+        if dut.task.start is not None:
+            assert grid.contains(dut.task.start)[0]
+
+
+def test_the_experiments_tasks_are_the_papers_points():
+    from fml_drake.systems.experiments import EXPERIMENTS, PAPER_POINTS_CM
+
+    for number, experiment in EXPERIMENTS.items():
+        task = mut.load_scenario(experiment.scenario).task
+        start_cm, goal_cm = PAPER_POINTS_CM[number]
+        # the paper's grid frame is W: cm / 100 is metres
+        np.testing.assert_allclose(task.start, np.asarray(start_cm) / 100.0, atol=1e-12)
+        np.testing.assert_allclose(task.goal, np.asarray(goal_cm) / 100.0, atol=1e-12)
+        assert task.teach_from == "first_via_point"
+        assert dataclasses.astuple(mut.load_scenario(experiment.scenario).learner) == (0.01, 0.25, 5.0, 0.6, "paper")
+
+
+def test_experiment_3_is_taught_experiment_1s_moves_in_the_same_scene():
+    from fml_drake.systems.experiments import teaching_key
+
+    empty, later = mut.load_scenario("empty"), mut.load_scenario("box_added_later")
+    for a, b in zip(empty.task.demonstrations, later.task.demonstrations, strict=True):
+        np.testing.assert_array_equal(a.via_points, b.via_points)
+    assert teaching_key(empty) == teaching_key(later)
+    assert teaching_key(empty) != teaching_key(mut.load_scenario("static_box"))
+
+
+def test_experiment_5_moves_turn_sharply_at_every_via_point():
+    for demo in mut.load_scenario("incorrect_data").task.demonstrations:
+        steps = np.diff(demo.via_points, axis=0)
+        cosine = np.sum(steps[:-1] * steps[1:], axis=1) / (np.linalg.norm(steps[:-1], axis=1)
+                                                            * np.linalg.norm(steps[1:], axis=1))
+        assert np.all(np.degrees(np.arccos(np.clip(cosine, -1, 1))) >= 70 - 1e-9)
+
+
+def test_late_obstacles_get_their_appearance_times():
+    dut = mut.load_scenario("box_appears_mid_motion")
+    assert mut.late_model_names(dut) == ["late_post"]
+    assert [(o.model, o.appears_at) for o in dut.task.late_obstacles] == [("late_post", 1.0)]
+    assert mut.late_model_names(mut.load_scenario("default")) == []
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "mine.scenario.yaml"
+    path.write_text(text)
+    return path
+
+
+def _with_task(task_lines):
+    directives = scenario_path("default").read_text().split("task:")[0]
+    return directives + "task:\n" + task_lines
+
+
+def test_a_file_of_ones_own_loads_by_path(tmp_path):
+    dut = mut.load_scenario(_write(tmp_path, _with_task(
+        "  demonstrations:\n  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06]]\n  goal: [0.24, 1.30, 0.88]\n")))
+    assert dut.name == "mine"
+    assert dut.task.teach_from == "home" and dut.task.start is None
+    assert dut.motion == mut.MotionConfig() and dut.learner == mut.LearnerConfig()
+
+
+@pytest.mark.parametrize("task, message", [
+    ("  goal: [0.2, 1.3, 0.9]\n", "at least one demonstration"),
+    ("  demonstrations:\n  - via_points: [[0.25, 1.05]]\n  goal: [0.2, 1.3, 0.9]\n", "via_points as a list"),
+    ("  demonstrations:\n  - via_points: [[0.25, 1.05, 1.1]]\n  goal: [0.2, 1.3]\n", "task.goal must be three"),
+    ("  demonstrations:\n  - via_points: [[0.25, 1.05, 1.1]]\n  goal: [0.2, 1.3, 0.9]\n  teach_from: hand\n",
+     "teach_from must be one of"),
+    ("  demonstrations:\n  - via_points: [[0.25, 1.05, 1.1]]\n  goal: [0.2, 1.3, 0.9]\n  late_obstacles:\n"
+     "  - {model: late_ghost, appears_at: 1.0}\n", "no such 'late_' model"),
+    ("  demonstrations:\n  - via_points: [[0.25, 1.05, 1.1]]\n  goal: [0.2, 1.3, 0.9]\n  gaol: [1, 2, 3]\n",
+     "gaol"),
+])
+def test_a_bad_task_is_rejected_naming_the_file_and_the_problem(tmp_path, task, message):
+    path = _write(tmp_path, _with_task(task))
+    with pytest.raises(ValueError, match=message) as error:
+        mut.load_scenario(path)
+    assert str(path) in str(error.value)
+
+
+def test_unknown_names_list_the_shipped_scenarios():
+    with pytest.raises(FileNotFoundError, match="shipped scenarios: .*box_appears_mid_motion"):
+        mut.load_scenario("no_such_scene")
