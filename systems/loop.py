@@ -125,8 +125,9 @@ def run_loop(scenario="default", goal=None, out_dir="loop_output", *, resolution
     with timings("playback"):
         files.update(_playback(out, run, learned, learner, demonstrations, meshcat, rrd))
     timings["total"] = time.perf_counter() - total
+    files["summary"] = str(out / "summary.json")
     summary = _summary(scenario, workcell, demonstrations, taught, run, learned, timings, files, html_note)
-    files["summary"] = str(_write_summary(out, summary))
+    _write_summary(out, summary)
     return LoopResult(summary=summary, workcell=workcell, taught=taught, demonstrations=demonstrations, learner=learner,
                       run=run, learned=learned, files=files)
 

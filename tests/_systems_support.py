@@ -75,3 +75,11 @@ def brisk(scenario):
 
     return dataclasses.replace(load_scenario(scenario),
                                motion=MotionConfig(max_tool_speed=0.25, max_tool_acceleration=0.5, settle_time=0.2))
+
+
+def brisk_file(path, scenario="default"):
+    """:func:`brisk` written as a scenario file (for the command line)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    path.write_text(yaml_dump_typed(brisk(scenario)))
+    return path

@@ -10,19 +10,20 @@ import subprocess
 import numpy as np
 import pytest
 
+from _systems_support import brisk, brisk_file, save_default_demonstrations
 from fml_drake.systems import loop as mut
 
 
 @pytest.fixture(scope="module")
 def default_loop(tmp_path_factory):
     out = tmp_path_factory.mktemp("loop")
-    summary, details = mut.run_loop("default", out_dir=out, return_details=True)
-    return out, summary, details
+    return out, mut.run_loop("default", out_dir=out)
 
 
 def test_default_loop_reaches_a_goal_no_demonstration_ends_at(default_loop):
-    out, summary, details = default_loop
-    assert summary["executed"] and summary["collision_free"]
+    out, result = default_loop
+    summary = result.summary
+    assert summary["status"] == "reached" and summary["reached"] and summary["collision_free"]
     goal = np.asarray(summary["goal"])
     ends = np.asarray(summary["demonstrations"]["ends"])
     assert summary["demonstrations"]["count"] == 3
@@ -30,27 +31,29 @@ def test_default_loop_reaches_a_goal_no_demonstration_ends_at(default_loop):
     assert summary["demonstrations"]["min_clearance_while_teaching_m"] > 0.005  # the taught arm touched nothing
     assert summary["grid"]["shape"] == [150, 150, 150]
     execution = summary["execution"]
-    assert execution["goal_error_mm"] < 5.0
-    # targets of the loop: tool tracking within 2 mm during the motion, 1 mm at the end
+    # targets of the loop: tool tracking within 2 mm, the goal within 1 mm, every step collision-free
     assert execution["tracking_error_max_mm"] <= 2.0
-    assert execution["final_error_mm"] <= 1.0
+    assert execution["goal_error_mm"] <= 1.0 and execution["final_error_mm"] <= 1.0
+    assert execution["collision_free_every_step"] and execution["steps_checked"] > 5000
     assert execution["min_clearance_m"] > 0.0
-    assert 0.0 <= summary["kappa"] <= 1.0
-    for stage in ("teach", "occupancy", "learn", "plan_ik", "check", "execute", "playback_html", "playback_rrd", "total"):
+    (plan,) = summary["plans"]
+    assert plan["check"]["code"] == "free" and plan["released_at_s"] > plan["check"]["time_s"]
+    assert summary["replans"] == [] and summary["late_obstacles"] == []
+    assert 0.0 <= summary["kappa"] <= 1.0 and summary["auto_learned"] == (summary["kappa"] < 0.6)
+    assert summary["auto_learning_replanned_the_same_path"]
+    assert summary["rollout_error_rad"] < 1e-9
+    for stage in ("scene", "reach", "teach", "learn", "plan_check_execute", "auto_learn", "playback", "total"):
         assert summary["wall_time_s"][stage] >= 0.0
-    # the whole loop is meant to take under 30 s here; allow headroom for a loaded machine
-    assert summary["wall_time_s"]["total"] < 60.0
-    on_disk = json.loads((out / "summary.json").read_text())
-    assert on_disk["execution"] == execution
+    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary))
 
 
 def test_recorded_demonstrations_load_back(default_loop):
     from fml_drake.systems.demonstrations import load_demonstrations
 
-    out, summary, details = default_loop
+    out, result = default_loop
     loaded = load_demonstrations(out / "demonstrations.csv")
-    assert [len(p) for p in loaded.paths] == summary["demonstrations"]["points"]
-    np.testing.assert_allclose(loaded.in_world()[0][-1], summary["demonstrations"]["ends"][0], atol=1e-8)
+    assert [len(p) for p in loaded.paths] == result.summary["demonstrations"]["points"]
+    np.testing.assert_allclose(loaded.in_world()[0][-1], result.summary["demonstrations"]["ends"][0], atol=1e-8)
 
 
 def _meshcat_commands(html: str) -> bytes:
@@ -59,9 +62,8 @@ def _meshcat_commands(html: str) -> bytes:
 
 
 def test_html_file_contains_the_animation(default_loop):
-    out, summary, details = default_loop
-    html = (out / "loop.html").read_text()
-    commands = _meshcat_commands(html)
+    out, _ = default_loop
+    commands = _meshcat_commands((out / "loop.html").read_text())
     # the recording arrives as a msgpack "set_animation" command with keyframe tracks
     assert b"set_animation" in commands and b"animations" in commands
     assert commands.count(b"tracks") >= 7  # one per moving link at least
@@ -70,7 +72,7 @@ def test_html_file_contains_the_animation(default_loop):
 
 @pytest.mark.skipif(shutil.which("rerun") is None, reason="the rerun command line is not installed")
 def test_rrd_passes_rerun_verify(default_loop, tmp_path):
-    out, summary, details = default_loop
+    out, _ = default_loop
     environment = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path))  # a private config: analytics off
     subprocess.run(["rerun", "analytics", "disable"], env=environment, check=True, capture_output=True)
     result = subprocess.run(["rerun", "rrd", "verify", str(out / "loop.rrd")], env=environment,
@@ -78,120 +80,182 @@ def test_rrd_passes_rerun_verify(default_loop, tmp_path):
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_command_line_runs_and_rejects_a_bad_goal(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    return save_default_demonstrations(tmp_path_factory.mktemp("recorded") / "demonstrations.csv")
+
+
+def test_command_line_runs_and_prints_the_summary(tmp_path, capsys, recorded):
     from fml_drake.cli import main
 
-    code = main(["loop", "--out", str(tmp_path / "cli"), "--resolution", "0.02", "--no-html", "--no-rrd"])
-    text = capsys.readouterr().out
-    assert code == 0
-    assert "tracking error max" in text and "wall time" in text
-    assert (tmp_path / "cli" / "summary.json").is_file()
-    code = main(["loop", "--out", str(tmp_path / "bad"), "--goal", "2.0", "0.5", "0.5", "--no-html", "--no-rrd"])
-    assert code == 2
-    assert "outside the workspace" in capsys.readouterr().out
-    code = main(["loop", "--scenario", "no_such_scene", "--out", str(tmp_path / "bad2")])
-    assert code == 2
-    assert "unknown scenario 'no_such_scene'" in capsys.readouterr().out
+    scenario = brisk_file(tmp_path / "brisk.scenario.yaml")  # the default scene and task, faster motions
+    code = main(["loop", "--scenario", str(scenario), "--out", str(tmp_path / "cli"), "--resolution", "0.03",
+                 "--demonstrations", str(recorded), "--no-html", "--no-rrd"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "tracking error max" in captured.out and "wall time" in captured.out and captured.err == ""
+    assert json.loads((tmp_path / "cli" / "summary.json").read_text())["reached"]
 
 
-@pytest.mark.parametrize("scenario", ["default", "empty", "static_box", "box_added_later", "segregated_data", "incorrect_data"])
-def test_every_shipped_scenario_has_a_task_inside_the_workspace(scenario):
-    from fml_drake.systems.scene import workspace_grid
+@pytest.mark.parametrize("arguments, message", [
+    (["--goal", "2.0", "0.5", "0.5"], "outside the workspace"),
+    (["--scenario", "no_such_scene"], "unknown scenario 'no_such_scene'"),
+    (["--demonstrations", "no_such_file.csv"], "no_such_file.csv"),
+])
+def test_command_line_rejects_bad_input_on_stderr_leaving_no_folder(tmp_path, capsys, arguments, message):
+    from fml_drake.cli import main
 
-    task = mut.load_task(scenario)
-    grid = workspace_grid()
-    assert grid.contains(task["goal"])[0]
-    for demo in task["demonstrations"]:
-        assert np.all(grid.contains(demo["via_points"]))
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("scenario", ["empty", "static_box", "box_added_later", "segregated_data", "incorrect_data"])
-def test_loop_runs_on_every_shipped_scenario(scenario, tmp_path):
-    summary = mut.run_loop(scenario, out_dir=tmp_path, html=False, rrd=False)
-    assert summary["executed"], summary["reason"]
-    assert summary["execution"]["goal_error_mm"] < 5.0
-    assert summary["execution"]["tracking_error_max_mm"] <= 2.0
+    out = tmp_path / "rejected"
+    assert main(["loop", "--out", str(out), "--no-html", "--no-rrd"] + arguments) == 2
+    captured = capsys.readouterr()
+    assert message in captured.err and captured.out == ""
+    assert "Traceback" not in captured.err
+    assert not out.exists()
 
 
-def test_loop_uses_demonstrations_recorded_elsewhere(default_loop, tmp_path):
+def test_an_unreachable_goal_fails_before_teaching_and_says_why(tmp_path, capsys):
+    from fml_drake.cli import main
+
+    out = tmp_path / "far"
+    assert main(["loop", "--goal", "1.4", "0.1", "1.4", "--out", str(out), "--no-html", "--no-rrd"]) == 2
+    captured = capsys.readouterr()
+    assert "out of the arm's reach" in captured.err and "Traceback" not in captured.err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "goal_out_of_reach" and not summary["reached"]
+    assert "out of the arm's reach" in summary["reason"] and summary["plans"] == []
+    assert "teach" not in summary["wall_time_s"] and not (out / "demonstrations.csv").exists()
+
+
+def test_a_goal_within_reach_but_at_the_edge_is_tried_with_a_tilted_tool():
+    from fml_drake.systems.kinematics import GoalOutOfReach, arm_reach, check_reach
+    from fml_drake.systems.station import make_workcell
+
+    workcell = make_workcell("default", resolution=0.05)
+    shoulder, radius = arm_reach(workcell.controller)
+    assert 0.5 < radius < 0.8  # the UR3: 0.24 + 0.21 m of links, the wrist and the 4 cm tool
+    reach = check_reach(workcell.controller, workcell.scene.q_home, workcell.scenario.task.goal)
+    assert reach.tilt == 0.0 and reach.R_WE_goal is None  # the default goal: tool pointing down
+    with pytest.raises(GoalOutOfReach, match="0.70 m from the shoulder"):
+        check_reach(workcell.controller, workcell.scene.q_home, shoulder + [0.0, 0.0, 0.70])
+
+
+def test_loop_uses_demonstrations_recorded_elsewhere_and_runs_without_meshcat(tmp_path, monkeypatch, recorded):
     from fml_drake.systems.demonstrations import Demonstrations, load_demonstrations, save_demonstrations
 
-    out, summary, details = default_loop
-    recorded = load_demonstrations(out / "demonstrations.csv")
+    loaded = load_demonstrations(recorded)
     # as a real arm's log would come: base frame, no base pose, no times
-    stripped = save_demonstrations(tmp_path / "arm_log.csv", Demonstrations(paths=recorded.paths, frame="base"))
-    replay = mut.run_loop("default", out_dir=tmp_path / "replay", resolution=0.02, html=False, rrd=False,
-                          demonstrations_file=stripped)
-    assert replay["executed"]
-    assert replay["demonstrations"]["points"] == summary["demonstrations"]["points"]
-    np.testing.assert_allclose(replay["demonstrations"]["ends"], summary["demonstrations"]["ends"], atol=1e-8)
+    stripped = save_demonstrations(tmp_path / "arm_log.csv", Demonstrations(paths=loaded.paths, frame="base"))
+    monkeypatch.setenv("DRAKE_ALLOW_NETWORK", "none")  # Meshcat switched off: the rest is still written
+    replay = mut.run_loop(brisk("default"), out_dir=tmp_path / "replay", resolution=0.03, rrd=False,
+                          demonstrations_file=stripped).summary
+    assert replay["reached"]
+    assert "html" not in replay["files"] and "Meshcat has been disabled" in replay["html_skipped"]
+    assert replay["demonstrations"]["points"] == [len(p) for p in loaded.paths]
+    np.testing.assert_allclose(replay["demonstrations"]["ends"], [p[-1] for p in loaded.in_world()], atol=1e-8)
     assert replay["demonstrations"]["min_clearance_while_teaching_m"] is None
-    assert replay["execution"]["goal_error_mm"] < 5.0
+    assert replay["execution"]["goal_error_mm"] <= 1.0
 
 
-def test_a_goal_inside_an_obstacle_is_reported_not_executed(tmp_path):
-    summary = mut.run_loop("default", goal=[0.30, 1.10, 0.90], out_dir=tmp_path, resolution=0.03, html=False, rrd=False)
-    assert not summary["executed"] and not summary["collision_free"]
+def test_a_goal_inside_an_obstacle_is_reported_not_executed(tmp_path, recorded):
+    summary = mut.run_loop(brisk("default"), goal=[0.30, 1.10, 0.90], out_dir=tmp_path, resolution=0.03, html=False,
+                           rrd=False, demonstrations_file=recorded).summary
+    assert summary["status"] == "no_plan" and not summary["reached"]
     assert "goal" in summary["reason"] and "obstacle" in summary["reason"]
     assert json.loads((tmp_path / "summary.json").read_text())["reason"] == summary["reason"]
 
 
-def _stuck_after_half(motion):
-    """The same planned motion with differential IK stuck half-way (its joints frozen)."""
+def _stuck_after_half(rollout):
+    """The same rollout with differential IK stuck half-way (its joints frozen)."""
     import dataclasses
 
-    half = len(motion.q) // 2
-    q = motion.q.copy()
-    q[half:] = q[half]
-    tool = motion.tool_W.copy()
-    tool[half:] = tool[half]
-    error = float(np.max(np.linalg.norm(tool - motion.desired_W, axis=1)))
-    return dataclasses.replace(motion, q=q, tool_W=tool, ik_error=error)
+    half = len(rollout.q) // 2
+    q, tool = rollout.q.copy(), rollout.tool_W.copy()
+    q[half:], tool[half:] = q[half], tool[half]
+    return dataclasses.replace(rollout, q=q, tool_W=tool)
 
 
 @pytest.mark.parametrize("stuck_calls", [1, 99])
-def test_a_joint_path_that_strays_from_the_planned_path_is_not_executed(default_loop, tmp_path, monkeypatch,
-                                                                         stuck_calls):
-    from fml_drake.systems import planner
+def test_a_joint_path_that_strays_from_the_planned_path_is_not_released(tmp_path, monkeypatch, stuck_calls, recorded):
+    from fml_drake.systems.check import WholeArmCheck
+    from fml_drake.systems.planner import ReplanPolicy
 
-    out, _, _ = default_loop
-    real = planner.plan_joint_path
-    calls = []
+    real, calls = WholeArmCheck.rollout, []
 
-    def stuck_ik(*args, **kwargs):
-        motion = real(*args, **kwargs)
-        calls.append(motion)
-        return _stuck_after_half(motion) if len(calls) <= stuck_calls else motion
+    def stuck(self, *args, **kwargs):
+        rollout = real(self, *args, **kwargs)
+        calls.append(rollout)
+        return _stuck_after_half(rollout) if len(calls) <= stuck_calls else rollout
 
-    monkeypatch.setattr(planner, "plan_joint_path", stuck_ik)
-    summary, details = mut.run_loop("default", out_dir=tmp_path, resolution=0.02, html=False, rrd=False,
-                                    demonstrations_file=out / "demonstrations.csv", max_replans=2,
-                                    return_details=True)
-    first = summary["attempts"][0]
-    assert not first["ik_followed_path"] and first["ik_error_mm"] > 1000 * mut.MAX_IK_DEVIATION
+    monkeypatch.setattr(WholeArmCheck, "rollout", stuck)
+    result = mut.run_loop(brisk("default"), out_dir=tmp_path, resolution=0.03, html=False, rrd=False,
+                          demonstrations_file=recorded, policy=ReplanPolicy(max_replans=2))
+    summary = result.summary
+    first = summary["plans"][0]
+    assert first["check"]["code"] == "ik_strays" and first["released_at_s"] is None
+    assert first["check"]["ik_error_mm"] > 1000 * ReplanPolicy().max_ik_deviation
     if stuck_calls == 1:
         # the stuck plan was replaced by one the arm followed, and only that one ran
-        assert summary["executed"] and summary["replans"] == 1
-        assert summary["attempts"][-1]["ik_followed_path"]
-        assert details["executed_motion"] is details["motions"][-1]
-        assert summary["execution"]["goal_error_mm"] < 5.0
+        assert summary["reached"] and [r["code"] for r in summary["replans"]] == ["ik_strays"]
+        assert summary["plans"][-1]["check"]["code"] == "free" and summary["plans"][-1]["released_at_s"] is not None
+        assert summary["execution"]["goal_error_mm"] <= 1.0
     else:
-        assert not summary["executed"] and len(summary["attempts"]) == 3
+        assert summary["status"] == "ik_strays" and len(summary["plans"]) == 3  # the first plan and 2 replans
         assert "differential IK did not follow the planned tool path" in summary["reason"]
+        assert "not resolved after 2 replans" in summary["reason"]
+
+
+def test_command_line_defaults_are_the_functions_own():
+    import argparse
+    import inspect
+
+    from fml_drake.systems.planner import ReplanPolicy
+
+    parser = argparse.ArgumentParser()
+    mut.add_arguments(parser)
+    args = parser.parse_args([])
+    signature = inspect.signature(mut.run_loop).parameters
+    assert (args.scenario, args.out, args.goal, args.resolution) == (
+        signature["scenario"].default, signature["out_dir"].default, signature["goal"].default,
+        signature["resolution"].default)
+    policy = ReplanPolicy()
+    assert (args.max_replans, args.region_radius, args.max_ik_deviation) == (
+        policy.max_replans, policy.region_radius, policy.max_ik_deviation)
 
 
 def test_arm_chain_runs_from_the_base_to_the_tool_tip():
     from fml_drake.systems.playback import arm_chain
-    from fml_drake.systems.scene import build_scene
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scene import build_scene, scene_directives
 
-    _, scene = build_scene("default")
+    _, scene = build_scene(scene_directives(load_scenario("default")))
     times = np.arange(0.0, 1.0, 0.01)
     q = scene.q_home + np.outer(times, [0.5, -0.2, 0.3, 0.0, 0.4, 0.1])
     sampled, points = arm_chain(scene, times, q, period=0.05)
     np.testing.assert_allclose(sampled, times[::5])
     assert points.shape[0] == len(sampled) and points.shape[2] == 3
-    context = scene.plant.CreateDefaultContext()
-    scene.plant.SetPositions(context, scene.robot, q[-5])
-    np.testing.assert_allclose(points[-1, -1], scene.tool_frame.CalcPoseInWorld(context).translation(), atol=1e-12)
+    np.testing.assert_allclose(points[-1, -1], scene.X_WE(q[-5]).translation(), atol=1e-12)
     np.testing.assert_allclose(points[0, 0], scene.X_WB.translation(), atol=1e-12)
+
+
+@pytest.mark.slow
+def test_command_line_box_appears_mid_motion(tmp_path, capsys):
+    """`fml-drake loop --scenario box_appears_mid_motion`: the post avoided online, in summary.json."""
+    from fml_drake.cli import main
+
+    assert main(["loop", "--scenario", "box_appears_mid_motion", "--out", str(tmp_path), "--no-html"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["late_obstacles"] == [{"model": "late_post", "appears_at_s": 1.0}]
+    assert any(r["code"] == "obstacle_appeared" and r["time_s"] > 1.0 for r in summary["replans"])
+    execution = summary["execution"]
+    assert execution["collision_free_every_step"] and execution["goal_error_mm"] <= 1.0
+    assert execution["min_clearance_after_appearance_m"]["late_post"] > 0.0
+    assert "replan at" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["empty", "static_box", "box_added_later", "segregated_data", "incorrect_data"])
+def test_loop_runs_on_every_shipped_scenario(scenario, tmp_path):
+    summary = mut.run_loop(scenario, out_dir=tmp_path, html=False, rrd=False).summary
+    assert summary["reached"], summary["reason"]
+    assert summary["execution"]["goal_error_mm"] <= 1.0
+    assert summary["execution"]["tracking_error_max_mm"] <= 2.0
