@@ -6,7 +6,8 @@
 
 Each experiment writes ``<out>/experiment_<N>/``: figure.png, playback.html (meshcat, open it
 in a browser yourself), playback.rrd (``rerun playback.rrd``), demonstrations.csv and
-results.json. The same runs are ``fml-drake experiment N|all``.
+results.json. The same runs are ``fml-drake experiment N|all``; each experiment's scene and task
+is a scenario file in ``fml_drake/models/scenarios/``.
 """
 
 import argparse
@@ -29,8 +30,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     numbers = (1, 2, 3, 4, 5) if args.which == "all" else (int(args.which),)
     results = run_all(args.out, numbers=numbers, html=not args.no_html)
-    print(format_table(results))
-    return 0 if all(r["executed"] for r in results) else 1
+    print(format_table([r.results for r in results]))
+    return 0 if all(r.results["reached"] for r in results) else 1
 
 
 if __name__ == "__main__":

@@ -46,35 +46,13 @@ def test_resample_keeps_the_ends_and_the_spacing():
     np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=0), axis=1)[:5], 0.01)
 
 
-def test_experiment_5_demonstrations_are_seeded_and_turn_sharply():
-    first = mut.experiment_demonstrations(5)
-    second = mut.experiment_demonstrations(5)
-    assert [d["via_points"] for d in first] == [d["via_points"] for d in second]
-    for demo in first:
-        via = np.asarray(demo["via_points"])
-        steps = np.diff(via, axis=0)
-        cosine = np.sum(steps[:-1] * steps[1:], axis=1) / (
-            np.linalg.norm(steps[:-1], axis=1) * np.linalg.norm(steps[1:], axis=1))
-        assert np.all(np.degrees(np.arccos(np.clip(cosine, -1, 1))) >= 70 - 1e-9)
+def test_cli_rejects_an_unknown_experiment_on_stderr(capsys, tmp_path):
+    from fml_drake.cli import main
 
-
-def test_experiment_3_is_taught_with_experiment_1s_demonstrations():
-    assert mut.EXPERIMENTS[3].teaching_source == 1
-    assert mut.experiment_demonstrations(3) == mut.experiment_demonstrations(1)
-
-
-def test_paper_points_are_in_the_grid_frame_in_cm():
-    np.testing.assert_allclose(mut.EXPERIMENTS[4].start_W, [1.40, 0.05, 1.20])
-    np.testing.assert_allclose(mut.EXPERIMENTS[3].goal_W, [0.25, 0.87, 0.89])
-
-
-def test_cli_rejects_an_unknown_experiment(capsys):
-    import argparse
-
-    parser = argparse.ArgumentParser()
-    mut.add_arguments(parser)
-    assert mut.run(parser.parse_args(["7"])) == 2
-    assert "expected 1..5 or 'all'" in capsys.readouterr().out
+    assert main(["experiment", "7", "--out", str(tmp_path / "out")]) == 2
+    captured = capsys.readouterr()
+    assert "expected 1..5 or 'all'" in captured.err and captured.out == ""
+    assert not (tmp_path / "out").exists()
 
 
 # -- the five experiments --------------------------------------------------------------------
@@ -83,78 +61,84 @@ def runs(tmp_path_factory):
     """All five experiments once, with every output file (meshcat HTML on localhost only)."""
     out = tmp_path_factory.mktemp("experiments")
     results = mut.run_all(out, html=True, rrd=True, figure=True)
-    return out, {r["experiment"]: r for r in results}
+    return out, {r.number: r.results for r in results}, {r.number: r for r in results}
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
 def test_experiment_runs_headless_and_writes_its_files(runs, number):
-    out, results = runs
+    out, results, _ = runs
     r = results[number]
-    assert r["executed"], r["reason"]
+    assert r["executed"] and r["reached"], r["reason"]
     folder = out / f"experiment_{number}"
     for name in ("figure.png", "playback.html", "playback.rrd", "results.json", "demonstrations.csv"):
         assert (folder / name).stat().st_size > 0, name
     written = json.loads((folder / "results.json").read_text())
     # κ comes from the planner's path: the written value is the value of the executed plan
     assert written["kappa"] == pytest.approx(r["kappa"])
-    assert written["attempts"][-1]["kappa"] == pytest.approx(r["kappa"])
+    executed = [p for p in written["plans"] if p["released_at_s"] is not None]
+    assert executed[-1]["kappa"] == pytest.approx(r["kappa"]) and executed[-1]["check"]["code"] == "free"
     assert written["parameters"]["grid_shape"] == [150, 150, 150]
     assert (written["parameters"]["aoi_voxels"], written["parameters"]["sat"],
             written["parameters"]["kappa_threshold"]) == (5, 0.25, 0.6)
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
-def test_experiment_path_is_collision_free_for_the_whole_arm(runs, number):
-    from fml_drake.systems.check import check_joint_path
-    from fml_drake.systems.scene import make_collision_checker
+def test_experiment_motion_is_collision_free_for_the_whole_arm_at_every_step(runs, number):
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scene import make_collision_checker, scene_directives
 
-    _, results = runs
+    _, results, full = runs
     r = results[number]
-    # checked again here with a fresh checker of the full scene (late box included)
-    checker, _ = make_collision_checker(r["scenario"], include_late=True)
-    check = check_joint_path(checker, r["_joint_path"])
-    assert check.collision_free, check.first_collision
-    assert r["min_clearance_m"] > 0
+    # checked again here with a fresh checker of the full scene (late box included), every 1 ms step
+    checker, _ = make_collision_checker(scene_directives(load_scenario(r["scenario"])))
+    executed = full[number].run.execution.q
+    assert np.all(checker.CheckConfigsCollisionFree(list(executed)))
+    assert r["execution"]["collision_free_every_step"] and r["min_clearance_m"] > 0
+    assert r["rollout_error_rad"] < 1e-9  # the check saw the joints differential IK commanded
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
 def test_experiment_reaches_the_goal_within_one_cell(runs, number):
-    _, results = runs
+    _, results, _ = runs
     r = results[number]
     assert r["planned_goal_error_m"] < 1e-9
-    assert r["goal_error_m"] < ONE_CELL
-    # the executed tool followed the plan to a few millimetres
-    assert r["tracking_error_max_m"] < 0.005
+    assert r["goal_error_m"] < 1e-3  # the loop's target, a tenth of a cell
+    # the executed tool followed the commanded joints within the loop's 2 mm
+    assert r["tracking_error_max_m"] <= 2e-3
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
 def test_every_taught_move_reached_its_last_via_point(runs, number):
-    _, results = runs
+    _, results, _ = runs
     # a move the arm got stuck on would end far from where the hand went (2 cm: the
     # compliant arm's lag at the end of a move is under 1.5 cm)
-    assert max(results[number]["demonstrations"]["end_gap_m"]) < mut.BLOCKED_TEACHING_GAP
+    from fml_drake.systems.teaching import STUCK_END_GAP
+
+    assert max(results[number]["demonstrations"]["end_gap_m"]) < STUCK_END_GAP
     # the teaching system's own flag says the same
     assert results[number]["demonstrations"]["stuck"] == [False] * len(results[number]["demonstrations"]["stuck"])
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
 def test_auto_learning_follows_the_threshold(runs, number):
-    _, results = runs
+    _, results, _ = runs
     r = results[number]
-    assert r["auto_learned"] == (r["kappa"] < mut.KAPPA_THRESHOLD)
+    assert r["auto_learned"] == (r["kappa"] < r["parameters"]["kappa_threshold"])
     assert ("replanned_same_query" in r) == r["auto_learned"]
+    # the learner's own rule decided, on the executed plan's query planned again: the same path
+    assert r["auto_learning_replanned_the_same_path"]
 
 
 @pytest.mark.parametrize("number", [1, 2, 4])
 def test_kappa_is_on_the_papers_side_of_the_threshold(runs, number):
-    _, results = runs
+    _, results, _ = runs
     r = results[number]
     paper = mut.PAPER_RESULTS[number]
     assert (r["kappa"] < 0.6) == (paper["kappa"] < 0.6), (r["kappa"], paper["kappa"])
 
 
 def test_experiment_3_path_avoids_the_box_placed_across_the_demonstrations(runs):
-    _, results = runs
+    _, results, _ = runs
     added = results[3]["added_obstacle"]
     # the box does lie across what was taught ...
     assert added["demonstration_points_inside"] > 0
@@ -165,16 +149,16 @@ def test_experiment_3_path_avoids_the_box_placed_across_the_demonstrations(runs)
 
 
 def test_experiment_3_is_auto_learned_and_then_known(runs):
-    _, results = runs
+    _, results, _ = runs
     r = results[3]
     # paper: κ = 0.2096, auto-learned; the new path does not coincide with what was taught
-    assert r["kappa"] < mut.KAPPA_THRESHOLD
+    assert r["kappa"] < 0.6
     assert r["auto_learned"]
-    assert r["replanned_same_query"]["kappa"] >= mut.KAPPA_THRESHOLD
+    assert r["replanned_same_query"]["kappa"] >= 0.6
 
 
 def test_experiment_3_box_stands_across_every_move_from_behind_the_arm(runs):
-    _, results = runs
+    _, results, _ = runs
     added = results[3]["added_obstacle"]
     # experiment 1's moves 0-2 run from behind the arm to its front (move 3 is on the arm's
     # other side): each of them goes through the box, as in the paper's Fig. 26
@@ -214,39 +198,38 @@ def _tool_down_ik(scene, diagram, p_W):
 
 
 def test_static_box_leaves_the_arm_room_at_p0_and_pf_and_hides_pf():
-    from fml_drake.systems.scene import build_scene, obstacle_occupancy, workspace_grid
+    from fml_drake.systems.figures import TABLE_TOP_Z
+    from fml_drake.systems.station import make_workcell
 
-    experiment = mut.EXPERIMENTS[2]
-    diagram, scene = build_scene(experiment.scenario)
+    workcell = make_workcell(mut.EXPERIMENTS[2].scenario)
+    task, grid = workcell.scenario.task, workcell.grid
     # with the tool pointing down (the home pose's orientation) at P0 and at Pf, the arm's
     # posture nearest home keeps clear of the box
-    for point in (experiment.start_W, experiment.goal_W):
-        assert _tool_down_ik(scene, diagram, point) > 0.01
+    for point in (task.start, task.goal):
+        assert _tool_down_ik(workcell.scene, workcell.diagram, point) > 0.01
     # Pf is behind the box: the straight line from P0 to Pf goes through it
-    grid = workspace_grid(0.01)
-    box = obstacle_occupancy(experiment.scenario, grid) & (np.arange(150)[None, None, :] * 0.01 >= mut.TABLE_TOP_Z)
-    line = np.linspace(experiment.start_W, experiment.goal_W, 200)
+    box = workcell.taught_occupancy & (np.arange(150)[None, None, :] * 0.01 >= TABLE_TOP_Z)
+    line = np.linspace(task.start, task.goal, 200)
     assert np.count_nonzero(box[tuple(grid.cell_of(line).T)]) >= 3
-    assert not box[tuple(grid.cell_of(experiment.goal_W)[0])]
+    assert not box[tuple(grid.cell_of(task.goal)[0])]
 
 
 def test_experiment_3_box_lies_across_the_taught_via_point_polylines():
     """Without running anything: the scenario's late box cuts each of experiment 1's three
     moves from behind the arm, and P0 and Pf are outside it."""
-    from fml_drake.systems.scene import obstacle_occupancy, workspace_grid
+    from fml_drake.systems.station import make_workcell
 
-    grid = workspace_grid(0.01)
-    late = obstacle_occupancy("box_added_later", grid) & ~obstacle_occupancy("box_added_later", grid,
-                                                                              include_late=False)
-    for task in mut.experiment_demonstrations(3)[:3]:
-        polyline = mut.resample_by_arc_length(np.asarray(task["via_points"]), 0.005)
+    workcell = make_workcell("box_added_later")
+    grid, task, late = workcell.grid, workcell.scenario.task, workcell.late_occupancy["late_box"]
+    for demo in task.demonstrations[:3]:
+        polyline = mut.resample_by_arc_length(demo.via_points, 0.005)
         assert np.count_nonzero(late[tuple(grid.cell_of(polyline).T)]) >= 10
-    for point in (mut.EXPERIMENTS[3].start_W, mut.EXPERIMENTS[3].goal_W):
+    for point in (task.start, task.goal):
         assert not late[tuple(grid.cell_of(point)[0])]
 
 
 def test_experiment_4_adds_a_horizontal_component_and_learns_it(runs):
-    _, results = runs
+    _, results, _ = runs
     r = results[4]
     # taught: vertical moves only (the compliant arm's lag leaves at most ~2 cm sideways)
     assert max(r["demonstrations"]["horizontal_extent_m"]) < 0.03
@@ -257,18 +240,18 @@ def test_experiment_4_adds_a_horizontal_component_and_learns_it(runs):
 
 @pytest.mark.parametrize("number", [4, 5])
 def test_an_auto_learned_path_is_experience_for_the_same_query(runs, number):
-    _, results = runs
+    _, results, _ = runs
     r = results[number]
-    assert r["auto_learned"] and r["kappa"] < mut.KAPPA_THRESHOLD
+    assert r["auto_learned"] and r["kappa"] < 0.6
     # planning the same query again runs on the learned path's tube
-    assert r["replanned_same_query"]["kappa"] >= mut.KAPPA_THRESHOLD
+    assert r["replanned_same_query"]["kappa"] >= 0.6
 
 
 def test_playback_files_are_valid_rerun_recordings(runs):
     import shutil
     import subprocess
 
-    out, _ = runs
+    out, _, _ = runs
     if shutil.which("rerun") is None:
         pytest.skip("the rerun command line is not installed")
     for number in (1, 3):
@@ -278,7 +261,7 @@ def test_playback_files_are_valid_rerun_recordings(runs):
 
 
 def test_experiment_5_path_is_smooth_although_its_demonstrations_are_not(runs):
-    _, results = runs
+    _, results, _ = runs
     r = results[5]
     # measure: the largest angle between consecutive 1 cm chords of the resampled path.
     # 25 deg/cm is a bend radius of about 2.3 cm; every demonstration turns at least 60 deg/cm.
@@ -287,7 +270,7 @@ def test_experiment_5_path_is_smooth_although_its_demonstrations_are_not(runs):
 
 
 def test_table_lists_the_five_next_to_the_papers_kappa(runs):
-    _, results = runs
+    _, results, _ = runs
     table = mut.format_table([results[n] for n in range(1, 6)])
     for paper_kappa in ("0.635", "0.7894", "0.2096", "0.105"):
         assert paper_kappa in table
@@ -295,12 +278,40 @@ def test_table_lists_the_five_next_to_the_papers_kappa(runs):
         assert f"{results[n]['kappa']:.3f}" in table
 
 
+def test_experiment_3_reuses_experiment_1s_teaching(runs):
+    _, results, full = runs
+    assert results[3]["demonstrations"]["reused_from_previous_run"]
+    assert full[3].taught is full[1].taught
+    assert not results[1]["demonstrations"]["reused_from_previous_run"]
+
+
+def test_an_experiment_whose_goal_is_out_of_reach_says_so(tmp_path, monkeypatch):
+    """Fails before teaching, with the reason in results.json (and a ValueError for the caller)."""
+    from fml_drake.systems import station
+    from fml_drake.systems.kinematics import GoalOutOfReach
+
+    real = station.load_scenario
+
+    def far_goal(name):
+        scenario = real(name)
+        scenario.task.goal = np.array([1.4, 0.1, 1.4])  # inside the grid, a metre beyond the arm
+        return scenario
+
+    monkeypatch.setattr(station, "load_scenario", far_goal)
+    with pytest.raises(GoalOutOfReach, match="out of the arm's reach"):
+        mut.run_experiment(1, tmp_path, html=False, rrd=False, figure=False)
+    written = json.loads((tmp_path / "experiment_1" / "results.json").read_text())
+    assert written["status"] == "goal_out_of_reach" and not written["executed"]
+    assert "out of the arm's reach" in written["reason"]
+    assert not (tmp_path / "experiment_1" / "demonstrations.csv").exists()
+
+
 @pytest.mark.slow
 def test_experiments_are_deterministic(tmp_path, runs):
-    _, results = runs
+    _, results, full = runs
     again = mut.run_experiment(5, tmp_path, html=False, rrd=False, figure=False)
-    assert again["kappa"] == results[5]["kappa"]
-    np.testing.assert_array_equal(again["_joint_path"], results[5]["_joint_path"])
+    assert again.results["kappa"] == results[5]["kappa"]
+    np.testing.assert_array_equal(again.run.execution.q, full[5].run.execution.q)
 
 
 @pytest.mark.slow
