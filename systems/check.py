@@ -233,7 +233,7 @@ def repair_goal_orientation(
 
     Args:
         checker: the whole-arm SceneGraphCollisionChecker.
-        tool_frame: the tool frame T **of the checker's plant**.
+        tool_frame: the tool frame E **of the checker's plant**.
         q_goal: (nq,) the colliding goal configuration (initial guess).
         goal: (3,) tool goal position in W.
         R_WE: the orientation that was held (RotationMatrix).

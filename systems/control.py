@@ -19,7 +19,7 @@ from pydrake.multibody.inverse_kinematics import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-__all__ = ["DifferentialIK", "GravityFeedForward", "PD_DAMPING", "PD_STIFFNESS", "DIK_TIME_STEP"]
+__all__ = ["DifferentialIK", "GravityFeedForward", "PD_DAMPING", "PD_STIFFNESS", "DIK_TIME_STEP", "add_first_order_hold"]
 
 # Joint PD gains (N m/rad, N m s/rad), stiff enough for millimetre tool tracking.
 PD_STIFFNESS = (6000.0, 6000.0, 3000.0, 800.0, 800.0, 400.0)
@@ -70,7 +70,7 @@ class DifferentialIK(LeafSystem):
         - X_AE_desired
         output_ports:
         - joint_positions
-        - desired_state
+        - joint_velocities
 
     Differential inverse kinematics integrated every ``time_step`` seconds: Drake's
     ``DoDifferentialInverseKinematics`` (the QP of ``DifferentialInverseKinematicsIntegrator``)
@@ -82,10 +82,11 @@ class DifferentialIK(LeafSystem):
     check can roll the same integration out ahead of time and check exactly the joints the
     arm will be commanded.
 
-    ``joint_positions`` is the integrated state q_k. ``desired_state`` is the first-order hold
-    between the last two states, ``[q_{k-1} + (q_k - q_{k-1}) (t - t_k) / h, (q_k - q_{k-1}) / h]``:
-    the commanded joints move along the straight joint-space edges between consecutive
-    states, which is what the whole-arm check's edge test covers.
+    ``joint_positions`` is the integrated state q_k; ``joint_velocities`` is
+    ``(q_k - q_{k-1}) / h``, the velocity of the step just taken. Integrated over the next step
+    (see :func:`add_first_order_hold`), it moves the commanded joints along the straight
+    joint-space edge between consecutive states, which is what the whole-arm check's edge test
+    covers. Both outputs are state output ports (no Python call per plant step).
 
     Args:
         plant: a plant holding only the arm (its context is used for the kinematics).
@@ -103,6 +104,7 @@ class DifferentialIK(LeafSystem):
         q_start = np.asarray(q_start, dtype=float)
         if q_start.shape != (self._nq,):
             raise ValueError(f"q_start must have shape ({self._nq},), got {q_start.shape}")
+        self.q_start = q_start.copy()
         self.time_step = float(time_step)
         self._parameters = DifferentialInverseKinematicsParameters(self._nq, plant.num_velocities())
         self._parameters.set_time_step(self.time_step)
@@ -111,13 +113,11 @@ class DifferentialIK(LeafSystem):
         velocity_limits = plant.GetVelocityUpperLimits()
         self._parameters.set_joint_velocity_limits((-velocity_limits, velocity_limits))
         self._pose_port = self.DeclareAbstractInputPort("X_AE_desired", AbstractValue.Make(RigidTransform()))
-        # state: q_k, q_{k-1}, t_k
-        self._state = self.DeclareDiscreteState(np.concatenate([q_start, q_start, [0.0]]))
+        self._positions = self.DeclareDiscreteState(q_start)
+        self._velocities = self.DeclareDiscreteState(np.zeros(self._nq))
         self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
-        self.DeclareVectorOutputPort("joint_positions", BasicVector(self._nq), self._calc_positions,
-                                     prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("desired_state", BasicVector(2 * self._nq), self._calc_desired_state,
-                                     prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareStateOutputPort("joint_positions", self._positions)
+        self.DeclareStateOutputPort("joint_velocities", self._velocities)
 
     @property
     def num_positions(self) -> int:
@@ -139,17 +139,25 @@ class DifferentialIK(LeafSystem):
         return q + self.time_step * np.asarray(result.joint_velocities)
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).get_value()
-        q = x[: self._nq]
+        q = context.get_discrete_state(self._positions).get_value()
         q_next = self.step(q, self._pose_port.Eval(context))
-        discrete_state.get_mutable_vector(self._state).SetFromVector(np.concatenate([q_next, q, [context.get_time()]]))
+        discrete_state.get_mutable_vector(self._positions).SetFromVector(q_next)
+        discrete_state.get_mutable_vector(self._velocities).SetFromVector((q_next - q) / self.time_step)
 
-    def _calc_positions(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._state).get_value()[: self._nq])
 
-    def _calc_desired_state(self, context, output):
-        x = context.get_discrete_state(self._state).get_value()
-        q, q_previous, t_k = x[: self._nq], x[self._nq: 2 * self._nq], x[-1]
-        velocity = (q - q_previous) / self.time_step
-        fraction = min(max((context.get_time() - t_k) / self.time_step, 0.0), 1.0)
-        output.SetFromVector(np.concatenate([q_previous + fraction * (q - q_previous), velocity]))
+def add_first_order_hold(builder, dik: DifferentialIK):
+    """The commanded joint state ``[q, v]`` (2 nq) between differential IK's steps, built from C++
+    systems: ``v`` is the last step's velocity, ``q`` its integral from the previous state, so
+    ``q`` runs linearly from q_{k-1} to q_k over each step. Returns the Multiplexer giving it."""
+    from pydrake.systems.primitives import Integrator, Multiplexer
+
+    nq = dik.num_positions
+    integrator = builder.AddSystem(Integrator(nq))
+    integrator.set_name("commanded_positions")
+    integrator.set_default_integral_value(dik.q_start)
+    state = builder.AddSystem(Multiplexer([nq, nq]))
+    state.set_name("commanded_state")
+    builder.Connect(dik.GetOutputPort("joint_velocities"), integrator.get_input_port())
+    builder.Connect(integrator.get_output_port(), state.get_input_port(0))
+    builder.Connect(dik.GetOutputPort("joint_velocities"), state.get_input_port(1))
+    return state

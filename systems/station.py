@@ -41,7 +41,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from fml_drake.grid import Grid
 from fml_drake.obstacles import occupancy
 from fml_drake.systems.check import CheckStage, WholeArmCheck
-from fml_drake.systems.control import PD_DAMPING, PD_STIFFNESS, DifferentialIK
+from fml_drake.systems.control import PD_DAMPING, PD_STIFFNESS, DifferentialIK, add_first_order_hold
 from fml_drake.systems.planner import FmlPlanner, ReplanPolicy
 from fml_drake.systems.scenario import Scenario, late_model_names, load_scenario
 from fml_drake.systems.scene import (
@@ -220,12 +220,12 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     scene = _ApplyPlant(builder, workcell, q_start, time_step)
     controller_plant, controller = make_controller_plant(scene, q_default=q_start)
     _ApplyGravityCompensation(builder, scene, controller_plant)
-    dik = _ApplyDifferentialIK(builder, scene, controller_plant, controller, q_start)
+    dik, commanded = _ApplyDifferentialIK(builder, scene, controller_plant, controller, q_start)
     planner = _ApplyPlanner(builder, workcell, scene, learner, q_start, R_WE_goal, policy, dik)
     check = _ApplyWholeArmCheck(builder, workcell, planner, dik, policy)
     tool = _ApplyToolPose(builder, scene)
     visualizer = _ApplyVisualizer(builder, scene, meshcat)
-    _ExportPorts(builder, scene, planner, check, dik, tool)
+    _ExportPorts(builder, scene, planner, check, dik, commanded, tool)
     diagram = builder.Build()
     diagram.set_name("station")
     return Station(diagram=diagram, workcell=workcell, scene=scene, planner=planner, check=check, dik=dik,
@@ -248,11 +248,12 @@ def _ApplyGravityCompensation(builder, scene: Scene, controller_plant) -> None:
     builder.Connect(gravity.get_output_port_generalized_force(), scene.plant.get_actuation_input_port(scene.robot))
 
 
-def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Scene, q_start) -> DifferentialIK:
+def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Scene, q_start):
     dik = builder.AddSystem(DifferentialIK(plant=controller_plant, tool_frame=controller.tool_frame, q_start=q_start))
     dik.set_name("differential_ik")
-    builder.Connect(dik.GetOutputPort("desired_state"), scene.plant.get_desired_state_input_port(scene.robot))
-    return dik
+    commanded = add_first_order_hold(builder, dik)
+    builder.Connect(commanded.get_output_port(), scene.plant.get_desired_state_input_port(scene.robot))
+    return dik, commanded
 
 
 def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R_WE_goal, policy, dik) -> FmlPlanner:
@@ -292,13 +293,13 @@ def _ApplyVisualizer(builder, scene: Scene, meshcat):
     return MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, meshcat, MeshcatVisualizerParams())
 
 
-def _ExportPorts(builder, scene: Scene, planner, check, dik, tool) -> None:
+def _ExportPorts(builder, scene: Scene, planner, check, dik, commanded, tool) -> None:
     builder.ExportInput(planner.GetInputPort("goal_position"), "goal")
     builder.ExportOutput(scene.plant.get_state_output_port(scene.robot), "robot_state")
     builder.ExportOutput(tool.GetOutputPort("X_WE"), "X_WE")
     builder.ExportOutput(planner.GetOutputPort("X_WE_desired"), "X_WE_desired")
     builder.ExportOutput(dik.GetOutputPort("joint_positions"), "joint_positions_commanded")
-    builder.ExportOutput(dik.GetOutputPort("desired_state"), "desired_state")
+    builder.ExportOutput(commanded.get_output_port(), "desired_state")
     for name in ("plan", "plan_history"):
         builder.ExportOutput(planner.GetOutputPort(name), name)
     for name in ("check_status", "check_history"):

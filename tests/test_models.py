@@ -75,8 +75,8 @@ def test_tool_tip_is_four_centimetres_along_the_flange_axis(ur3_plant):
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, [0.3, -1.2, 1.1, -0.7, 0.4, 0.2])
     X_WF = plant.GetFrameByName("tool0").CalcPoseInWorld(context)
-    X_WT = plant.GetFrameByName("tool_tip").CalcPoseInWorld(context)
-    np.testing.assert_allclose(X_WT.translation(), X_WF.translation() + 0.04 * X_WF.rotation().col(2), atol=1e-12)
+    X_WE = plant.GetFrameByName("tool_tip").CalcPoseInWorld(context)
+    np.testing.assert_allclose(X_WE.translation(), X_WF.translation() + 0.04 * X_WF.rotation().col(2), atol=1e-12)
 
 
 def test_masses_limits_and_inertias(ur3_plant):
