@@ -116,9 +116,12 @@ def check_joint_path(checker, q_path) -> CheckResult:
 
 
 def distance_to_polyline(points, polyline) -> np.ndarray:
-    """Distance (n,) from each point (n, 3) to the nearest point of a polyline (m, 3)."""
-    points = np.asarray(points, dtype=float).reshape(-1, 3)
-    polyline = np.asarray(polyline, dtype=float).reshape(-1, 3)
+    """Distance (n,) from each point (n, d) to the nearest point of a polyline (m, d) (d = 3 by
+    default for flat input; joint paths work the same with d = 6)."""
+    polyline = np.asarray(polyline, dtype=float)
+    dimension = polyline.shape[-1] if polyline.ndim == 2 else 3
+    points = np.asarray(points, dtype=float).reshape(-1, dimension)
+    polyline = polyline.reshape(-1, dimension)
     if len(polyline) == 1:
         return np.linalg.norm(points - polyline[0], axis=1)
     a, b = polyline[:-1], polyline[1:]

@@ -71,6 +71,7 @@ class DifferentialIK(LeafSystem):
         output_ports:
         - joint_positions
         - joint_velocities
+        - joint_accelerations
 
     Differential inverse kinematics integrated every ``time_step`` seconds: Drake's
     ``DoDifferentialInverseKinematics`` (the QP of ``DifferentialInverseKinematicsIntegrator``)
@@ -83,10 +84,9 @@ class DifferentialIK(LeafSystem):
     arm will be commanded.
 
     ``joint_positions`` is the integrated state q_k; ``joint_velocities`` is
-    ``(q_k - q_{k-1}) / h``, the velocity of the step just taken. Integrated over the next step
-    (see :func:`add_first_order_hold`), it moves the commanded joints along the straight
-    joint-space edge between consecutive states, which is what the whole-arm check's edge test
-    covers. Both outputs are state output ports (no Python call per plant step).
+    ``v_k = (q_k - q_{k-1}) / h``, the velocity of the step just taken, and
+    ``joint_accelerations`` ``(v_k - v_{k-1}) / h``. All three are state output ports (no Python
+    call per plant step); :func:`add_first_order_hold` turns them into the commanded joint state.
 
     Args:
         plant: a plant holding only the arm (its context is used for the kinematics).
@@ -115,9 +115,11 @@ class DifferentialIK(LeafSystem):
         self._pose_port = self.DeclareAbstractInputPort("X_AE_desired", AbstractValue.Make(RigidTransform()))
         self._positions = self.DeclareDiscreteState(q_start)
         self._velocities = self.DeclareDiscreteState(np.zeros(self._nq))
+        self._accelerations = self.DeclareDiscreteState(np.zeros(self._nq))
         self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
         self.DeclareStateOutputPort("joint_positions", self._positions)
         self.DeclareStateOutputPort("joint_velocities", self._velocities)
+        self.DeclareStateOutputPort("joint_accelerations", self._accelerations)
 
     @property
     def num_positions(self) -> int:
@@ -140,24 +142,37 @@ class DifferentialIK(LeafSystem):
 
     def _update(self, context, discrete_state):
         q = context.get_discrete_state(self._positions).get_value()
+        v = context.get_discrete_state(self._velocities).get_value()
         q_next = self.step(q, self._pose_port.Eval(context))
+        v_next = (q_next - q) / self.time_step
         discrete_state.get_mutable_vector(self._positions).SetFromVector(q_next)
-        discrete_state.get_mutable_vector(self._velocities).SetFromVector((q_next - q) / self.time_step)
+        discrete_state.get_mutable_vector(self._velocities).SetFromVector(v_next)
+        discrete_state.get_mutable_vector(self._accelerations).SetFromVector((v_next - v) / self.time_step)
 
 
 def add_first_order_hold(builder, dik: DifferentialIK):
-    """The commanded joint state ``[q, v]`` (2 nq) between differential IK's steps, built from C++
-    systems: ``v`` is the last step's velocity, ``q`` its integral from the previous state, so
-    ``q`` runs linearly from q_{k-1} to q_k over each step. Returns the Multiplexer giving it."""
+    """The commanded joint state ``[q, v]`` (2 nq) between differential IK's steps, from C++ systems.
+
+    ``v`` integrates the step accelerations, so it runs linearly from v_{k-1} to v_k over each
+    step (a first-order hold of the velocity: the joint PD never sees a velocity jump), and
+    ``q`` integrates ``v`` from the start configuration. At the end of each step ``q`` is the
+    midpoint of differential IK's last edge ``(q_{k-1} + q_k) / 2``, and in between it stays within
+    ``h |v_k - v_{k-1}| / 4`` of those straight edges (micro-radians here), the joint path the
+    whole-arm check has checked. Returns the Multiplexer.
+    """
     from pydrake.systems.primitives import Integrator, Multiplexer
 
     nq = dik.num_positions
+    velocities = builder.AddSystem(Integrator(nq))
+    velocities.set_name("commanded_velocities")
+    velocities.set_default_integral_value(np.zeros(nq))
     integrator = builder.AddSystem(Integrator(nq))
     integrator.set_name("commanded_positions")
     integrator.set_default_integral_value(dik.q_start)
     state = builder.AddSystem(Multiplexer([nq, nq]))
     state.set_name("commanded_state")
-    builder.Connect(dik.GetOutputPort("joint_velocities"), integrator.get_input_port())
+    builder.Connect(dik.GetOutputPort("joint_accelerations"), velocities.get_input_port())
+    builder.Connect(velocities.get_output_port(), integrator.get_input_port())
     builder.Connect(integrator.get_output_port(), state.get_input_port(0))
-    builder.Connect(dik.GetOutputPort("joint_velocities"), state.get_input_port(1))
+    builder.Connect(velocities.get_output_port(), state.get_input_port(1))
     return state

@@ -206,7 +206,9 @@ class MotionRun:
         execution: the executed motion's measures (None if the station never ran).
         station: the Station simulated (None if it never ran).
         rollout_error: rad, largest difference between the joints the check predicted for the
-            released plans and the joints differential IK commanded.
+            last released plan and the joints differential IK produced.
+        commanded_deviation: rad, largest distance of the commanded joint positions (the joint
+            PD's target at every plant step) from the check's joint path of that plan.
         start_configurations_tried: how many start configurations were simulated.
         wall_time: seconds per stage.
     """
@@ -220,6 +222,7 @@ class MotionRun:
     execution: ExecutionResult | None = None
     station: object = None
     rollout_error: float = float("nan")
+    commanded_deviation: float = float("nan")
     start_configurations_tried: int = 1
     wall_time: dict = field(default_factory=dict)
 
@@ -321,8 +324,9 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     status, text = report.status or MotionStatus.TIMED_OUT, report.status_text or "the run did not end in time"
     started = time.perf_counter()
     execution = measure_execution(workcell, logs, context, report, final_goal)
+    rollout_error, deviation = _rollout_errors(station, logs, context, execution)
     return MotionRun(status=status, text=text, q_start=q_start, goal=final_goal, report=report, checks=checks,
-                     execution=execution, station=station, rollout_error=_rollout_error(station, logs, context, checks),
+                     execution=execution, station=station, rollout_error=rollout_error, commanded_deviation=deviation,
                      wall_time={"station": simulated, "measure": time.perf_counter() - started})
 
 
@@ -387,40 +391,41 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
     )
 
 
-def _rollout_error(station, logs, context, checks) -> float:
-    """rad: the check's predicted joints against differential IK's, over the released plans."""
+def _rollout_errors(station, logs, context, execution) -> tuple[float, float]:
+    """(rad, rad): the check's predicted joints of the last released plan against differential
+    IK's states, and the commanded joint positions' distance from that predicted joint path."""
+    rollout = _last_plan_rollout(station, context)
+    if rollout is None:
+        return float("nan"), float("nan")
     log = logs["joint_positions_commanded"].FindLog(context)
     times, q = log.sample_times(), log.data().T
+    # a publish at t logs the state before differential IK's update at t, i.e. the one after t - h
+    shifted = rollout.times + station.dik.time_step
+    inside = (times >= shifted[0] - 1e-9) & (times <= shifted[-1] + 1e-9)
+    predicted = np.stack([np.interp(times[inside], shifted, rollout.q[:, j]) for j in range(q.shape[1])], axis=1)
+    error = float(np.abs(predicted - q[inside]).max()) if inside.any() else float("nan")
+    during = (execution.times >= rollout.times[0]) & (execution.times <= rollout.times[-1])
+    deviation = distance_to_polyline(execution.q_desired[during], rollout.q)
+    return error, float(deviation.max()) if len(deviation) else float("nan")
+
+
+def _last_plan_rollout(station, context):
+    """The rollout of the last released plan, up to where it ran (a stop along it retimes the rest)."""
+    import dataclasses
+
     state = station.check.state(station.check.GetMyContextFromRoot(context))
-    worst = 0.0
-    for rollout in _released_rollouts(station, context, checks, state):
-        # a publish at t logs the state before differential IK's update at t, i.e. the one after t - h
-        shifted = rollout.times + station.dik.time_step
-        inside = (times >= shifted[0] - 1e-9) & (times <= shifted[-1] + 1e-9)
-        predicted = np.stack([np.interp(times[inside], shifted, rollout.q[:, j]) for j in range(q.shape[1])], axis=1)
-        if inside.any():
-            worst = max(worst, float(np.abs(predicted - q[inside]).max()))
-    return worst
-
-
-def _released_rollouts(station, context, checks, state):
-    """The rollout of the last released plan (the check keeps the running plan's only)."""
-    if state.rollout is None:
-        return []
     report = station.report(context)
-    last = [m for m in report.released if m.kind is MotionKind.PLAN]
-    if not last or state.rollout.plan_id != last[-1].id:
-        return []
-    # compare up to where the plan ran (a stop along it retimes the rest)
-    stops = [m for m in report.released if m.kind is MotionKind.STOP and m.root == last[-1].id]
+    plans = [m for m in report.released if m.kind is MotionKind.PLAN]
+    if state.rollout is None or not plans or state.rollout.plan_id != plans[-1].id:
+        return None
     rollout = state.rollout
+    stops = [m for m in report.released if m.kind is MotionKind.STOP and m.root == plans[-1].id]
     if stops:
         keep = rollout.times <= stops[0].released_at - station.dik.time_step
-        from dataclasses import replace
-
-        rollout = replace(rollout, times=rollout.times[keep], q=rollout.q[keep], tool_W=rollout.tool_W[keep],
-                          desired_W=rollout.desired_W[keep], arc=rollout.arc[keep])
-    return [rollout]
+        rollout = dataclasses.replace(rollout, times=rollout.times[keep], q=rollout.q[keep],
+                                      tool_W=rollout.tool_W[keep], desired_W=rollout.desired_W[keep],
+                                      arc=rollout.arc[keep])
+    return rollout
 
 
 # -- auto-learning ---------------------------------------------------------------------------------------
@@ -513,6 +518,7 @@ def run_summary(run: MotionRun, learned: AutoLearning | None) -> dict:
         "kappa": None if final is None else float(final.plan.kappa),
         "auto_learned": bool(learned is not None and learned.plan.auto_learned),
         "rollout_error_rad": run.rollout_error,
+        "commanded_deviation_from_checked_path_rad": run.commanded_deviation,
     }
     if learned is not None:
         summary["auto_learning_replanned_the_same_path"] = learned.same_path

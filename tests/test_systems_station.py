@@ -54,8 +54,10 @@ def test_station_reaches_the_goal_releasing_only_a_checked_plan(cell):
     # the check passed the plan inside the diagram before the planner released it
     assert verdict.code is CheckCode.FREE and verdict.time < plan.released_at
     assert verdict.configurations > 500  # the whole joint path, one configuration per 5 ms
-    # what was checked is what the arm was commanded: the rollout equals differential IK's joints
+    # what was checked is what the arm was commanded: the rollout equals differential IK's joints,
+    # and the joint PD's target at every plant step stays on that checked joint path
     assert run.rollout_error < 1e-9
+    assert run.commanded_deviation < 1e-4
     execution = run.execution
     assert execution.tracking_error_max <= 2e-3  # target: tool tracking within 2 mm
     assert execution.goal_error <= 1e-3
