@@ -1,7 +1,7 @@
 """Simulated kinesthetic teaching (paper section 3.1).
 
 The arm is compliant: its controller only cancels gravity at the measured configuration
-(:class:`~fml_drake.systems.execution.GravityFeedForward`), and the joints have viscous
+(Drake's ``InverseDynamics`` in gravity-compensation mode), and the joints have viscous
 damping, nothing else. A virtual hand, a
 spatial spring-damper between a moving grip pose and the tool, pulls the tool along the path
 a person would draw through a few via-points, at a chosen speed, optionally with a seeded
@@ -23,14 +23,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.math import SpatialForce, SpatialVelocity
+from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
 from fml_drake.systems.check import min_clearance
-from fml_drake.systems.control import GravityFeedForward
 from fml_drake.systems.demonstrations import Demonstrations
 from fml_drake.systems.kinematics import solve_tool_position_ik
 from fml_drake.systems.scene import add_scene, scene_directives
@@ -130,8 +130,7 @@ class VirtualHand(LeafSystem):
 
         name: VirtualHand
         input_ports:
-        - body_poses
-        - body_spatial_velocities
+        - robot_state
         output_ports:
         - applied_spatial_force
 
@@ -140,8 +139,12 @@ class VirtualHand(LeafSystem):
     The force ``K (p_WG - p_WE) - C v_WE`` and torque ``Kr theta_k - Cr w_WB`` (angle-axis
     of the orientation error) act at the tool tip on the tool's body.
 
+    The tool body's pose and velocity come from ``robot_state`` (the robot's positions then
+    velocities) through the plant's kinematics on a context of this system's own.
+
     Args:
         plant: the finalized MultibodyPlant.
+        robot: the robot's model instance.
         tool_frame: frame E whose origin the hand holds.
         hand_path: a :class:`HandPath` (grip position in W over time).
         R_WG: grip orientation held during the demonstration (RotationMatrix).
@@ -153,6 +156,7 @@ class VirtualHand(LeafSystem):
         self,
         *,
         plant,
+        robot,
         tool_frame,
         hand_path: HandPath,
         R_WG: RotationMatrix,
@@ -162,16 +166,16 @@ class VirtualHand(LeafSystem):
         rotational_damping: float = 0.04,
     ):
         super().__init__()
+        self._plant, self._robot = plant, robot
+        self._plant_context = plant.CreateDefaultContext()
         self._body = tool_frame.body()
         self._body_index = self._body.index()
         self._p_BE = tool_frame.GetFixedPoseInBodyFrame().translation()
         self._hand_path = hand_path
         self._R_WG = RotationMatrix(R_WG)
         self._gains = (stiffness, damping, rotational_stiffness, rotational_damping)
-        self._poses_port = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self._velocities_port = self.DeclareAbstractInputPort(
-            "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])
-        )
+        size = plant.num_positions(robot) + plant.num_velocities(robot)
+        self._state_port = self.DeclareVectorInputPort("robot_state", BasicVector(size))
         self.DeclareAbstractOutputPort(
             "applied_spatial_force",
             lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -179,8 +183,9 @@ class VirtualHand(LeafSystem):
         )
 
     def _calc_force(self, context, output):
-        X_WB = self._poses_port.Eval(context)[int(self._body_index)]
-        V_WB = self._velocities_port.Eval(context)[int(self._body_index)]
+        self._plant.SetPositionsAndVelocities(self._plant_context, self._robot, self._state_port.Eval(context))
+        X_WB = self._body.EvalPoseInWorld(self._plant_context)
+        V_WB = self._body.EvalSpatialVelocityInWorld(self._plant_context)
         K, C, Kr, Cr = self._gains
         p_WE = X_WB.multiply(self._p_BE)
         w_WB = V_WB.rotational()
@@ -307,11 +312,10 @@ def _teaching_diagram(workcell, hand_path: HandPath, q0, *, time_step: float, pe
     scene = add_scene(builder, scene_directives(workcell.scenario, ()), time_step=time_step, before_finalize=_compliant)
     plant = scene.plant
     X_WE0 = scene.X_WE(q0)
-    hand = builder.AddSystem(VirtualHand(plant=plant, tool_frame=scene.tool_frame, hand_path=hand_path,
-                                         R_WG=X_WE0.rotation()))
+    hand = builder.AddSystem(VirtualHand(plant=plant, robot=scene.robot, tool_frame=scene.tool_frame,
+                                         hand_path=hand_path, R_WG=X_WE0.rotation()))
     hand.set_name("virtual_hand")
-    builder.Connect(plant.get_body_poses_output_port(), hand.GetInputPort("body_poses"))
-    builder.Connect(plant.get_body_spatial_velocities_output_port(), hand.GetInputPort("body_spatial_velocities"))
+    builder.Connect(plant.get_state_output_port(scene.robot), hand.GetInputPort("robot_state"))
     builder.Connect(hand.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
     recorder = builder.AddSystem(ToolPositionRecorder(plant=plant, robot=scene.robot, base_frame=scene.base_frame,
                                                       tool_frame=scene.tool_frame, period=period,
@@ -319,10 +323,11 @@ def _teaching_diagram(workcell, hand_path: HandPath, q0, *, time_step: float, pe
     recorder.set_name("recorder")
     builder.Connect(plant.get_state_output_port(scene.robot), recorder.GetInputPort("robot_state"))
     # the arm's own controller cancels gravity at the measured configuration, nothing more
-    compensation = builder.AddSystem(GravityFeedForward(plant=plant, robot=scene.robot))
+    # (Drake's InverseDynamics in gravity-compensation mode: the arm is the plant's only mobility)
+    compensation = builder.AddSystem(InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
     compensation.set_name("gravity_compensation")
-    builder.Connect(plant.get_state_output_port(scene.robot), compensation.GetInputPort("robot_state"))
-    builder.Connect(compensation.GetOutputPort("actuation"), plant.get_actuation_input_port(scene.robot))
+    builder.Connect(plant.get_state_output_port(scene.robot), compensation.get_input_port_estimated_state())
+    builder.Connect(compensation.get_output_port_generalized_force(), plant.get_actuation_input_port(scene.robot))
     log = builder.AddSystem(VectorLogSink(plant.num_multibody_states(scene.robot), time_step))
     builder.Connect(plant.get_state_output_port(scene.robot), log.get_input_port())
     return builder.Build(), scene, recorder, log

@@ -61,6 +61,6 @@ learner:
   kappa_threshold: 0.6
   eq7_margin: core
 motion:
-  max_tool_speed: 0.12
-  max_tool_acceleration: 0.25
+  max_tool_speed: 0.16
+  max_tool_acceleration: 0.4
   settle_time: 0.5
