@@ -347,7 +347,7 @@ def _results(experiment, workcell, taught, learner, run, learned, kappa_before) 
     results.update(_path_measures(workcell, learner, run))
     results["kappa_side_matches_paper"] = (None if paper["kappa"] is None else
                                            bool((results["kappa"] < 0.6) == (paper["kappa"] < 0.6)))
-    results["planning_time_s"] = learned.seconds
+    results["planning_time_s"] = run.plan_seconds.get(run.plans[0].id, float("nan"))  # the query's first plan
     execution = run.execution
     results.update(goal_error_m=execution.goal_error, goal_error_cells=execution.goal_error / workcell.grid.resolution,
                    min_clearance_m=execution.min_clearance, tracking_error_max_m=execution.tracking_error_max,

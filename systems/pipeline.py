@@ -7,7 +7,7 @@
     learner = learn(workcell, taught.demonstrations)
     run = plan_checked_motion(workcell, learner)    # reach check, then one station simulation:
                                                     # plan -> check -> execute, replanning online
-    learned = auto_learn(run)                       # the learner's own κ rule on the executed plan
+    learned = auto_learn(run)                       # the executed plan, if the learner's κ rule took it
 
 Everything a run decided is in its :class:`MotionRun` (dataclasses, a :class:`MotionStatus`
 for how it ended; failures the user caused, such as a goal out of the workspace or out of reach,
@@ -210,6 +210,7 @@ class MotionRun:
         commanded_deviation: rad, largest distance of the commanded joint positions (the joint
             PD's target at every plant step) from the check's joint path of that plan.
         start_configurations_tried: how many start configurations were simulated.
+        plan_seconds: motion id -> wall time of its FML plan (diagnostics).
         wall_time: seconds per stage.
     """
 
@@ -224,6 +225,7 @@ class MotionRun:
     rollout_error: float = float("nan")
     commanded_deviation: float = float("nan")
     start_configurations_tried: int = 1
+    plan_seconds: dict = field(default_factory=dict)
     wall_time: dict = field(default_factory=dict)
 
     @property
@@ -314,7 +316,9 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
 
         return MotionRun(status=MotionStatus.START_COLLIDES, q_start=q_start, goal=np.asarray(goal),
                          text=f"the start configuration collides ({describe_collision(checker, q_start)})")
-    station = MakeStation(workcell, learner=learner, q_start=q_start, R_WE_goal=R_WE_goal, policy=policy, meshcat=meshcat)
+    plan_seconds = {}
+    station = MakeStation(workcell, learner=learner, q_start=q_start, R_WE_goal=R_WE_goal, policy=policy, meshcat=meshcat,
+                          on_plan=lambda motion, seconds: plan_seconds.__setitem__(motion.id, seconds))
     settle = workcell.scenario.motion.settle_time
     diagram, logs = simulation_diagram(station, goal, goal_changes)
     context = simulate(diagram, station, goal_changes=goal_changes, settle_time=settle)
@@ -327,7 +331,7 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     rollout_error, deviation = _rollout_errors(station, logs, context, execution)
     return MotionRun(status=status, text=text, q_start=q_start, goal=final_goal, report=report, checks=checks,
                      execution=execution, station=station, rollout_error=rollout_error, commanded_deviation=deviation,
-                     wall_time={"station": simulated, "measure": time.perf_counter() - started})
+                     plan_seconds=plan_seconds, wall_time={"station": simulated, "measure": time.perf_counter() - started})
 
 
 def plan_checked_motion(workcell, learner, *, goal=None, policy: ReplanPolicy | None = None, meshcat=None,
@@ -431,38 +435,34 @@ def _last_plan_rollout(station, context):
 # -- auto-learning ---------------------------------------------------------------------------------------
 @dataclass
 class AutoLearning:
-    """The learner's own κ rule applied to the executed plan (paper section 3.3).
+    """The executed plan and the map kept after it (paper section 3.3).
 
     Attributes:
         learner: the map the plan was made on (the learner plus the obstacles known then), with
-            the plan's path added if it was auto-learned.
-        plan: the learner's PlanResult for the executed plan's query (``kappa``, ``auto_learned``).
-        same_path: the learner planned the identical path again (it must: a plan is a function
-            of the experience, the obstacles and the query).
-        seconds: wall time of that plan (a fresh map: the arrival-time wave and the descent).
+            the plan's path in its experience if the learner's rule took it.
+        plan: the executed plan's PlanResult (``kappa``; ``auto_learned``: the learner's rule,
+            κ below its threshold, took the path).
     """
 
     learner: object
     plan: object
-    same_path: bool
-    seconds: float = 0.0
 
 
 def auto_learn(run: MotionRun) -> AutoLearning | None:
-    """Plan the executed plan's query again with auto-learning on (None if nothing reached the goal).
+    """The map after the run: the executed plan's path learned if the learner's rule took it.
 
-    The plan was made with auto-learning off so that only a checked path can be learned; the
-    same query on the same map, with ``auto_learn=True``, applies the learner's rule (κ below its
-    threshold: the path is added to the experience).
+    Every plan was made with ``auto_learn=True`` on a copy of the map (see
+    :class:`~fml_drake.systems.planner.FmlPlanner`); the copy's decision is carried over to the
+    map rebuilt here only for the plan the check released and the arm completed. None if
+    nothing reached the goal.
     """
     final = run.final_plan
     if not run.reached or final is None:
         return None
     working = run.station.planner.working_learner(final.created_at, run.report.regions[: final.regions])
-    started = time.perf_counter()
-    result = working.plan(final.plan.start, final.goal, auto_learn=True)
-    return AutoLearning(learner=working, plan=result, same_path=bool(np.array_equal(result.path, final.plan.path)),
-                        seconds=time.perf_counter() - started)
+    if final.plan.auto_learned:
+        working.add_path(final.plan.path, auto_learned=True)
+    return AutoLearning(learner=working, plan=final.plan)
 
 
 # -- reports ---------------------------------------------------------------------------------------------
@@ -470,7 +470,8 @@ def _plan_record(run: MotionRun, motion) -> dict:
     verdict = run.verdict(motion.id)
     record = {
         "id": motion.id, "reason": motion.reason.value, "text": motion.text, "created_at_s": motion.created_at,
-        "released_at_s": motion.released_at, "kappa": float(motion.plan.kappa), "path_points": int(len(motion.waypoints)),
+        "released_at_s": motion.released_at, "kappa": float(motion.plan.kappa),
+        "auto_learned": bool(motion.plan.auto_learned), "path_points": int(len(motion.waypoints)),
         "path_length_m": float(motion.plan.length),
         "tool_tilt_at_goal_rad": 0.0 if motion.R_WE_goal is None else
         float((motion.R_WE.inverse() @ motion.R_WE_goal).ToAngleAxis().angle()),
@@ -516,12 +517,12 @@ def run_summary(run: MotionRun, learned: AutoLearning | None) -> dict:
                    "braking_distance_m": m.length, "braking_time_s": m.duration} for m in stops],
         "replans": [{"time_s": r.time, "code": r.reason.value, "text": r.text, "plan": r.motion_id} for r in run.replans],
         "kappa": None if final is None else float(final.plan.kappa),
+        # the learner's rule on the executed plan (carried over to the map kept after the run)
         "auto_learned": bool(learned is not None and learned.plan.auto_learned),
+        "plan_wall_time_s": {str(k): v for k, v in run.plan_seconds.items()},
         "rollout_error_rad": run.rollout_error,
         "commanded_deviation_from_checked_path_rad": run.commanded_deviation,
     }
-    if learned is not None:
-        summary["auto_learning_replanned_the_same_path"] = learned.same_path
     if run.execution is not None:
         summary["execution"] = execution_summary(run.execution)
         summary["collision_free"] = run.execution.collision_free

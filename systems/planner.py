@@ -6,7 +6,11 @@ regions added to the map (Eq. 7), the history of plans and replans. The learner 
 construction is never changed: each plan is made on a fresh copy of it with the obstacles
 known at that time (the ``late_*`` obstacles that have appeared, and the colliding regions),
 so a plan is a function of the context alone and two simulations from the same context give
-the same plans bit for bit.
+the same plans bit for bit. Each plan is asked for with the learner's own auto-learning rule
+on (``plan(..., auto_learn=True)``): its ``PlanResult.auto_learned`` says whether the learner
+took the path into its experience; the copy is discarded, and only a plan the check released
+and the arm completed is carried over to the map kept afterwards
+(:func:`fml_drake.systems.pipeline.auto_learn`).
 
 Tool orientation: **held**. A motion carries the tool along the planned path with the
 orientation it had when the motion started, or turns it (slerp, by arc length) to a goal
@@ -22,6 +26,7 @@ import copy
 import dataclasses
 import enum
 import functools
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -358,12 +363,16 @@ class FmlPlanner(LeafSystem):
             the learner's grid) that enter the map from ``appears_at`` s on.
         goal_tolerance: metres the goal must move to count as a new goal.
         plant, robot, tool_frame: optional; read the start from ``robot_state``.
+        on_plan: optional callable ``f(motion, seconds)`` told the wall time of every plan
+            (diagnostics only: nothing the planner decides depends on it).
     """
 
     def __init__(self, *, learner, initial_pose: RigidTransform | None = None, R_WE_goal=None,
                  max_speed: float = 0.12, max_acceleration: float = 0.25, policy: ReplanPolicy | None = None,
-                 obstacle_schedule=(), goal_tolerance: float = 1e-6, plant=None, robot=None, tool_frame=None):
+                 obstacle_schedule=(), goal_tolerance: float = 1e-6, plant=None, robot=None, tool_frame=None,
+                 on_plan=None):
         super().__init__()
+        self._on_plan = on_plan
         self.learner = learner
         self.policy = ReplanPolicy() if policy is None else policy
         self._max_speed, self._max_acceleration = float(max_speed), float(max_acceleration)
@@ -502,8 +511,11 @@ class FmlPlanner(LeafSystem):
         from fml_drake import NoPathError
 
         start = self._tool_position(context)
+        working = self.working_learner(t, s.regions)
+        started = time.perf_counter()
         try:
-            result = self.working_learner(t, s.regions).plan(start, s.goal, auto_learn=False)
+            result = working.plan(start, s.goal, auto_learn=True)
+            seconds = time.perf_counter() - started
             times = path_times(self.learner, result.path, max_speed=self._max_speed,
                                max_acceleration=self._max_acceleration)
         except (ValueError, NoPathError) as error:
@@ -514,6 +526,8 @@ class FmlPlanner(LeafSystem):
                         R_WE=s.hold.rotation(), R_WE_goal=s.R_WE_goal, goal=s.goal, created_at=t,
                         released_at=None if checked else t, plan=result, root=len(s.plans), regions=len(s.regions),
                         text=text)
+        if self._on_plan is not None:
+            self._on_plan(motion, seconds)
         replans = s.replans + (Replan(t, reason, text, motion.id),) if reason is not ReplanReason.FIRST_PLAN else s.replans
         return dataclasses.replace(s, phase=PlannerPhase.CHECKING if checked else PlannerPhase.MOVING, motion=motion,
                                    plans=s.plans + (motion,), replans=replans, attempts=s.attempts + 1, pending=None)

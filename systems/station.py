@@ -201,7 +201,7 @@ class Station:
 
 
 def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: ReplanPolicy | None = None, meshcat=None,
-                time_step: float = PLANT_TIME_STEP) -> Station:
+                time_step: float = PLANT_TIME_STEP, on_plan=None) -> Station:
     """Build the station's Diagram for a scenario (see the module docstring for its ports).
 
     Args:
@@ -212,6 +212,7 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
         policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
         meshcat: a Meshcat to draw in (None: no visualizer).
         time_step: the plant's step, s.
+        on_plan: passed to the FmlPlanner (wall time of each plan, for diagnostics).
     """
     workcell = workcell if isinstance(workcell, Workcell) else make_workcell(workcell)
     policy = ReplanPolicy() if policy is None else policy
@@ -221,7 +222,7 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     controller_plant, controller = make_controller_plant(scene, q_default=q_start)
     _ApplyGravityCompensation(builder, scene, controller_plant)
     dik, commanded = _ApplyDifferentialIK(builder, scene, controller_plant, controller, q_start)
-    planner = _ApplyPlanner(builder, workcell, scene, learner, q_start, R_WE_goal, policy, dik)
+    planner = _ApplyPlanner(builder, workcell, scene, learner, q_start, R_WE_goal, policy, dik, on_plan)
     check = _ApplyWholeArmCheck(builder, workcell, planner, dik, policy)
     tool = _ApplyToolPose(builder, scene)
     visualizer = _ApplyVisualizer(builder, scene, meshcat)
@@ -256,12 +257,13 @@ def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Sc
     return dik, commanded
 
 
-def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R_WE_goal, policy, dik) -> FmlPlanner:
+def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R_WE_goal, policy, dik,
+                  on_plan) -> FmlPlanner:
     motion = workcell.scenario.motion
     planner = builder.AddSystem(FmlPlanner(
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
-        plant=scene.plant, robot=scene.robot, tool_frame=scene.tool_frame))
+        plant=scene.plant, robot=scene.robot, tool_frame=scene.tool_frame, on_plan=on_plan))
     planner.set_name("fml_planner")
     builder.Connect(scene.plant.get_state_output_port(scene.robot), planner.GetInputPort("robot_state"))
     builder.Connect(planner.GetOutputPort("X_WE_desired"), dik.GetInputPort("X_AE_desired"))

@@ -125,8 +125,8 @@ def test_auto_learning_follows_the_threshold(runs, number):
     r = results[number]
     assert r["auto_learned"] == (r["kappa"] < r["parameters"]["kappa_threshold"])
     assert ("replanned_same_query" in r) == r["auto_learned"]
-    # the learner's own rule decided, on the executed plan's query planned again: the same path
-    assert r["auto_learning_replanned_the_same_path"]
+    # the learner's own rule decided: the executed plan's PlanResult says it took the path
+    assert r["plans"][-1]["auto_learned"] == r["auto_learned"]
 
 
 @pytest.mark.parametrize("number", [1, 2, 4])

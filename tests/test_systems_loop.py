@@ -40,7 +40,6 @@ def test_default_loop_reaches_a_goal_no_demonstration_ends_at(default_loop):
     assert plan["check"]["code"] == "free" and plan["released_at_s"] > plan["check"]["time_s"]
     assert summary["replans"] == [] and summary["late_obstacles"] == []
     assert 0.0 <= summary["kappa"] <= 1.0 and summary["auto_learned"] == (summary["kappa"] < 0.6)
-    assert summary["auto_learning_replanned_the_same_path"]
     assert summary["rollout_error_rad"] < 1e-9
     for stage in ("scene", "reach", "teach", "learn", "plan_check_execute", "auto_learn", "playback", "total"):
         assert summary["wall_time_s"][stage] >= 0.0
