@@ -150,29 +150,27 @@ class DifferentialIK(LeafSystem):
         discrete_state.get_mutable_vector(self._accelerations).SetFromVector((v_next - v) / self.time_step)
 
 
-def add_first_order_hold(builder, dik: DifferentialIK):
-    """The commanded joint state ``[q, v]`` (2 nq) between differential IK's steps, from C++ systems.
+def add_first_order_hold(builder, dik: DifferentialIK, time_step: float):
+    """The commanded joint state ``[q, v]`` (2 nq) between differential IK's steps, from a C++ system.
 
-    ``v`` integrates the step accelerations, so it runs linearly from v_{k-1} to v_k over each
-    step (a first-order hold of the velocity: the joint PD never sees a velocity jump), and
-    ``q`` integrates ``v`` from the start configuration. At the end of each step ``q`` is the
-    midpoint of differential IK's last edge ``(q_{k-1} + q_k) / 2``, and in between it stays within
-    ``h |v_k - v_{k-1}| / 4`` of those straight edges (micro-radians here), the joint path the
-    whole-arm check has checked. Returns the Multiplexer.
+    A discrete affine system at the plant's step ``time_step`` integrates differential IK's step
+    accelerations into ``v`` (so ``v`` ramps from v_{k-1} to v_k over each differential IK step:
+    the joint PD never sees a velocity jump) and ``v`` into ``q``; its state is the offset from the
+    start configuration (zero in the default context) and ``q_start`` is its output offset. Being
+    discrete, it gives the same numbers whatever other events the simulation has (a visualizer's
+    publishing, for one). ``q`` follows differential IK's joints a few milliseconds behind, close to
+    the straight joint-space edges the whole-arm check has checked (the runs report how close:
+    ``MotionRun.commanded_deviation``). Returns the system (its output port is the state).
     """
-    from pydrake.systems.primitives import Integrator, Multiplexer
+    from pydrake.systems.primitives import AffineSystem
 
-    nq = dik.num_positions
-    velocities = builder.AddSystem(Integrator(nq))
-    velocities.set_name("commanded_velocities")
-    velocities.set_default_integral_value(np.zeros(nq))
-    integrator = builder.AddSystem(Integrator(nq))
-    integrator.set_name("commanded_positions")
-    integrator.set_default_integral_value(dik.q_start)
-    state = builder.AddSystem(Multiplexer([nq, nq]))
-    state.set_name("commanded_state")
-    builder.Connect(dik.GetOutputPort("joint_accelerations"), velocities.get_input_port())
-    builder.Connect(velocities.get_output_port(), integrator.get_input_port())
-    builder.Connect(integrator.get_output_port(), state.get_input_port(0))
-    builder.Connect(velocities.get_output_port(), state.get_input_port(1))
-    return state
+    nq, h = dik.num_positions, float(time_step)
+    identity, zero = np.eye(nq), np.zeros((nq, nq))
+    A = np.block([[identity, h * identity], [zero, identity]])
+    B = np.vstack([zero, h * identity])
+    C, D = np.eye(2 * nq), np.zeros((2 * nq, nq))
+    system = builder.AddSystem(AffineSystem(A, B, np.zeros(2 * nq), C, D, np.concatenate([dik.q_start, np.zeros(nq)]),
+                                            time_period=h))
+    system.set_name("commanded_state")
+    builder.Connect(dik.GetOutputPort("joint_accelerations"), system.get_input_port())
+    return system

@@ -301,8 +301,19 @@ def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, tim
             break
     if station.visualizer is not None:
         station.visualizer.StopRecording()
+        _hide_until_appearance(station)
         station.visualizer.PublishRecording()
     return simulator.get_context()
+
+
+def _hide_until_appearance(station) -> None:
+    """In the meshcat recording, each late obstacle shows from its appearance time on (its body is
+    in the simulated plant from the start, see :mod:`fml_drake.systems.station`)."""
+    recording = station.visualizer.get_mutable_recording()
+    for name, appears_at in station.workcell.appearances.items():
+        if appears_at > 0:
+            recording.SetProperty(0, f"visualizer/{name}", "visible", False)
+            recording.SetProperty(recording.frame(appears_at), f"visualizer/{name}", "visible", True)
 
 
 def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, policy: ReplanPolicy | None = None,

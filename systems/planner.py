@@ -469,6 +469,10 @@ class FmlPlanner(LeafSystem):
             released = dataclasses.replace(s.motion, released_at=t)
             return dataclasses.replace(s, phase=PlannerPhase.MOVING, motion=released, plans=s.plans[:-1] + (released,))
         if verdict.code is CheckCode.START_COLLIDES:
+            if s.motion.reason is ReplanReason.OBSTACLE_APPEARED:
+                # the obstacle appeared closer than the arm could stop
+                return self._fail(s, MotionStatus.COLLISION_UNRESOLVED,
+                                  f"the arm could not stop clear of what appeared: {verdict.text}")
             return self._fail(s, MotionStatus.START_COLLIDES, verdict.text)
         if verdict.code is CheckCode.GOAL_CONFIGURATION_COLLIDES:
             if verdict.R_WE_goal is None:

@@ -221,7 +221,7 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     scene = _ApplyPlant(builder, workcell, q_start, time_step)
     controller_plant, controller = make_controller_plant(scene, q_default=q_start)
     _ApplyGravityCompensation(builder, scene, controller_plant)
-    dik, commanded = _ApplyDifferentialIK(builder, scene, controller_plant, controller, q_start)
+    dik, commanded = _ApplyDifferentialIK(builder, scene, controller_plant, controller, q_start, time_step)
     planner = _ApplyPlanner(builder, workcell, scene, learner, q_start, R_WE_goal, policy, dik, on_plan)
     check = _ApplyWholeArmCheck(builder, workcell, planner, dik, policy)
     tool = _ApplyToolPose(builder, scene)
@@ -249,10 +249,10 @@ def _ApplyGravityCompensation(builder, scene: Scene, controller_plant) -> None:
     builder.Connect(gravity.get_output_port_generalized_force(), scene.plant.get_actuation_input_port(scene.robot))
 
 
-def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Scene, q_start):
+def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Scene, q_start, time_step):
     dik = builder.AddSystem(DifferentialIK(plant=controller_plant, tool_frame=controller.tool_frame, q_start=q_start))
     dik.set_name("differential_ik")
-    commanded = add_first_order_hold(builder, dik)
+    commanded = add_first_order_hold(builder, dik, time_step)
     builder.Connect(commanded.get_output_port(), scene.plant.get_desired_state_input_port(scene.robot))
     return dik, commanded
 

@@ -241,7 +241,7 @@ def test_command_line_box_appears_mid_motion(tmp_path, capsys):
     """`fml-drake loop --scenario box_appears_mid_motion`: the post avoided online, in summary.json."""
     from fml_drake.cli import main
 
-    assert main(["loop", "--scenario", "box_appears_mid_motion", "--out", str(tmp_path), "--no-html"]) == 0
+    assert main(["loop", "--scenario", "box_appears_mid_motion", "--out", str(tmp_path), "--no-rrd"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["late_obstacles"] == [{"model": "late_post", "appears_at_s": 1.0}]
     assert any(r["code"] == "obstacle_appeared" and r["time_s"] > 1.0 for r in summary["replans"])
@@ -249,6 +249,9 @@ def test_command_line_box_appears_mid_motion(tmp_path, capsys):
     assert execution["collision_free_every_step"] and execution["goal_error_mm"] <= 1.0
     assert execution["min_clearance_after_appearance_m"]["late_post"] > 0.0
     assert "replan at" in capsys.readouterr().out
+    # the recording shows the post from its appearance on: a visibility track on its meshcat path
+    commands = _meshcat_commands((tmp_path / "loop.html").read_text())
+    assert b"/drake/visualizer/late_post" in commands and b".visible" in commands
 
 
 @pytest.mark.slow
