@@ -25,7 +25,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
-from fml_drake.systems.check import CheckCode, distance_to_polyline, min_clearance
+from fml_drake.systems.check import distance_to_polyline, min_clearance
 from fml_drake.systems.kinematics import check_reach, solve_tool_position_ik, tool_position_configurations
 from fml_drake.systems.planner import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy
 from fml_drake.systems.station import MakeStation
