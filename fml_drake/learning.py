@@ -41,7 +41,7 @@ import numpy as np
 
 from fml_drake.fm2 import apply_obstacles, fm2_velocity_map
 from fml_drake.grid import Grid, as_points
-from fml_drake.paths import NoPathError, descend, interpolate, time_parametrize
+from fml_drake.paths import NoPathError, arrival_time_at, descend, interpolate, time_parametrize
 from fml_drake.waves import ArrivalTimeSolver, distance_from
 
 FILE_FORMAT = "fml_drake.experience"
@@ -316,11 +316,10 @@ class FastMarchingLearner:
         reached = solver.march(until_cells=self._neighbourhood(start_index))
         if not reached and not solver.known[tuple(self.grid.cell_of(start)[0])]:
             raise self._unreachable(start, goal)
-        index_path = descend(solver.arrival_time, solver.known, self._speed, start_index, goal_index,
-                             step=self.step, resolution=self.grid.resolution)
+        index_path = descend(solver, start_index, goal_index, step=self.step)
         path = self.grid.to_world(index_path)
         path[0], path[-1] = start, goal
-        return path, _interpolate_finite(solver.arrival_time, solver.known, start_index)
+        return path, arrival_time_at(solver, start_index)
 
     def _plan_geodesic(self, start: np.ndarray, goal: np.ndarray):
         time, tracer = self._geodesic_solution(goal)
@@ -678,15 +677,3 @@ def _depth(tube: np.ndarray) -> np.ndarray:
         # no cell without experience: every cell is equally deep
         return np.ones(tube.shape, dtype=np.float32)
     return distance_from(~tube).astype(np.float32)
-
-
-def _interpolate_finite(time: np.ndarray, known: np.ndarray, index: np.ndarray) -> float:
-    from fml_drake.paths import _interpolate_known
-
-    ndim = time.ndim
-    shape3 = np.ones(3, dtype=np.int64)
-    shape3[:ndim] = time.shape
-    p = np.zeros(3)
-    p[:ndim] = index
-    return float(_interpolate_known(np.ascontiguousarray(time).reshape(-1),
-                                    np.ascontiguousarray(known).reshape(-1), shape3, p))

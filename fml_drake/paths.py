@@ -1,12 +1,19 @@
 """Paths from arrival times: gradient descent on T, and time parametrisation.
 
 :func:`descend` follows the interpolated, normalised gradient of T from a start to
-the goal in fixed arc-length steps. Where the interpolated gradient cannot make
-progress (next to a blocked cell, or on a flat spot) it falls back to a move towards
-the centre of the face neighbour with the lowest T; a known cell always has one (the
-neighbour its value was computed from), so the descent cannot stall, and it never
-steps into a blocked cell. It stops on the goal exactly, and raises
+the goal in fixed arc-length steps. Every step is a segment that keeps out of
+blocked cells (:func:`fml_drake._cells.segment_clear`, exact and conservative: a step
+grazing an obstacle's corner is refused). Where the interpolated gradient cannot make
+progress (next to a blocked cell, or on a flat spot) the descent falls back to a move
+towards the centre of the face neighbour with the lowest T. A cell the march reached
+always has one (the neighbour its value was computed from; the segment to its centre
+stays inside the two free cells), and a cell started from the seed sees the goal from
+its centre, so the descent cannot stall. It stops on the goal exactly, and raises
 :class:`NoPathError` rather than returning a truncated path.
+
+The descent reads T only through :func:`fml_drake.waves.final_time`, which resumes the
+early-stopped march until the cell read is final: a path depends on the speed map,
+the goal and the start alone, never on how far earlier queries pushed the wave.
 """
 
 from __future__ import annotations
@@ -19,6 +26,8 @@ from numba import njit
 from fml_drake._cells import base as _base
 from fml_drake._cells import block_corner as _corner
 from fml_drake._cells import flat as _flat
+from fml_drake._cells import segment_clear
+from fml_drake.waves import ArrivalTimeSolver, final_time
 
 
 class NoPathError(RuntimeError):
@@ -26,30 +35,31 @@ class NoPathError(RuntimeError):
 
 
 # status codes of the compiled descent
-_REACHED, _UNREACHABLE, _TOO_LONG = 0, 1, 2
+_REACHED, _UNREACHABLE, _TOO_LONG, _STUCK = 0, 1, 2, 3
+
+# steps a descent may take per cell of the grid: a cap on its time and memory whatever T says
+_STEPS_PER_CELL = 3.0
 
 
 def descend(
-    time: np.ndarray,
-    known: np.ndarray,
-    speed: np.ndarray,
+    solver: ArrivalTimeSolver,
     start_index: np.ndarray,
     goal_index: np.ndarray,
     step: float = 0.25,
     max_steps: int | None = None,
-    resolution: float = 1.0,
 ) -> np.ndarray:
-    """Descend the arrival time T from a start to the goal.
+    """Descend the arrival time T of a solver's wave from a start to the goal.
 
     Args:
-        time: T, shape (n_1, ..., n_d), d <= 3.
-        known: bool array of the same shape, cells whose T is final.
-        speed: F, same shape; cells with F <= 0 are never entered.
-        start_index, goal_index: continuous indices, shape (d,).
+        solver: the march from the goal (it is resumed wherever the descent needs a
+            value that is not final yet); its speed map's non-positive cells are
+            never entered.
+        start_index, goal_index: continuous indices, shape (d,); ``goal_index`` is the
+            solver's seed.
         step: arc-length step in cells.
-        resolution: cell edge in the units of T's length (T / resolution is in cells).
         max_steps: cap on the number of steps; by default three times the longest
-            path T allows (a path of time T at speed <= 1 is at most T long), plus 100.
+            path T allows (a path of time T at speed <= 1 is at most T long), plus 100,
+            and at most three steps per grid cell and unit of ``step``.
 
     Returns:
         Continuous indices of the path, shape (m, d), from the start to the goal
@@ -59,24 +69,21 @@ def descend(
         NoPathError: if the start is not reached by the wave, or the descent does not
             reach the goal within ``max_steps``.
     """
-    ndim = time.ndim
-    shape3 = np.ones(3, dtype=np.int64)
-    shape3[:ndim] = time.shape
+    m = solver.march_state
+    ndim = len(solver.shape)
     start3 = np.zeros(3)
     start3[:ndim] = start_index
     goal3 = np.zeros(3)
     goal3[:ndim] = goal_index
-    t_flat = np.ascontiguousarray(time, dtype=np.float64).reshape(-1)
-    k_flat = np.ascontiguousarray(known, dtype=np.bool_).reshape(-1)
-    f_flat = np.ascontiguousarray(speed, dtype=np.float64).reshape(-1)
+    n_cells = int(m.speed.size)
+    cap = int(_STEPS_PER_CELL * n_cells / step) + 100
     if max_steps is None:
-        start_time = _interpolate_known(t_flat, k_flat, shape3, start3)
+        start_time = interpolate_final(m, start3)
         if not np.isfinite(start_time):
             raise NoPathError("the start is not reached by the wave from the goal (it is enclosed)")
         # speed <= 1, so the geodesic is at most start_time long (start_time / h cells)
-        max_steps = int(3.0 * start_time / (resolution * step)) + 100
-    out = np.empty((int(max_steps) + 2, 3))
-    count, status = _descend(t_flat, k_flat, f_flat, shape3, start3, goal3, float(step), int(max_steps), out)
+        max_steps = int(min(3.0 * start_time / (solver.resolution * step) + 100, cap))
+    out, count, status = _descend(m, start3, goal3, float(step), int(max_steps))
     if status == _UNREACHABLE:
         raise NoPathError("the start is not reached by the wave from the goal (it is enclosed)")
     if status == _TOO_LONG:
@@ -84,7 +91,19 @@ def descend(
             f"the descent did not reach the goal within {max_steps} steps of {step} cells; "
             "the arrival-time field is inconsistent with the start"
         )
+    if status == _STUCK:
+        raise NoPathError(
+            f"the descent got stuck at index {out[count - 1, :ndim].tolist()}: no free face neighbour "
+            "has a lower arrival time"
+        )
     return out[:count, :ndim].copy()
+
+
+def arrival_time_at(solver: ArrivalTimeSolver, index) -> float:
+    """T interpolated multilinearly at a continuous index over its block's reached corners (final values)."""
+    p = np.zeros(3)
+    p[: len(solver.shape)] = np.asarray(index, dtype=float).reshape(-1)
+    return float(interpolate_final(solver.march_state, p))
 
 
 def time_parametrize(path: np.ndarray, speeds: np.ndarray) -> np.ndarray:
@@ -120,23 +139,24 @@ def interpolate(values: np.ndarray, index: np.ndarray) -> np.ndarray:
 
 # -- compiled kernels -------------------------------------------------------------------
 @njit(cache=True)
-def _usable(t, known, flat):
-    return known[flat] and t[flat] < np.inf
+def _usable(m, flat):
+    return final_time(m, flat) < np.inf
 
 
 @njit(cache=True)
-def _interpolate_known(t, known, shape3, p):
-    """Multilinear interpolation of T at p over known corners (renormalised)."""
+def interpolate_final(m, p):
+    """Multilinear interpolation of final T at p over its reached corners (renormalised)."""
     idx = np.empty(3, dtype=np.int64)
     total = 0.0
     weight = 0.0
     for corner in range(8):
-        w = _corner(p, shape3, corner, idx)
+        w = _corner(p, m.shape3, corner, idx)
         if w <= 0.0:
             continue
-        flat = _flat(idx[0], idx[1], idx[2], shape3)
-        if _usable(t, known, flat):
-            total += w * t[flat]
+        flat = _flat(idx[0], idx[1], idx[2], m.shape3)
+        t = final_time(m, flat)
+        if t < np.inf:
+            total += w * t
             weight += w
     if weight == 0.0:
         return np.inf
@@ -144,25 +164,26 @@ def _interpolate_known(t, known, shape3, p):
 
 
 @njit(cache=True)
-def _node_gradient(t, known, shape3, i, j, k, g):
-    """Gradient of T at a cell centre, from usable neighbours only.
+def _node_gradient(m, i, j, k, g):
+    """Gradient of T at a cell centre, from reached neighbours only.
 
     Central differences, except where T rises through the cell ten times faster on
     one side than on the other (a thin tube between slow cells): there the gentler
     one-sided difference, since the central one would straddle the valley and make
-    the descent zig-zag across it. With one usable neighbour, the one-sided
+    the descent zig-zag across it. With one reached neighbour, the one-sided
     difference towards it if it is lower.
     """
+    shape3 = m.shape3
     c = (i, j, k)
     flat = _flat(i, j, k, shape3)
     strides = (shape3[1] * shape3[2], shape3[2], 1)
-    here = t[flat]
+    here = final_time(m, flat)
     for a in range(3):
         g[a] = 0.0
         if shape3[a] == 1:
             continue
-        lo = t[flat - strides[a]] if c[a] > 0 and _usable(t, known, flat - strides[a]) else np.inf
-        hi = t[flat + strides[a]] if c[a] < shape3[a] - 1 and _usable(t, known, flat + strides[a]) else np.inf
+        lo = final_time(m, flat - strides[a]) if c[a] > 0 else np.inf
+        hi = final_time(m, flat + strides[a]) if c[a] < shape3[a] - 1 else np.inf
         back = here - lo  # inf when lo is missing
         forward = hi - here
         if lo < np.inf and hi < np.inf:
@@ -180,7 +201,7 @@ def _node_gradient(t, known, shape3, i, j, k, g):
 
 
 @njit(cache=True)
-def _gradient(t, known, shape3, p, out):
+def _gradient(m, p, out):
     """Multilinear interpolation of node gradients at p; returns False if none is usable."""
     g = np.empty(3)
     idx = np.empty(3, dtype=np.int64)
@@ -188,13 +209,13 @@ def _gradient(t, known, shape3, p, out):
         out[a] = 0.0
     weight = 0.0
     for corner in range(8):
-        w = _corner(p, shape3, corner, idx)
+        w = _corner(p, m.shape3, corner, idx)
         if w <= 0.0:
             continue
-        flat = _flat(idx[0], idx[1], idx[2], shape3)
-        if not _usable(t, known, flat):
+        flat = _flat(idx[0], idx[1], idx[2], m.shape3)
+        if not _usable(m, flat):
             continue
-        _node_gradient(t, known, shape3, idx[0], idx[1], idx[2], g)
+        _node_gradient(m, idx[0], idx[1], idx[2], g)
         for a in range(3):
             out[a] += w * g[a]
         weight += w
@@ -211,23 +232,38 @@ def _cell(p, shape3):
 
 
 @njit(cache=True)
-def _free(t, known, speed, shape3, p):
-    c = _cell(p, shape3)
-    flat = _flat(c[0], c[1], c[2], shape3)
-    return speed[flat] > 0.0 and _usable(t, known, flat)
+def _clear(m, p, q):
+    """Whether the step from p to q (continuous indices) keeps out of blocked cells."""
+    a = np.empty(3)
+    b = np.empty(3)
+    for axis in range(3):
+        a[axis] = p[axis] + 0.5
+        b[axis] = q[axis] + 0.5
+    return segment_clear(a, b, m.blocked, m.shape3)
 
 
 @njit(cache=True)
-def _descend(t, known, speed, shape3, start, goal, step, max_steps, out):
-    p = start.copy()
-    count = 0
+def _append(out, count, p):
+    if count >= out.shape[0]:
+        grown = np.empty((2 * out.shape[0], 3))
+        grown[:count] = out[:count]
+        out = grown
     for a in range(3):
         out[count, a] = p[a]
-    count += 1
+    return out, count + 1
+
+
+@njit(cache=True)
+def _descend(m, start, goal, step, max_steps):
+    shape3 = m.shape3
+    out = np.empty((256, 3))
+    p = start.copy()
+    out, count = _append(out, 0, p)
     c0 = _cell(p, shape3)
-    if not _usable(t, known, _flat(c0[0], c0[1], c0[2], shape3)):
-        return count, _UNREACHABLE
-    # the 2^d seed block around the goal, where T is the straight-line time
+    if not _usable(m, _flat(c0[0], c0[1], c0[2], shape3)):
+        return out, count, _UNREACHABLE
+    # the 2^d seed block around the goal; its cells that see the goal hold the
+    # straight-line time to it
     block_lo = np.empty(3)
     for a in range(3):
         block_lo[a] = _base(goal[a], shape3[a]) if shape3[a] > 1 else 0.0
@@ -235,7 +271,7 @@ def _descend(t, known, speed, shape3, start, goal, step, max_steps, out):
     candidate = np.empty(3)
     fallback_target = np.empty(3)
     in_fallback = False
-    t_here = _interpolate_known(t, known, shape3, p)
+    t_here = interpolate_final(m, p)
     for _ in range(max_steps):
         to_goal = 0.0
         in_block = True
@@ -248,32 +284,32 @@ def _descend(t, known, speed, shape3, start, goal, step, max_steps, out):
             if shape3[a] > 1 and (p[a] < lo - 1e-9 or p[a] > hi + 1e-9):
                 in_block = False
         to_goal = math.sqrt(to_goal)
-        if to_goal <= step:
-            for a in range(3):
-                out[count, a] = goal[a]
-            return count + 1, _REACHED
+        if to_goal <= step and _clear(m, p, goal):
+            out, count = _append(out, count, goal)
+            return out, count, _REACHED
         moved = False
-        if in_block:
+        if in_block and _clear(m, p, goal):
             # straight to the goal inside the seed block
             for a in range(3):
                 candidate[a] = p[a] + step * (goal[a] - p[a]) / to_goal
             moved = True
             in_fallback = False
         if not moved and not in_fallback:
-            if _gradient(t, known, shape3, p, grad):
+            if _gradient(m, p, grad):
                 norm = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
                 if norm > 0.0 and norm < np.inf:
                     for a in range(3):
                         candidate[a] = p[a] - step * grad[a] / norm
-                    if _free(t, known, speed, shape3, candidate):
-                        t_next = _interpolate_known(t, known, shape3, candidate)
+                    cc = _cell(candidate, shape3)
+                    if _usable(m, _flat(cc[0], cc[1], cc[2], shape3)) and _clear(m, p, candidate):
+                        t_next = interpolate_final(m, candidate)
                         if t_next < t_here:
                             moved = True
             if not moved:
                 # towards the centre of the face neighbour with the lowest T
                 c = _cell(p, shape3)
                 flat = _flat(c[0], c[1], c[2], shape3)
-                best = t[flat] if _usable(t, known, flat) else np.inf
+                best = final_time(m, flat)
                 best_axis = -1
                 best_dir = 0
                 strides = (shape3[1] * shape3[2], shape3[2], 1)
@@ -285,10 +321,15 @@ def _descend(t, known, speed, shape3, start, goal, step, max_steps, out):
                         if n < 0 or n >= shape3[a]:
                             continue
                         nb = flat + direction * strides[a]
-                        if speed[nb] > 0.0 and _usable(t, known, nb) and t[nb] < best:
-                            best = t[nb]
+                        t_nb = final_time(m, nb)
+                        if t_nb < best:
+                            best = t_nb
                             best_axis = a
                             best_dir = direction
+                if best_axis < 0 and not m.seeded[flat]:
+                    return out, count, _STUCK
+                # a cell started from the seed without a lower neighbour: its centre,
+                # which sees the goal
                 for a in range(3):
                     fallback_target[a] = float(c[a])
                 if best_axis >= 0:
@@ -306,11 +347,12 @@ def _descend(t, known, speed, shape3, start, goal, step, max_steps, out):
             else:
                 for a in range(3):
                     candidate[a] = p[a] + step * (fallback_target[a] - p[a]) / dist
+            if not _clear(m, p, candidate):
+                return out, count, _STUCK
             moved = True
         for a in range(3):
             # stay inside the grid's box (continuous indices -0.5 .. n - 0.5)
             p[a] = min(max(candidate[a], -0.5), shape3[a] - 0.5) if shape3[a] > 1 else 0.0
-            out[count, a] = p[a]
-        count += 1
-        t_here = _interpolate_known(t, known, shape3, p)
-    return count, _TOO_LONG
+        out, count = _append(out, count, p)
+        t_here = interpolate_final(m, p)
+    return out, count, _TOO_LONG

@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import math
 import os
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from fml_drake._cells import block_corner
 from fml_drake._cells import flat as cell_flat
+from fml_drake._cells import segment_clear
 from fml_drake._heap import pop as _pop
 from fml_drake._heap import push_or_decrease as _push_or_decrease
 from fml_drake._heap import sift_down as _sift_down
@@ -135,6 +137,26 @@ def _interpolate(values: np.ndarray, index: np.ndarray) -> float:
     return float(map_coordinates(values, np.asarray(index, dtype=float).reshape(-1, 1), order=1, mode="nearest")[0])
 
 
+class MarchState(NamedTuple):
+    """The arrays of one resumable march, handed to the compiled kernels as one value.
+
+    All cell arrays are flat (C order) over the grid padded to three axes.
+    """
+
+    speed: np.ndarray  # (n,) float64, F per cell
+    blocked: np.ndarray  # (n,) bool, F <= 0
+    shape3: np.ndarray  # (3,) int64, the grid's shape padded with ones
+    time: np.ndarray  # (n,) float64, T (final where KNOWN, an upper bound where TRIAL)
+    state: np.ndarray  # (n,) int8, FAR / TRIAL / KNOWN
+    seeded: np.ndarray  # (n,) bool, cells that hold their straight-line time to the seed
+    heap_cell: np.ndarray
+    heap_key: np.ndarray
+    heap_pos: np.ndarray
+    heap_size: np.ndarray  # (1,) int64
+    target3: np.ndarray  # (3,) float64, the A* target; NaN first entry for plain order
+    numbers: np.ndarray  # (3,) float64: cell edge h, heuristic scale, cells accepted
+
+
 class ArrivalTimeSolver:
     """Resumable first-order fast marching from one seed point under a speed map.
 
@@ -142,13 +164,21 @@ class ArrivalTimeSolver:
         speed: F per cell, shape (n_1, ..., n_d) with d <= 3; 0 marks blocked cells.
         resolution: cell edge ``h``.
         seed_index: continuous index of the seed, shape (d,); it must lie in a cell with
-            positive speed. The cells of the ``2^d`` block around it are initialised with
-            their exact straight-line time to the seed.
+            positive speed. The cells of the ``2^d`` block around it whose centre the
+            seed sees (the segment between them keeps out of blocked cells, see
+            :func:`fml_drake._cells.segment_clear`) start from their exact straight-line
+            time to the seed; the others are reached by the march like any cell, so the
+            wave never crosses a wall round the seed.
 
     Attributes:
         arrival_time: T, shape of ``speed``; ``inf`` where not (yet) reached. Values of
             cells not yet known are upper bounds (trial values) or ``inf``.
         known: bool array, cells whose T is final.
+        seeded: bool array, the block cells started from the seed.
+
+    Whatever the earlier targets, a known cell holds the value a full march gives it;
+    :meth:`final_time` (and the compiled :func:`final_time`) march on until a cell is
+    known, so a reader of final values never depends on how far the wave went before.
     """
 
     def __init__(self, speed: np.ndarray, resolution: float, seed_index):
@@ -160,48 +190,78 @@ class ArrivalTimeSolver:
         self.seed_index = np.asarray(seed_index, dtype=float).reshape(-1)
         shape3 = np.ones(3, dtype=np.int64)
         shape3[: speed.ndim] = speed.shape
-        self._shape3 = shape3
         self._ndim = speed.ndim
-        self._speed = speed.reshape(-1)
-        n = self._speed.size
-        self._time = np.full(n, np.inf)
-        self._state = np.zeros(n, dtype=np.int8)
-        self._heap_cell = np.empty(n, dtype=np.int64)
-        self._heap_key = np.empty(n, dtype=np.float64)
-        self._heap_pos = np.full(n, -1, dtype=np.int64)
-        self._heap_size = np.zeros(1, dtype=np.int64)
-        self._target = np.full(3, np.nan)
+        flat_speed = speed.reshape(-1)
+        n = flat_speed.size
+        target3 = np.zeros(3)
+        target3[0] = np.nan
+        self._state_arrays = MarchState(
+            speed=flat_speed,
+            blocked=flat_speed <= 0.0,
+            shape3=shape3,
+            time=np.full(n, np.inf),
+            state=np.zeros(n, dtype=np.int8),
+            seeded=np.zeros(n, dtype=np.bool_),
+            heap_cell=np.empty(n, dtype=np.int64),
+            heap_key=np.empty(n, dtype=np.float64),
+            heap_pos=np.full(n, -1, dtype=np.int64),
+            heap_size=np.zeros(1, dtype=np.int64),
+            target3=target3,
+            numbers=np.array([self.resolution, 0.0, 0.0]),
+        )
         self._inverse_max_speed = 1.0 / (math.sqrt(self._ndim) * max(float(speed.max()), 1e-300))
-        self.n_accepted = 0
         self.heuristic_weight = 1.0
         seed3 = np.zeros(3)
         seed3[: self._ndim] = self.seed_index
         self._seed3 = seed3
-        _seed(self._speed, shape3, self.resolution, seed3, self._time, self._state,
-              self._heap_cell, self._heap_key, self._heap_pos, self._heap_size)
+        _seed(self._state_arrays, seed3)
+
+    @property
+    def march_state(self) -> MarchState:
+        """The arrays the compiled kernels work on (for :mod:`fml_drake.paths`)."""
+        return self._state_arrays
+
+    @property
+    def n_accepted(self) -> int:
+        """Cells accepted so far (seed block excluded), by :meth:`march` and by readers of final values."""
+        return int(self._state_arrays.numbers[2])
 
     @property
     def arrival_time(self) -> np.ndarray:
-        return self._time.reshape(self.shape)
+        return self._state_arrays.time.reshape(self.shape)
 
     @property
     def known(self) -> np.ndarray:
-        return (self._state == KNOWN).reshape(self.shape)
+        return (self._state_arrays.state == KNOWN).reshape(self.shape)
+
+    @property
+    def seeded(self) -> np.ndarray:
+        return self._state_arrays.seeded.reshape(self.shape)
 
     def flat_index(self, cells: np.ndarray) -> np.ndarray:
         cells = np.atleast_2d(np.asarray(cells, dtype=np.int64))
         return np.ravel_multi_index(tuple(cells.T), self.shape)
 
-    def _scale(self) -> float:
+    def _set_target(self, target_index) -> None:
+        m = self._state_arrays
+        target3 = np.zeros(3)
+        if target_index is None:
+            target3[0] = np.nan  # plain arrival-time order
+        else:
+            target3[: self._ndim] = np.asarray(target_index, dtype=float).reshape(-1)
         # heuristic weight per cell of distance to the target; 0 = plain fast marching
-        return 0.0 if np.isnan(self._target[0]) else self.resolution * self._inverse_max_speed * self.heuristic_weight
+        scale = 0.0 if np.isnan(target3[0]) else self.resolution * self._inverse_max_speed * self.heuristic_weight
+        if not np.array_equal(target3, m.target3, equal_nan=True) or scale != m.numbers[1]:
+            m.target3[:] = target3
+            m.numbers[1] = scale
+            _rekey(m.heap_cell, m.heap_key, m.heap_pos, m.heap_size, m.time, m.shape3, m.target3, scale)
 
     def march(self, target_index=None, until_cells=None) -> bool:
         """Advance the wave.
 
         Args:
             target_index: continuous index the wave is guided towards (A* priority);
-                None marches the whole grid in plain arrival-time order.
+                None marches in plain arrival-time order.
             until_cells: integer cell indices (m, d) that must become known before the
                 march stops; None marches until the heap is empty.
 
@@ -209,24 +269,18 @@ class ArrivalTimeSolver:
             True if every cell in ``until_cells`` is known (or the grid is done), False
             if the wave ran out first (those cells are unreachable).
         """
-        target3 = np.zeros(3)
-        if target_index is None:
-            target3[0] = np.nan  # plain arrival-time order
-        else:
-            target3[: self._ndim] = np.asarray(target_index, dtype=float).reshape(-1)
-        if not np.array_equal(target3, self._target, equal_nan=True):
-            self._target = target3
-            _rekey(self._heap_cell, self._heap_key, self._heap_pos, self._heap_size, self._time,
-                   self._shape3, target3, self._scale())
+        self._set_target(target_index)
         if until_cells is None:
             wanted = np.empty(0, dtype=np.int64)
         else:
             wanted = self.flat_index(until_cells)
-        accepted = _march(self._speed, self._shape3, self.resolution, self._time, self._state,
-                          self._heap_cell, self._heap_key, self._heap_pos, self._heap_size,
-                          target3, self._scale(), wanted)
-        self.n_accepted += int(accepted)
-        return bool(np.all(self._state[wanted] == KNOWN))
+        _march(self._state_arrays, wanted)
+        return bool(np.all(self._state_arrays.state[wanted] == KNOWN))
+
+    def final_time(self, cells) -> np.ndarray:
+        """Final T of integer cells (m, d), marching on as far as needed; ``inf`` if unreachable."""
+        flat = self.flat_index(cells)
+        return np.array([final_time(self._state_arrays, int(c)) for c in flat])
 
 
 # -- compiled kernels ----------------------------------------------------------------------
@@ -318,7 +372,11 @@ def _solve_update(speed, shape3, h, time, state, flat, i, j, k):
 
 
 @njit(cache=True)
-def _seed(speed, shape3, h, seed3, time, state, heap_cell, heap_key, heap_pos, heap_size):
+def _seed(m, seed3):
+    """Start the march: the block cells the seed sees take their straight-line time."""
+    speed = m.speed
+    shape3 = m.shape3
+    h = m.numbers[0]
     idx = np.empty(3, dtype=np.int64)
     # speed at the seed by multilinear interpolation over its block
     seed_speed = 0.0
@@ -333,27 +391,36 @@ def _seed(speed, shape3, h, seed3, time, state, heap_cell, heap_key, heap_pos, h
             weight_sum += w
     if weight_sum > 0.0:
         seed_speed /= weight_sum
-    # the block's cells start from their straight-line time to the seed
+    # the block's cells that see the seed start from their straight-line time to it
+    seed_edge = np.empty(3)
+    centre_edge = np.empty(3)
+    for axis in range(3):
+        seed_edge[axis] = seed3[axis] + 0.5
     for corner in range(8):
         if block_corner(seed3, shape3, corner, idx) < 0.0:
             continue
         flat = cell_flat(idx[0], idx[1], idx[2], shape3)
-        if speed[flat] <= 0.0 or state[flat] == KNOWN:
+        if speed[flat] <= 0.0 or m.state[flat] == KNOWN:
+            continue
+        for axis in range(3):
+            centre_edge[axis] = idx[axis] + 0.5
+        if not segment_clear(seed_edge, centre_edge, m.blocked, shape3):
             continue
         dist2 = 0.0
         for axis in range(3):
             d = (idx[axis] - seed3[axis]) * h
             dist2 += d * d
-        time[flat] = math.sqrt(dist2) / (0.5 * (speed[flat] + seed_speed))
-        state[flat] = KNOWN
-    # the neighbours of the seed block become trial cells
+        m.time[flat] = math.sqrt(dist2) / (0.5 * (speed[flat] + seed_speed))
+        m.state[flat] = KNOWN
+        m.seeded[flat] = True
+    # the neighbours of the seeded cells become trial cells
     for corner in range(8):
         if block_corner(seed3, shape3, corner, idx) < 0.0:
             continue
         flat = cell_flat(idx[0], idx[1], idx[2], shape3)
-        if state[flat] == KNOWN:
-            _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size,
-                              flat, np.zeros(3), 0.0)
+        if m.seeded[flat]:
+            _relax_neighbours(speed, shape3, h, m.time, m.state, m.heap_cell, m.heap_key, m.heap_pos,
+                              m.heap_size, flat, np.zeros(3), 0.0)
 
 
 @njit(cache=True)
@@ -387,26 +454,49 @@ def _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_p
 
 
 @njit(cache=True)
-def _march(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, target3, scale, wanted):
+def _accept_next(m):
+    """Accept the heap's first cell (its T is final) and update its neighbours; returns it."""
+    flat = _pop(m.heap_cell, m.heap_key, m.heap_pos, m.heap_size)
+    m.state[flat] = KNOWN
+    m.numbers[2] += 1.0
+    _relax_neighbours(m.speed, m.shape3, m.numbers[0], m.time, m.state, m.heap_cell, m.heap_key,
+                      m.heap_pos, m.heap_size, flat, m.target3, m.numbers[1])
+    return flat
+
+
+@njit(cache=True)
+def final_time(m, flat):
+    """The final T of cell ``flat``: the march goes on until the cell is known.
+
+    ``inf`` for a blocked cell and for a cell the wave never reaches. Every reader of T
+    that must not depend on how far earlier queries pushed the wave reads through here.
+    """
+    if m.state[flat] == KNOWN:
+        return m.time[flat]
+    if m.blocked[flat]:
+        return np.inf
+    while m.heap_size[0] > 0 and m.state[flat] != KNOWN:
+        _accept_next(m)
+    if m.state[flat] != KNOWN:
+        return np.inf
+    return m.time[flat]
+
+
+@njit(cache=True)
+def _march(m, wanted):
     # count the wanted cells still unknown; a popped cell is looked up in a sorted,
     # duplicate-free copy (a duplicate would never be counted down)
     order = np.unique(wanted)
     remaining = 0
     for w in order:
-        if state[w] != KNOWN:
+        if m.state[w] != KNOWN:
             remaining += 1
     check = order.size > 0
-    accepted = 0
-    while heap_size[0] > 0:
+    while m.heap_size[0] > 0:
         if check and remaining == 0:
             break
-        flat = _pop(heap_cell, heap_key, heap_pos, heap_size)
-        state[flat] = KNOWN
-        accepted += 1
+        flat = _accept_next(m)
         if check and flat >= order[0] and flat <= order[-1]:
             p = np.searchsorted(order, flat)
             if p < order.size and order[p] == flat:
                 remaining -= 1
-        _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size,
-                          flat, target3, scale)
-    return accepted
