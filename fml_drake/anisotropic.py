@@ -66,6 +66,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from fml_drake._cells import segment_clear
 from fml_drake._heap import pop, push_or_decrease
 from fml_drake.grid import Grid, as_points
 
@@ -79,6 +80,14 @@ __all__ = [
     "riemannian_travel_time",
     "tangent_field",
 ]
+
+DEFAULT_STENCIL_RADIUS = 1
+"""The stencil of every function here and of the learner unless told otherwise: the 8
+neighbours in 2-D, 26 in 3-D (see the module docstring for when 2 or 3 is better)."""
+
+# steps a geodesic descent may take per cell of the grid and cell of step length: a cap
+# on its time and memory whatever T says
+_STEPS_PER_CELL = 3.0
 
 # ---------------------------------------------------------------------------
 # 1. Tangents of the demonstrations
@@ -736,13 +745,57 @@ def _distance_bound(dual: np.ndarray, blocked: np.ndarray, d: int, inner_radius:
     return inner_radius / np.sqrt(largest)
 
 
+def _check_stencil_radius(stencil_radius, d: int) -> int:
+    if isinstance(stencil_radius, bool) or not float(stencil_radius).is_integer():
+        raise ValueError(f"stencil_radius must be a whole number, got {stencil_radius!r}")
+    stencil_radius = int(stencil_radius)
+    if d == 2 and stencil_radius not in (1, 2, 3):
+        raise ValueError(f"stencil_radius must be 1, 2 or 3 in 2-D, got {stencil_radius}")
+    if d == 3 and stencil_radius != 1:
+        raise ValueError(f"in 3-D the stencil is the 26 neighbours (stencil_radius=1), got {stencil_radius}")
+    return stencil_radius
+
+
+def _padded(values, fill: float, dtype=float) -> np.ndarray:
+    out = np.full(3, fill, dtype=dtype)
+    values = np.asarray(values).reshape(-1)
+    out[: values.size] = values
+    return out
+
+
+def _seed_cells(grid: Grid, index: np.ndarray, blocked_cells: np.ndarray) -> np.ndarray:
+    """Flat indices of the cells that start from the seed's local distance.
+
+    The free cells whose centres lie within one cell (max-norm) of the seed's continuous
+    ``index`` and see it: the segment from the seed to the centre keeps out of blocked
+    cells (:func:`fml_drake._cells.segment_clear`). So the wave never leaks through a
+    wall round the seed, and from the centre of a seed cell the goal is in plain sight.
+    """
+    d = grid.ndim
+    low = np.maximum(np.ceil(index - 1.0 - 1e-12).astype(int), 0)
+    high = np.minimum(np.floor(index + 1.0 + 1e-12).astype(int), np.asarray(grid.shape) - 1)
+    block = np.stack(
+        np.meshgrid(*[np.arange(lo, hi + 1) for lo, hi in zip(low, high)], indexing="ij"), axis=-1
+    ).reshape(-1, d)
+    shape3 = _padded(grid.shape, 1, np.int64)
+    seed_edge = _padded(np.asarray(index, dtype=float) + 0.5, 0.5)
+    seeds = []
+    for cell in block:
+        flat = int(np.ravel_multi_index(tuple(cell), grid.shape))
+        if blocked_cells[flat]:
+            continue
+        if segment_clear(seed_edge, _padded(cell + 0.5, 0.5), blocked_cells, shape3):
+            seeds.append(flat)
+    return np.asarray(seeds, dtype=np.int64)
+
+
 def riemannian_travel_time(
     metric: np.ndarray,
     grid: Grid,
     seed,
     blocked: np.ndarray | None = None,
     *,
-    stencil_radius: int | None = None,
+    stencil_radius: int = DEFAULT_STENCIL_RADIUS,
     relative_tolerance: float = 1e-6,
     return_pops: bool = False,
 ):
@@ -752,7 +805,8 @@ def riemannian_travel_time(
     with the semi-Lagrangian scheme and label-correcting march described in the
     module docstring: first order, and the fixed point of the discrete equations up to
     ``relative_tolerance`` (no fixed sweep count to tune). The seed keeps its sub-cell position: the cells whose
-    centres lie within one cell (max-norm) of it start from the exact local distance
+    centres lie within one cell (max-norm) of it, and see it (the segment from the seed to
+    the centre keeps out of blocked cells), start from the exact local distance
     :math:`\|c - \text{seed}\|_{M(c)}`.
 
     Parameters
@@ -766,10 +820,11 @@ def riemannian_travel_time(
         Source point (the goal) in world units, inside the grid and in a free cell.
     blocked : bool array, shape grid.shape, optional
         Further cells the wave must not enter.
-    stencil_radius : int, optional
-        2-D: 1, 2 or 3 (8, 16 or 32 neighbours; default 2). 3-D: 1 (26 neighbours).
-        Use 1 for tubes one or two cells wide (see the module docstring); at very
-        strong anisotropy (a ≳ 50) on it, cells are revisited more often.
+    stencil_radius : int
+        2-D: 1, 2 or 3 (8, 16 or 32 neighbours; default 1). 3-D: 1 (26 neighbours).
+        1 suits tubes one or two cells wide (see the module docstring); a wider stencil
+        is more accurate where the metric is smooth, and revisits cells less at strong
+        anisotropy.
     relative_tolerance : float
         A cell is queued again only if its value drops by more than this fraction.
     return_pops : bool
@@ -790,11 +845,7 @@ def riemannian_travel_time(
     metric = np.asarray(metric, dtype=float)
     if metric.shape != grid.shape + (d, d):
         raise ValueError(f"metric must have shape {grid.shape + (d, d)}, got {metric.shape}")
-    if stencil_radius is None:
-        stencil_radius = 2 if d == 2 else 1
-    stencil_radius = int(stencil_radius)
-    if d == 2 and stencil_radius not in (1, 2, 3):
-        raise ValueError(f"stencil_radius must be 1, 2 or 3 in 2-D, got {stencil_radius}")
+    stencil_radius = _check_stencil_radius(stencil_radius, d)
     seed_point = grid.check_inside(seed, "seed")[0]
     packed, dual, blocked_cells = _packed_metric(metric, d)
     if blocked is not None:
@@ -815,21 +866,11 @@ def riemannian_travel_time(
 
     T = np.full(grid.size, np.inf)
     index = grid.to_index(seed_point)[0]
-    low = np.maximum(np.ceil(index - 1.0 - 1e-12).astype(int), 0)
-    high = np.minimum(np.floor(index + 1.0 + 1e-12).astype(int), np.asarray(grid.shape) - 1)
-    block = np.stack(
-        np.meshgrid(*[np.arange(lo, hi + 1) for lo, hi in zip(low, high)], indexing="ij"), axis=-1
-    ).reshape(-1, d)
-    seeds = []
-    for cell in block:
-        flat = int(np.dot(cell, strides))
-        if blocked_cells[flat]:
-            continue
-        delta = cell - index
+    seeds = _seed_cells(grid, index, blocked_cells)
+    for flat in seeds:
+        delta = np.asarray(np.unravel_index(int(flat), grid.shape), dtype=float) - index
         m = metric.reshape(-1, d, d)[flat]
         T[flat] = grid.resolution * np.sqrt(max(float(delta @ (0.5 * (m + m.T)) @ delta), 0.0))
-        seeds.append(flat)
-    seeds = np.asarray(seeds, dtype=np.int64)
     bound = _distance_bound(dual, blocked_cells, d, grid.resolution * stencil["inner_radius"])
     acute = _acute_cells(packed, stencil["offsets"], stencil["edges"], d)
     pops = _march(
@@ -940,26 +981,14 @@ def _cell_of(p, lower, h, shape, d, out):
 
 
 @numba.njit(cache=True)
-def _segment_free(p, q, lower, h, shape, strides, blocked, d):
-    """Whether the segment p→q stays out of blocked cells (checked every <= h/8)."""
-    length = 0.0
-    for a in range(d):
-        length += (q[a] - p[a]) ** 2
-    length = np.sqrt(length)
-    n = int(np.ceil(8.0 * length / h)) + 1
-    cell = np.empty(d, dtype=np.int64)
-    point = np.empty(d)
-    for s in range(n + 1):
-        f = s / n
-        for a in range(d):
-            point[a] = p[a] + f * (q[a] - p[a])
-        _cell_of(point, lower, h, shape, d, cell)
-        flat = 0
-        for a in range(d):
-            flat += cell[a] * strides[a]
-        if blocked[flat]:
-            return False
-    return True
+def _segment_free(p, q, lower, h, shape3, blocked):
+    """Whether the segment p→q (world units) keeps out of blocked cells (exact, conservative)."""
+    a = np.full(3, 0.5)
+    b = np.full(3, 0.5)
+    for axis in range(p.shape[0]):
+        a[axis] = (p[axis] - lower[axis]) / h
+        b[axis] = (q[axis] - lower[axis]) / h
+    return segment_clear(a, b, blocked, shape3)
 
 
 @numba.njit(cache=True)
@@ -1065,8 +1094,45 @@ def _cell_direction(
 
 
 @numba.njit(cache=True)
+def _lowest_visible(origin, cell, bound, T, usable, shape, strides, reach, lower, h, shape3, blocked, target):
+    """The usable cell within ``reach`` of ``cell`` with the lowest T below ``bound`` whose
+    centre ``origin`` sees (a clear segment); writes its centre to ``target``, returns it or -1."""
+    d = origin.shape[0]
+    centre = np.empty(d)
+    best_value = bound
+    best = -1
+    width = 2 * reach + 1
+    total = 1
+    for a in range(d):
+        total *= width
+    for code in range(total):
+        rest = code
+        flat = 0
+        inside = True
+        for a in range(d):
+            i = cell[a] + rest % width - reach
+            rest //= width
+            if i < 0 or i >= shape[a]:
+                inside = False
+            flat += i * strides[a]
+        if not inside or not usable[flat] or T[flat] >= best_value:
+            continue
+        rest = flat
+        for a in range(d):
+            i = rest // strides[a]
+            rest -= i * strides[a]
+            centre[a] = lower[a] + (i + 0.5) * h
+        if _segment_free(origin, centre, lower, h, shape3, blocked):
+            best_value = T[flat]
+            best = flat
+            for a in range(d):
+                target[a] = centre[a]
+    return best
+
+
+@numba.njit(cache=True)
 def _descend(
-    field, known, T, metric, dual, blocked, near, shape, strides, lower, upper, h, seed_index,
+    field, known, T, metric, dual, blocked, near, seeded, shape, strides, lower, upper, h, seed_index,
     offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc, tri_inverse, tri_n,
     start, goal, step, stop_radius, max_steps, patience, lazy,
 ):
@@ -1074,14 +1140,23 @@ def _descend(
 
     ``field`` (n_cells, d) holds per-cell unit directions where ``known``. With
     ``lazy``, missing cells are filled on first use by :func:`_cell_direction` (and
-    stay filled for later paths); otherwise the field is used as given. Each step moves ``step`` (world units). If a
-    step would enter a blocked cell, the direction is missing, or the path has not
-    reached a cell of lower T for ``patience`` steps, the path heads instead for the
-    centre of the reachable free cell within the stencil with the lowest T below the
-    current cell's (a discrete descent, obstacles' corners not cut), then resumes.
+    stay filled for later paths; a cell's direction depends on T and the metric alone,
+    so the order of filling does not matter); otherwise the field is used as given.
+    Each step moves ``step`` (world units) along a segment that keeps out of blocked
+    cells (exact, conservative). If a step would enter a blocked cell, the direction is
+    missing, or the path has not reached a cell of lower T for ``patience`` steps, the
+    path descends cell by cell instead (obstacles' corners not cut): to the centre of the
+    reachable cell within the stencil with the lowest T below the current cell's that it
+    sees; failing that, through the centre of its own cell (free, and convex) to such a
+    cell seen from there; in a cell started from the seed, through its centre (which sees
+    the goal) to the goal. One of these always exists: a reached cell took its T from a
+    clear stencil piece, and a vertex of that piece is lower. Then it resumes.
     Status: 0 reached the goal, 1 step cap, 2 stuck.
     """
     d = start.shape[0]
+    shape3 = np.ones(3, dtype=np.int64)
+    for a in range(d):
+        shape3[a] = shape[a]
     capacity = 1024
     path = np.empty((capacity, d))
     p = start.copy()
@@ -1095,7 +1170,10 @@ def _descend(
     cell = np.empty(d, dtype=np.int64)
     q = np.empty(d)
     target = np.empty(d)
+    then = np.empty(d)  # the second leg of a move through a cell's centre
     has_target = False
+    has_then = False
+    centre = np.empty(d)
     base = np.empty(d, dtype=np.int64)
     reach = 0
     for k in range(offsets.shape[0]):
@@ -1108,7 +1186,7 @@ def _descend(
         distance = 0.0
         for a in range(d):
             distance += (p[a] - goal[a]) ** 2
-        if np.sqrt(distance) <= stop_radius and _segment_free(p, goal, lower, h, shape, strides, blocked, d):
+        if np.sqrt(distance) <= stop_radius and _segment_free(p, goal, lower, h, shape3, blocked):
             if n + 1 > capacity:
                 grown = np.empty((2 * capacity, d))
                 grown[:n] = path[:n]
@@ -1157,42 +1235,33 @@ def _descend(
                 for a in range(d):
                     x = p[a] + step * v[a] / norm
                     candidate[a] = min(max(x, lower[a]), upper[a])
-                moved = _segment_free(p, candidate, lower, h, shape, strides, blocked, d)
+                moved = _segment_free(p, candidate, lower, h, shape3, blocked)
         if not moved and not has_target:
-            # discrete descent: the free cell within reach with the lowest T below here's
-            best_value = T[here]
-            best = -1
-            width = 2 * reach + 1
-            total = 1
-            for a in range(d):
-                total *= width
-            for code in range(total):
-                rest = code
-                flat = 0
-                inside = True
-                for a in range(d):
-                    i = cell[a] + rest % width - reach
-                    rest //= width
-                    if i < 0 or i >= shape[a]:
-                        inside = False
-                    flat += i * strides[a]
-                if not inside or not usable[flat] or T[flat] >= best_value:
-                    continue
-                rest = flat
-                for a in range(d):
-                    i = rest // strides[a]
-                    rest -= i * strides[a]
-                    target[a] = lower[a] + (i + 0.5) * h
-                if _segment_free(p, target, lower, h, shape, strides, blocked, d):
-                    best_value = T[flat]
-                    best = flat
+            # discrete descent: the cell within reach with the lowest T below here's
+            has_then = False
+            best = _lowest_visible(p, cell, T[here], T, usable, shape, strides, reach, lower, h,
+                                   shape3, blocked, target)
             if best < 0:
-                return path[:n], 2
-            rest = best
-            for a in range(d):
-                i = rest // strides[a]
-                rest -= i * strides[a]
-                target[a] = lower[a] + (i + 0.5) * h
+                for a in range(d):
+                    centre[a] = lower[a] + (cell[a] + 0.5) * h
+                if seeded[here]:
+                    # a seed cell: its centre sees the goal
+                    if _segment_free(p, goal, lower, h, shape3, blocked):
+                        for a in range(d):
+                            target[a] = goal[a]
+                    else:
+                        for a in range(d):
+                            target[a] = centre[a]
+                            then[a] = goal[a]
+                        has_then = True
+                else:
+                    best = _lowest_visible(centre, cell, T[here], T, usable, shape, strides, reach, lower, h,
+                                           shape3, blocked, then)
+                    if best < 0:
+                        return path[:n], 2
+                    for a in range(d):
+                        target[a] = centre[a]
+                    has_then = True
             has_target = True
         if has_target:
             norm = 0.0
@@ -1203,12 +1272,19 @@ def _descend(
             if norm <= step:
                 for a in range(d):
                     candidate[a] = target[a]
-                # the descent goes on from cell to cell until it is below the lowest
-                # T seen so far (that resets ``since_lower``), so it cannot cycle
-                has_target = False
+                if has_then:
+                    for a in range(d):
+                        target[a] = then[a]
+                    has_then = False
+                else:
+                    # the descent goes on from cell to cell until it is below the lowest
+                    # T seen so far (that resets ``since_lower``), so it cannot cycle
+                    has_target = False
             else:
                 for a in range(d):
                     candidate[a] = p[a] + step * v[a] / norm
+            if not _segment_free(p, candidate, lower, h, shape3, blocked):
+                return path[:n], 2
         if n + 1 > capacity:
             grown = np.empty((2 * capacity, d))
             grown[:n] = path[:n]
@@ -1230,7 +1306,7 @@ def geodesic_path(
     step: float | None = None,
     *,
     direction: str = "characteristic",
-    stencil_radius: int | None = None,
+    stencil_radius: int = DEFAULT_STENCIL_RADIUS,
     stop_radius: float | None = None,
     max_steps: int | None = None,
     blocked: np.ndarray | None = None,
@@ -1271,7 +1347,7 @@ def geodesic_path(
         Arc length between consecutive points, world units; default ``0.1 * h``.
     direction : {"characteristic", "gradient"}
         How the descent direction is computed (see above).
-    stencil_radius : int, optional
+    stencil_radius : int
         The stencil ``T`` was solved with (same default as the solver).
     stop_radius : float, optional
         Distance to the goal at which the descent ends; default ``h``.
@@ -1315,7 +1391,7 @@ class GeodesicTracer:
         goal,
         *,
         direction: str = "characteristic",
-        stencil_radius: int | None = None,
+        stencil_radius: int = DEFAULT_STENCIL_RADIUS,
         blocked: np.ndarray | None = None,
     ):
         d = grid.ndim
@@ -1329,13 +1405,13 @@ class GeodesicTracer:
         self.goal = grid.check_inside(goal, "goal")[0]
         self.direction = direction
         h = float(grid.resolution)
-        if stencil_radius is None:
-            stencil_radius = 2 if d == 2 else 1
-        self._stencil = stencil = _stencil(d, int(stencil_radius))
+        self._stencil = stencil = _stencil(d, _check_stencil_radius(stencil_radius, d))
         self._packed, self._dual, blocked_cells = _packed_metric(metric, d)
         if blocked is not None:
             blocked_cells |= grid.check_shape(blocked, "blocked").astype(bool).reshape(-1)
         self._blocked = blocked_cells
+        self._seeded = np.zeros(grid.size, dtype=bool)
+        self._seeded[_seed_cells(grid, grid.to_index(self.goal)[0], blocked_cells)] = True
         self._T = np.ascontiguousarray(T.reshape(-1))
         if direction == "gradient":
             gradient = _gradient(np.where(blocked_cells.reshape(grid.shape), np.inf, T), h).reshape(-1, d)
@@ -1382,14 +1458,15 @@ class GeodesicTracer:
             )
         if max_steps is None:
             longest = float(self._T[flat]) * np.sqrt(self._widest) + 10.0 * h
-            max_steps = int(np.ceil(2.0 * longest / step)) + 10
+            cap = _STEPS_PER_CELL * grid.size * h / step + 10
+            max_steps = int(min(np.ceil(2.0 * longest / step) + 10, cap))
         upper = grid.upper - 1e-9 * h
         lower = grid.lower + 1e-9 * h
         patience = int(np.ceil(4.0 * h / step)) + 2
         stencil = self._stencil
         goal = self.goal
         path, status = _descend(
-            self._field, self._known, self._T, self._packed, self._dual, self._blocked, self._near,
+            self._field, self._known, self._T, self._packed, self._dual, self._blocked, self._near, self._seeded,
             self._shape, self._strides, grid.lower.astype(float), upper, h, grid.to_index(goal)[0],
             stencil["offsets"], self._flat_offsets, stencil["edges"], stencil["triangles"],
             stencil["vc_ptr"], stencil["vc"], stencil["ec_ptr"], stencil["ec"], stencil["tc_ptr"], stencil["tc"],

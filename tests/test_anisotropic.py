@@ -9,6 +9,9 @@ from scipy import ndimage
 from fml_drake import anisotropic as mut
 from fml_drake.grid import Grid
 
+# the 2-D stencil these tests were measured with (16 neighbours); the default is 1
+R2 = 2
+
 
 def unit(angle: float, d: int) -> np.ndarray:
     """A unit direction: in 2-D at ``angle`` from x, in 3-D tilted out of the xy plane."""
@@ -29,6 +32,8 @@ def exact_time(grid: Grid, M: np.ndarray, seed: np.ndarray) -> np.ndarray:
 
 
 def solve_constant(n: int, d: int, a: float, angle: float, **options):
+    # 2-D accuracy figures below were measured with the 16-neighbour stencil
+    options.setdefault("stencil_radius", 2 if d == 2 else 1)
     grid = Grid(np.zeros(d), np.ones(d), 1.0 / n)
     # the seed sits at the same place inside its cell at every resolution, off-centre
     seed = (np.round(0.4 * n) + 0.5 + np.array([0.3, 0.15, 0.4])[:d]) / n
@@ -104,8 +109,8 @@ def test_wider_stencil_is_more_accurate_at_strong_anisotropy(radius):
 def test_seed_keeps_its_sub_cell_position():
     grid = Grid([0, 0], [1, 1], 0.05)
     metric = np.broadcast_to(np.eye(2), grid.shape + (2, 2)).copy()
-    a = mut.riemannian_travel_time(metric, grid, [0.5, 0.5])
-    b = mut.riemannian_travel_time(metric, grid, [0.51, 0.5])
+    a = mut.riemannian_travel_time(metric, grid, [0.5, 0.5], stencil_radius=R2)
+    b = mut.riemannian_travel_time(metric, grid, [0.51, 0.5], stencil_radius=R2)
     centre = grid.cell_of([[0.525, 0.525]])[0]
     # the cell centred at (0.525, 0.525) is sqrt(0.025² + 0.025²) from (0.5, 0.5),
     # sqrt(0.015² + 0.025²) from (0.51, 0.5): both exact (seeded cells)
@@ -327,7 +332,7 @@ def arc_scene(a: float, aoi_cells: float = 6.0, sat: float = 0.1, n: int = 150, 
     tangents = mut.tangent_field(grid, [demo], tube, k=16)
     metric = mut.riemannian_metric(speed, tangents, a, tube)
     goal = demo[-1]
-    T = mut.riemannian_travel_time(metric, grid, goal)
+    T = mut.riemannian_travel_time(metric, grid, goal, stencil_radius=R2)
     return grid, demo, metric, T, goal, speed == 0
 
 
@@ -339,7 +344,7 @@ def test_direction_aware_path_keeps_to_the_demonstration():
     deviations = {}
     for a in (1.0, 10.0):
         grid, demo, metric, T, goal, _ = arc_scene(a)
-        path = mut.geodesic_path(T, metric, grid, demo[0], goal)
+        path = mut.geodesic_path(T, metric, grid, demo[0], goal, stencil_radius=R2)
         np.testing.assert_array_equal(path[-1], goal)
         deviations[a] = distance_to(demo, path).mean()
     h = 1.0 / 150
@@ -359,7 +364,7 @@ def test_geodesic_is_straight_in_a_constant_anisotropic_metric():
     T = mut.riemannian_travel_time(metric, grid, goal, stencil_radius=3)
     for start in ([0.1, 0.1], [0.9, 0.2], [0.2, 0.9], [0.05, 0.6]):
         start = np.asarray(start)
-        path = mut.geodesic_path(T, metric, grid, start, goal)
+        path = mut.geodesic_path(T, metric, grid, start, goal, stencil_radius=R2)
         normal = np.array([[0, -1], [1, 0]]) @ (goal - start) / np.linalg.norm(goal - start)
         assert np.max(np.abs((path - start) @ normal)) < 1.0 * grid.resolution
 
@@ -410,7 +415,7 @@ def test_every_start_reaches_the_goal_and_never_enters_an_obstacle():
     starts = np.vstack([starts, demo[0]])
     step = 0.1 * grid.resolution
     for start in starts:
-        path = mut.geodesic_path(T, metric, grid, start, goal, step=step)
+        path = mut.geodesic_path(T, metric, grid, start, goal, step=step, stencil_radius=R2)
         np.testing.assert_array_equal(path[0], start)
         np.testing.assert_array_equal(path[-1], goal)
         lengths = np.linalg.norm(np.diff(path, axis=0), axis=1)
@@ -425,22 +430,23 @@ def test_no_path_from_a_walled_off_start():
     speed = np.ones(grid.shape)
     speed[30:40, 30] = speed[30:40, 39] = speed[30, 30:40] = speed[39, 30:40] = 0.0  # a closed box
     metric = mut.riemannian_metric(speed, np.zeros(grid.shape + (2,)), 1.0, np.zeros(grid.shape, bool))
-    T = mut.riemannian_travel_time(metric, grid, [0.1, 0.1])
+    T = mut.riemannian_travel_time(metric, grid, [0.1, 0.1], stencil_radius=R2)
     assert np.all(np.isinf(T[31:39, 31:39]))
     with pytest.raises(mut.NoPathError, match="T is infinite"):
-        mut.geodesic_path(T, metric, grid, [0.7, 0.7], [0.1, 0.1])
+        mut.geodesic_path(T, metric, grid, [0.7, 0.7], [0.1, 0.1], stencil_radius=R2)
     with pytest.raises(mut.NoPathError, match="within 5 steps"):
-        mut.geodesic_path(T, metric, grid, [0.9, 0.9], [0.1, 0.1], max_steps=5)
+        mut.geodesic_path(T, metric, grid, [0.9, 0.9], [0.1, 0.1], max_steps=5, stencil_radius=R2)
 
 
 def test_tracer_gives_the_paths_of_geodesic_path():
     rng = np.random.default_rng(5)
     grid, demo, metric, T, goal, blocked = arc_scene(10.0, aoi_cells=1.0, n=100, obstacle=True)
-    tracer = mut.GeodesicTracer(T, metric, grid, goal)
+    tracer = mut.GeodesicTracer(T, metric, grid, goal, stencil_radius=R2)
     free = np.argwhere(~blocked)
     for start in grid.to_world(free[rng.choice(len(free), 6, replace=False)]):
         # directions cached from earlier paths give the same path as a fresh call
-        np.testing.assert_array_equal(tracer.path(start), mut.geodesic_path(T, metric, grid, start, goal))
+        np.testing.assert_array_equal(tracer.path(start),
+                                      mut.geodesic_path(T, metric, grid, start, goal, stencil_radius=R2))
 
 
 def test_results_are_deterministic():
@@ -448,8 +454,8 @@ def test_results_are_deterministic():
     second = arc_scene(10.0, aoi_cells=1.0, n=120)
     np.testing.assert_array_equal(first[3], second[3])
     grid, demo, metric, T, goal, _ = first
-    path_a = mut.geodesic_path(T, metric, grid, demo[0], goal)
-    path_b = mut.geodesic_path(second[3], second[2], second[0], demo[0], goal)
+    path_a = mut.geodesic_path(T, metric, grid, demo[0], goal, stencil_radius=R2)
+    path_b = mut.geodesic_path(second[3], second[2], second[0], demo[0], goal, stencil_radius=R2)
     np.testing.assert_array_equal(path_a, path_b)
 
 
