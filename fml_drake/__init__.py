@@ -33,6 +33,7 @@ _EXPORTS = {
     "PlanResult": "fml_drake.learning",
     "Experience": "fml_drake.learning",
     "FastMarchingLearner": "fml_drake.learning",
+    "FmlConfig": "fml_drake.config",
     "fm2_velocity_map": "fml_drake.fm2",
     "distance_from": "fml_drake.waves",
     "travel_time": "fml_drake.waves",

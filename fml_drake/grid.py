@@ -18,9 +18,25 @@ import numpy as np
 from numba import njit
 
 
-def as_points(points, ndim: int, name: str = "points") -> np.ndarray:
-    """Validate ``points`` as a finite ``(n, ndim)`` float array (one point may be ``(ndim,)``)."""
-    array = np.asarray(points, dtype=float)
+MAX_GRID_CELLS = 100_000_000
+"""Most cells a grid may have: the learner keeps about 50 bytes per cell."""
+
+
+def as_points(points, ndim: int, name: str = "points", allow_empty: bool = False) -> np.ndarray:
+    """Validate ``points`` as a finite ``(n, ndim)`` float array (one point may be ``(ndim,)``).
+
+    An empty input is refused unless ``allow_empty`` (then it gives shape ``(0, ndim)``).
+    """
+    if isinstance(points, (str, bytes)):
+        raise ValueError(f"{name} must be an array of numbers, got {type(points).__name__} {points!r}")
+    try:
+        array = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be an array of numbers of shape (n, {ndim}) ({error})") from None
+    if array.size == 0:
+        if allow_empty:
+            return np.zeros((0, ndim))
+        raise ValueError(f"{name} is empty")
     if array.ndim == 1:
         array = array[None, :]
     if array.ndim != 2 or array.shape[1] != ndim:
@@ -49,18 +65,34 @@ class Grid:
     resolution: float
 
     def __init__(self, lower, upper, resolution: float):
-        lower = np.asarray(lower, dtype=float).reshape(-1)
-        upper = np.asarray(upper, dtype=float).reshape(-1)
+        try:
+            lower = np.asarray(lower, dtype=float).reshape(-1)
+            upper = np.asarray(upper, dtype=float).reshape(-1)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"grid bounds must be vectors of numbers ({error})") from None
         if lower.shape != upper.shape or lower.size == 0:
             raise ValueError(f"lower {lower.shape} and upper {upper.shape} must be vectors of one length")
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
             raise ValueError("grid bounds contain NaN or infinite values")
-        resolution = float(resolution)
+        if isinstance(resolution, (str, bytes, bool)) or not np.isscalar(resolution):
+            raise ValueError(f"resolution must be a positive number, got {resolution!r}")
+        try:
+            resolution = float(resolution)
+        except (TypeError, ValueError):
+            raise ValueError(f"resolution must be a positive number, got {resolution!r}") from None
         if not np.isfinite(resolution) or resolution <= 0:
             raise ValueError(f"resolution must be a positive number, got {resolution}")
         if np.any(upper <= lower):
             raise ValueError(f"upper {upper.tolist()} must exceed lower {lower.tolist()} on every axis")
-        counts = np.maximum(np.round((upper - lower) / resolution).astype(int), 1)
+        with np.errstate(over="ignore"):
+            exact = np.maximum(np.round((upper - lower) / resolution), 1.0)
+        cells = float(np.prod(exact)) if np.all(np.isfinite(exact)) else np.inf
+        if not cells <= MAX_GRID_CELLS:
+            raise ValueError(
+                f"a grid of cells {resolution:g} wide over {(upper - lower).tolist()} would have {cells:.3g} cells; "
+                f"at most {MAX_GRID_CELLS:,} are supported (use a coarser resolution)"
+            )
+        counts = exact.astype(int)
         object.__setattr__(self, "lower", lower)
         object.__setattr__(self, "upper", lower + counts * resolution)
         object.__setattr__(self, "resolution", resolution)

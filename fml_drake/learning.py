@@ -27,25 +27,34 @@ obstacles work as in the isotropic learner; ``a = 1`` is the paper's method.
 
 Adding one path (auto-learning) recomputes the tube and ``D`` only in the box the new
 tube can influence, and gives the same map, bit for bit, as learning everything again.
+
+The parameters live in one :class:`fml_drake.config.FmlConfig`, shared by the
+constructor, :meth:`FastMarchingLearner.save` and :meth:`FastMarchingLearner.load`. A
+call that raises changes nothing: every update is computed first and committed last.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
-import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from fml_drake._files import ArchiveReader, write_atomically
+from fml_drake.config import FmlConfig, option_names
 from fml_drake.fm2 import apply_obstacles, fm2_velocity_map
-from fml_drake.grid import Grid, as_points
+from fml_drake.grid import MAX_GRID_CELLS, Grid, as_points
 from fml_drake.paths import NoPathError, arrival_time_at, descend, interpolate, time_parametrize
 from fml_drake.waves import ArrivalTimeSolver, distance_from
 
 FILE_FORMAT = "fml_drake.experience"
-FILE_VERSION = 1
+FILE_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+MAX_PATHS = 1_000_000
+"""Most paths an experience file may hold."""
+MAX_PATH_POINTS = 10_000_000
+"""Most points one path of an experience file may hold."""
 
 
 @dataclass
@@ -98,84 +107,85 @@ class FastMarchingLearner:
 
     Args:
         grid: the workspace grid.
-        sat: speed of cells without experience, in (0, 1).
-        aoi: radius in cells of the tube around each path.
-        kappa_threshold: a planned path with κ below it is auto-learned.
-        auto_learning: whether :meth:`plan` auto-learns by default.
+        config: the parameters, an :class:`~fml_drake.config.FmlConfig` (default: its
+            defaults). Keyword options (``sat=``, ``aoi=``, ... every field of
+            ``FmlConfig``) build one, or change fields of ``config``.
         obstacles: bool array of ``grid.shape``, obstacles known at teaching time.
-        obstacle_aoi: area of influence of the obstacles in cells (default ``aoi``, or 1
-            when ``aoi`` is 0): Eq. 7
-            slows F within it, from 0 on the obstacle to ``sat`` at this distance.
-        step: arc-length step of the path descent, in cells.
-        depth_scale: ``"tube"`` or ``"max"``, how the depth inside the tubes is rescaled
-            to [sat, 1] (see the module docstring).
-        anisotropy: along/across speed ratio ``a >= 1`` of direction-aware FML; 1 (the
-            default) is the paper's isotropic FML.
-        tangent_neighbours: demonstration samples averaged into each tube cell's direction
-            (direction-aware FML only).
-        stencil_radius: neighbourhood of the anisotropic solver (2-D: 1, 2 or 3; 3-D: 1);
-            None takes 1, which keeps a step from pricing slow cells at a tube's speed.
+
+    Raises:
+        TypeError: ``grid`` is not a :class:`~fml_drake.grid.Grid`, an option is unknown
+            or of the wrong kind.
+        ValueError: an option is out of range (the message names the limit), or the
+            grid cannot serve it (``stencil_radius`` 2 or 3 in 3-D).
+
+    The parameters are read through attributes of the same names (``learner.sat``,
+    ...); ``auto_learning`` and ``kappa_threshold`` may be set, since they only change
+    what :meth:`plan` does with a path.
     """
 
-    def __init__(
-        self,
-        grid: Grid,
-        sat: float = 0.25,
-        aoi: float = 5,
-        kappa_threshold: float = 0.6,
-        auto_learning: bool = True,
-        obstacles: np.ndarray | None = None,
-        obstacle_aoi: float | None = None,
-        step: float = 0.25,
-        depth_scale: str = "tube",
-        anisotropy: float = 1.0,
-        tangent_neighbours: int = 8,
-        stencil_radius: int | None = None,
-    ):
+    def __init__(self, grid: Grid, config: FmlConfig | None = None, *, obstacles=None, **options):
         if not isinstance(grid, Grid):
             raise TypeError(f"grid must be a fml_drake.Grid, got {type(grid).__name__}")
-        if not (np.isfinite(sat) and 0.0 < sat < 1.0):
-            raise ValueError(f"sat must lie in (0, 1), got {sat}")
-        if not (np.isfinite(aoi) and aoi >= 0):
-            raise ValueError(f"aoi must be a non-negative number of cells, got {aoi}")
-        if not np.isfinite(kappa_threshold):
-            raise ValueError(f"kappa_threshold must be a number, got {kappa_threshold}")
-        if not (np.isfinite(step) and 0.0 < step <= 1.0):
-            raise ValueError(f"step must lie in (0, 1] cells, got {step}")
+        if config is None:
+            config = FmlConfig()
+        elif not isinstance(config, FmlConfig):
+            raise TypeError(f"config must be an FmlConfig, got {type(config).__name__}; "
+                            "pass the parameters by name (sat=..., aoi=...)")
+        unknown = sorted(set(options) - set(option_names()))
+        if unknown:
+            raise TypeError(f"unknown learner option(s) {', '.join(map(repr, unknown))}; "
+                            f"the options are {', '.join(option_names())}")
+        if options:
+            config = config.replace(**options)
         self.grid = grid
-        self.sat = float(sat)
-        self.aoi = float(aoi)
-        self.kappa_threshold = float(kappa_threshold)
-        self.auto_learning = bool(auto_learning)
-        self.obstacle_aoi = float((aoi if aoi > 0 else 1.0) if obstacle_aoi is None else obstacle_aoi)
-        if not self.obstacle_aoi > 0:
-            raise ValueError(f"obstacle_aoi must be positive, got {self.obstacle_aoi}")
-        self.step = float(step)
-        if depth_scale not in ("tube", "max"):
-            raise ValueError(f"depth_scale must be 'tube' or 'max', got {depth_scale!r}")
-        self.depth_scale = depth_scale
-        if not (np.isfinite(anisotropy) and anisotropy >= 1.0):
-            raise ValueError(f"anisotropy must be a number >= 1, got {anisotropy}")
-        if int(tangent_neighbours) < 1:
-            raise ValueError(f"tangent_neighbours must be at least 1, got {tangent_neighbours}")
-        self.anisotropy = float(anisotropy)
-        self.tangent_neighbours = int(tangent_neighbours)
-        self.stencil_radius = 1 if stencil_radius is None else int(stencil_radius)
+        self._config = config.check_for(grid.ndim)
+        self._obstacles = np.zeros(grid.shape, dtype=bool)
+        if obstacles is not None:
+            self._obstacles = self._check_mask(obstacles, "obstacles").copy()
+        self._teaching_obstacles = self._obstacles.copy()
+        self._obstacle_speed = self._obstacle_map(self._obstacles)
         self.experience = Experience()
         self._painted = np.zeros(grid.shape, dtype=bool)
         self._tube = np.zeros(grid.shape, dtype=bool)
         self._depth = np.zeros(grid.shape, dtype=np.float32)  # D, cells
-        self._obstacles = np.zeros(grid.shape, dtype=bool)
-        self._obstacle_speed = None  # FM² map of the obstacles; None while there are none
-        if obstacles is not None:
-            self._obstacles = self._check_mask(obstacles, "obstacles").copy()
-            self._obstacle_speed = self._obstacle_map()
-        self._teaching_obstacles = self._obstacles.copy()
-        self._speed = None
-        self._speed_scale = None
+        self._speed, self._speed_scale = self._speed_map(self._depth, self._obstacle_speed)
         self._metric = None
         self._solvers: dict = {}
-        self._rescale()
+
+    # -- parameters ---------------------------------------------------------------------
+    @property
+    def config(self) -> FmlConfig:
+        """The parameters (frozen)."""
+        return self._config
+
+    sat = property(lambda self: self._config.sat, doc="Speed of cells without experience.")
+    aoi = property(lambda self: self._config.aoi, doc="Tube radius in cells.")
+    step = property(lambda self: self._config.step, doc="Descent step in cells.")
+    depth_scale = property(lambda self: self._config.depth_scale, doc="'tube' or 'max'.")
+    anisotropy = property(lambda self: self._config.anisotropy, doc="Along/across speed ratio.")
+    tangent_neighbours = property(lambda self: self._config.tangent_neighbours,
+                                  doc="Samples averaged into each tube cell's direction.")
+    stencil_radius = property(lambda self: self._config.stencil_radius, doc="Direction-aware stencil.")
+    obstacle_aoi = property(lambda self: self._config.effective_obstacle_aoi,
+                            doc="Obstacles' area of influence in cells (resolved, see FmlConfig).")
+
+    @property
+    def kappa_threshold(self) -> float:
+        """A planned path with κ below it is auto-learned."""
+        return self._config.kappa_threshold
+
+    @kappa_threshold.setter
+    def kappa_threshold(self, value) -> None:
+        self._config = self._config.replace(kappa_threshold=value)
+
+    @property
+    def auto_learning(self) -> bool:
+        """Whether :meth:`plan` auto-learns by default."""
+        return self._config.auto_learning
+
+    @auto_learning.setter
+    def auto_learning(self, value) -> None:
+        self._config = self._config.replace(auto_learning=value)
 
     # -- public state -------------------------------------------------------------------
     @property
@@ -224,56 +234,77 @@ class FastMarchingLearner:
         """Learn from demonstrations, replacing any previous experience (Algorithm 1).
 
         Args:
-            demonstrations: sequence of (n_i, d) arrays, world units, n_i >= 2.
+            demonstrations: non-empty sequence of (n_i, d) arrays, world units, n_i >= 2,
+                each moving (not all its points the same).
             times: optional sequence of (n_i,) sample times in seconds, one per
                 demonstration (used to follow the demonstrations' speed).
 
         Returns:
             self.
+
+        Raises:
+            ValueError: no demonstration, or one is malformed (the message names it);
+                the learner is unchanged.
         """
         demos = self._check_paths(demonstrations)
+        if not demos:
+            raise ValueError("learn needs at least one demonstration (to forget everything, make a new learner)")
         times = self._check_times(times, demos)
-        self.experience = Experience(list(demos), [False] * len(demos), list(times))
-        self._painted = np.zeros(self.grid.shape, dtype=bool)
-        for demo in demos:
-            self.grid.rasterize(demo, out=self._painted)
-        self._relearn()
+        self._commit_experience(Experience(list(demos), [False] * len(demos), list(times)), self._obstacles)
         return self
 
     def add_path(self, path, auto_learned: bool = False, times=None) -> None:
         """Add one path to the experience, updating the map incrementally.
 
         Args:
-            path: (n, d) world points, n >= 2.
+            path: (n, d) world points, n >= 2, moving.
             auto_learned: mark the path as learned by the planner, not taught.
             times: optional (n,) sample times in seconds.
+
+        Raises:
+            ValueError: a malformed path or times; the learner is unchanged.
         """
-        (path,) = self._check_paths([path])
+        (path,) = self._check_paths([path], "path")
         (times,) = self._check_times(None if times is None else [times], [path])
+        auto_learned = _flag(auto_learned, "auto_learned")
         new_cells = self.grid.segment_cells(path)
+        painted, tube, depth, region = self._incremental_tube(new_cells)
+        if region is not None:
+            speed, scale = self._speed_map(depth, self._obstacle_speed, region)
+        # commit: nothing below can fail
         self.experience.paths.append(path)
-        self.experience.auto_learned.append(bool(auto_learned))
+        self.experience.auto_learned.append(auto_learned)
         self.experience.times.append(times)
-        self._update_incrementally(new_cells)
+        self._painted, self._tube, self._depth = painted, tube, depth
+        if region is not None:
+            self._set_speed(speed, scale)
         if self.anisotropy > 1.0:
             # the new path's directions enter the metric even where the tube did not grow
             self._metric = None
-            self._solvers.clear()
+            self._solvers = {}
 
     def add_obstacles(self, mask) -> None:
         """Add obstacles after teaching (Eq. 7): later plans avoid them.
 
         Args:
             mask: bool array of ``grid.shape``, True on the new obstacle cells.
+
+        Raises:
+            ValueError: the mask has another shape or non-boolean values; nothing changes.
         """
         mask = self._check_mask(mask, "obstacle mask")
-        self._obstacles = self._obstacles | mask
-        self._obstacle_speed = self._obstacle_map()
-        self._rescale()
+        obstacles = self._obstacles | mask
+        obstacle_speed = self._obstacle_map(obstacles)
+        speed, scale = self._speed_map(self._depth, obstacle_speed)
+        self._obstacles, self._obstacle_speed = obstacles, obstacle_speed
+        self._set_speed(speed, scale)
 
     # -- planning -------------------------------------------------------------------------
     def plan(self, start, goal=None, auto_learn: bool | None = None) -> PlanResult:
         """Plan a path from ``start`` to ``goal`` by descent on the arrival time.
+
+        The path is a function of the experience, the obstacles and the query alone:
+        what was planned before does not change it.
 
         Args:
             start: (d,) world point.
@@ -287,6 +318,7 @@ class FastMarchingLearner:
             ValueError: a point is not finite, outside the grid, or inside an obstacle.
             NoPathError: the goal cannot be reached from the start.
         """
+        learn = self.auto_learning if auto_learn is None else _flag(auto_learn, "auto_learn")
         start = self._check_free_point(start, "start")
         goal = self.default_goal if goal is None else goal
         goal = self._check_free_point(goal, "goal")
@@ -295,8 +327,8 @@ class FastMarchingLearner:
         else:
             path, arrival = self._plan_isotropic(start, goal)
         kappa = self.kappa(path)
-        learn = self.auto_learning if auto_learn is None else bool(auto_learn)
-        added = learn and kappa < self.kappa_threshold
+        # a path that does not move (start on the goal) has nothing to teach
+        added = learn and kappa < self.kappa_threshold and bool(np.any(path != path[0]))
         if added:
             self.add_path(path, auto_learned=True)
         return PlanResult(
@@ -314,7 +346,7 @@ class FastMarchingLearner:
         goal_index = self.grid.to_index(goal)[0]
         solver = self._solver(goal_index)
         reached = solver.march(until_cells=self._neighbourhood(start_index))
-        if not reached and not solver.known[tuple(self.grid.cell_of(start)[0])]:
+        if not reached and not np.isfinite(solver.final_time(self.grid.cell_of(start))[0]):
             raise self._unreachable(start, goal)
         index_path = descend(solver, start_index, goal_index, step=self.step)
         path = self.grid.to_world(index_path)
@@ -366,8 +398,12 @@ class FastMarchingLearner:
         )
 
     def kappa(self, path) -> float:
-        """κ of a path: the mean of F at its points (Eq. 6), F interpolated multilinearly."""
-        path = self.grid.check_inside(path, "path")
+        """κ of a path: the mean of F at its points (Eq. 6), F interpolated multilinearly.
+
+        Raises:
+            ValueError: the path is empty, not finite, or leaves the grid.
+        """
+        path = self._check_path_points(path, "path")
         return float(np.mean(interpolate(self._speed, self.grid.to_index(path))))
 
     def arrival_time_field(self, goal=None) -> np.ndarray:
@@ -383,7 +419,7 @@ class FastMarchingLearner:
         """Times along a path, turning it into a trajectory.
 
         Args:
-            path: (m, d) world points (e.g. ``PlanResult.path``).
+            path: (m, d) world points (e.g. ``PlanResult.path``), m >= 1.
             max_speed: world units per second at F = 1 (``velocity_map``), or a cap on the
                 demonstrations' speed (``demonstrations``).
             follow: ``"velocity_map"`` — speed ``max_speed * F`` at each point;
@@ -393,9 +429,8 @@ class FastMarchingLearner:
         Returns:
             (m,) times in seconds from 0.
         """
-        path = self.grid.check_inside(path, "path")
-        if not (np.isfinite(max_speed) and max_speed > 0):
-            raise ValueError(f"max_speed must be positive, got {max_speed}")
+        path = self._check_path_points(path, "path")
+        max_speed = _positive(max_speed, "max_speed")
         if follow == "velocity_map":
             speeds = max_speed * np.maximum(interpolate(self._speed, self.grid.to_index(path)), 1e-6)
         elif follow == "demonstrations":
@@ -406,26 +441,29 @@ class FastMarchingLearner:
 
     # -- persistence ------------------------------------------------------------------------
     def save(self, file) -> None:
-        """Save the experience, parameters, grid and obstacles to ``file`` (``.npz``).
+        """Save the experience, configuration, grid and obstacles to ``file`` (``.npz``).
 
-        The file is written next to its destination and moved into place in one
-        step, so an interrupted save leaves any previous file intact.
+        The file is written next to its destination and moved into place in one step,
+        so an interrupted save leaves any previous file intact; temporary files left by
+        earlier interrupted saves in that directory are removed, and the directory is
+        flushed after the rename.
 
-        Format (numpy ``.npz``): ``format`` = "fml_drake.experience", ``version`` = 1,
-        ``params`` (JSON: grid lower/upper/resolution, sat, aoi, kappa_threshold,
-        auto_learning, obstacle_aoi, step, depth_scale, anisotropy, tangent_neighbours,
-        stencil_radius), ``auto_learned`` (bool, one per path),
-        ``path_<i>`` ((n_i, d) float, world units), ``times_<i>`` ((n_i,) seconds, only where
-        known), ``teaching_obstacles`` and ``obstacles`` (bool, grid shape).
+        Format (numpy ``.npz``), version 2: ``format`` = "fml_drake.experience",
+        ``version`` = 2, ``params`` (JSON: ``{"grid": {lower, upper, resolution},
+        "config": every field of FmlConfig}``), ``auto_learned`` (bool, one per path),
+        ``path_<i>`` ((n_i, d) float, world units), ``times_<i>`` ((n_i,) seconds, only
+        where known), ``teaching_obstacles`` and ``obstacles`` (bool, grid shape).
+        Version 1 (read too) kept the configuration's fields flat beside ``grid``.
+
+        Raises:
+            TypeError: ``file`` is not a path.
+            FileNotFoundError: its directory does not exist.
         """
-        file = os.fspath(file)
+        file = _path(file)
         params = {
             "grid": {"lower": self.grid.lower.tolist(), "upper": self.grid.upper.tolist(),
                      "resolution": self.grid.resolution},
-            "sat": self.sat, "aoi": self.aoi, "kappa_threshold": self.kappa_threshold,
-            "auto_learning": self.auto_learning, "obstacle_aoi": self.obstacle_aoi, "step": self.step,
-            "depth_scale": self.depth_scale, "anisotropy": self.anisotropy,
-            "tangent_neighbours": self.tangent_neighbours, "stencil_radius": self.stencil_radius,
+            "config": self._config.to_dict(),
         }
         arrays = {
             "format": np.array(FILE_FORMAT),
@@ -439,87 +477,98 @@ class FastMarchingLearner:
             arrays[f"path_{i}"] = path
             if times is not None:
                 arrays[f"times_{i}"] = times
-        directory = os.path.dirname(os.path.abspath(file))
-        handle, temporary = tempfile.mkstemp(prefix=".fml_drake-", suffix=".npz.tmp", dir=directory)
-        try:
-            with os.fdopen(handle, "wb") as stream:
-                np.savez_compressed(stream, **arrays)
-                stream.flush()
-                os.fsync(stream.fileno())
-            os.replace(temporary, file)
-        except BaseException:
-            if os.path.exists(temporary):
-                os.unlink(temporary)
-            raise
+        write_atomically(file, lambda stream: np.savez_compressed(stream, **arrays))
 
     @classmethod
     def load(cls, file) -> "FastMarchingLearner":
-        """Load a learner saved by :meth:`save`; it plans the same paths bit for bit.
+        """Load a learner saved by :meth:`save` (format version 1 or 2).
+
+        The loaded learner has the same configuration, experience, obstacles and map,
+        so it plans the same paths bit for bit.
 
         Raises:
-            ValueError: the file is truncated, not an fml_drake experience file, or of an
-                unknown version.
+            FileNotFoundError, PermissionError: the file cannot be opened.
+            ValueError: anything else — the file is damaged, truncated, not an fml_drake
+                experience file, of an unknown version, or holds an invalid experience;
+                the message names the file and the problem.
         """
-        file = os.fspath(file)
-        try:
-            with np.load(file, allow_pickle=False) as data:
-                contents = {key: data[key] for key in data.files}
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError) as error:
-            if isinstance(error, FileNotFoundError):
-                raise
-            raise ValueError(f"{file} is not a readable fml_drake experience file ({error})") from error
-        if contents.get("format") is None or str(contents["format"]) != FILE_FORMAT:
-            raise ValueError(f"{file} is not an fml_drake experience file (no '{FILE_FORMAT}' header)")
-        if int(contents["version"]) != FILE_VERSION:
-            raise ValueError(f"{file} has format version {int(contents['version'])}; this build reads {FILE_VERSION}")
-        try:
-            params = json.loads(str(contents["params"]))
-            grid = Grid(**params["grid"])
-            learner = cls(grid, sat=params["sat"], aoi=params["aoi"], kappa_threshold=params["kappa_threshold"],
-                          auto_learning=params["auto_learning"], obstacles=contents["teaching_obstacles"],
-                          obstacle_aoi=params["obstacle_aoi"], step=params["step"],
-                          depth_scale=params["depth_scale"], anisotropy=params["anisotropy"],
-                          tangent_neighbours=params["tangent_neighbours"],
-                          stencil_radius=params["stencil_radius"])
-            flags = contents["auto_learned"].astype(bool).tolist()
-            paths = [contents[f"path_{i}"] for i in range(len(flags))]
-            times = [contents.get(f"times_{i}") for i in range(len(flags))]
-        except (KeyError, TypeError, json.JSONDecodeError) as error:
-            raise ValueError(f"{file} is an incomplete fml_drake experience file (missing {error})") from error
-        learner.experience = Experience(
-            [learner._check_paths([p])[0] for p in paths], flags, times)
-        learner._painted = np.zeros(grid.shape, dtype=bool)
-        for path in paths:
-            grid.rasterize(path, out=learner._painted)
-        learner._obstacles = learner._check_mask(contents["obstacles"], "obstacles").astype(bool)
-        learner._obstacle_speed = learner._obstacle_map()
-        learner._relearn()
+        file = _path(file)
+        with ArchiveReader(file, "fml_drake experience file") as archive:
+            if not archive.has("format") or archive.text("format") != FILE_FORMAT:
+                raise archive.error(f"is not an fml_drake experience file (no '{FILE_FORMAT}' header)")
+            version = archive.integer("version")
+            if version not in READABLE_VERSIONS:
+                raise archive.error(f"has format version {version}; this build reads versions "
+                                    f"{', '.join(map(str, READABLE_VERSIONS))}")
+            try:
+                params = json.loads(archive.text("params"))
+                grid, config = _parse_params(params, version)
+            except ValueError as error:
+                if str(error).startswith(file):
+                    raise
+                raise archive.error(f"holds invalid parameters ({error})") from error
+            except (TypeError, KeyError, AttributeError) as error:
+                raise archive.error(f"holds invalid parameters ({type(error).__name__}: {error})") from error
+            flags = archive.array("auto_learned", MAX_PATHS, "b")
+            if flags.ndim != 1:
+                raise archive.error(f"entry 'auto_learned' must be one flag per path, got shape {flags.shape}")
+            points = MAX_PATH_POINTS * grid.ndim
+            paths = [archive.array(f"path_{i}", points, "fiu") for i in range(len(flags))]
+            times = [archive.array(f"times_{i}", MAX_PATH_POINTS, "fiu") if archive.has(f"times_{i}") else None
+                     for i in range(len(flags))]
+            teaching = archive.array("teaching_obstacles", grid.size, "b")
+            obstacles = archive.array("obstacles", grid.size, "b")
+            try:
+                learner = cls(grid, config, obstacles=teaching)
+                paths = learner._check_paths(paths, "path")
+                times = learner._check_times(times, paths)
+                obstacles = learner._check_mask(obstacles, "obstacles")
+                learner._commit_experience(Experience(paths, flags.tolist(), times), obstacles)
+            except (ValueError, TypeError) as error:
+                raise archive.error(f"holds an invalid experience ({error})") from error
         return learner
 
     # -- internals ---------------------------------------------------------------------------
-    def _relearn(self) -> None:
-        """Tube and depth from the painted cells over the whole grid."""
-        if self._painted.any():
-            self._tube = distance_from(self._painted) <= self.aoi
-        else:
-            self._tube = np.zeros(self.grid.shape, dtype=bool)
-        self._depth = _depth(self._tube)
-        self._rescale()
+    def _commit_experience(self, experience: Experience, obstacles: np.ndarray) -> None:
+        """Replace experience and obstacles, the maps recomputed from scratch (all or nothing)."""
+        painted = np.zeros(self.grid.shape, dtype=bool)
+        for path in experience.paths:
+            self.grid.rasterize(path, out=painted)
+        tube = self._tube_of(painted)
+        depth = _depth(tube)
+        obstacles = np.asarray(obstacles, dtype=bool)
+        obstacle_speed = self._obstacle_map(obstacles)
+        speed, scale = self._speed_map(depth, obstacle_speed)
+        self.experience = experience
+        self._painted, self._tube, self._depth = painted, tube, depth
+        self._obstacles, self._obstacle_speed = obstacles, obstacle_speed
+        self._set_speed(speed, scale)
 
-    def _update_incrementally(self, new_cells: np.ndarray) -> None:
-        """Add painted cells and recompute tube and depth only where they can change."""
+    def _tube_of(self, painted: np.ndarray) -> np.ndarray:
+        if painted.any():
+            return distance_from(painted) <= self.aoi
+        return np.zeros(self.grid.shape, dtype=bool)
+
+    def _incremental_tube(self, new_cells: np.ndarray):
+        """Painted cells, tube and depth with new cells added, recomputed only where they can
+        change. Returns ``(painted, tube, depth, region)``: new arrays where anything changed
+        (``self``'s are left as they are), and the slices where D changed (None if the tube
+        did not grow)."""
         shape = np.asarray(self.grid.shape)
-        reach = int(np.ceil(self.aoi)) + 1
+        # a tube wider than the grid reaches no further than the grid
+        reach = int(min(np.ceil(self.aoi), shape.max())) + 1
         lo = np.maximum(new_cells.min(axis=0) - reach, 0)
         hi = np.minimum(new_cells.max(axis=0) + reach + 1, shape)
         box = tuple(slice(a, b) for a, b in zip(lo, hi))
         fresh = np.zeros(tuple(hi - lo), dtype=bool)
         fresh[tuple((new_cells - lo).T)] = True
-        self._painted[tuple(new_cells.T)] = True
+        painted = self._painted.copy()
+        painted[tuple(new_cells.T)] = True
         grown = (distance_from(fresh) <= self.aoi) & ~self._tube[box]
         if not grown.any():
-            return
-        self._tube[box] |= grown
+            return painted, self._tube, self._depth, None
+        tube = self._tube.copy()
+        tube[box] |= grown
         grown_cells = np.argwhere(grown) + lo
         # D changes only within (old max D) of a cell that joined the tube
         margin = int(np.ceil(float(self._depth.max()))) + 1
@@ -531,48 +580,51 @@ class FastMarchingLearner:
             outer_hi = np.minimum(inner_hi + pad, shape)
             outer = tuple(slice(a, b) for a, b in zip(outer_lo, outer_hi))
             cropped = bool(np.any(outer_lo > 0) or np.any(outer_hi < shape))
-            tube = self._tube[outer]
+            crop = tube[outer]
             # inf where the crop holds no cell outside the tube: then the crop must grow
-            depth = distance_from(~tube).astype(np.float32) if cropped else _depth(tube)
+            local_depth = distance_from(~crop).astype(np.float32) if cropped else _depth(crop)
             inner_in_outer = tuple(slice(a - o, b - o) for a, b, o in zip(inner_lo, inner_hi, outer_lo))
-            local = depth[inner_in_outer]
+            local = local_depth[inner_in_outer]
             # exact once every inner cell is nearer its nearest non-tube cell than the crop's edge
             if not cropped or float(local.max()) < pad - 1:
                 break
             pad *= 2
         inner = tuple(slice(a, b) for a, b in zip(inner_lo, inner_hi))
-        self._depth[inner] = local
-        self._rescale(region=inner)
+        depth = self._depth.copy()
+        depth[inner] = local
+        return painted, tube, depth, inner
 
-    def _obstacle_map(self):
-        return fm2_velocity_map(self._obstacles, aoi=self.obstacle_aoi) if self._obstacles.any() else None
+    def _obstacle_map(self, obstacles: np.ndarray):
+        return fm2_velocity_map(obstacles, aoi=self.obstacle_aoi) if obstacles.any() else None
 
-    def _rescale(self, region: tuple | None = None) -> None:
+    def _speed_map(self, depth: np.ndarray, obstacle_speed, region: tuple | None = None):
         """F from the depth (and obstacles), over the grid or only over ``region`` (slices).
 
         A region is enough when F elsewhere cannot change: with ``depth_scale="tube"``
-        always, with ``"max"`` only while the largest depth stays the same.
+        always, with ``"max"`` only while the largest depth stays the same. Returns
+        ``(F, scale)``; F is a new array (a map handed out earlier does not change).
         """
-        depth_max = float(self._depth.max()) if self._depth.size else 0.0
+        depth_max = float(depth.max()) if depth.size else 0.0
         scale = depth_max if self.depth_scale == "max" else self.aoi + 1.0
-        if region is not None and (self._speed is None or scale != self._speed_scale):
+        if region is not None and (getattr(self, "_speed", None) is None or scale != self._speed_scale):
             region = None
-        self._speed_scale = scale
         box = region if region is not None else tuple(slice(None) for _ in self.grid.shape)
-        depth = self._depth[box]
+        local = depth[box]
         if depth_max > 0:
-            learned = self.sat + (1.0 - self.sat) * np.minimum(depth.astype(np.float64) / scale, 1.0)
+            learned = self.sat + (1.0 - self.sat) * np.minimum(local.astype(np.float64) / scale, 1.0)
         else:
-            learned = np.full(depth.shape, self.sat)
-        if self._obstacle_speed is not None:
-            learned = apply_obstacles(learned, self._obstacle_speed[box], self.sat)
+            learned = np.full(local.shape, self.sat)
+        if obstacle_speed is not None:
+            learned = apply_obstacles(learned, obstacle_speed[box], self.sat)
         if region is None:
-            self._speed = learned
-        else:
-            # a new array, so that a velocity_map a caller holds does not change under it
-            self._speed = self._speed.copy()
-            self._speed[box] = learned
-        self._solvers.clear()
+            return learned, scale
+        speed = self._speed.copy()
+        speed[box] = learned
+        return speed, scale
+
+    def _set_speed(self, speed: np.ndarray, scale: float) -> None:
+        self._speed, self._speed_scale = speed, scale
+        self._solvers = {}
         self._metric = None  # the direction-aware metric follows F, the tube and the paths
 
     def _solver(self, goal_index: np.ndarray) -> ArrivalTimeSolver:
@@ -618,31 +670,48 @@ class FastMarchingLearner:
 
     # -- validation ----------------------------------------------------------------------------
     def _check_mask(self, mask, name: str) -> np.ndarray:
+        if isinstance(mask, (str, bytes)) or mask is None:
+            raise TypeError(f"{name} must be a bool array of the grid's shape {self.grid.shape}, "
+                            f"got {type(mask).__name__}")
         mask = self.grid.check_shape(mask, name)
         if mask.dtype != bool:
+            if mask.dtype.kind not in "biuf":
+                raise ValueError(f"{name} must be boolean (or 0/1), got dtype {mask.dtype}")
             if not np.all(np.isin(mask, (0, 1))):
                 raise ValueError(f"{name} must be boolean (or 0/1), got values outside {{0, 1}}")
             mask = mask.astype(bool)
         return mask
 
-    def _check_paths(self, paths) -> list:
+    def _check_path_points(self, path, name: str) -> np.ndarray:
+        points = as_points(path, self.grid.ndim, name)
+        if len(points) == 0:
+            raise ValueError(f"{name} is empty")
+        return self.grid.check_inside(points, name)
+
+    def _check_paths(self, paths, kind: str = "demonstration") -> list:
         if isinstance(paths, np.ndarray) and paths.ndim == 2:
             raise ValueError("demonstrations must be a list of (n, d) arrays; wrap a single one in a list")
+        if isinstance(paths, (str, bytes)) or not hasattr(paths, "__iter__"):
+            raise TypeError(f"{kind}s must be a sequence of (n, {self.grid.ndim}) arrays, "
+                            f"got {type(paths).__name__}")
         checked = []
         for i, path in enumerate(paths):
-            name = f"demonstration {i}"
-            array = np.asarray(path, dtype=float)
+            name = f"{kind} {i}"
+            array = as_points(path, self.grid.ndim, name, allow_empty=True)
             if array.size == 0:
                 raise ValueError(f"{name} is empty")
-            array = as_points(array, self.grid.ndim, name)
             if len(array) < 2:
                 raise ValueError(f"{name} has a single point; a path needs at least two")
+            if np.all(array == array[0]):
+                raise ValueError(f"{name} does not move: all its {len(array)} points are {array[0].tolist()}")
             checked.append(self.grid.check_inside(array, name).copy())
         return checked
 
     def _check_times(self, times, paths) -> list:
         if times is None:
             return [None] * len(paths)
+        if isinstance(times, (str, bytes)) or not hasattr(times, "__len__"):
+            raise TypeError(f"times must be a sequence of (n_i,) arrays, got {type(times).__name__}")
         if len(times) != len(paths):
             raise ValueError(f"times has {len(times)} entries for {len(paths)} demonstrations")
         checked = []
@@ -650,7 +719,10 @@ class FastMarchingLearner:
             if t is None:
                 checked.append(None)
                 continue
-            t = np.asarray(t, dtype=float).reshape(-1)
+            try:
+                t = np.asarray(t, dtype=float).reshape(-1)
+            except (TypeError, ValueError) as error:
+                raise ValueError(f"times {i} must be an array of numbers ({error})") from None
             if t.shape != (len(path),):
                 raise ValueError(f"times {i} has {t.size} values for {len(path)} points")
             if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
@@ -659,7 +731,10 @@ class FastMarchingLearner:
         return checked
 
     def _check_free_point(self, point, name: str) -> np.ndarray:
-        point = np.asarray(point, dtype=float)
+        try:
+            point = np.asarray(point, dtype=float)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{name} must be a point of {self.grid.ndim} numbers ({error})") from None
         if point.shape != (self.grid.ndim,):
             raise ValueError(f"{name} must have shape ({self.grid.ndim},), got {point.shape}")
         point = self.grid.check_inside(point, name)[0]
@@ -667,6 +742,48 @@ class FastMarchingLearner:
         if self._speed[cell] <= 0:
             raise ValueError(f"{name} {point.tolist()} lies inside an obstacle (cell {list(cell)})")
         return point
+
+
+def _parse_params(params, version: int) -> tuple[Grid, FmlConfig]:
+    if not isinstance(params, dict) or not isinstance(params.get("grid"), dict):
+        raise ValueError("the parameters must be a JSON object with a 'grid' entry")
+    grid_values = params["grid"]
+    unknown = sorted(set(grid_values) - {"lower", "upper", "resolution"})
+    if unknown:
+        raise ValueError(f"unknown grid entries {unknown}")
+    grid = Grid(**grid_values)
+    if version == 1:
+        values = {key: value for key, value in params.items() if key != "grid"}
+    else:
+        values = params.get("config")
+    return grid, FmlConfig.from_dict(values)
+
+
+def _path(file) -> str:
+    try:
+        return os.fsdecode(os.fspath(file))
+    except TypeError:
+        raise TypeError(f"file must be a path (str, bytes or os.PathLike), got {type(file).__name__}") from None
+
+
+def _flag(value, name: str) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)) and int(value) in (0, 1):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {type(value).__name__} {value!r}")
+
+
+def _positive(value, name: str) -> float:
+    if isinstance(value, (bool, str, bytes)) or not np.isscalar(value) and not isinstance(value, np.ndarray):
+        raise TypeError(f"{name} must be a positive number, got {type(value).__name__} {value!r}")
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a positive number, got {type(value).__name__} {value!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be positive and finite, got {value}")
+    return value
 
 
 def _depth(tube: np.ndarray) -> np.ndarray:
