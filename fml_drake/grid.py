@@ -86,7 +86,7 @@ class Grid:
             raise ValueError(f"upper {upper.tolist()} must exceed lower {lower.tolist()} on every axis")
         with np.errstate(over="ignore"):
             exact = np.maximum(np.round((upper - lower) / resolution), 1.0)
-        cells = float(np.prod(exact)) if np.all(np.isfinite(exact)) else np.inf
+            cells = float(np.prod(exact)) if np.all(np.isfinite(exact)) else np.inf
         if not cells <= MAX_GRID_CELLS:
             raise ValueError(
                 f"a grid of cells {resolution:g} wide over {(upper - lower).tolist()} would have {cells:.3g} cells; "

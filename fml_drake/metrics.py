@@ -51,6 +51,7 @@ suite checks them against ``similaritymeasures`` on small inputs.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numba
@@ -75,6 +76,14 @@ __all__ = [
     "reproduction_metrics",
     "METRIC_NAMES",
 ]
+
+MAX_POINTS = 10_000_000
+"""Most points a resampling or a velocity clock may produce (a cap on memory)."""
+
+# Coordinates beyond 2**±500 are rescaled by a power of two (exact) before squares or
+# cross products are formed, so that they neither overflow nor underflow; inputs in
+# between are used as they are, bit for bit.
+_SAFE_EXPONENT = 500
 
 
 @dataclass(frozen=True)
@@ -112,12 +121,41 @@ def _as_points(points, name: str, min_points: int = 1) -> np.ndarray:
     return array
 
 
+def _count(value, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not float(value).is_integer():
+        raise ValueError(f"{name} must be a whole number, got {value!r}")
+    value = int(value)
+    if not minimum <= value <= MAX_POINTS:
+        raise ValueError(f"{name} must lie in [{minimum}, {MAX_POINTS:,}], got {value}")
+    return value
+
+
+def _power_of_two_scale(*arrays) -> float:
+    """A power of two ``s`` such that ``arrays * s`` have magnitudes near 1, or 1.0 when
+    the largest magnitude is already within 2**±_SAFE_EXPONENT (then nothing changes)."""
+    largest = max((float(np.max(np.abs(a))) if np.size(a) else 0.0) for a in arrays)
+    if largest == 0.0:
+        return 1.0
+    exponent = int(np.frexp(largest)[1])
+    if -_SAFE_EXPONENT <= exponent <= _SAFE_EXPONENT:
+        return 1.0
+    return float(np.ldexp(1.0, -exponent))
+
+
+def _finite_result(value: float, what: str) -> float:
+    if not np.isfinite(value):
+        raise ValueError(f"{what} is too large for float64 (the coordinates are too far apart)")
+    return value
+
+
 # -- geometry of polylines -----------------------------------------------------
 def arc_length(points) -> np.ndarray:
     """Cumulative arc length at each vertex of a polyline, shape (n,), from 0."""
     points = _as_points(points, "points")
-    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    return np.concatenate([[0.0], np.cumsum(steps)])
+    scale = _power_of_two_scale(points)
+    steps = np.linalg.norm(np.diff(points * scale if scale != 1.0 else points, axis=0), axis=1)
+    with np.errstate(over="ignore"):
+        return np.concatenate([[0.0], np.cumsum(steps)]) / scale
 
 
 def path_length(points) -> float:
@@ -138,9 +176,10 @@ def resample_by_arc_length(points, n_points: int) -> np.ndarray:
         point repeated.
     """
     points = _as_points(points, "points")
-    if n_points < 2:
-        raise ValueError(f"n_points must be at least 2, got {n_points}")
-    s = arc_length(points)
+    n_points = _count(n_points, "n_points", 2)
+    scale = _power_of_two_scale(points)
+    # arc length in units where the coordinates are near 1 when they are huge or tiny
+    s = arc_length(points * scale) if scale != 1.0 else arc_length(points)
     if s[-1] <= 0:
         return np.repeat(points[:1], n_points, axis=0)
     # Repeated vertices give flat stretches of s; drop them so that s is
@@ -211,6 +250,15 @@ def quadrilateral_areas(a, b, c, d) -> np.ndarray:
         array, shape (k,), world units².
     """
     a, b, c, d = (np.asarray(v, dtype=float) for v in (a, b, c, d))
+    if a.ndim != 2 or a.shape[1] != 2 or not (a.shape == b.shape == c.shape == d.shape):
+        raise ValueError(f"quadrilateral vertices must be four (k, 2) arrays of one shape, got "
+                         f"{a.shape}, {b.shape}, {c.shape}, {d.shape}")
+    scale = _power_of_two_scale(a, b, c, d)
+    if scale != 1.0:
+        # two divisions: scale**2 may underflow where scale does not; an area beyond
+        # float64 becomes inf here and is refused by the caller
+        with np.errstate(over="ignore"):
+            return quadrilateral_areas(a * scale, b * scale, c * scale, d * scale) / scale / scale
     shoelace = 0.5 * np.abs(_cross(a, b) + _cross(b, c) + _cross(c, d) + _cross(d, a))
     area = shoelace.copy()
     # a-b crossing c-d: the lobes are (a, X, d) and (X, b, c).
@@ -245,7 +293,8 @@ def swept_error_area(demonstration, paired_reproduction) -> float:
         raise ValueError(
             f"SEA needs two (n, 2) arrays of one shape, got {demo.shape} and {repro.shape}"
         )
-    return float(np.sum(quadrilateral_areas(demo[:-1], demo[1:], repro[1:], repro[:-1])))
+    area = float(np.sum(quadrilateral_areas(demo[:-1], demo[1:], repro[1:], repro[:-1])))
+    return _finite_result(area, "the swept error area")
 
 
 def sea(demonstration, reproduction) -> float:
@@ -299,7 +348,13 @@ def uniform_clock_velocities(path: TimedPath, step: float, end_time: float) -> n
     """
     if not (np.isfinite(step) and step > 0):
         raise ValueError(f"clock step must be positive, got {step}")
-    n_steps = max(int(np.ceil(end_time / step - 1e-9)), 1)
+    steps = np.ceil(end_time / step - 1e-9)
+    if not steps <= MAX_POINTS:
+        raise ValueError(
+            f"a clock of step {step:g} s to {end_time:g} s would have {steps:.3g} samples; at most "
+            f"{MAX_POINTS:,} are allowed (the two durations are too far apart)"
+        )
+    n_steps = max(int(steps), 1)
     clock = np.arange(n_steps + 1) * step
     return np.diff(_positions_at(path, clock), axis=0) / step
 
@@ -330,6 +385,8 @@ def vrmse_field(demonstration: TimedPath, field_velocities) -> float:
         world units/s.
     """
     field_velocities = _as_points(field_velocities, "field_velocities")
+    if demonstration.times.size < 2 or np.any(np.diff(demonstration.times) <= 0):
+        raise ValueError("the demonstration needs at least two samples at increasing times for its velocity")
     if field_velocities.shape != demonstration.positions.shape:
         raise ValueError(
             f"field_velocities must have the demonstration's shape {demonstration.positions.shape}, "
@@ -406,12 +463,20 @@ def dtw_distance(a, b) -> float:
     (0, 0) to (n-1, m-1), world units.
     """
     a, b = _pair(a, b, "a", "b")
+    scale = _power_of_two_scale(a, b)
+    if scale != 1.0:
+        with np.errstate(over="ignore"):
+            return _finite_result(float(_dtw_kernel(a * scale, b * scale)) / scale, "the DTW cost")
     return float(_dtw_kernel(a, b))
 
 
 def frechet_distance(a, b) -> float:
     """Discrete Fréchet distance between point sequences a (n, d) and b (m, d), world units."""
     a, b = _pair(a, b, "a", "b")
+    scale = _power_of_two_scale(a, b)
+    if scale != 1.0:
+        with np.errstate(over="ignore"):
+            return _finite_result(float(_frechet_kernel(a * scale, b * scale)) / scale, "the Fréchet distance")
     return float(_frechet_kernel(a, b))
 
 

@@ -334,6 +334,27 @@ def _axis_min(time, state, flat, c, n_axis, stride):
     return best
 
 
+# Where T is this many times the cell's step h / F or more, the quadratic in T itself
+# loses the step to cancellation (its discriminant is a difference of T^2-sized terms):
+# the update is then solved for T - a0, which keeps full precision. Below it, the
+# classic form, whose results the tests and benchmarks were measured with.
+_RELATIVE_FORM_ABOVE = 1e6
+
+
+@njit(cache=True)
+def _solve_relative(a0, a1, a2, rhs):
+    """The upwind update solved for ``delta = T - a0`` (a0 <= a1 <= a2, a0 + rhs > a1)."""
+    b1 = a1 - a0
+    # two upwind values: 2 delta^2 - 2 b1 delta + b1^2 - rhs^2 = 0
+    delta = 0.5 * (b1 + math.sqrt(2.0 * rhs * rhs - b1 * b1))
+    if a2 == np.inf or a0 + delta <= a2:
+        return a0 + delta
+    b2 = a2 - a0
+    total = b1 + b2
+    disc = total * total - 3.0 * (b1 * b1 + b2 * b2 - rhs * rhs)
+    return a0 + (total + math.sqrt(disc)) / 3.0
+
+
 @njit(cache=True)
 def _solve_update(speed, shape3, h, time, state, flat, i, j, k):
     """First-order upwind update of cell ``flat`` at (i, j, k) from its known neighbours (Eq. 2)."""
@@ -358,6 +379,8 @@ def _solve_update(speed, shape3, h, time, state, flat, i, j, k):
     t = a0 + rhs
     if t <= a1:
         return t
+    if a0 > _RELATIVE_FORM_ABOVE * rhs:
+        return _solve_relative(a0, a1, a2, rhs)
     # two upwind values: 2 t^2 - 2 (a0 + a1) t + a0^2 + a1^2 - rhs^2 = 0
     sum1 = a0 + a1
     sum2 = a0 * a0 + a1 * a1
