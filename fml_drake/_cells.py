@@ -82,10 +82,19 @@ def segment_clear(a, b, blocked, shape3):
     more boundaries crossed at once, within :data:`SEGMENT_TOLERANCE`), every cell touching
     that point is checked; where it runs inside a face between two cells, both are. So
     every cell whose interior the segment meets is checked, and a segment that only
-    grazes an obstacle's edge or corner counts as blocked. Points outside the grid are
-    clamped to its border cells.
+    grazes an obstacle's edge or corner counts as blocked. A segment of zero length is
+    its point, in the cell holding it. Points outside the grid are clamped to its border
+    cells.
     """
     cell = np.zeros(3, dtype=np.int64)
+    point = True
+    for axis in range(3):
+        if shape3[axis] > 1 and a[axis] != b[axis]:
+            point = False
+    if point:
+        for axis in range(3):
+            cell[axis] = min(max(int(math.floor(a[axis])), 0), shape3[axis] - 1) if shape3[axis] > 1 else 0
+        return not blocked[flat(cell[0], cell[1], cell[2], shape3)]
     end = np.zeros(3, dtype=np.int64)
     step = np.zeros(3, dtype=np.int64)
     t_max = np.full(3, np.inf)
