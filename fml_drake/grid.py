@@ -27,8 +27,8 @@ def as_points(points, ndim: int, name: str = "points", allow_empty: bool = False
 
     An empty input is refused unless ``allow_empty`` (then it gives shape ``(0, ndim)``).
     """
-    if isinstance(points, (str, bytes)):
-        raise ValueError(f"{name} must be an array of numbers, got {type(points).__name__} {points!r}")
+    if isinstance(points, (str, bytes)) or np.iscomplexobj(points):
+        raise ValueError(f"{name} must be an array of real numbers, got {type(points).__name__} {points!r}")
     try:
         array = np.asarray(points, dtype=float)
     except (TypeError, ValueError) as error:
@@ -66,6 +66,8 @@ class Grid:
 
     def __init__(self, lower, upper, resolution: float):
         try:
+            if np.iscomplexobj(lower) or np.iscomplexobj(upper):
+                raise TypeError("complex values")
             lower = np.asarray(lower, dtype=float).reshape(-1)
             upper = np.asarray(upper, dtype=float).reshape(-1)
         except (TypeError, ValueError) as error:
@@ -74,7 +76,7 @@ class Grid:
             raise ValueError(f"lower {lower.shape} and upper {upper.shape} must be vectors of one length")
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
             raise ValueError("grid bounds contain NaN or infinite values")
-        if isinstance(resolution, (str, bytes, bool)) or not np.isscalar(resolution):
+        if isinstance(resolution, (str, bytes, bool, complex)) or not np.isscalar(resolution) or np.iscomplexobj(resolution):
             raise ValueError(f"resolution must be a positive number, got {resolution!r}")
         try:
             resolution = float(resolution)

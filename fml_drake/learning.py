@@ -720,6 +720,8 @@ class FastMarchingLearner:
                 checked.append(None)
                 continue
             try:
+                if isinstance(t, (str, bytes)) or np.iscomplexobj(t):
+                    raise TypeError(f"got {type(t).__name__}")
                 t = np.asarray(t, dtype=float).reshape(-1)
             except (TypeError, ValueError) as error:
                 raise ValueError(f"times {i} must be an array of numbers ({error})") from None
@@ -732,9 +734,11 @@ class FastMarchingLearner:
 
     def _check_free_point(self, point, name: str) -> np.ndarray:
         try:
+            if isinstance(point, (str, bytes)) or np.iscomplexobj(point):
+                raise TypeError(f"got {type(point).__name__}")
             point = np.asarray(point, dtype=float)
         except (TypeError, ValueError) as error:
-            raise ValueError(f"{name} must be a point of {self.grid.ndim} numbers ({error})") from None
+            raise ValueError(f"{name} must be a point of {self.grid.ndim} real numbers ({error})") from None
         if point.shape != (self.grid.ndim,):
             raise ValueError(f"{name} must have shape ({self.grid.ndim},), got {point.shape}")
         point = self.grid.check_inside(point, name)[0]

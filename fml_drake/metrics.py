@@ -113,7 +113,12 @@ class TimedPath:
 
 
 def _as_points(points, name: str, min_points: int = 1) -> np.ndarray:
-    array = np.asarray(points, dtype=float)
+    if isinstance(points, (str, bytes)) or np.iscomplexobj(points):
+        raise ValueError(f"{name} must be an array of real numbers, got {type(points).__name__}")
+    try:
+        array = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be an array of real numbers ({error})") from None
     if array.ndim != 2 or array.shape[0] < min_points:
         raise ValueError(f"{name} must have shape (n >= {min_points}, d), got {array.shape}")
     if not np.all(np.isfinite(array)):

@@ -271,6 +271,12 @@ def _descend(m, start, goal, step, max_steps):
     candidate = np.empty(3)
     fallback_target = np.empty(3)
     in_fallback = False
+    # The fallback descends from cell to cell until it is below the lowest T of the cells
+    # the path has been in (``floor``), so gradient steps that climb (allowed: they lower
+    # the interpolated T, which may leave out a blocked corner) cannot make it cycle.
+    lowest = final_time(m, _flat(c0[0], c0[1], c0[2], shape3))
+    floor = lowest
+    chain = False
     t_here = interpolate_final(m, p)
     for _ in range(max_steps):
         to_goal = 0.0
@@ -294,8 +300,9 @@ def _descend(m, start, goal, step, max_steps):
                 candidate[a] = p[a] + step * (goal[a] - p[a]) / to_goal
             moved = True
             in_fallback = False
+            chain = False
         if not moved and not in_fallback:
-            if _gradient(m, p, grad):
+            if not chain and _gradient(m, p, grad):
                 norm = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
                 if norm > 0.0 and norm < np.inf:
                     for a in range(3):
@@ -334,6 +341,8 @@ def _descend(m, start, goal, step, max_steps):
                     fallback_target[a] = float(c[a])
                 if best_axis >= 0:
                     fallback_target[best_axis] += best_dir
+                if not chain:
+                    floor = lowest
                 in_fallback = True
         if not moved and in_fallback:
             dist = 0.0
@@ -344,6 +353,10 @@ def _descend(m, start, goal, step, max_steps):
                 for a in range(3):
                     candidate[a] = fallback_target[a]
                 in_fallback = False
+                # on, cell by cell, until below every cell the path has been in
+                ct = _cell(candidate, shape3)
+                flat = _flat(ct[0], ct[1], ct[2], shape3)
+                chain = final_time(m, flat) >= floor and not m.seeded[flat]
             else:
                 for a in range(3):
                     candidate[a] = p[a] + step * (fallback_target[a] - p[a]) / dist
@@ -355,4 +368,8 @@ def _descend(m, start, goal, step, max_steps):
             p[a] = min(max(candidate[a], -0.5), shape3[a] - 0.5) if shape3[a] > 1 else 0.0
         out, count = _append(out, count, p)
         t_here = interpolate_final(m, p)
+        cp = _cell(p, shape3)
+        t_cell = final_time(m, _flat(cp[0], cp[1], cp[2], shape3))
+        if t_cell < lowest:
+            lowest = t_cell
     return out, count, _TOO_LONG

@@ -9,14 +9,15 @@ Distances and times are in world units (``resolution`` is the cell edge ``h``).
   by default, scikit-fmm (first or second order) as the reference.
 
 :class:`ArrivalTimeSolver` is a first-order fast marching method (the upwind update
-of Eq. 2 of the paper) compiled with numba. It can stop as soon as a target cell is
-known, guiding the wave towards that target with an A*-like priority
-``T(x) + |x - target| / (sqrt(d) F_max)``. That heuristic never exceeds the true
-remaining time *and* never grows faster than the first-order update can
-(the update adds at least ``h / (sqrt(d) F)`` per cell), so a cell is accepted with
-exactly the value plain fast marching gives it; it only skips cells that cannot
-matter for the target. The march is resumable: a second target (a new start to
-the same goal) continues from where the first stopped.
+of Eq. 2 of the paper) compiled with numba. It can stop as soon as given cells are
+known, and resume later: in plain arrival-time order every accepted cell holds exactly
+the value a full march gives it, so a reader of final values
+(:func:`final_time`) never depends on how far earlier queries pushed the wave. A march
+may also be guided towards a target with an A*-like priority
+``T(x) + |x - target| / (sqrt(d) F_max)``; that visits fewer cells, but its accepted
+values can differ from a full march's (a first-order update depends on which neighbours
+are known when a cell is accepted, and the guided order accepts some cells before a
+neighbour that would have lowered them), so the learner marches in plain order.
 """
 
 from __future__ import annotations
@@ -176,9 +177,10 @@ class ArrivalTimeSolver:
         known: bool array, cells whose T is final.
         seeded: bool array, the block cells started from the seed.
 
-    Whatever the earlier targets, a known cell holds the value a full march gives it;
-    :meth:`final_time` (and the compiled :func:`final_time`) march on until a cell is
-    known, so a reader of final values never depends on how far the wave went before.
+    Marched in plain order (no ``target_index``), a known cell holds the value a full
+    march gives it, however far earlier calls went; :meth:`final_time` (and the compiled
+    :func:`final_time`) march on until a cell is known, so a reader of final values never
+    depends on how far the wave went before.
     """
 
     def __init__(self, speed: np.ndarray, resolution: float, seed_index):
@@ -260,8 +262,9 @@ class ArrivalTimeSolver:
         """Advance the wave.
 
         Args:
-            target_index: continuous index the wave is guided towards (A* priority);
-                None marches in plain arrival-time order.
+            target_index: continuous index the wave is guided towards (A* priority;
+                the values then accepted can differ from a full march's, see the module
+                docstring); None marches in plain arrival-time order.
             until_cells: integer cell indices (m, d) that must become known before the
                 march stops; None marches until the heap is empty.
 

@@ -189,7 +189,7 @@ def learner_state(learner: FastMarchingLearner) -> tuple:
         [p.copy() for p in experience.paths],
         list(experience.auto_learned),
         [None if t is None else t.copy() for t in experience.times],
-        learner.config,
+        getattr(learner, "config", None),
     )
 
 

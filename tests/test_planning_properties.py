@@ -101,6 +101,21 @@ def test_direction_aware_descent_does_not_get_stuck_beside_obstacles(radius):
     _assert_clean(dut.plan(start, goal, auto_learn=False).path, start, goal, grid, obstacles)
 
 
+def test_the_isotropic_descent_does_not_cycle_beside_an_obstacle_corner():
+    # a gradient step into the corner beside obstacle (1, 4) lowered the interpolated T
+    # (the blocked corner left out) but climbed to a higher cell; the fallback went back,
+    # and the two alternated until the step cap (found by benchmarks/fuzz_core.py)
+    grid, obstacles, demos, options = _scene(
+        (-1.88, -1.83), (6.12, 7.17), 1.0,
+        [[0, 0], [0, 8], [1, 4], [2, 0], [3, 0], [3, 2], [3, 7], [4, 6], [5, 0], [5, 1], [5, 2], [5, 3], [5, 4],
+         [5, 5], [5, 6], [5, 7], [5, 8], [6, 1], [7, 3]],
+        [[[-1.7733005185538424, 3.822535722089208], [5.458956057759615, 0.41999999999999993]]],
+        dict(sat=0.1, aoi=1.0))
+    dut = FastMarchingLearner(grid, obstacles=obstacles, **options).learn(demos)
+    start, goal = np.array([2.750821966882496, 1.92]), np.array([-0.4748407445565819, 3.7447429287191776])
+    _assert_clean(dut.plan(start, goal, auto_learn=False).path, start, goal, grid, obstacles)
+
+
 # -- regressions: history independence ------------------------------------------------------
 def test_a_plan_does_not_depend_on_the_queries_before_it_nor_on_save_and_load(tmp_path):
     grid = Grid((0, 0), (5, 5), 1.0)
