@@ -100,11 +100,12 @@ def case_2d(repeats: int) -> dict:
                 lambda: skfmm.travel_time(phi, speed, dx=grid.resolution, order=1), repeats)
     except ImportError:
         pass
-    T = anisotropic.riemannian_travel_time(metric, grid, goal)
+    T = anisotropic.riemannian_travel_time(metric, grid, goal, stencil_radius=2)  # the figures' stencil
     rng = np.random.default_rng(0)
     starts = np.vstack([demonstration[0], rng.uniform(5, 145, size=(6, 2))])
     _record(out, "7 geodesics, step 0.1 h (one GeodesicTracer)",
-            lambda: [tracer.path(p) for tracer in [anisotropic.GeodesicTracer(T, metric, grid, goal)] for p in starts],
+            lambda: [tracer.path(p) for tracer in [anisotropic.GeodesicTracer(T, metric, grid, goal, stencil_radius=2)]
+                     for p in starts],
             repeats)
     out["peak RSS [MiB]"] = _peak_rss_mib()
     return out

@@ -4,7 +4,7 @@ names the problem, and no change to the learner."""
 import numpy as np
 import pytest
 
-from fml_drake import FastMarchingLearner, FmlConfig, Grid, metrics
+from fml_drake import FastMarchingLearner, Grid, metrics
 from fml_drake.metrics import TimedPath
 from planning_properties import learner_state, same_state
 
@@ -56,6 +56,8 @@ def test_the_constructor_refuses_what_it_cannot_serve(options, error, match):
 
 
 def test_the_3d_stencil_and_the_configuration_object_are_checked_at_construction():
+    from fml_drake import FmlConfig
+
     grid = Grid((0, 0, 0), (1, 1, 1), 0.1)
     with pytest.raises(ValueError, match="in 3-D the stencil is the 26 neighbours"):
         FastMarchingLearner(grid, anisotropy=4, stencil_radius=2)

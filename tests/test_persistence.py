@@ -90,12 +90,13 @@ import struct
 import threading
 from pathlib import Path
 
-from fml_drake import FmlConfig
 
 DATA = Path(__file__).parent / "data"
 
 
 def test_save_then_load_round_trips_every_configuration_field(tmp_path):
+    from fml_drake import FmlConfig
+
     grid = Grid((0, 0), (0.4, 0.3), 0.01)
     config = FmlConfig(sat=0.15, aoi=3.0, kappa_threshold=0.55, auto_learning=False, obstacle_aoi=2.5, step=0.3,
                        depth_scale="max", anisotropy=4.0, tangent_neighbours=5, stencil_radius=2)
@@ -113,6 +114,8 @@ def test_save_then_load_round_trips_every_configuration_field(tmp_path):
 
 
 def test_a_file_of_format_version_1_still_loads():
+    from fml_drake import FmlConfig
+
     # written by the code at commit 7f75c11 (tests/data/write_experience_v1.py)
     dut = FastMarchingLearner.load(DATA / "experience_v1.npz")
     assert dut.config == FmlConfig(sat=0.2, aoi=2.0, kappa_threshold=0.7, auto_learning=True, obstacle_aoi=2.0,

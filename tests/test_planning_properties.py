@@ -83,7 +83,8 @@ def test_direction_aware_steps_do_not_clip_an_obstacle_between_samples(radius):
         dict(sat=0.5, aoi=0.0))
     dut = FastMarchingLearner(grid, obstacles=obstacles, anisotropy=6.0, stencil_radius=radius, **options)
     dut.learn(demos)
-    start, goal = np.array([4.232318822825163, 5.0913827541640995]), np.array([4.2, 2.9891288844629464])
+    # the path passes the corner of obstacle (2, 1); its samples every h/8 all missed the cell
+    start, goal = np.array([1.5764849694589331, 4.2]), np.array([2.248732891520543, 2.1278293331270373])
     _assert_clean(dut.plan(start, goal, auto_learn=False).path, start, goal, grid, obstacles)
 
 
