@@ -85,6 +85,9 @@ DEFAULT_STENCIL_RADIUS = 1
 """The stencil of every function here and of the learner unless told otherwise: the 8
 neighbours in 2-D, 26 in 3-D (see the module docstring for when 2 or 3 is better)."""
 
+# elements of the per-chunk (cells, k, d) arrays of tangent_field
+_TANGENT_CHUNK_ELEMENTS = 1 << 22
+
 # steps a geodesic descent may take per cell of the grid and cell of step length: a cap
 # on its time and memory whatever T says
 _STEPS_PER_CELL = 3.0
@@ -165,17 +168,22 @@ def tangent_field(
         raise ValueError("the demonstrations have no moving samples to take a direction from")
     k = min(k, len(positions))
     cells = np.argwhere(region_mask)
-    centres = grid.lower + (cells + 0.5) * grid.resolution
-    _, nearest = cKDTree(positions).query(centres, k=k)
-    nearest = nearest.reshape(len(cells), k)
-    samples = directions[nearest]  # (n_cells, k, d), nearest first
-    sign = np.where(np.einsum("nkd,nd->nk", samples, samples[:, 0]) < 0.0, -1.0, 1.0)
-    mean = np.einsum("nk,nkd->nd", sign, samples)
-    length = np.linalg.norm(mean, axis=1)
-    degenerate = length < 1e-9 * k
-    mean[degenerate] = samples[degenerate, 0]
-    length[degenerate] = 1.0
-    tangents[tuple(cells.T)] = mean / length[:, None]
+    tree = cKDTree(positions)
+    # cells in chunks, so the (cells, k, d) arrays stay bounded whatever the tube's size
+    chunk = max(1, _TANGENT_CHUNK_ELEMENTS // (k * d))
+    for first in range(0, len(cells), chunk):
+        part = cells[first:first + chunk]
+        centres = grid.lower + (part + 0.5) * grid.resolution
+        _, nearest = tree.query(centres, k=k)
+        nearest = nearest.reshape(len(part), k)
+        samples = directions[nearest]  # (n_cells, k, d), nearest first
+        sign = np.where(np.einsum("nkd,nd->nk", samples, samples[:, 0]) < 0.0, -1.0, 1.0)
+        mean = np.einsum("nk,nkd->nd", sign, samples)
+        length = np.linalg.norm(mean, axis=1)
+        degenerate = length < 1e-9 * k
+        mean[degenerate] = samples[degenerate, 0]
+        length[degenerate] = 1.0
+        tangents[tuple(part.T)] = mean / length[:, None]
     return tangents
 
 
