@@ -56,102 +56,112 @@ def block_corner(p, shape3, corner, idx):
 SEGMENT_TOLERANCE = 1e-9
 
 
-@njit(cache=True)
-def _any_blocked(cell, face_axes, blocked, shape3):
-    """Whether ``cell``, or a cell below it along any of the ``face_axes`` (a bit mask), is blocked."""
+@njit(cache=True, inline="always")
+def _any_blocked(i, j, k, face_axes, blocked, shape3):
+    """Whether cell (i, j, k), or a cell below it along any of the ``face_axes`` (a bit mask), is blocked."""
+    if face_axes == 0:
+        return blocked[flat(i, j, k, shape3)]
     for combo in range(8):
         if combo & ~face_axes:
             continue
-        i = cell[0] - (combo & 1)
-        j = cell[1] - ((combo >> 1) & 1)
-        k = cell[2] - ((combo >> 2) & 1)
-        if blocked[flat(i, j, k, shape3)]:
+        if blocked[flat(i - (combo & 1), j - ((combo >> 1) & 1), k - ((combo >> 2) & 1), shape3)]:
             return True
     return False
 
 
 @njit(cache=True)
-def segment_clear(a, b, blocked, shape3):
+def segment_clear(a, b, blocked, shape3, shift=0.0):
     """Whether the segment from ``a`` to ``b`` keeps out of blocked cells, conservatively.
 
-    ``a`` and ``b`` are (3,) points in *edge coordinates*: cell ``i`` spans ``[i, i + 1)``
-    on each axis (a continuous index plus 0.5; unused axes have length 1 in ``shape3``).
-    ``blocked`` is a flat bool array of the padded grid. The walk is Amanatides-Woo from
-    the cell holding ``a`` (``floor``, as :func:`fml_drake.grid.Grid.cell_of`) to the cell
+    ``a + shift`` and ``b + shift`` are (3,) points in *edge coordinates*: cell ``i`` spans
+    ``[i, i + 1)`` on each axis (``shift=0.5`` takes continuous indices, whose cell
+    centres are whole numbers; unused axes have length 1 in ``shape3`` and equal
+    coordinates at both ends). ``blocked`` is
+    a flat bool array of the padded grid. The walk is Amanatides-Woo from the cell
+    holding ``a`` (``floor``, as :func:`fml_drake.grid.Grid.cell_of`) to the cell
     holding ``b``. Where the segment passes through an edge or a corner of cells (two or
     more boundaries crossed at once, within :data:`SEGMENT_TOLERANCE`), every cell touching
     that point is checked; where it runs inside a face between two cells, both are. So
     every cell whose interior the segment meets is checked, and a segment that only
-    grazes an obstacle's edge or corner counts as blocked. A segment of zero length is
-    its point, in the cell holding it. Points outside the grid are clamped to its border
-    cells.
+    grazes an obstacle's edge or corner counts as blocked. A segment shorter than the
+    tolerance is a point, in the cells holding its ends. Points outside the grid are
+    clamped to its border cells.
     """
-    cell = np.zeros(3, dtype=np.int64)
-    point = True
-    for axis in range(3):
-        if shape3[axis] > 1 and a[axis] != b[axis]:
-            point = False
-    if point:
-        for axis in range(3):
-            cell[axis] = min(max(int(math.floor(a[axis])), 0), shape3[axis] - 1) if shape3[axis] > 1 else 0
-        return not blocked[flat(cell[0], cell[1], cell[2], shape3)]
-    end = np.zeros(3, dtype=np.int64)
-    step = np.zeros(3, dtype=np.int64)
-    t_max = np.full(3, np.inf)
-    t_delta = np.full(3, np.inf)
-    face_axes = 0
-    for axis in range(3):
-        n = shape3[axis]
-        if n == 1:
-            continue
-        pa = a[axis]
-        pb = b[axis]
-        cell[axis] = min(max(int(math.floor(pa)), 0), n - 1)
-        end[axis] = min(max(int(math.floor(pb)), 0), n - 1)
-        plane = math.floor(pa + 0.5)
-        if (abs(pa - plane) <= SEGMENT_TOLERANCE and abs(pb - plane) <= SEGMENT_TOLERANCE
-                and 0 < plane < n):
-            # the segment lies in the face between cells plane - 1 and plane
-            cell[axis] = int(plane)
-            end[axis] = int(plane)
-            face_axes |= 1 << axis
-            continue
-        delta = pb - pa
-        if delta > 0.0:
-            step[axis] = 1
-            t_delta[axis] = 1.0 / delta
-            t_max[axis] = (cell[axis] + 1 - pa) * t_delta[axis]
-        elif delta < 0.0:
-            step[axis] = -1
-            t_delta[axis] = -1.0 / delta
-            t_max[axis] = (pa - cell[axis]) * t_delta[axis]
-    if _any_blocked(cell, face_axes, blocked, shape3):
+    # per axis, as scalars (no arrays: this runs at every step of every path): the
+    # current cell, b's cell, the step, t of the next boundary, t between boundaries,
+    # whether the segment lies in a face between two cells
+    # (unused axes hold equal coordinates at both ends)
+    if max(abs(b[0] - a[0]), abs(b[1] - a[1]), abs(b[2] - a[2])) <= SEGMENT_TOLERANCE:
+        # a point (or a step too short to run along a face) is in the cells holding its ends
+        return not (blocked[flat(_floor_cell(a[0] + shift, shape3[0]), _floor_cell(a[1] + shift, shape3[1]),
+                                 _floor_cell(a[2] + shift, shape3[2]), shape3)]
+                    or blocked[flat(_floor_cell(b[0] + shift, shape3[0]), _floor_cell(b[1] + shift, shape3[1]),
+                                    _floor_cell(b[2] + shift, shape3[2]), shape3)])
+    c0, e0, s0, m0, d0, f0 = _axis_start(a[0] + shift, b[0] + shift, shape3[0])
+    c1, e1, s1, m1, d1, f1 = _axis_start(a[1] + shift, b[1] + shift, shape3[1])
+    c2, e2, s2, m2, d2, f2 = _axis_start(a[2] + shift, b[2] + shift, shape3[2])
+    face_axes = (1 if f0 else 0) | (2 if f1 else 0) | (4 if f2 else 0)
+    if _any_blocked(c0, c1, c2, face_axes, blocked, shape3):
         return False
-    corner = np.zeros(3, dtype=np.int64)
     while True:
         # the next boundary crossed, among the axes that have not reached b's cell
         first = np.inf
-        for axis in range(3):
-            if cell[axis] != end[axis] and t_max[axis] < first:
-                first = t_max[axis]
+        if c0 != e0 and m0 < first:
+            first = m0
+        if c1 != e1 and m1 < first:
+            first = m1
+        if c2 != e2 and m2 < first:
+            first = m2
         if first == np.inf:
             return True
-        crossing = 0
-        for axis in range(3):
-            if cell[axis] != end[axis] and t_max[axis] <= first + SEGMENT_TOLERANCE:
-                crossing |= 1 << axis
+        limit = first + SEGMENT_TOLERANCE
+        crossing = ((1 if c0 != e0 and m0 <= limit else 0) | (2 if c1 != e1 and m1 <= limit else 0)
+                    | (4 if c2 != e2 and m2 <= limit else 0))
         if crossing & (crossing - 1):
             # through an edge or a corner: the cells stepped along only some of the axes
             for subset in range(1, crossing):
                 if subset & ~crossing:
                     continue
-                for axis in range(3):
-                    corner[axis] = cell[axis] + (step[axis] if (subset >> axis) & 1 else 0)
-                if _any_blocked(corner, face_axes, blocked, shape3):
+                i = c0 + (s0 if subset & 1 else 0)
+                j = c1 + (s1 if subset & 2 else 0)
+                k = c2 + (s2 if subset & 4 else 0)
+                if _any_blocked(i, j, k, face_axes, blocked, shape3):
                     return False
-        for axis in range(3):
-            if (crossing >> axis) & 1:
-                cell[axis] += step[axis]
-                t_max[axis] += t_delta[axis]
-        if _any_blocked(cell, face_axes, blocked, shape3):
+        if crossing & 1:
+            c0 += s0
+            m0 += d0
+        if crossing & 2:
+            c1 += s1
+            m1 += d1
+        if crossing & 4:
+            c2 += s2
+            m2 += d2
+        if _any_blocked(c0, c1, c2, face_axes, blocked, shape3):
             return False
+
+
+@njit(cache=True, inline="always")
+def _floor_cell(x, n):
+    return min(max(int(math.floor(x)), 0), n - 1) if n > 1 else 0
+
+
+@njit(cache=True, inline="always")
+def _axis_start(pa, pb, n):
+    """One axis of the walk from pa to pb (edge coordinates) on an axis of n cells:
+    (cell, end cell, step, t of the next boundary, t between boundaries, in a face)."""
+    if n == 1:
+        return 0, 0, 0, np.inf, np.inf, False
+    cell = _floor_cell(pa, n)
+    end = _floor_cell(pb, n)
+    plane = math.floor(pa + 0.5)
+    if abs(pa - plane) <= SEGMENT_TOLERANCE and abs(pb - plane) <= SEGMENT_TOLERANCE and 0 < plane < n:
+        # the segment lies in the face between cells plane - 1 and plane
+        return int(plane), int(plane), 0, np.inf, np.inf, True
+    delta = pb - pa
+    if delta == 0.0:
+        return cell, end, 0, np.inf, np.inf, False
+    if delta > 0.0:
+        t_delta = 1.0 / delta
+        return cell, end, 1, (cell + 1 - pa) * t_delta, t_delta, False
+    t_delta = -1.0 / delta
+    return cell, end, -1, (pa - cell) * t_delta, t_delta, False

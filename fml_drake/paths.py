@@ -11,9 +11,10 @@ stays inside the two free cells), and a cell started from the seed sees the goal
 its centre, so the descent cannot stall. It stops on the goal exactly, and raises
 :class:`NoPathError` rather than returning a truncated path.
 
-The descent reads T only through :func:`fml_drake.waves.final_time`, which resumes the
-early-stopped march until the cell read is final: a path depends on the speed map,
-the goal and the start alone, never on how far earlier queries pushed the wave.
+Before each step the descent makes the cells it may read final
+(:func:`fml_drake.waves.ensure_final` resumes the early-stopped march until they are
+known), and reads nothing else: a path depends on the speed map, the goal and the start
+alone, never on how far earlier queries pushed the wave.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from fml_drake._cells import base as _base
 from fml_drake._cells import block_corner as _corner
 from fml_drake._cells import flat as _flat
 from fml_drake._cells import segment_clear
-from fml_drake.waves import ArrivalTimeSolver, final_time
+from fml_drake.waves import ArrivalTimeSolver, ensure_final, known_time
 
 
 class NoPathError(RuntimeError):
@@ -78,7 +79,7 @@ def descend(
     n_cells = int(m.speed.size)
     cap = int(_STEPS_PER_CELL * n_cells / step) + 100
     if max_steps is None:
-        start_time = interpolate_final(m, start3)
+        start_time = _final_interpolation(m, start3)
         if not np.isfinite(start_time):
             raise NoPathError("the start is not reached by the wave from the goal (it is enclosed)")
         # speed <= 1, so the geodesic is at most start_time long (start_time / h cells)
@@ -103,7 +104,7 @@ def arrival_time_at(solver: ArrivalTimeSolver, index) -> float:
     """T interpolated multilinearly at a continuous index over its block's reached corners (final values)."""
     p = np.zeros(3)
     p[: len(solver.shape)] = np.asarray(index, dtype=float).reshape(-1)
-    return float(interpolate_final(solver.march_state, p))
+    return float(_final_interpolation(solver.march_state, p))
 
 
 def time_parametrize(path: np.ndarray, speeds: np.ndarray) -> np.ndarray:
@@ -138,23 +139,51 @@ def interpolate(values: np.ndarray, index: np.ndarray) -> np.ndarray:
 
 
 # -- compiled kernels -------------------------------------------------------------------
-@njit(cache=True)
-def _usable(m, flat):
-    return final_time(m, flat) < np.inf
+# The readers take T and the march's states as plain arrays and read known cells only:
+# the descent first makes every cell a step can read final (``_ensure_around``).
+@njit(cache=True, inline="always")
+def _usable(time, state, flat):
+    return known_time(time, state, flat) < np.inf
 
 
 @njit(cache=True)
-def interpolate_final(m, p):
-    """Multilinear interpolation of final T at p over its reached corners (renormalised)."""
+def _ensure_around(m, p, done):
+    """Make final every cell a step from ``p`` can read: the blocks of p and of any point
+    within a cell of it, and their face neighbours (``base(p) - 1 .. base(p) + 2``).
+    ``done`` (3,) holds the block last made final, and is skipped if it is the same."""
+    same = True
+    for a in range(3):
+        b = _base(p[a], m.shape3[a]) if m.shape3[a] > 1 else 0
+        if b != done[a]:
+            same = False
+        done[a] = b
+    if same:
+        return
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        lo[a] = done[a] - 1
+        hi[a] = done[a] + 2
+    ensure_final(m, lo, hi)
+
+
+@njit(cache=True)
+def _final_interpolation(m, p):
+    _ensure_around(m, p, np.full(3, -10, dtype=np.int64))
+    return interpolate_known(m.time, m.state, m.shape3, p)
+
+
+@njit(cache=True)
+def interpolate_known(time, state, shape3, p):
+    """Multilinear interpolation of T at p over its reached corners (renormalised)."""
     idx = np.empty(3, dtype=np.int64)
     total = 0.0
     weight = 0.0
     for corner in range(8):
-        w = _corner(p, m.shape3, corner, idx)
+        w = _corner(p, shape3, corner, idx)
         if w <= 0.0:
             continue
-        flat = _flat(idx[0], idx[1], idx[2], m.shape3)
-        t = final_time(m, flat)
+        t = known_time(time, state, _flat(idx[0], idx[1], idx[2], shape3))
         if t < np.inf:
             total += w * t
             weight += w
@@ -164,7 +193,7 @@ def interpolate_final(m, p):
 
 
 @njit(cache=True)
-def _node_gradient(m, i, j, k, g):
+def _node_gradient(time, state, shape3, i, j, k, g):
     """Gradient of T at a cell centre, from reached neighbours only.
 
     Central differences, except where T rises through the cell ten times faster on
@@ -173,17 +202,16 @@ def _node_gradient(m, i, j, k, g):
     the descent zig-zag across it. With one reached neighbour, the one-sided
     difference towards it if it is lower.
     """
-    shape3 = m.shape3
     c = (i, j, k)
     flat = _flat(i, j, k, shape3)
     strides = (shape3[1] * shape3[2], shape3[2], 1)
-    here = final_time(m, flat)
+    here = known_time(time, state, flat)
     for a in range(3):
         g[a] = 0.0
         if shape3[a] == 1:
             continue
-        lo = final_time(m, flat - strides[a]) if c[a] > 0 else np.inf
-        hi = final_time(m, flat + strides[a]) if c[a] < shape3[a] - 1 else np.inf
+        lo = known_time(time, state, flat - strides[a]) if c[a] > 0 else np.inf
+        hi = known_time(time, state, flat + strides[a]) if c[a] < shape3[a] - 1 else np.inf
         back = here - lo  # inf when lo is missing
         forward = hi - here
         if lo < np.inf and hi < np.inf:
@@ -201,7 +229,7 @@ def _node_gradient(m, i, j, k, g):
 
 
 @njit(cache=True)
-def _gradient(m, p, out):
+def _gradient(time, state, shape3, p, out):
     """Multilinear interpolation of node gradients at p; returns False if none is usable."""
     g = np.empty(3)
     idx = np.empty(3, dtype=np.int64)
@@ -209,13 +237,13 @@ def _gradient(m, p, out):
         out[a] = 0.0
     weight = 0.0
     for corner in range(8):
-        w = _corner(p, m.shape3, corner, idx)
+        w = _corner(p, shape3, corner, idx)
         if w <= 0.0:
             continue
-        flat = _flat(idx[0], idx[1], idx[2], m.shape3)
-        if not _usable(m, flat):
+        flat = _flat(idx[0], idx[1], idx[2], shape3)
+        if not _usable(time, state, flat):
             continue
-        _node_gradient(m, idx[0], idx[1], idx[2], g)
+        _node_gradient(time, state, shape3, idx[0], idx[1], idx[2], g)
         for a in range(3):
             out[a] += w * g[a]
         weight += w
@@ -232,14 +260,9 @@ def _cell(p, shape3):
 
 
 @njit(cache=True)
-def _clear(m, p, q):
+def _clear(blocked, shape3, p, q):
     """Whether the step from p to q (continuous indices) keeps out of blocked cells."""
-    a = np.empty(3)
-    b = np.empty(3)
-    for axis in range(3):
-        a[axis] = p[axis] + 0.5
-        b[axis] = q[axis] + 0.5
-    return segment_clear(a, b, m.blocked, m.shape3)
+    return segment_clear(p, q, blocked, shape3, 0.5)
 
 
 @njit(cache=True)
@@ -256,11 +279,17 @@ def _append(out, count, p):
 @njit(cache=True)
 def _descend(m, start, goal, step, max_steps):
     shape3 = m.shape3
+    time = m.time
+    state = m.state
+    blocked = m.blocked
+    seeded = m.seeded
     out = np.empty((256, 3))
     p = start.copy()
     out, count = _append(out, 0, p)
+    done = np.full(3, -10, dtype=np.int64)  # the block whose surroundings are final
+    _ensure_around(m, p, done)
     c0 = _cell(p, shape3)
-    if not _usable(m, _flat(c0[0], c0[1], c0[2], shape3)):
+    if not _usable(time, state, _flat(c0[0], c0[1], c0[2], shape3)):
         return out, count, _UNREACHABLE
     # the 2^d seed block around the goal; its cells that see the goal hold the
     # straight-line time to it
@@ -274,11 +303,12 @@ def _descend(m, start, goal, step, max_steps):
     # The fallback descends from cell to cell until it is below the lowest T of the cells
     # the path has been in (``floor``), so gradient steps that climb (allowed: they lower
     # the interpolated T, which may leave out a blocked corner) cannot make it cycle.
-    lowest = final_time(m, _flat(c0[0], c0[1], c0[2], shape3))
+    lowest = known_time(time, state, _flat(c0[0], c0[1], c0[2], shape3))
     floor = lowest
     chain = False
-    t_here = interpolate_final(m, p)
+    t_here = interpolate_known(time, state, shape3, p)
     for _ in range(max_steps):
+        _ensure_around(m, p, done)
         to_goal = 0.0
         in_block = True
         for a in range(3):
@@ -290,11 +320,11 @@ def _descend(m, start, goal, step, max_steps):
             if shape3[a] > 1 and (p[a] < lo - 1e-9 or p[a] > hi + 1e-9):
                 in_block = False
         to_goal = math.sqrt(to_goal)
-        if to_goal <= step and _clear(m, p, goal):
+        if to_goal <= step and _clear(blocked, shape3, p, goal):
             out, count = _append(out, count, goal)
             return out, count, _REACHED
         moved = False
-        if in_block and _clear(m, p, goal):
+        if in_block and _clear(blocked, shape3, p, goal):
             # straight to the goal inside the seed block
             for a in range(3):
                 candidate[a] = p[a] + step * (goal[a] - p[a]) / to_goal
@@ -302,21 +332,21 @@ def _descend(m, start, goal, step, max_steps):
             in_fallback = False
             chain = False
         if not moved and not in_fallback:
-            if not chain and _gradient(m, p, grad):
+            if not chain and _gradient(time, state, shape3, p, grad):
                 norm = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
                 if norm > 0.0 and norm < np.inf:
                     for a in range(3):
                         candidate[a] = p[a] - step * grad[a] / norm
                     cc = _cell(candidate, shape3)
-                    if _usable(m, _flat(cc[0], cc[1], cc[2], shape3)) and _clear(m, p, candidate):
-                        t_next = interpolate_final(m, candidate)
+                    if _usable(time, state, _flat(cc[0], cc[1], cc[2], shape3)) and _clear(blocked, shape3, p, candidate):
+                        t_next = interpolate_known(time, state, shape3, candidate)
                         if t_next < t_here:
                             moved = True
             if not moved:
                 # towards the centre of the face neighbour with the lowest T
                 c = _cell(p, shape3)
                 flat = _flat(c[0], c[1], c[2], shape3)
-                best = final_time(m, flat)
+                best = known_time(time, state, flat)
                 best_axis = -1
                 best_dir = 0
                 strides = (shape3[1] * shape3[2], shape3[2], 1)
@@ -328,12 +358,12 @@ def _descend(m, start, goal, step, max_steps):
                         if n < 0 or n >= shape3[a]:
                             continue
                         nb = flat + direction * strides[a]
-                        t_nb = final_time(m, nb)
+                        t_nb = known_time(time, state, nb)
                         if t_nb < best:
                             best = t_nb
                             best_axis = a
                             best_dir = direction
-                if best_axis < 0 and not m.seeded[flat]:
+                if best_axis < 0 and not seeded[flat]:
                     return out, count, _STUCK
                 # a cell started from the seed without a lower neighbour: its centre,
                 # which sees the goal
@@ -356,20 +386,20 @@ def _descend(m, start, goal, step, max_steps):
                 # on, cell by cell, until below every cell the path has been in
                 ct = _cell(candidate, shape3)
                 flat = _flat(ct[0], ct[1], ct[2], shape3)
-                chain = final_time(m, flat) >= floor and not m.seeded[flat]
+                chain = known_time(time, state, flat) >= floor and not seeded[flat]
             else:
                 for a in range(3):
                     candidate[a] = p[a] + step * (fallback_target[a] - p[a]) / dist
-            if not _clear(m, p, candidate):
+            if not _clear(blocked, shape3, p, candidate):
                 return out, count, _STUCK
             moved = True
         for a in range(3):
             # stay inside the grid's box (continuous indices -0.5 .. n - 0.5)
             p[a] = min(max(candidate[a], -0.5), shape3[a] - 0.5) if shape3[a] > 1 else 0.0
         out, count = _append(out, count, p)
-        t_here = interpolate_final(m, p)
+        t_here = interpolate_known(time, state, shape3, p)
         cp = _cell(p, shape3)
-        t_cell = final_time(m, _flat(cp[0], cp[1], cp[2], shape3))
+        t_cell = known_time(time, state, _flat(cp[0], cp[1], cp[2], shape3))
         if t_cell < lowest:
             lowest = t_cell
     return out, count, _TOO_LONG

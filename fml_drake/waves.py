@@ -418,10 +418,7 @@ def _seed(m, seed3):
     if weight_sum > 0.0:
         seed_speed /= weight_sum
     # the block's cells that see the seed start from their straight-line time to it
-    seed_edge = np.empty(3)
-    centre_edge = np.empty(3)
-    for axis in range(3):
-        seed_edge[axis] = seed3[axis] + 0.5
+    centre = np.empty(3)
     for corner in range(8):
         if block_corner(seed3, shape3, corner, idx) < 0.0:
             continue
@@ -429,8 +426,8 @@ def _seed(m, seed3):
         if speed[flat] <= 0.0 or m.state[flat] == KNOWN:
             continue
         for axis in range(3):
-            centre_edge[axis] = idx[axis] + 0.5
-        if not segment_clear(seed_edge, centre_edge, m.blocked, shape3):
+            centre[axis] = idx[axis]
+        if not segment_clear(seed3, centre, m.blocked, shape3, 0.5):
             continue
         dist2 = 0.0
         for axis in range(3):
@@ -479,14 +476,12 @@ def _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_p
         _relax_one(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat + 1, i, j, k + 1, target3, scale)
 
 
-@njit(cache=True)
-def _accept_next(m):
+@njit(cache=True, inline="always")
+def _accept_next(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, target3, scale):
     """Accept the heap's first cell (its T is final) and update its neighbours; returns it."""
-    flat = _pop(m.heap_cell, m.heap_key, m.heap_pos, m.heap_size)
-    m.state[flat] = KNOWN
-    m.numbers[2] += 1.0
-    _relax_neighbours(m.speed, m.shape3, m.numbers[0], m.time, m.state, m.heap_cell, m.heap_key,
-                      m.heap_pos, m.heap_size, flat, m.target3, m.numbers[1])
+    flat = _pop(heap_cell, heap_key, heap_pos, heap_size)
+    state[flat] = KNOWN
+    _relax_neighbours(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, flat, target3, scale)
     return flat
 
 
@@ -495,34 +490,72 @@ def final_time(m, flat):
     """The final T of cell ``flat``: the march goes on until the cell is known.
 
     ``inf`` for a blocked cell and for a cell the wave never reaches. Every reader of T
-    that must not depend on how far earlier queries pushed the wave reads through here.
+    that must not depend on how far earlier queries pushed the wave reads through here,
+    or through :func:`ensure_final` and then :func:`known_time`.
     """
-    if m.state[flat] == KNOWN:
-        return m.time[flat]
+    time = m.time
+    state = m.state
+    if state[flat] == KNOWN:
+        return time[flat]
     if m.blocked[flat]:
         return np.inf
-    while m.heap_size[0] > 0 and m.state[flat] != KNOWN:
-        _accept_next(m)
-    if m.state[flat] != KNOWN:
+    speed, shape3, h, scale = m.speed, m.shape3, m.numbers[0], m.numbers[1]
+    heap_cell, heap_key, heap_pos, heap_size, target3 = m.heap_cell, m.heap_key, m.heap_pos, m.heap_size, m.target3
+    accepted = 0
+    while heap_size[0] > 0 and state[flat] != KNOWN:
+        _accept_next(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, target3, scale)
+        accepted += 1
+    m.numbers[2] += accepted
+    if state[flat] != KNOWN:
         return np.inf
-    return m.time[flat]
+    return time[flat]
+
+
+@njit(cache=True)
+def ensure_final(m, lo, hi):
+    """March on until every free cell of the box ``lo..hi`` (3 axes, inclusive, clipped
+    to the grid) is known, or the wave has stopped without reaching it.
+
+    Afterwards :func:`known_time` gives the final T of every cell in the box. One call
+    per box keeps the readers' inner loops free of the march (a kernel that may march
+    is far slower to call, whether it marches or not).
+    """
+    shape3 = m.shape3
+    for i in range(max(lo[0], 0), min(hi[0], shape3[0] - 1) + 1):
+        for j in range(max(lo[1], 0), min(hi[1], shape3[1] - 1) + 1):
+            for k in range(max(lo[2], 0), min(hi[2], shape3[2] - 1) + 1):
+                flat = cell_flat(i, j, k, shape3)
+                if m.state[flat] != KNOWN and not m.blocked[flat]:
+                    final_time(m, flat)
+
+
+@njit(cache=True, inline="always")
+def known_time(time, state, flat):
+    """T of a cell if it is known, else ``inf`` (final values after :func:`ensure_final`)."""
+    return time[flat] if state[flat] == KNOWN else np.inf
 
 
 @njit(cache=True)
 def _march(m, wanted):
     # count the wanted cells still unknown; a popped cell is looked up in a sorted,
     # duplicate-free copy (a duplicate would never be counted down)
+    time, state = m.time, m.state
+    speed, shape3, h, scale = m.speed, m.shape3, m.numbers[0], m.numbers[1]
+    heap_cell, heap_key, heap_pos, heap_size, target3 = m.heap_cell, m.heap_key, m.heap_pos, m.heap_size, m.target3
     order = np.unique(wanted)
     remaining = 0
     for w in order:
-        if m.state[w] != KNOWN:
+        if state[w] != KNOWN:
             remaining += 1
     check = order.size > 0
-    while m.heap_size[0] > 0:
+    accepted = 0
+    while heap_size[0] > 0:
         if check and remaining == 0:
             break
-        flat = _accept_next(m)
+        flat = _accept_next(speed, shape3, h, time, state, heap_cell, heap_key, heap_pos, heap_size, target3, scale)
+        accepted += 1
         if check and flat >= order[0] and flat <= order[-1]:
             p = np.searchsorted(order, flat)
             if p < order.size and order[p] == flat:
                 remaining -= 1
+    m.numbers[2] += accepted

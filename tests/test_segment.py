@@ -67,6 +67,11 @@ def test_grazing_an_obstacle_counts_as_blocked():
     # a point is in the cell that holds it
     assert segment_clear([1.0, 1.0], [1.0, 1.0], blocked)
     assert not segment_clear([1.0, 0.5], [1.0, 0.5], blocked)
+    # a step shorter than the tolerance, onto the face of a blocked cell, is a point
+    wall = np.zeros((3, 3), bool)
+    wall[1, :] = True
+    assert segment_clear([2.0 + 4e-16, 0.5], [2.0, 0.5], wall)
+    assert not segment_clear([2.0 + 4e-16, 0.5], [2.0 - 4e-16, 0.5], wall)
 
 
 def test_3d_edges_and_corners():
