@@ -43,6 +43,7 @@ _EXPORTS = {
     "riemannian_travel_time": "fml_drake.anisotropic",
     "geodesic_path": "fml_drake.anisotropic",
     "GeodesicTracer": "fml_drake.anisotropic",
+    "orientations_along": "fml_drake.orientation",
 }
 
 __all__ = sorted(_EXPORTS)

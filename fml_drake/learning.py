@@ -45,12 +45,15 @@ from fml_drake._files import ArchiveReader, write_atomically
 from fml_drake.config import FmlConfig, option_names
 from fml_drake.fm2 import apply_obstacles, fm2_velocity_map
 from fml_drake.grid import MAX_GRID_CELLS, Grid, as_points
+from fml_drake.orientation import check_orientations, mean_orientation, orientations_along, sample_set
 from fml_drake.paths import NoPathError, arrival_time_at, descend, interpolate, time_parametrize
 from fml_drake.waves import ArrivalTimeSolver, distance_from
 
 FILE_FORMAT = "fml_drake.experience"
 FILE_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+ORIENTATIONS_FILE_VERSION = 3
+"""Version of a file whose experience carries orientations (one without is still version 2)."""
+READABLE_VERSIONS = (1, 2, 3)
 MAX_PATHS = 1_000_000
 """Most paths an experience file may hold."""
 MAX_PATH_POINTS = 10_000_000
@@ -65,11 +68,18 @@ class Experience:
         paths: list of (n_i, d) arrays, world units.
         auto_learned: one flag per path; False for a demonstration.
         times: one (n_i,) array of sample times in seconds per path, or None where unknown.
+        orientations: one (n_i, 4) array of tool orientations per path (unit quaternions
+            w, x, y, z, see :mod:`fml_drake.orientation`), or None where not recorded.
     """
 
     paths: list = field(default_factory=list)
     auto_learned: list = field(default_factory=list)
     times: list = field(default_factory=list)
+    orientations: list = field(default_factory=list)
+
+    def __post_init__(self):
+        if not self.orientations:
+            self.orientations = [None] * len(self.paths)
 
     def __len__(self) -> int:
         return len(self.paths)
@@ -230,7 +240,7 @@ class FastMarchingLearner:
         return np.mean([d[-1] for d in demos], axis=0)
 
     # -- learning -------------------------------------------------------------------------
-    def learn(self, demonstrations, times=None) -> "FastMarchingLearner":
+    def learn(self, demonstrations, times=None, orientations=None) -> "FastMarchingLearner":
         """Learn from demonstrations, replacing any previous experience (Algorithm 1).
 
         Args:
@@ -238,6 +248,9 @@ class FastMarchingLearner:
                 each moving (not all its points the same).
             times: optional sequence of (n_i,) sample times in seconds, one per
                 demonstration (used to follow the demonstrations' speed).
+            orientations: optional sequence of (n_i, 4) tool orientations (unit quaternions
+                w, x, y, z; None for a demonstration without), one per demonstration: the
+                experience :meth:`orientations_along` reproduces.
 
         Returns:
             self.
@@ -250,22 +263,26 @@ class FastMarchingLearner:
         if not demos:
             raise ValueError("learn needs at least one demonstration (to forget everything, make a new learner)")
         times = self._check_times(times, demos)
-        self._commit_experience(Experience(list(demos), [False] * len(demos), list(times)), self._obstacles)
+        orientations = check_orientations(orientations, demos)
+        self._commit_experience(Experience(list(demos), [False] * len(demos), list(times), orientations),
+                                self._obstacles)
         return self
 
-    def add_path(self, path, auto_learned: bool = False, times=None) -> None:
+    def add_path(self, path, auto_learned: bool = False, times=None, orientations=None) -> None:
         """Add one path to the experience, updating the map incrementally.
 
         Args:
             path: (n, d) world points, n >= 2, moving.
             auto_learned: mark the path as learned by the planner, not taught.
             times: optional (n,) sample times in seconds.
+            orientations: optional (n, 4) tool orientations (unit quaternions w, x, y, z).
 
         Raises:
-            ValueError: a malformed path or times; the learner is unchanged.
+            ValueError: a malformed path, times or orientations; the learner is unchanged.
         """
         (path,) = self._check_paths([path], "path")
         (times,) = self._check_times(None if times is None else [times], [path])
+        (orientations,) = check_orientations(None if orientations is None else [orientations], [path])
         auto_learned = _flag(auto_learned, "auto_learned")
         new_cells = self.grid.segment_cells(path)
         painted, tube, depth, region = self._incremental_tube(new_cells)
@@ -275,6 +292,7 @@ class FastMarchingLearner:
         self.experience.paths.append(path)
         self.experience.auto_learned.append(auto_learned)
         self.experience.times.append(times)
+        self.experience.orientations.append(orientations)
         self._painted, self._tube, self._depth = painted, tube, depth
         if region is not None:
             self._set_speed(speed, scale)
@@ -330,7 +348,9 @@ class FastMarchingLearner:
         # a path that does not move (start on the goal) has nothing to teach
         added = learn and kappa < self.kappa_threshold and bool(np.any(path != path[0]))
         if added:
-            self.add_path(path, auto_learned=True)
+            # where the experience carries orientations, the learned path carries the ones it gives
+            orientations = self.orientations_along(path) if self.carries_orientations else None
+            self.add_path(path, auto_learned=True, orientations=orientations)
         return PlanResult(
             path=path,
             kappa=kappa,
@@ -439,6 +459,62 @@ class FastMarchingLearner:
             raise ValueError(f"follow must be 'velocity_map' or 'demonstrations', got {follow!r}")
         return time_parametrize(path, speeds)
 
+    # -- orientation (an extension of the paper: see fml_drake.orientation) -----------------
+    @property
+    def carries_orientations(self) -> bool:
+        """Whether any learned path carries tool orientations."""
+        return any(q is not None for q in self.experience.orientations)
+
+    @property
+    def default_goal_orientation(self) -> np.ndarray:
+        """(4,) the mean orientation (quaternion w, x, y, z) of the demonstrations' last samples."""
+        ends = self._demonstration_end_orientations()
+        if not ends:
+            raise ValueError("no demonstration carries orientations, so there is no default goal orientation")
+        return mean_orientation(ends)
+
+    def _demonstration_end_orientations(self) -> list:
+        return [q[-1] for q, auto in zip(self.experience.orientations, self.experience.auto_learned)
+                if q is not None and not auto]
+
+    def orientations_along(self, path, start=None, goal=None, *, neighbours: int = 16,
+                           radius_cells: float | None = None, smoothing_cells: float = 2.0,
+                           blend_cells: float | None = None) -> np.ndarray:
+        """The tool orientation at each point of a path, from the learned orientations near it.
+
+        The experience samples carrying orientations within ``radius_cells`` of a point are
+        averaged on SO(3) (weighted by distance, at most ``neighbours`` of them); points outside
+        all experience are interpolated (slerp) along the path; the result is smoothed along
+        the path and turned to ``start`` / ``goal`` over the first / last ``blend_cells``
+        (:func:`fml_drake.orientation.orientations_along`).
+
+        Args:
+            path: (m, d) world points (e.g. ``PlanResult.path``), m >= 1.
+            start: (4,) orientation at the first point (None: the experience's there).
+            goal: (4,) orientation at the last point (None: :attr:`default_goal_orientation`, or
+                the experience's there if no demonstration carries orientations).
+            neighbours: most samples averaged per point.
+            radius_cells: experience radius in cells (default ``aoi + 1``, the tube's reach).
+            smoothing_cells: standard deviation of the smoothing along the path, cells.
+            blend_cells: arc length of the blends to ``start`` and ``goal``, cells (default ``aoi + 1``).
+
+        Returns:
+            (m, 4) unit quaternions (w, x, y, z), consistent in sign.
+
+        Raises:
+            ValueError: no learned path carries orientations, or a malformed input.
+        """
+        path = self._check_path_points(path, "path")
+        samples, quaternions = sample_set(self.experience.paths, self.experience.orientations)
+        h = self.grid.resolution
+        reach = self.aoi + 1.0
+        if goal is None and self._demonstration_end_orientations():
+            goal = self.default_goal_orientation
+        return orientations_along(
+            path, samples, quaternions, radius=(reach if radius_cells is None else radius_cells) * h,
+            neighbours=neighbours, smoothing=smoothing_cells * h,
+            blend=(reach if blend_cells is None else blend_cells) * h, start=start, goal=goal)
+
     # -- persistence ------------------------------------------------------------------------
     def save(self, file) -> None:
         """Save the experience, configuration, grid and obstacles to ``file`` (``.npz``).
@@ -454,6 +530,8 @@ class FastMarchingLearner:
         ``path_<i>`` ((n_i, d) float, world units), ``times_<i>`` ((n_i,) seconds, only
         where known), ``teaching_obstacles`` and ``obstacles`` (bool, grid shape).
         Version 1 (read too) kept the configuration's fields flat beside ``grid``.
+        Version 3 is version 2 with ``orientations_<i>`` ((n_i, 4) unit quaternions w, x, y, z,
+        only where recorded); a learner without orientations still writes version 2.
 
         Raises:
             TypeError: ``file`` is not a path.
@@ -467,7 +545,7 @@ class FastMarchingLearner:
         }
         arrays = {
             "format": np.array(FILE_FORMAT),
-            "version": np.array(FILE_VERSION),
+            "version": np.array(ORIENTATIONS_FILE_VERSION if self.carries_orientations else FILE_VERSION),
             "params": np.array(json.dumps(params)),
             "auto_learned": np.array(self.experience.auto_learned, dtype=bool),
             "teaching_obstacles": self._teaching_obstacles,
@@ -477,11 +555,14 @@ class FastMarchingLearner:
             arrays[f"path_{i}"] = path
             if times is not None:
                 arrays[f"times_{i}"] = times
+        for i, orientations in enumerate(self.experience.orientations):
+            if orientations is not None:
+                arrays[f"orientations_{i}"] = orientations
         write_atomically(file, lambda stream: np.savez_compressed(stream, **arrays))
 
     @classmethod
     def load(cls, file) -> "FastMarchingLearner":
-        """Load a learner saved by :meth:`save` (format version 1 or 2).
+        """Load a learner saved by :meth:`save` (format version 1, 2 or 3).
 
         The loaded learner has the same configuration, experience, obstacles and map,
         so it plans the same paths bit for bit.
@@ -516,14 +597,17 @@ class FastMarchingLearner:
             paths = [archive.array(f"path_{i}", points, "fiu") for i in range(len(flags))]
             times = [archive.array(f"times_{i}", MAX_PATH_POINTS, "fiu") if archive.has(f"times_{i}") else None
                      for i in range(len(flags))]
+            orientations = [archive.array(f"orientations_{i}", 4 * MAX_PATH_POINTS, "fiu")
+                            if archive.has(f"orientations_{i}") else None for i in range(len(flags))]
             teaching = archive.array("teaching_obstacles", grid.size, "b")
             obstacles = archive.array("obstacles", grid.size, "b")
             try:
                 learner = cls(grid, config, obstacles=teaching)
                 paths = learner._check_paths(paths, "path")
                 times = learner._check_times(times, paths)
+                orientations = check_orientations(orientations, paths)
                 obstacles = learner._check_mask(obstacles, "obstacles")
-                learner._commit_experience(Experience(paths, flags.tolist(), times), obstacles)
+                learner._commit_experience(Experience(paths, flags.tolist(), times, orientations), obstacles)
             except (ValueError, TypeError) as error:
                 raise archive.error(f"holds an invalid experience ({error})") from error
         return learner
