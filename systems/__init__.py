@@ -11,7 +11,7 @@ imported here):
   each stage of the motion, the occupancy grids, built once) and ``MakeStation`` (one Diagram:
   plant, joint PD + gravity compensation, ``FmlPlanner``, differential IK, ``WholeArmCheck``).
 - :mod:`~fml_drake.systems.teaching` — simulated kinesthetic teaching: ``HandPath``,
-  ``VirtualHand`` (spring-damper hand), ``ToolPositionRecorder``, ``teach``, ``teach_task``;
+  ``VirtualHand`` (spring-damper hand), ``ToolPoseRecorder``, ``teach``, ``teach_task``;
   :mod:`~fml_drake.systems.demonstrations` — the demonstration file format.
 - :mod:`~fml_drake.systems.pipeline` — the stages the loop and the experiments share: learn,
   check the goal, start configurations, plan/check/execute in the station, measure,

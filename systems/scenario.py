@@ -34,6 +34,7 @@ __all__ = [
     "Scenario",
     "Task",
     "TEACH_FROM",
+    "TOOL_ORIENTATIONS",
     "EQ7_MARGINS",
     "LATE_PREFIX",
     "ROBOT_NAME",
@@ -46,6 +47,10 @@ LATE_PREFIX = "late_"
 # Where each taught move starts: the arm's home pose (the hand path begins at the tool), or the
 # move's first via-point (the arm placed there by inverse kinematics, as in the paper's runs).
 TEACH_FROM = ("home", "first_via_point")
+# How the planned motions turn the tool: "held", the orientation the tool has when a motion
+# starts (turned only where the goal needs a tilted tool); "learned", the orientations the
+# demonstrations recorded near the path (fml_drake.orientation), blended to the goal's.
+TOOL_ORIENTATIONS = ("held", "learned")
 # How far Eq. 7 slows F round the obstacles: "core", the learner's default (obstacle_aoi = aoi
 # cells); "paper", the paper's FM² saturation (obstacle_aoi = sat² · the grid's largest obstacle
 # distance), see fml_drake.systems.pipeline.obstacle_aoi_for.
@@ -58,15 +63,28 @@ class DemonstrationTask:
 
     Args:
         via_points: (n >= 1, 3) hand positions in W, m, in order.
+        via_rpy_deg: None (the hand holds the tool's orientation), or (n, 3) the tool's
+            orientation R_WE at each via-point as roll, pitch, yaw in degrees (Drake's
+            ``RollPitchYaw``: R = Rz(yaw) Ry(pitch) Rx(roll)); the hand turns the tool from one
+            to the next as it pulls. The home pose's tool, pointing down, is [180, 0, 90].
         speed: the hand's cruising speed, m/s.
         tremor: amplitude of the hand's seeded tremor, m.
         seed: tremor seed (None: the move's index in the task).
     """
 
     via_points: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 3)))
+    via_rpy_deg: typing.Optional[np.ndarray] = None
     speed: float = 0.12
     tremor: float = 0.0
     seed: typing.Optional[int] = None
+
+    def via_orientations(self) -> list | None:
+        """The via-points' tool orientations (RotationMatrix each), or None."""
+        from pydrake.math import RollPitchYaw, RotationMatrix
+
+        if self.via_rpy_deg is None:
+            return None
+        return [RotationMatrix(RollPitchYaw(np.radians(rpy))) for rpy in np.asarray(self.via_rpy_deg, dtype=float)]
 
 
 @dc.dataclass
@@ -103,6 +121,7 @@ class Task:
         demonstrations: the taught moves.
         teach_from: ``"home"`` or ``"first_via_point"`` (see ``TEACH_FROM``).
         teaching_time_step: plant step of the teaching simulation, s.
+        orientation: ``"held"`` or ``"learned"`` (see ``TOOL_ORIENTATIONS``).
         start: (3,) tool start in W, m; None starts at the scenario's home configuration.
         goal: (3,) tool goal in W, m.
         goal_changes: later goals, in time order.
@@ -112,6 +131,7 @@ class Task:
     demonstrations: typing.List[DemonstrationTask] = dc.field(default_factory=list)
     teach_from: str = "home"
     teaching_time_step: float = 0.002
+    orientation: str = "held"
     start: typing.Optional[np.ndarray] = None
     goal: np.ndarray = dc.field(default_factory=lambda: np.full(3, np.nan))
     goal_changes: typing.List[GoalChange] = dc.field(default_factory=list)
@@ -216,10 +236,18 @@ def _validate(scenario: Scenario, source: str) -> None:
         if via.ndim != 2 or via.shape[1] != 3 or len(via) < 1 or not np.all(np.isfinite(via)):
             raise ValueError(f"{source}: demonstration {i} needs via_points as a list of [x, y, z]")
         demo.via_points = via
+        if demo.via_rpy_deg is not None:
+            rpy = np.asarray(demo.via_rpy_deg, dtype=float)
+            if rpy.shape != via.shape or not np.all(np.isfinite(rpy)):
+                raise ValueError(f"{source}: demonstration {i} needs via_rpy_deg as one [roll, pitch, yaw] (degrees) "
+                                 f"per via-point ({len(via)}), got {rpy.tolist()}")
+            demo.via_rpy_deg = rpy
         if not (np.isfinite(demo.speed) and demo.speed > 0) or not demo.tremor >= 0:
             raise ValueError(f"{source}: demonstration {i} needs speed > 0 and tremor >= 0")
     if task.teach_from not in TEACH_FROM:
         raise ValueError(f"{source}: task.teach_from must be one of {TEACH_FROM}, got {task.teach_from!r}")
+    if task.orientation not in TOOL_ORIENTATIONS:
+        raise ValueError(f"{source}: task.orientation must be one of {TOOL_ORIENTATIONS}, got {task.orientation!r}")
     if not task.teaching_time_step > 0:
         raise ValueError(f"{source}: task.teaching_time_step must be positive")
     task.goal = _point(task.goal, "task.goal", source)

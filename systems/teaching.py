@@ -5,7 +5,9 @@ The arm is compliant: its controller only cancels gravity at the measured config
 damping, nothing else. A virtual hand, a
 spatial spring-damper between a moving grip pose and the tool, pulls the tool along the path
 a person would draw through a few via-points, at a chosen speed, optionally with a seeded
-hand tremor. A recorder samples the tool position at a fixed period ``T``, drops repeated
+hand tremor; via-points may carry an orientation, and the hand then turns the tool from one
+to the next as it pulls (slerp along the path), or else holds the orientation it gripped the
+tool with. A recorder samples the tool's pose at a fixed period ``T``, drops repeated
 points and expresses the samples in the robot base frame B, like the paper's ROS logger.
 
 :func:`teach_task` teaches a scenario's whole task: each move starts at the arm's home pose,
@@ -29,6 +31,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
+from pydrake.trajectories import PiecewiseQuaternionSlerp
 
 from fml_drake.systems.check import min_clearance
 from fml_drake.systems.demonstrations import Demonstrations
@@ -38,13 +41,14 @@ from fml_drake.systems.scene import add_scene, scene_directives
 __all__ = [
     "HandPath",
     "VirtualHand",
-    "ToolPositionRecorder",
+    "ToolPoseRecorder",
     "Taught",
     "TeachingResult",
     "teach",
     "teach_task",
     "TEACHING_JOINT_DAMPING",
     "STUCK_END_GAP",
+    "TURNING_GRIP",
 ]
 
 # Viscous damping (N m s / rad) felt when moving the compensated arm by hand; larger on the
@@ -54,6 +58,12 @@ TEACHING_JOINT_DAMPING = (3.0, 3.0, 1.5, 0.3, 0.3, 0.1)
 # (the arm caught on the scene or on itself); the compliant arm's lag at the end of a free
 # move is under 1.5 cm.
 STUCK_END_GAP = 0.02
+# N m/rad, N m s/rad: the grip of a hand that turns the tool (via-points with orientations). The
+# holding grip's 3 N m/rad lets the tool lag a 75 degree turn by 11 degrees and sway 9 degrees
+# where it should not turn; 10 N m/rad lags 3 degrees and sways 3. The hand's force is explicit
+# (computed at the start of each plant step) and the wrist's inertia small: 20 N m/rad, or a
+# damping of 0.2 N m s/rad with a 4 ms step, make the tool spin.
+TURNING_GRIP = (10.0, 0.05)
 
 
 class HandPath:
@@ -62,7 +72,10 @@ class HandPath:
     The hand moves along the polyline of the via-points at ``speed`` (m/s), accelerating
     and braking smoothly over ``ramp_time`` seconds at both ends, then rests at the last
     via-point. Tremor is a sum of three sinusoids per axis at 4-9 Hz (physiological tremor)
-    with random phases and amplitudes up to ``tremor`` metres, drawn from ``seed``.
+    with random phases and amplitudes up to ``tremor`` metres, drawn from ``seed``. With
+    ``orientations``, the hand's orientation turns from each via-point's to the next one's
+    (slerp by arc length along the segment between them); a via-point repeating the one
+    before it is dropped, with its orientation.
 
     Args:
         via_points: (n >= 2, 3) hand positions in W, metres.
@@ -70,9 +83,11 @@ class HandPath:
         ramp_time: seconds to reach cruising speed (>= 0).
         tremor: tremor amplitude in metres (>= 0).
         seed: seed of the tremor's random phases.
+        orientations: None, or one RotationMatrix (the hand's R_WG) per via-point.
     """
 
-    def __init__(self, via_points, *, speed: float, ramp_time: float = 0.4, tremor: float = 0.0, seed: int = 0):
+    def __init__(self, via_points, *, speed: float, ramp_time: float = 0.4, tremor: float = 0.0, seed: int = 0,
+                 orientations=None):
         points = np.asarray(via_points, dtype=float)
         if points.ndim != 2 or points.shape[1] != 3 or len(points) < 2:
             raise ValueError(f"via_points must have shape (n >= 2, 3), got {points.shape}")
@@ -88,6 +103,12 @@ class HandPath:
         if len(self.points) < 2:
             raise ValueError("via_points must contain at least two distinct points")
         self.cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
+        self._turning = None
+        if orientations is not None:
+            if len(orientations) != len(points):
+                raise ValueError(f"{len(orientations)} orientations for {len(points)} via-points")
+            kept = [RotationMatrix(R) for R, k in zip(orientations, keep) if k]
+            self._turning = PiecewiseQuaternionSlerp(list(self.cumulative), kept)
         self.length = float(self.cumulative[-1])
         self.speed = float(speed)
         # with a linear speed ramp over ramp_time at both ends, the motion lasts L/v + ramp
@@ -123,6 +144,15 @@ class HandPath:
             p = p + envelope * np.sum(self._amplitudes * np.sin(2 * np.pi * self._frequencies * t + self._phases), axis=1)
         return p
 
+    @property
+    def turns(self) -> bool:
+        """Whether the via-points carry orientations (else the hand holds its grip's)."""
+        return self._turning is not None
+
+    def orientation(self, t: float) -> RotationMatrix:
+        """The hand's orientation R_WG at time ``t`` (only when :attr:`turns`)."""
+        return RotationMatrix(self._turning.orientation(self.arc_length(t)))
+
 
 class VirtualHand(LeafSystem):
     """
@@ -137,7 +167,9 @@ class VirtualHand(LeafSystem):
     A spatial spring-damper pulling the tool towards a moving grip pose.
 
     The force ``K (p_WG - p_WE) - C v_WE`` and torque ``Kr theta_k - Cr w_WB`` (angle-axis
-    of the orientation error) act at the tool tip on the tool's body.
+    of the orientation error) act at the tool tip on the tool's body. The grip's orientation
+    is the hand path's (:meth:`HandPath.orientation`) when its via-points carry orientations,
+    else ``R_WG``.
 
     The tool body's pose and velocity come from ``robot_state`` (the robot's positions then
     velocities) through the plant's kinematics on a context of this system's own.
@@ -147,7 +179,8 @@ class VirtualHand(LeafSystem):
         robot: the robot's model instance.
         tool_frame: frame E whose origin the hand holds.
         hand_path: a :class:`HandPath` (grip position in W over time).
-        R_WG: grip orientation held during the demonstration (RotationMatrix).
+        R_WG: grip orientation held during the demonstration (RotationMatrix), unless the
+            hand path turns.
         stiffness, damping: translational gains (N/m, N s/m).
         rotational_stiffness, rotational_damping: rotational gains (N m/rad, N m s/rad).
     """
@@ -192,7 +225,8 @@ class VirtualHand(LeafSystem):
         v_WE = V_WB.translational() + _cross(w_WB, X_WB.rotation().multiply(self._p_BE))
         p_WG = self._hand_path.position(context.get_time())
         force = K * (p_WG - p_WE) - C * v_WE
-        angle_axis = (self._R_WG @ X_WB.rotation().inverse()).ToAngleAxis()
+        R_WG = self._hand_path.orientation(context.get_time()) if self._hand_path.turns else self._R_WG
+        angle_axis = (R_WG @ X_WB.rotation().inverse()).ToAngleAxis()
         torque = Kr * angle_axis.angle() * angle_axis.axis() - Cr * w_WB
         applied = ExternallyAppliedSpatialForce()
         applied.body_index = self._body_index
@@ -206,28 +240,31 @@ def _cross(a, b) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-class ToolPositionRecorder(LeafSystem):
+class ToolPoseRecorder(LeafSystem):
     """
     .. pydrake_system::
 
-        name: ToolPositionRecorder
+        name: ToolPoseRecorder
         input_ports:
         - robot_state
         output_ports:
         - demonstration
 
-    Samples the tool position at a fixed period, in the robot base frame, without repeats.
+    Samples the tool pose at a fixed period, in the robot base frame, without repeats.
 
-    Every ``period`` seconds the tool position ``p_BE`` is computed from the robot state
-    (positions then velocities of the robot model instance). A sample closer than
-    ``repeat_tolerance`` to the last kept sample counts as a repeated point and is dropped.
-    The ``demonstration`` output is an array (N, 4) of rows ``t, x, y, z``.
+    Every ``period`` seconds the tool pose ``X_BE`` is computed from the robot state
+    (positions then velocities of the robot model instance). A sample whose position is closer
+    than ``repeat_tolerance`` to the last kept sample's counts as a repeated point and is
+    dropped, whatever its orientation: the learner attaches orientations to positions, so a
+    tool turning on the spot has no new position to attach the turn to. The
+    ``demonstration`` output is an array (N, 8) of rows ``t, x, y, z, qw, qx, qy, qz``
+    (the orientation ``R_BE`` as a unit quaternion, each agreeing in sign with the one before).
 
     Args:
         plant: the finalized MultibodyPlant holding the robot.
         robot: the robot's model instance.
         base_frame: frame B the samples are expressed in.
-        tool_frame: frame E whose origin is recorded.
+        tool_frame: frame E whose pose is recorded.
         period: sampling period T in seconds.
         repeat_tolerance: distance (m) under which a sample repeats the previous one.
     """
@@ -247,20 +284,24 @@ class ToolPositionRecorder(LeafSystem):
         self.period = float(period)
         n = plant.num_positions(robot) + plant.num_velocities(robot)
         self._state_port = self.DeclareVectorInputPort("robot_state", BasicVector(n))
-        self._samples_index = self.DeclareAbstractState(AbstractValue.Make(np.zeros((0, 4))))
+        self._samples_index = self.DeclareAbstractState(AbstractValue.Make(np.zeros((0, 8))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._sample)
         self.DeclareAbstractOutputPort(
-            "demonstration", lambda: AbstractValue.Make(np.zeros((0, 4))), self._output_samples
+            "demonstration", lambda: AbstractValue.Make(np.zeros((0, 8))), self._output_samples
         )
 
     def _sample(self, context, state):
         x = self._state_port.Eval(context)
         self._plant.SetPositions(self._plant_context, self._robot, x[: self._plant.num_positions(self._robot)])
-        p_BE = self._plant.CalcRelativeTransform(self._plant_context, self._base_frame, self._tool_frame).translation()
+        X_BE = self._plant.CalcRelativeTransform(self._plant_context, self._base_frame, self._tool_frame)
+        p_BE = X_BE.translation()
         samples = context.get_abstract_state(self._samples_index).get_value()
-        if len(samples) and np.linalg.norm(samples[-1, 1:] - p_BE) <= self._tolerance:
+        if len(samples) and np.linalg.norm(samples[-1, 1:4] - p_BE) <= self._tolerance:
             return EventStatus.DidNothing()
-        row = np.concatenate([[context.get_time()], p_BE])[None, :]
+        q_BE = X_BE.rotation().ToQuaternion().wxyz()
+        if len(samples) and np.dot(samples[-1, 4:], q_BE) < 0:
+            q_BE = -q_BE  # the same orientation, in the hemisphere of the sample before
+        row = np.concatenate([[context.get_time()], p_BE, q_BE])[None, :]
         state.get_mutable_abstract_state(self._samples_index).set_value(np.vstack([samples, row]))
         return EventStatus.Succeeded()
 
@@ -276,6 +317,7 @@ class TeachingResult:
         points_B: recorded tool positions in the base frame, (N, 3).
         times: sample times (N,), seconds.
         points_W: the same points in W, (N, 3).
+        orientations_B: recorded tool orientations R_BE, unit quaternions (w, x, y, z), (N, 4).
         tool_trace_W: the tool's simulated position at every plant step, (M, 3), in W.
         hand_W: the hand (grip) position at those steps, (M, 3).
         X_WB: base pose (RigidTransform).
@@ -296,6 +338,7 @@ class TeachingResult:
     q_trace: np.ndarray | None = None
     end_gap: float = float("nan")
     stuck: bool = False
+    orientations_B: np.ndarray | None = None
 
 
 def _compliant(plant, robot):
@@ -312,12 +355,15 @@ def _teaching_diagram(workcell, hand_path: HandPath, q0, *, time_step: float, pe
     scene = add_scene(builder, scene_directives(workcell.scenario, ()), time_step=time_step, before_finalize=_compliant)
     plant = scene.plant
     X_WE0 = scene.X_WE(q0)
+    grip = {}
+    if hand_path.turns:
+        grip = dict(rotational_stiffness=TURNING_GRIP[0], rotational_damping=TURNING_GRIP[1])
     hand = builder.AddSystem(VirtualHand(plant=plant, robot=scene.robot, tool_frame=scene.tool_frame,
-                                         hand_path=hand_path, R_WG=X_WE0.rotation()))
+                                         hand_path=hand_path, R_WG=X_WE0.rotation(), **grip))
     hand.set_name("virtual_hand")
     builder.Connect(plant.get_state_output_port(scene.robot), hand.GetInputPort("robot_state"))
     builder.Connect(hand.GetOutputPort("applied_spatial_force"), plant.get_applied_spatial_force_input_port())
-    recorder = builder.AddSystem(ToolPositionRecorder(plant=plant, robot=scene.robot, base_frame=scene.base_frame,
+    recorder = builder.AddSystem(ToolPoseRecorder(plant=plant, robot=scene.robot, base_frame=scene.base_frame,
                                                       tool_frame=scene.tool_frame, period=period,
                                                       repeat_tolerance=repeat_tolerance))
     recorder.set_name("recorder")
@@ -346,12 +392,14 @@ def teach(
     repeat_tolerance: float = 1e-4,
     settle_time: float = 0.3,
     stuck_gap: float = STUCK_END_GAP,
+    via_orientations_W=None,
 ) -> TeachingResult:
     """Simulate one kinesthetic demonstration in the scene as taught (no ``late_*`` model).
 
     The hand grips the tool where it is (at ``q_start``, default the scenario's home pose),
     then moves through ``via_points_W`` at ``speed``; the grip keeps the tool orientation it
-    found. The simulation runs until the hand has rested ``settle_time`` s at the end.
+    found, or turns it to each via-point's ``via_orientations_W`` in turn. The simulation
+    runs until the hand has rested ``settle_time`` s at the end.
 
     Args:
         workcell: the scenario's :class:`~fml_drake.systems.station.Workcell`.
@@ -365,14 +413,17 @@ def teach(
         repeat_tolerance: recorder's repeated-point distance, m.
         settle_time: seconds simulated after the hand stops.
         stuck_gap: end gap (m) above which the result is marked ``stuck``.
+        via_orientations_W: None, or one tool orientation R_WE (RotationMatrix) per via-point.
     """
     home = workcell.scene.q_home
     q0 = home if q_start is None else np.asarray(q_start, dtype=float)
     if q0.shape != home.shape:
         raise ValueError(f"q_start must have shape {home.shape}, got {q0.shape}")
     via = np.asarray(via_points_W, dtype=float)
-    hand_path = HandPath(np.vstack([workcell.scene.X_WE(q0).translation()[None, :], via]), speed=speed, tremor=tremor,
-                         seed=seed)
+    X_WE0 = workcell.scene.X_WE(q0)
+    turns = None if via_orientations_W is None else [X_WE0.rotation()] + list(via_orientations_W)
+    hand_path = HandPath(np.vstack([X_WE0.translation()[None, :], via]), speed=speed, tremor=tremor, seed=seed,
+                         orientations=turns)
     diagram, scene, recorder, log = _teaching_diagram(workcell, hand_path, q0, time_step=time_step, period=period,
                                                       repeat_tolerance=repeat_tolerance)
     simulator = Simulator(diagram)
@@ -385,7 +436,7 @@ def teach(
     # the state after each plant step (the log also holds the initial state, at t = 0)
     step_times, q_trace = logged.sample_times()[1:], logged.data().T[1:, : scene.plant.num_positions(scene.robot)]
     samples = recorder.GetOutputPort("demonstration").Eval(recorder.GetMyContextFromRoot(context))
-    points_B = samples[:, 1:]
+    points_B = samples[:, 1:4]
     points_W = points_B @ scene.X_WB.rotation().matrix().T + scene.X_WB.translation()
     end_gap = float(np.linalg.norm(points_W[-1] - via[-1])) if len(points_W) else float("inf")
     return TeachingResult(
@@ -393,6 +444,7 @@ def teach(
         tool_trace_W=scene.tool_positions(q_trace),
         hand_W=np.asarray([hand_path.position(t) for t in step_times]),
         X_WB=scene.X_WB, q_final=q_trace[-1].copy(), q_trace=q_trace, end_gap=end_gap, stuck=bool(end_gap > stuck_gap),
+        orientations_B=samples[:, 4:8],
     )
 
 
@@ -426,7 +478,7 @@ def teach_task(workcell) -> Taught:
     results, starts = [], []
     for i, demo in enumerate(task.demonstrations):
         options = dict(speed=demo.speed, tremor=demo.tremor, seed=i if demo.seed is None else demo.seed,
-                       time_step=task.teaching_time_step)
+                       time_step=task.teaching_time_step, via_orientations_W=demo.via_orientations())
         if task.teach_from == "home":
             result, q_start = teach(workcell, demo.via_points, **options), workcell.scene.q_home
         else:
@@ -434,7 +486,8 @@ def teach_task(workcell) -> Taught:
         results.append(result)
         starts.append(q_start)
     demonstrations = Demonstrations(paths=[r.points_B for r in results], times=[r.times for r in results],
-                                    frame="base", X_WB=workcell.scene.X_WB)
+                                    frame="base", X_WB=workcell.scene.X_WB,
+                                    orientations=[r.orientations_B for r in results])
     checker = workcell.taught.checker
     clearance = min(min_clearance(checker, r.q_trace[::20]) for r in results)
     return Taught(results=results, demonstrations=demonstrations, start_configurations=starts,
@@ -445,10 +498,13 @@ def _teach_from_first_via_point(workcell, via, index: int, options):
     """The arm placed at the move's first via-point near home; if it gets stuck on the way (the
     tool ends away from the last via-point), taught again from the posture its end needs."""
     diagram, scene = workcell.taught.checker.model(), workcell.taught.scene
+    turns = options.get("via_orientations_W")
+    # with taught orientations the arm is placed with the tool turned as at the via-point
+    first, last = ({}, {}) if turns is None else ({"R_WE": turns[0]}, {"R_WE": turns[-1]})
     best = None
     for posture in ("home", "end"):
-        guess = None if posture == "home" else solve_tool_position_ik(diagram, scene, via[-1], seed=index)[0]
-        q_start, _ = solve_tool_position_ik(diagram, scene, via[0], q_guess=guess, seed=index)
+        guess = None if posture == "home" else solve_tool_position_ik(diagram, scene, via[-1], seed=index, **last)[0]
+        q_start, _ = solve_tool_position_ik(diagram, scene, via[0], q_guess=guess, seed=index, **first)
         result = teach(workcell, via, q_start=q_start, stuck_gap=STUCK_END_GAP, **options)
         if best is None or result.end_gap < best[0].end_gap:
             best = (result, q_start)

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
@@ -19,7 +21,7 @@ def workcell():
     return make_workcell("default", resolution=0.03)
 
 
-def test_recorder_drops_repeated_points_and_samples_the_tool_path(workcell):
+def test_recorder_drops_repeated_points_and_samples_the_tool_pose(workcell):
     # the recorder only needs the plant's kinematics: the plant lives in its own diagram
     scene = workcell.scene
     builder = DiagramBuilder()
@@ -31,31 +33,36 @@ def test_recorder_drops_repeated_points_and_samples_the_tool_path(workcell):
     trajectory = PiecewisePolynomial.FirstOrderHold(breaks, knots)
     source = builder.AddSystem(TrajectorySource(trajectory, output_derivative_order=1))
     period = 0.02
-    dut = builder.AddSystem(mut.ToolPositionRecorder(plant=scene.plant, robot=scene.robot, base_frame=scene.base_frame,
+    dut = builder.AddSystem(mut.ToolPoseRecorder(plant=scene.plant, robot=scene.robot, base_frame=scene.base_frame,
                                                      tool_frame=scene.tool_frame, period=period, repeat_tolerance=1e-6))
     builder.Connect(source.get_output_port(), dut.GetInputPort("robot_state"))
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(1.5)
     samples = dut.GetOutputPort("demonstration").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
-    times, points = samples[:, 0], samples[:, 1:]
+    times, points, quaternions = samples[:, 0], samples[:, 1:4], samples[:, 4:]
     # one sample for each still phase, one per period while moving: 76 sampling instants -> 1 + 25 + 1 kept
     assert 24 <= len(points) <= 27
     assert np.all(np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-6)
     assert times[0] == 0.0 and np.all(np.diff(times) > 0)
     assert np.all(times[1:] > 0.5 - 1e-9) and np.all(times <= 1.0 + period)
-    # every kept point is the tool position, in the base frame, at its sample time
+    # every kept sample is the tool pose, in the base frame, at its sample time
     context = scene.plant.CreateDefaultContext()
-    for t, p in zip(times, points):
+    for t, p, q in zip(times, points, quaternions):
         scene.plant.SetPositions(context, trajectory.value(t).ravel())
-        expected = scene.plant.CalcRelativeTransform(context, scene.base_frame, scene.tool_frame).translation()
-        np.testing.assert_allclose(p, expected, atol=1e-12)
+        expected = scene.plant.CalcRelativeTransform(context, scene.base_frame, scene.tool_frame)
+        np.testing.assert_allclose(p, expected.translation(), atol=1e-12)
+        turn = RotationMatrix(Quaternion(q)).InvertAndCompose(expected.rotation()).ToAngleAxis().angle()
+        assert turn < 1e-9
+    # unit quaternions, each in the hemisphere of the one before (q and -q are the same turn)
+    np.testing.assert_allclose(np.linalg.norm(quaternions, axis=1), 1.0, atol=1e-12)
+    assert np.all(np.sum(quaternions[1:] * quaternions[:-1], axis=1) > 0)
 
 
 def test_recorder_rejects_bad_parameters(workcell):
     scene = workcell.scene
     with pytest.raises(ValueError, match="period must be a positive"):
-        mut.ToolPositionRecorder(plant=scene.plant, robot=scene.robot, base_frame=scene.base_frame,
+        mut.ToolPoseRecorder(plant=scene.plant, robot=scene.robot, base_frame=scene.base_frame,
                                  tool_frame=scene.tool_frame, period=0.0)
 
 
@@ -127,6 +134,40 @@ def test_tremor_is_seeded():
     np.testing.assert_allclose(ps[-1], VIA[-1])
 
 
+def test_a_hand_path_with_orientations_turns_from_via_point_to_via_point():
+    turns = [RotationMatrix(RollPitchYaw(np.radians(rpy))) for rpy in ([180, 0, 90], [180, 40, 90], [150, 40, 90])]
+    dut = mut.HandPath(np.vstack([HOME_TOOL_W, VIA]), speed=0.1, orientations=turns)
+    assert dut.turns and not mut.HandPath(np.vstack([HOME_TOOL_W, VIA]), speed=0.1).turns
+
+    def angle(a, b):
+        return a.InvertAndCompose(b).ToAngleAxis().angle()
+
+    assert angle(dut.orientation(0.0), turns[0]) < 1e-12 and angle(dut.orientation(dut.duration), turns[2]) < 1e-12
+    # at the time the hand passes the middle via-point, its orientation
+    ts = np.linspace(0.0, dut.duration, 2001)
+    middle = ts[np.argmin([np.linalg.norm(dut.position(t) - VIA[0]) for t in ts])]
+    assert angle(dut.orientation(middle), turns[1]) < 1e-3
+    # half-way along the first segment, half-way through the first turn (slerp by arc length)
+    half = ts[np.argmin([abs(dut.arc_length(t) - 0.5 * dut.cumulative[1]) for t in ts])]
+    assert angle(dut.orientation(half), turns[0]) == pytest.approx(np.radians(20), abs=1e-3)
+    with pytest.raises(ValueError, match="2 orientations for 3 via-points"):
+        mut.HandPath(np.vstack([HOME_TOOL_W, VIA]), speed=0.1, orientations=turns[:2])
+
+
+def test_teaching_with_orientations_records_the_turned_tool(workcell):
+    turned = [RotationMatrix(RollPitchYaw(np.radians(rpy))) for rpy in ([180, 0, 90], [180, 45, 90])]
+    r = mut.teach(workcell, VIA, speed=0.12, time_step=0.004, via_orientations_W=turned)
+    R_WB = r.X_WB.rotation()
+    recorded = [R_WB @ RotationMatrix(Quaternion(q)) for q in r.orientations_B]
+    home = workcell.scene.X_WE(workcell.scene.q_home).rotation()
+    tilt = np.degrees([home.InvertAndCompose(R).ToAngleAxis().angle() for R in recorded])
+    # the hand turns the tool 45 degrees; the arm follows its grip to within a few degrees at rest
+    assert tilt[0] < 1.0 and tilt[-1] == pytest.approx(45.0, abs=3.0)
+    assert np.degrees(turned[1].InvertAndCompose(recorded[-1]).ToAngleAxis().angle()) < 3.0
+    assert np.all(np.diff(tilt[tilt.argmax():]) < 1.0)  # no swing back once turned
+    assert not r.stuck
+
+
 def test_hand_path_rejects_bad_input():
     with pytest.raises(ValueError, match="teaching speed must be a positive"):
         mut.HandPath(VIA, speed=0.0)
@@ -138,13 +179,37 @@ def test_demonstration_file_round_trip(tmp_path, demonstration):
     demos = Demonstrations(paths=[demonstration.points_B, demonstration.points_B[::2]],
                            times=[demonstration.times, None], frame="base", X_WB=demonstration.X_WB)
     path = save_demonstrations(tmp_path / "demos.csv", demos)
+    # without orientations, the file is format 1 as it always was
+    assert path.read_text().splitlines()[0] == "# fml_drake demonstrations, format 1"
+    assert "demo,t,x,y,z" in path.read_text().splitlines()
     loaded = load_demonstrations(path)
+    assert loaded.orientations == [None, None] and not loaded.carry_orientations
     assert loaded.frame == "base" and len(loaded.paths) == 2
     np.testing.assert_allclose(loaded.paths[0], demos.paths[0], atol=1e-9)
     np.testing.assert_allclose(loaded.times[0], demos.times[0], atol=1e-6)
     assert loaded.times[1] is None
     np.testing.assert_allclose(loaded.X_WB.GetAsMatrix4(), demos.X_WB.GetAsMatrix4(), atol=1e-11)
     np.testing.assert_allclose(loaded.in_world()[0], demonstration.points_W, atol=1e-8)
+
+
+def test_demonstration_file_with_orientations_round_trip(tmp_path, demonstration):
+    q = demonstration.orientations_B
+    flipped = q * np.where(np.arange(len(q)) % 2 == 0, 1.0, -1.0)[:, None]  # the same orientations
+    demos = Demonstrations(paths=[demonstration.points_B, demonstration.points_B[:5]],
+                           times=[demonstration.times, None], frame="base", X_WB=demonstration.X_WB,
+                           orientations=[flipped, None])
+    path = save_demonstrations(tmp_path / "demos.csv", demos)
+    lines = path.read_text().splitlines()
+    assert lines[0] == "# fml_drake demonstrations, format 2" and "demo,t,x,y,z,qw,qx,qy,qz" in lines
+    loaded = load_demonstrations(path)
+    assert loaded.orientations[1] is None
+    np.testing.assert_allclose(loaded.orientations[0], flipped, atol=2e-9)
+    np.testing.assert_allclose(loaded.paths[0], demos.paths[0], atol=1e-9)
+    # in W: R_WE = R_WB R_BE, sample by sample
+    R_WB = demonstration.X_WB.rotation()
+    for q_W, q_B in zip(loaded.orientations_in_world()[0][::25], q[::25]):
+        expected = R_WB @ RotationMatrix(Quaternion(q_B))
+        assert RotationMatrix(Quaternion(q_W)).InvertAndCompose(expected).ToAngleAxis().angle() < 1e-8
 
 
 def test_demonstration_file_errors_name_the_line(tmp_path):
@@ -158,6 +223,15 @@ def test_demonstration_file_errors_name_the_line(tmp_path):
     path.write_text("# frame: base\ndemo,t,x,y,z\n0,,1,2,3\n0,,1,2,4\n")
     with pytest.raises(ValueError, match="carry no X_WB"):
         load_demonstrations(path).in_world()
+    path.write_text("demo,t,x,y,z,qw,qx,qy,qz\n0,0,1,2,3,1,0,0,0\n0,0.1,1,2,4,1,0,,0\n")
+    with pytest.raises(ValueError, match=r"bad.csv:3: give all four of qw,qx,qy,qz or none"):
+        load_demonstrations(path)
+    path.write_text("demo,t,x,y,z,qw,qx,qy,qz\n0,0,1,2,3,1,0,0,0\n0,0.1,1,2,4,,,,\n")
+    with pytest.raises(ValueError, match="demonstration 0 has orientations on some of its rows only"):
+        load_demonstrations(path)
+    path.write_text("demo,t,x,y,z,qw,qx,qy,qz\n0,0,1,2,3,0,0,0,0\n0,0.1,1,2,4,1,0,0,0\n")
+    with pytest.raises(ValueError, match="bad.csv: demonstration 0's orientations holds non-finite or zero"):
+        load_demonstrations(path)
 
 
 def test_a_pose_that_is_not_a_rigid_transform_is_refused():
