@@ -45,7 +45,8 @@ from fml_drake._files import ArchiveReader, write_atomically
 from fml_drake.config import FmlConfig, option_names
 from fml_drake.fm2 import apply_obstacles, fm2_velocity_map
 from fml_drake.grid import MAX_GRID_CELLS, Grid, as_points
-from fml_drake.orientation import check_orientations, mean_orientation, orientations_along, sample_set
+from fml_drake.orientation import (check_orientations, experienced_orientations, mean_orientation, orientations_along,
+                                   sample_set)
 from fml_drake.paths import NoPathError, arrival_time_at, descend, interpolate, time_parametrize
 from fml_drake.waves import ArrivalTimeSolver, distance_from
 
@@ -477,8 +478,22 @@ class FastMarchingLearner:
         return [q[-1] for q, auto in zip(self.experience.orientations, self.experience.auto_learned)
                 if q is not None and not auto]
 
-    def orientations_along(self, path, start=None, goal=None, *, neighbours: int = 16,
-                           radius_cells: float | None = None, smoothing_cells: float = 2.0,
+    def orientation_at(self, points, *, neighbours: int | None = None, radius_cells: float | None = None) -> np.ndarray:
+        """(n, 4) the experience's orientation at each point (n, d): the weighted mean of the
+        ``neighbours`` nearest samples (default :attr:`tangent_neighbours`) within ``radius_cells``
+        (default ``aoi + 1``), or the nearest sample's where none is that close
+        (:func:`fml_drake.orientation.experienced_orientations`)."""
+        points = self._check_path_points(points, "points")
+        samples, quaternions = sample_set(self.experience.paths, self.experience.orientations)
+        return experienced_orientations(points, samples, quaternions, radius=self._cells(radius_cells),
+                                        neighbours=self.tangent_neighbours if neighbours is None else neighbours)[0]
+
+    def _cells(self, cells: float | None) -> float:
+        """World length of ``cells`` cells (default ``aoi + 1``, a tube's reach)."""
+        return (self.aoi + 1.0 if cells is None else cells) * self.grid.resolution
+
+    def orientations_along(self, path, start=None, goal=None, *, neighbours: int | None = None,
+                           radius_cells: float | None = None, smoothing_cells: float = 1.0,
                            blend_cells: float | None = None) -> np.ndarray:
         """The tool orientation at each point of a path, from the learned orientations near it.
 
@@ -493,7 +508,8 @@ class FastMarchingLearner:
             start: (4,) orientation at the first point (None: the experience's there).
             goal: (4,) orientation at the last point (None: :attr:`default_goal_orientation`, or
                 the experience's there if no demonstration carries orientations).
-            neighbours: most samples averaged per point.
+            neighbours: most samples averaged per point (default :attr:`tangent_neighbours`, the
+                samples the direction-aware metric averages too).
             radius_cells: experience radius in cells (default ``aoi + 1``, the tube's reach).
             smoothing_cells: standard deviation of the smoothing along the path, cells.
             blend_cells: arc length of the blends to ``start`` and ``goal``, cells (default ``aoi + 1``).
@@ -506,14 +522,12 @@ class FastMarchingLearner:
         """
         path = self._check_path_points(path, "path")
         samples, quaternions = sample_set(self.experience.paths, self.experience.orientations)
-        h = self.grid.resolution
-        reach = self.aoi + 1.0
         if goal is None and self._demonstration_end_orientations():
             goal = self.default_goal_orientation
-        return orientations_along(
-            path, samples, quaternions, radius=(reach if radius_cells is None else radius_cells) * h,
-            neighbours=neighbours, smoothing=smoothing_cells * h,
-            blend=(reach if blend_cells is None else blend_cells) * h, start=start, goal=goal)
+        neighbours = self.tangent_neighbours if neighbours is None else neighbours
+        return orientations_along(path, samples, quaternions, radius=self._cells(radius_cells), neighbours=neighbours,
+                                  smoothing=self._cells(smoothing_cells), blend=self._cells(blend_cells), start=start,
+                                  goal=goal)
 
     # -- persistence ------------------------------------------------------------------------
     def save(self, file) -> None:

@@ -48,6 +48,7 @@ __all__ = [
     "as_quaternions",
     "blend_ends",
     "check_orientations",
+    "consistent_signs",
     "experienced_orientations",
     "fill_outside_experience",
     "mean_orientation",
@@ -110,8 +111,13 @@ def _rotations(quaternions) -> Rotation:
     return Rotation.from_quat(np.asarray(quaternions, dtype=float), scalar_first=True)
 
 
+def consistent_signs(quaternions) -> np.ndarray:
+    """(n, 4) unit quaternions (w, x, y, z) of the same orientations, the first with ``w >= 0``
+    and each with a non-negative dot product with the one before (no sign jumps along a sequence)."""
+    return _consistent(_rotations(as_quaternions(quaternions)))
+
+
 def _consistent(rotations: Rotation) -> np.ndarray:
-    """(n, 4) quaternions of ``rotations``: the first with w >= 0, each agreeing in sign with the one before."""
     q = np.atleast_2d(rotations.as_quat(canonical=True, scalar_first=True))
     flips = np.concatenate([[1.0], np.where(np.sum(q[1:] * q[:-1], axis=1) < 0.0, -1.0, 1.0)])
     return q * np.cumprod(flips)[:, None]

@@ -511,7 +511,9 @@ class WholeArmCheck(LeafSystem):
 
     def _goal_verdict(self, motion, rollout, checker, stage, base, collision) -> CheckStatus:
         q_goal = rollout.q[-1]
-        repair = repair_goal_orientation(checker, self._tool_frames[stage], q_goal, motion.goal, motion.R_WE)
+        # a held tool tilts from the orientation it holds, a turning one from the one it ends with
+        R_from = motion.R_WE if motion.orientations is None else motion.end_orientation
+        repair = repair_goal_orientation(checker, self._tool_frames[stage], q_goal, motion.goal, R_from)
         text = f"the arm collides at the goal configuration ({describe_collision(checker, q_goal)})"
         if repair is None:
             text += ("; no tilted tool orientation up to 1 rad frees it, and a tool path alone cannot change the "

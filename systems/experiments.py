@@ -319,7 +319,7 @@ def _path_measures(workcell, learner, run) -> dict:
                                                                      grid.to_index(path)) >= learner.kappa_threshold)),
         # the tool's angle from the home pose's (pointing down) at the start and at the goal
         "start_tool_tilt_rad": _tilt(R_home, final.R_WE),
-        "goal_tool_tilt_rad": _tilt(R_home, final.R_WE if final.R_WE_goal is None else final.R_WE_goal),
+        "goal_tool_tilt_rad": _tilt(R_home, final.end_orientation),
     }
 
 

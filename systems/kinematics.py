@@ -78,8 +78,8 @@ def _solve_position(plant, tool_frame, p_W, R_WE, tolerance, q_nominal, guess, p
     return np.asarray(result.GetSolution(ik.q())) if result.is_success() else None
 
 
-def check_reach(controller, q_start, goal, *, tilts=REACH_TILTS, guesses: int = 4, seed: int = 0) -> Reach:
-    """Whether the tool can reach ``goal`` holding its orientation at ``q_start``, or a tilted one.
+def check_reach(controller, q_start, goal, *, R_WE=None, tilts=REACH_TILTS, guesses: int = 4, seed: int = 0) -> Reach:
+    """Whether the tool can reach ``goal`` holding its orientation at ``q_start`` (or ``R_WE``), or a tilted one.
 
     The arm's workspace bound is checked first (instant); then inverse kinematics (joint limits,
     no collision constraint: collisions are the whole-arm check's job) tries the held
@@ -90,6 +90,7 @@ def check_reach(controller, q_start, goal, *, tilts=REACH_TILTS, guesses: int = 
         controller: the arm-only :class:`~fml_drake.systems.scene.Scene` (see ``make_controller_plant``).
         q_start: (6,) the configuration the motion starts from (its tool orientation is held).
         goal: (3,) tool goal in W, m.
+        R_WE: the orientation wanted at the goal (RotationMatrix; default the one held at ``q_start``).
 
     Raises:
         GoalOutOfReach: no configuration reaches the goal within the largest tilt.
@@ -103,7 +104,7 @@ def check_reach(controller, q_start, goal, *, tilts=REACH_TILTS, guesses: int = 
              f"shoulder, and the arm reaches at most {radius:.2f} m")
     if distance > radius:
         raise GoalOutOfReach(where)
-    R_held = controller.X_WE(q_start).rotation()
+    R_held = controller.X_WE(q_start).rotation() if R_WE is None else RotationMatrix(R_WE)
     rng = np.random.default_rng(seed)
     starts = [q_start, controller.q_home] + [q_start + rng.uniform(-np.pi, np.pi, len(q_start)) for _ in range(guesses)]
     for tilt in tilts:

@@ -25,9 +25,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
+from fml_drake.orientation import angles_between
 from fml_drake.systems.check import distance_to_polyline, min_clearance
 from fml_drake.systems.kinematics import check_reach, solve_tool_position_ik, tool_position_configurations
-from fml_drake.systems.planner import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy
+from fml_drake.systems.planner import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy, planned_pose
+from fml_drake.systems.scene import quaternions_of
 from fml_drake.systems.station import MakeStation
 
 __all__ = [
@@ -73,7 +75,8 @@ def obstacle_aoi_for(obstacles, sat: float, eq7_margin: str = "core") -> float |
 
 def learn(workcell, demonstrations, *, eq7_margin: str | None = None):
     """A FastMarchingLearner on the workcell's grid, with the obstacles present while teaching
-    (``late_*`` ones enter the planner's map when they appear), learned from ``demonstrations``."""
+    (``late_*`` ones enter the planner's map when they appear), learned from ``demonstrations``
+    (and their tool orientations, when the task's motions reproduce them: ``task.orientation``)."""
     from fml_drake import FastMarchingLearner
 
     config = workcell.scenario.learner
@@ -84,7 +87,22 @@ def learn(workcell, demonstrations, *, eq7_margin: str | None = None):
     demos_W = demonstrations.in_world()
     for i, demo in enumerate(demos_W):
         workcell.grid.check_inside(demo, f"demonstration {i}")
-    return learner.learn(demos_W, times=demonstrations.times)
+    return learner.learn(demos_W, times=demonstrations.times, orientations=taught_orientations(workcell, demonstrations))
+
+
+def taught_orientations(workcell, demonstrations) -> list | None:
+    """The demonstrations' tool orientations in W when the task learns them (``task.orientation:
+    learned``), else None: a task that holds the tool learns positions only, as the paper does.
+
+    Raises:
+        ValueError: the task learns orientations and the demonstrations carry none.
+    """
+    if workcell.scenario.task.orientation != "learned":
+        return None
+    if not demonstrations.carry_orientations:
+        raise ValueError("the task reproduces the demonstrations' tool orientations (task.orientation: learned), "
+                         "but the demonstrations carry none (a file without qw,qx,qy,qz columns?)")
+    return demonstrations.orientations_in_world()
 
 
 # -- where the arm starts, where it goes ------------------------------------------------------------
@@ -103,14 +121,14 @@ def check_goal(workcell, goal) -> np.ndarray:
     return goal
 
 
-def start_configurations(workcell, goal, *, start=None, branches: int = 5, seed: int = 0):
+def start_configurations(workcell, goal, *, start=None, R_WE=None, branches: int = 5, seed: int = 0):
     """Joint configurations to start from (a generator).
 
     Without ``start`` (the task's tool start), the scenario's home configuration. With it,
-    collision-free configurations putting the tool there (inverse kinematics, tool pointing down
-    or the smallest tilt that reaches), first near the goal's own collision-free configuration,
-    then near home: differential IK continues the start's arm branch, so a start on the goal's
-    branch can end collision-free.
+    collision-free configurations putting the tool there (inverse kinematics, tool pointing down,
+    or turned to ``R_WE`` if given, or the smallest tilt from it that reaches), first near the
+    goal's own collision-free configuration, then near home: differential IK continues the
+    start's arm branch, so a start on the goal's branch can end collision-free.
     """
     if start is None:
         yield workcell.scene.q_home.copy()
@@ -125,8 +143,8 @@ def start_configurations(workcell, goal, *, start=None, branches: int = 5, seed:
     guesses.append(scene.q_home)
     yielded = []
     for guess in guesses:
-        for q, _ in itertools.islice(tool_position_configurations(diagram, scene, start, q_guess=guess, seed=seed),
-                                     branches):
+        for q, _ in itertools.islice(tool_position_configurations(diagram, scene, start, R_WE=R_WE, q_guess=guess,
+                                                                  seed=seed), branches):
             if all(np.max(np.abs(np.angle(np.exp(1j * (q - other))))) > 0.3 for other in yielded):
                 yielded.append(q)
                 yield q
@@ -174,6 +192,11 @@ class ExecutionResult:
         min_clearance_after: ``late_*`` name -> smallest clearance after it appeared, m.
         path_deviation_max: executed tool's largest distance from the released paths, m.
         duration: s from the first release to the arrival (or the end of the run).
+        orientation_tracking_error_max, orientation_tracking_error_mean: rad between the executed
+            tool orientation and the commanded one (forward kinematics of q_desired).
+        orientation_error_to_plan_max, orientation_error_to_plan_mean: rad between the executed
+            tool orientation and the planned one at the same instant (the planner's
+            ``X_WE_desired``; includes differential IK's and the joint PD's lag).
     """
 
     times: np.ndarray
@@ -191,6 +214,10 @@ class ExecutionResult:
     min_clearance_after: dict
     path_deviation_max: float
     duration: float
+    orientation_tracking_error_max: float = float("nan")
+    orientation_tracking_error_mean: float = float("nan")
+    orientation_error_to_plan_max: float = float("nan")
+    orientation_error_to_plan_mean: float = float("nan")
 
 
 @dataclass
@@ -345,11 +372,16 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
                      plan_seconds=plan_seconds, wall_time={"station": simulated, "measure": time.perf_counter() - started})
 
 
-def plan_checked_motion(workcell, learner, *, goal=None, policy: ReplanPolicy | None = None, meshcat=None,
-                        seed: int = 0) -> MotionRun:
+def plan_checked_motion(workcell, learner, *, goal=None, start=None, policy: ReplanPolicy | None = None,
+                        meshcat=None, seed: int = 0) -> MotionRun:
     """The task's motion, checked and executed: the reach check, then the station from each start
     configuration (:func:`start_configurations`) until one reaches the goal or a failure another
     start cannot resolve.
+
+    ``goal`` and ``start`` (tool positions in W, m) default to the task's. With learned
+    orientations (``task.orientation: learned``) the arm is placed at the start with the tool
+    turned as the experience has it there, and the reach check asks for the demonstrations'
+    final orientation at the goal.
 
     Raises:
         ValueError: the goal is outside the workspace.
@@ -358,11 +390,14 @@ def plan_checked_motion(workcell, learner, *, goal=None, policy: ReplanPolicy | 
     task = workcell.scenario.task
     policy = ReplanPolicy() if policy is None else policy
     goal = check_goal(workcell, task.goal if goal is None else goal)
+    start = task.start if start is None else check_goal(workcell, start)
     changes = tuple((change.at, check_goal(workcell, change.goal)) for change in task.goal_changes)
+    R_start, R_goal = _learned_end_orientations(workcell, learner, start)
     run, tried, reach_seconds = None, 0, 0.0
-    for q_start in start_configurations(workcell, goal, start=task.start, branches=policy.start_branches, seed=seed):
+    for q_start in start_configurations(workcell, goal, start=start, R_WE=R_start, branches=policy.start_branches,
+                                        seed=seed):
         started = time.perf_counter()
-        reach = check_reach(workcell.controller, q_start, goal, seed=seed)
+        reach = check_reach(workcell.controller, q_start, goal, R_WE=R_goal, seed=seed)
         reach_seconds += time.perf_counter() - started
         tried += 1
         run = run_checked_motion(workcell, learner, q_start=q_start, goal=goal, R_WE_goal=reach.R_WE_goal,
@@ -370,10 +405,22 @@ def plan_checked_motion(workcell, learner, *, goal=None, policy: ReplanPolicy | 
         if run.status not in _RETRY_FROM_ANOTHER_START or tried >= policy.start_branches:
             break
     if run is None:
-        raise ValueError(f"no collision-free configuration puts the tool at the start {np.asarray(task.start).tolist()} m")
+        raise ValueError(f"no collision-free configuration puts the tool at the start {np.asarray(start).tolist()} m")
     run.start_configurations_tried = tried
     run.wall_time["reach"] = reach_seconds
     return run
+
+
+def _learned_end_orientations(workcell, learner, start):
+    """(R_start, R_goal): with learned orientations, the experience's at ``start`` (None without a
+    start) and the demonstrations' final one; (None, None) when the tool is held."""
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RotationMatrix
+
+    if workcell.scenario.task.orientation != "learned":
+        return None, None
+    R_start = None if start is None else RotationMatrix(Quaternion(learner.orientation_at(start)[0]))
+    return R_start, RotationMatrix(Quaternion(learner.default_goal_orientation))
 
 
 # -- measures ---------------------------------------------------------------------------------------------
@@ -383,15 +430,22 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
     times, q = state.sample_times(), state.data().T[:, :6]
     q_desired = logs["desired_state"].FindLog(context).data().T[:, :6]
     scene = workcell.scene
-    tool, tool_desired = scene.tool_positions(q), scene.tool_positions(q_desired)
+    poses, poses_desired = scene.tool_poses(q), scene.tool_poses(q_desired)
+    tool = np.array([X.translation() for X in poses])
+    tool_desired = np.array([X.translation() for X in poses_desired])
     error = np.linalg.norm(tool - tool_desired, axis=1)
+    executed_R = quaternions_of([X.rotation() for X in poses])
+    turn_error = angles_between(executed_R, quaternions_of([X.rotation() for X in poses_desired]))
+    released = report.released
+    plan_error = np.full(len(times), np.nan)
+    if released:
+        plan_error = angles_between(executed_R, quaternions_of([planned_pose(released, t).rotation() for t in times]))
     checker = workcell.full_checker
     free = np.asarray(checker.CheckConfigsCollisionFree(list(q)), dtype=bool)
     sampled = np.arange(0, len(times), 20)  # every 20 ms
     clearances = np.array([min_clearance(checker, [q[i]]) for i in sampled])
     after = {name: float(clearances[times[sampled] >= at].min(initial=np.inf))
              for name, at in workcell.appearances.items()}
-    released = report.released
     paths = [m.waypoints for m in released]
     deviation = float(np.min([distance_to_polyline(tool[sampled], p) for p in paths], axis=0).max()) if paths else np.nan
     start = released[0].released_at if released else 0.0
@@ -402,7 +456,9 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
         final_error=float(error[-1]), goal_error=float(np.linalg.norm(tool[-1] - goal)),
         collision_free=bool(free.all()), colliding_steps=int(np.count_nonzero(~free)),
         min_clearance=float(clearances.min()), min_clearance_after=after, path_deviation_max=deviation,
-        duration=float(end - start),
+        duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
+        orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
+        orientation_error_to_plan_mean=float(plan_error.mean()),
     )
 
 
@@ -472,7 +528,8 @@ def auto_learn(run: MotionRun) -> AutoLearning | None:
         return None
     working = run.station.planner.working_learner(final.created_at, run.report.regions[: final.regions])
     if final.plan.auto_learned:
-        working.add_path(final.plan.path, auto_learned=True)
+        # the orientations the arm was commanded along it (None when the tool was held)
+        working.add_path(final.plan.path, auto_learned=True, orientations=final.orientations)
     return AutoLearning(learner=working, plan=final.plan)
 
 
@@ -484,8 +541,8 @@ def _plan_record(run: MotionRun, motion) -> dict:
         "released_at_s": motion.released_at, "kappa": float(motion.plan.kappa),
         "auto_learned": bool(motion.plan.auto_learned), "path_points": int(len(motion.waypoints)),
         "path_length_m": float(motion.plan.length),
-        "tool_tilt_at_goal_rad": 0.0 if motion.R_WE_goal is None else
-        float((motion.R_WE.inverse() @ motion.R_WE_goal).ToAngleAxis().angle()),
+        "tool_tilt_at_goal_rad": 0.0 if motion.R_WE_goal is None and motion.orientations is None else
+        float((motion.R_WE.inverse() @ motion.end_orientation).ToAngleAxis().angle()),
     }
     if verdict is not None:
         record["check"] = {"code": verdict.code.value, "text": verdict.text, "time_s": verdict.time,
@@ -507,6 +564,10 @@ def execution_summary(execution: ExecutionResult) -> dict:
         "min_clearance_after_appearance_m": execution.min_clearance_after,
         "path_deviation_max_mm": execution.path_deviation_max * 1000,
         "duration_s": execution.duration,
+        "orientation_tracking_error_max_deg": float(np.degrees(execution.orientation_tracking_error_max)),
+        "orientation_tracking_error_mean_deg": float(np.degrees(execution.orientation_tracking_error_mean)),
+        "orientation_error_to_plan_max_deg": float(np.degrees(execution.orientation_error_to_plan_max)),
+        "orientation_error_to_plan_mean_deg": float(np.degrees(execution.orientation_error_to_plan_mean)),
     }
 
 

@@ -12,10 +12,14 @@ took the path into its experience; the copy is discarded, and only a plan the ch
 and the arm completed is carried over to the map kept afterwards
 (:func:`fml_drake.systems.pipeline.auto_learn`).
 
-Tool orientation: **held**. A motion carries the tool along the planned path with the
-orientation it had when the motion started, or turns it (slerp, by arc length) to a goal
-orientation ``R_WE_goal`` when the arm can only reach the goal, or only reach it collision-free,
-with a tilted tool. Timing: speed ``max_speed * F`` (fast along the demonstrations, slow where
+Tool orientation, ``orientation="held"`` (the default): a motion carries the tool along the
+planned path with the orientation it had when the motion started, or turns it (slerp, by arc
+length) to a goal orientation ``R_WE_goal`` when the arm can only reach the goal, or only reach
+it collision-free, with a tilted tool. ``orientation="learned"``: the tool turns as the
+demonstrations near the path turned it (the learner's
+:meth:`~fml_drake.learning.FastMarchingLearner.orientations_along`), starting from the
+orientation it has and ending at ``R_WE_goal`` (None: the demonstrations' final orientation);
+the motion keeps one orientation per waypoint and slerps between them. Timing: speed ``max_speed * F`` (fast along the demonstrations, slow where
 the path explores), limited by a constant acceleration from rest at the start and to rest at
 the goal.
 """
@@ -32,10 +36,14 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.trajectories import PiecewiseQuaternionSlerp
 
 from fml_drake.paths import interpolate, time_parametrize
+from fml_drake.systems.scenario import TOOL_ORIENTATIONS
+from fml_drake.systems.scene import quaternions_of
 
 __all__ = [
     "FmlPlanner",
@@ -50,6 +58,7 @@ __all__ = [
     "ReplanPolicy",
     "ReplanReason",
     "learner_with_obstacles",
+    "planned_pose",
     "path_times",
 ]
 
@@ -197,6 +206,8 @@ class Motion(Immutable):
         waypoints: (M, 3) tool positions in W, m. times: (M,) s from the release.
         R_WE: tool orientation at the start; R_WE_goal: at the end (None: R_WE held).
         goal: (3,) the goal of the query.
+        orientations: None (held, or slerped from R_WE to R_WE_goal), or (M, 4) the tool
+            orientation R_WE at each waypoint, unit quaternions (w, x, y, z).
         created_at: simulated time it was made; released_at: when the arm began it (None
             while it waits for the check).
         plan: the core's PlanResult (PLAN motions).
@@ -222,11 +233,17 @@ class Motion(Immutable):
     arc_offset: float = 0.0
     regions: int = 0
     text: str = ""
+    orientations: np.ndarray | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "waypoints", _frozen_array(self.waypoints))
         object.__setattr__(self, "times", _frozen_array(self.times))
         object.__setattr__(self, "goal", _frozen_array(self.goal))
+        if self.orientations is not None:
+            object.__setattr__(self, "orientations", _frozen_array(self.orientations))
+            if self.orientations.shape != (len(self.waypoints), 4):
+                raise ValueError(f"a motion needs one orientation per waypoint ({len(self.waypoints)}), "
+                                 f"got shape {self.orientations.shape}")
 
     @functools.cached_property
     def arc(self) -> np.ndarray:
@@ -253,7 +270,19 @@ class Motion(Immutable):
         step = self.times[j + 1] - self.times[j]
         return float((self.arc[j + 1] - self.arc[j]) / step) if step > 0 else 0.0
 
+    @functools.cached_property
+    def _turning(self) -> PiecewiseQuaternionSlerp | None:
+        """Slerp of the waypoints' orientations by arc length (repeated waypoints once)."""
+        distinct = np.concatenate([[True], np.diff(self.arc) > 0])
+        if self.orientations is None or np.count_nonzero(distinct) < 2:
+            return None
+        return PiecewiseQuaternionSlerp(list(self.arc[distinct]), [Quaternion(q) for q in self.orientations[distinct]])
+
     def orientation_at_arc(self, s: float) -> RotationMatrix:
+        if self.orientations is not None:
+            if self._turning is None:
+                return RotationMatrix(Quaternion(self.orientations[0]))
+            return RotationMatrix(self._turning.orientation(float(np.clip(s, 0.0, self.length))))
         if self.R_WE_goal is None or self.length <= 0:
             return self.R_WE
         turn = (self.R_WE.inverse() @ self.R_WE_goal).ToAngleAxis()
@@ -271,6 +300,13 @@ class Motion(Immutable):
     @property
     def end_pose(self) -> RigidTransform:
         return self.pose_at(self.duration)
+
+    @property
+    def end_orientation(self) -> RotationMatrix:
+        """The tool orientation the motion ends with."""
+        if self.orientations is not None:
+            return self.orientation_at_arc(self.length)
+        return self.R_WE if self.R_WE_goal is None else self.R_WE_goal
 
 
 @dataclass(frozen=True)
@@ -356,7 +392,10 @@ class FmlPlanner(LeafSystem):
         learner: a FastMarchingLearner with its demonstrations learned (never modified).
         initial_pose: the tool pose held before the first plan (RigidTransform; default: the
             pose at the robot state at initialization, or the identity at the origin).
-        R_WE_goal: tool orientation at the first goal (None: the held orientation).
+        R_WE_goal: tool orientation at the first goal (None: the held orientation, or with
+            learned orientations the demonstrations' final one).
+        orientation: ``"held"`` or ``"learned"`` (see the module docstring); learned needs a
+            learner whose experience carries orientations.
         max_speed, max_acceleration: tool speed where F = 1 (m/s) and acceleration (m/s^2).
         policy: the :class:`ReplanPolicy`.
         obstacle_schedule: ``(appears_at, name, mask)`` triples: obstacle cells (bool arrays of
@@ -370,8 +409,14 @@ class FmlPlanner(LeafSystem):
     def __init__(self, *, learner, initial_pose: RigidTransform | None = None, R_WE_goal=None,
                  max_speed: float = 0.12, max_acceleration: float = 0.25, policy: ReplanPolicy | None = None,
                  obstacle_schedule=(), goal_tolerance: float = 1e-6, plant=None, robot=None, tool_frame=None,
-                 on_plan=None):
+                 on_plan=None, orientation: str = "held"):
         super().__init__()
+        if orientation not in TOOL_ORIENTATIONS:
+            raise ValueError(f"orientation must be one of {TOOL_ORIENTATIONS}, got {orientation!r}")
+        if orientation == "learned" and not learner.carries_orientations:
+            raise ValueError("orientation='learned' needs a learner whose experience carries orientations "
+                             "(learn(..., orientations=))")
+        self.orientation = orientation
         self._on_plan = on_plan
         self.learner = learner
         self.policy = ReplanPolicy() if policy is None else policy
@@ -529,12 +574,22 @@ class FmlPlanner(LeafSystem):
         motion = Motion(id=len(s.plans), kind=MotionKind.PLAN, reason=reason, waypoints=result.path, times=times,
                         R_WE=s.hold.rotation(), R_WE_goal=s.R_WE_goal, goal=s.goal, created_at=t,
                         released_at=None if checked else t, plan=result, root=len(s.plans), regions=len(s.regions),
-                        text=text)
+                        text=text, orientations=self._orientations(result.path, s))
         if self._on_plan is not None:
             self._on_plan(motion, seconds)
         replans = s.replans + (Replan(t, reason, text, motion.id),) if reason is not ReplanReason.FIRST_PLAN else s.replans
         return dataclasses.replace(s, phase=PlannerPhase.CHECKING if checked else PlannerPhase.MOVING, motion=motion,
                                    plans=s.plans + (motion,), replans=replans, attempts=s.attempts + 1, pending=None)
+
+    def _orientations(self, path, s: PlannerState) -> np.ndarray | None:
+        """The learned orientations along ``path`` from the held one to the goal's (None when held).
+
+        The learner given at construction answers, not the plan's working copy: an auto-learned
+        path must not take part in giving itself its own orientations."""
+        if self.orientation == "held":
+            return None
+        goal = None if s.R_WE_goal is None else s.R_WE_goal.ToQuaternion().wxyz()
+        return self.learner.orientations_along(path, start=s.hold.rotation().ToQuaternion().wxyz(), goal=goal)
 
     def _replan(self, context, s, t, reason, text, status_if_exhausted) -> PlannerState:
         if s.attempts > self.policy.max_replans:
@@ -568,7 +623,7 @@ class FmlPlanner(LeafSystem):
     def _calc_pose(self, context, output):
         s = self.state(context)
         if s.motion is not None and s.motion.released_at is not None:
-            output.set_value(s.motion.pose_at(context.get_time() - s.motion.released_at))
+            output.set_value(planned_pose((s.motion,), context.get_time()))
         else:
             output.set_value(s.hold if s.hold is not None else RigidTransform())
 
@@ -579,6 +634,19 @@ class FmlPlanner(LeafSystem):
         s = self.state(context)
         output.set_value(PlannerReport(phase=s.phase, status=s.status, status_text=s.status_text, plans=s.plans,
                                        replans=s.replans, regions=s.regions, arrived_at=s.arrived_at))
+
+
+def planned_pose(released, t: float) -> RigidTransform:
+    """The pose the planner commands at simulated time ``t`` (its ``X_WE_desired``), from the
+    motions it released (``PlannerReport.released``, in order): the last one released by then,
+    ``t - released_at`` into it, or the first one's start pose before any release."""
+    if not released:
+        raise ValueError("no motion was released")
+    current = released[0]
+    for motion in released:
+        if motion.released_at <= t:
+            current = motion
+    return current.pose_at(max(t - current.released_at, 0.0))
 
 
 def stop_motion(motion: Motion, tau: float, t: float, *, id: int, deceleration: float, limit_arc=None,
@@ -612,6 +680,10 @@ def stop_motion(motion: Motion, tau: float, t: float, *, id: int, deceleration: 
     waypoints = np.stack([motion.position_at_arc(s) for s in arcs])
     R_start = motion.orientation_at_arc(s_now)
     R_end = None if motion.R_WE_goal is None else motion.orientation_at_arc(arcs[-1])
+    orientations = None
+    if motion.orientations is not None:
+        orientations = quaternions_of([motion.orientation_at_arc(s) for s in arcs])
     return Motion(id=id, kind=MotionKind.STOP, reason=reason, waypoints=waypoints, times=times, R_WE=R_start,
                   R_WE_goal=R_end, goal=motion.goal, created_at=t, released_at=t, plan=None, parent=motion.id,
-                  root=motion.root, arc_offset=motion.arc_offset + s_now, regions=motion.regions, text=text)
+                  root=motion.root, arc_offset=motion.arc_offset + s_now, regions=motion.regions, text=text,
+                  orientations=orientations)

@@ -27,6 +27,7 @@ from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import DiagramBuilder
 
 from fml_drake import obstacles as shapes
+from fml_drake.orientation import consistent_signs
 from fml_drake.grid import Grid
 from fml_drake.models import register_package
 from fml_drake.systems.scenario import LATE_PREFIX, ROBOT_NAME, late_model_names
@@ -49,6 +50,7 @@ __all__ = [
     "make_controller_plant",
     "make_parser",
     "obstacle_shapes",
+    "quaternions_of",
     "scene_directives",
     "workspace_grid",
 ]
@@ -149,14 +151,28 @@ class Scene:
         self.plant.SetPositions(context, self.robot, np.asarray(q, dtype=float))
         return self.tool_frame.CalcPoseInWorld(context)
 
+    def tool_poses(self, qs) -> list:
+        """The tool poses X_WE (RigidTransform each) at each row of ``qs`` (K, 6)."""
+        context = self.plant.CreateDefaultContext()
+        poses = []
+        for q in qs:
+            self.plant.SetPositions(context, self.robot, q)
+            poses.append(self.tool_frame.CalcPoseInWorld(context))
+        return poses
+
     def tool_positions(self, qs) -> np.ndarray:
         """(K, 3) tool positions in W at each row of ``qs`` (K, 6)."""
-        context = self.plant.CreateDefaultContext()
-        out = np.empty((len(qs), 3))
-        for i, q in enumerate(qs):
-            self.plant.SetPositions(context, self.robot, q)
-            out[i] = self.tool_frame.CalcPoseInWorld(context).translation()
-        return out
+        return np.array([X.translation() for X in self.tool_poses(qs)]).reshape(-1, 3)
+
+    def tool_orientations(self, qs) -> np.ndarray:
+        """(K, 4) tool orientations R_WE at each row of ``qs`` (K, 6), unit quaternions (w, x, y, z)
+        consistent in sign."""
+        return quaternions_of([X.rotation() for X in self.tool_poses(qs)])
+
+
+def quaternions_of(rotations) -> np.ndarray:
+    """(K, 4) unit quaternions (w, x, y, z), consistent in sign, of K RotationMatrix objects."""
+    return consistent_signs(np.array([R.ToQuaternion().wxyz() for R in rotations]).reshape(-1, 4))
 
 
 def _scene_handles(plant, scene_graph, infos) -> Scene:

@@ -208,7 +208,8 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
         workcell: a :class:`Workcell`, or a Scenario / shipped name / file to build one from.
         learner: the FastMarchingLearner the planner plans with (never modified).
         q_start: (6,) the arm's configuration in the default context (default: home).
-        R_WE_goal: tool orientation at the goal (RotationMatrix; None holds the start's).
+        R_WE_goal: tool orientation at the goal (RotationMatrix; None holds the start's, or with the
+            task's learned orientations ends at the demonstrations' final one).
         policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
         meshcat: a Meshcat to draw in (None: no visualizer).
         time_step: the plant's step, s.
@@ -263,7 +264,8 @@ def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R
     planner = builder.AddSystem(FmlPlanner(
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
-        plant=scene.plant, robot=scene.robot, tool_frame=scene.tool_frame, on_plan=on_plan))
+        plant=scene.plant, robot=scene.robot, tool_frame=scene.tool_frame, on_plan=on_plan,
+        orientation=workcell.scenario.task.orientation))
     planner.set_name("fml_planner")
     builder.Connect(scene.plant.get_state_output_port(scene.robot), planner.GetInputPort("robot_state"))
     builder.Connect(planner.GetOutputPort("X_WE_desired"), dik.GetInputPort("X_AE_desired"))

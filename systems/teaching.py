@@ -33,6 +33,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, 
 from pydrake.systems.primitives import VectorLogSink
 from pydrake.trajectories import PiecewiseQuaternionSlerp
 
+from fml_drake.orientation import consistent_signs
 from fml_drake.systems.check import min_clearance
 from fml_drake.systems.demonstrations import Demonstrations
 from fml_drake.systems.kinematics import solve_tool_position_ik
@@ -298,15 +299,15 @@ class ToolPoseRecorder(LeafSystem):
         samples = context.get_abstract_state(self._samples_index).get_value()
         if len(samples) and np.linalg.norm(samples[-1, 1:4] - p_BE) <= self._tolerance:
             return EventStatus.DidNothing()
-        q_BE = X_BE.rotation().ToQuaternion().wxyz()
-        if len(samples) and np.dot(samples[-1, 4:], q_BE) < 0:
-            q_BE = -q_BE  # the same orientation, in the hemisphere of the sample before
-        row = np.concatenate([[context.get_time()], p_BE, q_BE])[None, :]
+        row = np.concatenate([[context.get_time()], p_BE, X_BE.rotation().ToQuaternion().wxyz()])[None, :]
         state.get_mutable_abstract_state(self._samples_index).set_value(np.vstack([samples, row]))
         return EventStatus.Succeeded()
 
     def _output_samples(self, context, output):
-        output.set_value(context.get_abstract_state(self._samples_index).get_value().copy())
+        samples = context.get_abstract_state(self._samples_index).get_value().copy()
+        if len(samples):
+            samples[:, 4:] = consistent_signs(samples[:, 4:])
+        output.set_value(samples)
 
 
 @dataclass

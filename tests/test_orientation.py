@@ -57,8 +57,8 @@ def test_a_path_along_the_demonstration_turns_as_it_did():
     dut = _learner([TURNING])
     path = dut.plan(STARTS[0]).path
     error = _nearest_demonstration_error(path, dut.orientations_along(path))
-    # the smoothing (2 cells) rounds the corners of a turn of 15 degrees per cm
-    assert error.mean() < 2.0 and error.max() < 8.0
+    # the smoothing (1 cell) rounds the corners of a turn of 15 degrees per cm
+    assert error.mean() < 1.5 and error.max() < 5.0
     tilt = np.degrees(mut.angles_between(dut.orientations_along(path), DOWN.as_quat(scalar_first=True)))
     assert tilt.max() == pytest.approx(75.0, abs=1.0)
 
@@ -127,9 +127,9 @@ def test_an_auto_learned_path_stores_the_orientations_it_was_given():
     assert result.auto_learned and dut.experience.auto_learned == [False, True]
     stored = dut.experience.orientations[1]
     assert stored.shape == (len(result.path), 4)
-    # the orientations the experience gave the path before it joined it
+    # the orientations the experience gave the path before it joined it (normalised once more when stored)
     before = _learner([TURNING], kappa_threshold=0.99)
-    np.testing.assert_array_equal(stored, before.orientations_along(result.path))
+    np.testing.assert_allclose(stored, before.orientations_along(result.path), rtol=0, atol=1e-15)
 
 
 def test_a_learner_without_orientations_is_as_before():
