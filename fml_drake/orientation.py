@@ -54,6 +54,7 @@ __all__ = [
     "mean_orientation",
     "orientations_along",
     "sample_set",
+    "slerp_at",
     "smooth_along",
 ]
 
@@ -176,6 +177,20 @@ def experienced_orientations(points, samples, sample_orientations, *, radius: fl
     return _consistent(_rotations(out)), inside
 
 
+def slerp_at(arc, quaternions, at) -> np.ndarray:
+    """Orientations (k, 4) at arc lengths ``at`` (k,), slerped between the key orientations
+    ``quaternions`` (m, 4) at non-decreasing arc lengths ``arc`` (m,); a key at the same arc
+    length as the one before it is dropped, and ``at`` is clipped to the keys' range."""
+    arc = np.asarray(arc, dtype=float)
+    quaternions = as_quaternions(quaternions, "quaternions", count=len(arc))
+    at = np.atleast_1d(np.asarray(at, dtype=float))
+    distinct = np.concatenate([[True], np.diff(arc) > 0])
+    arc, quaternions = arc[distinct], quaternions[distinct]
+    if len(arc) == 1:
+        return _consistent(_rotations(np.repeat(quaternions, len(at), axis=0)))
+    return _consistent(Slerp(arc, _rotations(quaternions))(np.clip(at, arc[0], arc[-1])))
+
+
 def fill_outside_experience(arc, quaternions, inside, *, start=None, goal=None) -> np.ndarray:
     """Orientations (m, 4) with the points outside experience interpolated along the path.
 
@@ -197,16 +212,8 @@ def fill_outside_experience(arc, quaternions, inside, *, start=None, goal=None) 
     if not inside[-1] and len(arc) > 1:
         keys.append(len(arc) - 1)
         values.append(quaternions[-1] if goal is None else as_quaternions(goal, "goal")[0])
-    times = arc[keys]
-    # a key at the same arc length as the one before it (a repeated point) adds nothing
-    distinct = np.concatenate([[True], np.diff(times) > 0])
-    times, values = times[distinct], np.asarray(values)[distinct]
     out = quaternions.copy()
-    if len(times) == 1:
-        out[~inside] = values[0]
-    else:
-        out[~inside] = Slerp(times, _rotations(values))(np.clip(arc[~inside], times[0], times[-1])).as_quat(
-            scalar_first=True)
+    out[~inside] = slerp_at(arc[keys], values, arc[~inside])
     return _consistent(_rotations(out))
 
 

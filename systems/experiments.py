@@ -1,4 +1,5 @@
-"""``fml-drake experiment N|all``: the paper's five 3-D UR3 experiments (section 4.2), in simulation.
+"""``fml-drake experiment N|all|pour``: the paper's five 3-D UR3 experiments (section 4.2), in simulation,
+and the tool-orientation experiment ``pour`` (:mod:`fml_drake.systems.pour`; ``all`` runs the paper's five).
 
 Every experiment is a shipped scenario (``fml_drake/models/scenarios/<name>.scenario.yaml``:
 the scene, the taught via-points, the paper's P0 and Pf, when a late obstacle appears) run
@@ -105,16 +106,25 @@ PAPER_RESULTS = {
 
 
 # -- measures -------------------------------------------------------------------------------
-def resample_by_arc_length(path, spacing: float) -> np.ndarray:
-    """Points (k, 3) every ``spacing`` metres of arc length along ``path`` (m, 3), ends included."""
+def resample_by_arc_length(path, spacing: float, orientations=None):
+    """Points (k, 3) every ``spacing`` metres of arc length along ``path`` (m, 3), ends included.
+
+    With ``orientations`` ((m, 4) unit quaternions w, x, y, z at the path's points), returns
+    ``(points, orientations (k, 4))``, the orientations slerped at the same arc lengths."""
+    from fml_drake.orientation import slerp_at
+
     path = np.asarray(path, dtype=float)
     steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    path = path[np.concatenate([[True], steps > 1e-12])]
+    moving = np.concatenate([[True], steps > 1e-12])
+    path = path[moving]
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    if s[-1] <= 0:
-        return path[:1]
-    samples = np.linspace(0.0, s[-1], max(int(np.floor(s[-1] / spacing)) + 1, 2))
-    return np.stack([np.interp(samples, s, path[:, a]) for a in range(path.shape[1])], axis=1)
+    samples = np.zeros(1)
+    if s[-1] > 0:
+        samples = np.linspace(0.0, s[-1], max(int(np.floor(s[-1] / spacing)) + 1, 2))
+    points = np.stack([np.interp(samples, s, path[:, a]) for a in range(path.shape[1])], axis=1) if s[-1] > 0 else path[:1]
+    if orientations is None:
+        return points
+    return points, slerp_at(s, np.asarray(orientations, dtype=float)[moving], samples)
 
 
 def turning_angles_per_cm(path) -> np.ndarray:
@@ -477,7 +487,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from fml_drake.systems.scenario import EQ7_MARGINS
 
     defaults = {name: p.default for name, p in inspect.signature(run_all).parameters.items()}
-    parser.add_argument("which", help="experiment number 1..5, or 'all'")
+    parser.add_argument("which", help="experiment number 1..5, 'all' (the paper's five), or 'pour' (teaching and "
+                                      "reproducing the tool's orientation, against a Cartesian DMP)")
     parser.add_argument("--out", default=defaults["out_dir"],
                         help=f"output directory; each experiment writes experiment_<N>/ (default: {defaults['out_dir']})")
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
@@ -494,12 +505,14 @@ def run(args) -> int:
 
     logging.getLogger("drake").setLevel(logging.WARNING)
     which = str(args.which).strip().lower()
+    if which == "pour":
+        return _run_pour(args)
     if which == "all":
         numbers = tuple(sorted(EXPERIMENTS))
     elif which.isdigit() and int(which) in EXPERIMENTS:
         numbers = (int(which),)
     else:
-        print(f"fml-drake experiment: expected 1..5 or 'all', got {args.which!r}", file=sys.stderr)
+        print(f"fml-drake experiment: expected 1..5, 'all' or 'pour', got {args.which!r}", file=sys.stderr)
         return 2
     started = time.perf_counter()
 
@@ -518,3 +531,17 @@ def run(args) -> int:
     print(format_table([r.results for r in results]))
     print(f"wall time {time.perf_counter() - started:.1f} s; files in {pathlib.Path(args.out).resolve()}")
     return 0 if all(r.results.get("reached") for r in results) else 1
+
+
+def _run_pour(args) -> int:
+    from fml_drake.systems.pour import format_pour_table, run_pour
+
+    started = time.perf_counter()
+    try:
+        result = run_pour(args.out, html=not args.no_html, rrd=not args.no_rrd, figure=not args.no_figure)
+    except (FileNotFoundError, ValueError) as error:
+        print(f"fml-drake experiment: {error}", file=sys.stderr)
+        return 2
+    print(format_pour_table(result.results))
+    print(f"wall time {time.perf_counter() - started:.1f} s; files in {(pathlib.Path(args.out) / 'pour').resolve()}")
+    return 0 if all(r["status"] == "reached" for r in result.results["reproductions"]) else 1

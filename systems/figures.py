@@ -1,4 +1,5 @@
-"""The paper-style figure of one 3-D experiment (matplotlib, Agg), axes in cm in the grid frame.
+"""The paper-style figure of one 3-D experiment (matplotlib, Agg), axes in cm in the grid frame,
+and the pouring experiment's figure (:func:`pour_figure`, tool frames along the paths).
 
 (a) demonstrations (blue), planned path (green), start point (red dot), goal (red star),
 obstacle surface cells (grey; an obstacle added after teaching in brown). (b) the 3-D velocity
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FigureData", "experiment_figure"]
+__all__ = ["FigureData", "PourFigureData", "experiment_figure", "pour_figure"]
 
 CM = 100.0
 TABLE_TOP_Z = 0.80  # m, in every shipped scenario (the pedestal's top too)
@@ -59,16 +60,21 @@ def _cells_in_box(grid, mask, lower, upper, limit: int, rng):
     return grid.lower + (cells + 0.5) * grid.resolution, cells
 
 
+def _surface(mask) -> np.ndarray:
+    """The cells of ``mask`` with a neighbour outside it (what is drawn of a solid)."""
+    from scipy.ndimage import binary_erosion
+
+    return mask & ~binary_erosion(mask)
+
+
 class _Figure:
     def __init__(self, data: FigureData, high_speed: float):
-        from scipy.ndimage import binary_erosion
-
         self.data, self.high_speed = data, high_speed
         self.rng = np.random.default_rng(0)
         self.lower, self.upper = _view_box(data.grid, list(data.demonstrations_W) + [data.path_W, data.start_W,
                                                                                      data.goal_W])
-        self.surface = data.obstacles & ~binary_erosion(data.obstacles)
-        self.late_surface = None if data.late_obstacles is None else data.late_obstacles & ~binary_erosion(data.late_obstacles)
+        self.surface = _surface(data.obstacles)
+        self.late_surface = None if data.late_obstacles is None else _surface(data.late_obstacles)
 
     def decorate(self, axes, label):
         lower, upper = self.lower, self.upper
@@ -162,3 +168,136 @@ def experiment_figure(path, data: FigureData, *, high_speed: float = 0.8) -> pat
     figure.savefig(path, dpi=90)
     plt.close(figure)
     return path
+
+
+# -- the pouring experiment (tool orientation) ---------------------------------------------------------
+@dataclass
+class PourFigureData:
+    """What the pouring figure shows (W frame, m; orientations as unit quaternions w, x, y, z).
+
+    Attributes:
+        grid: the planner's Grid. obstacles: bool ``grid.shape``. goal_W: (3,).
+        demonstrations_W, demonstration_orientations_W: lists of (N_i, 3), (N_i, 4).
+        fml_W, fml_orientations_W: the FML reproductions (planned). dmp_W, dmp_orientations_W: the DMP's.
+        starts_W: (3,) each reproduction's start; start_kinds: ``"demonstration start"`` / ``"new start"``.
+        R_reference: (4,) the orientation the turn is measured from (the tool pointing down).
+        title: the figure's title.
+    """
+
+    grid: object
+    obstacles: np.ndarray
+    goal_W: np.ndarray
+    demonstrations_W: list
+    demonstration_orientations_W: list
+    fml_W: list
+    fml_orientations_W: list
+    dmp_W: list
+    dmp_orientations_W: list
+    starts_W: list
+    start_kinds: list
+    R_reference: np.ndarray
+    title: str = ""
+
+
+POUR_COLOURS = {"demonstrations": "0.35", "fml": "tab:green", "dmp": "tab:purple"}
+AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
+
+
+def _tool_frames(axes, positions, orientations, spacing: float = 0.05, length: float = 0.04):
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    from fml_drake.systems.playback import tool_axes
+
+    origins, vectors = tool_axes(positions, orientations, spacing=spacing, length=length)
+    for vector, colour in zip(vectors, AXIS_COLOURS):
+        segments = np.stack([origins, origins + vector], axis=1) * CM
+        axes.add_collection3d(Line3DCollection(segments, colors=colour, linewidths=1.8))
+
+
+def _turn_deg(orientations, reference) -> np.ndarray:
+    from fml_drake.orientation import angles_between
+
+    return np.degrees(angles_between(orientations, reference))
+
+
+def pour_figure(path, data: PourFigureData) -> pathlib.Path:
+    """(a) the demonstrations, (b) the FML reproductions and (c) the Cartesian DMP's, each with tool
+    frames every 5 cm (x red, y green, z blue: the pointer), seen from the side (+x); (d) the tool's
+    turn from pointing down along y, the direction the tool travels. Axes in cm, W frame; the box
+    as its surface cells."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    figure = plt.figure(figsize=(19, 12.5))
+    figure.suptitle(data.title, fontsize=11)
+    everything = list(data.demonstrations_W) + list(data.fml_W) + list(data.dmp_W) + [data.goal_W]
+    lower, upper = _view_box(data.grid, everything, pad=0.05)
+    lower[2] = TABLE_TOP_Z + data.grid.resolution  # down to the table, so the box shows whole
+    box, _ = _cells_in_box(data.grid, _surface(data.obstacles), lower, upper, 3000, np.random.default_rng(0))
+    box = box[box[:, 2] > TABLE_TOP_Z + data.grid.resolution]  # the box, not the table top
+    panels = (("(a) the three demonstrations", data.demonstrations_W, data.demonstration_orientations_W,
+               POUR_COLOURS["demonstrations"]),
+              ("(b) FML: the planned motions, orientation from the experience near the path", data.fml_W,
+               data.fml_orientations_W, POUR_COLOURS["fml"]),
+              ("(c) Cartesian DMP (movement_primitives) from the same starts", data.dmp_W, data.dmp_orientations_W,
+               POUR_COLOURS["dmp"]))
+    for index, (label, paths, orientations, colour) in enumerate(panels, start=1):
+        axes = figure.add_subplot(2, 2, index, projection="3d")
+        axes.scatter(*(box.T * CM), s=2, c="0.55", alpha=0.35, depthshade=False)
+        if index > 1:
+            for demo in data.demonstrations_W:
+                axes.plot(*(np.asarray(demo).T * CM), color="0.7", lw=0.8)
+        for p, q in zip(paths, orientations):
+            axes.plot(*(np.asarray(p).T * CM), color=colour, lw=1.6)
+            _tool_frames(axes, p, q)
+        for start, kind in zip(data.starts_W, data.start_kinds):
+            axes.scatter(*(np.asarray(start) * CM), color="red", marker="o" if kind == "demonstration start" else "^",
+                         s=36, depthshade=False)
+        axes.scatter(*(np.asarray(data.goal_W) * CM), color="red", marker="*", s=110, depthshade=False)
+        axes.set_xlim(lower[0] * CM, upper[0] * CM)
+        axes.set_ylim(lower[1] * CM, upper[1] * CM)
+        axes.set_zlim(lower[2] * CM, upper[2] * CM)
+        axes.set_xlabel("x (cm)")
+        axes.set_ylabel("y (cm)")
+        axes.set_zlabel("z (cm)")
+        axes.set_box_aspect(upper - lower, zoom=1.25)
+        axes.view_init(elev=14, azim=-28)
+        axes.set_title(label, fontsize=10)
+    handles = [Line2D([], [], color=POUR_COLOURS["demonstrations"], lw=1.6, label="demonstration"),
+               Line2D([], [], color=POUR_COLOURS["fml"], lw=1.6, label="FML reproduction"),
+               Line2D([], [], color=POUR_COLOURS["dmp"], lw=1.6, label="DMP reproduction"),
+               Line2D([], [], color="0.7", lw=0.8, label="demonstrations (for comparison)")]
+    handles += [Line2D([], [], color=c, lw=1.3, label=f"tool {a} axis" + (" (the pointer)" if a == "z" else ""))
+                for a, c in zip("xyz", AXIS_COLOURS)]
+    handles += [Line2D([], [], color="red", marker="o", ls="", label="start of a demonstration"),
+                Line2D([], [], color="red", marker="^", ls="", label="new start"),
+                Line2D([], [], color="red", marker="*", ms=11, ls="", label="goal"),
+                Line2D([], [], color="0.55", marker=".", ls="", label="box (surface cells)")]
+    figure.legend(handles=handles, loc="lower left", ncol=6, fontsize=9, bbox_to_anchor=(0.02, 0.005))
+    axes = figure.add_subplot(2, 2, 4)
+    for kind, paths, orientations, style in (
+            ("demonstrations", data.demonstrations_W, data.demonstration_orientations_W, {}),
+            ("fml", data.fml_W, data.fml_orientations_W, {}), ("dmp", data.dmp_W, data.dmp_orientations_W, {})):
+        for i, (p, q) in enumerate(zip(paths, orientations)):
+            new = kind != "demonstrations" and data.start_kinds[i] == "new start"
+            axes.plot(np.asarray(p)[:, 1] * CM, _turn_deg(q, data.R_reference), color=POUR_COLOURS[kind], lw=1.4,
+                      ls="--" if new else "-", **style)
+    axes.legend(handles=[Line2D([], [], color=POUR_COLOURS["demonstrations"], label="demonstrations"),
+                         Line2D([], [], color=POUR_COLOURS["fml"], label="FML from a demonstration's start"),
+                         Line2D([], [], color=POUR_COLOURS["fml"], ls="--", label="FML from a new start"),
+                         Line2D([], [], color=POUR_COLOURS["dmp"], label="DMP from a demonstration's start"),
+                         Line2D([], [], color=POUR_COLOURS["dmp"], ls="--", label="DMP from a new start")],
+                fontsize=9, loc="upper left")
+    axes.set_xlabel("y (cm), the direction the tool travels")
+    axes.set_ylabel("tool turned from pointing down (deg)")
+    axes.set_title("(d) the turn along the way: where the tool pours", fontsize=10)
+    axes.grid(alpha=0.3)
+    figure.tight_layout(rect=(0, 0.05, 1, 0.97))
+    path = pathlib.Path(path)
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+    return path
+

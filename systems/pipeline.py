@@ -197,6 +197,7 @@ class ExecutionResult:
         orientation_error_to_plan_max, orientation_error_to_plan_mean: rad between the executed
             tool orientation and the planned one at the same instant (the planner's
             ``X_WE_desired``; includes differential IK's and the joint PD's lag).
+        tool_orientations_W: (K, 4) executed tool orientations R_WE, unit quaternions (w, x, y, z).
     """
 
     times: np.ndarray
@@ -218,6 +219,7 @@ class ExecutionResult:
     orientation_tracking_error_mean: float = float("nan")
     orientation_error_to_plan_max: float = float("nan")
     orientation_error_to_plan_mean: float = float("nan")
+    tool_orientations_W: np.ndarray | None = None
 
 
 @dataclass
@@ -458,7 +460,7 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
         min_clearance=float(clearances.min()), min_clearance_after=after, path_deviation_max=deviation,
         duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
         orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
-        orientation_error_to_plan_mean=float(plan_error.mean()),
+        orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R,
     )
 
 

@@ -15,7 +15,12 @@ The ``.rrd`` holds (entity paths):
 - ``world/executed_tool``: the executed tool trace, also animated as ``world/tool`` over
   timeline ``time``;
 - ``world/arm``: the arm as a chain of its joint origins, animated over ``time``;
-- ``joints/q<i>`` and ``joints/q<i>_desired``: joint curves over timeline ``time``.
+- ``joints/q<i>`` and ``joints/q<i>_desired``: joint curves over timeline ``time``;
+- with learned tool orientations: ``world/planned_tool_frames`` (the planned tool frame every
+  3 cm along the plan, x red, y green, z blue: the pointer) and ``world/tool_frame``, the
+  executed tool frame animated over ``time``.
+
+The meshcat HTML shows the same planned tool frames as line segments (``paths/planned_tool_frames``).
 """
 
 from __future__ import annotations
@@ -25,11 +30,33 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Playback", "arm_chain", "playback_of", "save_meshcat_html", "velocity_slice_rgb", "write_playback",
-           "write_rerun_recording"]
+__all__ = ["Playback", "arm_chain", "playback_of", "save_meshcat_html", "tool_axes", "velocity_slice_rgb",
+           "write_playback", "write_rerun_recording"]
 
 DEMONSTRATION_RGBA = (0.12, 0.47, 0.71, 1.0)
 PLAN_RGBA = (1.0, 0.5, 0.05, 1.0)
+AXIS_RGB = ((214, 39, 40), (44, 160, 44), (31, 119, 180))  # tool x, y, z (the pointer)
+FRAME_SPACING = 0.03  # m of path between drawn tool frames
+FRAME_LENGTH = 0.025  # m, length of a drawn tool axis
+
+
+def tool_axes(positions, orientations, *, spacing: float = FRAME_SPACING, length: float = FRAME_LENGTH):
+    """Tool frames every ``spacing`` m along a path, for drawing.
+
+    Args:
+        positions: (m, 3) tool positions in W. orientations: (m, 4) R_WE as unit quaternions (w, x, y, z).
+
+    Returns:
+        ``(origins (k, 3), axes (3, k, 3))``: the frames' origins and, for x, y and z, the axis
+        vectors (scaled to ``length``) in W.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from fml_drake.systems.experiments import resample_by_arc_length
+
+    origins, quaternions = resample_by_arc_length(positions, spacing, np.asarray(orientations))
+    matrices = Rotation.from_quat(quaternions, scalar_first=True).as_matrix()  # (k, 3, 3), columns the axes
+    return origins, length * np.transpose(matrices, (2, 0, 1))
 
 
 def save_meshcat_html(meshcat, path) -> pathlib.Path:
@@ -88,6 +115,8 @@ class Playback:
         rejected_paths_W, stopped_paths_W: plans the check rejected, plans stopped while running.
         times: (K,) s. tool_W: (K, 3) executed tool. q, q_desired: (K, 6) joints.
         goal_W: (3,). arm_times, arm_points_W: (F,), (F, n, 3) the arm as a chain.
+        planned_orientations_W: (M, 4) the plan's tool orientations (unit quaternions w, x, y,
+            z), None when the tool was held. tool_orientations_W: (K, 4) the executed ones.
     """
 
     grid: object
@@ -104,6 +133,8 @@ class Playback:
     arm_points_W: np.ndarray
     rejected_paths_W: list = field(default_factory=list)
     stopped_paths_W: list = field(default_factory=list)
+    planned_orientations_W: np.ndarray | None = None
+    tool_orientations_W: np.ndarray | None = None
 
 
 def playback_of(run, learner, demonstrations_W) -> Playback:
@@ -124,6 +155,9 @@ def playback_of(run, learner, demonstrations_W) -> Playback:
         times=execution.times[stride], tool_W=execution.tool_W[stride], q=execution.q[stride],
         q_desired=execution.q_desired[stride], goal_W=np.asarray(run.goal), arm_times=arm_times,
         arm_points_W=arm_points, rejected_paths_W=rejected, stopped_paths_W=stopped,
+        planned_orientations_W=None if final is None else final.orientations,
+        tool_orientations_W=None if final is None or final.orientations is None or execution.tool_orientations_W is None
+        else execution.tool_orientations_W[stride],
     )
 
 
@@ -135,6 +169,11 @@ def draw_paths(meshcat, playback: Playback) -> None:
         meshcat.SetLine(f"paths/demonstration_{i}", np.asarray(demo, dtype=float).T, 2.0, Rgba(*DEMONSTRATION_RGBA))
     if len(playback.planned_path_W):
         meshcat.SetLine("paths/planned_path", np.asarray(playback.planned_path_W).T, 2.0, Rgba(*PLAN_RGBA))
+    if playback.planned_orientations_W is not None:
+        origins, axes = tool_axes(playback.planned_path_W, playback.planned_orientations_W)
+        for name, axis, rgb in zip("xyz", axes, AXIS_RGB):
+            meshcat.SetLineSegments(f"paths/planned_tool_frames/{name}", origins.T, (origins + axis).T, 2.0,
+                                    Rgba(*(np.asarray(rgb) / 255.0), 1.0))
 
 
 def write_playback(out, stem: str, playback: Playback, *, meshcat=None, rrd: bool = True,
@@ -161,6 +200,8 @@ def write_rerun_recording(path, playback: Playback, *, application_id: str = "fm
     _log_paths(rr, recording, playback)
     _log_obstacles_and_map(rr, recording, playback)
     _log_motion(rr, recording, playback)
+    if playback.planned_orientations_W is not None:
+        _log_tool_frames(rr, recording, playback)
     recording.flush()
     recording.disconnect()
     return path
@@ -202,6 +243,20 @@ def _log_obstacles_and_map(rr, recording, playback: Playback) -> None:
     points = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], axis=1)
     recording.log("world/velocity_map_slice", rr.Points3D(points, colors=rgb.reshape(-1, 3), radii=0.45 * grid.resolution),
                   static=True)
+
+
+def _log_tool_frames(rr, recording, playback: Playback) -> None:
+    origins, axes = tool_axes(playback.planned_path_W, playback.planned_orientations_W)
+    colours = np.repeat(np.asarray(AXIS_RGB), len(origins), axis=0)
+    recording.log("world/planned_tool_frames", rr.Arrows3D(origins=np.tile(origins, (3, 1)),
+                                                           vectors=np.concatenate(list(axes)), colors=colours),
+                  static=True)
+    recording.log("world/tool_frame/axes", rr.Arrows3D(vectors=FRAME_LENGTH * np.eye(3), colors=np.asarray(AXIS_RGB)),
+                  static=True)
+    times = np.asarray(playback.times, dtype=float)
+    xyzw = np.roll(np.asarray(playback.tool_orientations_W), -1, axis=1)
+    recording.send_columns("world/tool_frame", indexes=[rr.TimeColumn("time", duration=times)],
+                           columns=rr.Transform3D.columns(translation=np.asarray(playback.tool_W), quaternion=xyzw))
 
 
 def _log_motion(rr, recording, playback: Playback) -> None:

@@ -9,7 +9,7 @@ from fml_drake.models import scenario_names, scenario_path
 from fml_drake.systems import scenario as mut
 
 SHIPPED = ("default", "box_appears_mid_motion", "empty", "static_box", "box_added_later", "segregated_data",
-           "incorrect_data")
+           "incorrect_data", "pour")
 
 
 def test_every_shipped_scenario_loads_with_its_task_inside_the_workspace():
@@ -24,6 +24,9 @@ def test_every_shipped_scenario_loads_with_its_task_inside_the_workspace():
         assert grid.contains(dut.task.goal)[0], name
         for demo in dut.task.demonstrations:
             assert demo.via_points.shape[1] == 3 and np.all(grid.contains(demo.via_points)), name
+            assert demo.via_rpy_deg is None or demo.via_rpy_deg.shape == demo.via_points.shape, name
+        # only the pouring task turns the tool; the others hold it, as the paper's tasks do
+        assert (dut.task.orientation == "learned") == (name == "pour"), name
         if dut.task.start is not None:
             assert grid.contains(dut.task.start)[0]
 
@@ -95,12 +98,30 @@ def test_a_file_of_ones_own_loads_by_path(tmp_path):
      "  - {model: late_ghost, appears_at: 1.0}\n", "no such 'late_' model"),
     ("  demonstrations:\n  - via_points: [[0.25, 1.05, 1.1]]\n  goal: [0.2, 1.3, 0.9]\n  gaol: [1, 2, 3]\n",
      "gaol"),
+    ("  demonstrations:\n  - via_points: [[0.25, 1.05, 1.1], [0.25, 1.2, 1.1]]\n    via_rpy_deg: [[180, 0, 90]]\n"
+     "  goal: [0.2, 1.3, 0.9]\n", r"via_rpy_deg as one \[roll, pitch, yaw\] \(degrees\) per via-point \(2\)"),
+    ("  demonstrations:\n  - via_points: [[0.25, 1.05, 1.1]]\n  goal: [0.2, 1.3, 0.9]\n  orientation: turned\n",
+     "task.orientation must be one of"),
 ])
 def test_a_bad_task_is_rejected_naming_the_file_and_the_problem(tmp_path, task, message):
     path = _write(tmp_path, _with_task(task))
     with pytest.raises(ValueError, match=message) as error:
         mut.load_scenario(path)
     assert str(path) in str(error.value)
+
+
+def test_via_point_orientations_are_roll_pitch_yaw_in_degrees(tmp_path):
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    dut = mut.load_scenario(_write(tmp_path, _with_task(
+        "  demonstrations:\n  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06]]\n"
+        "    via_rpy_deg: [[180, 0, 90], [180, 60, 90]]\n  orientation: learned\n  goal: [0.24, 1.30, 0.88]\n")))
+    turned = dut.task.demonstrations[0].via_orientations()
+    # [180, 0, 90] is the home pose's tool, pointing down; a pitch of 60 tips the pointer 60 degrees towards -y
+    np.testing.assert_allclose(turned[0].matrix(), RotationMatrix(RollPitchYaw(np.radians([180, 0, 90]))).matrix())
+    np.testing.assert_allclose(turned[0].matrix()[:, 2], [0, 0, -1], atol=1e-12)
+    np.testing.assert_allclose(turned[1].matrix()[:, 2], [0, -np.sin(np.pi / 3), -0.5], atol=1e-12)
+    assert mut.load_scenario("default").task.demonstrations[0].via_orientations() is None
 
 
 def test_unknown_names_list_the_shipped_scenarios():

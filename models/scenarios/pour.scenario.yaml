@@ -4,7 +4,7 @@
 # Taught three times with small variations (via-points, turn, speed, tremor); the motions reproduce
 # the taught orientations (task.orientation: learned). Tool orientations are roll, pitch, yaw in
 # degrees of R_WE in W: [180, 0, 90] is the home pose's tool, pointing down; a pitch of p turns it
-# p degrees about -x (its tip towards +y, the way it moves).
+# p degrees about -x, the pointer's tip towards -y (back along the way the tool moves).
 # World frame W = the planner's grid frame (the paper's 1.5 m cube spans [0, 1.5]^3 m); table top at
 # z = 0.80 m. Positions in metres, times in seconds (see fml_drake.systems.scenario for the schema).
 directives:

@@ -1,0 +1,391 @@
+"""``fml-drake experiment pour``: teaching and reproducing the tool's orientation (pouring over a box).
+
+The paper's FML learns positions; here the demonstrations carry the tool's full pose and the
+planned motions reproduce its orientation from the experience near the path
+(:mod:`fml_drake.orientation`). The task (scenario ``pour``): the tool carries a cup from in
+front of the arm over a box, turns it 70-80 degrees mid-way to pour, and turns it back before
+it goes on. It runs through the stages of ``fml-drake loop`` (:mod:`fml_drake.systems.pipeline`):
+
+1. **Teach** the three moves (via-points with orientations; small variations of path, turn,
+   speed and tremor); the recorder samples the full tool pose.
+2. **Learn** them with FML (the paper's 150^3 grid at 1 cm, aoi 5, sat 0.25), orientations too.
+3. **Reproduce** from each demonstration's start and from two new starts (:data:`NEW_STARTS_W`,
+   6.6 and 9.1 cm from the nearest demonstration sample, outside the experience's 6 cm reach):
+   the station plans, checks the whole arm (the turned tool) and executes each.
+4. **Peer**: ``movement_primitives``' Cartesian DMP (:class:`CartesianDmpPeer`) learns the same
+   demonstrations in the same run and reproduces from the same starts, with the same start and
+   goal orientations.
+5. **Measure** (:func:`pose_measures`): every path resampled every 5 mm of arc length; at each
+   sample the angle between its orientation and the orientation of the nearest demonstration
+   sample (nearest in position, over all three demonstrations), mean and max in degrees;
+   position fidelity as the distance to the nearest demonstration (mean, max) and the discrete
+   Fréchet distance to the closest one; for the executed motions also the orientation tracking
+   (executed against planned at the same instant).
+6. **Write** ``pour/``: ``figure.png`` (tool frames along the demonstrations, the FML and the DMP
+   reproductions, and the tool's turn along the way), ``playback_<i>.html`` / ``.rrd`` for each
+   reproduction, ``demonstrations.csv``, ``results.json`` and ``summary.txt`` (the table).
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["CartesianDmpPeer", "NEW_STARTS_W", "PourResult", "format_pour_table", "pose_measures", "run_pour"]
+
+SCENARIO = "pour"
+# m, W: two starts off the demonstrations (beside the first one's start, and above and behind it)
+NEW_STARTS_W = ((0.35, 0.85, 1.13), (0.21, 0.90, 1.18))
+# m: arc length between the samples every path is measured at
+MEASURE_SPACING = 0.005
+# targets of the issue (degrees): from the demonstrations' starts
+TARGET_MEAN_DEG, TARGET_MAX_DEG = 5.0, 15.0
+
+
+# -- the peer ------------------------------------------------------------------------------------------
+class CartesianDmpPeer:
+    """``movement_primitives.dmp.CartesianDMP`` of all demonstrations (mean of per-demonstration weights).
+
+    Each demonstration (positions and unit quaternions w, x, y, z over its sample times) is
+    imitated by its own DMP; the weights are averaged (the DMP of all the demonstrations, as the
+    LASA benchmark's DMP peer does) and the reproduction runs for the demonstrations' mean
+    duration from a given start pose to a given goal pose. A DMP is indexed by time, not by
+    position: from another start its path bends back to the demonstrations' shape while its
+    orientation follows the clock.
+
+    Args:
+        n_weights_per_dim: basis functions per dimension (50, as the LASA peer).
+        dt: reproduction time step, s.
+    """
+
+    def __init__(self, n_weights_per_dim: int = 50, dt: float = 0.01):
+        from movement_primitives.dmp import CartesianDMP  # noqa: F401  (fail early if missing)
+
+        self.n_weights_per_dim, self.dt = int(n_weights_per_dim), float(dt)
+        self.weights_, self.duration_ = None, None
+
+    def imitate(self, positions, orientations, times) -> "CartesianDmpPeer":
+        """Learn from demonstrations: lists of (N_i, 3) positions, (N_i, 4) quaternions, (N_i,) times (s)."""
+        from movement_primitives.dmp import CartesianDMP
+
+        weights, durations = [], []
+        for p, q, t in zip(positions, orientations, times):
+            t = np.asarray(t, dtype=float) - t[0]
+            dmp = CartesianDMP(execution_time=float(t[-1]), dt=self.dt, n_weights_per_dim=self.n_weights_per_dim)
+            dmp.imitate(t, np.hstack([p, q]))
+            weights.append(dmp.get_weights())
+            durations.append(float(t[-1]))
+        self.weights_, self.duration_ = np.mean(weights, axis=0), float(np.mean(durations))
+        return self
+
+    def reproduce(self, start, start_orientation, goal, goal_orientation):
+        """``(times (K,), positions (K, 3), orientations (K, 4))`` from the start pose to the goal pose."""
+        from movement_primitives.dmp import CartesianDMP
+
+        dmp = CartesianDMP(execution_time=self.duration_, dt=self.dt, n_weights_per_dim=self.n_weights_per_dim)
+        dmp.set_weights(self.weights_)
+        q0 = np.asarray(start_orientation, dtype=float)
+        qg = np.asarray(goal_orientation, dtype=float)
+        qg = qg if np.dot(qg, q0) >= 0 else -qg  # the same orientation, the short way round
+        dmp.configure(start_y=np.hstack([start, q0]), goal_y=np.hstack([goal, qg]))
+        times, Y = dmp.open_loop()
+        return np.asarray(times), np.asarray(Y[:, :3]), np.asarray(Y[:, 3:])
+
+
+# -- measures ------------------------------------------------------------------------------------------
+def pose_measures(positions, orientations, demonstrations_W, demonstration_orientations_W, goal) -> dict:
+    """How close a reproduced pose path stays to the demonstrations (see the module docstring).
+
+    Args:
+        positions: (m, 3) tool positions in W, m. orientations: (m, 4) R_WE, unit quaternions (w, x, y, z).
+        demonstrations_W, demonstration_orientations_W: lists of (N_i, 3) and (N_i, 4).
+        goal: (3,) the goal, m.
+    """
+    from scipy.spatial import cKDTree
+
+    from fml_drake.metrics import frechet_distance
+    from fml_drake.orientation import angles_between
+    from fml_drake.systems.check import distance_to_polyline
+    from fml_drake.systems.experiments import resample_by_arc_length
+
+    points, quaternions = resample_by_arc_length(positions, MEASURE_SPACING, orientations)
+    samples, sample_orientations = np.concatenate(demonstrations_W), np.concatenate(demonstration_orientations_W)
+    _, nearest = cKDTree(samples).query(points)
+    error = np.degrees(angles_between(quaternions, sample_orientations[nearest]))
+    distance = np.min([distance_to_polyline(points, d) for d in demonstrations_W], axis=0)
+    resampled = [resample_by_arc_length(d, MEASURE_SPACING) for d in demonstrations_W]
+    turn = np.degrees(angles_between(quaternions, quaternions[0]))
+    return {
+        "orientation_error_mean_deg": float(error.mean()), "orientation_error_max_deg": float(error.max()),
+        "distance_to_demonstrations_mean_mm": float(distance.mean() * 1000),
+        "distance_to_demonstrations_max_mm": float(distance.max() * 1000),
+        "frechet_to_closest_demonstration_mm": float(min(frechet_distance(points, d) for d in resampled) * 1000),
+        "goal_error_mm": float(np.linalg.norm(points[-1] - np.asarray(goal)) * 1000),
+        "path_length_m": float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))),
+        "largest_turn_from_start_deg": float(turn.max()),
+    }
+
+
+def _demonstration_spread(demonstrations_W, orientations_W) -> list:
+    """Each demonstration measured against the other two (the floor any reproduction meets)."""
+    spread = []
+    for i, (points, quaternions) in enumerate(zip(demonstrations_W, orientations_W)):
+        others = [j for j in range(len(demonstrations_W)) if j != i]
+        measures = pose_measures(points, quaternions, [demonstrations_W[j] for j in others],
+                                 [orientations_W[j] for j in others], points[-1])
+        spread.append({k: measures[k] for k in ("orientation_error_mean_deg", "orientation_error_max_deg",
+                                                "distance_to_demonstrations_mean_mm")})
+    return spread
+
+
+# -- the experiment ------------------------------------------------------------------------------------
+@dataclass
+class Reproduction:
+    """One start: the station's run (FML) and the DMP's reproduction.
+
+    Attributes:
+        label: e.g. ``"demonstration 1's start"``. kind: ``"demonstration start"`` or ``"new start"``.
+        start_W: (3,). run: the :class:`~fml_drake.systems.pipeline.MotionRun`.
+        dmp: ``(times, positions, orientations)`` of the DMP.
+        measures: the record written to ``results.json``.
+    """
+
+    label: str
+    kind: str
+    start_W: np.ndarray
+    run: object
+    dmp: tuple
+    measures: dict = field(default_factory=dict)
+
+
+@dataclass
+class PourResult:
+    """The pouring experiment's run: ``results`` (``results.json``), the teaching, the learner,
+    each :class:`Reproduction`, the output files."""
+
+    results: dict
+    taught: object
+    learner: object
+    reproductions: list
+    files: dict = field(default_factory=dict)
+
+
+def _starts(demonstrations_W) -> list:
+    starts = [(f"demonstration {i + 1}'s start", "demonstration start", d[0]) for i, d in enumerate(demonstrations_W)]
+    return starts + [(f"new start {i + 1}", "new start", np.asarray(s, dtype=float)) for i, s in enumerate(NEW_STARTS_W)]
+
+
+def _reproduce(workcell, learner, peer, label, kind, start, demos_W, demos_q, meshcat, policy) -> Reproduction:
+    from scipy.spatial import cKDTree
+
+    from fml_drake.systems.pipeline import plan_checked_motion, run_summary
+
+    goal = workcell.scenario.task.goal
+    if meshcat is not None:
+        meshcat.Delete()
+    run = plan_checked_motion(workcell, learner, start=start, policy=policy, meshcat=meshcat)
+    q_start, q_goal = learner.orientation_at(start)[0], learner.default_goal_orientation
+    dmp = peer.reproduce(start, q_start, goal, q_goal)
+    distance, _ = cKDTree(np.concatenate(demos_W)).query(start)
+    measures = {"label": label, "kind": kind, "start_W_m": np.asarray(start).tolist(),
+                "start_distance_to_demonstrations_m": float(distance), "status": run.status.value}
+    measures["dmp"] = pose_measures(dmp[1], dmp[2], demos_W, demos_q, goal)
+    measures["dmp"]["duration_s"] = float(dmp[0][-1] - dmp[0][0])
+    if run.reached:
+        final, execution = run.final_plan, run.execution
+        measures["fml_planned"] = pose_measures(final.waypoints, final.orientations, demos_W, demos_q, goal)
+        measures["fml_planned"].update(kappa=float(final.plan.kappa), duration_s=final.duration)
+        measures["fml_executed"] = pose_measures(execution.tool_W, execution.tool_orientations_W, demos_W, demos_q, goal)
+        measures["fml_executed"].update(
+            orientation_to_plan_max_deg=float(np.degrees(execution.orientation_error_to_plan_max)),
+            orientation_to_plan_mean_deg=float(np.degrees(execution.orientation_error_to_plan_mean)),
+            orientation_tracking_max_deg=float(np.degrees(execution.orientation_tracking_error_max)),
+            tracking_error_max_mm=execution.tracking_error_max * 1000, min_clearance_mm=execution.min_clearance * 1000,
+            collision_free_every_step=execution.collision_free)
+    measures["run"] = run_summary(run, None)
+    return Reproduction(label=label, kind=kind, start_W=np.asarray(start), run=run, dmp=dmp, measures=measures)
+
+
+def _aggregate(reproductions, kind: str) -> dict:
+    chosen = [r.measures for r in reproductions if r.kind == kind]
+    out = {"starts": len(chosen), "reached": sum(m["status"] == "reached" for m in chosen)}
+    for method in ("fml_planned", "fml_executed", "dmp"):
+        rows = [m[method] for m in chosen if method in m]
+        if rows:
+            out[method] = {
+                "orientation_error_mean_deg": float(np.mean([r["orientation_error_mean_deg"] for r in rows])),
+                "orientation_error_max_deg": float(np.max([r["orientation_error_max_deg"] for r in rows])),
+                "distance_to_demonstrations_mean_mm": float(np.mean([r["distance_to_demonstrations_mean_mm"]
+                                                                     for r in rows])),
+                "frechet_to_closest_demonstration_mm": float(np.mean([r["frechet_to_closest_demonstration_mm"]
+                                                                      for r in rows])),
+            }
+    return out
+
+
+def _targets(summary: dict) -> dict:
+    demos = summary["demonstration_starts"]
+    fml, dmp = demos.get("fml_executed"), demos["dmp"]
+    if fml is None:
+        return {"met": False, "reason": "a reproduction from a demonstration's start did not reach the goal"}
+    behind = fml["orientation_error_mean_deg"] - dmp["orientation_error_mean_deg"]
+    return {"mean_at_most_deg": TARGET_MEAN_DEG, "max_at_most_deg": TARGET_MAX_DEG,
+            "mean_met": fml["orientation_error_mean_deg"] <= TARGET_MEAN_DEG,
+            "max_met": fml["orientation_error_max_deg"] <= TARGET_MAX_DEG,
+            "below_dmp_mean": behind < 0, "fml_minus_dmp_mean_deg": float(behind)}
+
+
+def _parameters(workcell, learner, peer) -> dict:
+    import inspect
+
+    config = workcell.scenario.learner
+    h = workcell.grid.resolution
+    smoothing = inspect.signature(learner.orientations_along).parameters["smoothing_cells"].default
+    return {"grid_shape": list(workcell.grid.shape), "resolution_m": h, "aoi_voxels": config.aoi, "sat": config.sat,
+            "kappa_threshold": config.kappa_threshold, "max_tool_speed_m_s": workcell.scenario.motion.max_tool_speed,
+            "orientation": {"neighbours": learner.tangent_neighbours, "radius_m": (learner.aoi + 1) * h,
+                            "smoothing_m": smoothing * h, "blend_m": (learner.aoi + 1) * h},
+            "dmp": {"n_weights_per_dim": peer.n_weights_per_dim, "dt_s": peer.dt, "duration_s": peer.duration_},
+            "measure_spacing_m": MEASURE_SPACING, "new_starts_W_m": [list(s) for s in NEW_STARTS_W]}
+
+
+def run_pour(out_dir="experiments_output", *, html: bool = True, rrd: bool = True, figure: bool = True, meshcat=None,
+             policy=None) -> PourResult:
+    """Run the pouring experiment and write ``out_dir/pour`` (see the module docstring)."""
+    from fml_drake.orientation import angles_between
+    from fml_drake.systems.demonstrations import save_demonstrations
+    from fml_drake.systems.pipeline import learn
+    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.teaching import teach_task
+
+    timings, total = {}, time.perf_counter()
+    started = time.perf_counter()
+    workcell = make_workcell(SCENARIO)
+    timings["scene"] = time.perf_counter() - started
+    out = pathlib.Path(out_dir) / SCENARIO
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    taught = teach_task(workcell)
+    timings["teach"] = time.perf_counter() - started
+    started = time.perf_counter()
+    learner = learn(workcell, taught.demonstrations)
+    demos_W, demos_q = taught.demonstrations.in_world(), taught.demonstrations.orientations_in_world()
+    peer = CartesianDmpPeer().imitate(demos_W, demos_q, taught.demonstrations.times)
+    timings["learn"] = time.perf_counter() - started
+    if html and meshcat is None:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+    files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", taught.demonstrations))}
+    timings["reproduce"], timings["playback"], reproductions = 0.0, 0.0, []
+    for i, (label, kind, start) in enumerate(_starts(demos_W), start=1):
+        started = time.perf_counter()
+        reproductions.append(_reproduce(workcell, learner, peer, label, kind, start, demos_W, demos_q,
+                                        meshcat if html else None, policy))
+        timings["reproduce"] += time.perf_counter() - started
+        started = time.perf_counter()
+        # now, before the next run replaces this one's meshcat recording
+        files.update(_playback_files(out, i, reproductions[-1], learner, demos_W, meshcat if html else None, rrd))
+        timings["playback"] += time.perf_counter() - started
+    down = workcell.scene.X_WE(workcell.scene.q_home).rotation().ToQuaternion().wxyz()
+    summary = {"demonstration_starts": _aggregate(reproductions, "demonstration start"),
+               "new_starts": _aggregate(reproductions, "new start")}
+    summary["targets"] = _targets(summary)
+    results = {
+        "experiment": SCENARIO, "scenario": SCENARIO, "goal_W_m": workcell.scenario.task.goal.tolist(),
+        "parameters": _parameters(workcell, learner, peer),
+        "demonstrations": {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
+                           "largest_turn_from_pointing_down_deg": [float(np.degrees(angles_between(q, down)).max())
+                                                                   for q in demos_q],
+                           "stuck": [bool(r.stuck) for r in taught.results],
+                           "min_clearance_while_teaching_m": taught.min_clearance,
+                           "each_against_the_others": _demonstration_spread(demos_W, demos_q)},
+        "reproductions": [r.measures for r in reproductions],
+        "summary": summary,
+    }
+    if figure:
+        started = time.perf_counter()
+        files["figure"] = str(_figure(out, workcell, reproductions, demos_W, demos_q, summary))
+        timings["figure"] = time.perf_counter() - started
+    timings["total"] = time.perf_counter() - total
+    results.update(wall_time_s=timings, files=files)
+    (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
+    (out / "summary.txt").write_text(format_pour_table(results) + "\n", encoding="utf-8")
+    files["results"] = str(out / "results.json")
+    return PourResult(results=results, taught=taught, learner=learner, reproductions=reproductions, files=files)
+
+
+def _playback_files(out, number: int, reproduction, learner, demos_W, meshcat, rrd: bool) -> dict:
+    """``playback_<number>.html`` (the run's meshcat recording) and ``.rrd`` of a reproduction that reached the goal."""
+    from fml_drake.systems.playback import playback_of, write_playback
+
+    if not reproduction.run.reached:
+        return {}
+    written = write_playback(out, f"playback_{number}", playback_of(reproduction.run, learner, demos_W),
+                             meshcat=meshcat, rrd=rrd, application_id=f"fml_drake_pour_{number}")
+    return {f"{kind}_{number}": path for kind, path in written.items()}
+
+
+def _figure(out, workcell, reproductions, demos_W, demos_q, summary):
+    from fml_drake.systems.figures import PourFigureData, pour_figure
+
+    reached = [r for r in reproductions if r.run.reached]
+    return pour_figure(out / "figure.png", PourFigureData(
+        grid=workcell.grid, obstacles=workcell.taught_occupancy, goal_W=workcell.scenario.task.goal,
+        demonstrations_W=demos_W, demonstration_orientations_W=demos_q,
+        fml_W=[r.run.final_plan.waypoints for r in reached], fml_orientations_W=[r.run.final_plan.orientations
+                                                                                for r in reached],
+        dmp_W=[r.dmp[1] for r in reproductions], dmp_orientations_W=[r.dmp[2] for r in reproductions],
+        starts_W=[r.start_W for r in reproductions], start_kinds=[r.kind for r in reproductions],
+        R_reference=workcell.scene.X_WE(workcell.scene.q_home).rotation().ToQuaternion().wxyz(),
+        title=_figure_title(summary)))
+
+
+def _figure_title(summary) -> str:
+    demos, new = summary["demonstration_starts"], summary["new_starts"]
+    parts = []
+    for name, part in (("demonstrations' starts", demos), ("new starts", new)):
+        if "fml_executed" in part:
+            parts.append(f"{name}: orientation error FML {part['fml_executed']['orientation_error_mean_deg']:.1f}° "
+                         f"mean / {part['fml_executed']['orientation_error_max_deg']:.1f}° max, "
+                         f"DMP {part['dmp']['orientation_error_mean_deg']:.1f}° / "
+                         f"{part['dmp']['orientation_error_max_deg']:.1f}°")
+    return "Pouring over a box, taught 3 times (tool frames every 3 cm: x red, y green, z blue)\n" + "; ".join(parts)
+
+
+def format_pour_table(results: dict) -> str:
+    """The table of ``summary.txt``: every reproduction, FML (executed) against the Cartesian DMP."""
+    header = (f"{'start':<24} {'FML err mean':>12} {'max':>6} {'DMP err mean':>12} {'max':>6} "
+              f"{'FML dist':>9} {'DMP dist':>9} {'FML Frechet':>11} {'DMP Frechet':>11} {'to plan':>8} "
+              f"{'track':>6} {'clear':>6}")
+    units = (f"{'':<24} {'deg':>12} {'deg':>6} {'deg':>12} {'deg':>6} {'mm':>9} {'mm':>9} {'mm':>11} {'mm':>11} "
+             f"{'deg':>8} {'mm':>6} {'mm':>6}")
+    lines = [header, units]
+    for r in results["reproductions"]:
+        d = r["dmp"]
+        if "fml_executed" not in r:
+            lines.append(f"{r['label']:<24} not reached ({r['status']})")
+            continue
+        f = r["fml_executed"]
+        lines.append(f"{r['label']:<24} {f['orientation_error_mean_deg']:>12.2f} {f['orientation_error_max_deg']:>6.1f} "
+                     f"{d['orientation_error_mean_deg']:>12.2f} {d['orientation_error_max_deg']:>6.1f} "
+                     f"{f['distance_to_demonstrations_mean_mm']:>9.1f} {d['distance_to_demonstrations_mean_mm']:>9.1f} "
+                     f"{f['frechet_to_closest_demonstration_mm']:>11.1f} {d['frechet_to_closest_demonstration_mm']:>11.1f} "
+                     f"{f['orientation_to_plan_max_deg']:>8.2f} {f['tracking_error_max_mm']:>6.3f} "
+                     f"{f['min_clearance_mm']:>6.1f}")
+    targets = results["summary"]["targets"]
+    if "mean_met" in targets:
+        demos = results["summary"]["demonstration_starts"]
+        lines.append(f"from the demonstrations' starts: FML {demos['fml_executed']['orientation_error_mean_deg']:.2f} deg "
+                     f"mean (target <= {TARGET_MEAN_DEG:g}: {'met' if targets['mean_met'] else 'NOT met'}), "
+                     f"{demos['fml_executed']['orientation_error_max_deg']:.1f} deg max (target <= {TARGET_MAX_DEG:g}: "
+                     f"{'met' if targets['max_met'] else 'NOT met'}); FML minus DMP mean error "
+                     f"{targets['fml_minus_dmp_mean_deg']:+.2f} deg")
+    lines.append("err: angle to the nearest demonstration sample's orientation, every 5 mm of path; dist: distance to "
+                 "the nearest demonstration; to plan: executed against planned orientation; track: tool position "
+                 "tracking; clear: smallest arm-scene distance")
+    return "\n".join(lines)
