@@ -254,8 +254,17 @@ def _parameters(workcell, learner, peer) -> dict:
 
 
 def run_pour(out_dir="experiments_output", *, html: bool = True, rrd: bool = True, figure: bool = True, meshcat=None,
-             policy=None) -> PourResult:
-    """Run the pouring experiment and write ``out_dir/pour`` (see the module docstring)."""
+             policy=None, resolution: float | None = None, starts=None) -> PourResult:
+    """Run the pouring experiment and write ``out_dir/pour`` (see the module docstring).
+
+    Args:
+        out_dir: parent output directory. html, rrd, figure: which files to write.
+        meshcat: a Meshcat for the HTML recordings (default: start one on localhost).
+        policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
+        resolution: grid cell size, m (default: the scenario's, 1 cm).
+        starts: indices of the reproductions to run, in the order of the three demonstrations'
+            starts then :data:`NEW_STARTS_W` (default: all five).
+    """
     from fml_drake.orientation import angles_between
     from fml_drake.systems.demonstrations import save_demonstrations
     from fml_drake.systems.pipeline import learn
@@ -264,7 +273,7 @@ def run_pour(out_dir="experiments_output", *, html: bool = True, rrd: bool = Tru
 
     timings, total = {}, time.perf_counter()
     started = time.perf_counter()
-    workcell = make_workcell(SCENARIO)
+    workcell = make_workcell(SCENARIO, resolution=resolution)
     timings["scene"] = time.perf_counter() - started
     out = pathlib.Path(out_dir) / SCENARIO
     out.mkdir(parents=True, exist_ok=True)
@@ -282,7 +291,9 @@ def run_pour(out_dir="experiments_output", *, html: bool = True, rrd: bool = Tru
         meshcat = StartMeshcat()
     files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", taught.demonstrations))}
     timings["reproduce"], timings["playback"], reproductions = 0.0, 0.0, []
-    for i, (label, kind, start) in enumerate(_starts(demos_W), start=1):
+    chosen = _starts(demos_W)
+    chosen = chosen if starts is None else [chosen[i] for i in starts]
+    for i, (label, kind, start) in enumerate(chosen, start=1):
         started = time.perf_counter()
         reproductions.append(_reproduce(workcell, learner, peer, label, kind, start, demos_W, demos_q,
                                         meshcat if html else None, policy))

@@ -51,7 +51,7 @@ def test_cli_rejects_an_unknown_experiment_on_stderr(capsys, tmp_path):
 
     assert main(["experiment", "7", "--out", str(tmp_path / "out")]) == 2
     captured = capsys.readouterr()
-    assert "expected 1..5 or 'all'" in captured.err and captured.out == ""
+    assert "expected 1..5, 'all' or 'pour'" in captured.err and captured.out == ""
     assert not (tmp_path / "out").exists()
 
 
