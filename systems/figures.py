@@ -60,6 +60,19 @@ def _cells_in_box(grid, mask, lower, upper, limit: int, rng):
     return grid.lower + (cells + 0.5) * grid.resolution, cells
 
 
+def _decorate_3d(axes, lower, upper, label, *, elev: float, azim: float, zoom: float = 1.0) -> None:
+    """Limits (the box [lower, upper], m, drawn in cm), axis labels, title, true aspect, view."""
+    axes.set_xlim(lower[0] * CM, upper[0] * CM)
+    axes.set_ylim(lower[1] * CM, upper[1] * CM)
+    axes.set_zlim(lower[2] * CM, upper[2] * CM)
+    axes.set_xlabel("x (cm)")
+    axes.set_ylabel("y (cm)")
+    axes.set_zlabel("z (cm)")
+    axes.set_title(label, fontsize=10)
+    axes.set_box_aspect(upper - lower, zoom=zoom)
+    axes.view_init(elev=elev, azim=azim)
+
+
 def _surface(mask) -> np.ndarray:
     """The cells of ``mask`` with a neighbour outside it (what is drawn of a solid)."""
     from scipy.ndimage import binary_erosion
@@ -77,16 +90,7 @@ class _Figure:
         self.late_surface = None if data.late_obstacles is None else _surface(data.late_obstacles)
 
     def decorate(self, axes, label):
-        lower, upper = self.lower, self.upper
-        axes.set_xlim(lower[0] * CM, upper[0] * CM)
-        axes.set_ylim(lower[1] * CM, upper[1] * CM)
-        axes.set_zlim(lower[2] * CM, upper[2] * CM)
-        axes.set_xlabel("x (cm)")
-        axes.set_ylabel("y (cm)")
-        axes.set_zlabel("z (cm)")
-        axes.set_title(label, fontsize=10)
-        axes.set_box_aspect(upper - lower)
-        axes.view_init(elev=28, azim=-125)
+        _decorate_3d(axes, self.lower, self.upper, label, elev=28, azim=-125)
 
     def obstacles(self, axes):
         grid = self.data.grid
@@ -200,10 +204,11 @@ class PourFigureData:
 
 
 POUR_COLOURS = {"demonstrations": "0.35", "fml": "tab:green", "dmp": "tab:purple"}
+POUR_FRAME_SPACING = 0.05  # m of path between the tool frames drawn
 AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
 
-def _tool_frames(axes, positions, orientations, spacing: float = 0.05, length: float = 0.04):
+def _tool_frames(axes, positions, orientations, spacing: float = POUR_FRAME_SPACING, length: float = 0.04):
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     from fml_drake.systems.playback import tool_axes
@@ -257,15 +262,8 @@ def pour_figure(path, data: PourFigureData) -> pathlib.Path:
             axes.scatter(*(np.asarray(start) * CM), color="red", marker="o" if kind == "demonstration start" else "^",
                          s=36, depthshade=False)
         axes.scatter(*(np.asarray(data.goal_W) * CM), color="red", marker="*", s=110, depthshade=False)
-        axes.set_xlim(lower[0] * CM, upper[0] * CM)
-        axes.set_ylim(lower[1] * CM, upper[1] * CM)
-        axes.set_zlim(lower[2] * CM, upper[2] * CM)
-        axes.set_xlabel("x (cm)")
-        axes.set_ylabel("y (cm)")
-        axes.set_zlabel("z (cm)")
-        axes.set_box_aspect(upper - lower, zoom=1.25)
-        axes.view_init(elev=14, azim=-28)
-        axes.set_title(label, fontsize=10)
+        # seen from the side: the tool turns about -x, so the pointer swings in the y-z plane
+        _decorate_3d(axes, lower, upper, label, elev=14, azim=-28, zoom=1.25)
     handles = [Line2D([], [], color=POUR_COLOURS["demonstrations"], lw=1.6, label="demonstration"),
                Line2D([], [], color=POUR_COLOURS["fml"], lw=1.6, label="FML reproduction"),
                Line2D([], [], color=POUR_COLOURS["dmp"], lw=1.6, label="DMP reproduction"),

@@ -365,7 +365,10 @@ def _figure_title(summary) -> str:
                          f"mean / {part['fml_executed']['orientation_error_max_deg']:.1f}° max, "
                          f"DMP {part['dmp']['orientation_error_mean_deg']:.1f}° / "
                          f"{part['dmp']['orientation_error_max_deg']:.1f}°")
-    return "Pouring over a box, taught 3 times (tool frames every 3 cm: x red, y green, z blue)\n" + "; ".join(parts)
+    from fml_drake.systems.figures import POUR_FRAME_SPACING
+
+    return (f"Pouring over a box, taught 3 times (tool frames every {POUR_FRAME_SPACING * 100:.0f} cm: x red, y green, "
+            "z blue)\n" + "; ".join(parts))
 
 
 def format_pour_table(results: dict) -> str:

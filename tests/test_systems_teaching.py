@@ -223,14 +223,18 @@ def test_demonstration_file_errors_name_the_line(tmp_path):
     path.write_text("# frame: base\ndemo,t,x,y,z\n0,,1,2,3\n0,,1,2,4\n")
     with pytest.raises(ValueError, match="carry no X_WB"):
         load_demonstrations(path).in_world()
-    path.write_text("demo,t,x,y,z,qw,qx,qy,qz\n0,0,1,2,3,1,0,0,0\n0,0.1,1,2,4,1,0,,0\n")
-    with pytest.raises(ValueError, match=r"bad.csv:3: give all four of qw,qx,qy,qz or none"):
-        load_demonstrations(path)
-    path.write_text("demo,t,x,y,z,qw,qx,qy,qz\n0,0,1,2,3,1,0,0,0\n0,0.1,1,2,4,,,,\n")
-    with pytest.raises(ValueError, match="demonstration 0 has orientations on some of its rows only"):
-        load_demonstrations(path)
-    path.write_text("demo,t,x,y,z,qw,qx,qy,qz\n0,0,1,2,3,0,0,0,0\n0,0.1,1,2,4,1,0,0,0\n")
-    with pytest.raises(ValueError, match="bad.csv: demonstration 0's orientations holds non-finite or zero"):
+
+
+@pytest.mark.parametrize("rows, match", [
+    ("0,0,1,2,3,1,0,0,0\n0,0.1,1,2,4,1,0,,0\n", r"bad.csv:3: give all four of qw,qx,qy,qz or none"),
+    ("0,0,1,2,3,1,0,0,0\n0,0.1,1,2,4,,,,\n", "demonstration 0 has orientations on some of its rows only"),
+    ("0,0,1,2,3,0,0,0,0\n0,0.1,1,2,4,1,0,0,0\n", "bad.csv: demonstration 0's orientations holds non-finite or zero"),
+    ("0,0,1,2,3,1,0,0\n", r"bad.csv:2: expected 9 comma-separated fields, got 8"),
+])
+def test_bad_orientation_columns_name_the_file_and_the_problem(tmp_path, rows, match):
+    path = tmp_path / "bad.csv"
+    path.write_text("demo,t,x,y,z,qw,qx,qy,qz\n" + rows)
+    with pytest.raises(ValueError, match=match):
         load_demonstrations(path)
 
 
