@@ -42,6 +42,8 @@ SCENARIO = "pour"
 NEW_STARTS_W = ((0.35, 0.85, 1.13), (0.21, 0.90, 1.18))
 # m: arc length between the samples every path is measured at
 MEASURE_SPACING = 0.005
+# m, W: where the playback's camera looks from
+CAMERA_W = (-0.25, 0.70, 1.35)
 # targets of the issue (degrees): from the demonstrations' starts
 TARGET_MEAN_DEG, TARGET_MAX_DEG = 5.0, 15.0
 
@@ -229,9 +231,9 @@ def _aggregate(reproductions, kind: str) -> dict:
 
 def _targets(summary: dict) -> dict:
     demos = summary["demonstration_starts"]
-    fml, dmp = demos.get("fml_executed"), demos["dmp"]
-    if fml is None:
-        return {"met": False, "reason": "a reproduction from a demonstration's start did not reach the goal"}
+    fml, dmp = demos.get("fml_executed"), demos.get("dmp")
+    if fml is None or dmp is None or demos["reached"] < demos["starts"]:
+        return {"met": False, "reason": "not every reproduction from a demonstration's start was run and reached the goal"}
     behind = fml["orientation_error_mean_deg"] - dmp["orientation_error_mean_deg"]
     return {"mean_at_most_deg": TARGET_MEAN_DEG, "max_at_most_deg": TARGET_MAX_DEG,
             "mean_met": fml["orientation_error_mean_deg"] <= TARGET_MEAN_DEG,
@@ -336,6 +338,9 @@ def _playback_files(out, number: int, reproduction, learner, demos_W, meshcat, r
 
     if not reproduction.run.reached:
         return {}
+    if meshcat is not None:
+        # close in, from the side of the box away from the arm: the tool frames turning over it
+        meshcat.SetCameraPose(CAMERA_W, np.asarray(reproduction.run.goal) + [0.0, -0.2, 0.0])
     written = write_playback(out, f"playback_{number}", playback_of(reproduction.run, learner, demos_W),
                              meshcat=meshcat, rrd=rrd, application_id=f"fml_drake_pour_{number}")
     return {f"{kind}_{number}": path for kind, path in written.items()}
