@@ -255,7 +255,8 @@ def test_command_line_box_appears_mid_motion(tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", ["empty", "static_box", "box_added_later", "segregated_data", "incorrect_data"])
+@pytest.mark.parametrize("scenario", ["empty", "static_box", "box_added_later", "segregated_data", "incorrect_data",
+                                      "pour"])
 def test_loop_runs_on_every_shipped_scenario(scenario, tmp_path):
     summary = mut.run_loop(scenario, out_dir=tmp_path, html=False, rrd=False).summary
     assert summary["reached"], summary["reason"]

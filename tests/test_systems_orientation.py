@@ -14,7 +14,6 @@ from pydrake.common.eigen_geometry import Quaternion  # noqa: E402
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix  # noqa: E402
 
 from _systems_support import HAND_DRAWN, default_taught, densify  # noqa: E402
-from fml_drake.orientation import angles_between  # noqa: E402
 from fml_drake.systems import planner as mut  # noqa: E402
 
 DATA = pathlib.Path(__file__).parent / "data"
