@@ -155,7 +155,7 @@ def lasa_reproductions(shape, a: float, aoi_cells: float, sat: float, k: int = 1
     together), F = 1 in it and ``sat`` outside; the goal is the mean of the last points.
     Returns the reproductions (world mm) and the seconds spent (learn + 7 paths).
     """
-    from fml_drake.lasa import lasa_grid
+    from fml_drake.bench.methods import lasa_grid
 
     start = time.perf_counter()
     grid = lasa_grid(shape)
@@ -181,7 +181,7 @@ def case_lasa(repeats: int, shapes=None) -> dict:
     The isotropic line is this module's solver at a = 1 on the same tube, not the
     learner's paper-faithful FML.
     """
-    from fml_drake.lasa import SHAPE_NAMES, load_shape
+    from fml_drake.bench.data import SHAPE_NAMES, load_shape
     from fml_drake.metrics import sea
 
     shapes = list(SHAPE_NAMES) if shapes is None else list(shapes)

@@ -137,7 +137,7 @@ def _input_calls(rng, learner, demo):
         ("sea(v, demo)", lambda: metrics.sea(v, demo)),
         ("sea(demo * v, demo * v)", lambda: metrics.sea(demo * v, (demo + 0.01) * v)),
         ("quadrilateral_areas(v)", lambda: metrics.quadrilateral_areas(v, v, v, v)),
-        ("resample_by_arc_length(demo, v)", lambda: metrics.resample_by_arc_length(demo, v)),
+        ("resample_evenly(demo, v)", lambda: metrics.resample_evenly(demo, v)),
         ("dtw_distance(v, demo)", lambda: metrics.dtw_distance(v, demo)),
         ("frechet_distance(demo * v, demo)", lambda: metrics.frechet_distance(demo * v, demo)),
         ("vrmse_time_aligned(durations v)", lambda: metrics.vrmse_time_aligned(

@@ -14,8 +14,10 @@ import time
 
 import numpy as np
 
-from fml_drake import lasa
 from fml_drake import metrics as M
+from fml_drake.bench.data import load_shapes
+from fml_drake.bench.methods import FmlMethod, FmlVariant
+from fml_drake.bench.protocol import SWEEP_SHAPES
 
 GRID = {
     "resolution": (0.5, 0.25),
@@ -26,9 +28,9 @@ GRID = {
 
 
 def mean_sea(shapes, resolution, anisotropy, aoi_cells, tangent_neighbours):
-    kwargs = {"sat": 0.005, "aoi_mm": aoi_cells * resolution, "depth_scale": "max",
-              "anisotropy": anisotropy, "tangent_neighbours": tangent_neighbours}
-    method = lasa.FmlMethod("study", kwargs, resolution=resolution)
+    variant = FmlVariant.in_mm("study", aoi_mm=aoi_cells * resolution, resolution_mm=resolution, sat=0.005,
+                               depth_scale="max", anisotropy=anisotropy, tangent_neighbours=tangent_neighbours)
+    method = FmlMethod(variant)
     values = []
     for shape in shapes:
         reproductions = method.reproduce(shape)
@@ -37,7 +39,7 @@ def mean_sea(shapes, resolution, anisotropy, aoi_cells, tangent_neighbours):
 
 
 def main():
-    shapes = lasa.load_shapes(lasa.SWEEP_SHAPES)
+    shapes = load_shapes(SWEEP_SHAPES)
     print("resolution anisotropy aoi_cells k | mean SEA | " + " ".join(s.name for s in shapes))
     for combo in itertools.product(*GRID.values()):
         begin = time.perf_counter()

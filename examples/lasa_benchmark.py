@@ -1,9 +1,9 @@
 """Run the LASA handwriting benchmark headless and print its summary.
 
-    python examples/lasa_benchmark.py                  # all 30 shapes -> out/lasa
-    python examples/lasa_benchmark.py --shapes GShape Sine --out /tmp/lasa
+    python3 examples/lasa_benchmark.py --shapes GShape --out /tmp/lasa   # one shape, about a minute
+    python3 examples/lasa_benchmark.py                                  # all 30 shapes -> out/lasa
 
-The same as ``fml-drake lasa``, through the library: :func:`fml_drake.lasa.run_benchmark`
+The same as ``fml-drake lasa``, through the library: :func:`fml_drake.bench.protocol.run_benchmark`
 writes metrics.csv, summary.md, reproductions/*.npz and figures/*.png, and the
 saved reproductions are enough to recompute every metric.
 """
@@ -15,7 +15,8 @@ import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from fml_drake import lasa  # noqa: E402
+from fml_drake.bench.protocol import run_benchmark  # noqa: E402
+from fml_drake.bench.report import recompute_metrics  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,14 +24,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--shapes", nargs="+", default=None, help="shape names (default: all 30)")
     parser.add_argument("--out", default="out/lasa", help="output folder")
     parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--workers", type=int, default=None, help="local cluster workers (1: in this process)")
     args = parser.parse_args(argv)
 
-    result = lasa.run_benchmark(shapes=args.shapes, out_dir=args.out, figures=not args.no_figures)
+    result = run_benchmark(shapes=args.shapes, out_dir=args.out, figures=not args.no_figures, workers=args.workers)
     print(result.summary)
 
     # Anyone can check the table from the saved reproductions alone:
     first = result.rows[0]["shape"]
-    recomputed = lasa.recompute_metrics(result.out_dir / "reproductions" / f"{first}.npz")
+    recomputed = recompute_metrics(result.out_dir / "reproductions" / f"{first}.npz")
     print(f"\nrecomputed {len(recomputed)} rows of {first} from its reproductions file")
     print(f"wrote {result.out_dir} in {result.seconds:.1f} s")
     return 0

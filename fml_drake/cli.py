@@ -13,8 +13,7 @@ import sys
 
 # subcommand -> (module, one-line help)
 SUBCOMMANDS = {
-    "demo": ("fml_drake.demo2d", "2-D demonstration: learn, plan, auto-learn, dynamic obstacle"),
-    "lasa": ("fml_drake.lasa_cli", "LASA handwriting benchmark: FML against its peers"),
+    "lasa": ("fml_drake.bench.cli", "LASA handwriting benchmark: FML against its peers"),
     "loop": ("fml_drake.systems.loop", "record -> plan -> check -> execute a UR3 in Drake"),
     "experiment": ("fml_drake.systems.experiments", "the paper's five 3-D UR3 experiments"),
 }

@@ -61,7 +61,7 @@ __all__ = [
     "TimedPath",
     "arc_length",
     "path_length",
-    "resample_by_arc_length",
+    "resample_evenly",
     "resample_for_sea",
     "quadrilateral_areas",
     "swept_error_area",
@@ -168,7 +168,7 @@ def path_length(points) -> float:
     return float(arc_length(points)[-1])
 
 
-def resample_by_arc_length(points, n_points: int) -> np.ndarray:
+def resample_evenly(points, n_points: int) -> np.ndarray:
     """``n_points`` points evenly spaced in arc length along a polyline.
 
     Args:
@@ -215,7 +215,7 @@ def resample_for_sea(demonstration, reproduction) -> tuple[np.ndarray, np.ndarra
             f"demonstration is {demonstration.shape[1]}-D but reproduction is {reproduction.shape[1]}-D"
         )
     n = demonstration.shape[0]
-    return resample_by_arc_length(demonstration, n), resample_by_arc_length(reproduction, n)
+    return resample_evenly(demonstration, n), resample_evenly(reproduction, n)
 
 
 # -- swept error area --------------------------------------------------------------

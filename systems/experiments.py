@@ -109,6 +109,8 @@ PAPER_RESULTS = {
 def resample_by_arc_length(path, spacing: float, orientations=None):
     """Points (k, 3) every ``spacing`` metres of arc length along ``path`` (m, 3), ends included.
 
+    By spacing; :func:`fml_drake.metrics.resample_evenly` gives a number of points instead.
+
     With ``orientations`` ((m, 4) unit quaternions w, x, y, z at the path's points), returns
     ``(points, orientations (k, 4))``, the orientations slerped at the same arc lengths."""
     from fml_drake.orientation import slerp_at

@@ -185,8 +185,8 @@ _REPRO = _DEMO + np.stack([np.zeros_like(_T), 0.1 * _T], axis=1)
         (lambda: metrics.vrmse_field(TimedPath([0.0], [[0.0, 0.0]]), np.zeros((1, 2))), "at least two samples"),
         (lambda: metrics.vrmse_time_aligned(TimedPath(_T, _DEMO), TimedPath([0.0, 1e12], _DEMO[:2])),
          "at most 10,000,000 are allowed"),
-        (lambda: metrics.resample_by_arc_length(_DEMO, 5.5e16), r"n_points must lie in \[2, 10,000,000\]"),
-        (lambda: metrics.resample_by_arc_length(_DEMO, 5.5), "n_points must be a whole number"),
+        (lambda: metrics.resample_evenly(_DEMO, 5.5e16), r"n_points must lie in \[2, 10,000,000\]"),
+        (lambda: metrics.resample_evenly(_DEMO, 5.5), "n_points must be a whole number"),
         (lambda: metrics.sea(_DEMO * 1e200, _REPRO * 1e200), "too large for float64"),
     ],
 )

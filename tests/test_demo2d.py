@@ -1,10 +1,20 @@
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 
-from fml_drake.demo2d import run_demo
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "demo_2d.py"
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("demo_2d_example", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def test_the_2d_demo_runs_headless_and_shows_each_behaviour(tmp_path):
-    outcome = run_demo(str(tmp_path), resolution=0.01, show_progress=False)
+    outcome = _example().run_demo(str(tmp_path), resolution=0.01, show_progress=False)
     with open(outcome.figure, "rb") as stream:
         assert stream.read(8) == b"\x89PNG\r\n\x1a\n"
     plans = outcome.plans

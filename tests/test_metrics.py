@@ -77,9 +77,9 @@ def test_sea_rejects_mismatched_pairs():
         mut.sea(_line(5), np.array([[0.0, np.nan], [1.0, 1.0]]))
 
 
-def test_resample_by_arc_length_is_even_and_keeps_ends():
+def test_resample_evenly_is_even_in_arc_length_and_keeps_ends():
     polyline = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 0.0], [3.0, 4.0]])  # length 7, one repeated vertex
-    points = mut.resample_by_arc_length(polyline, 8)
+    points = mut.resample_evenly(polyline, 8)
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
     np.testing.assert_allclose(steps, 1.0, atol=1e-12)
     np.testing.assert_array_equal(points[0], polyline[0])

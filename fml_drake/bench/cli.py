@@ -1,7 +1,9 @@
 """``fml-drake lasa``: the LASA handwriting benchmark from the command line.
 
-Only argument parsing lives here; the work is :func:`fml_drake.lasa.run_benchmark`
-and :func:`fml_drake.lasa.run_sweep`.
+Only argument parsing lives here; the work is
+:func:`fml_drake.bench.protocol.run_benchmark` and :func:`fml_drake.bench.protocol.run_sweep`.
+Exit codes: 0 done, 1 some jobs failed (named on stderr; the others' results are
+written), 2 bad arguments or an unreachable scheduler.
 """
 
 from __future__ import annotations
@@ -33,7 +35,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="out/lasa", metavar="DIR", help="output folder (default out/lasa)")
     parser.add_argument("--methods", nargs="+", metavar="NAME",
                         help="methods to compare (default: every FML variant and every peer)")  # fmt: skip
-    parser.add_argument("--workers", type=int, default=None, help="processes over shapes (default: cores)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of the local Dask cluster (default: the cores); "
+                        "1 runs the jobs one after the other in this process")  # fmt: skip
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run the jobs on an existing Dask cluster, e.g. tcp://host:8786 "
+                        "(its workers need fml_drake[bench] installed)")  # fmt: skip
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
     parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary on stdout")
     parser.add_argument(
@@ -43,34 +50,49 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def _report_failures(failures) -> int:
+    if not failures:
+        return 0
+    print(f"fml-drake lasa: {len(failures)} job(s) failed (the others' results are written):", file=sys.stderr)
+    for failure in failures:
+        print(f"  {failure}", file=sys.stderr)
+    return 1
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from fml_drake import lasa
+    from fml_drake.bench import data, protocol
 
     shapes = _shape_list(args.shapes)
+    if args.workers is not None and args.workers < 1:
+        print(f"fml-drake lasa: --workers must be at least 1, got {args.workers}", file=sys.stderr)
+        return 2
     try:
         if shapes is not None:
-            lasa.check_shape_names(shapes)
+            data.check_shape_names(shapes)
         methods = _shape_list(args.methods)
         if args.sweep:
-            for variant in lasa.SWEEP_VARIANTS:
-                table = lasa.run_sweep(
-                    shapes=shapes if shapes is not None else lasa.SWEEP_SHAPES,
-                    out_dir=args.out, variant=variant, workers=args.workers, progress=not args.quiet,
+            failures = []
+            for variant in protocol.SWEEP_VARIANTS:
+                sweep = protocol.run_sweep(
+                    shapes=shapes if shapes is not None else protocol.SWEEP_SHAPES, out_dir=args.out,
+                    variant=variant, workers=args.workers, progress=not args.quiet, scheduler=args.scheduler,
                 )  # fmt: skip
+                failures += sweep.failures
                 if not args.quiet:
-                    print(f"{variant}: lowest mean SEA {float(np.nanmin(table)):.1f} mm²; "
+                    lowest = float(np.nanmin(sweep.table)) if np.isfinite(sweep.table).any() else float("nan")
+                    print(f"{variant}: lowest mean SEA {lowest:.1f} mm²; "
                           f"wrote {args.out}/sweep/sweep_{variant}.csv and .png")  # fmt: skip
-            return 0
-        result = lasa.run_benchmark(
+            return _report_failures(failures)
+        result = protocol.run_benchmark(
             shapes=shapes, out_dir=args.out, methods=methods, sat=args.sat, aoi_mm=args.aoi,
-            figures=not args.no_figures, workers=args.workers, progress=not args.quiet,
+            figures=not args.no_figures, workers=args.workers, progress=not args.quiet, scheduler=args.scheduler,
         )  # fmt: skip
-    except (ValueError, FileNotFoundError) as error:
+    except (ValueError, FileNotFoundError, OSError) as error:
         print(f"fml-drake lasa: {error}", file=sys.stderr)
         return 2
     if not args.quiet:
         print(result.summary)
         print(f"\nwrote {result.out_dir} in {result.seconds:.1f} s")
-    return 0
+    return _report_failures(result.failures)
