@@ -23,12 +23,12 @@ if TYPE_CHECKING:
     from .protocol import MethodOutcome
 
 
-def _new_figure(width: float, height: float):
+def _new_figure(width: float, height: float, layout: str | None = None):
     """A matplotlib figure on the Agg canvas (no pyplot, no display needed)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(width, height), dpi=100)
+    figure = Figure(figsize=(width, height), dpi=100, layout=layout)
     FigureCanvasAgg(figure)
     return figure
 
@@ -47,12 +47,21 @@ def _draw_demonstrations(axes, demonstrations, color="tab:red", size=1.5):
         axes.scatter(points[:, 0], points[:, 1], s=size, color=color, linewidths=0, zorder=2)
 
 
+def _speed_colours():
+    """Greys from white (F = 0) to mid-grey (F = 1), so that the marks stay visible on fast cells."""
+    from matplotlib import colormaps
+    from matplotlib.colors import ListedColormap
+
+    return ListedColormap(colormaps["Greys"](np.linspace(0.0, 0.5, 256)), name="speed")
+
+
 def _draw_field(axes, field_data, arrows: int = 24):
     """The velocity map F as a grey background (darker is faster) and the
-    descent direction -∇T as unit arrows on a coarse lattice."""
+    descent direction -∇T as unit arrows on a coarse lattice; returns the image."""
     grid, speed_map, directions = field_data
     extent = (grid.lower[0], grid.upper[0], grid.lower[1], grid.upper[1])
-    axes.imshow(speed_map.T, origin="lower", extent=extent, cmap="Greys", vmin=0, vmax=2.0, zorder=0)
+    image = axes.imshow(speed_map.T, origin="lower", extent=extent, cmap=_speed_colours(), vmin=0, vmax=1.0,
+                        zorder=0)  # fmt: skip
     step = max(1, int(round(max(grid.shape) / arrows)))
     xs, ys = grid.axes()
     sub = (slice(step // 2, None, step), slice(step // 2, None, step))
@@ -60,23 +69,40 @@ def _draw_field(axes, field_data, arrows: int = 24):
     length = 0.7 * step * grid.resolution
     axes.quiver(gx, gy, directions[sub + (0,)] * length, directions[sub + (1,)] * length,
                 color="dimgray", angles="xy", scale_units="xy", scale=1.0, width=0.003, zorder=1)  # fmt: skip
+    return image
 
 
-def render_shape_figure(path: Path, shape: Shape, outcomes: Sequence[MethodOutcome], rows: Sequence[dict]) -> None:
+def _panel_size(width_mm: float, height_mm: float, longest: float = 3.2) -> tuple[float, float]:
+    """Inches of a panel whose axes keep the data's aspect ratio (no blank band between rows)."""
+    aspect = height_mm / width_mm
+    if aspect <= 1.0:
+        return longest, max(longest * aspect, 0.8)
+    return max(longest / aspect, 0.8), longest
+
+
+def render_shape_figure(path, shape: Shape, outcomes: Sequence[MethodOutcome], rows: Sequence[dict]) -> None:
     """One panel per method: demonstrations (red points), reproductions (blue),
-    starts (black dots), goal (black star); FML panels show the velocity map
-    and the descent direction ``-∇T`` scaled by F as arrows."""
+    starts (black dots), goal (black star); FML panels show the velocity map F
+    (colour bar) and the descent direction ``-∇T`` as unit arrows. Axes in mm."""
+    from matplotlib.lines import Line2D
+
     means = per_shape_means(rows, "sea")
     n = len(outcomes)
     columns = min(4, max(n, 1))
     lines_count = int(math.ceil(n / columns))
-    figure = _new_figure(3.2 * columns, 3.0 * lines_count + 0.4)
     low, high = shape.bounds()
     pad = 0.08 * float(np.max(high - low))
+    span = (high - low) + 2 * pad
+    panel_w, panel_h = _panel_size(float(span[0]), float(span[1]))
+    # room for titles and tick labels round each panel, the title, the legend and the colour bar
+    figure = _new_figure(columns * (panel_w + 0.45) + 1.1, lines_count * (panel_h + 0.55) + 1.0, layout="constrained")
+    image = None
+    grid_axes = []
     for index, outcome in enumerate(outcomes):
         axes = figure.add_subplot(lines_count, columns, index + 1)
+        grid_axes.append(axes)
         if outcome.field is not None:
-            _draw_field(axes, outcome.field)
+            image = _draw_field(axes, outcome.field)
         _draw_demonstrations(axes, shape.demonstrations)
         for reproduction in outcome.reproductions:
             axes.plot(reproduction.positions[:, 0], reproduction.positions[:, 1], color="tab:blue", lw=1.0, zorder=3)
@@ -93,8 +119,22 @@ def render_shape_figure(path: Path, shape: Shape, outcomes: Sequence[MethodOutco
         axes.set_ylim(low[1] - pad, high[1] + pad)
         axes.set_aspect("equal")
         axes.tick_params(labelsize=6)
-    figure.suptitle(f"LASA {shape.name}: demonstrations (red), reproductions (blue); mm", fontsize=10)
-    figure.tight_layout()
+        if index // columns == lines_count - 1 or index + columns >= n:
+            axes.set_xlabel("x (mm)", fontsize=7)
+        if index % columns == 0:
+            axes.set_ylabel("y (mm)", fontsize=7)
+    marks = [
+        Line2D([], [], ls="none", marker="o", ms=3, color="tab:red", label="demonstration (every 10th sample)"),
+        Line2D([], [], color="tab:blue", lw=1.0, label="reproduction"),
+        Line2D([], [], ls="none", marker="o", ms=4, color="black", label="start"),
+        Line2D([], [], ls="none", marker="*", ms=9, color="black", label="goal"),
+    ]
+    if image is not None:
+        marks.append(Line2D([], [], ls="none", marker=r"$\rightarrow$", ms=9, color="dimgray",
+                            label="FML: direction -∇T (unit arrows)"))  # fmt: skip
+        figure.colorbar(image, ax=grid_axes, shrink=0.7, label="FML velocity map F")
+    figure.legend(handles=marks, loc="outside lower center", ncol=len(marks), fontsize=7, frameon=False)
+    figure.suptitle(f"LASA {shape.name}", fontsize=10)
     _save(figure, path)
 
 
