@@ -928,28 +928,6 @@ def _gradient(T: np.ndarray, h: float) -> np.ndarray:
     return gradient
 
 
-
-def descent_directions(T: np.ndarray, h: float, metric: np.ndarray | None = None) -> np.ndarray:
-    """Unit descent directions per cell, shape ``T.shape + (d,)``, 0 where T is flat or infinite.
-
-    ``-∇T`` (the gradient of :func:`_gradient`) for an isotropic speed map; the geodesic
-    direction ``-M⁻¹∇T`` when a metric of shape ``T.shape + (d, d)`` is given (cells
-    whose metric is not finite get 0). For figures and fields sampled on the grid;
-    :func:`geodesic_path` traces paths with its own sub-cell descent.
-    """
-    T = np.asarray(T, dtype=float)
-    usable = np.isfinite(T)
-    gradient = _gradient(T, float(h))
-    if metric is not None:
-        usable &= np.all(np.isfinite(metric), axis=(-2, -1))
-        safe = np.where(usable[..., None, None], metric, np.eye(T.ndim))
-        gradient = np.linalg.solve(safe, gradient[..., None])[..., 0]
-    norm = np.linalg.norm(gradient, axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        direction = np.where(norm > 0, -gradient / norm, 0.0)
-    direction[~usable] = 0.0
-    return direction
-
 @numba.njit(cache=True)
 def _interpolate(field, valid, shape, strides, q, out):
     """Multilinear interpolation of ``field`` (n_cells, m) at continuous index ``q``.
@@ -1525,3 +1503,25 @@ def _unpack(packed: np.ndarray, d: int) -> np.ndarray:
         return np.stack([np.stack([xx, xy], -1), np.stack([xy, yy], -1)], -2)
     xx, xy, xz, yy, yz, zz = packed.T
     return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1), np.stack([xz, yz, zz], -1)], -2)
+
+
+def descent_directions(T: np.ndarray, h: float, metric: np.ndarray | None = None) -> np.ndarray:
+    """Unit descent directions per cell, shape ``T.shape + (d,)``, 0 where T is flat or infinite.
+
+    ``-∇T`` (the gradient of :func:`_gradient`) for an isotropic speed map; the geodesic
+    direction ``-M⁻¹∇T`` when a metric of shape ``T.shape + (d, d)`` is given (cells
+    whose metric is not finite get 0). For figures and fields sampled on the grid;
+    :func:`geodesic_path` traces paths with its own sub-cell descent.
+    """
+    T = np.asarray(T, dtype=float)
+    usable = np.isfinite(T)
+    gradient = _gradient(T, float(h))
+    if metric is not None:
+        usable &= np.all(np.isfinite(metric), axis=(-2, -1))
+        safe = np.where(usable[..., None, None], metric, np.eye(T.ndim))
+        gradient = np.linalg.solve(safe, gradient[..., None])[..., 0]
+    norm = np.linalg.norm(gradient, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        direction = np.where(norm > 0, -gradient / norm, 0.0)
+    direction[~usable] = 0.0
+    return direction

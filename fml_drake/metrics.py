@@ -402,6 +402,16 @@ def vrmse_field(demonstration: TimedPath, field_velocities) -> float:
 
 
 # -- alignment distances ---------------------------------------------------------------
+@numba.njit(cache=True, inline="always")
+def _point_distance(a, i, b, j):
+    """Euclidean distance between a[i] and b[j]."""
+    d = 0.0
+    for k in range(a.shape[1]):
+        diff = a[i, k] - b[j, k]
+        d += diff * diff
+    return np.sqrt(d)
+
+
 @numba.njit(cache=True)
 def _dtw_kernel(a, b):
     n, m = a.shape[0], b.shape[0]
@@ -411,11 +421,7 @@ def _dtw_kernel(a, b):
     for i in range(n):
         current[0] = np.inf
         for j in range(m):
-            d = 0.0
-            for k in range(a.shape[1]):
-                diff = a[i, k] - b[j, k]
-                d += diff * diff
-            d = np.sqrt(d)
+            d = _point_distance(a, i, b, j)
             best = previous[j]  # diagonal
             if previous[j + 1] < best:
                 best = previous[j + 1]
@@ -433,11 +439,7 @@ def _frechet_kernel(a, b):
     current = np.empty(m)
     for i in range(n):
         for j in range(m):
-            d = 0.0
-            for k in range(a.shape[1]):
-                diff = a[i, k] - b[j, k]
-                d += diff * diff
-            d = np.sqrt(d)
+            d = _point_distance(a, i, b, j)
             if i == 0 and j == 0:
                 reach = d
             elif i == 0:
@@ -460,6 +462,17 @@ def _pair(a, b, name_a: str, name_b: str):
     return a, b
 
 
+def _scaled_pair_measure(kernel, a, b, what: str) -> float:
+    """``kernel(a, b)`` for a length measure, on coordinates scaled by a power of two when
+    they are huge or tiny (exact in floating point), the result scaled back."""
+    a, b = _pair(a, b, "a", "b")
+    scale = _power_of_two_scale(a, b)
+    if scale != 1.0:
+        with np.errstate(over="ignore"):
+            return _finite_result(float(kernel(a * scale, b * scale)) / scale, what)
+    return float(kernel(a, b))
+
+
 def dtw_distance(a, b) -> float:
     """Dynamic-time-warping cost between point sequences a (n, d) and b (m, d).
 
@@ -467,22 +480,12 @@ def dtw_distance(a, b) -> float:
     distance; the result is the accumulated cost of the best alignment from
     (0, 0) to (n-1, m-1), world units.
     """
-    a, b = _pair(a, b, "a", "b")
-    scale = _power_of_two_scale(a, b)
-    if scale != 1.0:
-        with np.errstate(over="ignore"):
-            return _finite_result(float(_dtw_kernel(a * scale, b * scale)) / scale, "the DTW cost")
-    return float(_dtw_kernel(a, b))
+    return _scaled_pair_measure(_dtw_kernel, a, b, "the DTW cost")
 
 
 def frechet_distance(a, b) -> float:
     """Discrete Fréchet distance between point sequences a (n, d) and b (m, d), world units."""
-    a, b = _pair(a, b, "a", "b")
-    scale = _power_of_two_scale(a, b)
-    if scale != 1.0:
-        with np.errstate(over="ignore"):
-            return _finite_result(float(_frechet_kernel(a * scale, b * scale)) / scale, "the Fréchet distance")
-    return float(_frechet_kernel(a, b))
+    return _scaled_pair_measure(_frechet_kernel, a, b, "the Fréchet distance")
 
 
 def final_distance(positions, goal) -> float:

@@ -15,6 +15,10 @@ Before each step the descent makes the cells it may read final
 (:func:`fml_drake.waves.ensure_final` resumes the early-stopped march until they are
 known), and reads nothing else: a path depends on the speed map, the goal and the start
 alone, never on how far earlier queries pushed the wave.
+
+Units: positions are continuous cell indices (cell centres are whole numbers, see
+:class:`fml_drake.grid.Grid`), steps are in cells, times in world units (like
+:mod:`fml_drake.waves`); the learner converts to and from world points.
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
 import importlib.util
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "demo_2d.py"
 def _example():
     spec = importlib.util.spec_from_file_location("demo_2d_example", EXAMPLE)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclass looks its module up
     spec.loader.exec_module(module)
     return module
 

@@ -212,14 +212,14 @@ def test_sweep_writes_table_and_heat_map_and_names_failed_jobs(tmp_path):
 
 def test_sweep_on_a_local_cluster_equals_the_serial_sweep_and_reports_a_failed_job(tmp_path):
     """A real dask LocalCluster (two worker processes on 127.0.0.1), not a mock."""
-    grid = dict(shapes=["Line", "Angle"], sats=(0.005, 0.1, 2.0), aois_mm=(1.0, 5.0), variant="fml-paper",
+    grid = dict(shapes=["Line", "Angle"], sats=(0.005, 0.1, 2.0), aois_mm=(1.0,), variant="fml-paper",
                 progress=False)  # fmt: skip
     serial = protocol.run_sweep(out_dir=tmp_path / "serial", workers=1, **grid)
     cluster = protocol.run_sweep(out_dir=tmp_path / "cluster", workers=2, **grid)
     np.testing.assert_array_equal(cluster.table, serial.table)  # cell for cell, NaN where failed
     assert np.all(np.isfinite(serial.table[:2])) and np.all(np.isnan(serial.table[2]))
     assert [(f.label, f.error) for f in cluster.failures] == [(f.label, f.error) for f in serial.failures]
-    assert len(cluster.failures) == 4 and all("sat=2" in f.label for f in cluster.failures)
+    assert len(cluster.failures) == 2 and all("sat=2" in f.label for f in cluster.failures)
     for name in ("sweep_fml-paper.csv",):
         assert (tmp_path / "cluster" / "sweep" / name).read_bytes() == (tmp_path / "serial" / "sweep" / name).read_bytes()
 

@@ -92,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError, OSError) as error:
         print(f"fml-drake lasa: {error}", file=sys.stderr)
         return 2
+    except ImportError as error:  # tqdm or dask missing: the harness's own libraries
+        print(f"fml-drake lasa: {error}; install the 'bench' extra (pip install -e \".[bench]\")", file=sys.stderr)
+        return 2
     if not args.quiet:
         print(result.summary)
         print(f"\nwrote {result.out_dir} in {result.seconds:.1f} s")

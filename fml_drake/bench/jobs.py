@@ -143,8 +143,12 @@ def _run_on_cluster(function, jobs, labels, workers, scheduler, values, failures
                 values[index] = future.result()
                 if on_result is not None:
                     on_result(index, values[index])
-            else:
-                failures.append(JobFailure(index, labels[index], _describe(future.exception())))
+            else:  # an error, or a worker that died (KilledWorker), or a cancelled job
+                try:
+                    error = future.exception()
+                except BaseException as cancelled:  # noqa: BLE001 - a cancelled future raises here
+                    error = cancelled
+                failures.append(JobFailure(index, labels[index], _describe(error)))
             future.release()
             bar.update(1)
     finally:

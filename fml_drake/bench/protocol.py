@@ -118,16 +118,9 @@ class ShapeReport:
     files: dict[str, bytes]
 
 
-def evaluate_shape(
-    shape_name: str,
-    methods: Sequence[str],
-    sat: float | None = None,
-    aoi_mm: float | None = None,
-    figures: bool = True,
-    data_dir=None,
-) -> ShapeOutcome:
+def evaluate_shape(shape: Shape, methods: Sequence[str], sat: float | None = None,
+                   aoi_mm: float | None = None) -> ShapeOutcome:  # fmt: skip
     """Run every method on one shape (failures of a method are caught and described)."""
-    shape = load_shape(shape_name, data_dir)
     outcomes = [run_method(name, shape, sat, aoi_mm) for name in methods]
     rows = [row for outcome in outcomes for row in metric_rows(shape, outcome)]
     return ShapeOutcome(shape.name, outcomes, rows)
@@ -136,8 +129,8 @@ def evaluate_shape(
 def shape_job(arguments: tuple) -> ShapeReport:
     """One shape of :func:`run_benchmark`: ``(shape, methods, sat, aoi_mm, figures, data_dir)``."""
     shape_name, methods, sat, aoi_mm, figures, data_dir = arguments
-    outcome = evaluate_shape(shape_name, methods, sat, aoi_mm, figures, data_dir)
     shape = load_shape(shape_name, data_dir)
+    outcome = evaluate_shape(shape, methods, sat, aoi_mm)
     files = {}
     buffer = io.BytesIO()
     save_reproductions(buffer, shape, outcome.methods)
@@ -151,19 +144,6 @@ def shape_job(arguments: tuple) -> ShapeReport:
         shape_name, outcome.rows, {m.name: m.seconds for m in outcome.methods},
         {m.name: m.error for m in outcome.methods if m.error is not None}, files,
     )  # fmt: skip
-
-
-class JobsFailed(RuntimeError):
-    """Some jobs of a run failed; the others' results were written.
-
-    Attributes:
-        failures: the failed jobs with their parameters.
-    """
-
-    def __init__(self, what: str, failures: Sequence[JobFailure]):
-        self.failures = list(failures)
-        listed = "; ".join(str(f) for f in self.failures)
-        super().__init__(f"{len(self.failures)} {what} job(s) failed: {listed}")
 
 
 @dataclass
