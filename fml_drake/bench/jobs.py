@@ -126,7 +126,7 @@ def _run_on_cluster(function, jobs, labels, workers, scheduler, values, failures
     if scheduler is None:
         cluster = LocalCluster(
             n_workers=min(workers, max(len(jobs), 1)), threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=None, env=dict(WORKER_ENV), silence_logs=logging.ERROR,
+            dashboard_address="127.0.0.1:0", env=dict(WORKER_ENV), silence_logs=logging.ERROR,
         )  # fmt: skip
         client = Client(cluster)
     else:
