@@ -511,14 +511,14 @@ def _march(speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_
 
 @njit(cache=True)
 def _seed(speed, domain, shape3, h, seed3, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev,
-          hc, hk, hp, hs, inverse_metric):
+          hc, hk, hp, hs, inverse_metric, seeded):
     """Initialise the 2^d block round the seed with straight-line times, then its neighbours.
 
     A block cell is seeded only if the segment from the seed to its centre touches no
     blocked cell (it is marched like any other cell otherwise). Isotropic cells take
     ``|c - seed| h / F_avg`` (F_avg the mean of the cell's and the seed's interpolated
     speed, as the isotropic solver of :mod:`fml_drake.waves` does); direction-aware ones
-    ``h sqrt(delta^T M delta)`` with their own metric.
+    ``h sqrt(delta^T F^2 M delta) / F_avg``, the same with the metric's shape.
     """
     idx = np.empty(3, dtype=np.int64)
     base = np.empty(3, dtype=np.int64)
@@ -554,7 +554,6 @@ def _seed(speed, domain, shape3, h, seed3, time, state, aniso_of, st_w, st_nb, m
     if weight_sum > 0.0:
         seed_speed /= weight_sum
     centre = np.empty(3)
-    seeded = np.zeros(8, dtype=np.int64)
     n_seeded = 0
     for corner in range(8):
         ok = True
@@ -575,11 +574,13 @@ def _seed(speed, domain, shape3, h, seed3, time, state, aniso_of, st_w, st_nb, m
             continue
         q = aniso_of[flat]
         if q >= 0:
+            # the metric's shape F^2 M at the cell, its scale from the mean speed as below
             quad = 0.0
+            f2 = speed[flat] * speed[flat]
             for a in range(3):
                 for b in range(3):
-                    quad += (idx[a] - seed3[a]) * inverse_metric[q, a, b] * (idx[b] - seed3[b])
-            time[flat] = h * math.sqrt(max(quad, 0.0))
+                    quad += (idx[a] - seed3[a]) * f2 * inverse_metric[q, a, b] * (idx[b] - seed3[b])
+            time[flat] = h * math.sqrt(max(quad, 0.0)) / (0.5 * (speed[flat] + seed_speed))
         else:
             dist2 = 0.0
             for a in range(3):
@@ -635,13 +636,18 @@ class Wave:
         seed3[: self.ndim] = np.asarray(seed_index, dtype=float).reshape(-1)
         self.seed3 = seed3
         s = self.stencils
+        self._seeded = np.zeros(8, dtype=np.int64)
         self.n_seeded = int(_seed(self.speed, self.domain, self.shape3, self.h, seed3, self.time, self.state,
                                   s.aniso_of, s.weights, s.neighbours, s.m, s.rev_ptr, s.rev,
-                                  self._hc, self._hk, self._hp, self._hs, s.inverse_metric))
+                                  self._hc, self._hk, self._hp, self._hs, s.inverse_metric, self._seeded))
 
     @property
     def accepted(self) -> int:
         return int(self._counter[0])
+
+    def seeds(self) -> np.ndarray:
+        """Flat cells initialised from the seed (the block round it, where clear)."""
+        return self._seeded[: self.n_seeded]
 
     def march(self, wanted=None, budget: int | None = None) -> tuple[str, float]:
         """Advance until the ``wanted`` flat cells are known (and ties at their largest T).
@@ -899,10 +905,47 @@ def _nearest_cell(p, shape3):
 
 
 @njit(cache=True)
-def _descend(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, start, goal, step, max_steps, out):
+def _lower_neighbour(time, state, theta, shape3, aniso_of, st_nb, m, x):
+    """The usable face or stencil neighbour of x with the lowest T below T[x]; -1 if none.
+
+    A known cell's value came from such a neighbour (a face neighbour, or for a
+    direction-aware cell one of its stencil's), and the segment between the two centres
+    is clear (face neighbours share a face; stencil offsets were kept only if clear).
+    """
+    i, j, k = _coords(x, shape3)
+    c = (i, j, k)
+    strides = (shape3[1] * shape3[2], shape3[2], 1)
+    best = time[x]
+    found = -1
+    for a in range(3):
+        for direction in (-1, 1):
+            n = c[a] + direction
+            if n < 0 or n >= shape3[a]:
+                continue
+            nb = x + direction * strides[a]
+            if _usable(time, state, theta, nb) and time[nb] < best:
+                best = time[nb]
+                found = nb
+    q = aniso_of[x]
+    if q >= 0:
+        for r in range(2 * m):
+            nb = st_nb[q, r]
+            if nb >= 0 and _usable(time, state, theta, nb) and time[nb] < best:
+                best = time[nb]
+                found = nb
+    return found
+
+
+@njit(cache=True)
+def _descend(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, start, goal, step, max_steps,
+             patience, out):
     """Descent from start to goal (continuous indices, 3 entries). Returns (count, status).
 
-    Status 0 reached, 1 the start is not usable, 2 step cap.
+    Gradient steps are taken while they lower the interpolated T and reach cells of lower
+    T within ``patience`` steps. Otherwise the path goes to its cell's centre and on from
+    centre to centre to the neighbour of lowest T (:func:`_lower_neighbour`) until it is
+    below the T at which it left the gradient: each such phase ends lower than it began,
+    so the path cannot cycle. Status 0 reached, 1 the start is not usable, 2 step cap.
     """
     p = start.copy()
     count = 0
@@ -915,13 +958,24 @@ def _descend(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, sta
     v = np.empty(3)
     candidate = np.empty(3)
     target = np.empty(3)
-    in_fallback = False
+    discrete = False
+    have_target = False
+    entry = np.inf
     t_here = _interp(time, state, theta, shape3, p)
+    lowest_cell = np.inf
+    since_lower = 0
     for _ in range(max_steps):
         to_goal = 0.0
         for a in range(3):
             to_goal += (goal[a] - p[a]) ** 2
         to_goal = math.sqrt(to_goal)
+        c = _nearest_cell(p, shape3)
+        x = _flat(c[0], c[1], c[2], shape3)
+        if time[x] < lowest_cell:
+            lowest_cell = time[x]
+            since_lower = 0
+        else:
+            since_lower += 1
         if to_goal <= 1.0 and segment_clear(p, goal, shape3, speed):
             # the seed block: straight to the goal
             if to_goal <= step:
@@ -930,10 +984,10 @@ def _descend(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, sta
                 return count + 1, 0
             for a in range(3):
                 candidate[a] = p[a] + step * (goal[a] - p[a]) / to_goal
-            in_fallback = False
         else:
             moved = False
-            if not in_fallback and _direction(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, p, v):
+            if not discrete and since_lower <= patience and \
+                    _direction(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, p, v):
                 norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
                 if norm > 1e-12:
                     for a in range(3):
@@ -943,36 +997,30 @@ def _descend(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, sta
                     if segment_clear(p, candidate, shape3, speed):
                         cc = _nearest_cell(candidate, shape3)
                         if _usable(time, state, theta, _flat(cc[0], cc[1], cc[2], shape3)):
-                            t_next = _interp(time, state, theta, shape3, candidate)
-                            if t_next < t_here:
+                            if _interp(time, state, theta, shape3, candidate) < t_here:
                                 moved = True
             if not moved:
-                if not in_fallback:
-                    # towards the centre of the usable face neighbour with the lowest T
-                    c = _nearest_cell(p, shape3)
-                    flat = _flat(c[0], c[1], c[2], shape3)
-                    best = time[flat]
-                    best_axis = -1
-                    best_dir = 0
-                    strides = (shape3[1] * shape3[2], shape3[2], 1)
+                if not discrete:
+                    discrete = True
+                    entry = t_here
+                    have_target = False
+                if not have_target:
+                    # first the own cell's centre (inside the cell's box, so clear), then
+                    # from centre to centre down the lowest neighbours
+                    at_centre = True
                     for a in range(3):
-                        target[a] = float(c[a])
-                    # first back to the own cell centre if the point is off it and that segment is clear
-                    for a in range(3):
-                        if shape3[a] == 1:
-                            continue
-                        for direction in (-1, 1):
-                            nn = c[a] + direction
-                            if nn < 0 or nn >= shape3[a]:
-                                continue
-                            nb = flat + direction * strides[a]
-                            if _usable(time, state, theta, nb) and speed[nb] > 0.0 and time[nb] < best:
-                                best = time[nb]
-                                best_axis = a
-                                best_dir = direction
-                    if best_axis >= 0:
-                        target[best_axis] += best_dir
-                    in_fallback = True
+                        if abs(p[a] - c[a]) > 1e-12:
+                            at_centre = False
+                    nxt = x
+                    if at_centre:
+                        nxt = _lower_neighbour(time, state, theta, shape3, aniso_of, st_nb, m, x)
+                        if nxt < 0:
+                            return count, 2
+                    ti, tj, tk = _coords(nxt, shape3)
+                    target[0] = ti
+                    target[1] = tj
+                    target[2] = tk
+                    have_target = True
                 dist = 0.0
                 for a in range(3):
                     dist += (target[a] - p[a]) ** 2
@@ -980,7 +1028,12 @@ def _descend(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, sta
                 if dist <= step:
                     for a in range(3):
                         candidate[a] = target[a]
-                    in_fallback = False
+                    have_target = False
+                    tf = time[_flat(int(target[0]), int(target[1]), int(target[2]), shape3)]
+                    if tf < entry:
+                        discrete = False
+                        since_lower = 0
+                        lowest_cell = tf
                 else:
                     for a in range(3):
                         candidate[a] = p[a] + step * (target[a] - p[a]) / dist
@@ -1035,7 +1088,7 @@ class BoundedPlanner:
 
     def __init__(self, speed, resolution, goal_index, *, aniso_cells=None, aniso_dual=None,
                  budget: int = 150_000, coarsening: int = 4, epsilon: float = 0.02, margin: int = 1,
-                 step: float = 0.25):
+                 sources_slack: float = 1.0, step: float = 0.25):
         speed = np.ascontiguousarray(speed, dtype=np.float64)
         if speed.ndim not in (2, 3):
             raise ValueError(f"the planner works on 2-D and 3-D grids, got {speed.ndim}-D")
@@ -1048,14 +1101,20 @@ class BoundedPlanner:
         self.coarsening = int(coarsening)
         self.epsilon = float(epsilon)
         self.margin = int(margin)
+        self.sources_slack = float(sources_slack)
         self.step = float(step)
         flat = speed.reshape(-1)
         self._fastest = max(1.0, float(np.max(flat)))
+        # the coarse guide is isotropic: a direction-aware cell enters it at its largest
+        # speed (along the demonstrations), so the guide never prices the tube too dear
+        self._guide = speed
         if aniso_cells is not None and len(aniso_cells):
             self.stencils = _make_stencils(self.shape, flat, aniso_cells, aniso_dual)
-            # sqrt(trace D) bounds the largest speed of a direction-aware cell
-            trace = np.trace(np.asarray(aniso_dual, dtype=float), axis1=1, axis2=2)
-            self._fastest = max(self._fastest, float(np.sqrt(np.max(trace))))
+            fastest = np.sqrt(np.linalg.eigvalsh(np.asarray(aniso_dual, dtype=float))[:, -1])
+            self._fastest = max(self._fastest, float(np.max(fastest)))
+            guide = speed.copy().reshape(-1)
+            guide[self.stencils.cells] = np.maximum(guide[self.stencils.cells], fastest)
+            self._guide = guide.reshape(self.shape)
         else:
             self.stencils = _empty_stencils(flat.size, self.ndim)
         self._exact = Wave(speed, self.h, self.goal, self.stencils)
@@ -1069,6 +1128,13 @@ class BoundedPlanner:
             NoPath: the start is not connected to the goal.
         """
         start = np.asarray(start_index, dtype=float).reshape(-1)
+        if start.shape != (self.ndim,) or not np.all(np.isfinite(start)):
+            raise ValueError(f"start must be a finite continuous index of shape ({self.ndim},), got {start_index!r}")
+        if np.any(start < -0.5) or np.any(start > np.asarray(self.shape) - 0.5):
+            raise ValueError(f"start {start.tolist()} lies outside the grid")
+        cell = np.clip(np.floor(start + 0.5).astype(int), 0, np.asarray(self.shape) - 1)
+        if self.speed[tuple(cell)] <= 0:
+            raise ValueError(f"start {start.tolist()} lies in a blocked cell {cell.tolist()}")
         wanted = self._neighbourhood(start)
         before = self._exact.accepted
         reason, theta = self._exact.march(wanted, budget=self.budget)
@@ -1087,10 +1153,18 @@ class BoundedPlanner:
             raise NoPath("the start is not connected to the goal through free cells")
         return self._finish(wave, theta, start, "full", wave.accepted)
 
-    def corridor(self, start_index) -> np.ndarray:
-        """Fine cells of the query's corridor (bool, grid shape): near-optimal coarse blocks, dilated."""
+    def corridor(self, start_index, margin: int | None = None) -> np.ndarray:
+        """Fine cells of the query's corridor (bool, grid shape).
+
+        The union of (a) the coarse chain from the start down the coarse goal wave to the
+        goal (face neighbours of decreasing T, so it is connected) and (b) the coarse
+        blocks on near-optimal routes, ``T_goal + T_start <= (1 + epsilon) T*``, dilated by
+        ``margin`` blocks (default :attr:`margin`), plus the cell blocks round the start
+        and the goal.
+        """
         from scipy import ndimage
 
+        margin = self.margin if margin is None else int(margin)
         coarse_speed, goal_wave, c_goal = self._coarse_goal()
         c = self.coarsening
         c_start = (np.asarray(start_index, dtype=float) + 0.5) / c - 0.5
@@ -1098,9 +1172,18 @@ class BoundedPlanner:
         start_wave.march()
         total = goal_wave.time + start_wave.time
         best = float(np.min(total))
-        band = (total <= (1.0 + self.epsilon) * best).reshape(coarse_speed.shape)
-        if self.margin > 0:
-            band = ndimage.binary_dilation(band, iterations=self.margin,
+        # relative slack for route choice, absolute slack for the coarse wave's error
+        # near its point sources (a few blocks' travel time at the endpoints' speed)
+        slowness = 1.0 / max(coarse_speed.reshape(-1)[goal_wave.seeds()].min(), 1e-12) + \
+            1.0 / max(coarse_speed.reshape(-1)[start_wave.seeds()].min(), 1e-12)
+        slack = self.epsilon * best + self.sources_slack * self.h * c * slowness
+        band = total <= best + slack
+        start_cell = np.clip(np.floor(c_start + 0.5).astype(int), 0, np.asarray(coarse_speed.shape) - 1)
+        _coarse_chain(goal_wave.time, goal_wave.state, goal_wave.shape3,
+                      int(np.ravel_multi_index(tuple(start_cell), coarse_speed.shape)), band)
+        band = band.reshape(coarse_speed.shape)
+        if margin > 0:
+            band = ndimage.binary_dilation(band, iterations=margin,
                                            structure=np.ones((3,) * self.ndim, dtype=bool))
         fine = band
         for axis in range(self.ndim):
@@ -1117,7 +1200,7 @@ class BoundedPlanner:
     def _coarse_goal(self):
         if self._coarse is None:
             c = self.coarsening
-            coarse_speed = coarse_speed_map(self.speed, c)
+            coarse_speed = coarse_speed_map(self._guide, c)
             c_goal = (self.goal + 0.5) / c - 0.5
             wave = Wave(coarse_speed, self.h * c, c_goal)
             wave.march()
@@ -1150,12 +1233,40 @@ class BoundedPlanner:
         fastest = self._fastest
         max_steps = int(3.0 * fastest * t_start / (self.h * self.step)) + 100
         out = np.empty((max_steps + 2, 3))
+        patience = int(math.ceil(4.0 / self.step)) + 2
         count, status = _descend(wave.time, wave.state, theta, wave.speed, wave.shape3, self.h, s.aniso_of, s.weights,
-                                 s.neighbours, s.m, start3, goal3, self.step, max_steps, out)
+                                 s.neighbours, s.m, start3, goal3, self.step, max_steps, patience, out)
         if status != 0:
             raise NoPath(f"the descent from {start.tolist()} did not reach the goal ({mode} wave, status {status})")
         path = out[:count, : self.ndim].copy()
         return Plan(path=path, mode=mode, arrival_time=float(t_start), cells=int(cells))
+
+
+@njit(cache=True)
+def _coarse_chain(time, state, shape3, start, out):
+    """Mark in ``out`` the walk from ``start`` to the face neighbour of lowest T, down to a seed cell."""
+    x = start
+    strides = (shape3[1] * shape3[2], shape3[2], 1)
+    for _ in range(time.shape[0]):
+        out[x] = True
+        if state[x] != KNOWN:
+            return
+        i, j, k = _coords(x, shape3)
+        c = (i, j, k)
+        best = time[x]
+        nxt = -1
+        for a in range(3):
+            for direction in (-1, 1):
+                n = c[a] + direction
+                if n < 0 or n >= shape3[a]:
+                    continue
+                nb = x + direction * strides[a]
+                if state[nb] == KNOWN and time[nb] < best:
+                    best = time[nb]
+                    nxt = nb
+        if nxt < 0:
+            return  # a seed cell
+        x = nxt
 
 
 def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
@@ -1174,7 +1285,13 @@ def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
         shape += [n // c, c]
     blocks = padded.reshape(shape)
     axes = tuple(range(1, 2 * speed.ndim, 2))
+    import os
+    rule = os.environ.get("FML_COARSE_RULE", "max")
+    if rule == "max":
+        return blocks.max(axis=axes)
     free = blocks > 0
-    slowness = np.where(free, 1.0 / np.where(free, blocks, 1.0), 0.0).sum(axis=axes)
     count = free.sum(axis=axes)
+    if rule == "mean":
+        return np.where(count > 0, blocks.sum(axis=axes) / np.maximum(count, 1), 0.0)
+    slowness = np.where(free, 1.0 / np.where(free, blocks, 1.0), 0.0).sum(axis=axes)
     return np.where(count > 0, count / np.where(slowness > 0, slowness, 1.0), 0.0)
