@@ -510,6 +510,15 @@ def _march(speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_
 
 
 @njit(cache=True)
+def _march_below(speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev,
+                 hc, hk, hp, hs, counter, bound):
+    while hs[0] > 0 and hk[0] <= bound:
+        y = _pop(hc, hk, hp, hs)
+        counter[0] += 1
+        _accept(y, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev, hc, hk, hp, hs)
+
+
+@njit(cache=True)
 def _seed(speed, domain, shape3, h, seed3, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev,
           hc, hk, hp, hs, inverse_metric, seeded):
     """Initialise the 2^d block round the seed with straight-line times, then its neighbours.
@@ -627,9 +636,10 @@ class Wave:
         self.stencils = _empty_stencils(n, self.ndim) if stencils is None else stencils
         self.time = np.full(n, np.inf)
         self.state = np.zeros(n, dtype=np.int8)
-        self._hc = np.empty(n, dtype=np.int64)
+        # heap arrays: 32-bit cells and positions (grids below 2^31 cells) keep a 150³ wave near 90 MB
+        self._hc = np.empty(n, dtype=np.int32)
         self._hk = np.empty(n, dtype=np.float64)
-        self._hp = np.full(n, -1, dtype=np.int64)
+        self._hp = np.full(n, -1, dtype=np.int32)
         self._hs = np.zeros(1, dtype=np.int64)
         self._counter = np.zeros(1, dtype=np.int64)
         seed3 = np.zeros(3)
@@ -667,6 +677,13 @@ class Wave:
                                s.aniso_of, s.weights, s.neighbours, s.m, s.rev_ptr, s.rev,
                                self._hc, self._hk, self._hp, self._hs, self._counter, wanted, budget)
         return ("done", "budget", "empty")[reason], float(theta)
+
+    def march_below(self, bound: float) -> None:
+        """Advance until every cell with ``T <= bound`` is known (cells above may stay trial)."""
+        s = self.stencils
+        _march_below(self.speed, self.domain, self.shape3, self.h, self.time, self.state,
+                     s.aniso_of, s.weights, s.neighbours, s.m, s.rev_ptr, s.rev,
+                     self._hc, self._hk, self._hp, self._hs, self._counter, float(bound))
 
     @property
     def arrival_time(self) -> np.ndarray:
@@ -1117,8 +1134,9 @@ class BoundedPlanner:
             self._guide = guide.reshape(self.shape)
         else:
             self.stencils = _empty_stencils(flat.size, self.ndim)
-        self._exact = Wave(speed, self.h, self.goal, self.stencils)
+        self._exact_wave = None  # the budgeted wave from the goal, made on first use
         self._coarse = None  # (coarse speed, coarse goal wave), built on first use
+        self._coarse_sorted = None
 
     # -- queries ------------------------------------------------------------------------------
     def plan(self, start_index) -> Plan:
@@ -1136,12 +1154,13 @@ class BoundedPlanner:
         if self.speed[tuple(cell)] <= 0:
             raise ValueError(f"start {start.tolist()} lies in a blocked cell {cell.tolist()}")
         wanted = self._neighbourhood(start)
-        before = self._exact.accepted
-        reason, theta = self._exact.march(wanted, budget=self.budget)
-        if reason != "budget" and self._start_known(self._exact, start):
-            return self._finish(self._exact, theta, start, "exact", self._exact.accepted - before)
-        if reason == "empty" and not self._start_known(self._exact, start):
-            raise NoPath("the start is not connected to the goal through free cells")
+        if self._exact_estimate(start) <= self.budget:
+            before = self._exact.accepted
+            reason, theta = self._exact.march(wanted, budget=self.budget)
+            if reason != "budget" and self._start_known(self._exact, start):
+                return self._finish(self._exact, theta, start, "exact", self._exact.accepted - before)
+            if reason == "empty" and not self._start_known(self._exact, start):
+                raise NoPath("the start is not connected to the goal through free cells")
         domain = self.corridor(start)
         wave = Wave(self.speed, self.h, self.goal, self.stencils, domain=domain)
         reason, theta = wave.march(wanted[domain.reshape(-1)[wanted]])
@@ -1169,13 +1188,22 @@ class BoundedPlanner:
         c = self.coarsening
         c_start = (np.asarray(start_index, dtype=float) + 0.5) / c - 0.5
         start_wave = Wave(coarse_speed, self.h * c, c_start)
-        start_wave.march()
-        total = goal_wave.time + start_wave.time
+        # cells with T_start above T_goal(start) (1 + epsilon) + slack cannot join the band
+        start_cell = np.clip(np.floor(c_start + 0.5).astype(int), 0, np.asarray(coarse_speed.shape) - 1)
+        reach = float(goal_wave.arrival_time[tuple(start_cell)])
+        slowness = 1.0 / _seed_speed(coarse_speed, goal_wave) + 1.0 / _seed_speed(coarse_speed, start_wave)
+        if np.isfinite(reach):
+            # best <= reach + T_start(start cell) <= reach + h c / F_start, so every cell of
+            # the band (and the minimum) has T_start below this bound: the band is the one
+            # a start wave over the whole coarse grid gives
+            bound = (reach + self.h * c * slowness) * (1.0 + self.epsilon) + self.sources_slack * self.h * c * slowness
+            start_wave.march_below(bound)
+        else:
+            start_wave.march()
+        total = goal_wave.time + np.where(start_wave.state == KNOWN, start_wave.time, np.inf)
         best = float(np.min(total))
         # relative slack for route choice, absolute slack for the coarse wave's error
         # near its point sources (a few blocks' travel time at the endpoints' speed)
-        slowness = 1.0 / max(coarse_speed.reshape(-1)[goal_wave.seeds()].min(), 1e-12) + \
-            1.0 / max(coarse_speed.reshape(-1)[start_wave.seeds()].min(), 1e-12)
         slack = self.epsilon * best + self.sources_slack * self.h * c * slowness
         band = total <= best + slack
         start_cell = np.clip(np.floor(c_start + 0.5).astype(int), 0, np.asarray(coarse_speed.shape) - 1)
@@ -1197,6 +1225,33 @@ class BoundedPlanner:
         return np.ascontiguousarray(fine)
 
     # -- internals ---------------------------------------------------------------------------
+    @property
+    def _exact(self) -> Wave:
+        if self._exact_wave is None:
+            self._exact_wave = Wave(self.speed, self.h, self.goal, self.stencils)
+        return self._exact_wave
+
+    def _exact_estimate(self, start) -> float:
+        """Fine cells an exact march to ``start`` would accept, estimated from the coarse goal wave.
+
+        ``c^d`` times the coarse cells whose time does not exceed the largest coarse time
+        round the start; infinite if the start's coarse cells are not reached. A function
+        of the goal and the start alone, so the branch a query takes is too.
+        """
+        coarse_speed, goal_wave, _ = self._coarse_goal()
+        c = self.coarsening
+        c_start = (start + 0.5) / c - 0.5
+        lo = np.clip(np.floor(c_start).astype(int), 0, np.asarray(coarse_speed.shape) - 1)
+        hi = np.clip(lo + 2, 0, np.asarray(coarse_speed.shape))
+        block = goal_wave.arrival_time[tuple(slice(a, b) for a, b in zip(lo, hi))]
+        finite = block[np.isfinite(block)]
+        if finite.size == 0:
+            return np.inf
+        if self._coarse_sorted is None:
+            times = goal_wave.time[np.isfinite(goal_wave.time)]
+            self._coarse_sorted = np.sort(times)
+        return float(np.searchsorted(self._coarse_sorted, finite.max(), side="right")) * c ** self.ndim
+
     def _coarse_goal(self):
         if self._coarse is None:
             c = self.coarsening
@@ -1269,12 +1324,19 @@ def _coarse_chain(time, state, shape3, start, out):
         x = nxt
 
 
-def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
-    """Speed of blocks of ``factor^d`` cells: the harmonic mean over their free cells (0 if none).
+def _seed_speed(speed, wave) -> float:
+    seeds = wave.seeds()
+    return max(float(speed.reshape(-1)[seeds].min()), 1e-12) if seeds.size else 1e-12
 
-    A block with any free cell is free, so two face-connected free cells lie in the same
-    or face-adjacent free blocks: the coarse grid never disconnects what the fine one
-    connects.
+
+def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
+    """Speed of blocks of ``factor^d`` cells: the largest speed of their cells (0 if all are blocked).
+
+    The largest speed keeps a fast tube a few cells wide as fast on the coarse grid as on
+    its spine (a harmonic or arithmetic mean prices it too dear, and the coarse route then
+    misses it: measured in ``docs/fast_planning.md``). A block with any free cell is free,
+    so two face-connected free cells lie in the same or face-adjacent free blocks: the
+    coarse grid never disconnects what the fine one connects.
     """
     speed = np.asarray(speed, dtype=float)
     c = int(factor)
@@ -1285,13 +1347,4 @@ def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
         shape += [n // c, c]
     blocks = padded.reshape(shape)
     axes = tuple(range(1, 2 * speed.ndim, 2))
-    import os
-    rule = os.environ.get("FML_COARSE_RULE", "max")
-    if rule == "max":
-        return blocks.max(axis=axes)
-    free = blocks > 0
-    count = free.sum(axis=axes)
-    if rule == "mean":
-        return np.where(count > 0, blocks.sum(axis=axes) / np.maximum(count, 1), 0.0)
-    slowness = np.where(free, 1.0 / np.where(free, blocks, 1.0), 0.0).sum(axis=axes)
-    return np.where(count > 0, count / np.where(slowness > 0, slowness, 1.0), 0.0)
+    return blocks.max(axis=axes)
