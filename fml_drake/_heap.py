@@ -2,8 +2,13 @@
 
 Arrays: ``heap_cell`` (cells in heap order), ``heap_key`` (their keys, kept in the heap so
 that sifting touches only the heap's own memory), ``heap_pos`` (each cell's place in the
-heap, -1 when absent) and ``heap_size`` (a one-element array). Equal keys are ordered by
-cell index, so a march visits cells in the same order on every run.
+heap) and ``heap_size`` (a one-element array). Equal keys are ordered by cell index, so a
+march visits cells in the same order on every run.
+
+:func:`push_or_decrease` and :func:`pop` keep ``heap_pos`` at -1 for cells not in the heap
+(the array starts filled with -1). A march that knows from its own cell states whether a
+cell is in the heap calls :func:`push` and :func:`decrease` instead; then ``heap_pos`` is
+only read for cells in the heap and needs no initialisation.
 """
 
 from numba import njit
@@ -53,18 +58,31 @@ def sift_down(heap_cell, heap_key, heap_pos, size, p):
 
 
 @njit(cache=True)
-def push_or_decrease(heap_cell, heap_key, heap_pos, heap_size, cell, key):
+def push(heap_cell, heap_key, heap_pos, heap_size, cell, key):
+    """Insert a cell that is not in the heap."""
+    p = heap_size[0]
+    heap_size[0] += 1
+    heap_cell[p] = cell
+    heap_key[p] = key
+    heap_pos[cell] = p
+    sift_up(heap_cell, heap_key, heap_pos, p)
+
+
+@njit(cache=True)
+def decrease(heap_cell, heap_key, heap_pos, cell, key):
+    """Lower the key of a cell in the heap (a larger key is ignored)."""
     p = heap_pos[cell]
-    if p < 0:
-        p = heap_size[0]
-        heap_size[0] += 1
-        heap_cell[p] = cell
-        heap_key[p] = key
-        heap_pos[cell] = p
-        sift_up(heap_cell, heap_key, heap_pos, p)
-    elif key < heap_key[p]:
+    if key < heap_key[p]:
         heap_key[p] = key
         sift_up(heap_cell, heap_key, heap_pos, p)
+
+
+@njit(cache=True)
+def push_or_decrease(heap_cell, heap_key, heap_pos, heap_size, cell, key):
+    if heap_pos[cell] < 0:
+        push(heap_cell, heap_key, heap_pos, heap_size, cell, key)
+    else:
+        decrease(heap_cell, heap_key, heap_pos, cell, key)
 
 
 @njit(cache=True)

@@ -79,6 +79,7 @@ __all__ = [
     "riemannian_metric",
     "riemannian_travel_time",
     "tangent_field",
+    "tangents_at",
 ]
 
 DEFAULT_STENCIL_RADIUS = 1
@@ -146,13 +147,39 @@ def tangent_field(
     tangents : array, shape grid.shape + (d,)
         Unit vectors inside ``region_mask``, zero outside it.
     """
+    region_mask = grid.check_shape(region_mask, "region_mask").astype(bool)
+    tangents = np.zeros(grid.shape + (grid.ndim,))
+    cells = np.argwhere(region_mask)
+    tangents[tuple(cells.T)] = tangents_at(grid, demonstrations, cells, k)
+    return tangents
+
+
+def tangents_at(grid: Grid, demonstrations: Sequence[np.ndarray], cells: np.ndarray, k: int = 8) -> np.ndarray:
+    """The tangents of :func:`tangent_field` at given cells only.
+
+    Parameters
+    ----------
+    grid : Grid
+        The d-dimensional grid (d = 2 or 3).
+    demonstrations : sequence of array, shape (n_i, d)
+        Demonstrated paths in world units.
+    cells : int array, shape (n, d)
+        Cell indices.
+    k : int
+        Number of nearest samples averaged per cell.
+
+    Returns
+    -------
+    tangents : array, shape (n, d)
+        Unit vectors.
+    """
     d = grid.ndim
     if d not in (2, 3):
         raise ValueError(f"tangent_field is defined in 2-D and 3-D, not {d}-D")
-    region_mask = grid.check_shape(region_mask, "region_mask").astype(bool)
     k = int(k)
     if k < 1:
         raise ValueError(f"k must be a positive number of samples, got {k}")
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, d)
     positions, directions = [], []
     for n, demonstration in enumerate(demonstrations):
         points = as_points(demonstration, d, f"demonstrations[{n}]")
@@ -161,13 +188,12 @@ def tangent_field(
         directions.append(t)
     positions = np.concatenate(positions, axis=0) if positions else np.zeros((0, d))
     directions = np.concatenate(directions, axis=0) if directions else np.zeros((0, d))
-    tangents = np.zeros(grid.shape + (d,))
-    if not np.any(region_mask):
+    tangents = np.zeros((len(cells), d))
+    if len(cells) == 0:
         return tangents
     if len(positions) == 0:
         raise ValueError("the demonstrations have no moving samples to take a direction from")
     k = min(k, len(positions))
-    cells = np.argwhere(region_mask)
     tree = cKDTree(positions)
     # cells in chunks, so the (cells, k, d) arrays stay bounded whatever the tube's size
     chunk = max(1, _TANGENT_CHUNK_ELEMENTS // (k * d))
@@ -183,7 +209,7 @@ def tangent_field(
         degenerate = length < 1e-9 * k
         mean[degenerate] = samples[degenerate, 0]
         length[degenerate] = 1.0
-        tangents[tuple(part.T)] = mean / length[:, None]
+        tangents[first:first + len(part)] = mean / length[:, None]
     return tangents
 
 

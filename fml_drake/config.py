@@ -39,6 +39,12 @@ of the scenes tried: about 100 updates per cell at these limits, 190-360 just ab
 
 DEPTH_SCALES = ("tube", "max")
 
+MAX_EXACT_BUDGET = 10**8
+"""Largest ``exact_budget`` (the most cells a grid of the core may have)."""
+
+MAX_COARSENING = 64
+"""Largest ``coarsening`` (edge of a coarse block in cells)."""
+
 
 def _real(value, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -86,6 +92,14 @@ class FmlConfig:
         stencil_radius: neighbourhood of the direction-aware solver: 1 (8 neighbours in
             2-D, 26 in 3-D, the default), 2 or 3 (16 or 32 neighbours, 2-D only). 1 keeps
             a step from pricing slow cells at a tube's speed in tubes one or two cells wide.
+        exact_budget: cells the exact wave from a goal may march (whole, in
+            ``[0, MAX_EXACT_BUDGET]``): a query whose estimated cost is within it gets the
+            full-march path bit for bit, a costlier one the corridor path (within one
+            cell of it, see :mod:`fml_drake.planning`). A budget as large as the grid
+            makes every path exact, at a first-plan cost that grows with the query.
+        coarsening: edge in cells of the corridor's coarse blocks (whole, in
+            ``[1, MAX_COARSENING]``); None (the default) follows the grid's size
+            (:func:`fml_drake.planning.default_coarsening`: 5 at 150³, 6 at 1000²).
 
     Raises:
         TypeError: a value of the wrong kind (a string for a number, ...).
@@ -102,6 +116,8 @@ class FmlConfig:
     anisotropy: float = 1.0
     tangent_neighbours: int = 8
     stencil_radius: int = 1
+    exact_budget: int = 300_000
+    coarsening: int | None = None
 
     def __post_init__(self):
         values = {}
@@ -146,6 +162,15 @@ class FmlConfig:
         if not 1 <= neighbours <= MAX_TANGENT_NEIGHBOURS:
             raise ValueError(f"tangent_neighbours must lie in [1, {MAX_TANGENT_NEIGHBOURS}], got {neighbours}")
         values["tangent_neighbours"] = neighbours
+        budget = _whole(self.exact_budget, "exact_budget")
+        if not 0 <= budget <= MAX_EXACT_BUDGET:
+            raise ValueError(f"exact_budget must lie in [0, {MAX_EXACT_BUDGET:g}] cells, got {budget}")
+        values["exact_budget"] = budget
+        if self.coarsening is not None:
+            coarsening = _whole(self.coarsening, "coarsening")
+            if not 1 <= coarsening <= MAX_COARSENING:
+                raise ValueError(f"coarsening must lie in [1, {MAX_COARSENING}] cells, got {coarsening}")
+            values["coarsening"] = coarsening
         for name, value in values.items():
             object.__setattr__(self, name, value)
 

@@ -1,185 +1,171 @@
-r"""Bounded-cost arrival times and paths: one causal march for isotropic and direction-aware FML.
+r"""The arrival-time march: one causal, resumable fast marching method for isotropic and
+direction-aware cells.
 
-The planner needs the arrival time ``T`` of a wave from the goal only where the path will
-run. This module computes it with a single-pass (Dijkstra-ordered) fast marching method
-and bounds the work of a query in two steps:
+A :class:`Wave` from a seed point accepts cells in arrival-time order (Dijkstra order, a
+binary heap whose ties go to the lower cell index). Every free cell takes the
+first-order upwind update of Eq. 2 from its face neighbours at speed ``F``. A cell that
+carries a direction-aware metric :math:`M = (t t^\top / a^2 + I - t t^\top) / F^2` also
+takes the update of an *obtuse superbase* (Selling) stencil of its dual metric
+:math:`D = M^{-1} = F^2 (I + (a^2 - 1) t t^\top)`: Selling's reduction writes
+:math:`D = \sum_k \rho_k e_k e_k^\top` with ``d (d + 1) / 2`` integer offsets ``e_k`` and
+weights :math:`\rho_k \ge 0`, and the update solves
+:math:`\sum_k \rho_k \max(0, T - T(x \pm h e_k))^2 = h^2` (Mirebeau's monotone, causal
+scheme). The cell keeps the smaller of the two values, so it is never slower than the
+isotropic wave at speed ``F`` (``D >= F^2 I``), face connectivity (and so completeness)
+holds everywhere, and with ``a = 1`` the march is the isotropic one. Both updates are
+causal — a value is never below the values it is computed from — so the order is exact:
+a cell's value is final when it is accepted, a march can stop early and resume, and
+the values it has accepted are those of a march over the whole grid, bit for bit,
+however often it stopped. A stencil offset whose centre-to-centre segment touches a
+blocked cell is not used, so the wave never jumps a wall or an obstacle's corner.
 
-1. **Exact, budgeted.** The wave from the goal is marched in plain arrival-time order
-   until the start's neighbourhood is known, but for at most ``budget`` accepted cells.
-   Values are exactly those of a march over the whole grid (bit for bit), so a start that
-   lies within the budget (one on or near the demonstrations) gets the full-march path.
-2. **Corridor.** Otherwise a coarse wave (blocks of ``coarsening``\ :sup:`d` cells) from the
-   goal and one from the start give the coarse cells on near-optimal routes,
-   ``T_goal + T_start <= (1 + epsilon) T* `` dilated by ``margin`` blocks; the fine wave is
-   marched exactly *inside that corridor* until the start is known. Its path is the
-   descent on this restricted ``T``: not bit-identical to the full march, but within one
-   cell (Hausdorff) of its path and with the same κ to 0.01 on the tested queries
-   (``tests/test_eikonal.py``). If the corridor does not connect the start to the goal
-   (a coarse block bridged a thin wall) the wave is marched over the whole grid, so the
-   planner is complete: a path exists iff the start and the goal are face-connected
-   through free cells.
+**The seed.** The cells of the ``2^d`` block round the seed whose centre the seed sees
+(:func:`fml_drake._cells.segment_clear`) start from their straight-line time to it,
+``|c - seed| h / F_avg`` (direction-aware cells: ``h sqrt(delta^T F^2 M delta) / F_avg``),
+``F_avg`` the mean of the cell's speed and the seed's interpolated speed; the others are
+reached by the march like any cell, so the wave never crosses a wall round the seed.
 
-Which branch serves a query, and every value it computes, is a function of the speed
-map (or metric), the goal and the start only — never of earlier queries. Caches (the
-budgeted wave and the coarse wave of a goal) only save work.
+**Arrays.** Cell arrays are flat (C order) over the grid padded to three axes
+(``shape3``, unused axes of length 1). A wave's ``state`` says what its ``time`` holds:
+``FAR`` (nothing yet), ``TRIAL`` (an upper bound, the cell is in the heap), ``KNOWN``
+(final) or ``CLOSED`` (blocked, or outside the wave's domain: never entered). ``time``
+is meaningful only where ``state`` is ``TRIAL`` or ``KNOWN``; the arrays start
+uninitialised, so a wave over a large grid costs only the cells it touches.
 
-**The update.** Every free cell takes the first-order upwind update of Eq. 2 from its
-face neighbours at speed ``F``. A cell that carries a direction-aware metric
-:math:`M = (t t^\top / a^2 + I - t t^\top) / F^2` also takes the update of an *obtuse
-superbase* (Selling) stencil of its dual metric :math:`D = M^{-1} = F^2 (I + (a^2 - 1)
-t t^\top)`: Selling's reduction writes :math:`D = \sum_k \rho_k e_k e_k^\top` with
-``d (d + 1) / 2`` integer offsets ``e_k`` and weights :math:`\rho_k \ge 0`, and the update
-solves :math:`\sum_k \rho_k \max(0, T - T(x \pm h e_k))^2 = h^2` (Mirebeau's monotone,
-causal scheme). The cell keeps the smaller of the two values, so it is never slower than
-the isotropic wave at speed ``F`` (``D >= F^2 I``), face connectivity (and so completeness)
-holds everywhere, and with ``a = 1`` the march is exactly the isotropic one. Both updates
-are causal — a value is never below the values it is computed from — so Dijkstra order
-is exact and a march can stop early and resume. A stencil offset whose centre-to-centre
-segment touches a blocked cell is not used, so the wave never jumps a wall or an
-obstacle's corner.
-
-**The descent** follows ``-grad T`` (isotropic cells; central differences, one-sided
-beside unknown cells) or the discrete geodesic direction ``-D grad T`` of the Selling
-update (direction-aware cells), interpolated over the cell block around the point, in
-fixed arc-length steps. Every step's segment is checked cell by cell against blocked cells
-(an exact traversal that counts touched corners and edges); where the direction cannot
-make progress the path moves to the centre of the face neighbour with the lowest ``T``
-(which a known cell always has), so it cannot stall. It ends exactly on the goal.
-
-Arrays follow :mod:`fml_drake.grid`: cell arrays index ``[i, j(, k)]``; points are
-continuous indices (cell centres on whole numbers) of shape ``(d,)`` or ``(m, d)``;
-``h`` is the cell edge in world units; ``T`` is world length / speed.
+Points are continuous indices (cell centres on whole numbers); ``h`` is the cell edge in
+world units; ``T`` is world length / speed.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from fml_drake._cells import flat as _flat
+from fml_drake._cells import segment_clear
+from fml_drake._heap import decrease as _decrease
 from fml_drake._heap import pop as _pop
-from fml_drake._heap import push_or_decrease as _push
+from fml_drake._heap import push as _push
 
 __all__ = [
-    "BoundedPlanner",
-    "Plan",
+    "CLOSED",
+    "FAR",
+    "KNOWN",
+    "TRIAL",
+    "CellMap",
     "Wave",
     "direction_metric_dual",
     "selling_decomposition",
 ]
 
-FAR, TRIAL, KNOWN = 0, 1, 2
+FAR, TRIAL, KNOWN, CLOSED = 0, 1, 2, 3
+# bits of CellMap.kind
+_DIRECTION_AWARE, _IN_A_STENCIL = 1, 2
 # stop reasons of the compiled march
 _DONE, _BUDGET, _EMPTY = 0, 1, 2
+# Where T is this many times the cell's step h / F or more, the quadratic in T itself
+# loses the step to cancellation (its discriminant is a difference of T^2-sized terms):
+# the update is then solved for T - a0, which keeps full precision.
+_RELATIVE_FORM_ABOVE = 1e6
+
+
+class CellMap(NamedTuple):
+    """The goal-independent arrays every wave over one speed map reads (one value for the kernels).
+
+    ``speed`` and ``blocked`` are flat over the padded grid ``shape3``. The stencil arrays
+    describe the direction-aware cells; with ``has_stencils`` False they are placeholders
+    that are never read.
+    """
+
+    speed: np.ndarray  # (n,) float64, F, 0 on blocked cells
+    blocked: np.ndarray  # (n,) bool, F <= 0
+    shape3: np.ndarray  # (3,) int64
+    h: float
+    has_stencils: bool
+    kind: np.ndarray  # (n,) uint8: _DIRECTION_AWARE | _IN_A_STENCIL bits
+    aniso_of: np.ndarray  # (n,) int32, row of a direction-aware cell, -1 elsewhere
+    weights: np.ndarray  # (n_aniso, m) float64
+    neighbours: np.ndarray  # (n_aniso, 2 m) int64, cells at +e_k, -e_k; -1 unusable
+    inverse_metric: np.ndarray  # (n_aniso, 3, 3) float64, M (padded), for the seed block
+    rev_ptr: np.ndarray  # (n + 1,) int32, CSR of the cells whose stencil holds a cell
+    rev: np.ndarray  # (entries,) int32
+    m: int  # offsets per stencil, d (d + 1) / 2
+
+
+class _WaveArrays(NamedTuple):
+    time: np.ndarray  # (n,) float64
+    state: np.ndarray  # (n,) int8
+    heap_cell: np.ndarray  # (n,) int32
+    heap_key: np.ndarray  # (n,) float64
+    heap_pos: np.ndarray  # (n,) int32
+    heap_size: np.ndarray  # (1,) int64
+    counter: np.ndarray  # (1,) int64, cells accepted over the wave's life
+
+
+def shape3_of(shape) -> np.ndarray:
+    """A grid shape padded with ones to three axes (int64)."""
+    shape3 = np.ones(3, dtype=np.int64)
+    shape3[: len(shape)] = shape
+    return shape3
+
+
+def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=None) -> CellMap:
+    """The :class:`CellMap` of a speed map, optionally with direction-aware cells.
+
+    Args:
+        speed: F per cell, shape (n_1, ..., n_d), d <= 3, values >= 0 (0 = blocked).
+        resolution: cell edge ``h``.
+        aniso_cells: flat indices of the direction-aware cells (free cells).
+        aniso_dual: their dual metrics ``D = M^-1``, shape (len(aniso_cells), d, d)
+            (:func:`direction_metric_dual`).
+    """
+    speed = np.ascontiguousarray(speed, dtype=np.float64)
+    flat = speed.reshape(-1)
+    blocked = flat <= 0.0
+    shape3 = shape3_of(speed.shape)
+    d = speed.ndim
+    m = d * (d + 1) // 2
+    if aniso_cells is None or len(aniso_cells) == 0:
+        return CellMap(flat, blocked, shape3, float(resolution), False, np.zeros(1, np.uint8),
+                       np.full(1, -1, np.int32), np.zeros((0, m)), np.zeros((0, 2 * m), np.int64),
+                       np.zeros((0, 3, 3)), np.zeros(2, np.int32), np.zeros(0, np.int32), m)
+    cells = np.asarray(aniso_cells, dtype=np.int64)
+    n = flat.size
+    weights = np.zeros((len(cells), m))
+    neighbours = np.zeros((len(cells), 2 * m), dtype=np.int64)
+    dual = np.ascontiguousarray(aniso_dual, dtype=float)
+    _build_stencils(cells, dual, shape3, blocked, d, weights, neighbours)
+    aniso_of = np.full(n, -1, dtype=np.int32)
+    aniso_of[cells] = np.arange(len(cells), dtype=np.int32)
+    owner = np.repeat(cells, 2 * m)
+    flat_nb = neighbours.reshape(-1)
+    usable = flat_nb >= 0
+    owner, flat_nb = owner[usable], flat_nb[usable]
+    order = np.argsort(flat_nb, kind="stable")
+    rev = np.ascontiguousarray(owner[order], dtype=np.int32)
+    rev_ptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(flat_nb, minlength=n), out=rev_ptr[1:])
+    kind = np.zeros(n, dtype=np.uint8)
+    kind[cells] |= _DIRECTION_AWARE
+    kind[flat_nb] |= _IN_A_STENCIL
+    inverse = np.zeros((len(cells), 3, 3))
+    inverse[:, :d, :d] = np.linalg.inv(dual)
+    return CellMap(flat, blocked, shape3, float(resolution), True, kind, aniso_of, weights, neighbours,
+                   inverse, rev_ptr, rev, m)
 
 
 # -- geometry helpers ------------------------------------------------------------------------
 @njit(cache=True)
-def _coords(flat, shape3):
+def coords(flat, shape3):
+    """(i, j, k) of a flat cell index."""
     k = flat % shape3[2]
     rest = flat // shape3[2]
     j = rest % shape3[1]
     i = rest // shape3[1]
     return i, j, k
-
-
-@njit(cache=True)
-def _flat(i, j, k, shape3):
-    return (i * shape3[1] + j) * shape3[2] + k
-
-
-@njit(cache=True)
-def segment_clear(p, q, shape3, speed):
-    """Whether the segment p -> q (continuous indices, 3 entries) touches no blocked cell (speed <= 0).
-
-    Cell ``i`` spans ``[i - 1/2, i + 1/2]`` on each axis. The walk is an exact
-    traversal (Amanatides-Woo) that, where the segment passes through an edge or a
-    corner, also checks every cell meeting there: touching counts as entering, the
-    conservative choice for obstacles. Points outside the grid count as blocked.
-    """
-    cell = np.empty(3, dtype=np.int64)
-    end = np.empty(3, dtype=np.int64)
-    step = np.zeros(3, dtype=np.int64)
-    t_max = np.full(3, np.inf)
-    t_delta = np.full(3, np.inf)
-    for a in range(3):
-        lo = -0.5
-        hi = shape3[a] - 0.5
-        if p[a] < lo or p[a] > hi or q[a] < lo or q[a] > hi:
-            return False
-        u = p[a] + 0.5
-        v = q[a] + 0.5
-        cell[a] = min(int(math.floor(u)), shape3[a] - 1)
-        end[a] = min(int(math.floor(v)), shape3[a] - 1)
-        delta = v - u
-        if delta > 0.0:
-            step[a] = 1
-            t_delta[a] = 1.0 / delta
-            t_max[a] = (cell[a] + 1 - u) * t_delta[a]
-        elif delta < 0.0:
-            step[a] = -1
-            t_delta[a] = -1.0 / delta
-            t_max[a] = (u - cell[a]) * t_delta[a]
-            if u == cell[a]:
-                # starting exactly on a boundary while moving down: the lower cell is touched now
-                t_max[a] = 0.0
-    # a point on a cell boundary touches the cells on both sides
-    if not _touch_clear(p, shape3, speed):
-        return False
-    nb = np.empty(3, dtype=np.int64)
-    while True:
-        t = min(t_max[0], min(t_max[1], t_max[2]))
-        if t > 1.0:
-            break
-        tie = 0
-        for a in range(3):
-            if t_max[a] <= t + 1e-12:
-                tie |= 1 << a
-        sub = tie
-        while sub > 0:
-            inside = True
-            for a in range(3):
-                nb[a] = cell[a] + (step[a] if (sub >> a) & 1 else 0)
-                if nb[a] < 0 or nb[a] >= shape3[a]:
-                    inside = False
-            if inside and speed[_flat(nb[0], nb[1], nb[2], shape3)] <= 0.0:
-                return False
-            sub = (sub - 1) & tie
-        for a in range(3):
-            if (tie >> a) & 1:
-                cell[a] += step[a]
-                t_max[a] += t_delta[a]
-        done = False
-        for a in range(3):
-            if cell[a] < 0 or cell[a] >= shape3[a]:
-                done = True
-        if done:
-            break
-    return _touch_clear(q, shape3, speed)
-
-
-@njit(cache=True)
-def _touch_clear(p, shape3, speed):
-    """Whether every cell whose closed box holds point p is free."""
-    lo = np.empty(3, dtype=np.int64)
-    hi = np.empty(3, dtype=np.int64)
-    for a in range(3):
-        u = p[a] + 0.5
-        c = int(math.floor(u))
-        lo[a] = c
-        hi[a] = c
-        if u == c:
-            lo[a] = c - 1
-        lo[a] = max(lo[a], 0)
-        hi[a] = min(hi[a], shape3[a] - 1)
-    for i in range(lo[0], hi[0] + 1):
-        for j in range(lo[1], hi[1] + 1):
-            for k in range(lo[2], hi[2] + 1):
-                if speed[_flat(i, j, k, shape3)] <= 0.0:
-                    return False
-    return True
 
 
 # -- Selling's obtuse superbase ------------------------------------------------------------------
@@ -272,7 +258,7 @@ def selling_decomposition(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
-def _build_stencils(cells, dual, shape3, speed, d, st_w, st_nb):
+def _build_stencils(cells, dual, shape3, blocked, d, st_w, st_nb):
     """Selling weights and the two neighbours (+e, -e) of every stencil offset of each cell.
 
     A neighbour is -1 (unusable) if it lies outside the grid, is blocked, or the segment
@@ -286,12 +272,11 @@ def _build_stencils(cells, dual, shape3, speed, d, st_w, st_nb):
     q = np.zeros(3)
     nb = np.zeros(3, dtype=np.int64)
     for n in range(cells.shape[0]):
-        x = cells[n]
         for a in range(d):
             for b in range(d):
                 D[a, b] = dual[n, a, b]
         _selling(D, offsets, weights)
-        i, j, k = _coords(x, shape3)
+        i, j, k = coords(cells[n], shape3)
         c = (i, j, k)
         for r in range(m):
             st_w[n, r] = weights[r]
@@ -303,15 +288,15 @@ def _build_stencils(cells, dual, shape3, speed, d, st_w, st_nb):
                     nb[a] = c[a] + o
                     if nb[a] < 0 or nb[a] >= shape3[a]:
                         inside = False
-                flat = -1
+                usable = -1
                 if inside and weights[r] > 0.0:
-                    flat = _flat(nb[0], nb[1], nb[2], shape3)
+                    usable = _flat(nb[0], nb[1], nb[2], shape3)
                     for a in range(3):
                         p[a] = c[a]
                         q[a] = nb[a]
-                    if speed[flat] <= 0.0 or not segment_clear(p, q, shape3, speed):
-                        flat = -1
-                st_nb[n, 2 * r + side] = flat
+                    if blocked[usable] or not segment_clear(p, q, blocked, shape3, 0.5):
+                        usable = -1
+                st_nb[n, 2 * r + side] = usable
 
 
 def direction_metric_dual(speed: np.ndarray, tangents: np.ndarray, anisotropy: float) -> np.ndarray:
@@ -319,7 +304,8 @@ def direction_metric_dual(speed: np.ndarray, tangents: np.ndarray, anisotropy: f
 
     Args:
         speed: (n,) F of the cells, > 0.
-        tangents: (n, d) unit tangents of the demonstrations at the cells.
+        tangents: (n, d) unit tangents of the demonstrations at the cells (a zero
+            tangent gives the isotropic ``F^2 I``).
         anisotropy: a >= 1.
 
     Returns:
@@ -334,7 +320,7 @@ def direction_metric_dual(speed: np.ndarray, tangents: np.ndarray, anisotropy: f
     return speed[:, None, None] ** 2 * (np.eye(d)[None] + (float(anisotropy) ** 2 - 1.0) * tt)
 
 
-# -- the march --------------------------------------------------------------------------------------
+# -- the updates --------------------------------------------------------------------------------------
 @njit(cache=True)
 def _axis_min(time, state, flat, c, n_axis, stride):
     best = np.inf
@@ -350,13 +336,28 @@ def _axis_min(time, state, flat, c, n_axis, stride):
 
 
 @njit(cache=True)
-def _face_update(f, shape3, h, time, state, flat, i, j, k):
-    """First-order upwind update (Eq. 2) from the known face neighbours, speed f."""
-    s0 = shape3[1] * shape3[2]
+def _solve_relative(a0, a1, a2, rhs):
+    """The upwind update solved for ``delta = T - a0`` (a0 <= a1 <= a2, a0 + rhs > a1)."""
+    b1 = a1 - a0
+    # two upwind values: 2 delta^2 - 2 b1 delta + b1^2 - rhs^2 = 0
+    delta = 0.5 * (b1 + math.sqrt(2.0 * rhs * rhs - b1 * b1))
+    if a2 == np.inf or a0 + delta <= a2:
+        return a0 + delta
+    b2 = a2 - a0
+    total = b1 + b2
+    disc = total * total - 3.0 * (b1 * b1 + b2 * b2 - rhs * rhs)
+    return a0 + (total + math.sqrt(disc)) / 3.0
+
+
+@njit(cache=True)
+def face_update(f, shape3, h, time, state, flat, i, j, k):
+    """First-order upwind update (Eq. 2) of cell ``flat`` at (i, j, k) from its known face neighbours, speed f."""
     s1 = shape3[2]
+    s0 = shape3[1] * s1
     a0 = _axis_min(time, state, flat, i, shape3[0], s0) if shape3[0] > 1 else np.inf
     a1 = _axis_min(time, state, flat, j, shape3[1], s1) if shape3[1] > 1 else np.inf
     a2 = _axis_min(time, state, flat, k, shape3[2], 1) if shape3[2] > 1 else np.inf
+    # sort a0 <= a1 <= a2
     if a0 > a1:
         a0, a1 = a1, a0
     if a1 > a2:
@@ -369,6 +370,9 @@ def _face_update(f, shape3, h, time, state, flat, i, j, k):
     t = a0 + rhs
     if t <= a1:
         return t
+    if a0 > _RELATIVE_FORM_ABOVE * rhs:
+        return _solve_relative(a0, a1, a2, rhs)
+    # two upwind values: 2 t^2 - 2 (a0 + a1) t + a0^2 + a1^2 - rhs^2 = 0
     sum1 = a0 + a1
     sum2 = a0 * a0 + a1 * a1
     disc = sum1 * sum1 - 2.0 * (sum2 - rhs * rhs)
@@ -382,27 +386,27 @@ def _face_update(f, shape3, h, time, state, flat, i, j, k):
 
 
 @njit(cache=True)
-def _selling_update(q, st_w, st_nb, time, state, h, m):
-    """Solve sum_k rho_k max(0, t - T_k)^2 = h^2, T_k the smaller known value at +-e_k."""
+def selling_update(q, weights, neighbours, time, state, h, m):
+    """Solve sum_k rho_k max(0, t - T_k)^2 = h^2 for stencil row q, T_k the smaller known value at +-e_k."""
     vals = np.empty(m)
     ws = np.empty(m)
     n = 0
     for r in range(m):
         a = np.inf
-        n1 = st_nb[q, 2 * r]
-        n2 = st_nb[q, 2 * r + 1]
+        n1 = neighbours[q, 2 * r]
+        n2 = neighbours[q, 2 * r + 1]
         if n1 >= 0 and state[n1] == KNOWN:
             a = time[n1]
         if n2 >= 0 and state[n2] == KNOWN and time[n2] < a:
             a = time[n2]
-        if a < np.inf and st_w[q, r] > 0.0:
+        if a < np.inf and weights[q, r] > 0.0:
             p = n
             while p > 0 and vals[p - 1] > a:
                 vals[p] = vals[p - 1]
                 ws[p] = ws[p - 1]
                 p -= 1
             vals[p] = a
-            ws[p] = st_w[q, r]
+            ws[p] = weights[q, r]
             n += 1
     if n == 0:
         return np.inf
@@ -424,62 +428,92 @@ def _selling_update(q, st_w, st_nb, time, state, h, m):
     return t
 
 
+# -- the march ----------------------------------------------------------------------------------------
+# The kernels take the CellMap's and the wave's arrays one by one (``*cells, *arrays``):
+# a call per accepted cell, none per neighbour, keeps a 150³ march near a microsecond a cell.
 @njit(cache=True)
-def _value(x, speed, shape3, h, time, state, aniso_of, st_w, st_nb, m):
-    i, j, k = _coords(x, shape3)
-    t = _face_update(speed[x], shape3, h, time, state, x, i, j, k)
-    q = aniso_of[x]
-    if q >= 0:
-        ts = _selling_update(q, st_w, st_nb, time, state, h, m)
-        if ts < t:
-            t = ts
-    return t
+def _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
+                  rev_ptr, rev, m, time, state, hc, hk, hp, hs, y):
+    """Update the face neighbours of the known cell y, and the cells whose stencils hold it,
+    from their known neighbours (and their stencils')."""
+    n0 = shape3[0]
+    n1 = shape3[1]
+    n2 = shape3[2]
+    s1 = n2
+    s0 = n1 * n2
+    i, j, k = coords(y, shape3)
+    first = 0
+    last = 0
+    if has_stencils and kind[y] & _IN_A_STENCIL:
+        first = rev_ptr[y]
+        last = rev_ptr[y + 1]
+    for d in range(6 + last - first):
+        xi = i
+        xj = j
+        xk = k
+        if d == 0:
+            if i == 0:
+                continue
+            x = y - s0
+            xi = i - 1
+        elif d == 1:
+            if i == n0 - 1:
+                continue
+            x = y + s0
+            xi = i + 1
+        elif d == 2:
+            if j == 0:
+                continue
+            x = y - s1
+            xj = j - 1
+        elif d == 3:
+            if j == n1 - 1:
+                continue
+            x = y + s1
+            xj = j + 1
+        elif d == 4:
+            if k == 0:
+                continue
+            x = y - 1
+            xk = k - 1
+        elif d == 5:
+            if k == n2 - 1:
+                continue
+            x = y + 1
+            xk = k + 1
+        else:
+            x = rev[first + d - 6]
+            xi, xj, xk = coords(x, shape3)
+        s = state[x]
+        if s >= KNOWN:  # known, blocked or outside the domain
+            continue
+        t = face_update(speed[x], shape3, h, time, state, x, xi, xj, xk)
+        if has_stencils and kind[x] & _DIRECTION_AWARE:
+            ts = selling_update(aniso_of[x], weights, neighbours, time, state, h, m)
+            if ts < t:
+                t = ts
+        if t == np.inf:
+            continue
+        if s == FAR:
+            time[x] = t
+            state[x] = TRIAL
+            _push(hc, hk, hp, hs, x, t)
+        elif t < time[x]:
+            time[x] = t
+            _decrease(hc, hk, hp, x, t)
 
 
 @njit(cache=True)
-def _relax(x, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, hc, hk, hp, hs):
-    if state[x] == KNOWN or speed[x] <= 0.0 or not domain[x]:
-        return
-    t = _value(x, speed, shape3, h, time, state, aniso_of, st_w, st_nb, m)
-    if t < time[x]:
-        time[x] = t
-        state[x] = TRIAL
-        _push(hc, hk, hp, hs, x, t)
-
-
-@njit(cache=True)
-def _accept(y, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev, hc, hk, hp, hs):
-    """Mark y known and update the cells whose stencils hold it."""
-    state[y] = KNOWN
-    i, j, k = _coords(y, shape3)
-    s0 = shape3[1] * shape3[2]
-    s1 = shape3[2]
-    if i > 0:
-        _relax(y - s0, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, hc, hk, hp, hs)
-    if i < shape3[0] - 1:
-        _relax(y + s0, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, hc, hk, hp, hs)
-    if j > 0:
-        _relax(y - s1, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, hc, hk, hp, hs)
-    if j < shape3[1] - 1:
-        _relax(y + s1, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, hc, hk, hp, hs)
-    if k > 0:
-        _relax(y - 1, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, hc, hk, hp, hs)
-    if k < shape3[2] - 1:
-        _relax(y + 1, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, hc, hk, hp, hs)
-    for r in range(rev_ptr[y], rev_ptr[y + 1]):
-        _relax(rev[r], speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, hc, hk, hp, hs)
-
-
-@njit(cache=True)
-def _march(speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev,
-           hc, hk, hp, hs, counter, wanted, budget):
+def _march(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
+           rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter, wanted, budget, bound):
     """Accept cells in arrival-time order until the wanted cells are known, then finish ties.
 
     ``wanted`` are sorted, duplicate-free flat cells (empty: march until the heap is
-    empty). Once all are known, the march goes on while the smallest trial value is
-    ``<=`` the largest wanted value, so every cell with ``T <= theta`` is known whatever
-    the order of equal keys. ``counter[0]`` counts accepted cells over the wave's life;
-    the march stops when it reaches ``budget``. Returns (reason, theta).
+    empty, or until the smallest trial value exceeds ``bound``). Once all are known, the
+    march goes on while the smallest trial value is ``<=`` the largest wanted value, so
+    every cell with ``T <= theta`` is known whatever the order of equal keys. The march
+    stops when the wave's count of accepted cells reaches ``budget``. Returns
+    (reason, theta).
     """
     remaining = 0
     theta = -np.inf
@@ -496,11 +530,15 @@ def _march(speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_
         if check and remaining == 0:
             if hk[0] > theta:
                 return _DONE, theta
+        elif hk[0] > bound:
+            return _DONE, theta
         if counter[0] >= budget:
             return _BUDGET, theta
         y = _pop(hc, hk, hp, hs)
         counter[0] += 1
-        _accept(y, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev, hc, hk, hp, hs)
+        state[y] = KNOWN
+        _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
+                      rev_ptr, rev, m, time, state, hc, hk, hp, hs, y)
         if check and remaining > 0 and y >= wanted[0] and y <= wanted[-1]:
             p = np.searchsorted(wanted, y)
             if p < wanted.size and wanted[p] == y:
@@ -510,25 +548,10 @@ def _march(speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_
 
 
 @njit(cache=True)
-def _march_below(speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev,
-                 hc, hk, hp, hs, counter, bound):
-    while hs[0] > 0 and hk[0] <= bound:
-        y = _pop(hc, hk, hp, hs)
-        counter[0] += 1
-        _accept(y, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev, hc, hk, hp, hs)
-
-
-@njit(cache=True)
-def _seed(speed, domain, shape3, h, seed3, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev,
-          hc, hk, hp, hs, inverse_metric, seeded):
-    """Initialise the 2^d block round the seed with straight-line times, then its neighbours.
-
-    A block cell is seeded only if the segment from the seed to its centre touches no
-    blocked cell (it is marched like any other cell otherwise). Isotropic cells take
-    ``|c - seed| h / F_avg`` (F_avg the mean of the cell's and the seed's interpolated
-    speed, as the isotropic solver of :mod:`fml_drake.waves` does); direction-aware ones
-    ``h sqrt(delta^T F^2 M delta) / F_avg``, the same with the metric's shape.
-    """
+def _seed(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
+          rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter, seed3, seeded):
+    """Start the wave: the block cells that see the seed take their straight-line time, then
+    their neighbours are updated. Writes the seeded cells to ``seeded``; returns their number."""
     idx = np.empty(3, dtype=np.int64)
     base = np.empty(3, dtype=np.int64)
     frac = np.empty(3)
@@ -541,6 +564,7 @@ def _seed(speed, domain, shape3, h, seed3, time, state, aniso_of, st_w, st_nb, m
             b = min(max(b, 0), shape3[a] - 2)
             base[a] = b
             frac[a] = min(max(seed3[a] - b, 0.0), 1.0)
+    # speed at the seed, interpolated over its block's free cells
     seed_speed = 0.0
     weight_sum = 0.0
     for corner in range(8):
@@ -575,13 +599,13 @@ def _seed(speed, domain, shape3, h, seed3, time, state, aniso_of, st_w, st_nb, m
         if not ok:
             continue
         flat = _flat(idx[0], idx[1], idx[2], shape3)
-        if speed[flat] <= 0.0 or not domain[flat] or state[flat] == KNOWN:
+        if state[flat] != FAR:  # blocked, outside the domain, or seeded already
             continue
         for a in range(3):
             centre[a] = idx[a]
-        if not segment_clear(seed3, centre, shape3, speed):
+        if not segment_clear(seed3, centre, blocked, shape3, 0.5):
             continue
-        q = aniso_of[flat]
+        q = aniso_of[flat] if has_stencils and kind[flat] & _DIRECTION_AWARE else -1
         if q >= 0:
             # the metric's shape F^2 M at the cell, its scale from the mean speed as below
             quad = 0.0
@@ -600,60 +624,58 @@ def _seed(speed, domain, shape3, h, seed3, time, state, aniso_of, st_w, st_nb, m
         seeded[n_seeded] = flat
         n_seeded += 1
     for s in range(n_seeded):
-        # neighbours of the seeded cells become trial cells (the seeded ones are known)
-        y = seeded[s]
-        _accept(y, speed, domain, shape3, h, time, state, aniso_of, st_w, st_nb, m, rev_ptr, rev, hc, hk, hp, hs)
+        _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
+                      rev_ptr, rev, m, time, state, hc, hk, hp, hs, seeded[s])
     return n_seeded
 
 
 # -- the wave object -------------------------------------------------------------------------------
 class Wave:
-    """A resumable march from one seed under a speed map, optionally direction-aware in some cells.
+    """A resumable march from one seed point over a :class:`CellMap`.
 
     Args:
-        speed: F per cell, shape (n_1, ..., n_d), d <= 3, values >= 0 (0 = blocked).
-        resolution: cell edge ``h``.
-        seed_index: continuous index of the seed (the goal), shape (d,), in a free cell.
-        stencils: optional :class:`_Stencils` of direction-aware cells (from
-            :meth:`BoundedPlanner` or :func:`_make_stencils`).
-        domain: optional bool array of ``speed``'s shape; the wave stays inside it.
+        cells: the map (:func:`cell_map`).
+        seed_index: continuous index of the seed, shape (d,); the block cells round it
+            that see it start from their straight-line time.
+        state: optional initial state (int8, flat): ``CLOSED`` on the cells the wave must
+            not enter (blocked cells and cells outside its domain), ``FAR`` elsewhere. By
+            default every free cell is ``FAR``.
 
     Attributes:
-        time: flat T, ``inf`` where not reached; final where ``state == KNOWN``.
-        state: flat int8, FAR / TRIAL / KNOWN.
-        accepted: cells accepted so far.
+        time, state: flat arrays (see the module docstring); ``time`` is final where
+            ``state == KNOWN``.
+        accepted: cells accepted so far (the seeded block excluded).
     """
 
-    def __init__(self, speed, resolution, seed_index, stencils=None, domain=None):
-        speed = np.ascontiguousarray(speed, dtype=np.float64)
-        self.shape = speed.shape
-        self.ndim = speed.ndim
-        self.shape3 = _shape3(speed.shape)
-        self.h = float(resolution)
-        self.speed = speed.reshape(-1)
-        n = self.speed.size
-        self.domain = _all_true(n) if domain is None else np.ascontiguousarray(domain, dtype=np.bool_).reshape(-1)
-        self.stencils = _empty_stencils(n, self.ndim) if stencils is None else stencils
-        self.time = np.full(n, np.inf)
-        self.state = np.zeros(n, dtype=np.int8)
-        # heap arrays: 32-bit cells and positions (grids below 2^31 cells) keep a 150³ wave near 90 MB
-        self._hc = np.empty(n, dtype=np.int32)
-        self._hk = np.empty(n, dtype=np.float64)
-        self._hp = np.full(n, -1, dtype=np.int32)
-        self._hs = np.zeros(1, dtype=np.int64)
-        self._counter = np.zeros(1, dtype=np.int64)
+    def __init__(self, cells: CellMap, seed_index, state: np.ndarray | None = None):
+        self.cells = cells
+        self.shape3 = cells.shape3
+        n = cells.speed.size
+        if state is None:
+            state = np.where(cells.blocked, np.int8(CLOSED), np.int8(FAR))
+        # uninitialised: only cells the wave reaches are ever written or read
+        self._arrays = _WaveArrays(
+            time=np.empty(n), state=state, heap_cell=np.empty(n, dtype=np.int32), heap_key=np.empty(n),
+            heap_pos=np.empty(n, dtype=np.int32), heap_size=np.zeros(1, dtype=np.int64),
+            counter=np.zeros(1, dtype=np.int64))
         seed3 = np.zeros(3)
-        seed3[: self.ndim] = np.asarray(seed_index, dtype=float).reshape(-1)
+        seed = np.asarray(seed_index, dtype=float).reshape(-1)
+        seed3[: len(seed)] = seed
         self.seed3 = seed3
-        s = self.stencils
         self._seeded = np.zeros(8, dtype=np.int64)
-        self.n_seeded = int(_seed(self.speed, self.domain, self.shape3, self.h, seed3, self.time, self.state,
-                                  s.aniso_of, s.weights, s.neighbours, s.m, s.rev_ptr, s.rev,
-                                  self._hc, self._hk, self._hp, self._hs, s.inverse_metric, self._seeded))
+        self.n_seeded = int(_seed(*cells, *self._arrays, seed3, self._seeded))
+
+    @property
+    def time(self) -> np.ndarray:
+        return self._arrays.time
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._arrays.state
 
     @property
     def accepted(self) -> int:
-        return int(self._counter[0])
+        return int(self._arrays.counter[0])
 
     def seeds(self) -> np.ndarray:
         """Flat cells initialised from the seed (the block round it, where clear)."""
@@ -672,679 +694,13 @@ class Wave:
         """
         wanted = np.unique(np.asarray([] if wanted is None else wanted, dtype=np.int64))
         budget = np.iinfo(np.int64).max if budget is None else int(budget)
-        s = self.stencils
-        reason, theta = _march(self.speed, self.domain, self.shape3, self.h, self.time, self.state,
-                               s.aniso_of, s.weights, s.neighbours, s.m, s.rev_ptr, s.rev,
-                               self._hc, self._hk, self._hp, self._hs, self._counter, wanted, budget)
+        reason, theta = _march(*self.cells, *self._arrays, wanted, budget, np.inf)
         return ("done", "budget", "empty")[reason], float(theta)
 
     def march_below(self, bound: float) -> None:
         """Advance until every cell with ``T <= bound`` is known (cells above may stay trial)."""
-        s = self.stencils
-        _march_below(self.speed, self.domain, self.shape3, self.h, self.time, self.state,
-                     s.aniso_of, s.weights, s.neighbours, s.m, s.rev_ptr, s.rev,
-                     self._hc, self._hk, self._hp, self._hs, self._counter, float(bound))
+        _march(*self.cells, *self._arrays, np.zeros(0, dtype=np.int64), np.iinfo(np.int64).max, float(bound))
 
-    @property
-    def arrival_time(self) -> np.ndarray:
-        return self.time.reshape(self.shape)
-
-    @property
-    def known(self) -> np.ndarray:
-        return (self.state == KNOWN).reshape(self.shape)
-
-
-@dataclass
-class _Stencils:
-    aniso_of: np.ndarray  # (n,) row of each direction-aware cell, -1 elsewhere
-    weights: np.ndarray  # (n_aniso, m)
-    neighbours: np.ndarray  # (n_aniso, 2 m) flat cells at +e_k, -e_k; -1 unusable
-    inverse_metric: np.ndarray  # (n_aniso, 3, 3) M (padded), for the seed block
-    rev_ptr: np.ndarray  # (n + 1,) CSR: cells whose stencil holds a cell
-    rev: np.ndarray
-    m: int
-    cells: np.ndarray  # (n_aniso,) flat indices
-
-
-def _shape3(shape) -> np.ndarray:
-    shape3 = np.ones(3, dtype=np.int64)
-    shape3[: len(shape)] = shape
-    return shape3
-
-
-def _all_true(n):
-    return np.ones(n, dtype=np.bool_)
-
-
-def _empty_stencils(n, d) -> _Stencils:
-    m = d * (d + 1) // 2
-    return _Stencils(np.full(n, -1, dtype=np.int64), np.zeros((0, m)), np.zeros((0, 2 * m), dtype=np.int64),
-                     np.zeros((0, 3, 3)), np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64), m,
-                     np.zeros(0, dtype=np.int64))
-
-
-def _make_stencils(shape, speed_flat, cells, dual) -> _Stencils:
-    """Selling stencils of the direction-aware ``cells`` (flat) with dual metrics (n, d, d)."""
-    d = len(shape)
-    n = int(np.prod(shape))
-    cells = np.asarray(cells, dtype=np.int64)
-    if len(cells) == 0:
-        return _empty_stencils(n, d)
-    m = d * (d + 1) // 2
-    shape3 = _shape3(shape)
-    weights = np.zeros((len(cells), m))
-    neighbours = np.zeros((len(cells), 2 * m), dtype=np.int64)
-    dual = np.ascontiguousarray(dual, dtype=float)
-    _build_stencils(cells, dual, shape3, speed_flat, d, weights, neighbours)
-    aniso_of = np.full(n, -1, dtype=np.int64)
-    aniso_of[cells] = np.arange(len(cells))
-    owner = np.repeat(cells, 2 * m)
-    flat_nb = neighbours.reshape(-1)
-    ok = flat_nb >= 0
-    owner, flat_nb = owner[ok], flat_nb[ok]
-    order = np.argsort(flat_nb, kind="stable")
-    rev = np.ascontiguousarray(owner[order])
-    rev_ptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(flat_nb, minlength=n), out=rev_ptr[1:])
-    inverse = np.zeros((len(cells), 3, 3))
-    inverse[:, :d, :d] = np.linalg.inv(dual)
-    return _Stencils(aniso_of, weights, neighbours, inverse, rev_ptr, rev, m, cells)
-
-
-# -- descent -------------------------------------------------------------------------------------
-@njit(cache=True)
-def _usable(time, state, theta, flat):
-    return state[flat] == KNOWN and time[flat] <= theta
-
-
-@njit(cache=True)
-def _interp(time, state, theta, shape3, p):
-    """Multilinear interpolation of T at p over usable corners (renormalised); inf if none."""
-    base = np.empty(3, dtype=np.int64)
-    frac = np.empty(3)
-    for a in range(3):
-        if shape3[a] == 1:
-            base[a] = 0
-            frac[a] = 0.0
-        else:
-            b = int(math.floor(p[a]))
-            b = min(max(b, 0), shape3[a] - 2)
-            base[a] = b
-            frac[a] = min(max(p[a] - b, 0.0), 1.0)
-    total = 0.0
-    weight = 0.0
-    for corner in range(8):
-        w = 1.0
-        ok = True
-        idx0 = 0
-        idx1 = 0
-        idx2 = 0
-        for a in range(3):
-            off = (corner >> a) & 1
-            if shape3[a] == 1:
-                if off == 1:
-                    ok = False
-                    break
-                continue
-            w *= frac[a] if off == 1 else 1.0 - frac[a]
-            if a == 0:
-                idx0 = base[0] + off
-            elif a == 1:
-                idx1 = base[1] + off
-            else:
-                idx2 = base[2] + off
-        if not ok or w <= 0.0:
-            continue
-        flat = _flat(idx0, idx1, idx2, shape3)
-        if _usable(time, state, theta, flat):
-            total += w * time[flat]
-            weight += w
-    if weight == 0.0:
-        return np.inf
-    return total / weight
-
-
-@njit(cache=True)
-def _node_direction(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, x, g):
-    """Descent direction at the centre of cell x (index units): -grad T, or -D grad T of its Selling update."""
-    for a in range(3):
-        g[a] = 0.0
-    i, j, k = _coords(x, shape3)
-    c = (i, j, k)
-    here = time[x]
-    q = aniso_of[x]
-    if q >= 0:
-        t_face = _face_update(speed[x], shape3, h, time, state, x, i, j, k)
-        # the Selling part serves where it gave the cell its value
-        t_sell = _selling_update(q, st_w, st_nb, time, state, h, m)
-        if t_sell <= t_face:
-            any_dir = False
-            for r in range(m):
-                best = np.inf
-                nb = -1
-                n1 = st_nb[q, 2 * r]
-                n2 = st_nb[q, 2 * r + 1]
-                if n1 >= 0 and _usable(time, state, theta, n1):
-                    best = time[n1]
-                    nb = n1
-                if n2 >= 0 and _usable(time, state, theta, n2) and time[n2] < best:
-                    best = time[n2]
-                    nb = n2
-                if nb >= 0 and best < here:
-                    ni, nj, nk = _coords(nb, shape3)
-                    w = st_w[q, r] * (here - best)
-                    g[0] += w * (ni - i)
-                    g[1] += w * (nj - j)
-                    g[2] += w * (nk - k)
-                    any_dir = True
-            if any_dir:
-                return True
-    strides = (shape3[1] * shape3[2], shape3[2], 1)
-    found = False
-    for a in range(3):
-        if shape3[a] == 1:
-            continue
-        lo = np.inf
-        hi = np.inf
-        if c[a] > 0 and _usable(time, state, theta, x - strides[a]):
-            lo = time[x - strides[a]]
-        if c[a] < shape3[a] - 1 and _usable(time, state, theta, x + strides[a]):
-            hi = time[x + strides[a]]
-        back = here - lo
-        forward = hi - here
-        if lo < np.inf and hi < np.inf:
-            if back * forward > 0.0 and (abs(back) > 10.0 * abs(forward) or abs(forward) > 10.0 * abs(back)):
-                # a thin tube's wall: the gentler side, or the descent zig-zags across the valley
-                g[a] = -(back if abs(back) < abs(forward) else forward)
-            else:
-                g[a] = -0.5 * (back + forward)
-        elif lo < here:
-            g[a] = -back
-        elif hi < here:
-            g[a] = -forward
-        if g[a] != 0.0:
-            found = True
-    return found
-
-
-@njit(cache=True)
-def _direction(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, p, out):
-    """Multilinear interpolation of the unit node directions of the cell block round p."""
-    g = np.empty(3)
-    base = np.empty(3, dtype=np.int64)
-    frac = np.empty(3)
-    for a in range(3):
-        out[a] = 0.0
-        if shape3[a] == 1:
-            base[a] = 0
-            frac[a] = 0.0
-        else:
-            b = int(math.floor(p[a]))
-            b = min(max(b, 0), shape3[a] - 2)
-            base[a] = b
-            frac[a] = min(max(p[a] - b, 0.0), 1.0)
-    weight = 0.0
-    idx = np.empty(3, dtype=np.int64)
-    for corner in range(8):
-        w = 1.0
-        ok = True
-        for a in range(3):
-            off = (corner >> a) & 1
-            if shape3[a] == 1:
-                if off == 1:
-                    ok = False
-                    break
-                idx[a] = 0
-                continue
-            idx[a] = base[a] + off
-            w *= frac[a] if off == 1 else 1.0 - frac[a]
-        if not ok or w <= 0.0:
-            continue
-        flat = _flat(idx[0], idx[1], idx[2], shape3)
-        if not _usable(time, state, theta, flat):
-            continue
-        if not _node_direction(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, flat, g):
-            continue
-        norm = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-        for a in range(3):
-            out[a] += w * g[a] / norm
-        weight += w
-    return weight > 0.0
-
-
-@njit(cache=True)
-def _nearest_cell(p, shape3):
-    c = np.empty(3, dtype=np.int64)
-    for a in range(3):
-        v = int(math.floor(p[a] + 0.5))
-        c[a] = min(max(v, 0), shape3[a] - 1)
-    return c
-
-
-@njit(cache=True)
-def _lower_neighbour(time, state, theta, shape3, aniso_of, st_nb, m, x):
-    """The usable face or stencil neighbour of x with the lowest T below T[x]; -1 if none.
-
-    A known cell's value came from such a neighbour (a face neighbour, or for a
-    direction-aware cell one of its stencil's), and the segment between the two centres
-    is clear (face neighbours share a face; stencil offsets were kept only if clear).
-    """
-    i, j, k = _coords(x, shape3)
-    c = (i, j, k)
-    strides = (shape3[1] * shape3[2], shape3[2], 1)
-    best = time[x]
-    found = -1
-    for a in range(3):
-        for direction in (-1, 1):
-            n = c[a] + direction
-            if n < 0 or n >= shape3[a]:
-                continue
-            nb = x + direction * strides[a]
-            if _usable(time, state, theta, nb) and time[nb] < best:
-                best = time[nb]
-                found = nb
-    q = aniso_of[x]
-    if q >= 0:
-        for r in range(2 * m):
-            nb = st_nb[q, r]
-            if nb >= 0 and _usable(time, state, theta, nb) and time[nb] < best:
-                best = time[nb]
-                found = nb
-    return found
-
-
-@njit(cache=True)
-def _descend(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, start, goal, step, max_steps,
-             patience, out):
-    """Descent from start to goal (continuous indices, 3 entries). Returns (count, status).
-
-    Gradient steps are taken while they lower the interpolated T and reach cells of lower
-    T within ``patience`` steps. Otherwise the path goes to its cell's centre and on from
-    centre to centre to the neighbour of lowest T (:func:`_lower_neighbour`) until it is
-    below the T at which it left the gradient: each such phase ends lower than it began,
-    so the path cannot cycle. Status 0 reached, 1 the start is not usable, 2 step cap.
-    """
-    p = start.copy()
-    count = 0
-    for a in range(3):
-        out[count, a] = p[a]
-    count += 1
-    c0 = _nearest_cell(p, shape3)
-    if not _usable(time, state, theta, _flat(c0[0], c0[1], c0[2], shape3)):
-        return count, 1
-    v = np.empty(3)
-    candidate = np.empty(3)
-    target = np.empty(3)
-    discrete = False
-    have_target = False
-    entry = np.inf
-    t_here = _interp(time, state, theta, shape3, p)
-    lowest_cell = np.inf
-    since_lower = 0
-    for _ in range(max_steps):
-        to_goal = 0.0
-        for a in range(3):
-            to_goal += (goal[a] - p[a]) ** 2
-        to_goal = math.sqrt(to_goal)
-        c = _nearest_cell(p, shape3)
-        x = _flat(c[0], c[1], c[2], shape3)
-        if time[x] < lowest_cell:
-            lowest_cell = time[x]
-            since_lower = 0
-        else:
-            since_lower += 1
-        if to_goal <= 1.0 and segment_clear(p, goal, shape3, speed):
-            # the seed block: straight to the goal
-            if to_goal <= step:
-                for a in range(3):
-                    out[count, a] = goal[a]
-                return count + 1, 0
-            for a in range(3):
-                candidate[a] = p[a] + step * (goal[a] - p[a]) / to_goal
-        else:
-            moved = False
-            if not discrete and since_lower <= patience and \
-                    _direction(time, state, theta, speed, shape3, h, aniso_of, st_w, st_nb, m, p, v):
-                norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-                if norm > 1e-12:
-                    for a in range(3):
-                        candidate[a] = p[a] + step * v[a] / norm
-                        if shape3[a] == 1:
-                            candidate[a] = 0.0
-                    if segment_clear(p, candidate, shape3, speed):
-                        cc = _nearest_cell(candidate, shape3)
-                        if _usable(time, state, theta, _flat(cc[0], cc[1], cc[2], shape3)):
-                            if _interp(time, state, theta, shape3, candidate) < t_here:
-                                moved = True
-            if not moved:
-                if not discrete:
-                    discrete = True
-                    entry = t_here
-                    have_target = False
-                if not have_target:
-                    # first the own cell's centre (inside the cell's box, so clear), then
-                    # from centre to centre down the lowest neighbours
-                    at_centre = True
-                    for a in range(3):
-                        if abs(p[a] - c[a]) > 1e-12:
-                            at_centre = False
-                    nxt = x
-                    if at_centre:
-                        nxt = _lower_neighbour(time, state, theta, shape3, aniso_of, st_nb, m, x)
-                        if nxt < 0:
-                            return count, 2
-                    ti, tj, tk = _coords(nxt, shape3)
-                    target[0] = ti
-                    target[1] = tj
-                    target[2] = tk
-                    have_target = True
-                dist = 0.0
-                for a in range(3):
-                    dist += (target[a] - p[a]) ** 2
-                dist = math.sqrt(dist)
-                if dist <= step:
-                    for a in range(3):
-                        candidate[a] = target[a]
-                    have_target = False
-                    tf = time[_flat(int(target[0]), int(target[1]), int(target[2]), shape3)]
-                    if tf < entry:
-                        discrete = False
-                        since_lower = 0
-                        lowest_cell = tf
-                else:
-                    for a in range(3):
-                        candidate[a] = p[a] + step * (target[a] - p[a]) / dist
-        for a in range(3):
-            p[a] = candidate[a]
-            out[count, a] = p[a]
-        count += 1
-        t_here = _interp(time, state, theta, shape3, p)
-    return count, 2
-
-
-# -- the planner ------------------------------------------------------------------------------------
-@dataclass
-class Plan:
-    """One query's outcome.
-
-    Attributes:
-        path: (m, d) continuous indices from the start to the goal (both exact).
-        mode: ``"exact"`` (budgeted full-march values), ``"corridor"`` (exact march
-            inside the coarse corridor) or ``"full"`` (the corridor could not serve).
-        arrival_time: T interpolated at the start.
-        cells: fine cells accepted for this query (0 when a cached wave served it).
-    """
-
-    path: np.ndarray
-    mode: str
-    arrival_time: float
-    cells: int
-
-
-class NoPath(RuntimeError):
-    """The start and the goal are not connected through free cells."""
-
-
-class BoundedPlanner:
-    """Paths from any start to one goal at a cost bounded by the query's corridor, not the grid.
-
-    Args:
-        speed: F per cell (d = 2 or 3), 0 on blocked cells.
-        resolution: cell edge ``h``.
-        goal_index: continuous index of the goal, shape (d,), in a free cell.
-        aniso_cells: optional flat indices of direction-aware cells (the tube).
-        aniso_dual: their dual metrics ``D = M^-1``, shape (n, d, d)
-            (:func:`direction_metric_dual`).
-        budget: cells the exact wave from the goal may accept before a query falls back
-            to the corridor.
-        coarsening: edge of a coarse block in cells.
-        epsilon: relative slack of the near-optimal coarse set.
-        margin: dilation of that set, in coarse blocks.
-        step: arc-length step of the descent, cells.
-    """
-
-    def __init__(self, speed, resolution, goal_index, *, aniso_cells=None, aniso_dual=None,
-                 budget: int = 150_000, coarsening: int = 4, epsilon: float = 0.02, margin: int = 1,
-                 sources_slack: float = 1.0, step: float = 0.25):
-        speed = np.ascontiguousarray(speed, dtype=np.float64)
-        if speed.ndim not in (2, 3):
-            raise ValueError(f"the planner works on 2-D and 3-D grids, got {speed.ndim}-D")
-        self.speed = speed
-        self.shape = speed.shape
-        self.ndim = speed.ndim
-        self.h = float(resolution)
-        self.goal = np.asarray(goal_index, dtype=float).reshape(-1)
-        self.budget = int(budget)
-        self.coarsening = int(coarsening)
-        self.epsilon = float(epsilon)
-        self.margin = int(margin)
-        self.sources_slack = float(sources_slack)
-        self.step = float(step)
-        flat = speed.reshape(-1)
-        self._fastest = max(1.0, float(np.max(flat)))
-        # the coarse guide is isotropic: a direction-aware cell enters it at its largest
-        # speed (along the demonstrations), so the guide never prices the tube too dear
-        self._guide = speed
-        if aniso_cells is not None and len(aniso_cells):
-            self.stencils = _make_stencils(self.shape, flat, aniso_cells, aniso_dual)
-            fastest = np.sqrt(np.linalg.eigvalsh(np.asarray(aniso_dual, dtype=float))[:, -1])
-            self._fastest = max(self._fastest, float(np.max(fastest)))
-            guide = speed.copy().reshape(-1)
-            guide[self.stencils.cells] = np.maximum(guide[self.stencils.cells], fastest)
-            self._guide = guide.reshape(self.shape)
-        else:
-            self.stencils = _empty_stencils(flat.size, self.ndim)
-        self._exact_wave = None  # the budgeted wave from the goal, made on first use
-        self._coarse = None  # (coarse speed, coarse goal wave), built on first use
-        self._coarse_sorted = None
-
-    # -- queries ------------------------------------------------------------------------------
-    def plan(self, start_index) -> Plan:
-        """Path from ``start_index`` (continuous index, (d,)) to the goal.
-
-        Raises:
-            NoPath: the start is not connected to the goal.
-        """
-        start = np.asarray(start_index, dtype=float).reshape(-1)
-        if start.shape != (self.ndim,) or not np.all(np.isfinite(start)):
-            raise ValueError(f"start must be a finite continuous index of shape ({self.ndim},), got {start_index!r}")
-        if np.any(start < -0.5) or np.any(start > np.asarray(self.shape) - 0.5):
-            raise ValueError(f"start {start.tolist()} lies outside the grid")
-        cell = np.clip(np.floor(start + 0.5).astype(int), 0, np.asarray(self.shape) - 1)
-        if self.speed[tuple(cell)] <= 0:
-            raise ValueError(f"start {start.tolist()} lies in a blocked cell {cell.tolist()}")
-        wanted = self._neighbourhood(start)
-        if self._exact_estimate(start) <= self.budget:
-            before = self._exact.accepted
-            reason, theta = self._exact.march(wanted, budget=self.budget)
-            if reason != "budget" and self._start_known(self._exact, start):
-                return self._finish(self._exact, theta, start, "exact", self._exact.accepted - before)
-            if reason == "empty" and not self._start_known(self._exact, start):
-                raise NoPath("the start is not connected to the goal through free cells")
-        domain = self.corridor(start)
-        wave = Wave(self.speed, self.h, self.goal, self.stencils, domain=domain)
-        reason, theta = wave.march(wanted[domain.reshape(-1)[wanted]])
-        if self._start_known(wave, start):
-            return self._finish(wave, theta, start, "corridor", wave.accepted)
-        wave = Wave(self.speed, self.h, self.goal, self.stencils)
-        reason, theta = wave.march(wanted)
-        if not self._start_known(wave, start):
-            raise NoPath("the start is not connected to the goal through free cells")
-        return self._finish(wave, theta, start, "full", wave.accepted)
-
-    def corridor(self, start_index, margin: int | None = None) -> np.ndarray:
-        """Fine cells of the query's corridor (bool, grid shape).
-
-        The union of (a) the coarse chain from the start down the coarse goal wave to the
-        goal (face neighbours of decreasing T, so it is connected) and (b) the coarse
-        blocks on near-optimal routes, ``T_goal + T_start <= (1 + epsilon) T*``, dilated by
-        ``margin`` blocks (default :attr:`margin`), plus the cell blocks round the start
-        and the goal.
-        """
-        from scipy import ndimage
-
-        margin = self.margin if margin is None else int(margin)
-        coarse_speed, goal_wave, c_goal = self._coarse_goal()
-        c = self.coarsening
-        c_start = (np.asarray(start_index, dtype=float) + 0.5) / c - 0.5
-        start_wave = Wave(coarse_speed, self.h * c, c_start)
-        # cells with T_start above T_goal(start) (1 + epsilon) + slack cannot join the band
-        start_cell = np.clip(np.floor(c_start + 0.5).astype(int), 0, np.asarray(coarse_speed.shape) - 1)
-        reach = float(goal_wave.arrival_time[tuple(start_cell)])
-        slowness = 1.0 / _seed_speed(coarse_speed, goal_wave) + 1.0 / _seed_speed(coarse_speed, start_wave)
-        if np.isfinite(reach):
-            # best <= reach + T_start(start cell) <= reach + h c / F_start, so every cell of
-            # the band (and the minimum) has T_start below this bound: the band is the one
-            # a start wave over the whole coarse grid gives
-            bound = (reach + self.h * c * slowness) * (1.0 + self.epsilon) + self.sources_slack * self.h * c * slowness
-            start_wave.march_below(bound)
-        else:
-            start_wave.march()
-        total = goal_wave.time + np.where(start_wave.state == KNOWN, start_wave.time, np.inf)
-        best = float(np.min(total))
-        # relative slack for route choice, absolute slack for the coarse wave's error
-        # near its point sources (a few blocks' travel time at the endpoints' speed)
-        slack = self.epsilon * best + self.sources_slack * self.h * c * slowness
-        band = total <= best + slack
-        start_cell = np.clip(np.floor(c_start + 0.5).astype(int), 0, np.asarray(coarse_speed.shape) - 1)
-        _coarse_chain(goal_wave.time, goal_wave.state, goal_wave.shape3,
-                      int(np.ravel_multi_index(tuple(start_cell), coarse_speed.shape)), band)
-        band = band.reshape(coarse_speed.shape)
-        if margin > 0:
-            band = ndimage.binary_dilation(band, iterations=margin,
-                                           structure=np.ones((3,) * self.ndim, dtype=bool))
-        fine = band
-        for axis in range(self.ndim):
-            fine = np.repeat(fine, c, axis=axis)
-        fine = fine[tuple(slice(0, n) for n in self.shape)]
-        # the cell blocks round the start and the goal always belong to it
-        for point in (np.asarray(start_index, dtype=float), self.goal):
-            lo = np.maximum(np.floor(point).astype(int) - 1, 0)
-            hi = np.minimum(np.floor(point).astype(int) + 3, self.shape)
-            fine[tuple(slice(a, b) for a, b in zip(lo, hi))] = True
-        return np.ascontiguousarray(fine)
-
-    # -- internals ---------------------------------------------------------------------------
-    @property
-    def _exact(self) -> Wave:
-        if self._exact_wave is None:
-            self._exact_wave = Wave(self.speed, self.h, self.goal, self.stencils)
-        return self._exact_wave
-
-    def _exact_estimate(self, start) -> float:
-        """Fine cells an exact march to ``start`` would accept, estimated from the coarse goal wave.
-
-        ``c^d`` times the coarse cells whose time does not exceed the largest coarse time
-        round the start; infinite if the start's coarse cells are not reached. A function
-        of the goal and the start alone, so the branch a query takes is too.
-        """
-        coarse_speed, goal_wave, _ = self._coarse_goal()
-        c = self.coarsening
-        c_start = (start + 0.5) / c - 0.5
-        lo = np.clip(np.floor(c_start).astype(int), 0, np.asarray(coarse_speed.shape) - 1)
-        hi = np.clip(lo + 2, 0, np.asarray(coarse_speed.shape))
-        block = goal_wave.arrival_time[tuple(slice(a, b) for a, b in zip(lo, hi))]
-        finite = block[np.isfinite(block)]
-        if finite.size == 0:
-            return np.inf
-        if self._coarse_sorted is None:
-            times = goal_wave.time[np.isfinite(goal_wave.time)]
-            self._coarse_sorted = np.sort(times)
-        return float(np.searchsorted(self._coarse_sorted, finite.max(), side="right")) * c ** self.ndim
-
-    def _coarse_goal(self):
-        if self._coarse is None:
-            c = self.coarsening
-            coarse_speed = coarse_speed_map(self._guide, c)
-            c_goal = (self.goal + 0.5) / c - 0.5
-            wave = Wave(coarse_speed, self.h * c, c_goal)
-            wave.march()
-            self._coarse = (coarse_speed, wave, c_goal)
-        return self._coarse
-
-    def _neighbourhood(self, index):
-        """Free flat cells the descent's first steps read: the 2^d block round the point and its ring."""
-        shape = np.asarray(self.shape)
-        base = np.clip(np.floor(index).astype(int), 0, np.maximum(shape - 2, 0))
-        lo = np.maximum(base - 1, 0)
-        hi = np.minimum(base + 3, shape)
-        cells = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij"), -1)
-        cells = cells.reshape(-1, self.ndim)
-        flat = np.ravel_multi_index(tuple(cells.T), self.shape)
-        return flat[self.speed.reshape(-1)[flat] > 0]
-
-    def _start_known(self, wave, start):
-        cell = np.clip(np.floor(start + 0.5).astype(int), 0, np.asarray(self.shape) - 1)
-        return wave.state[np.ravel_multi_index(tuple(cell), self.shape)] == KNOWN
-
-    def _finish(self, wave, theta, start, mode, cells):
-        s = self.stencils
-        start3 = np.zeros(3)
-        start3[: self.ndim] = start
-        goal3 = np.zeros(3)
-        goal3[: self.ndim] = self.goal
-        t_start = _interp(wave.time, wave.state, theta, wave.shape3, start3)
-        # a path of time T at speed <= 1 (<= a along direction-aware cells) is at most a T long
-        fastest = self._fastest
-        max_steps = int(3.0 * fastest * t_start / (self.h * self.step)) + 100
-        out = np.empty((max_steps + 2, 3))
-        patience = int(math.ceil(4.0 / self.step)) + 2
-        count, status = _descend(wave.time, wave.state, theta, wave.speed, wave.shape3, self.h, s.aniso_of, s.weights,
-                                 s.neighbours, s.m, start3, goal3, self.step, max_steps, patience, out)
-        if status != 0:
-            raise NoPath(f"the descent from {start.tolist()} did not reach the goal ({mode} wave, status {status})")
-        path = out[:count, : self.ndim].copy()
-        return Plan(path=path, mode=mode, arrival_time=float(t_start), cells=int(cells))
-
-
-@njit(cache=True)
-def _coarse_chain(time, state, shape3, start, out):
-    """Mark in ``out`` the walk from ``start`` to the face neighbour of lowest T, down to a seed cell."""
-    x = start
-    strides = (shape3[1] * shape3[2], shape3[2], 1)
-    for _ in range(time.shape[0]):
-        out[x] = True
-        if state[x] != KNOWN:
-            return
-        i, j, k = _coords(x, shape3)
-        c = (i, j, k)
-        best = time[x]
-        nxt = -1
-        for a in range(3):
-            for direction in (-1, 1):
-                n = c[a] + direction
-                if n < 0 or n >= shape3[a]:
-                    continue
-                nb = x + direction * strides[a]
-                if state[nb] == KNOWN and time[nb] < best:
-                    best = time[nb]
-                    nxt = nb
-        if nxt < 0:
-            return  # a seed cell
-        x = nxt
-
-
-def _seed_speed(speed, wave) -> float:
-    seeds = wave.seeds()
-    return max(float(speed.reshape(-1)[seeds].min()), 1e-12) if seeds.size else 1e-12
-
-
-def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
-    """Speed of blocks of ``factor^d`` cells: the largest speed of their cells (0 if all are blocked).
-
-    The largest speed keeps a fast tube a few cells wide as fast on the coarse grid as on
-    its spine (a harmonic or arithmetic mean prices it too dear, and the coarse route then
-    misses it: measured in ``docs/fast_planning.md``). A block with any free cell is free,
-    so two face-connected free cells lie in the same or face-adjacent free blocks: the
-    coarse grid never disconnects what the fine one connects.
-    """
-    speed = np.asarray(speed, dtype=float)
-    c = int(factor)
-    pad = [(0, (-n) % c) for n in speed.shape]
-    padded = np.pad(speed, pad, constant_values=0.0)
-    shape = []
-    for n in padded.shape:
-        shape += [n // c, c]
-    blocks = padded.reshape(shape)
-    axes = tuple(range(1, 2 * speed.ndim, 2))
-    return blocks.max(axis=axes)
+    def known_time(self) -> np.ndarray:
+        """Flat T of the known cells, ``inf`` elsewhere."""
+        return np.where(self._arrays.state == KNOWN, self._arrays.time, np.inf)

@@ -16,17 +16,35 @@ derived from it:
    every other tube (so a freshly auto-learned path can score κ below the threshold);
 5. obstacles (known at teaching time or added later) slow F by Eq. 7: within
    ``obstacle_aoi`` cells of an obstacle F rises linearly from 0 to ``sat``;
-6. planning: a wave from the goal under F gives T; the path is the descent on T.
+6. planning: a wave from the goal under F gives T; the path is the descent on T
+   (:class:`fml_drake.planning.BoundedPlanner`: the exact wave when the query's
+   estimated cost is within ``exact_budget`` cells — the full-march path bit for bit —
+   and otherwise a wave marched exactly inside a coarse corridor of near-optimal routes,
+   whose path lies within one cell (Hausdorff) of the full-march path with κ within
+   0.01, measured over many random queries in ``tests/test_planning.py``).
 
 Direction-aware FML (``anisotropy=a > 1``, an extension of the paper): inside the tube
 travel along the demonstrations is ``a`` times cheaper than across them, through the
 Riemannian metric ``M = (t t^T / a^2 + I - t t^T) / F^2`` (``t`` the local direction of
 the demonstrations); T solves the anisotropic eikonal equation and the path follows the
-geodesic direction ``-M^-1 grad T`` (:mod:`fml_drake.anisotropic`). κ, auto-learning and
-obstacles work as in the isotropic learner; ``a = 1`` is the paper's method.
+geodesic direction ``-M^-1 grad T``. κ, auto-learning and obstacles work as in the
+isotropic learner; ``a = 1`` is the paper's method. Two solvers serve it, chosen by
+:meth:`FastMarchingLearner.direction_aware_scheme`:
 
-Adding one path (auto-learning) recomputes the tube and ``D`` only in the box the new
-tube can influence, and gives the same map, bit for bit, as learning everything again.
+- ``"selling"`` — in 3-D with tubes at least two cells in radius (``aoi >= 2``): the
+  causal Selling scheme of :mod:`fml_drake.eikonal` on the tube's cells only (the rest
+  of the grid is isotropic, so no dense tensor field), planned by the same bounded
+  planner as isotropic FML;
+- ``"semi-lagrangian"`` — in 2-D, or with thinner tubes: the semi-Lagrangian solver and
+  geodesic tracer of :mod:`fml_drake.anisotropic` over the whole grid. In one-cell tubes
+  (LASA's) a Selling stencil's offsets, up to about ``a`` cells long, leave the curved
+  tube and its traced paths cycle (SEA 400-1000 mm² against 114 on five LASA shapes).
+
+The maps live in a :class:`fml_drake.speed_map.SpeedMap`: every distance transform runs
+over the box where it can matter only, adding one path (auto-learning) recomputes the
+tube and ``D`` only in the box the new tube can influence, adding obstacles recomputes
+Eq. 7 only within ``obstacle_aoi`` of the new cells, and either gives the same map, bit
+for bit, as learning everything again.
 
 The parameters live in one :class:`fml_drake.config.FmlConfig`, shared by the
 constructor, :meth:`FastMarchingLearner.save` and :meth:`FastMarchingLearner.load`. A
@@ -43,10 +61,10 @@ import numpy as np
 
 from fml_drake._files import ArchiveReader, write_atomically
 from fml_drake.config import FmlConfig, option_names
-from fml_drake.fm2 import apply_obstacles, fm2_velocity_map
 from fml_drake.grid import MAX_GRID_CELLS, Grid, as_points
-from fml_drake.paths import NoPathError, arrival_time_at, descend, interpolate, time_parametrize
-from fml_drake.waves import ArrivalTimeSolver, distance_from
+from fml_drake.paths import NoPathError, interpolate, time_parametrize
+from fml_drake.planning import BoundedPlanner, NoPath, PlanningMap
+from fml_drake.speed_map import SpeedMap
 
 FILE_FORMAT = "fml_drake.experience"
 FILE_VERSION = 2
@@ -139,18 +157,14 @@ class FastMarchingLearner:
             config = config.replace(**options)
         self.grid = grid
         self._config = config.check_for(grid.ndim)
-        self._obstacles = np.zeros(grid.shape, dtype=bool)
+        teaching = np.zeros(grid.shape, dtype=bool)
         if obstacles is not None:
-            self._obstacles = self._check_mask(obstacles, "obstacles").copy()
-        self._teaching_obstacles = self._obstacles.copy()
-        self._obstacle_speed = self._obstacle_map(self._obstacles)
+            teaching = self._check_mask(obstacles, "obstacles").copy()
+        self._teaching_obstacles = teaching
         self.experience = Experience()
-        self._painted = np.zeros(grid.shape, dtype=bool)
-        self._tube = np.zeros(grid.shape, dtype=bool)
-        self._depth = np.zeros(grid.shape, dtype=np.float32)  # D, cells
-        self._speed, self._speed_scale = self._speed_map(self._depth, self._obstacle_speed)
-        self._metric = None
-        self._solvers: dict = {}
+        self._map = SpeedMap(grid.shape, sat=self.sat, aoi=self.aoi, depth_scale=self.depth_scale,
+                             obstacle_aoi=self.obstacle_aoi, obstacles=teaching.copy())
+        self._clear_caches()
 
     # -- parameters ---------------------------------------------------------------------
     @property
@@ -190,23 +204,20 @@ class FastMarchingLearner:
     # -- public state -------------------------------------------------------------------
     @property
     def velocity_map(self) -> np.ndarray:
-        """F, float array of ``grid.shape`` in [0, 1] (read-only view)."""
-        view = self._speed.view()
-        view.flags.writeable = False
-        return view
+        """F, float array of ``grid.shape`` in [0, 1] (read-only view; later changes of the map do not change it)."""
+        return self._map.view("speed")
 
     @property
     def tube(self) -> np.ndarray:
-        """Cells within ``aoi`` of a learned path (bool, ``grid.shape``)."""
-        view = self._tube.view()
-        view.flags.writeable = False
-        return view
+        """Cells within ``aoi`` of a learned path (bool, ``grid.shape``, read-only view)."""
+        return self._map.view("tube")
 
     @property
     def metric(self) -> np.ndarray | None:
         """The direction-aware metric tensors, ``grid.shape + (d, d)``, or None for isotropic FML.
 
-        Built on first use from F, the tube and the experience's directions.
+        Built on demand from F, the tube and the experience's directions (a dense field:
+        at 150³ that is 245 MB; the ``"selling"`` scheme plans without it).
         """
         if self.anisotropy <= 1.0:
             return None
@@ -216,10 +227,8 @@ class FastMarchingLearner:
 
     @property
     def obstacles(self) -> np.ndarray:
-        """All obstacle cells, known at teaching time and added later (bool, ``grid.shape``)."""
-        view = self._obstacles.view()
-        view.flags.writeable = False
-        return view
+        """All obstacle cells, known at teaching time and added later (bool, ``grid.shape``, read-only view)."""
+        return self._map.view("obstacles")
 
     @property
     def default_goal(self) -> np.ndarray:
@@ -250,7 +259,7 @@ class FastMarchingLearner:
         if not demos:
             raise ValueError("learn needs at least one demonstration (to forget everything, make a new learner)")
         times = self._check_times(times, demos)
-        self._commit_experience(Experience(list(demos), [False] * len(demos), list(times)), self._obstacles)
+        self._commit_experience(Experience(list(demos), [False] * len(demos), list(times)), self._map.obstacles)
         return self
 
     def add_path(self, path, auto_learned: bool = False, times=None) -> None:
@@ -267,21 +276,15 @@ class FastMarchingLearner:
         (path,) = self._check_paths([path], "path")
         (times,) = self._check_times(None if times is None else [times], [path])
         auto_learned = _flag(auto_learned, "auto_learned")
-        new_cells = self.grid.segment_cells(path)
-        painted, tube, depth, region = self._incremental_tube(new_cells)
-        if region is not None:
-            speed, scale = self._speed_map(depth, self._obstacle_speed, region)
+        update = self._map.path_update(self.grid.segment_cells(path))
         # commit: nothing below can fail
         self.experience.paths.append(path)
         self.experience.auto_learned.append(auto_learned)
         self.experience.times.append(times)
-        self._painted, self._tube, self._depth = painted, tube, depth
-        if region is not None:
-            self._set_speed(speed, scale)
-        if self.anisotropy > 1.0:
-            # the new path's directions enter the metric even where the tube did not grow
-            self._metric = None
-            self._solvers = {}
+        self._map.apply(update)
+        if update is not None or self.anisotropy > 1.0:
+            # F changed, or the new path's directions enter the metric where the tube did not grow
+            self._clear_caches()
 
     def add_obstacles(self, mask) -> None:
         """Add obstacles after teaching (Eq. 7): later plans avoid them.
@@ -289,15 +292,17 @@ class FastMarchingLearner:
         Args:
             mask: bool array of ``grid.shape``, True on the new obstacle cells.
 
+        Only the cells within ``obstacle_aoi`` of the new obstacle cells are recomputed (the
+        map equals the one of learning with all the obstacles at once, bit for bit).
+
         Raises:
             ValueError: the mask has another shape or non-boolean values; nothing changes.
         """
         mask = self._check_mask(mask, "obstacle mask")
-        obstacles = self._obstacles | mask
-        obstacle_speed = self._obstacle_map(obstacles)
-        speed, scale = self._speed_map(self._depth, obstacle_speed)
-        self._obstacles, self._obstacle_speed = obstacles, obstacle_speed
-        self._set_speed(speed, scale)
+        update = self._map.obstacle_update(mask)
+        if update is not None:
+            self._map.apply(update)
+            self._clear_caches()
 
     # -- planning -------------------------------------------------------------------------
     def plan(self, start, goal=None, auto_learn: bool | None = None) -> PlanResult:
@@ -322,10 +327,10 @@ class FastMarchingLearner:
         start = self._check_free_point(start, "start")
         goal = self.default_goal if goal is None else goal
         goal = self._check_free_point(goal, "goal")
-        if self.anisotropy > 1.0:
+        if self.direction_aware_scheme() == "semi-lagrangian":
             path, arrival = self._plan_geodesic(start, goal)
         else:
-            path, arrival = self._plan_isotropic(start, goal)
+            path, arrival = self._plan_bounded(start, goal)
         kappa = self.kappa(path)
         # a path that does not move (start on the goal) has nothing to teach
         added = learn and kappa < self.kappa_threshold and bool(np.any(path != path[0]))
@@ -341,17 +346,50 @@ class FastMarchingLearner:
             length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))),
         )
 
-    def _plan_isotropic(self, start: np.ndarray, goal: np.ndarray):
-        start_index = self.grid.to_index(start)[0]
-        goal_index = self.grid.to_index(goal)[0]
-        solver = self._solver(goal_index)
-        reached = solver.march(until_cells=self._neighbourhood(start_index))
-        if not reached and not np.isfinite(solver.final_time(self.grid.cell_of(start))[0]):
-            raise self._unreachable(start, goal)
-        index_path = descend(solver, start_index, goal_index, step=self.step)
-        path = self.grid.to_world(index_path)
+    def direction_aware_scheme(self) -> str | None:
+        """Which solver plans: None for isotropic FML (``anisotropy`` 1); for direction-aware
+        FML ``"selling"`` in 3-D with ``aoi >= 2``, ``"semi-lagrangian"`` otherwise (see
+        the module docstring for why)."""
+        if self.anisotropy <= 1.0:
+            return None
+        return "selling" if self.grid.ndim == 3 and self.aoi >= 2.0 else "semi-lagrangian"
+
+    def _plan_bounded(self, start: np.ndarray, goal: np.ndarray):
+        planner = self._planner(goal)
+        try:
+            plan = planner.plan(self.grid.to_index(start)[0])
+        except NoPath:
+            raise self._unreachable(start, goal) from None
+        path = self.grid.to_world(plan.path)
         path[0], path[-1] = start, goal
-        return path, arrival_time_at(solver, start_index)
+        return path, plan.arrival_time
+
+    def _planner(self, goal: np.ndarray) -> BoundedPlanner:
+        """The planner of a goal, on the map's planning structures (both cached; one goal at a time)."""
+        key = tuple(np.asarray(goal, dtype=float).tolist())
+        planner = self._planners.get(key)
+        if planner is None:
+            if self._space is None:
+                self._space = self._planning_map()
+            planner = BoundedPlanner(self._space, self.grid.to_index(goal)[0], budget=self._config.exact_budget,
+                                     step=self.step)
+            self._planners = {key: planner}  # one goal at a time keeps memory bounded
+        return planner
+
+    def _planning_map(self) -> PlanningMap:
+        """The fine and coarse cell maps of F; direction-aware tube cells carry their dual metric."""
+        from fml_drake import anisotropic
+        from fml_drake.eikonal import direction_metric_dual
+
+        coarsening = self._config.coarsening
+        if self.direction_aware_scheme() != "selling" or not len(self.experience):
+            return PlanningMap(self._map.speed, self.grid.resolution, coarsening=coarsening)
+        cells = np.flatnonzero((self._map.tube & (self._map.speed > 0)).reshape(-1))
+        index = np.stack(np.unravel_index(cells, self.grid.shape), axis=1)
+        tangents = anisotropic.tangents_at(self.grid, self.experience.paths, index, k=self.tangent_neighbours)
+        dual = direction_metric_dual(self._map.speed.reshape(-1)[cells], tangents, self.anisotropy)
+        return PlanningMap(self._map.speed, self.grid.resolution, aniso_cells=cells, aniso_dual=dual,
+                           coarsening=coarsening)
 
     def _plan_geodesic(self, start: np.ndarray, goal: np.ndarray):
         time, tracer = self._geodesic_solution(goal)
@@ -366,16 +404,16 @@ class FastMarchingLearner:
         """T under the direction-aware metric and its geodesic tracer, cached per goal."""
         from fml_drake import anisotropic
 
-        key = ("geodesic",) + tuple(np.asarray(goal, dtype=float).tolist())
-        cached = self._solvers.get(key)
+        key = tuple(np.asarray(goal, dtype=float).tolist())
+        cached = self._geodesics.get(key)
         if cached is not None:
             return cached
         metric = self._direction_metric()
-        blocked = self._speed <= 0
+        blocked = self._map.speed <= 0
         radius = self.stencil_radius
         time = anisotropic.riemannian_travel_time(metric, self.grid, goal, blocked=blocked, stencil_radius=radius)
         tracer = anisotropic.GeodesicTracer(time, metric, self.grid, goal, stencil_radius=radius, blocked=blocked)
-        self._solvers = {key: (time, tracer)}
+        self._geodesics = {key: (time, tracer)}
         return time, tracer
 
     def _direction_metric(self) -> np.ndarray:
@@ -383,11 +421,11 @@ class FastMarchingLearner:
 
         if self._metric is None:
             if len(self.experience):
-                tangents = anisotropic.tangent_field(self.grid, self.experience.paths, self._tube,
+                tangents = anisotropic.tangent_field(self.grid, self.experience.paths, self._map.tube,
                                                      k=self.tangent_neighbours)
             else:
                 tangents = np.zeros(self.grid.shape + (self.grid.ndim,))
-            self._metric = anisotropic.riemannian_metric(self._speed, tangents, self.anisotropy, self._tube)
+            self._metric = anisotropic.riemannian_metric(self._map.speed, tangents, self.anisotropy, self._map.tube)
         return self._metric
 
     @staticmethod
@@ -404,16 +442,14 @@ class FastMarchingLearner:
             ValueError: the path is empty, not finite, or leaves the grid.
         """
         path = self._check_path_points(path, "path")
-        return float(np.mean(interpolate(self._speed, self.grid.to_index(path))))
+        return float(np.mean(interpolate(self._map.speed, self.grid.to_index(path))))
 
     def arrival_time_field(self, goal=None) -> np.ndarray:
         """T over the whole grid for a goal (default :attr:`default_goal`); inf where unreachable."""
         goal = self._check_free_point(self.default_goal if goal is None else goal, "goal")
-        if self.anisotropy > 1.0:
+        if self.direction_aware_scheme() == "semi-lagrangian":
             return self._geodesic_solution(goal)[0].copy()
-        solver = self._solver(self.grid.to_index(goal)[0])
-        solver.march()
-        return solver.arrival_time.copy()
+        return self._planner(goal).arrival_time()
 
     def trajectory(self, path, max_speed: float, follow: str = "velocity_map") -> np.ndarray:
         """Times along a path, turning it into a trajectory.
@@ -432,7 +468,7 @@ class FastMarchingLearner:
         path = self._check_path_points(path, "path")
         max_speed = _positive(max_speed, "max_speed")
         if follow == "velocity_map":
-            speeds = max_speed * np.maximum(interpolate(self._speed, self.grid.to_index(path)), 1e-6)
+            speeds = max_speed * np.maximum(interpolate(self._map.speed, self.grid.to_index(path)), 1e-6)
         elif follow == "demonstrations":
             speeds = np.minimum(self._demonstration_speed(path), max_speed)
         else:
@@ -471,7 +507,7 @@ class FastMarchingLearner:
             "params": np.array(json.dumps(params)),
             "auto_learned": np.array(self.experience.auto_learned, dtype=bool),
             "teaching_obstacles": self._teaching_obstacles,
-            "obstacles": self._obstacles,
+            "obstacles": self._map.obstacles,
         }
         for i, (path, times) in enumerate(zip(self.experience.paths, self.experience.times)):
             arrays[f"path_{i}"] = path
@@ -534,116 +570,23 @@ class FastMarchingLearner:
         painted = np.zeros(self.grid.shape, dtype=bool)
         for path in experience.paths:
             self.grid.rasterize(path, out=painted)
-        tube = self._tube_of(painted)
-        depth = _depth(tube)
-        obstacles = np.asarray(obstacles, dtype=bool)
-        obstacle_speed = self._obstacle_map(obstacles)
-        speed, scale = self._speed_map(depth, obstacle_speed)
+        new_map = self._map.relearned(painted, np.asarray(obstacles, dtype=bool))
         self.experience = experience
-        self._painted, self._tube, self._depth = painted, tube, depth
-        self._obstacles, self._obstacle_speed = obstacles, obstacle_speed
-        self._set_speed(speed, scale)
+        self._map = new_map
+        self._clear_caches()
 
-    def _tube_of(self, painted: np.ndarray) -> np.ndarray:
-        if painted.any():
-            return distance_from(painted) <= self.aoi
-        return np.zeros(self.grid.shape, dtype=bool)
+    def _clear_caches(self) -> None:
+        """Forget what was derived from F, the tube and the paths (planners, metric, waves)."""
+        self._space = None  # the PlanningMap of F
+        self._planners: dict = {}  # goal -> BoundedPlanner
+        self._geodesics: dict = {}  # goal -> (T, GeodesicTracer), semi-Lagrangian scheme
+        self._metric = None  # the dense direction-aware metric
 
-    def _incremental_tube(self, new_cells: np.ndarray):
-        """Painted cells, tube and depth with new cells added, recomputed only where they can
-        change. Returns ``(painted, tube, depth, region)``: new arrays where anything changed
-        (``self``'s are left as they are), and the slices where D changed (None if the tube
-        did not grow)."""
-        shape = np.asarray(self.grid.shape)
-        # a tube wider than the grid reaches no further than the grid
-        reach = int(min(np.ceil(self.aoi), shape.max())) + 1
-        lo = np.maximum(new_cells.min(axis=0) - reach, 0)
-        hi = np.minimum(new_cells.max(axis=0) + reach + 1, shape)
-        box = tuple(slice(a, b) for a, b in zip(lo, hi))
-        fresh = np.zeros(tuple(hi - lo), dtype=bool)
-        fresh[tuple((new_cells - lo).T)] = True
-        painted = self._painted.copy()
-        painted[tuple(new_cells.T)] = True
-        grown = (distance_from(fresh) <= self.aoi) & ~self._tube[box]
-        if not grown.any():
-            return painted, self._tube, self._depth, None
-        tube = self._tube.copy()
-        tube[box] |= grown
-        grown_cells = np.argwhere(grown) + lo
-        # D changes only within (old max D) of a cell that joined the tube
-        margin = int(np.ceil(float(self._depth.max()))) + 1
-        inner_lo = np.maximum(grown_cells.min(axis=0) - margin, 0)
-        inner_hi = np.minimum(grown_cells.max(axis=0) + margin + 1, shape)
-        pad = margin + 1  # enough unless the new tube is deeper than the old; then it grows
-        while True:
-            outer_lo = np.maximum(inner_lo - pad, 0)
-            outer_hi = np.minimum(inner_hi + pad, shape)
-            outer = tuple(slice(a, b) for a, b in zip(outer_lo, outer_hi))
-            cropped = bool(np.any(outer_lo > 0) or np.any(outer_hi < shape))
-            crop = tube[outer]
-            # inf where the crop holds no cell outside the tube: then the crop must grow
-            local_depth = distance_from(~crop).astype(np.float32) if cropped else _depth(crop)
-            inner_in_outer = tuple(slice(a - o, b - o) for a, b, o in zip(inner_lo, inner_hi, outer_lo))
-            local = local_depth[inner_in_outer]
-            # exact once every inner cell is nearer its nearest non-tube cell than the crop's edge
-            if not cropped or float(local.max()) < pad - 1:
-                break
-            pad *= 2
-        inner = tuple(slice(a, b) for a, b in zip(inner_lo, inner_hi))
-        depth = self._depth.copy()
-        depth[inner] = local
-        return painted, tube, depth, inner
-
-    def _obstacle_map(self, obstacles: np.ndarray):
-        return fm2_velocity_map(obstacles, aoi=self.obstacle_aoi) if obstacles.any() else None
-
-    def _speed_map(self, depth: np.ndarray, obstacle_speed, region: tuple | None = None):
-        """F from the depth (and obstacles), over the grid or only over ``region`` (slices).
-
-        A region is enough when F elsewhere cannot change: with ``depth_scale="tube"``
-        always, with ``"max"`` only while the largest depth stays the same. Returns
-        ``(F, scale)``; F is a new array (a map handed out earlier does not change).
-        """
-        depth_max = float(depth.max()) if depth.size else 0.0
-        scale = depth_max if self.depth_scale == "max" else self.aoi + 1.0
-        if region is not None and (getattr(self, "_speed", None) is None or scale != self._speed_scale):
-            region = None
-        box = region if region is not None else tuple(slice(None) for _ in self.grid.shape)
-        local = depth[box]
-        if depth_max > 0:
-            learned = self.sat + (1.0 - self.sat) * np.minimum(local.astype(np.float64) / scale, 1.0)
-        else:
-            learned = np.full(local.shape, self.sat)
-        if obstacle_speed is not None:
-            learned = apply_obstacles(learned, obstacle_speed[box], self.sat)
-        if region is None:
-            return learned, scale
-        speed = self._speed.copy()
-        speed[box] = learned
-        return speed, scale
-
-    def _set_speed(self, speed: np.ndarray, scale: float) -> None:
-        self._speed, self._speed_scale = speed, scale
-        self._solvers = {}
-        self._metric = None  # the direction-aware metric follows F, the tube and the paths
-
-    def _solver(self, goal_index: np.ndarray) -> ArrivalTimeSolver:
-        key = tuple(np.asarray(goal_index, dtype=float).tolist())
-        solver = self._solvers.get(key)
-        if solver is None:
-            solver = ArrivalTimeSolver(self._speed, self.grid.resolution, goal_index)
-            self._solvers = {key: solver}  # one goal at a time keeps memory bounded
-        return solver
-
-    def _neighbourhood(self, index: np.ndarray) -> np.ndarray:
-        """Free cells the descent's first gradient needs: the 2^d block around the point and its ring."""
-        shape = np.asarray(self.grid.shape)
-        base = np.clip(np.floor(index).astype(int), 0, np.maximum(shape - 2, 0))
-        lo = np.maximum(base - 1, 0)
-        hi = np.minimum(base + 3, shape)
-        cells = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij"), -1)
-        cells = cells.reshape(-1, self.grid.ndim)
-        return cells[self._speed[tuple(cells.T)] > 0]
+    def __getstate__(self) -> dict:
+        # copies and pickles carry the learned state, not the caches derived from it
+        state = dict(self.__dict__)
+        state.update(_space=None, _planners={}, _geodesics={}, _metric=None)
+        return state
 
     def _demonstration_speed(self, path: np.ndarray) -> np.ndarray:
         from scipy.spatial import cKDTree
@@ -743,7 +686,7 @@ class FastMarchingLearner:
             raise ValueError(f"{name} must have shape ({self.grid.ndim},), got {point.shape}")
         point = self.grid.check_inside(point, name)[0]
         cell = tuple(self.grid.cell_of(point)[0])
-        if self._speed[cell] <= 0:
+        if self._map.speed[cell] <= 0:
             raise ValueError(f"{name} {point.tolist()} lies inside an obstacle (cell {list(cell)})")
         return point
 
@@ -788,13 +731,3 @@ def _positive(value, name: str) -> float:
     if not (np.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be positive and finite, got {value}")
     return value
-
-
-def _depth(tube: np.ndarray) -> np.ndarray:
-    """Distance in cells from each tube cell to the nearest cell outside the tube (float32)."""
-    if not tube.any():
-        return np.zeros(tube.shape, dtype=np.float32)
-    if tube.all():
-        # no cell without experience: every cell is equally deep
-        return np.ones(tube.shape, dtype=np.float32)
-    return distance_from(~tube).astype(np.float32)

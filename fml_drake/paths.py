@@ -1,20 +1,31 @@
-"""Paths from arrival times: gradient descent on T, and time parametrisation.
+"""Paths from arrival times: the descent on T, and time parametrisation.
 
-:func:`descend` follows the interpolated, normalised gradient of T from a start to
-the goal in fixed arc-length steps. Every step is a segment that keeps out of
-blocked cells (:func:`fml_drake._cells.segment_clear`, exact and conservative: a step
-grazing an obstacle's corner is refused). Where the interpolated gradient cannot make
-progress (next to a blocked cell, or on a flat spot) the descent falls back to a move
-towards the centre of the face neighbour with the lowest T. A cell the march reached
-always has one (the neighbour its value was computed from; the segment to its centre
-stays inside the two free cells), and a cell started from the seed sees the goal from
-its centre, so the descent cannot stall. It stops on the goal exactly, and raises
-:class:`NoPathError` rather than returning a truncated path.
+:func:`descend` follows ``-grad T`` (isotropic cells; central differences, one-sided
+beside unknown cells, the gentler side across a thin tube's valley) or the discrete
+geodesic direction ``-D grad T`` of the Selling update (direction-aware cells of
+:mod:`fml_drake.eikonal`), interpolated multilinearly over the cell block round the
+point, in fixed arc-length steps. A gradient step is taken only if its segment keeps out
+of blocked cells (:func:`fml_drake._cells.segment_clear`, exact and conservative: a step
+grazing an obstacle's edge or corner is refused), it lands in a usable cell, and it
+lowers the interpolated T. Otherwise — next to an obstacle, on a flat spot, or when the
+gradient has not reached a lower cell for ``patience`` steps — the path goes to its
+cell's centre and on, centre to centre, to the face or stencil neighbour with the lowest
+T, until it is below the T at which it left the gradient. That neighbour always exists
+(a known cell's value came from one), the segment to it is clear (face neighbours share
+a face; stencil offsets were kept only if clear), and each such phase ends lower than it
+began, so the path cannot cycle. Inside the seed block round the goal (whose cells that
+see the goal hold their straight-line time to it), or within a cell of the goal, a clear
+straight segment finishes the path; a seeded cell without a lower neighbour sees the goal
+from its centre. The path ends exactly on the goal.
 
-Before each step the descent makes the cells it may read final
-(:func:`fml_drake.waves.ensure_final` resumes the early-stopped march until they are
-known), and reads nothing else: a path depends on the speed map, the goal and the start
-alone, never on how far earlier queries pushed the wave.
+The descent reads only *usable* cells: known, with ``T <= theta``. A wave marched in
+arrival-time order knows every cell with ``T <= theta`` with its final value once it has
+been marched to ``theta`` (:meth:`fml_drake.eikonal.Wave.march`), so a path depends on
+the speed map, the goal, the start and ``theta`` alone — never on how far the wave went
+before.
+
+Arrays follow :mod:`fml_drake.eikonal` (flat over the grid padded to three axes);
+points are continuous indices.
 """
 
 from __future__ import annotations
@@ -24,11 +35,9 @@ import math
 import numpy as np
 from numba import njit
 
-from fml_drake._cells import base as _base
-from fml_drake._cells import block_corner as _corner
 from fml_drake._cells import flat as _flat
 from fml_drake._cells import segment_clear
-from fml_drake.waves import ArrivalTimeSolver, ensure_final, known_time
+from fml_drake.eikonal import _DIRECTION_AWARE, KNOWN, CellMap, coords, face_update, selling_update
 
 
 class NoPathError(RuntimeError):
@@ -36,75 +45,48 @@ class NoPathError(RuntimeError):
 
 
 # status codes of the compiled descent
-_REACHED, _UNREACHABLE, _TOO_LONG, _STUCK = 0, 1, 2, 3
+REACHED, UNREACHABLE, STUCK = 0, 1, 2
 
-# steps a descent may take per cell of the grid: a cap on its time and memory whatever T says
+# steps a descent may take per cell of the grid and unit of step: a cap on its time and
+# memory whatever T says
 _STEPS_PER_CELL = 3.0
 
 
-def descend(
-    solver: ArrivalTimeSolver,
-    start_index: np.ndarray,
-    goal_index: np.ndarray,
-    step: float = 0.25,
-    max_steps: int | None = None,
-) -> np.ndarray:
-    """Descend the arrival time T of a solver's wave from a start to the goal.
+def descend(cells: CellMap, time: np.ndarray, state: np.ndarray, theta: float, seeds: np.ndarray, start_index,
+            goal_index, step: float = 0.25, fastest: float = 1.0) -> tuple[np.ndarray, int]:
+    """The descent on a wave's T from a start to the goal.
 
     Args:
-        solver: the march from the goal (it is resumed wherever the descent needs a
-            value that is not final yet); its speed map's non-positive cells are
-            never entered.
-        start_index, goal_index: continuous indices, shape (d,); ``goal_index`` is the
-            solver's seed.
+        cells: the map the wave was marched on.
+        time, state: the wave's flat arrays (:class:`fml_drake.eikonal.Wave`).
+        theta: the largest T the descent may read (every cell with ``T <= theta`` must be known).
+        seeds: flat cells the wave started from the goal (:meth:`fml_drake.eikonal.Wave.seeds`).
+        start_index, goal_index: continuous indices, shape (d,); the goal is the wave's seed.
         step: arc-length step in cells.
-        max_steps: cap on the number of steps; by default three times the longest
-            path T allows (a path of time T at speed <= 1 is at most T long), plus 100,
-            and at most three steps per grid cell and unit of ``step``.
+        fastest: the largest speed along any direction (1 for F <= 1, ``a`` for a
+            direction-aware metric): a path of time T is at most ``fastest * T`` long.
 
     Returns:
-        Continuous indices of the path, shape (m, d), from the start to the goal
-        (both included exactly); consecutive points are ``step`` apart except the last.
-
-    Raises:
-        NoPathError: if the start is not reached by the wave, or the descent does not
-            reach the goal within ``max_steps``.
+        (path, status): continuous indices (m, d) from the start to the goal (both
+        exact) and :data:`REACHED`; or the points so far and :data:`UNREACHABLE` (the
+        start's cell is not usable) or :data:`STUCK` (no lower neighbour, or the step cap).
     """
-    m = solver.march_state
-    ndim = len(solver.shape)
+    d = len(np.asarray(start_index).reshape(-1))
     start3 = np.zeros(3)
-    start3[:ndim] = start_index
+    start3[:d] = start_index
     goal3 = np.zeros(3)
-    goal3[:ndim] = goal_index
-    n_cells = int(m.speed.size)
-    cap = int(_STEPS_PER_CELL * n_cells / step) + 100
-    if max_steps is None:
-        start_time = _final_interpolation(m, start3)
-        if not np.isfinite(start_time):
-            raise NoPathError("the start is not reached by the wave from the goal (it is enclosed)")
-        # speed <= 1, so the geodesic is at most start_time long (start_time / h cells)
-        max_steps = int(min(3.0 * start_time / (solver.resolution * step) + 100, cap))
-    out, count, status = _descend(m, start3, goal3, float(step), int(max_steps))
-    if status == _UNREACHABLE:
-        raise NoPathError("the start is not reached by the wave from the goal (it is enclosed)")
-    if status == _TOO_LONG:
-        raise NoPathError(
-            f"the descent did not reach the goal within {max_steps} steps of {step} cells; "
-            "the arrival-time field is inconsistent with the start"
-        )
-    if status == _STUCK:
-        raise NoPathError(
-            f"the descent got stuck at index {out[count - 1, :ndim].tolist()}: no free face neighbour "
-            "has a lower arrival time"
-        )
-    return out[:count, :ndim].copy()
-
-
-def arrival_time_at(solver: ArrivalTimeSolver, index) -> float:
-    """T interpolated multilinearly at a continuous index over its block's reached corners (final values)."""
-    p = np.zeros(3)
-    p[: len(solver.shape)] = np.asarray(index, dtype=float).reshape(-1)
-    return float(_final_interpolation(solver.march_state, p))
+    goal3[:d] = goal_index
+    t_start = interpolate_usable(time, state, theta, cells.shape3, start3)
+    if not np.isfinite(t_start):
+        return start3[None, :d].copy(), UNREACHABLE
+    cap = int(_STEPS_PER_CELL * cells.speed.size / step) + 100
+    max_steps = int(min(3.0 * fastest * t_start / (cells.h * step) + 100, cap))
+    out = np.empty((max_steps + 2, 3))
+    patience = int(math.ceil(4.0 / step)) + 2
+    count, status = _descend(time, state, float(theta), cells.speed, cells.blocked, cells.shape3, cells.h,
+                             cells.has_stencils, cells.kind, cells.aniso_of, cells.weights, cells.neighbours, cells.m,
+                             np.asarray(seeds, dtype=np.int64), start3, goal3, float(step), max_steps, patience, out)
+    return out[:count, :d].copy(), int(status)
 
 
 def time_parametrize(path: np.ndarray, speeds: np.ndarray) -> np.ndarray:
@@ -139,51 +121,53 @@ def interpolate(values: np.ndarray, index: np.ndarray) -> np.ndarray:
 
 
 # -- compiled kernels -------------------------------------------------------------------
-# The readers take T and the march's states as plain arrays and read known cells only:
-# the descent first makes every cell a step can read final (``_ensure_around``).
 @njit(cache=True, inline="always")
-def _usable(time, state, flat):
-    return known_time(time, state, flat) < np.inf
+def _usable_time(time, state, theta, flat):
+    """T of a usable cell (known, T <= theta), else inf."""
+    if state[flat] == KNOWN and time[flat] <= theta:
+        return time[flat]
+    return np.inf
 
 
 @njit(cache=True)
-def _ensure_around(m, p, done):
-    """Make final every cell a step from ``p`` can read: the blocks of p and of any point
-    within a cell of it, and their face neighbours (``base(p) - 1 .. base(p) + 2``).
-    ``done`` (3,) holds the block last made final, and is skipped if it is the same."""
-    same = True
+def interpolate_usable(time, state, theta, shape3, p):
+    """Multilinear interpolation of T at p (3,) over the usable corners of its block (renormalised); inf if none."""
+    base = np.empty(3, dtype=np.int64)
+    frac = np.empty(3)
     for a in range(3):
-        b = _base(p[a], m.shape3[a]) if m.shape3[a] > 1 else 0
-        if b != done[a]:
-            same = False
-        done[a] = b
-    if same:
-        return
-    lo = np.empty(3, dtype=np.int64)
-    hi = np.empty(3, dtype=np.int64)
-    for a in range(3):
-        lo[a] = done[a] - 1
-        hi[a] = done[a] + 2
-    ensure_final(m, lo, hi)
-
-
-@njit(cache=True)
-def _final_interpolation(m, p):
-    _ensure_around(m, p, np.full(3, -10, dtype=np.int64))
-    return interpolate_known(m.time, m.state, m.shape3, p)
-
-
-@njit(cache=True)
-def interpolate_known(time, state, shape3, p):
-    """Multilinear interpolation of T at p over its reached corners (renormalised)."""
-    idx = np.empty(3, dtype=np.int64)
+        if shape3[a] == 1:
+            base[a] = 0
+            frac[a] = 0.0
+        else:
+            b = int(math.floor(p[a]))
+            b = min(max(b, 0), shape3[a] - 2)
+            base[a] = b
+            frac[a] = min(max(p[a] - b, 0.0), 1.0)
     total = 0.0
     weight = 0.0
     for corner in range(8):
-        w = _corner(p, shape3, corner, idx)
-        if w <= 0.0:
+        w = 1.0
+        ok = True
+        idx0 = 0
+        idx1 = 0
+        idx2 = 0
+        for a in range(3):
+            off = (corner >> a) & 1
+            if shape3[a] == 1:
+                if off == 1:
+                    ok = False
+                    break
+                continue
+            w *= frac[a] if off == 1 else 1.0 - frac[a]
+            if a == 0:
+                idx0 = base[0] + off
+            elif a == 1:
+                idx1 = base[1] + off
+            else:
+                idx2 = base[2] + off
+        if not ok or w <= 0.0:
             continue
-        t = known_time(time, state, _flat(idx[0], idx[1], idx[2], shape3))
+        t = _usable_time(time, state, theta, _flat(idx0, idx1, idx2, shape3))
         if t < np.inf:
             total += w * t
             weight += w
@@ -193,65 +177,133 @@ def interpolate_known(time, state, shape3, p):
 
 
 @njit(cache=True)
-def _node_gradient(time, state, shape3, i, j, k, g):
-    """Gradient of T at a cell centre, from reached neighbours only.
-
-    Central differences, except where T rises through the cell ten times faster on
-    one side than on the other (a thin tube between slow cells): there the gentler
-    one-sided difference, since the central one would straddle the valley and make
-    the descent zig-zag across it. With one reached neighbour, the one-sided
-    difference towards it if it is lower.
-    """
-    c = (i, j, k)
-    flat = _flat(i, j, k, shape3)
-    strides = (shape3[1] * shape3[2], shape3[2], 1)
-    here = known_time(time, state, flat)
-    for a in range(3):
-        g[a] = 0.0
-        if shape3[a] == 1:
-            continue
-        lo = known_time(time, state, flat - strides[a]) if c[a] > 0 else np.inf
-        hi = known_time(time, state, flat + strides[a]) if c[a] < shape3[a] - 1 else np.inf
-        back = here - lo  # inf when lo is missing
-        forward = hi - here
-        if lo < np.inf and hi < np.inf:
-            if back * forward > 0.0 and (abs(back) > 10.0 * abs(forward) or abs(forward) > 10.0 * abs(back)):
-                # T rises through the cell ten times faster on one side: the wall of a
-                # thin tube's valley; take the gentler side, or the descent zig-zags
-                # across the valley instead of running along it
-                g[a] = back if abs(back) < abs(forward) else forward
-            else:
-                g[a] = 0.5 * (back + forward)
-        elif lo < here:
-            g[a] = back
-        elif hi < here:
-            g[a] = forward
+def _row(has_stencils, kind, aniso_of, x):
+    """Stencil row of a direction-aware cell, -1 for an isotropic one."""
+    if has_stencils and kind[x] & _DIRECTION_AWARE:
+        return aniso_of[x]
+    return -1
 
 
 @njit(cache=True)
-def _gradient(time, state, shape3, p, out):
-    """Multilinear interpolation of node gradients at p; returns False if none is usable."""
+def _node_direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m,
+                    x, g):
+    """Descent direction at the centre of cell x (index units): -grad T, or -D grad T of its Selling update."""
+    for a in range(3):
+        g[a] = 0.0
+    i, j, k = coords(x, shape3)
+    c = (i, j, k)
+    here = time[x]
+    q = _row(has_stencils, kind, aniso_of, x)
+    if q >= 0:
+        t_face = face_update(speed[x], shape3, h, time, state, x, i, j, k)
+        # the Selling part serves where it gave the cell its value
+        t_sell = selling_update(q, weights, neighbours, time, state, h, m)
+        if t_sell <= t_face:
+            any_dir = False
+            for r in range(m):
+                best = np.inf
+                nb = -1
+                n1 = neighbours[q, 2 * r]
+                n2 = neighbours[q, 2 * r + 1]
+                if n1 >= 0:
+                    t1 = _usable_time(time, state, theta, n1)
+                    if t1 < best:
+                        best = t1
+                        nb = n1
+                if n2 >= 0:
+                    t2 = _usable_time(time, state, theta, n2)
+                    if t2 < best:
+                        best = t2
+                        nb = n2
+                if nb >= 0 and best < here:
+                    ni, nj, nk = coords(nb, shape3)
+                    w = weights[q, r] * (here - best)
+                    g[0] += w * (ni - i)
+                    g[1] += w * (nj - j)
+                    g[2] += w * (nk - k)
+                    any_dir = True
+            if any_dir:
+                return True
+    strides = (shape3[1] * shape3[2], shape3[2], 1)
+    found = False
+    for a in range(3):
+        if shape3[a] == 1:
+            continue
+        lo = _usable_time(time, state, theta, x - strides[a]) if c[a] > 0 else np.inf
+        hi = _usable_time(time, state, theta, x + strides[a]) if c[a] < shape3[a] - 1 else np.inf
+        back = here - lo
+        forward = hi - here
+        if lo < np.inf and hi < np.inf:
+            if back * forward > 0.0 and (abs(back) > 10.0 * abs(forward) or abs(forward) > 10.0 * abs(back)):
+                # a thin tube's wall: the gentler side, or the descent zig-zags across the valley
+                g[a] = -(back if abs(back) < abs(forward) else forward)
+            else:
+                g[a] = -0.5 * (back + forward)
+        elif lo < here:
+            g[a] = -back
+        elif hi < here:
+            g[a] = -forward
+        if g[a] != 0.0:
+            found = True
+    return found
+
+
+@njit(cache=True)
+def _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, p, out):
+    """Multilinear interpolation of the unit node directions of the usable cells of the block round p."""
     g = np.empty(3)
-    idx = np.empty(3, dtype=np.int64)
+    base = np.empty(3, dtype=np.int64)
+    frac = np.empty(3)
     for a in range(3):
         out[a] = 0.0
+        if shape3[a] == 1:
+            base[a] = 0
+            frac[a] = 0.0
+        else:
+            b = int(math.floor(p[a]))
+            b = min(max(b, 0), shape3[a] - 2)
+            base[a] = b
+            frac[a] = min(max(p[a] - b, 0.0), 1.0)
     weight = 0.0
+    idx = np.empty(3, dtype=np.int64)
     for corner in range(8):
-        w = _corner(p, shape3, corner, idx)
-        if w <= 0.0:
+        w = 1.0
+        ok = True
+        for a in range(3):
+            off = (corner >> a) & 1
+            if shape3[a] == 1:
+                if off == 1:
+                    ok = False
+                    break
+                idx[a] = 0
+                continue
+            idx[a] = base[a] + off
+            w *= frac[a] if off == 1 else 1.0 - frac[a]
+        if not ok or w <= 0.0:
             continue
         flat = _flat(idx[0], idx[1], idx[2], shape3)
-        if not _usable(time, state, flat):
+        if _usable_time(time, state, theta, flat) == np.inf:
             continue
-        _node_gradient(time, state, shape3, idx[0], idx[1], idx[2], g)
+        if not _node_direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights,
+                               neighbours, m, flat, g):
+            continue
+        norm = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
         for a in range(3):
-            out[a] += w * g[a]
+            out[a] += w * g[a] / norm
         weight += w
     return weight > 0.0
 
 
 @njit(cache=True)
-def _cell(p, shape3):
+def _is_seed(seeds, x):
+    for s in seeds:
+        if s == x:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _nearest_cell(p, shape3):
     c = np.empty(3, dtype=np.int64)
     for a in range(3):
         v = int(math.floor(p[a] + 0.5))
@@ -260,146 +312,162 @@ def _cell(p, shape3):
 
 
 @njit(cache=True)
-def _clear(blocked, shape3, p, q):
-    """Whether the step from p to q (continuous indices) keeps out of blocked cells."""
-    return segment_clear(p, q, blocked, shape3, 0.5)
+def _lower_neighbour(time, state, theta, shape3, has_stencils, kind, aniso_of, neighbours, m, x):
+    """The usable face or stencil neighbour of x with the lowest T below T[x]; -1 if none.
+
+    A known cell's value came from such a neighbour (a face neighbour, or for a
+    direction-aware cell one of its stencil's), and the segment between the two centres
+    is clear (face neighbours share a face; stencil offsets were kept only if clear).
+    """
+    i, j, k = coords(x, shape3)
+    c = (i, j, k)
+    strides = (shape3[1] * shape3[2], shape3[2], 1)
+    best = _usable_time(time, state, theta, x)
+    found = -1
+    for a in range(3):
+        for direction in (-1, 1):
+            n = c[a] + direction
+            if n < 0 or n >= shape3[a]:
+                continue
+            nb = x + direction * strides[a]
+            t = _usable_time(time, state, theta, nb)
+            if t < best:
+                best = t
+                found = nb
+    q = _row(has_stencils, kind, aniso_of, x)
+    if q >= 0:
+        for r in range(2 * m):
+            nb = neighbours[q, r]
+            if nb >= 0:
+                t = _usable_time(time, state, theta, nb)
+                if t < best:
+                    best = t
+                    found = nb
+    return found
 
 
 @njit(cache=True)
-def _append(out, count, p):
-    if count >= out.shape[0]:
-        grown = np.empty((2 * out.shape[0], 3))
-        grown[:count] = out[:count]
-        out = grown
+def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m,
+             seeds, start, goal, step, max_steps, patience, out):
+    """Descent from start to goal (continuous indices, 3 entries). Returns (count, status)."""
+    # the seed block round the goal, stretched to hold a goal beyond the outer cell centres
+    block_lo = np.empty(3)
+    block_hi = np.empty(3)
+    for a in range(3):
+        b = min(max(math.floor(goal[a]), 0.0), shape3[a] - 2.0) if shape3[a] > 1 else 0.0
+        block_lo[a] = min(b, goal[a]) - 1e-9
+        block_hi[a] = max(b + 1.0, goal[a]) + 1e-9
+    p = start.copy()
+    count = 0
     for a in range(3):
         out[count, a] = p[a]
-    return out, count + 1
-
-
-@njit(cache=True)
-def _descend(m, start, goal, step, max_steps):
-    shape3 = m.shape3
-    time = m.time
-    state = m.state
-    blocked = m.blocked
-    seeded = m.seeded
-    out = np.empty((256, 3))
-    p = start.copy()
-    out, count = _append(out, 0, p)
-    done = np.full(3, -10, dtype=np.int64)  # the block whose surroundings are final
-    _ensure_around(m, p, done)
-    c0 = _cell(p, shape3)
-    if not _usable(time, state, _flat(c0[0], c0[1], c0[2], shape3)):
-        return out, count, _UNREACHABLE
-    # the 2^d seed block around the goal; its cells that see the goal hold the
-    # straight-line time to it
-    block_lo = np.empty(3)
-    for a in range(3):
-        block_lo[a] = _base(goal[a], shape3[a]) if shape3[a] > 1 else 0.0
-    grad = np.empty(3)
+    count += 1
+    c0 = _nearest_cell(p, shape3)
+    if _usable_time(time, state, theta, _flat(c0[0], c0[1], c0[2], shape3)) == np.inf:
+        return count, UNREACHABLE
+    v = np.empty(3)
     candidate = np.empty(3)
-    fallback_target = np.empty(3)
-    in_fallback = False
-    # The fallback descends from cell to cell until it is below the lowest T of the cells
-    # the path has been in (``floor``), so gradient steps that climb (allowed: they lower
-    # the interpolated T, which may leave out a blocked corner) cannot make it cycle.
-    lowest = known_time(time, state, _flat(c0[0], c0[1], c0[2], shape3))
-    floor = lowest
-    chain = False
-    t_here = interpolate_known(time, state, shape3, p)
+    target = np.empty(3)
+    discrete = False
+    have_target = False
+    to_the_goal = False
+    entry = np.inf
+    t_here = interpolate_usable(time, state, theta, shape3, p)
+    lowest_cell = np.inf
+    since_lower = 0
     for _ in range(max_steps):
-        _ensure_around(m, p, done)
         to_goal = 0.0
+        for a in range(3):
+            to_goal += (goal[a] - p[a]) ** 2
+        to_goal = math.sqrt(to_goal)
+        c = _nearest_cell(p, shape3)
+        x = _flat(c[0], c[1], c[2], shape3)
+        t_cell = _usable_time(time, state, theta, x)
+        if t_cell < lowest_cell:
+            lowest_cell = t_cell
+            since_lower = 0
+        else:
+            since_lower += 1
         in_block = True
         for a in range(3):
-            d = goal[a] - p[a]
-            to_goal += d * d
-            # the block, stretched to hold a goal that lies beyond the outer cell centres
-            lo = min(block_lo[a], goal[a])
-            hi = max(block_lo[a] + 1.0, goal[a])
-            if shape3[a] > 1 and (p[a] < lo - 1e-9 or p[a] > hi + 1e-9):
+            if shape3[a] > 1 and (p[a] < block_lo[a] or p[a] > block_hi[a]):
                 in_block = False
-        to_goal = math.sqrt(to_goal)
-        if to_goal <= step and _clear(blocked, shape3, p, goal):
-            out, count = _append(out, count, goal)
-            return out, count, _REACHED
-        moved = False
-        if in_block and _clear(blocked, shape3, p, goal):
-            # straight to the goal inside the seed block
+        if (in_block or to_goal <= 1.0) and segment_clear(p, goal, blocked, shape3, 0.5):
+            # the seed block: straight to the goal
+            if to_goal <= step:
+                for a in range(3):
+                    out[count, a] = goal[a]
+                return count + 1, REACHED
             for a in range(3):
                 candidate[a] = p[a] + step * (goal[a] - p[a]) / to_goal
-            moved = True
-            in_fallback = False
-            chain = False
-        if not moved and not in_fallback:
-            if not chain and _gradient(time, state, shape3, p, grad):
-                norm = math.sqrt(grad[0] ** 2 + grad[1] ** 2 + grad[2] ** 2)
-                if norm > 0.0 and norm < np.inf:
+        else:
+            moved = False
+            if not discrete and since_lower <= patience and \
+                    _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights,
+                               neighbours, m, p, v):
+                norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                if norm > 1e-12:
                     for a in range(3):
-                        candidate[a] = p[a] - step * grad[a] / norm
-                    cc = _cell(candidate, shape3)
-                    if _usable(time, state, _flat(cc[0], cc[1], cc[2], shape3)) and _clear(blocked, shape3, p, candidate):
-                        t_next = interpolate_known(time, state, shape3, candidate)
-                        if t_next < t_here:
-                            moved = True
+                        candidate[a] = p[a] + step * v[a] / norm
+                        if shape3[a] == 1:
+                            candidate[a] = 0.0
+                    if segment_clear(p, candidate, blocked, shape3, 0.5):
+                        cc = _nearest_cell(candidate, shape3)
+                        if _usable_time(time, state, theta, _flat(cc[0], cc[1], cc[2], shape3)) < np.inf:
+                            if interpolate_usable(time, state, theta, shape3, candidate) < t_here:
+                                moved = True
             if not moved:
-                # towards the centre of the face neighbour with the lowest T
-                c = _cell(p, shape3)
-                flat = _flat(c[0], c[1], c[2], shape3)
-                best = known_time(time, state, flat)
-                best_axis = -1
-                best_dir = 0
-                strides = (shape3[1] * shape3[2], shape3[2], 1)
+                if not discrete:
+                    discrete = True
+                    entry = t_here
+                    have_target = False
+                if not have_target:
+                    # first the own cell's centre (inside the cell's box, so clear), then
+                    # from centre to centre down the lowest neighbours
+                    at_centre = True
+                    for a in range(3):
+                        if abs(p[a] - c[a]) > 1e-12:
+                            at_centre = False
+                    nxt = x
+                    if at_centre:
+                        nxt = _lower_neighbour(time, state, theta, shape3, has_stencils, kind, aniso_of, neighbours,
+                                               m, x)
+                        if nxt < 0 and not _is_seed(seeds, x):
+                            return count, STUCK
+                    to_the_goal = nxt < 0
+                    if to_the_goal:
+                        # a seeded cell's centre sees the goal
+                        for a in range(3):
+                            target[a] = goal[a]
+                    else:
+                        ti, tj, tk = coords(nxt, shape3)
+                        target[0] = ti
+                        target[1] = tj
+                        target[2] = tk
+                    have_target = True
+                dist = 0.0
                 for a in range(3):
-                    if shape3[a] == 1:
-                        continue
-                    for direction in (-1, 1):
-                        n = c[a] + direction
-                        if n < 0 or n >= shape3[a]:
-                            continue
-                        nb = flat + direction * strides[a]
-                        t_nb = known_time(time, state, nb)
-                        if t_nb < best:
-                            best = t_nb
-                            best_axis = a
-                            best_dir = direction
-                if best_axis < 0 and not seeded[flat]:
-                    return out, count, _STUCK
-                # a cell started from the seed without a lower neighbour: its centre,
-                # which sees the goal
-                for a in range(3):
-                    fallback_target[a] = float(c[a])
-                if best_axis >= 0:
-                    fallback_target[best_axis] += best_dir
-                if not chain:
-                    floor = lowest
-                in_fallback = True
-        if not moved and in_fallback:
-            dist = 0.0
-            for a in range(3):
-                dist += (fallback_target[a] - p[a]) ** 2
-            dist = math.sqrt(dist)
-            if dist <= step:
-                for a in range(3):
-                    candidate[a] = fallback_target[a]
-                in_fallback = False
-                # on, cell by cell, until below every cell the path has been in
-                ct = _cell(candidate, shape3)
-                flat = _flat(ct[0], ct[1], ct[2], shape3)
-                chain = known_time(time, state, flat) >= floor and not seeded[flat]
-            else:
-                for a in range(3):
-                    candidate[a] = p[a] + step * (fallback_target[a] - p[a]) / dist
-            if not _clear(blocked, shape3, p, candidate):
-                return out, count, _STUCK
-            moved = True
+                    dist += (target[a] - p[a]) ** 2
+                dist = math.sqrt(dist)
+                if dist <= step:
+                    for a in range(3):
+                        candidate[a] = target[a]
+                    have_target = False
+                    if to_the_goal:
+                        for a in range(3):
+                            out[count, a] = goal[a]
+                        return count + 1, REACHED
+                    tf = _usable_time(time, state, theta, _flat(int(target[0]), int(target[1]), int(target[2]), shape3))
+                    if tf < entry:
+                        discrete = False
+                        since_lower = 0
+                        lowest_cell = tf
+                else:
+                    for a in range(3):
+                        candidate[a] = p[a] + step * (target[a] - p[a]) / dist
         for a in range(3):
-            # stay inside the grid's box (continuous indices -0.5 .. n - 0.5)
-            p[a] = min(max(candidate[a], -0.5), shape3[a] - 0.5) if shape3[a] > 1 else 0.0
-        out, count = _append(out, count, p)
-        t_here = interpolate_known(time, state, shape3, p)
-        cp = _cell(p, shape3)
-        t_cell = known_time(time, state, _flat(cp[0], cp[1], cp[2], shape3))
-        if t_cell < lowest:
-            lowest = t_cell
-    return out, count, _TOO_LONG
+            p[a] = candidate[a]
+            out[count, a] = p[a]
+        count += 1
+        t_here = interpolate_usable(time, state, theta, shape3, p)
+    return count, STUCK

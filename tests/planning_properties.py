@@ -34,15 +34,26 @@ from fml_drake import FastMarchingLearner, Grid, NoPathError
 
 PLANNERS = {
     "isotropic": {},
+    "isotropic corridor": {"exact_budget": 0, "coarsening": 2},
     "direction-aware r1": {"anisotropy": 6.0, "stencil_radius": 1},
     "direction-aware r2": {"anisotropy": 6.0, "stencil_radius": 2},
     "direction-aware r3": {"anisotropy": 6.0, "stencil_radius": 3},
+    "direction-aware selling": {"anisotropy": 6.0, "aoi": 2.0},
+    "direction-aware selling corridor": {"anisotropy": 6.0, "aoi": 2.0, "exact_budget": 0, "coarsening": 2},
 }
-"""Planner name -> learner options; the stencil radii 2 and 3 exist in 2-D only."""
+"""Planner name -> learner options. Every path of the learner's bounded planner
+(:mod:`fml_drake.planning`) is covered: the exact branch (the default budget covers these
+small grids), the corridor branch (``exact_budget`` 0, coarse blocks of 2 cells) and its
+full-grid fallback; the direction-aware schemes: semi-Lagrangian (2-D; 3-D with
+``aoi < 2``; stencil radii 2 and 3 in 2-D only) and Selling (3-D with ``aoi >= 2``)."""
 
 
 def planners_for(ndim: int) -> list[str]:
-    return [name for name, options in PLANNERS.items() if ndim == 2 or options.get("stencil_radius", 1) == 1]
+    def serves(options):
+        if ndim == 3:
+            return options.get("stencil_radius", 1) == 1
+        return "aoi" not in options  # the Selling planners are 3-D ones
+    return [name for name, options in PLANNERS.items() if serves(options)]
 
 
 @dataclass

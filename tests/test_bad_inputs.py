@@ -43,6 +43,11 @@ def _learner(**options):
         (dict(tangent_neighbours=0), ValueError, r"tangent_neighbours must lie in \[1, 256\]"),
         (dict(tangent_neighbours=10**9), ValueError, r"tangent_neighbours must lie in \[1, 256\]"),
         (dict(depth_scale="deep"), ValueError, "depth_scale must be 'tube' or 'max'"),
+        (dict(exact_budget=-1), ValueError, r"exact_budget must lie in \[0, 1e\+08\] cells"),
+        (dict(exact_budget=10**12), ValueError, r"exact_budget must lie in \[0, 1e\+08\] cells"),
+        (dict(exact_budget=2.5), ValueError, "exact_budget must be a whole number"),
+        (dict(coarsening=0), ValueError, r"coarsening must lie in \[1, 64\] cells"),
+        (dict(coarsening="4"), TypeError, "coarsening must be a whole number"),
         (dict(auto_learning="no"), TypeError, "auto_learning must be True or False"),
         (dict(kappa_threshold=np.inf), ValueError, "kappa_threshold must be finite"),
         (dict(sats=0.1), TypeError, "unknown learner option.*'sats'"),
@@ -136,20 +141,20 @@ def test_a_refused_call_names_the_problem_and_changes_nothing(call, error, match
 
 
 def test_a_failed_auto_learning_update_leaves_the_experience_as_it_was(monkeypatch):
-    import fml_drake.learning as learning
+    import fml_drake.speed_map as speed_map
 
     dut = _learner(kappa_threshold=1.01)  # every path is auto-learned
     before = learner_state(dut)
-    real = learning.distance_from
+    real = speed_map.distance_from
 
     def out_of_memory(*args, **kwargs):
         raise MemoryError("no room for the tube update")
 
-    monkeypatch.setattr(learning, "distance_from", out_of_memory)
+    monkeypatch.setattr(speed_map, "distance_from", out_of_memory)
     with pytest.raises(MemoryError):
         dut.plan([0.1, 0.9], goal=[0.9, 0.2])
     assert same_state(before, learner_state(dut))
-    monkeypatch.setattr(learning, "distance_from", real)
+    monkeypatch.setattr(speed_map, "distance_from", real)
     assert dut.plan([0.1, 0.9], goal=[0.9, 0.2]).auto_learned  # and the learner still works
 
 

@@ -1,13 +1,13 @@
-"""Tests of the bounded-cost planner (fml_drake.eikonal): exactness, guarantees, safety, completeness."""
+"""Tests of the arrival-time march (fml_drake.eikonal): exactness, resumability, the seed, Selling stencils."""
+
+import heapq
+import math
 
 import numpy as np
 import pytest
-from scipy import ndimage
-from scipy.ndimage import map_coordinates
-from scipy.spatial.distance import directed_hausdorff
 
 from fml_drake import eikonal as mut
-from fml_drake.waves import ArrivalTimeSolver
+from fml_drake._cells import segment_clear
 
 
 def _random_speed(rng, shape, blocked_fraction):
@@ -17,58 +17,115 @@ def _random_speed(rng, shape, blocked_fraction):
 
 
 def _clear_block(speed, point):
-    """Free the 2^d cells round a point (the seed block the isotropic solver seeds without a check)."""
+    """Free the 2^d cells round a point."""
     base = np.clip(np.floor(point).astype(int), 0, np.asarray(speed.shape) - 2)
     for corner in np.ndindex(*(2,) * speed.ndim):
         cell = tuple(base + np.asarray(corner))
         speed[cell] = max(speed[cell], 0.5)
 
 
-def _free_point(rng, speed):
-    while True:
-        point = rng.uniform(0, np.asarray(speed.shape) - 1)
-        if speed[tuple(np.floor(point + 0.5).astype(int))] > 0:
-            return point
+def _wave(speed, h, seed, **kwargs):
+    return mut.Wave(mut.cell_map(speed, h, **kwargs), seed)
 
 
-def _connected(speed, a, b):
-    labels, _ = ndimage.label(speed > 0)  # face connectivity, as the waves use
-    la = labels[tuple(np.floor(a + 0.5).astype(int))]
-    return la > 0 and la == labels[tuple(np.floor(b + 0.5).astype(int))]
+def _reference_march(speed, h, seed):
+    """A plain Dijkstra-ordered fast march written from Eq. 2 (pure Python, small grids):
+    the seed block's cells that see the seed start from their straight-line time."""
+    shape = speed.shape
+    d = speed.ndim
+    blocked = (speed <= 0).reshape(-1)
+    shape3 = mut.shape3_of(shape)
+    time = np.full(shape, np.inf)
+    known = np.zeros(shape, bool)
+    base = np.clip(np.floor(seed).astype(int), 0, np.asarray(shape) - 2)
+    frac = np.clip(seed - base, 0.0, 1.0)
+    # the block's corners with axis 0 varying fastest, the order the kernel sums them in
+    corners = [[(corner >> a) & 1 for a in range(d)] for corner in range(2 ** d)]
+    block = [tuple(base + np.asarray(c)) for c in corners]
+    weights = []
+    for c in corners:
+        w = 1.0
+        for f, o in zip(frac, c):
+            w *= f if o else 1.0 - f
+        weights.append(w)
+    seed_speed = weight_sum = 0.0
+    for w, cell in zip(weights, block):
+        if speed[cell] > 0:
+            seed_speed += w * speed[cell]
+            weight_sum += w
+    seed_speed /= weight_sum
+    seed3 = np.zeros(3)
+    seed3[:d] = seed
+    heap = []
+    for cell in block:
+        centre = np.zeros(3)
+        centre[:d] = cell
+        if speed[cell] > 0 and segment_clear(seed3, centre, blocked, shape3, 0.5):
+            dist2 = 0.0
+            for c, s in zip(cell, seed):
+                dist2 += ((c - s) * h) * ((c - s) * h)  # x * x: Python's x ** 2 can round otherwise
+            time[cell] = math.sqrt(dist2) / (0.5 * (speed[cell] + seed_speed))
+            known[cell] = True
 
+    def update(cell):
+        values = []
+        for axis in range(d):
+            best = np.inf
+            for step in (-1, 1):
+                nb = list(cell)
+                nb[axis] += step
+                if 0 <= nb[axis] < shape[axis] and known[tuple(nb)]:
+                    best = min(best, time[tuple(nb)])
+            values.append(best)
+        a = sorted(values) + [np.inf] * (3 - d)
+        rhs = h / speed[cell]
+        if a[0] + rhs <= a[1]:
+            return a[0] + rhs
+        if a[0] > 1e6 * rhs:
+            raise AssertionError("the reference covers the classic form only")
+        s1, s2 = a[0] + a[1], a[0] * a[0] + a[1] * a[1]
+        t = 0.5 * (s1 + math.sqrt(s1 * s1 - 2.0 * (s2 - rhs * rhs)))
+        if t <= a[2]:
+            return t
+        s1, s2 = s1 + a[2], s2 + a[2] * a[2]
+        return (s1 + math.sqrt(s1 * s1 - 3.0 * (s2 - rhs * rhs))) / 3.0
 
-def _path_enters_blocked(path, speed, samples_per_cell=64):
-    """Independent check by dense sampling: does any point of the polyline lie in a blocked cell?"""
-    for p, q in zip(path[:-1], path[1:]):
-        n = int(np.ceil(np.linalg.norm(q - p) * samples_per_cell)) + 1
-        points = p + np.linspace(0.0, 1.0, n + 1)[:, None] * (q - p)
-        cells = np.clip(np.floor(points + 0.5).astype(int), 0, np.asarray(speed.shape) - 1)
-        if np.any(speed[tuple(cells.T)] <= 0):
-            return True
-    return False
+    def relax_around(cell):
+        for axis in range(d):
+            for step in (-1, 1):
+                nb = list(cell)
+                nb[axis] += step
+                nb = tuple(nb)
+                if 0 <= nb[axis] < shape[axis] and not known[nb] and speed[nb] > 0:
+                    t = update(nb)
+                    if t < time[nb]:
+                        time[nb] = t
+                        heapq.heappush(heap, (t, int(np.ravel_multi_index(nb, shape))))
 
-
-def _hausdorff(a, b):
-    return max(directed_hausdorff(a, b)[0], directed_hausdorff(b, a)[0])
-
-
-def _kappa(speed, path):
-    return float(np.mean(map_coordinates(speed, path.T, order=1, mode="nearest")))
+    for cell in block:
+        if known[cell]:
+            relax_around(cell)
+    while heap:
+        t, flat = heapq.heappop(heap)
+        cell = np.unravel_index(flat, shape)
+        if known[cell] or t > time[cell]:
+            continue
+        known[cell] = True
+        relax_around(cell)
+    return time
 
 
 # -- the march ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("shape", [(50, 40), (18, 20, 16)])
-@pytest.mark.parametrize("seed", range(4))
-def test_plain_march_equals_the_isotropic_solver_bit_for_bit(shape, seed):
+@pytest.mark.parametrize("shape", [(14, 11), (7, 8, 6)])
+@pytest.mark.parametrize("seed", range(3))
+def test_the_march_equals_a_reference_march_written_from_eq_2_bit_for_bit(shape, seed):
     rng = np.random.default_rng(seed)
     speed = _random_speed(rng, shape, 0.2)
     goal = rng.uniform(0, np.asarray(shape) - 1)
     _clear_block(speed, goal)
-    reference = ArrivalTimeSolver(speed, 0.05, goal)
-    reference.march()
-    dut = mut.Wave(speed, 0.05, goal)
+    dut = _wave(speed, 0.05, goal)
     assert dut.march() == ("empty", -np.inf)
-    np.testing.assert_array_equal(dut.arrival_time, reference.arrival_time)
+    np.testing.assert_array_equal(dut.known_time().reshape(shape), _reference_march(speed, 0.05, goal))
 
 
 @pytest.mark.parametrize("shape", [(40, 40), (16, 16, 16)])
@@ -77,16 +134,16 @@ def test_a_budgeted_march_resumed_in_steps_gives_the_full_march_values(shape):
     speed = _random_speed(rng, shape, 0.1)
     goal = np.asarray(shape) / 3.0
     _clear_block(speed, goal)
-    full = mut.Wave(speed, 1.0, goal)
+    full = _wave(speed, 1.0, goal)
     full.march()
-    dut = mut.Wave(speed, 1.0, goal)
+    dut = _wave(speed, 1.0, goal)
     for budget in (10, 100, 1000, None):
         reason, _ = dut.march(budget=budget)
-        known = dut.known
-        np.testing.assert_array_equal(dut.arrival_time[known], full.arrival_time[known])
+        known = dut.state == mut.KNOWN
+        np.testing.assert_array_equal(dut.time[known], full.time[known])
         if budget is not None:
             assert reason == "budget" and dut.accepted == budget
-    np.testing.assert_array_equal(dut.arrival_time, full.arrival_time)
+    np.testing.assert_array_equal(dut.known_time(), full.known_time())
 
 
 def test_march_until_wanted_cells_knows_every_cell_up_to_their_largest_time():
@@ -94,14 +151,60 @@ def test_march_until_wanted_cells_knows_every_cell_up_to_their_largest_time():
     speed = _random_speed(rng, (30, 30, 30), 0.1)
     goal = np.array([10.2, 12.7, 9.1])
     _clear_block(speed, goal)
-    full = mut.Wave(speed, 1.0, goal)
+    full = _wave(speed, 1.0, goal)
     full.march()
-    dut = mut.Wave(speed, 1.0, goal)
+    dut = _wave(speed, 1.0, goal)
     wanted = np.flatnonzero((speed > 0).reshape(-1))[[500, 9000]]
     reason, theta = dut.march(wanted)
     assert reason == "done"
     assert theta == full.time[wanted].max()
-    np.testing.assert_array_equal(dut.known.reshape(-1), full.time <= theta)
+    np.testing.assert_array_equal(dut.state == mut.KNOWN, full.known_time() <= theta)
+    # resuming for another target continues the same march
+    dut.march(np.flatnonzero((speed > 0).reshape(-1))[[-1]])
+    known = dut.state == mut.KNOWN
+    assert known.sum() > (full.known_time() <= theta).sum()
+    np.testing.assert_array_equal(dut.time[known], full.time[known])
+
+
+def test_a_wave_never_enters_closed_cells():
+    rng = np.random.default_rng(5)
+    speed = _random_speed(rng, (30, 30), 0.0)
+    cells = mut.cell_map(speed, 1.0)
+    state = np.full(speed.size, mut.FAR, dtype=np.int8)
+    state.reshape(speed.shape)[:, 20:] = mut.CLOSED
+    dut = mut.Wave(cells, np.array([5.0, 5.0]), state)
+    dut.march()
+    known = (dut.state == mut.KNOWN).reshape(speed.shape)
+    assert known[:, :20].all() and not known[:, 20:].any()
+
+
+def test_seed_block_cells_hidden_from_the_seed_by_an_obstacle_are_marched_not_seeded():
+    speed = np.ones((8, 8))
+    speed[5, 4] = 0.0
+    seed = np.array([5.0, 4.55])  # the block is cells 5..6 x 4..5; (5, 4) is blocked
+    dut = _wave(speed, 1.0, seed)
+    seeded = {tuple(np.unravel_index(s, speed.shape)) for s in dut.seeds()}
+    # (6, 4) sees the seed only past the blocked cell's corner: not seeded
+    assert seeded == {(5, 5), (6, 5)}
+    dut.march()
+    straight = np.hypot(6 - 5.0, 4 - 4.55)
+    assert dut.known_time().reshape(speed.shape)[6, 4] > straight + 0.1  # it goes round, through (6, 5)
+
+
+def test_huge_arrival_times_keep_every_cell_above_the_neighbour_it_came_from():
+    # speed 1e-9 outside a fast corridor: T reaches ~1e10 cell steps, where the classic
+    # quadratic loses the step to cancellation
+    speed = np.full((20, 20), 1e-9)
+    speed[3:17, 10] = 1.0
+    speed[16, 3:17] = 1.0
+    dut = _wave(speed, 1.0, [3.2, 10.1])
+    dut.march()
+    time = dut.known_time().reshape(speed.shape)
+    padded = np.pad(time, 1, constant_values=np.inf)
+    lowest_neighbour = np.minimum.reduce([padded[:-2, 1:-1], padded[2:, 1:-1], padded[1:-1, :-2], padded[1:-1, 2:]])
+    marched = np.ones(speed.shape, bool)
+    marched.reshape(-1)[dut.seeds()] = False
+    assert np.all(time[marched] > lowest_neighbour[marched])
 
 
 # -- Selling stencils -----------------------------------------------------------------------------
@@ -127,12 +230,12 @@ def test_isotropic_tensors_on_direction_aware_cells_give_the_isotropic_march():
     cells = np.flatnonzero((speed > 0).reshape(-1))
     tangents = rng.normal(size=(len(cells), 3))
     dual = mut.direction_metric_dual(speed.reshape(-1)[cells], tangents, 1.0)
-    iso = mut.Wave(speed, 1.0, goal)
+    iso = _wave(speed, 1.0, goal)
     iso.march()
-    dut = mut.Wave(speed, 1.0, goal, mut._make_stencils(speed.shape, speed.reshape(-1), cells, dual))
+    dut = _wave(speed, 1.0, goal, aniso_cells=cells, aniso_dual=dual)
     dut.march()
     # the same equation solved by two formulas: equal to rounding
-    np.testing.assert_allclose(dut.arrival_time, iso.arrival_time, rtol=1e-12)
+    np.testing.assert_allclose(dut.known_time(), iso.known_time(), rtol=1e-12)
 
 
 @pytest.mark.parametrize("a", [3.0, 10.0])
@@ -144,11 +247,11 @@ def test_constant_anisotropic_metric_matches_the_exact_distance(a):
     cells = np.arange(speed.size)
     dual = mut.direction_metric_dual(np.ones(len(cells)), np.tile(t, (len(cells), 1)), a)
     seed = np.array([30.3, 29.6])
-    dut = mut.Wave(speed, 1.0, seed, mut._make_stencils(speed.shape, speed.reshape(-1), cells, dual))
+    dut = _wave(speed, 1.0, seed, aniso_cells=cells, aniso_dual=dual)
     dut.march()
     x = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1) - seed
     exact = np.sqrt(np.einsum("...i,ij,...j->...", x, M, x))
-    error = np.abs(dut.arrival_time - exact)
+    error = np.abs(dut.known_time().reshape(speed.shape) - exact)
     # first-order scheme: errors of a fraction of a cell, largest near the seed
     assert error.max() < 1.0 and error.mean() < 0.5
 
@@ -161,161 +264,8 @@ def test_stencil_offsets_never_jump_a_wall():
     cells = np.flatnonzero(speed.reshape(-1) > 0)
     t = np.tile([1.0, 0.05], (len(cells), 1))  # along x, across the wall
     dual = mut.direction_metric_dual(np.ones(len(cells)), t, 20.0)
-    dut = mut.Wave(speed, 1.0, np.array([10.0, 30.0]),
-                   mut._make_stencils(speed.shape, speed.reshape(-1), cells, dual))
+    dut = _wave(speed, 1.0, np.array([10.0, 30.0]), aniso_cells=cells, aniso_dual=dual)
     dut.march()
     # behind the wall the wave arrives only through the gap at j = 0: 60 cells of travel
     # across the fast direction (cost ~1 per cell); a jump over the wall would cost ~1
-    assert dut.arrival_time[25, 30] > 50.0
-
-
-# -- the planner: exactness, history independence, determinism ----------------------------------------
-def _tube_scene(shape, rng, anisotropy=1.0):
-    """A speed map with a fast tube along a curve, a box, and (optionally) direction-aware tube cells."""
-    d = len(shape)
-    speed = np.full(shape, 0.25)
-    grid = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), -1).astype(float)
-    s = np.linspace(0, 1, 200)
-    curve = np.stack([0.15 * shape[0] + 0.7 * shape[0] * s,
-                      0.2 * shape[1] + 0.6 * shape[1] * np.sin(1.5 * s)] +
-                     ([0.3 * shape[2] + 0.3 * shape[2] * s] if d == 3 else []), -1)
-    from scipy.spatial import cKDTree
-
-    distance, nearest = cKDTree(curve).query(grid.reshape(-1, d))
-    distance = distance.reshape(shape)
-    speed = np.maximum(speed, 1.0 - 0.75 * distance / 4.0)
-    box = tuple(slice(int(0.45 * n), int(0.6 * n)) for n in shape)
-    speed[box] = 0.0
-    tube = (distance <= 4.0) & (speed > 0)
-    aniso_cells = aniso_dual = None
-    if anisotropy > 1.0:
-        tangent = np.gradient(curve, axis=0)
-        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-        aniso_cells = np.flatnonzero(tube.reshape(-1))
-        aniso_dual = mut.direction_metric_dual(speed.reshape(-1)[aniso_cells],
-                                               tangent[nearest[aniso_cells]], anisotropy)
-    goal = curve[-1] + rng.uniform(-0.3, 0.3, d)
-    return speed, goal, aniso_cells, aniso_dual
-
-
-@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
-def test_a_plan_does_not_depend_on_earlier_queries_or_on_the_planner_instance(anisotropy):
-    rng = np.random.default_rng(11)
-    speed, goal, cells, dual = _tube_scene((36, 36, 30), rng, anisotropy)
-    starts = [_free_point(rng, speed) for _ in range(6)]
-    starts.insert(2, goal + np.array([2.0, -1.5, 0.5]))  # within the exact budget
-
-    def planner():
-        return mut.BoundedPlanner(speed, 0.01, goal, aniso_cells=cells, aniso_dual=dual, budget=3000)
-
-    alone = [planner().plan(s) for s in starts]
-    dut = planner()
-    in_order = [dut.plan(s) for s in starts]
-    again = [dut.plan(s) for s in reversed(starts)][::-1]
-    for a, b, c in zip(alone, in_order, again):
-        assert a.mode == b.mode == c.mode
-        np.testing.assert_array_equal(a.path, b.path)
-        np.testing.assert_array_equal(a.path, c.path)
-    assert {p.mode for p in alone} >= {"exact", "corridor"}
-
-
-@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
-def test_within_the_budget_the_path_is_the_full_march_path(anisotropy):
-    rng = np.random.default_rng(12)
-    speed, goal, cells, dual = _tube_scene((36, 36, 30), rng, anisotropy)
-    reference = mut.BoundedPlanner(speed, 0.01, goal, aniso_cells=cells, aniso_dual=dual, budget=10**9)
-    reference._exact.march()
-    dut = mut.BoundedPlanner(speed, 0.01, goal, aniso_cells=cells, aniso_dual=dual, budget=8000)
-    served = 0
-    for trial in range(15):
-        start = _free_point(rng, speed)
-        if trial % 2:
-            near = np.clip(goal + rng.uniform(-5.0, 5.0, goal.shape), 0, np.asarray(speed.shape) - 1)
-            if speed[tuple(np.floor(near + 0.5).astype(int))] > 0:
-                start = near
-        plan = dut.plan(start)
-        if plan.mode == "exact":
-            served += 1
-            np.testing.assert_array_equal(plan.path, reference.plan(start).path)
-    assert served >= 2
-
-
-@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
-def test_corridor_paths_stay_within_a_cell_of_the_full_march_path(anisotropy):
-    """The documented guarantee of the corridor branch, over many random queries."""
-    rng = np.random.default_rng(13)
-    speed, goal, cells, dual = _tube_scene((48, 48, 40), rng, anisotropy)
-    reference = mut.BoundedPlanner(speed, 0.01, goal, aniso_cells=cells, aniso_dual=dual, budget=10**9)
-    reference._exact.march()
-    dut = mut.BoundedPlanner(speed, 0.01, goal, aniso_cells=cells, aniso_dual=dual, budget=0)
-    worst_h = worst_k = 0.0
-    for _ in range(40):
-        start = _free_point(rng, speed)
-        plan = dut.plan(start)
-        full = reference.plan(start)
-        worst_h = max(worst_h, _hausdorff(plan.path, full.path))
-        worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
-    assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k)
-
-
-# -- safety and completeness --------------------------------------------------------------------------
-def _maze(rng, shape):
-    speed = rng.uniform(0.3, 1.0, shape)
-    speed[rng.random(shape) < 0.3] = 0.0
-    return ndimage.uniform_filter(speed, 2) * (speed > 0)
-
-
-@pytest.mark.parametrize("shape", [(30, 30), (14, 14, 14)])
-@pytest.mark.parametrize("anisotropy", [1.0, 5.0])
-def test_a_path_exists_iff_connected_and_never_touches_a_blocked_cell(shape, anisotropy):
-    rng = np.random.default_rng(len(shape) * 10 + int(anisotropy))
-    n_paths = n_none = 0
-    for trial in range(6):
-        speed = _maze(rng, shape)
-        if trial % 2:
-            speed[shape[0] // 2] = 0.0  # a wall without a gap: half the grid is cut off
-        goal = _free_point(rng, speed)
-        cells = dual = None
-        if anisotropy > 1.0:
-            cells = np.flatnonzero(speed.reshape(-1) > 0)
-            dual = mut.direction_metric_dual(speed.reshape(-1)[cells], rng.normal(size=(len(cells), len(shape))),
-                                             anisotropy)
-        dut = mut.BoundedPlanner(speed, 1.0, goal, aniso_cells=cells, aniso_dual=dual, budget=50, coarsening=3)
-        for _ in range(8):
-            start = _free_point(rng, speed)
-            if _connected(speed, start, goal):
-                plan = dut.plan(start)
-                n_paths += 1
-                np.testing.assert_array_equal(plan.path[0], start)
-                np.testing.assert_array_equal(plan.path[-1], goal)
-                assert not _path_enters_blocked(plan.path, speed)
-                for p, q in zip(plan.path[:-1], plan.path[1:]):
-                    assert mut.segment_clear(np.r_[p, [0.0] * (3 - len(p))], np.r_[q, [0.0] * (3 - len(q))],
-                                             mut._shape3(shape), speed.reshape(-1))
-            else:
-                n_none += 1
-                with pytest.raises(mut.NoPath, match="not connected"):
-                    dut.plan(start)
-    assert n_paths > 10 and n_none > 3
-
-
-def test_segment_clear_counts_a_touched_corner_as_blocked():
-    speed = np.ones((4, 4))
-    speed[1, 1] = 0.0
-    flat = speed.reshape(-1)
-    shape3 = mut._shape3(speed.shape)
-    # through the shared corner of cells (1, 1), (1, 2), (2, 1), (2, 2)
-    assert not mut.segment_clear(np.array([2.0, 2.0, 0.0]), np.array([1.5, 1.5, 0.0]), shape3, flat)
-    assert not mut.segment_clear(np.array([0.0, 2.0, 0.0]), np.array([2.0, 0.0, 0.0]), shape3, flat)
-    assert mut.segment_clear(np.array([0.0, 2.0, 0.0]), np.array([0.0, 3.0, 0.0]), shape3, flat)
-    assert mut.segment_clear(np.array([2.0, 2.0, 0.0]), np.array([3.0, 3.0, 0.0]), shape3, flat)
-
-
-def test_an_enclosed_goal_has_no_path():
-    speed = np.ones((12, 12, 12))
-    speed[4:9, 4:9, 4:9] = 0.0
-    speed[5:8, 5:8, 5:8] = 1.0
-    dut = mut.BoundedPlanner(speed, 1.0, np.array([6.2, 6.0, 5.9]), budget=10)
-    with pytest.raises(mut.NoPath):
-        dut.plan(np.array([1.0, 1.0, 1.0]))
-    assert dut.plan(np.array([5.0, 7.0, 6.0])).path.shape[1] == 3
+    assert dut.known_time().reshape(speed.shape)[25, 30] > 50.0

@@ -118,6 +118,62 @@ def test_incremental_update_equals_full_relearn_for_random_paths(seed, depth_sca
     np.testing.assert_array_equal(held, before)  # a map handed out earlier is not changed under the caller
 
 
+def _whole_grid_map(grid, paths, obstacles, sat, aoi, depth_scale="tube"):
+    """F from Algorithm 1 and Eq. 7 with every distance transform over the whole grid."""
+    from fml_drake.waves import distance_from
+
+    painted = np.zeros(grid.shape, dtype=bool)
+    for path in paths:
+        grid.rasterize(path, out=painted)
+    tube = distance_from(painted) <= aoi
+    depth = distance_from(~tube).astype(np.float32)  # to the nearest cell outside
+    scale = float(depth.max()) if depth_scale == "max" else aoi + 1.0
+    speed = sat + (1 - sat) * np.minimum(depth.astype(np.float64) / scale, 1.0)
+    if obstacles.any():
+        field = np.minimum(distance_from(obstacles) / aoi, 1.0)
+        speed = np.where(sat * field < sat, np.minimum(sat * field, speed), speed)
+    return tube, speed
+
+
+@pytest.mark.parametrize("depth_scale", ["tube", "max"])
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_the_map_from_cropped_transforms_equals_the_whole_grid_one(ndim, depth_scale):
+    rng = np.random.default_rng(ndim)
+    grid = Grid(np.zeros(ndim), np.full(ndim, 0.6 if ndim == 2 else 0.3), 0.01)
+    paths = [rng.uniform(0.05, 0.25, size=(4, ndim)) for _ in range(3)]
+    obstacles = np.zeros(grid.shape, dtype=bool)
+    obstacles[(slice(2, 5),) + (slice(None),) * (ndim - 1)] = True  # a wall at one side
+    obstacles[(slice(20, 24),) * ndim] = True
+    dut = FastMarchingLearner(grid, sat=0.2, aoi=4, depth_scale=depth_scale, obstacles=obstacles).learn(paths)
+    tube, speed = _whole_grid_map(grid, paths, obstacles, 0.2, 4, depth_scale)
+    np.testing.assert_array_equal(dut.tube, tube)
+    np.testing.assert_array_equal(dut.velocity_map, speed)
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_obstacles_added_one_by_one_give_the_map_of_all_of_them_at_once(ndim):
+    rng = np.random.default_rng(10 + ndim)
+    grid = Grid(np.zeros(ndim), np.full(ndim, 0.5 if ndim == 2 else 0.3), 0.01)
+    paths = [rng.uniform(0.05, 0.25, size=(4, ndim)) for _ in range(2)]
+    masks = []
+    for _ in range(4):
+        mask = np.zeros(grid.shape, dtype=bool)
+        lo = rng.integers(0, np.asarray(grid.shape) - 4)
+        mask[tuple(slice(a, a + int(rng.integers(1, 4))) for a in lo)] = True
+        masks.append(mask)
+    dut = FastMarchingLearner(grid, sat=0.25, aoi=3, obstacles=masks[0]).learn(paths)
+    held = dut.velocity_map
+    before = held.copy()
+    for mask in masks[1:]:
+        dut.add_obstacles(mask)
+    dut.add_obstacles(masks[2])  # nothing new
+    every = np.logical_or.reduce(masks)
+    full = FastMarchingLearner(grid, sat=0.25, aoi=3, obstacles=every).learn(paths)
+    np.testing.assert_array_equal(dut.obstacles, every)
+    np.testing.assert_array_equal(dut.velocity_map, full.velocity_map)
+    np.testing.assert_array_equal(held, before)  # a map handed out earlier is not changed under the caller
+
+
 def test_obstacles_known_at_teaching_are_avoided_and_slow_the_map():
     obstacles = np.zeros(GRID.shape, dtype=bool)
     obstacles[45:55, 30:70] = True

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from fml_drake import FastMarchingLearner, Grid, NoPathError
 from planning_properties import PLANNERS, Scene, check_scene, first_obstacle_crossing, planners_for
 
-ISOTROPIC_AND_DIRECTIONAL = ["isotropic", "direction-aware r1"]
+ISOTROPIC_AND_DIRECTIONAL = ["isotropic", "isotropic corridor", "direction-aware r1"]
 
 
 def _assert_clean(path, start, goal, grid, obstacles):

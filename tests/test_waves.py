@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from fml_drake.waves import ArrivalTimeSolver, distance_from, travel_time
+from fml_drake.waves import distance_from, travel_time
 
 
 def _radius(shape, seed):
@@ -72,75 +72,9 @@ def test_blocked_cells_are_never_reached():
     assert np.isfinite(time[:, :15]).all()
 
 
-def test_an_early_stopped_march_equals_the_full_march_where_known():
-    rng = np.random.default_rng(11)
-    speed = rng.uniform(0.1, 1.0, size=(25, 22, 20))
-    seed = np.array([12.2, 10.7, 9.9])
-    full = ArrivalTimeSolver(speed, 0.02, seed)
-    full.march()
-    dut = ArrivalTimeSolver(speed, 0.02, seed)
-    assert dut.march(until_cells=np.array([[2, 3, 4]]))
-    assert dut.known.sum() < speed.size
-    known = dut.known
-    np.testing.assert_array_equal(dut.arrival_time[known], full.arrival_time[known])
-    # resuming for a second target continues the same march
-    assert dut.march(until_cells=np.array([[24, 21, 19]]))
-    known = dut.known
-    np.testing.assert_array_equal(dut.arrival_time[known], full.arrival_time[known])
-
-
-def test_seed_block_cells_hidden_from_the_seed_by_an_obstacle_are_marched_not_seeded():
-    speed = np.ones((8, 8))
-    speed[5, 4] = 0.0
-    seed = np.array([5.0, 4.55])  # the block is cells 5..6 x 4..5; (5, 4) is blocked
-    dut = ArrivalTimeSolver(speed, 1.0, seed)
-    # (6, 4) sees the seed only through the blocked cell's corner region: not seeded
-    assert dut.seeded[5, 5] and dut.seeded[6, 5] and not dut.seeded[5, 4]
-    assert not dut.seeded[6, 4]
-    dut.march()
-    straight = np.hypot(6 - 5.0, 4 - 4.55)
-    assert dut.arrival_time[6, 4] > straight + 0.1  # it goes round, through (6, 5)
-
-
 def test_a_walled_in_seed_reaches_nothing_outside_its_cell():
     speed = np.ones((7, 7))
     speed[2, 3] = speed[4, 3] = speed[3, 2] = speed[3, 4] = 0.0  # diagonals stay free
     time = travel_time(speed, 1.0, [3.0, 3.0])
     reached = np.isfinite(time)
     assert reached.sum() == 1 and reached[3, 3]
-
-
-def test_final_values_read_on_demand_equal_a_full_march_whatever_ran_before():
-    rng = np.random.default_rng(21)
-    speed = rng.uniform(0.05, 1.0, size=(30, 26))
-    speed[rng.random(speed.shape) < 0.15] = 0.0
-    seed = np.array([15.3, 12.8])
-    speed[15:17, 12:14] = 0.7
-    full = ArrivalTimeSolver(speed, 0.1, seed)
-    full.march()
-    cells = np.argwhere(np.ones(speed.shape, bool))[rng.choice(speed.size, 60, replace=False)]
-    for earlier in ([], [[1, 1]], [[1, 1], [29, 25]], [[20, 3], [15, 13]]):
-        dut = ArrivalTimeSolver(speed, 0.1, seed)
-        for cell in earlier:  # earlier queries pushed the wave this far
-            dut.march(until_cells=np.array([cell]))
-        np.testing.assert_array_equal(dut.final_time(cells), full.arrival_time[tuple(cells.T)])
-
-
-def test_huge_arrival_times_keep_every_cell_above_the_neighbour_it_came_from():
-    # speed 1e-9 outside a fast corridor: T reaches ~1e10 cell steps, where the classic
-    # quadratic lost the step to cancellation
-    speed = np.full((20, 20), 1e-9)
-    speed[3:17, 10] = 1.0
-    speed[16, 3:17] = 1.0
-    dut = ArrivalTimeSolver(speed, 1.0, [3.2, 10.1])
-    dut.march()
-    time = dut.arrival_time
-    padded = np.pad(time, 1, constant_values=np.inf)
-    lowest_neighbour = np.minimum.reduce([padded[:-2, 1:-1], padded[2:, 1:-1], padded[1:-1, :-2], padded[1:-1, 2:]])
-    marched = ~dut.seeded
-    assert np.all(time[marched] > lowest_neighbour[marched])
-    # and where T is small the classic form is used, bit for bit as before
-    small = ArrivalTimeSolver(np.ones((12, 12)), 1.0, [5.5, 5.5])
-    small.march()
-    reference = travel_time(np.ones((12, 12)), 1.0, [5.5, 5.5])
-    np.testing.assert_array_equal(small.arrival_time, reference)

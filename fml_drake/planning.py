@@ -1,0 +1,402 @@
+r"""Planning at a cost bounded by the query, not the grid: which wave serves a query.
+
+A plan is the descent (:func:`fml_drake.paths.descend`) on the arrival time ``T`` of a
+wave from the goal (:class:`fml_drake.eikonal.Wave`). The wave is needed only where the
+path will run, so :class:`BoundedPlanner` bounds the work of a query in two steps:
+
+1. **Exact, budgeted.** The wave from the goal is marched over the whole grid in plain
+   arrival-time order until the start's neighbourhood is known (and on while the smallest
+   trial value is ``<= theta``, the largest of them), but for at most ``budget`` accepted
+   cells. Its values are those of a march over the whole grid, bit for bit, so the path
+   is the full-march path. The wave is kept per goal: a later start it already covers
+   costs only the descent.
+2. **Corridor.** Otherwise a coarse wave (blocks of ``coarsening``\ :sup:`d` cells, each at
+   the largest speed of its cells) from the goal and one from the start give the coarse
+   blocks on near-optimal routes, ``T_goal + T_start <= (1 + epsilon) T* + slack``, with the
+   coarse chain from the start down ``T_goal``, dilated by ``margin`` blocks; the fine wave
+   is marched exactly *inside that corridor* until the start is known. Its path is not
+   bit-identical to the full-march path; the documented guarantee, measured over many
+   random queries (``tests/test_planning.py``), is a path within one cell (Hausdorff) of
+   it with κ within 0.01. If the corridor does not connect the start to the goal (a
+   coarse block bridged a thin wall) the fine wave is marched over the whole grid, so the
+   planner is complete: a path exists iff the start and the goal are face-connected
+   through free cells.
+
+Which branch serves a query — decided before any fine cell is marched, from the coarse
+goal wave's estimate of the cells an exact march would accept — and every value it
+computes are functions of the speed map (and metric), the goal and the start alone,
+never of earlier queries; the caches (the map's coarse speeds, a goal's coarse wave and
+exact wave) only save work.
+
+Points are continuous indices of the grid (cell centres on whole numbers), ``(d,)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from fml_drake import eikonal
+from fml_drake.eikonal import CLOSED, FAR, KNOWN, CellMap, Wave
+from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable
+
+__all__ = ["BoundedPlanner", "NoPath", "Plan", "PlanningMap", "coarse_speed_map", "default_coarsening"]
+
+COARSE_CELLS = 32_768
+"""About how many cells the coarse grid has (see :func:`default_coarsening`)."""
+
+
+class NoPath(RuntimeError):
+    """The start and the goal are not connected through free cells."""
+
+
+@dataclass
+class Plan:
+    """One query's outcome.
+
+    Attributes:
+        path: (m, d) continuous indices from the start to the goal (both exact).
+        mode: ``"exact"`` (full-march values), ``"corridor"`` (exact march inside the
+            coarse corridor) or ``"full"`` (the corridor could not serve).
+        arrival_time: T interpolated at the start.
+        cells: fine cells accepted for this query (0 when a kept wave already covered it).
+    """
+
+    path: np.ndarray
+    mode: str
+    arrival_time: float
+    cells: int
+
+
+def default_coarsening(shape) -> int:
+    """Edge of a coarse block: the smallest whole number giving at most about
+    :data:`COARSE_CELLS` coarse cells (5 at 150³, 6 at 1000², 1 on small grids)."""
+    cells = float(np.prod(shape))
+    return max(1, int(math.ceil((cells / COARSE_CELLS) ** (1.0 / len(shape)) - 1e-9)))
+
+
+def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
+    """Speed of blocks of ``factor^d`` cells: the largest speed of their cells (0 if all are blocked).
+
+    The largest speed keeps a fast tube a few cells wide as fast on the coarse grid as on
+    its spine (a harmonic or arithmetic mean prices it too dear, and the coarse route then
+    misses it: measured in ``docs/fast_planning.md``). A block with any free cell is free,
+    so two face-connected free cells lie in the same or face-adjacent free blocks: the
+    coarse grid never disconnects what the fine one connects.
+    """
+    speed = np.asarray(speed, dtype=float)
+    c = int(factor)
+    pad = [(0, (-n) % c) for n in speed.shape]
+    padded = np.pad(speed, pad, constant_values=0.0)
+    shape = []
+    for n in padded.shape:
+        shape += [n // c, c]
+    blocks = padded.reshape(shape)
+    axes = tuple(range(1, 2 * speed.ndim, 2))
+    return blocks.max(axis=axes)
+
+
+class PlanningMap:
+    """What every query on one speed map shares, whatever its goal: the fine cell map and the coarse guide.
+
+    Args:
+        speed: F per cell (d = 2 or 3), 0 on blocked cells.
+        resolution: cell edge ``h``.
+        aniso_cells: optional flat indices of direction-aware cells (the tube's free cells).
+        aniso_dual: their dual metrics ``D = M^-1``, shape (n, d, d)
+            (:func:`fml_drake.eikonal.direction_metric_dual`).
+        coarsening: edge of a coarse block in cells; default :func:`default_coarsening`.
+    """
+
+    def __init__(self, speed, resolution, *, aniso_cells=None, aniso_dual=None, coarsening: int | None = None):
+        speed = np.ascontiguousarray(speed, dtype=np.float64)
+        if speed.ndim not in (2, 3):
+            raise ValueError(f"the planner works on 2-D and 3-D grids, got {speed.ndim}-D")
+        self.shape = speed.shape
+        self.ndim = speed.ndim
+        self.h = float(resolution)
+        self.cells = eikonal.cell_map(speed, resolution, aniso_cells, aniso_dual)
+        self.coarsening = default_coarsening(self.shape) if coarsening is None else int(coarsening)
+        if self.coarsening < 1:
+            raise ValueError(f"coarsening must be a positive whole number of cells, got {coarsening}")
+        # a path of time T is at most fastest * T long
+        self.fastest = max(1.0, float(speed.max()) if speed.size else 1.0)
+        # the coarse guide is isotropic: a direction-aware cell enters it at its largest
+        # speed (along the demonstrations), so the guide never prices the tube too dear
+        guide = speed
+        if aniso_cells is not None and len(aniso_cells):
+            along = np.sqrt(np.linalg.eigvalsh(np.asarray(aniso_dual, dtype=float))[:, -1])
+            self.fastest = max(self.fastest, float(along.max()))
+            guide = speed.copy().reshape(-1)
+            guide[aniso_cells] = np.maximum(guide[aniso_cells], along)
+            guide = guide.reshape(self.shape)
+        coarse = coarse_speed_map(guide, self.coarsening)
+        self.coarse = eikonal.cell_map(coarse, self.h * self.coarsening)
+        self.coarse_shape = coarse.shape
+        self._closed = None  # the fine state template: CLOSED on blocked cells
+
+    def fresh_state(self) -> np.ndarray:
+        """A wave state over the whole grid: ``CLOSED`` on blocked cells, ``FAR`` elsewhere."""
+        if self._closed is None:
+            self._closed = np.where(self.cells.blocked, np.int8(CLOSED), np.int8(FAR))
+        return self._closed.copy()
+
+    def blocked_at(self, index) -> bool:
+        cell = np.clip(np.floor(np.asarray(index, dtype=float) + 0.5).astype(int), 0, np.asarray(self.shape) - 1)
+        return bool(self.cells.blocked[np.ravel_multi_index(tuple(cell), self.shape)])
+
+    def to_coarse(self, index) -> np.ndarray:
+        """A fine continuous index in coarse continuous-index units."""
+        return (np.asarray(index, dtype=float) + 0.5) / self.coarsening - 0.5
+
+
+class BoundedPlanner:
+    """Paths from any start to one goal at a cost bounded by the query's corridor, not the grid.
+
+    Args:
+        space: the :class:`PlanningMap`.
+        goal_index: continuous index of the goal, shape (d,), in a free cell.
+        budget: cells the exact wave from the goal may accept; a query whose estimate
+            exceeds it takes the corridor.
+        epsilon: relative slack of the near-optimal coarse set.
+        margin: dilation of that set, in coarse blocks.
+        sources_slack: absolute slack of that set, in coarse blocks' travel time at the
+            end points' speed (the coarse wave's error near its point sources).
+        step: arc-length step of the descent, cells.
+    """
+
+    def __init__(self, space: PlanningMap, goal_index, *, budget: int = 300_000, epsilon: float = 0.02,
+                 margin: int = 1, sources_slack: float = 1.0, step: float = 0.25):
+        self.space = space
+        self.goal = np.asarray(goal_index, dtype=float).reshape(-1)
+        if self.goal.shape != (space.ndim,) or not np.all(np.isfinite(self.goal)):
+            raise ValueError(f"goal must be a finite continuous index of shape ({space.ndim},), got {goal_index!r}")
+        if space.blocked_at(self.goal):
+            raise ValueError(f"goal {self.goal.tolist()} lies in a blocked cell")
+        self.budget = int(budget)
+        self.epsilon = float(epsilon)
+        self.margin = int(margin)
+        self.sources_slack = float(sources_slack)
+        self.step = float(step)
+        self._exact_wave = None  # the budgeted wave from the goal, made on first use
+        self._coarse_wave = None  # the coarse goal wave, made on first use
+        self._coarse_sorted = None
+
+    # -- queries ------------------------------------------------------------------------------
+    def plan(self, start_index) -> Plan:
+        """Path from ``start_index`` (continuous index, (d,)) to the goal.
+
+        Raises:
+            ValueError: the start is not a finite index inside the grid, or lies in a blocked cell.
+            NoPath: the start is not connected to the goal.
+        """
+        space = self.space
+        start = np.asarray(start_index, dtype=float).reshape(-1)
+        if start.shape != (space.ndim,) or not np.all(np.isfinite(start)):
+            raise ValueError(f"start must be a finite continuous index of shape ({space.ndim},), got {start_index!r}")
+        if np.any(start < -0.5) or np.any(start > np.asarray(space.shape) - 0.5):
+            raise ValueError(f"start {start.tolist()} lies outside the grid")
+        if space.blocked_at(start):
+            raise ValueError(f"start {start.tolist()} lies in a blocked cell")
+        wanted = self._neighbourhood(start)
+        if self.exact_estimate(start) <= self.budget:
+            wave = self._exact
+            before = wave.accepted
+            reason, theta = wave.march(wanted, budget=self.budget)
+            if reason != "budget" and self._known(wave, start):
+                return self._finish(wave, theta, start, "exact", wave.accepted - before)
+            if reason == "empty":
+                raise NoPath("the start is not connected to the goal through free cells")
+        wave = Wave(space.cells, self.goal, self.corridor_state(start))
+        reason, theta = wave.march(wanted)
+        if self._known(wave, start):
+            return self._finish(wave, theta, start, "corridor", wave.accepted)
+        wave = Wave(space.cells, self.goal, space.fresh_state())
+        reason, theta = wave.march(wanted)
+        if not self._known(wave, start):
+            raise NoPath("the start is not connected to the goal through free cells")
+        return self._finish(wave, theta, start, "full", wave.accepted)
+
+    def arrival_time(self) -> np.ndarray:
+        """T over the whole grid (the exact wave marched to its end); inf where unreachable."""
+        wave = self._exact
+        wave.march()
+        return wave.known_time().reshape(self.space.shape)
+
+    def corridor(self, start_index) -> np.ndarray:
+        """Fine cells of a start's corridor (bool, grid shape; blocked cells excluded)."""
+        return (self.corridor_state(np.asarray(start_index, dtype=float)) != CLOSED).reshape(self.space.shape)
+
+    def corridor_state(self, start) -> np.ndarray:
+        """The initial state of a start's corridor wave: ``FAR`` inside the corridor, ``CLOSED`` outside.
+
+        The corridor is the union of (a) the coarse chain from the start down the coarse
+        goal wave to the goal (face neighbours of decreasing T, so it is connected) and (b)
+        the coarse blocks on near-optimal routes, ``T_goal + T_start <= (1 + epsilon) T* +
+        slack``, dilated by ``margin`` blocks, plus the cell blocks round the start and the
+        goal.
+        """
+        from scipy import ndimage
+
+        space = self.space
+        c = space.coarsening
+        goal_wave = self._coarse_goal()
+        coarse = space.coarse
+        coarse_shape = space.coarse_shape
+        c_start = space.to_coarse(start)
+        start_wave = Wave(coarse, c_start)
+        start_cell = np.clip(np.floor(c_start + 0.5).astype(int), 0, np.asarray(coarse_shape) - 1)
+        start_flat = int(np.ravel_multi_index(tuple(start_cell), coarse_shape))
+        goal_time = goal_wave.known_time()
+        reach = float(goal_time[start_flat])
+        slowness = 1.0 / _seed_speed(coarse, goal_wave) + 1.0 / _seed_speed(coarse, start_wave)
+        block_time = space.h * c * slowness
+        if np.isfinite(reach):
+            # best <= reach + T_start(start cell) <= reach + h c / F_start, so every cell of
+            # the band (and the minimum) has T_start below this bound: the band is the one
+            # a start wave over the whole coarse grid gives
+            start_wave.march_below((reach + block_time) * (1.0 + self.epsilon) + self.sources_slack * block_time)
+        else:
+            start_wave.march()
+        total = goal_time + start_wave.known_time()
+        best = float(np.min(total))
+        # relative slack for route choice, absolute slack for the coarse wave's error
+        # near its point sources (a few blocks' travel time at the end points' speed)
+        band = total <= best + self.epsilon * best + self.sources_slack * block_time
+        _coarse_chain(goal_wave.time, goal_wave.state, coarse.shape3, start_flat, band)
+        band = band.reshape(coarse_shape)
+        if self.margin > 0:
+            band = ndimage.binary_dilation(band, iterations=self.margin,
+                                           structure=np.ones((3,) * space.ndim, dtype=bool))
+        state = np.full(space.cells.speed.size, np.int8(CLOSED))
+        blocks = np.argwhere(band)
+        ends = np.stack([_block_round(p, space.shape) for p in (start, self.goal)])
+        _open_blocks(blocks.astype(np.int64), c, ends.astype(np.int64), space.cells.blocked, space.cells.shape3, state)
+        return state
+
+    def exact_estimate(self, start) -> float:
+        """Fine cells an exact march to ``start`` would accept, estimated from the coarse goal wave.
+
+        ``c^d`` times the coarse cells whose time does not exceed the largest coarse time
+        round the start; infinite if the start's coarse cells are not reached. A function
+        of the goal and the start alone, so the branch a query takes is too.
+        """
+        space = self.space
+        goal_wave = self._coarse_goal()
+        c_start = space.to_coarse(start)
+        lo = np.clip(np.floor(c_start).astype(int), 0, np.asarray(space.coarse_shape) - 1)
+        hi = np.clip(lo + 2, 0, np.asarray(space.coarse_shape))
+        times = goal_wave.known_time().reshape(space.coarse_shape)
+        block = times[tuple(slice(a, b) for a, b in zip(lo, hi))]
+        finite = block[np.isfinite(block)]
+        if finite.size == 0:
+            return np.inf
+        if self._coarse_sorted is None:
+            self._coarse_sorted = np.sort(times[np.isfinite(times)])
+        return float(np.searchsorted(self._coarse_sorted, finite.max(), side="right")) * space.coarsening ** space.ndim
+
+    # -- internals ---------------------------------------------------------------------------
+    @property
+    def _exact(self) -> Wave:
+        if self._exact_wave is None:
+            self._exact_wave = Wave(self.space.cells, self.goal, self.space.fresh_state())
+        return self._exact_wave
+
+    def _coarse_goal(self) -> Wave:
+        if self._coarse_wave is None:
+            wave = Wave(self.space.coarse, self.space.to_coarse(self.goal))
+            wave.march()
+            self._coarse_wave = wave
+        return self._coarse_wave
+
+    def _neighbourhood(self, index):
+        """Free flat cells the descent's first steps read: the 2^d block round the point and its ring."""
+        space = self.space
+        shape = np.asarray(space.shape)
+        base = np.clip(np.floor(index).astype(int), 0, np.maximum(shape - 2, 0))
+        lo = np.maximum(base - 1, 0)
+        hi = np.minimum(base + 3, shape)
+        cells = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij"), -1)
+        cells = cells.reshape(-1, space.ndim)
+        flat = np.ravel_multi_index(tuple(cells.T), space.shape)
+        return flat[~space.cells.blocked[flat]]
+
+    def _known(self, wave, start) -> bool:
+        cell = np.clip(np.floor(start + 0.5).astype(int), 0, np.asarray(self.space.shape) - 1)
+        return wave.state[np.ravel_multi_index(tuple(cell), self.space.shape)] == KNOWN
+
+    def _finish(self, wave, theta, start, mode, cells) -> Plan:
+        space = self.space
+        path, status = descend(space.cells, wave.time, wave.state, theta, wave.seeds(), start, self.goal, self.step,
+                               space.fastest)
+        if status == UNREACHABLE:
+            raise NoPath("the start is not connected to the goal through free cells")
+        if status != REACHED:
+            raise NoPath(f"the descent from {start.tolist()} did not reach the goal ({mode} wave)")
+        start3 = np.zeros(3)
+        start3[: space.ndim] = start
+        arrival = interpolate_usable(wave.time, wave.state, theta, space.cells.shape3, start3)
+        return Plan(path=path, mode=mode, arrival_time=float(arrival), cells=int(cells))
+
+
+def _block_round(point, shape) -> np.ndarray:
+    """(2, d) lower and upper (exclusive) cell of the block round a point and its ring."""
+    base = np.floor(np.asarray(point, dtype=float)).astype(int)
+    return np.stack([np.maximum(base - 1, 0), np.minimum(base + 3, shape)])
+
+
+@njit(cache=True)
+def _open_blocks(blocks, c, ends, blocked, shape3, state):
+    """Mark FAR every free cell of the coarse ``blocks`` (k, d) of edge c and of the boxes ``ends`` (2, 2, d)."""
+    d = blocks.shape[1]
+    lo = np.zeros(3, dtype=np.int64)
+    hi = np.ones(3, dtype=np.int64)
+    for b in range(blocks.shape[0] + ends.shape[0]):
+        for a in range(d):
+            if b < blocks.shape[0]:
+                lo[a] = blocks[b, a] * c
+                hi[a] = min(lo[a] + c, shape3[a])
+            else:
+                lo[a] = ends[b - blocks.shape[0], 0, a]
+                hi[a] = ends[b - blocks.shape[0], 1, a]
+        for i in range(lo[0], hi[0]):
+            for j in range(lo[1], hi[1]):
+                base = (i * shape3[1] + j) * shape3[2]
+                for k in range(lo[2], hi[2]):
+                    if not blocked[base + k]:
+                        state[base + k] = FAR
+
+
+@njit(cache=True)
+def _coarse_chain(time, state, shape3, start, out):
+    """Mark in ``out`` the walk from ``start`` to the face neighbour of lowest T, down to a seed cell."""
+    x = start
+    strides = (shape3[1] * shape3[2], shape3[2], 1)
+    for _ in range(time.shape[0]):
+        out[x] = True
+        if state[x] != KNOWN:
+            return
+        i, j, k = eikonal.coords(x, shape3)
+        c = (i, j, k)
+        best = time[x]
+        nxt = -1
+        for a in range(3):
+            for direction in (-1, 1):
+                n = c[a] + direction
+                if n < 0 or n >= shape3[a]:
+                    continue
+                nb = x + direction * strides[a]
+                if state[nb] == KNOWN and time[nb] < best:
+                    best = time[nb]
+                    nxt = nb
+        if nxt < 0:
+            return  # a seed cell
+        x = nxt
+
+
+def _seed_speed(cells: CellMap, wave: Wave) -> float:
+    seeds = wave.seeds()
+    return max(float(cells.speed[seeds].min()), 1e-12) if seeds.size else 1e-12

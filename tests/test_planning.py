@@ -1,0 +1,207 @@
+"""Tests of the bounded-cost planner (fml_drake.planning): exactness, the corridor's guarantee,
+history independence, safety and completeness."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+from scipy.ndimage import map_coordinates
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import directed_hausdorff
+
+from fml_drake import eikonal
+from fml_drake import planning as mut
+from fml_drake._cells import segment_clear
+
+
+def _free_point(rng, speed):
+    while True:
+        point = rng.uniform(0, np.asarray(speed.shape) - 1)
+        if speed[tuple(np.floor(point + 0.5).astype(int))] > 0:
+            return point
+
+
+def _connected(speed, a, b):
+    labels, _ = ndimage.label(speed > 0)  # face connectivity, as the waves use
+    la = labels[tuple(np.floor(a + 0.5).astype(int))]
+    return la > 0 and la == labels[tuple(np.floor(b + 0.5).astype(int))]
+
+
+def _path_enters_blocked(path, speed, samples_per_cell=64):
+    """Independent check by dense sampling: does any point of the polyline lie in a blocked cell?"""
+    for p, q in zip(path[:-1], path[1:]):
+        n = int(np.ceil(np.linalg.norm(q - p) * samples_per_cell)) + 1
+        points = p + np.linspace(0.0, 1.0, n + 1)[:, None] * (q - p)
+        cells = np.clip(np.floor(points + 0.5).astype(int), 0, np.asarray(speed.shape) - 1)
+        if np.any(speed[tuple(cells.T)] <= 0):
+            return True
+    return False
+
+
+def _hausdorff(a, b):
+    return max(directed_hausdorff(a, b)[0], directed_hausdorff(b, a)[0])
+
+
+def _kappa(speed, path):
+    return float(np.mean(map_coordinates(speed, path.T, order=1, mode="nearest")))
+
+
+def _tube_scene(shape, rng, anisotropy=1.0):
+    """A speed map with a fast tube along a curve, a box, and (optionally) direction-aware tube cells."""
+    d = len(shape)
+    speed = np.full(shape, 0.25)
+    grid = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), -1).astype(float)
+    s = np.linspace(0, 1, 200)
+    curve = np.stack([0.15 * shape[0] + 0.7 * shape[0] * s,
+                      0.2 * shape[1] + 0.6 * shape[1] * np.sin(1.5 * s)] +
+                     ([0.3 * shape[2] + 0.3 * shape[2] * s] if d == 3 else []), -1)
+    distance, nearest = cKDTree(curve).query(grid.reshape(-1, d))
+    distance = distance.reshape(shape)
+    speed = np.maximum(speed, 1.0 - 0.75 * distance / 4.0)
+    box = tuple(slice(int(0.45 * n), int(0.6 * n)) for n in shape)
+    speed[box] = 0.0
+    tube = (distance <= 4.0) & (speed > 0)
+    options = {}
+    if anisotropy > 1.0:
+        tangent = np.gradient(curve, axis=0)
+        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+        cells = np.flatnonzero(tube.reshape(-1))
+        options = dict(aniso_cells=cells, aniso_dual=eikonal.direction_metric_dual(
+            speed.reshape(-1)[cells], tangent[nearest[cells]], anisotropy))
+    goal = curve[-1] + rng.uniform(-0.3, 0.3, d)
+    return speed, goal, options
+
+
+def _planner(speed, goal, options, coarsening=None, h=0.01, **kwargs):
+    return mut.BoundedPlanner(mut.PlanningMap(speed, h, coarsening=coarsening, **options), goal, **kwargs)
+
+
+def test_the_default_coarsening_follows_the_grid_size():
+    assert mut.default_coarsening((150, 150, 150)) == 5
+    assert mut.default_coarsening((1000, 1000)) == 6
+    assert mut.default_coarsening((100, 100)) == 1
+    for shape in [(150, 150, 150), (1000, 1000), (333, 77), (40, 50, 60)]:
+        c = mut.default_coarsening(shape)
+        coarse = np.prod([-(-n // c) for n in shape])
+        assert coarse <= mut.COARSE_CELLS or c == 1
+        finer = np.prod([-(-n // (c - 1)) for n in shape]) if c > 1 else np.inf
+        assert finer > mut.COARSE_CELLS
+
+
+def test_the_coarse_map_takes_each_blocks_largest_speed_and_blocks_only_fully_blocked_blocks():
+    speed = np.zeros((7, 5))
+    speed[0, 0] = 0.3
+    speed[1, 1] = 0.9
+    speed[6, 4] = 0.5
+    dut = mut.coarse_speed_map(speed, 3)
+    assert dut.shape == (3, 2)
+    assert dut[0, 0] == 0.9 and dut[2, 1] == 0.5 and dut[1, 0] == 0.0
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
+def test_a_plan_does_not_depend_on_earlier_queries_or_on_the_planner_instance(anisotropy):
+    rng = np.random.default_rng(11)
+    speed, goal, options = _tube_scene((36, 36, 30), rng, anisotropy)
+    starts = [_free_point(rng, speed) for _ in range(6)]
+    starts.insert(2, goal + np.array([2.0, -1.5, 0.5]))  # within the exact budget
+
+    def planner():
+        return _planner(speed, goal, options, coarsening=4, budget=3000)
+
+    alone = [planner().plan(s) for s in starts]
+    dut = planner()
+    in_order = [dut.plan(s) for s in starts]
+    again = [dut.plan(s) for s in reversed(starts)][::-1]
+    for a, b, c in zip(alone, in_order, again):
+        assert a.mode == b.mode == c.mode
+        np.testing.assert_array_equal(a.path, b.path)
+        np.testing.assert_array_equal(a.path, c.path)
+    assert {p.mode for p in alone} >= {"exact", "corridor"}
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
+def test_within_the_budget_the_path_is_the_full_march_path(anisotropy):
+    rng = np.random.default_rng(12)
+    speed, goal, options = _tube_scene((36, 36, 30), rng, anisotropy)
+    reference = _planner(speed, goal, options, coarsening=4, budget=10**9)
+    reference.arrival_time()  # the exact wave over the whole grid
+    dut = _planner(speed, goal, options, coarsening=4, budget=8000)
+    served = 0
+    for trial in range(15):
+        start = _free_point(rng, speed)
+        if trial % 2:
+            near = np.clip(goal + rng.uniform(-5.0, 5.0, goal.shape), 0, np.asarray(speed.shape) - 1)
+            if speed[tuple(np.floor(near + 0.5).astype(int))] > 0:
+                start = near
+        plan = dut.plan(start)
+        if plan.mode == "exact":
+            served += 1
+            np.testing.assert_array_equal(plan.path, reference.plan(start).path)
+    assert served >= 2
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
+@pytest.mark.parametrize("coarsening", [3, 5])
+def test_corridor_paths_stay_within_a_cell_of_the_full_march_path(anisotropy, coarsening):
+    """The documented guarantee of the corridor branch, over many random queries."""
+    rng = np.random.default_rng(13 + coarsening)
+    speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy)
+    reference = _planner(speed, goal, options, coarsening=coarsening, budget=10**9)
+    reference.arrival_time()
+    dut = _planner(speed, goal, options, coarsening=coarsening, budget=0)
+    worst_h = worst_k = 0.0
+    for _ in range(30):
+        start = _free_point(rng, speed)
+        plan = dut.plan(start)
+        assert plan.mode in ("corridor", "full")
+        full = reference.plan(start)
+        worst_h = max(worst_h, _hausdorff(plan.path, full.path))
+        worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
+    assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k)
+
+
+@pytest.mark.parametrize("shape", [(30, 30), (14, 14, 14)])
+@pytest.mark.parametrize("anisotropy", [1.0, 5.0])
+def test_a_path_exists_iff_connected_and_never_touches_a_blocked_cell(shape, anisotropy):
+    rng = np.random.default_rng(len(shape) * 10 + int(anisotropy))
+    n_paths = n_none = 0
+    for trial in range(6):
+        speed = rng.uniform(0.3, 1.0, shape)
+        speed[rng.random(shape) < 0.3] = 0.0
+        speed = ndimage.uniform_filter(speed, 2) * (speed > 0)
+        if trial % 2:
+            speed[shape[0] // 2] = 0.0  # a wall without a gap: half the grid is cut off
+        goal = _free_point(rng, speed)
+        options = {}
+        if anisotropy > 1.0:
+            cells = np.flatnonzero(speed.reshape(-1) > 0)
+            options = dict(aniso_cells=cells, aniso_dual=eikonal.direction_metric_dual(
+                speed.reshape(-1)[cells], rng.normal(size=(len(cells), len(shape))), anisotropy))
+        dut = _planner(speed, goal, options, coarsening=3, h=1.0, budget=50)
+        blocked = (speed <= 0).reshape(-1)
+        shape3 = eikonal.shape3_of(shape)
+        for _ in range(8):
+            start = _free_point(rng, speed)
+            if _connected(speed, start, goal):
+                plan = dut.plan(start)
+                n_paths += 1
+                np.testing.assert_array_equal(plan.path[0], start)
+                np.testing.assert_array_equal(plan.path[-1], goal)
+                assert not _path_enters_blocked(plan.path, speed)
+                padded = np.zeros((len(plan.path), 3))
+                padded[:, : len(shape)] = plan.path
+                assert all(segment_clear(p, q, blocked, shape3, 0.5) for p, q in zip(padded[:-1], padded[1:]))
+            else:
+                n_none += 1
+                with pytest.raises(mut.NoPath, match="not connected"):
+                    dut.plan(start)
+    assert n_paths > 10 and n_none > 3
+
+
+def test_an_enclosed_goal_has_no_path():
+    speed = np.ones((12, 12, 12))
+    speed[4:9, 4:9, 4:9] = 0.0
+    speed[5:8, 5:8, 5:8] = 1.0
+    dut = _planner(speed, np.array([6.2, 6.0, 5.9]), {}, h=1.0, budget=10)
+    with pytest.raises(mut.NoPath):
+        dut.plan(np.array([1.0, 1.0, 1.0]))
+    assert dut.plan(np.array([5.0, 7.0, 6.0])).path.shape[1] == 3
