@@ -10,18 +10,32 @@ A :class:`SpeedMap` holds, over the learner's grid:
 4. the obstacles and their FM² field ``F_o = min(distance / obstacle_aoi, 1)``;
 5. ``speed`` — ``F = sat + (1 - sat) min(D / D_ref, 1)``, then Eq. 7 near the obstacles.
 
-Every distance transform runs only over the box where it can matter: the tube and D over
-the painted cells' bounding box widened by ``aoi + 1`` cells (a ring of cells outside the
-tube, which holds the nearest outside cell of every tube cell), the obstacle field over
-the obstacles' box widened by ``obstacle_aoi + 1`` (``F_o`` is 1 beyond). The results are
-those of transforms over the whole grid, bit for bit (the nearest cell of the set lies
-in the box; the transform's squared distances are exact integers).
+Nothing is computed over the whole grid but F's default ``sat``:
 
-Adding a path (:meth:`SpeedMap.path_update`) recomputes the tube and D only in the box
-the new tube can influence, and adding obstacles (:meth:`SpeedMap.obstacle_update`) the
-obstacle field only within ``obstacle_aoi`` of the new cells (the distance to a union of
-cell sets is the smaller of the distances to each), and F only where either changed: the
-map equals the map of learning everything at once, bit for bit (tested).
+- the tube is stamped: a ball of the cells within ``aoi`` of the origin is written round
+  every painted cell;
+- D (``depth_scale="tube"``) is needed only up to ``D_ref = aoi + 1``, where F reaches 1:
+  it is computed exactly up to ``W = floor(aoi + 1) + 1`` cells and held at ``W + 1``
+  beyond (F is 1 there either way), by a separable transform with windows of ``W``
+  cells (:func:`_capped_distance`) over the tube cells only. With ``depth_scale="max"``
+  D is the exact transform over the painted cells' box widened by ``aoi + 1`` cells
+  (which holds the nearest outside cell of every tube cell);
+- the obstacle field is kept in pieces, one per cluster of obstacles, each over its
+  cluster's box widened by ``obstacle_aoi + 1`` cells (``F_o`` is 1 beyond), ``F_o`` the
+  smallest of the pieces (the distance to a union of cell sets is the smallest distance
+  to any of them); the distance is needed only up to ``obstacle_aoi``, so the same
+  windowed transform computes it.
+
+Every distance is the square root of an exact integer squared distance in float32, as a
+Euclidean transform over the whole grid gives it, so the results are those of whole-grid
+transforms, bit for bit (tested).
+
+Adding a path (:meth:`SpeedMap.path_update`) stamps its tube and recomputes D only for
+the tube cells within ``W + 1`` cells of the cells that joined the tube (tube mode; the
+box the new tube can influence, with ``"max"``), and adding obstacles
+(:meth:`SpeedMap.obstacle_update`) adds a piece of field for the new cells; F is
+recomputed only where either changed: the map equals the map of learning everything at
+once, bit for bit (tested).
 
 Updates are computed first (:meth:`path_update`, :meth:`obstacle_update`, which change
 nothing and may raise) and applied after (:meth:`apply`, which cannot fail). They write
@@ -31,12 +45,17 @@ so a view never changes after it was handed out.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from fml_drake.fm2 import apply_obstacles
 from fml_drake.waves import distance_from
+
+# obstacles are clustered by blocks of this many cells a side
+_CLUSTER_BLOCK = 8
 
 Box = tuple  # of slices, one per axis
 
@@ -71,25 +90,27 @@ def _union(a, b):
     return np.minimum(a[0], b[0]), np.maximum(a[1], b[1])
 
 
-@dataclass
+@dataclass(frozen=True)
 class ObstacleField:
-    """``F_o`` over ``box`` (``values``); 1 everywhere else."""
+    """``F_o``: the smallest of its pieces, each ``values`` over the box ``bounds`` (1 beyond); 1 without pieces."""
 
-    bounds: tuple  # (lo, hi)
-    values: np.ndarray
+    pieces: tuple = ()  # ((lo, hi), values) pairs
 
-    @property
-    def box(self) -> Box:
-        return _box(*self.bounds)
+    def added(self, other: "ObstacleField") -> "ObstacleField":
+        return ObstacleField(self.pieces + other.pieces)
 
     def over(self, bounds):
         """``F_o`` over the box ``bounds`` (an array of that box's shape), or None if it is 1 there."""
-        lo = np.maximum(bounds[0], self.bounds[0])
-        hi = np.minimum(bounds[1], self.bounds[1])
-        if np.any(lo >= hi):
-            return None
-        out = np.ones(tuple(bounds[1] - bounds[0]))
-        out[_box(lo - bounds[0], hi - bounds[0])] = self.values[_box(lo - self.bounds[0], hi - self.bounds[0])]
+        out = None
+        for (lo, hi), values in self.pieces:
+            a = np.maximum(bounds[0], lo)
+            b = np.minimum(bounds[1], hi)
+            if np.any(a >= b):
+                continue
+            if out is None:
+                out = np.ones(tuple(bounds[1] - bounds[0]))
+            part = out[_box(a - bounds[0], b - bounds[0])]
+            np.minimum(part, values[_box(a - lo, b - lo)], out=part)
         return out
 
 
@@ -101,7 +122,8 @@ class _Update:
     depth_max: float
     scale: float
     tube_bounds: tuple | None
-    field: ObstacleField | None
+    field: ObstacleField
+    tube_count: int
     obstacles: np.ndarray | None = None  # a new obstacle array (replaces the old one)
 
 
@@ -125,14 +147,14 @@ class SpeedMap:
         self.obstacle_aoi = float(obstacle_aoi)
         self.painted = np.zeros(self.shape, dtype=bool)
         self.tube = np.zeros(self.shape, dtype=bool)
-        self.depth = np.zeros(self.shape, dtype=np.float32)  # D, cells
+        self.depth = np.zeros(self.shape, dtype=np.float32)  # D, cells (held at W + 1 beyond W, tube mode)
         self.depth_max = 0.0
         self.tube_bounds = None  # the tube's bounding box (lo, hi), None without a tube
+        self.tube_count = 0
         self.obstacles = np.zeros(self.shape, dtype=bool) if obstacles is None else np.asarray(obstacles, bool)
         self.field = self._field(self.obstacles)
         self.scale = self._scale(0.0)
-        self.speed = np.full(self.shape, self.sat)
-        self._apply_field(self.speed, self.field, None)
+        self.speed = self._full_speed()
         self._shared: set = set()
 
     # -- views -------------------------------------------------------------------------------
@@ -155,15 +177,21 @@ class SpeedMap:
         new.depth = np.zeros(self.shape, dtype=np.float32)
         new.depth_max = 0.0
         new.tube_bounds = None
+        new.tube_count = 0
         painted_bounds = _bounds(painted)
         if painted_bounds is not None:
             bounds = _widen(painted_bounds, self._reach(), self.shape)
             box = _box(*bounds)
-            tube = distance_from(painted[box]) <= self.aoi
+            cells = np.argwhere(painted[box])
+            tube = self._stamped(cells, tuple(bounds[1] - bounds[0]))
             new.tube[box] = tube
+            new.tube_count = int(np.count_nonzero(tube))
             local = _bounds(tube)
             new.tube_bounds = (local[0] + bounds[0], local[1] + bounds[0])
-            depth = _depth(tube, cropped=not _whole(bounds, self.shape))
+            if tube.all() and _whole(bounds, self.shape):
+                depth = np.ones(tube.shape, dtype=np.float32)  # no cell without experience: all equally deep
+            else:
+                depth = self._depth_of(tube, (np.zeros(tube.ndim, int), np.asarray(tube.shape)))
             new.depth[box] = depth
             new.depth_max = float(depth.max())
         new.obstacles = np.asarray(obstacles, dtype=bool)
@@ -175,83 +203,54 @@ class SpeedMap:
 
     # -- updates ---------------------------------------------------------------------------------
     def path_update(self, new_cells: np.ndarray) -> _Update | None:
-        """The update that paints the cells ``new_cells`` (k, d) of a new path; None if nothing changes.
-
-        The tube and D are recomputed only where they can change: the new tube's box, and D
-        within the old largest depth of a cell that joined the tube.
-        """
+        """The update that paints the cells ``new_cells`` (k, d) of a new path; None if nothing changes."""
         shape = np.asarray(self.shape)
-        writes = []
         unpainted = new_cells[~self.painted[tuple(new_cells.T)]]
         if len(unpainted) == 0:
             return None
-        painted_bounds = (new_cells.min(axis=0), new_cells.max(axis=0) + 1)
-        lo, hi = _widen(painted_bounds, self._reach(), shape)
+        lo, hi = _widen((new_cells.min(axis=0), new_cells.max(axis=0) + 1), self._reach(), shape)
         box = _box(lo, hi)
         painted = self.painted[box].copy()
         painted[tuple((new_cells - lo).T)] = True
-        writes.append(("painted", (lo, hi), painted))
-        fresh = np.zeros(tuple(hi - lo), dtype=bool)
-        fresh[tuple((new_cells - lo).T)] = True
-        grown = (distance_from(fresh) <= self.aoi) & ~self.tube[box]
-        if not grown.any():
-            return _Update(writes, self.depth_max, self.scale, self.tube_bounds, self.field)
+        writes = [("painted", (lo, hi), painted)]
+        grown = self._stamped(unpainted - lo, tuple(hi - lo)) & ~self.tube[box]
+        grown_bounds = _bounds(grown)
+        if grown_bounds is None:
+            return _Update(writes, self.depth_max, self.scale, self.tube_bounds, self.field, self.tube_count)
         tube = self.tube[box] | grown
         writes.append(("tube", (lo, hi), tube))
-        grown_bounds = _bounds(grown)
+        tube_count = self.tube_count + int(np.count_nonzero(grown))
         grown_bounds = (grown_bounds[0] + lo, grown_bounds[1] + lo)
         tube_bounds = _union(self.tube_bounds, grown_bounds)
-        # D changes only within (old largest D) of a cell that joined the tube
-        inner = _widen(grown_bounds, int(np.ceil(self.depth_max)) + 1, shape)
-        inner_box = _box(*inner)
-        pad = int(np.ceil(self.depth_max)) + 2  # enough unless the new tube is deeper than the old; then it grows
-        while True:
-            outer = _widen(inner, pad, shape)
-            outer_box = _box(*outer)
-            crop = self.tube[outer_box].copy()
-            # the grown cells inside the outer box
-            g_lo = np.maximum(lo, outer[0])
-            g_hi = np.minimum(hi, outer[1])
-            crop[_box(g_lo - outer[0], g_hi - outer[0])] |= grown[_box(g_lo - lo, g_hi - lo)]
-            cropped = not _whole(outer, self.shape)
-            local = _depth(crop, cropped)[_box(inner[0] - outer[0], inner[1] - outer[0])]
-            # exact once every inner cell is nearer its nearest non-tube cell than the crop's edge
-            if not cropped or float(local.max()) < pad - 1:
-                break
-            pad *= 2
-        writes.append(("depth", inner, local))
-        depth_max = max(self.depth_max, float(local.max()))
+        if tube_count == int(np.prod(shape)):  # every cell is in the tube now: all equally deep
+            depth_bounds, depth = (np.zeros(len(shape), int), shape), np.ones(self.shape, dtype=np.float32)
+            depth_max = 1.0
+        else:
+            if self.depth_scale == "tube":
+                depth_bounds, depth = self._capped_depth_update(grown_bounds, lo, hi, grown)
+            else:
+                depth_bounds, depth = self._exact_depth_update(grown_bounds, lo, hi, grown)
+            depth_max = max(self.depth_max, float(depth.max()))
+        writes.append(("depth", depth_bounds, depth))
         scale = self._scale(depth_max)
-        if scale == self.scale:
-            writes.append(("speed", inner, self._speed_over(inner, local, self.field)))
-        else:  # F everywhere follows the new scale ("max")
-            update = _Update(writes, depth_max, scale, tube_bounds, self.field)
+        update = _Update(writes, depth_max, scale, tube_bounds, self.field, tube_count)
+        if scale != self.scale:  # F everywhere follows the new scale ("max")
             return self._rescaled(update)
-        return _Update(writes, depth_max, scale, tube_bounds, self.field)
+        writes.append(("speed", depth_bounds, self._speed_over(depth_bounds, depth, self.field)))
+        return update
 
     def obstacle_update(self, mask: np.ndarray) -> _Update | None:
         """The update that adds the obstacle cells ``mask`` (bool, grid shape); None if none is new."""
         new = mask & ~self.obstacles
-        new_bounds = _bounds(new)
-        if new_bounds is None:
+        if _bounds(new) is None:
             return None
-        obstacles = self.obstacles | mask
-        reach = self._obstacle_reach()
-        near = _widen(new_bounds, reach, self.shape)
-        near_box = _box(*near)
-        # F_o of the union: the smaller of the old field and the new cells' own field
-        own = np.minimum(distance_from(new[near_box]) / self.obstacle_aoi, 1.0)
-        old = self.field.over(near) if self.field is not None else None
-        local = own if old is None else np.minimum(old, own)
-        bounds = near if self.field is None else _union(self.field.bounds, near)
-        values = np.ones(tuple(bounds[1] - bounds[0]))
-        if self.field is not None:
-            values[_box(self.field.bounds[0] - bounds[0], self.field.bounds[1] - bounds[0])] = self.field.values
-        values[_box(near[0] - bounds[0], near[1] - bounds[0])] = local
-        field = ObstacleField(bounds, values)
-        depth = self.depth[near_box]
-        writes = [("speed", near, self._speed_over(near, depth, field))]
-        return _Update(writes, self.depth_max, self.scale, self.tube_bounds, field, obstacles)
+        own = self._field(new)
+        field = self.field.added(own)
+        writes = []
+        for bounds, _ in own.pieces:
+            writes.append(("speed", bounds, self._speed_over(bounds, self.depth[_box(*bounds)], field)))
+        return _Update(writes, self.depth_max, self.scale, self.tube_bounds, field, self.tube_count,
+                       self.obstacles | mask)
 
     def apply(self, update: _Update | None) -> None:
         """Write an update into the arrays (copying any that were handed out as views first)."""
@@ -266,28 +265,131 @@ class SpeedMap:
             array[_box(lo, hi)] = values
         self.depth_max, self.scale, self.tube_bounds, self.field = (update.depth_max, update.scale,
                                                                     update.tube_bounds, update.field)
+        self.tube_count = update.tube_count
         if update.obstacles is not None:
             self.obstacles = update.obstacles
             self._shared.discard("obstacles")
 
-    # -- internals -----------------------------------------------------------------------------
+    # -- the tube and D --------------------------------------------------------------------------
     def _reach(self) -> int:
         # a tube wider than the grid reaches no further than the grid
         return int(min(np.ceil(self.aoi), max(self.shape))) + 1
 
-    def _obstacle_reach(self) -> int:
-        return int(min(np.ceil(self.obstacle_aoi), max(self.shape))) + 1
+    def _window(self) -> int:
+        """W: in tube mode D is exact up to W cells and held at W + 1 beyond (F is 1 from aoi + 1 < W on)."""
+        return int(math.floor(min(self.aoi, max(self.shape)) + 1.0)) + 1
 
+    def _stamped(self, cells: np.ndarray, box_shape) -> np.ndarray:
+        """The cells within ``aoi`` of ``cells`` (k, d), in a box of ``box_shape`` (cells in its coordinates)."""
+        radius = int(min(np.floor(self.aoi), max(self.shape)))
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, len(box_shape))
+        if (2 * radius + 1) ** len(box_shape) * len(cells) > 16 * int(np.prod(box_shape)):
+            # a ball wider than the box's worth of work: the distance transform instead
+            painted = np.zeros(box_shape, dtype=bool)
+            painted[tuple(cells.T)] = True
+            return distance_from(painted) <= self.aoi
+        out = np.zeros(box_shape, dtype=bool)
+        _stamp(cells, _ball(radius, len(box_shape), self.aoi), _shape3(box_shape), out.reshape(-1))
+        return out
+
+    def _depth_of(self, tube: np.ndarray, target) -> np.ndarray:
+        """D over the ``target`` box (lo, hi) of a tube box whose outside holds no cell nearer than its ring."""
+        if self.depth_scale == "tube":
+            return _capped_distance(tube, target, self._window())
+        local = distance_from(~tube).astype(np.float32) if tube.any() else np.zeros(tube.shape, np.float32)
+        return local[_box(*target)]
+
+    def _capped_depth_update(self, grown_bounds, lo, hi, grown):
+        """D (tube mode) of the cells within W + 1 of a grown cell, from the tube with the grown cells."""
+        shape = np.asarray(self.shape)
+        w = self._window()
+        target = _widen(grown_bounds, w + 1, shape)  # held D <= W + 1, so nothing farther changes
+        source = _widen(target, w, shape)  # every cell within W of the target
+        tube = self._with_grown(source, lo, hi, grown)
+        local = (target[0] - source[0], target[1] - source[0])
+        return target, _capped_distance(tube, local, w)
+
+    def _exact_depth_update(self, grown_bounds, lo, hi, grown):
+        """D (max mode) within the old largest D of a grown cell, from a box widened until it holds
+        every target cell's nearest cell outside the tube."""
+        shape = np.asarray(self.shape)
+        margin = int(np.ceil(self.depth_max)) + 1
+        target = _widen(grown_bounds, margin, shape)
+        pad = margin + 1  # enough unless the new tube is deeper than the old; then it grows
+        while True:
+            source = _widen(target, pad, shape)
+            tube = self._with_grown(source, lo, hi, grown)
+            cropped = not _whole(source, self.shape)
+            local = distance_from(~tube).astype(np.float32)[_box(target[0] - source[0], target[1] - source[0])]
+            # exact once every target cell is nearer its nearest non-tube cell than the box's edge
+            if not cropped or float(local.max()) < pad - 1:
+                return target, local
+            pad *= 2
+
+    def _with_grown(self, bounds, lo, hi, grown) -> np.ndarray:
+        """The tube over the box ``bounds`` with the grown cells (given over the box lo..hi)."""
+        tube = self.tube[_box(*bounds)].copy()
+        a = np.maximum(lo, bounds[0])
+        b = np.minimum(hi, bounds[1])
+        if np.all(a < b):
+            tube[_box(a - bounds[0], b - bounds[0])] |= grown[_box(a - lo, b - lo)]
+        return tube
+
+    # -- F ---------------------------------------------------------------------------------------
     def _scale(self, depth_max: float) -> float:
         return depth_max if self.depth_scale == "max" else self.aoi + 1.0
 
-    def _field(self, obstacles: np.ndarray) -> ObstacleField | None:
+    def _obstacle_reach(self) -> int:
+        return int(min(np.ceil(self.obstacle_aoi), max(self.shape))) + 1
+
+    def _field(self, obstacles: np.ndarray) -> ObstacleField:
+        """The field of an obstacle array: a piece per cluster of blocks holding obstacles."""
+        from scipy import ndimage
+
         bounds = _bounds(obstacles)
         if bounds is None:
-            return None
-        bounds = _widen(bounds, self._obstacle_reach(), self.shape)
-        values = np.minimum(distance_from(obstacles[_box(*bounds)]) / self.obstacle_aoi, 1.0)
-        return ObstacleField(bounds, values)
+            return ObstacleField()
+        b = _CLUSTER_BLOCK
+        lo, hi = bounds
+        sub = obstacles[_box(lo, hi)]
+        pad = [(0, (-n) % b) for n in sub.shape]
+        blocks = np.pad(sub, pad).reshape(sum(([n // b, b] for n in np.add(sub.shape, [p[1] for p in pad])), []))
+        occupied = blocks.any(axis=tuple(range(1, 2 * sub.ndim, 2)))
+        # clusters: blocks joined through faces, edges or corners, after widening by the field's reach
+        reach_blocks = -(-2 * self._obstacle_reach() // b)
+        joined = ndimage.binary_dilation(occupied, iterations=reach_blocks, structure=np.ones((3,) * sub.ndim, bool))
+        labels, _ = ndimage.label(joined, structure=np.ones((3,) * sub.ndim, bool))
+        pieces = []
+        total = 0
+        for index, region in enumerate(ndimage.find_objects(labels), start=1):
+            inside = (labels[region] == index) & occupied[region]
+            if not inside.any():
+                continue
+            mask = np.repeat(inside, b, axis=0)
+            for axis in range(1, sub.ndim):
+                mask = np.repeat(mask, b, axis=axis)
+            start = np.array([s.start * b for s in region]) + lo
+            stop = np.minimum(start + np.asarray(mask.shape), hi)
+            cells = obstacles[_box(start, stop)] & mask[_box(np.zeros(sub.ndim, int), stop - start)]
+            own = _bounds(cells)
+            if own is None:
+                continue
+            piece = _widen((own[0] + start, own[1] + start), self._obstacle_reach(), self.shape)
+            pieces.append(piece)
+            total += int(np.prod(piece[1] - piece[0]))
+        whole = _widen(bounds, self._obstacle_reach(), self.shape)
+        if len(pieces) > 1 and total >= int(np.prod(whole[1] - whole[0])):
+            pieces = [whole]
+        # F_o is 1 from obstacle_aoi on: the distance is needed exactly up to there only
+        window = int(math.floor(min(self.obstacle_aoi, max(self.shape)))) + 1
+        return ObstacleField(tuple(
+            (piece, np.minimum(self._obstacle_distance(obstacles[_box(*piece)], window) / self.obstacle_aoi, 1.0))
+            for piece in pieces))
+
+    @staticmethod
+    def _obstacle_distance(obstacles: np.ndarray, window: int) -> np.ndarray:
+        free = ~obstacles
+        return _capped_distance(free, (np.zeros(free.ndim, int), np.asarray(free.shape)), window).astype(np.float64)
 
     def _learned(self, depth: np.ndarray, scale: float) -> np.ndarray:
         """F from D (no obstacles), elementwise."""
@@ -295,19 +397,18 @@ class SpeedMap:
             return self.sat + (1.0 - self.sat) * np.minimum(depth.astype(np.float64) / scale, 1.0)
         return np.full(depth.shape, self.sat)
 
-    def _apply_field(self, speed: np.ndarray, field: ObstacleField | None, bounds) -> None:
+    def _apply_field(self, speed: np.ndarray, field: ObstacleField, bounds) -> None:
         """Eq. 7 in place over ``speed`` (the whole grid if ``bounds`` is None, else that box)."""
-        if field is None:
-            return
         if bounds is None:
-            box = field.box
-            speed[box] = apply_obstacles(speed[box], field.values, self.sat)
+            for (lo, hi), values in field.pieces:
+                box = _box(lo, hi)
+                speed[box] = apply_obstacles(speed[box], values, self.sat)
             return
         values = field.over(bounds)
         if values is not None:
             speed[...] = apply_obstacles(speed, values, self.sat)
 
-    def _speed_over(self, bounds, depth: np.ndarray, field) -> np.ndarray:
+    def _speed_over(self, bounds, depth: np.ndarray, field: ObstacleField) -> np.ndarray:
         """F over a box from D there and an obstacle field."""
         speed = self._learned(depth, self.scale)
         self._apply_field(speed, field, bounds)
@@ -324,14 +425,12 @@ class SpeedMap:
     def _rescaled(self, update: _Update) -> _Update:
         """An update whose scale changed: F over the whole grid from the updated D."""
         depth = self.depth.copy()
-        tube_lo = tube_hi = None
         for name, (lo, hi), values in update.writes:
             if name == "depth":
                 depth[_box(lo, hi)] = values
         speed = np.full(self.shape, self.sat)
         if update.tube_bounds is not None:
-            tube_lo, tube_hi = update.tube_bounds
-            box = _box(tube_lo, tube_hi)
+            box = _box(*update.tube_bounds)
             speed[box] = self._learned(depth[box], update.scale)
         self._apply_field(speed, update.field, None)
         update.writes.append(("speed", (np.zeros(len(self.shape), int), np.asarray(self.shape)), speed))
@@ -342,16 +441,119 @@ def _whole(bounds, shape) -> bool:
     return bool(np.all(bounds[0] == 0) and np.all(bounds[1] == np.asarray(shape)))
 
 
-def _depth(tube: np.ndarray, cropped: bool) -> np.ndarray:
-    """Distance in cells from each tube cell to the nearest cell outside the tube (float32).
+def _shape3(shape) -> np.ndarray:
+    shape3 = np.ones(3, dtype=np.int64)
+    shape3[: len(shape)] = shape
+    return shape3
 
-    ``cropped``: the array is a box of a larger grid with cells outside it; a box holding
-    no cell outside the tube then gives inf (the caller widens it). Over a whole grid
-    without such cells, every cell is equally deep (1).
-    """
-    if not tube.any():
-        return np.zeros(tube.shape, dtype=np.float32)
-    if tube.all() and not cropped:
-        # no cell without experience: every cell is equally deep
-        return np.ones(tube.shape, dtype=np.float32)
-    return distance_from(~tube).astype(np.float32)
+
+def _ball(radius: int, ndim: int, aoi: float) -> np.ndarray:
+    """Offsets (m, 3) of the cells within ``aoi`` of the origin, by the transform's float32 distance."""
+    axes = [np.arange(-radius, radius + 1)] * ndim
+    offsets = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, ndim)
+    squared = np.sum(offsets.astype(np.int64) ** 2, axis=1)
+    inside = np.sqrt(squared.astype(np.float32)).astype(np.float64) <= aoi
+    out = np.zeros((int(inside.sum()), 3), dtype=np.int64)
+    out[:, :ndim] = offsets[inside]
+    return out
+
+
+@njit(cache=True)
+def _stamp(cells, ball, shape3, out):
+    """Mark ``out`` (flat over ``shape3``) at every cell + ball offset inside the box."""
+    d = cells.shape[1]
+    for c in range(cells.shape[0]):
+        i0 = cells[c, 0]
+        j0 = cells[c, 1] if d > 1 else 0
+        k0 = cells[c, 2] if d > 2 else 0
+        for o in range(ball.shape[0]):
+            i = i0 + ball[o, 0]
+            j = j0 + ball[o, 1]
+            k = k0 + ball[o, 2]
+            if 0 <= i < shape3[0] and 0 <= j < shape3[1] and 0 <= k < shape3[2]:
+                out[(i * shape3[1] + j) * shape3[2] + k] = True
+
+
+def _capped_distance(inside: np.ndarray, target, window: int) -> np.ndarray:
+    """Distance (float32, cells) from each ``inside`` cell of the ``target`` box (lo, hi) of an
+    array to the nearest cell that is not inside: exact up to ``window`` cells, ``window + 1``
+    beyond, 0 on the cells that are not inside; cells beyond the array do not count.
+
+    A separable transform with windows: along axis 0 the distance in each column (two
+    sweeps), then along axis 1 and axis 2 the smallest ``g^2 + offset^2`` within the window,
+    only where an inside target cell can read it."""
+    shape3 = _shape3(inside.shape)
+    lo = np.zeros(3, dtype=np.int64)
+    hi = np.ones(3, dtype=np.int64)
+    lo[: inside.ndim] = target[0]
+    hi[: inside.ndim] = target[1]
+    out = np.zeros(tuple(hi - lo), dtype=np.float32)
+    _capped_distance_kernel(np.ascontiguousarray(inside).reshape(-1), shape3, lo, hi, int(window), out)
+    return out.reshape(tuple(np.asarray(target[1]) - np.asarray(target[0])))
+
+
+@njit(cache=True)
+def _capped_distance_kernel(inside, shape3, lo, hi, window, out):
+    n0, n1, n2 = shape3[0], shape3[1], shape3[2]
+    big = window + 1
+    # the k-range of the inside target cells of each (i, j) row, widened by the window
+    r0, r1 = hi[0] - lo[0], hi[1] - lo[1]
+    k_first = np.full((r0, r1), n2, dtype=np.int64)
+    k_last = np.full((r0, r1), -1, dtype=np.int64)
+    for i in range(lo[0], hi[0]):
+        for j in range(lo[1], hi[1]):
+            for k in range(lo[2], hi[2]):
+                if inside[(i * n1 + j) * n2 + k]:
+                    if k_first[i - lo[0], j - lo[1]] == n2:
+                        k_first[i - lo[0], j - lo[1]] = max(k - window, 0)
+                    k_last[i - lo[0], j - lo[1]] = min(k + window, n2 - 1)
+    j_lo, j_hi = max(lo[1] - window, 0), min(hi[1] + window, n1)
+    k_lo, k_hi = max(lo[2] - window, 0), min(hi[2] + window, n2)
+    # 1. along axis 0, the distance to the nearest cell not inside (at most big); row by
+    # row, every column at once, so the arrays are read in their memory order
+    nj, nk = j_hi - j_lo, k_hi - k_lo
+    column = np.empty((r0, nj, nk), dtype=np.int32)
+    run = np.full((nj, nk), big, dtype=np.int32)
+    for i in range(0, hi[0]):
+        for j in range(nj):
+            base = (i * n1 + j + j_lo) * n2 + k_lo
+            for k in range(nk):
+                run[j, k] = min(run[j, k] + 1, big) if inside[base + k] else 0
+        if i >= lo[0]:
+            column[i - lo[0]] = run
+    run[:] = big
+    for i in range(n0 - 1, lo[0] - 1, -1):
+        for j in range(nj):
+            base = (i * n1 + j + j_lo) * n2 + k_lo
+            for k in range(nk):
+                run[j, k] = min(run[j, k] + 1, big) if inside[base + k] else 0
+                if i < hi[0] and run[j, k] < column[i - lo[0], j, k]:
+                    column[i - lo[0], j, k] = run[j, k]
+    # 2. along axis 1: the smallest g^2 + dj^2 within the window, where step 3 reads it
+    limit = window * window
+    none = limit + 1
+    rows = np.empty((r0, r1, k_hi - k_lo), dtype=np.int64)
+    for i in range(r0):
+        for j in range(lo[1], hi[1]):
+            for k in range(k_first[i, j - lo[1]], k_last[i, j - lo[1]] + 1):
+                best = none
+                for dj in range(max(-window, -j), min(window, n1 - 1 - j) + 1):
+                    g = column[i, j + dj - j_lo, k - k_lo]
+                    if g < big:
+                        value = g * g + dj * dj
+                        if value < best:
+                            best = value
+                rows[i, j - lo[1], k - k_lo] = best
+    # 3. along axis 2, for the inside target cells
+    cap = np.float32(big)
+    for i in range(lo[0], hi[0]):
+        for j in range(lo[1], hi[1]):
+            for k in range(lo[2], hi[2]):
+                if not inside[(i * n1 + j) * n2 + k]:
+                    continue
+                best = none
+                for dk in range(max(-window, -k), min(window, n2 - 1 - k) + 1):
+                    value = rows[i - lo[0], j - lo[1], k + dk - k_lo] + dk * dk
+                    if value < best:
+                        best = value
+                out[i - lo[0], j - lo[1], k - lo[2]] = np.sqrt(np.float32(best)) if best <= limit else cap

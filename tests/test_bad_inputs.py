@@ -145,16 +145,16 @@ def test_a_failed_auto_learning_update_leaves_the_experience_as_it_was(monkeypat
 
     dut = _learner(kappa_threshold=1.01)  # every path is auto-learned
     before = learner_state(dut)
-    real = speed_map.distance_from
+    real = speed_map._capped_distance
 
     def out_of_memory(*args, **kwargs):
         raise MemoryError("no room for the tube update")
 
-    monkeypatch.setattr(speed_map, "distance_from", out_of_memory)
+    monkeypatch.setattr(speed_map, "_capped_distance", out_of_memory)
     with pytest.raises(MemoryError):
         dut.plan([0.1, 0.9], goal=[0.9, 0.2])
     assert same_state(before, learner_state(dut))
-    monkeypatch.setattr(speed_map, "distance_from", real)
+    monkeypatch.setattr(speed_map, "_capped_distance", real)
     assert dut.plan([0.1, 0.9], goal=[0.9, 0.2]).auto_learned  # and the learner still works
 
 
