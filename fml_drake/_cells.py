@@ -12,7 +12,8 @@ descent use it.
 import math
 
 import numpy as np
-from numba import njit
+
+from fml_drake._jit import njit
 
 
 @njit(cache=True)

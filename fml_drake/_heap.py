@@ -11,7 +11,7 @@ cell is in the heap calls :func:`push` and :func:`decrease` instead; then ``heap
 only read for cells in the heap and needs no initialisation.
 """
 
-from numba import njit
+from fml_drake._jit import njit
 
 
 @njit(cache=True)

@@ -61,11 +61,11 @@ from __future__ import annotations
 import functools
 from typing import Sequence
 
-import numba
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from fml_drake._jit import njit
 from fml_drake._cells import segment_clear
 from fml_drake._heap import pop, push_or_decrease
 from fml_drake.grid import Grid, as_points
@@ -470,7 +470,7 @@ def _packed_metric(metric: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(packed), np.ascontiguousarray(dual), blocked
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _quad(m, cell, v0, v1, v2, d):
     """vᵀ M v for the packed tensor of ``cell``."""
     if d == 2:
@@ -483,7 +483,7 @@ def _quad(m, cell, v0, v1, v2, d):
     )
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _bilinear(m, cell, a0, a1, a2, b0, b1, b2, d):
     """aᵀ M b for the packed tensor of ``cell``."""
     if d == 2:
@@ -498,7 +498,7 @@ def _bilinear(m, cell, a0, a1, a2, b0, b1, b2, d):
     )
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _triangle_interior(dual, x, inv, tri_n, tri, t0, t1, t2, h, d):
     """Closed-form minimum of ``T_lin(y) + |y - x|_M`` over the interior of one stencil triangle.
 
@@ -532,7 +532,7 @@ def _triangle_interior(dual, x, inv, tri_n, tri, t0, t1, t2, h, d):
     return mu, u0, u1, u2
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _segment_interior(t1, t2, A, B, C, h):
     r"""Interior minimum of (1-λ) t1 + λ t2 + h sqrt(A + 2Bλ + Cλ²) over 0 < λ < 1.
 
@@ -558,7 +558,7 @@ def _segment_interior(t1, t2, A, B, C, h):
     return t1 + lam * (t2 - t1) + h * np.sqrt(q), lam
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _piece_clear(cells, start, stop, c0, c1, c2, shape, strides, blocked, d):
     """Whether all footprint cells of a stencil piece, placed at (c0, c1, c2), are free."""
     for r in range(start, stop):
@@ -577,7 +577,7 @@ def _piece_clear(cells, start, stop, c0, c1, c2, shape, strides, blocked, d):
     return True
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _acute_cells(metric, offsets, edges, d):
     """Cells whose stencil is acute for their metric: o_jᵀ M o_k >= 0 on every stencil edge.
 
@@ -601,7 +601,7 @@ def _acute_cells(metric, offsets, edges, d):
     return out
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _march(
     T, metric, dual, bound, acute, blocked, near, shape, strides, h,
     offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc,
@@ -954,7 +954,7 @@ def _gradient(T: np.ndarray, h: float) -> np.ndarray:
     return gradient
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _interpolate(field, valid, shape, strides, q, out):
     """Multilinear interpolation of ``field`` (n_cells, m) at continuous index ``q``.
 
@@ -1003,7 +1003,7 @@ def _interpolate(field, valid, shape, strides, q, out):
     return total
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _cell_of(p, lower, h, shape, d, out):
     for a in range(d):
         i = int(np.floor((p[a] - lower[a]) / h))
@@ -1014,7 +1014,7 @@ def _cell_of(p, lower, h, shape, d, out):
         out[a] = i
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _segment_free(p, q, lower, h, shape3, blocked):
     """Whether the segment p→q (world units) keeps out of blocked cells (exact, conservative)."""
     a = np.full(3, 0.5)
@@ -1025,7 +1025,7 @@ def _segment_free(p, q, lower, h, shape3, blocked):
     return segment_clear(a, b, blocked, shape3)
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _cell_direction(
     x, T, metric, dual, blocked, near, shape, strides, h, seed_index,
     offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc, tri_inverse, tri_n, out,
@@ -1127,7 +1127,7 @@ def _cell_direction(
     return True
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _lowest_visible(origin, cell, bound, T, usable, shape, strides, reach, lower, h, shape3, blocked, target):
     """The usable cell within ``reach`` of ``cell`` with the lowest T below ``bound`` whose
     centre ``origin`` sees (a clear segment); writes its centre to ``target``, returns it or -1."""
@@ -1164,7 +1164,7 @@ def _lowest_visible(origin, cell, bound, T, usable, shape, strides, reach, lower
     return best
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _descend(
     field, known, T, metric, dual, blocked, near, seeded, shape, strides, lower, upper, h, seed_index,
     offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc, tri_inverse, tri_n,

@@ -42,8 +42,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from fml_drake._jit import njit
 from fml_drake._cells import flat as _flat
 from fml_drake._cells import segment_clear
 from fml_drake._heap import decrease as _decrease

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from numba import njit
+
+from fml_drake._jit import njit
 
 
 MAX_GRID_CELLS = 100_000_000

@@ -54,8 +54,9 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 
-import numba
 import numpy as np
+
+from fml_drake._jit import njit
 
 __all__ = [
     "TimedPath",
@@ -402,7 +403,7 @@ def vrmse_field(demonstration: TimedPath, field_velocities) -> float:
 
 
 # -- alignment distances ---------------------------------------------------------------
-@numba.njit(cache=True)
+@njit(cache=True)
 def _dtw_kernel(a, b):
     n, m = a.shape[0], b.shape[0]
     previous = np.full(m + 1, np.inf)
@@ -426,7 +427,7 @@ def _dtw_kernel(a, b):
     return previous[m]
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _frechet_kernel(a, b):
     n, m = a.shape[0], b.shape[0]
     previous = np.empty(m)

@@ -33,8 +33,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from fml_drake._jit import njit
 from fml_drake._cells import flat as _flat
 from fml_drake._cells import segment_clear
 from fml_drake.eikonal import _DIRECTION_AWARE, KNOWN, CellMap, coords, face_update, selling_update

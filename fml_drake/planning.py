@@ -37,8 +37,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from fml_drake._jit import njit
 from fml_drake import eikonal
 from fml_drake.eikonal import CLOSED, FAR, KNOWN, CellMap, Wave
 from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable

@@ -49,8 +49,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from fml_drake._jit import njit
 from fml_drake.fm2 import apply_obstacles
 from fml_drake.waves import distance_from
 
