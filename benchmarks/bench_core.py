@@ -1,172 +1,254 @@
-"""Wall time and peak memory of learning and planning, next to a naive FM² pipeline.
+"""Wall time and peak memory of learning and planning, next to the naive FM² pipeline.
 
-Prints, for a 2-D 1000x1000 grid and the paper's 3-D 150³ workspace at 1 cm:
+Scenes:
 
-- learn (5 demonstrations) + first plan,
-- a new start to the goal already planned for, and one far from all experience,
-- a new goal,
-- one auto-learning update (adding one path) next to a full relearn,
-- the naive pipeline: scikit-fmm distance from the demonstrations, then scikit-fmm
-  travel time from the goal over the whole grid (both first order).
+- **3-D, the robot's scale**: a 150³ grid at 1 cm over a 1.5 m cube, a table top (the
+  lowest 4 cm) and a 16 x 10 x 25 cm box standing on it as obstacles, 5 demonstrations
+  1.2 m long that pass over the box; sat 0.25, aoi 5; isotropic FML and direction-aware
+  FML (``--anisotropy``, default 25, the project's LASA setting);
+- **2-D**: a 1000² grid at 1 mm, 5 demonstrations, no obstacles; sat 0.1, aoi 25.
 
-Each figure is the median of ``--repeats`` runs (after one warm-up run that compiles
-the kernels). Peak memory is the largest resident set of this process, and the peak of
-Python-tracked allocations during the 150³ learn + plan.
+Rows, each "learn + first plan" on a fresh learner (constructor with the obstacles,
+``learn``, one ``plan``): a start on the demonstrations (the first one's start), a start
+30 cm off them, the grid's far corner, a new goal 50 cm from the demonstrations' end (a
+start on them); each beside the naive pipeline measured in the same run (scikit-fmm
+distance from the painted demonstrations, then scikit-fmm travel time from the goal over
+the whole grid, both first order) and the ratio naive / this. Then a new start to a
+goal already planned for (near the demonstrations, and 30 cm off), and one auto-learning
+update (``add_path``) beside a full relearn (``learn`` of every path on the same learner).
 
-    python benchmarks/bench_core.py [--repeats 5] [--only 2d|3d] [--anisotropic A]
+Every part runs in a process of its own, so its peak resident memory (printed) is its
+own. Each row is run once untimed (which loads or compiles the kernels it uses), then
+timed: min and median of ``--repeats`` runs.
 
-``--anisotropic A`` adds one direction-aware learn + plan (anisotropy A) on the same
-grids, timed once, next to the isotropic figures.
+    python benchmarks/bench_core.py [--repeats 3] [--only iso3d aniso3d iso2d] [--anisotropy 25]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import resource
 import statistics
+import subprocess
+import sys
 import time
-import tracemalloc
 
 import numpy as np
-import skfmm
 
-from fml_drake import FastMarchingLearner, Grid
+PARTS = ("iso3d", "aniso3d", "iso2d")
 
 
-def _demos(rng, start, goal, lift, n=5, samples=150):
+def _pose(x, y, z):
+    pose = np.eye(4)
+    pose[:3, 3] = (x, y, z)
+    return pose
+
+
+def robot_scene(seed: int = 0):
+    """The 150³ scene: grid, obstacle cells, 5 demonstrations (metres)."""
+    from fml_drake import Grid
+    from fml_drake.obstacles import Box, occupancy
+
+    grid = Grid((0.0, 0.0, 0.0), (1.5, 1.5, 1.5), 0.01)
+    table = Box((1.5, 1.5, 0.04), _pose(0.75, 0.75, 0.02))
+    box = Box((0.16, 0.10, 0.25), _pose(0.75, 0.70, 0.04 + 0.125))
+    obstacles = occupancy(grid, [table, box])
+    rng = np.random.default_rng(seed)
+    start, goal, via = np.array([0.25, 0.35, 0.20]), np.array([1.20, 1.05, 0.18]), np.array([0.70, 0.72, 0.48])
+    t = np.linspace(0.0, 1.0, 200)[:, None]
     demos = []
-    t = np.linspace(0.0, 1.0, samples)[:, None]
-    for _ in range(n):
-        s = start + rng.normal(0, 0.02, start.shape)
-        mid = 0.5 * (s + goal) + lift + rng.normal(0, 0.03, start.shape)
-        demos.append((1 - t) ** 2 * s + 2 * t * (1 - t) * mid + t ** 2 * goal)
-    return demos
+    for _ in range(5):
+        s = start + rng.normal(0, 0.015, 3)
+        g = goal + rng.normal(0, 0.005, 3)
+        m = via + rng.normal(0, 0.02, 3)
+        demos.append((1 - t) ** 2 * s + 2 * t * (1 - t) * m + t ** 2 * g)
+    scene = dict(sat=0.25, aoi=5.0, off=np.array([0.0, 0.30, 0.0]), new_goal_shift=np.array([-0.30, 0.0, 0.40]),
+                 extra_path=np.array([[0.9, 0.3, 0.6], [1.2, 1.05, 0.18]]))
+    return grid, obstacles, demos, scene
 
 
-def _median(function, repeats):
-    times = []
+def plane_scene(seed: int = 0):
+    """The 2-D 1000² scene (no obstacles)."""
+    from fml_drake import Grid
+
+    grid = Grid((0.0, 0.0), (1.0, 1.0), 0.001)
+    rng = np.random.default_rng(seed)
+    start, goal, lift = np.array([0.1, 0.2]), np.array([0.85, 0.7]), np.array([-0.2, 0.25])
+    t = np.linspace(0.0, 1.0, 150)[:, None]
+    demos = []
+    for _ in range(5):
+        s = start + rng.normal(0, 0.02, 2)
+        m = 0.5 * (s + goal) + lift + rng.normal(0, 0.03, 2)
+        demos.append((1 - t) ** 2 * s + 2 * t * (1 - t) * m + t ** 2 * goal)
+    scene = dict(sat=0.1, aoi=25.0, off=np.array([0.0, 0.30]), new_goal_shift=np.array([-0.30, -0.40]),
+                 extra_path=np.array([[0.5, 0.1], [0.85, 0.7]]))
+    return grid, np.zeros(grid.shape, dtype=bool), demos, scene
+
+
+def _scene(part):
+    return plane_scene() if part.endswith("2d") else robot_scene()
+
+
+def _timed(function, repeats, warm_up=True):
+    """min and median seconds of ``repeats`` calls, after one untimed call (kernels, caches)."""
+    if warm_up:
+        function()
+    times, result = [], None
     for _ in range(repeats):
         begin = time.perf_counter()
-        function()
+        result = function()
         times.append(time.perf_counter() - begin)
-    return statistics.median(times)
+    return min(times), statistics.median(times), result
 
 
-def scenario(name, grid, demos, start, new_start, new_goal, extra_path, sat, aoi, repeats, anisotropic=None):
+def _peak_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def naive(part, repeats):
+    """The naive two-pass scikit-fmm pipeline on the part's scene: median seconds."""
+    import skfmm
+
+    grid, _, demos, scene = _scene(part)
     goal = np.mean([d[-1] for d in demos], axis=0)
-    print(f"\n== {name}: grid {'x'.join(map(str, grid.shape))} ({grid.size / 1e6:.1f} M cells), "
-          f"{len(demos)} demonstrations, sat {sat}, aoi {aoi}")
 
-    def learn_and_plan():
-        learner = FastMarchingLearner(grid, sat=sat, aoi=aoi, auto_learning=False)
-        learner.learn(demos)
-        learner.plan(start)
-        return learner
-
-    learn_and_plan()  # compile and warm caches
-    rows = []
-    t_learn_plan = _median(learn_and_plan, repeats)
-    rows.append(("learn + first plan", t_learn_plan))
-
-    def learn_only():
-        FastMarchingLearner(grid, sat=sat, aoi=aoi).learn(demos)
-
-    t_learn = _median(learn_only, repeats)
-    rows.append(("  of which learn", t_learn))
-
-    learner = learn_and_plan()
-    rows.append(("new start, same goal", _median(lambda: learner.plan(new_start), repeats)))
-    # a start in the far corner, away from all experience: the wave covers most of the grid
-    far = grid.lower + 0.97 * (grid.upper - grid.lower)
-
-    def far_start():
-        fresh = learn_and_plan()
-        begin = time.perf_counter()
-        fresh.plan(far)
-        return time.perf_counter() - begin
-
-    rows.append(("a start far from all experience", statistics.median(far_start() for _ in range(max(1, min(repeats, 3))))))
-
-    def new_goal_plan():
-        fresh = learn_and_plan()
-        begin = time.perf_counter()
-        fresh.plan(start, goal=new_goal)
-        return time.perf_counter() - begin
-
-    new_goal_plan()
-    rows.append(("new goal", statistics.median(new_goal_plan() for _ in range(repeats))))
-
-    def update_once():
-        fresh = FastMarchingLearner(grid, sat=sat, aoi=aoi).learn(demos)
-        begin = time.perf_counter()
-        fresh.add_path(extra_path, auto_learned=True)
-        return time.perf_counter() - begin
-
-    t_update = statistics.median(update_once() for _ in range(repeats))
-    t_relearn = _median(lambda: FastMarchingLearner(grid, sat=sat, aoi=aoi).learn(demos + [extra_path]), repeats)
-    rows.append(("one auto-learning update", t_update))
-    rows.append(("  full relearn with that path", t_relearn))
-
-    def naive():
+    def run():
         painted = np.zeros(grid.shape, dtype=bool)
         for demo in demos:
             grid.rasterize(demo, out=painted)
-        phi = np.where(painted, -1.0, 1.0)
-        distance = skfmm.distance(phi, dx=1.0, order=1)
-        speed = sat + (1 - sat) * np.clip(1 - np.maximum(distance, 0) / (aoi + 1), 0, 1)
+        distance = skfmm.distance(np.where(painted, -1.0, 1.0), dx=1.0, order=1)
+        speed = scene["sat"] + (1 - scene["sat"]) * np.clip(1 - np.maximum(distance, 0) / (scene["aoi"] + 1), 0, 1)
         goal_index = grid.to_index(goal)[0]
         axes = np.meshgrid(*[np.arange(n, dtype=float) for n in grid.shape], indexing="ij")
         phi_goal = np.sqrt(sum((a - g) ** 2 for a, g in zip(axes, goal_index))) - 1.0
         skfmm.travel_time(phi_goal, speed, dx=grid.resolution, order=1)
 
-    naive()
-    t_naive = _median(naive, max(1, min(repeats, 3)))
-    rows.append(("naive: two scikit-fmm passes", t_naive))
-    for label, seconds in rows:
-        print(f"  {label:32s} {seconds * 1e3:9.1f} ms")
-    print(f"  speed-up of learn + first plan over the naive pipeline: {t_naive / t_learn_plan:.1f}x")
-    print(f"  auto-learning update / full relearn: {100 * t_update / t_relearn:.1f} %")
-    if anisotropic:
+    t_min, t_med, _ = _timed(run, repeats, warm_up=False)
+    return {"min": t_min, "median": t_med, "peak_mib": _peak_mib()}
+
+
+def _row(label, t_min, t_med, naive_median=None, extra=""):
+    ratio = f"  naive/this {naive_median / t_med:6.1f}x" if naive_median else ""
+    print(f"  {label:44s} min {t_min * 1e3:8.1f} ms  median {t_med * 1e3:8.1f} ms{ratio}  {extra}", flush=True)
+
+
+def learner_part(part, repeats, anisotropy, naive_median):
+    from fml_drake import FastMarchingLearner
+
+    grid, obstacles, demos, scene = _scene(part)
+    a = anisotropy if part.startswith("aniso") else 1.0
+    sat, aoi = scene["sat"], scene["aoi"]
+    goal = np.mean([d[-1] for d in demos], axis=0)
+    on_demo = demos[0][0]
+    off_demo = np.clip(on_demo + scene["off"], grid.lower, grid.upper)
+    far = grid.lower + 0.97 * (grid.upper - grid.lower)
+    new_goal = np.clip(goal + scene["new_goal_shift"], grid.lower, grid.upper)
+
+    def fresh():
+        return FastMarchingLearner(grid, sat=sat, aoi=aoi, anisotropy=a, auto_learning=False,
+                                   obstacles=obstacles if obstacles.any() else None)
+
+    def diagnosis(learner, start, goal_point):
+        """Which branch served the query and how many fine cells it marched (after the timing)."""
+        if learner.direction_aware_scheme() == "semi-lagrangian":
+            return "[semi-Lagrangian, whole grid]"
+        plan = learner._planner(goal_point).plan(grid.to_index(start)[0])
+        return f"[{plan.mode}, {plan.cells / 1e3:.0f} k cells]" if plan.cells else f"[{plan.mode}, kept wave]"
+
+    kind = "isotropic" if a == 1.0 else f"direction-aware (a = {a:g}, {fresh().direction_aware_scheme()})"
+    print(f"\n== {'3-D' if grid.ndim == 3 else '2-D'}, {kind}: grid {'x'.join(map(str, grid.shape))} "
+          f"({grid.size / 1e6:.1f} M cells), {len(demos)} demonstrations, sat {sat:g}, aoi {aoi:g}"
+          f"{', table top and box' if obstacles.any() else ''}", flush=True)
+    print(f"  naive pipeline (two scikit-fmm passes, measured before in its own process): "
+          f"median {naive_median:.2f} s", flush=True)
+    t_min, t_med, _ = _timed(lambda: fresh().learn(demos), repeats)
+    _row("learn alone (constructor + learn)", t_min, t_med)
+    rows = [("start on the demonstrations", on_demo, goal), ("start 30 cm off them", off_demo, goal),
+            ("the grid's far corner", far, goal), ("new goal 50 cm from their end", on_demo, new_goal)]
+    figures = {}
+    for label, start, goal_point in rows:
+        t_min, t_med, learner = _timed(lambda: _planned(fresh(), demos, start, goal_point), repeats)
+        _row("learn + first plan: " + label, t_min, t_med, naive_median, diagnosis(learner, start, goal_point))
+        figures[label] = t_med
+    planned = _planned(fresh(), demos, on_demo, goal)
+    step = scene["off"] / np.linalg.norm(scene["off"])
+    for label, start in (("near the demonstrations, 2.5 cm away" if grid.ndim == 3 else "near them, 25 mm away",
+                          on_demo + 0.025 * step), ("30 cm off them", off_demo)):
+        t_min, t_med, _ = _timed(lambda: planned.plan(start, goal=goal), repeats)
+        _row("new start to the planned goal: " + label, t_min, t_med, None, diagnosis(planned, start, goal))
+    # one auto-learning update against a full relearn, on the same learner
+    updates, relearns = [], []
+    for _ in range(repeats + 1):  # the first pair is a warm-up
+        learner = fresh().learn(demos)
         begin = time.perf_counter()
-        learner = FastMarchingLearner(grid, sat=sat, aoi=aoi, auto_learning=False, anisotropy=anisotropic)
-        learner.learn(demos)
-        result = learner.plan(start)
-        print(f"  direction-aware learn + first plan (a = {anisotropic:g}, once): "
-              f"{time.perf_counter() - begin:.1f} s, path {result.length:.3f} long, kappa {result.kappa:.3f}")
+        learner.add_path(scene["extra_path"], auto_learned=True)
+        updates.append(time.perf_counter() - begin)
+        paths = list(demos) + [scene["extra_path"]]
         begin = time.perf_counter()
-        learner.plan(new_start)
-        print(f"  direction-aware new start, same goal: {(time.perf_counter() - begin) * 1e3:.1f} ms")
-    tracemalloc.start()
-    learn_and_plan()
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    print(f"  peak traced allocation during learn + plan: {peak / 2**20:.0f} MiB")
+        learner.learn(paths)
+        relearns.append(time.perf_counter() - begin)
+    update, relearn = statistics.median(updates[1:]), statistics.median(relearns[1:])
+    print(f"  auto-learning update (add_path)              median {update * 1e3:8.1f} ms, full relearn "
+          f"{relearn * 1e3:.1f} ms: {100 * update / relearn:.1f} %", flush=True)
+    worst = max(figures.values())
+    print(f"  worst learn + first plan {worst * 1e3:.0f} ms, naive/worst {naive_median / worst:.1f}x; "
+          f"peak resident memory of this part's process: {_peak_mib():.0f} MiB", flush=True)
+
+
+def _planned(learner, demos, start, goal):
+    learner.learn(demos)
+    learner.plan(start, goal=goal)
+    return learner
+
+
+def _child(args_list):
+    """Run this script on one part in a fresh process; stream its output; return its last line."""
+    command = [sys.executable, os.path.abspath(__file__)] + args_list
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
+    last = ""
+    for line in process.stdout:
+        if line.startswith("{"):
+            last = line
+        else:
+            print(line, end="", flush=True)
+    if process.wait() != 0:
+        raise SystemExit(f"part {args_list} failed")
+    return last
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--only", choices=["2d", "3d"])
-    parser.add_argument("--anisotropic", type=float, default=None, metavar="A",
-                        help="also time one direction-aware learn + plan with anisotropy A")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--only", choices=PARTS, nargs="+")
+    parser.add_argument("--anisotropy", type=float, default=25.0, metavar="A")
+    parser.add_argument("--naive", help=argparse.SUPPRESS)  # internal: one naive part
+    parser.add_argument("--part", help=argparse.SUPPRESS)  # internal: one learner part
+    parser.add_argument("--naive-median", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    rng = np.random.default_rng(0)
-    if args.only in (None, "2d"):
-        grid = Grid((0.0, 0.0), (1.0, 1.0), 0.001)
-        start, goal = np.array([0.1, 0.2]), np.array([0.85, 0.7])
-        demos = _demos(rng, start, goal, np.array([-0.2, 0.25]))
-        scenario("2-D", grid, demos, start, np.array([0.15, 0.3]), np.array([0.8, 0.75]),
-                 np.array([[0.5, 0.1], [0.85, 0.7]]), sat=0.1, aoi=25, repeats=args.repeats,
-                 anisotropic=args.anisotropic)
-    if args.only in (None, "3d"):
-        grid = Grid((0.0, 0.0, 0.0), (1.5, 1.5, 1.5), 0.01)
-        start, goal = np.array([0.30, 1.30, 1.10]), np.array([0.40, 0.78, 0.87])
-        demos = _demos(rng, start, goal, np.array([0.0, 0.0, 0.2]))
-        scenario("3-D", grid, demos, start, np.array([0.35, 1.2, 1.0]), np.array([0.45, 0.8, 0.9]),
-                 np.array([[0.9, 0.9, 0.5], [0.4, 0.78, 0.87]]), sat=0.25, aoi=5, repeats=args.repeats,
-                 anisotropic=args.anisotropic)
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    print(f"\npeak resident memory of this process: {usage.ru_maxrss / 1024:.0f} MiB")
+    if args.naive:
+        print(json.dumps(naive(args.naive, max(1, min(args.repeats, 2)))), flush=True)
+        return
+    if args.part:
+        learner_part(args.part, args.repeats, args.anisotropy, args.naive_median)
+        return
+    load = os.getloadavg()
+    print(f"bench_core: {os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the start",
+          flush=True)
+    naive_of = {}
+    for part in args.only or PARTS:
+        scene = "2d" if part.endswith("2d") else "3d"
+        if scene not in naive_of:
+            print(f"\n.. naive pipeline on the {scene.upper()} scene", flush=True)
+            result = json.loads(_child(["--naive", part, "--repeats", str(args.repeats)]))
+            naive_of[scene] = result["median"]
+            print(f"  naive: two scikit-fmm passes, min {result['min']:.2f} s, median {result['median']:.2f} s "
+                  f"(peak resident memory {result['peak_mib']:.0f} MiB)", flush=True)
+        _child(["--part", part, "--repeats", str(args.repeats), "--anisotropy", str(args.anisotropy),
+                "--naive-median", repr(naive_of[scene])])
+    load = os.getloadavg()
+    print(f"\nload average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end", flush=True)
 
 
 if __name__ == "__main__":
