@@ -573,9 +573,10 @@ class DmpMethod(Method):
     def reproduce(self, shape: Shape) -> list[Reproduction]:
         from movement_primitives.dmp import DMP
 
+        n_dims = shape.demonstrations[0].positions.shape[1]
         weights = []
         for demo in shape.demonstrations:
-            dmp = DMP(n_dims=2, execution_time=1.0, dt=1.0 / (demo.times.size - 1),
+            dmp = DMP(n_dims=n_dims, execution_time=1.0, dt=1.0 / (demo.times.size - 1),
                       n_weights_per_dim=self.n_weights_per_dim)  # fmt: skip
             dmp.imitate(demo.times / demo.duration, demo.positions)
             weights.append(dmp.get_weights())
@@ -583,7 +584,7 @@ class DmpMethod(Method):
         out = []
         for demo in shape.demonstrations:
             n = demo.times.size
-            dmp = DMP(n_dims=2, execution_time=1.0, dt=1.0 / (n - 1), n_weights_per_dim=self.n_weights_per_dim)
+            dmp = DMP(n_dims=n_dims, execution_time=1.0, dt=1.0 / (n - 1), n_weights_per_dim=self.n_weights_per_dim)
             dmp.set_weights(mean_weights)
             dmp.execution_time_ = demo.duration
             dmp.dt_ = demo.duration / (n - 1)
@@ -615,9 +616,10 @@ class PrompMethod(Method):
 
         phases = np.array([d.times[:: self.subsample] / d.duration for d in shape.demonstrations])
         positions = np.array([d.positions[:: self.subsample] for d in shape.demonstrations])
-        promp = ProMP(n_dims=2, n_weights_per_dim=self.n_weights_per_dim)
+        n_dims = positions.shape[2]
+        promp = ProMP(n_dims=n_dims, n_weights_per_dim=self.n_weights_per_dim)
         promp.imitate(phases, positions)
-        tight = np.eye(2) * 1e-6
+        tight = np.eye(n_dims) * 1e-6
         out = []
         for demo in shape.demonstrations:
             conditioned = promp.condition_position(demo.positions[0], y_cov=tight, t=0.0, t_max=1.0)

@@ -99,6 +99,18 @@ class ObstacleField:
     def added(self, other: "ObstacleField") -> "ObstacleField":
         return ObstacleField(self.pieces + other.pieces)
 
+    def at(self, cells: np.ndarray):
+        """``F_o`` at the cells (k, d), or None if it is 1 at every one."""
+        out = None
+        for (lo, hi), values in self.pieces:
+            inside = np.all((cells >= lo) & (cells < hi), axis=1)
+            if not inside.any():
+                continue
+            if out is None:
+                out = np.ones(len(cells))
+            out[inside] = np.minimum(out[inside], values[tuple((cells[inside] - lo).T)])
+        return out
+
     def over(self, bounds):
         """``F_o`` over the box ``bounds`` (an array of that box's shape), or None if it is 1 there."""
         out = None
@@ -224,10 +236,11 @@ class SpeedMap:
         tube_bounds = _union(self.tube_bounds, grown_bounds)
         if tube_count == int(np.prod(shape)):  # every cell is in the tube now: all equally deep
             depth_bounds, depth = (np.zeros(len(shape), int), shape), np.ones(self.shape, dtype=np.float32)
-            depth_max = 1.0
+            depth_max, changed = 1.0, None
         else:
+            changed = None
             if self.depth_scale == "tube":
-                depth_bounds, depth = self._capped_depth_update(grown_bounds, lo, hi, grown)
+                depth_bounds, depth, changed = self._capped_depth_update(grown_bounds, lo, hi, grown)
             else:
                 depth_bounds, depth = self._exact_depth_update(grown_bounds, lo, hi, grown)
             depth_max = max(self.depth_max, float(depth.max()))
@@ -236,7 +249,16 @@ class SpeedMap:
         update = _Update(writes, depth_max, scale, tube_bounds, self.field, tube_count)
         if scale != self.scale:  # F everywhere follows the new scale ("max")
             return self._rescaled(update)
-        writes.append(("speed", depth_bounds, self._speed_over(depth_bounds, depth, self.field)))
+        if changed is None:
+            writes.append(("speed", depth_bounds, self._speed_over(depth_bounds, depth, self.field)))
+        else:  # F only where D may have changed
+            speed = self.speed[_box(*depth_bounds)].copy()
+            values = self._learned(depth[changed], self.scale)
+            field = self.field.at(np.argwhere(changed) + depth_bounds[0])
+            if field is not None:
+                values = apply_obstacles(values, field, self.sat)
+            speed[changed] = values
+            writes.append(("speed", depth_bounds, speed))
         return update
 
     def obstacle_update(self, mask: np.ndarray) -> _Update | None:
@@ -300,14 +322,51 @@ class SpeedMap:
         return local[_box(*target)]
 
     def _capped_depth_update(self, grown_bounds, lo, hi, grown):
-        """D (tube mode) of the cells within W + 1 of a grown cell, from the tube with the grown cells."""
+        """D (tube mode) where it may change, from the tube with the grown cells: the bounds
+        of a box, D over it, and the mask of its cells that were recomputed (the rest keep
+        their D).
+
+        D only grows when cells join the tube, and it changes at a tube cell only if all
+        its nearest outside cells joined. Such a joined cell touches the old tube through a
+        face (its neighbour one step towards the tube cell is nearer, so it was in the
+        tube), and lies within the cell's old D <= W + 1. So the cells recomputed are the
+        grown cells and the old tube cells within their old D of a grown cell with a face
+        in the old tube (:func:`_mark_near`); D is held at W + 1 beyond W, so nothing
+        farther than W + 1 from a grown cell changes."""
         shape = np.asarray(self.shape)
         w = self._window()
-        target = _widen(grown_bounds, w + 1, shape)  # held D <= W + 1, so nothing farther changes
+        target = _widen(grown_bounds, w + 1, shape)
         source = _widen(target, w, shape)  # every cell within W of the target
         tube = self._with_grown(source, lo, hi, grown)
         local = (target[0] - source[0], target[1] - source[0])
-        return target, _capped_distance(tube, local, w)
+        target_box = _box(*target)
+        old_tube = self.tube[target_box]
+        old_depth = self.depth[target_box]
+        # the grown cells over the target box
+        joined = np.zeros(tuple(target[1] - target[0]), dtype=bool)
+        a = np.maximum(lo, target[0])
+        b = np.minimum(hi, target[1])
+        joined[_box(a - target[0], b - target[0])] = grown[_box(a - lo, b - lo)]
+        touching = np.zeros_like(joined)
+        for axis in range(joined.ndim):
+            ahead = [slice(None)] * joined.ndim
+            behind = [slice(None)] * joined.ndim
+            ahead[axis], behind[axis] = slice(1, None), slice(None, -1)
+            touching[tuple(behind)] |= old_tube[tuple(ahead)]
+            touching[tuple(ahead)] |= old_tube[tuple(behind)]
+        contacts = np.argwhere(joined & touching)
+        wanted = joined.copy()
+        if len(contacts):
+            radius = w + 1
+            ball = _ball(radius, joined.ndim, float(radius))
+            order = np.argsort(np.sum(ball * ball, axis=1), kind="stable")
+            ball = np.ascontiguousarray(ball[order])
+            _mark_near(contacts.astype(np.int64), ball, _shape3(joined.shape), old_tube.reshape(-1),
+                       np.ascontiguousarray(old_depth).reshape(-1), wanted.reshape(-1))
+        computed = _capped_distance(tube, local, w, wanted)
+        depth = old_depth.copy()
+        depth[wanted] = computed[wanted]
+        return target, depth, wanted
 
     def _exact_depth_update(self, grown_bounds, lo, hi, grown):
         """D (max mode) within the old largest D of a grown cell, from a box widened until it holds
@@ -474,10 +533,11 @@ def _stamp(cells, ball, shape3, out):
                 out[(i * shape3[1] + j) * shape3[2] + k] = True
 
 
-def _capped_distance(inside: np.ndarray, target, window: int) -> np.ndarray:
+def _capped_distance(inside: np.ndarray, target, window: int, wanted: np.ndarray | None = None) -> np.ndarray:
     """Distance (float32, cells) from each ``inside`` cell of the ``target`` box (lo, hi) of an
     array to the nearest cell that is not inside: exact up to ``window`` cells, ``window + 1``
     beyond, 0 on the cells that are not inside; cells beyond the array do not count.
+    ``wanted`` (bool, the target box's shape): compute only those cells (0 elsewhere).
 
     A separable transform with windows: along axis 0 the distance in each column (two
     sweeps), then along axis 1 and axis 2 the smallest ``g^2 + offset^2`` within the window,
@@ -488,22 +548,29 @@ def _capped_distance(inside: np.ndarray, target, window: int) -> np.ndarray:
     lo[: inside.ndim] = target[0]
     hi[: inside.ndim] = target[1]
     out = np.zeros(tuple(hi - lo), dtype=np.float32)
-    _capped_distance_kernel(np.ascontiguousarray(inside).reshape(-1), shape3, lo, hi, int(window), out)
+    if wanted is None:
+        wanted = np.ones(1, dtype=bool)
+        every = True
+    else:
+        wanted = np.ascontiguousarray(wanted, dtype=bool).reshape(-1)
+        every = False
+    _capped_distance_kernel(np.ascontiguousarray(inside).reshape(-1), shape3, lo, hi, int(window), wanted, every, out)
     return out.reshape(tuple(np.asarray(target[1]) - np.asarray(target[0])))
 
 
 @njit(cache=True)
-def _capped_distance_kernel(inside, shape3, lo, hi, window, out):
+def _capped_distance_kernel(inside, shape3, lo, hi, window, wanted, every, out):
     n0, n1, n2 = shape3[0], shape3[1], shape3[2]
     big = window + 1
-    # the k-range of the inside target cells of each (i, j) row, widened by the window
-    r0, r1 = hi[0] - lo[0], hi[1] - lo[1]
+    # the k-range of the inside (wanted) target cells of each (i, j) row, widened by the window
+    r0, r1, r2 = hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]
     k_first = np.full((r0, r1), n2, dtype=np.int64)
     k_last = np.full((r0, r1), -1, dtype=np.int64)
     for i in range(lo[0], hi[0]):
         for j in range(lo[1], hi[1]):
             for k in range(lo[2], hi[2]):
-                if inside[(i * n1 + j) * n2 + k]:
+                if inside[(i * n1 + j) * n2 + k] and (
+                        every or wanted[((i - lo[0]) * r1 + (j - lo[1])) * r2 + (k - lo[2])]):
                     if k_first[i - lo[0], j - lo[1]] == n2:
                         k_first[i - lo[0], j - lo[1]] = max(k - window, 0)
                     k_last[i - lo[0], j - lo[1]] = min(k + window, n2 - 1)
@@ -551,9 +618,32 @@ def _capped_distance_kernel(inside, shape3, lo, hi, window, out):
             for k in range(lo[2], hi[2]):
                 if not inside[(i * n1 + j) * n2 + k]:
                     continue
+                if not every and not wanted[((i - lo[0]) * r1 + (j - lo[1])) * r2 + (k - lo[2])]:
+                    continue
                 best = none
                 for dk in range(max(-window, -k), min(window, n2 - 1 - k) + 1):
                     value = rows[i - lo[0], j - lo[1], k + dk - k_lo] + dk * dk
                     if value < best:
                         best = value
                 out[i - lo[0], j - lo[1], k - lo[2]] = np.sqrt(np.float32(best)) if best <= limit else cap
+
+
+@njit(cache=True)
+def _mark_near(contacts, ball, shape3, tube, depth, out):
+    """Mark ``out`` at every ``tube`` cell within its ``depth`` of a contact cell (offsets of
+    ``ball`` in order of distance; all flat over ``shape3``)."""
+    d = contacts.shape[1]
+    for c in range(contacts.shape[0]):
+        i0 = contacts[c, 0]
+        j0 = contacts[c, 1] if d > 1 else 0
+        k0 = contacts[c, 2] if d > 2 else 0
+        for o in range(ball.shape[0]):
+            i = i0 + ball[o, 0]
+            j = j0 + ball[o, 1]
+            k = k0 + ball[o, 2]
+            if 0 <= i < shape3[0] and 0 <= j < shape3[1] and 0 <= k < shape3[2]:
+                index = (i * shape3[1] + j) * shape3[2] + k
+                if tube[index] and not out[index]:
+                    squared = ball[o, 0] * ball[o, 0] + ball[o, 1] * ball[o, 1] + ball[o, 2] * ball[o, 2]
+                    if np.sqrt(np.float32(squared)) <= depth[index]:
+                        out[index] = True
