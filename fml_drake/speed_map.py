@@ -586,8 +586,10 @@ def _capped_distance_kernel(inside, shape3, lo, hi, window, wanted, every, out):
             base = (i * n1 + j + j_lo) * n2 + k_lo
             for k in range(nk):
                 run[j, k] = min(run[j, k] + 1, big) if inside[base + k] else 0
-        if i >= lo[0]:
-            column[i - lo[0]] = run
+        if i >= lo[0]:  # element by element: an array assignment compiles numba's shape-error text
+            for j in range(nj):
+                for k in range(nk):
+                    column[i - lo[0], j, k] = run[j, k]
     run[:] = big
     for i in range(n0 - 1, lo[0] - 1, -1):
         for j in range(nj):
