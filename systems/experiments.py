@@ -292,7 +292,8 @@ def _identity(experiment, workcell) -> dict:
 def _parameters(workcell, learner) -> dict:
     config, motion = workcell.scenario.learner, workcell.scenario.motion
     return {"grid_shape": list(workcell.grid.shape), "resolution_m": workcell.grid.resolution, "aoi_voxels": config.aoi,
-            "sat": config.sat, "kappa_threshold": config.kappa_threshold, "max_tool_speed_m_s": motion.max_tool_speed,
+            "sat": config.sat, "anisotropy": config.anisotropy, "kappa_threshold": config.kappa_threshold,
+            "max_tool_speed_m_s": motion.max_tool_speed,
             "eq7_margin": config.eq7_margin, "obstacle_aoi_voxels": learner.obstacle_aoi}
 
 

@@ -82,6 +82,7 @@ def learn(workcell, demonstrations, *, eq7_margin: str | None = None):
     config = workcell.scenario.learner
     margin = config.eq7_margin if eq7_margin is None else eq7_margin
     learner = FastMarchingLearner(workcell.grid, sat=config.sat, aoi=config.aoi, kappa_threshold=config.kappa_threshold,
+                                  anisotropy=config.anisotropy,
                                   obstacles=workcell.taught_occupancy,
                                   obstacle_aoi=obstacle_aoi_for(workcell.all_obstacles, config.sat, margin))
     demos_W = demonstrations.in_world()

@@ -5,7 +5,7 @@ has four top-level keys, each a dataclass below::
 
     directives:        # Drake model directives: table, UR3, boxes (pydrake ModelDirective)
     task:              # what is taught and asked: demonstrations, start, goal, late obstacles
-    learner:           # FML parameters: grid resolution, sat, aoi, kappa threshold, Eq. 7 margin
+    learner:           # FML parameters: grid resolution, sat, aoi, kappa threshold, Eq. 7 margin, anisotropy
     motion:            # tool speed and acceleration of the planned motions
 
 Everything is in the world frame W, which is also the planner's grid frame (see
@@ -148,6 +148,10 @@ class LearnerConfig:
         aoi: tube radius round each path, cells.
         kappa_threshold: a checked plan with κ below it is auto-learned.
         eq7_margin: ``"core"`` or ``"paper"`` (see ``EQ7_MARGINS``).
+        anisotropy: direction-aware FML's along/across speed ratio ``a`` (1, the default: the
+            paper's isotropic FML). a = 25 reproduces the taught moves closer, but in
+            experiment 3 the same query after auto-learning stays below the κ threshold and
+            the run is ten times slower (docs/fast_planning.md), so it is not the default.
     """
 
     resolution: float = 0.01
@@ -155,6 +159,7 @@ class LearnerConfig:
     aoi: float = 5.0
     kappa_threshold: float = 0.6
     eq7_margin: str = "core"
+    anisotropy: float = 1.0
 
 
 @dc.dataclass
@@ -264,6 +269,9 @@ def _validate(scenario: Scenario, source: str) -> None:
                              f"'{LATE_PREFIX}' model (they add {late})")
         if not (np.isfinite(obstacle.appears_at) and obstacle.appears_at >= 0):
             raise ValueError(f"{source}: {obstacle.model} must appear at a time >= 0 s, got {obstacle.appears_at}")
+    anisotropy = scenario.learner.anisotropy
+    if not (np.isfinite(anisotropy) and anisotropy >= 1.0):
+        raise ValueError(f"{source}: learner.anisotropy must be a number >= 1 (1: isotropic FML), got {anisotropy}")
     if scenario.learner.eq7_margin not in EQ7_MARGINS:
         raise ValueError(f"{source}: learner.eq7_margin must be one of {EQ7_MARGINS}, got {scenario.learner.eq7_margin!r}")
     motion = scenario.motion
