@@ -61,11 +61,11 @@ from __future__ import annotations
 import functools
 from typing import Sequence
 
-import numba
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from fml_drake._jit import njit
 from fml_drake._cells import segment_clear
 from fml_drake._heap import pop, push_or_decrease
 from fml_drake.grid import Grid, as_points
@@ -79,6 +79,7 @@ __all__ = [
     "riemannian_metric",
     "riemannian_travel_time",
     "tangent_field",
+    "tangents_at",
 ]
 
 DEFAULT_STENCIL_RADIUS = 1
@@ -146,13 +147,39 @@ def tangent_field(
     tangents : array, shape grid.shape + (d,)
         Unit vectors inside ``region_mask``, zero outside it.
     """
+    region_mask = grid.check_shape(region_mask, "region_mask").astype(bool)
+    tangents = np.zeros(grid.shape + (grid.ndim,))
+    cells = np.argwhere(region_mask)
+    tangents[tuple(cells.T)] = tangents_at(grid, demonstrations, cells, k)
+    return tangents
+
+
+def tangents_at(grid: Grid, demonstrations: Sequence[np.ndarray], cells: np.ndarray, k: int = 8) -> np.ndarray:
+    """The tangents of :func:`tangent_field` at given cells only.
+
+    Parameters
+    ----------
+    grid : Grid
+        The d-dimensional grid (d = 2 or 3).
+    demonstrations : sequence of array, shape (n_i, d)
+        Demonstrated paths in world units.
+    cells : int array, shape (n, d)
+        Cell indices.
+    k : int
+        Number of nearest samples averaged per cell.
+
+    Returns
+    -------
+    tangents : array, shape (n, d)
+        Unit vectors.
+    """
     d = grid.ndim
     if d not in (2, 3):
         raise ValueError(f"tangent_field is defined in 2-D and 3-D, not {d}-D")
-    region_mask = grid.check_shape(region_mask, "region_mask").astype(bool)
     k = int(k)
     if k < 1:
         raise ValueError(f"k must be a positive number of samples, got {k}")
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, d)
     positions, directions = [], []
     for n, demonstration in enumerate(demonstrations):
         points = as_points(demonstration, d, f"demonstrations[{n}]")
@@ -161,13 +188,12 @@ def tangent_field(
         directions.append(t)
     positions = np.concatenate(positions, axis=0) if positions else np.zeros((0, d))
     directions = np.concatenate(directions, axis=0) if directions else np.zeros((0, d))
-    tangents = np.zeros(grid.shape + (d,))
-    if not np.any(region_mask):
+    tangents = np.zeros((len(cells), d))
+    if len(cells) == 0:
         return tangents
     if len(positions) == 0:
         raise ValueError("the demonstrations have no moving samples to take a direction from")
     k = min(k, len(positions))
-    cells = np.argwhere(region_mask)
     tree = cKDTree(positions)
     # cells in chunks, so the (cells, k, d) arrays stay bounded whatever the tube's size
     chunk = max(1, _TANGENT_CHUNK_ELEMENTS // (k * d))
@@ -183,7 +209,7 @@ def tangent_field(
         degenerate = length < 1e-9 * k
         mean[degenerate] = samples[degenerate, 0]
         length[degenerate] = 1.0
-        tangents[tuple(part.T)] = mean / length[:, None]
+        tangents[first:first + len(part)] = mean / length[:, None]
     return tangents
 
 
@@ -444,7 +470,7 @@ def _packed_metric(metric: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(packed), np.ascontiguousarray(dual), blocked
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _quad(m, cell, v0, v1, v2, d):
     """vᵀ M v for the packed tensor of ``cell``."""
     if d == 2:
@@ -457,7 +483,7 @@ def _quad(m, cell, v0, v1, v2, d):
     )
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _bilinear(m, cell, a0, a1, a2, b0, b1, b2, d):
     """aᵀ M b for the packed tensor of ``cell``."""
     if d == 2:
@@ -472,7 +498,7 @@ def _bilinear(m, cell, a0, a1, a2, b0, b1, b2, d):
     )
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _triangle_interior(dual, x, inv, tri_n, tri, t0, t1, t2, h, d):
     """Closed-form minimum of ``T_lin(y) + |y - x|_M`` over the interior of one stencil triangle.
 
@@ -506,7 +532,7 @@ def _triangle_interior(dual, x, inv, tri_n, tri, t0, t1, t2, h, d):
     return mu, u0, u1, u2
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _segment_interior(t1, t2, A, B, C, h):
     r"""Interior minimum of (1-λ) t1 + λ t2 + h sqrt(A + 2Bλ + Cλ²) over 0 < λ < 1.
 
@@ -532,7 +558,7 @@ def _segment_interior(t1, t2, A, B, C, h):
     return t1 + lam * (t2 - t1) + h * np.sqrt(q), lam
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _piece_clear(cells, start, stop, c0, c1, c2, shape, strides, blocked, d):
     """Whether all footprint cells of a stencil piece, placed at (c0, c1, c2), are free."""
     for r in range(start, stop):
@@ -551,7 +577,7 @@ def _piece_clear(cells, start, stop, c0, c1, c2, shape, strides, blocked, d):
     return True
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _acute_cells(metric, offsets, edges, d):
     """Cells whose stencil is acute for their metric: o_jᵀ M o_k >= 0 on every stencil edge.
 
@@ -575,7 +601,7 @@ def _acute_cells(metric, offsets, edges, d):
     return out
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _march(
     T, metric, dual, bound, acute, blocked, near, shape, strides, h,
     offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc,
@@ -928,7 +954,7 @@ def _gradient(T: np.ndarray, h: float) -> np.ndarray:
     return gradient
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _interpolate(field, valid, shape, strides, q, out):
     """Multilinear interpolation of ``field`` (n_cells, m) at continuous index ``q``.
 
@@ -977,7 +1003,7 @@ def _interpolate(field, valid, shape, strides, q, out):
     return total
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _cell_of(p, lower, h, shape, d, out):
     for a in range(d):
         i = int(np.floor((p[a] - lower[a]) / h))
@@ -988,7 +1014,7 @@ def _cell_of(p, lower, h, shape, d, out):
         out[a] = i
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _segment_free(p, q, lower, h, shape3, blocked):
     """Whether the segment p→q (world units) keeps out of blocked cells (exact, conservative)."""
     a = np.full(3, 0.5)
@@ -999,7 +1025,7 @@ def _segment_free(p, q, lower, h, shape3, blocked):
     return segment_clear(a, b, blocked, shape3)
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _cell_direction(
     x, T, metric, dual, blocked, near, shape, strides, h, seed_index,
     offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc, tri_inverse, tri_n, out,
@@ -1101,7 +1127,7 @@ def _cell_direction(
     return True
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _lowest_visible(origin, cell, bound, T, usable, shape, strides, reach, lower, h, shape3, blocked, target):
     """The usable cell within ``reach`` of ``cell`` with the lowest T below ``bound`` whose
     centre ``origin`` sees (a clear segment); writes its centre to ``target``, returns it or -1."""
@@ -1138,7 +1164,7 @@ def _lowest_visible(origin, cell, bound, T, usable, shape, strides, reach, lower
     return best
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _descend(
     field, known, T, metric, dual, blocked, near, seeded, shape, strides, lower, upper, h, seed_index,
     offsets, flat_offsets, edges, triangles, vc_ptr, vc, ec_ptr, ec, tc_ptr, tc, tri_inverse, tri_n,

@@ -54,8 +54,9 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 
-import numba
 import numpy as np
+
+from fml_drake._jit import njit
 
 __all__ = [
     "TimedPath",
@@ -402,7 +403,7 @@ def vrmse_field(demonstration: TimedPath, field_velocities) -> float:
 
 
 # -- alignment distances ---------------------------------------------------------------
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _point_distance(a, i, b, j):
     """Euclidean distance between a[i] and b[j]."""
     d = 0.0
@@ -412,7 +413,7 @@ def _point_distance(a, i, b, j):
     return np.sqrt(d)
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _dtw_kernel(a, b):
     n, m = a.shape[0], b.shape[0]
     previous = np.full(m + 1, np.inf)
@@ -432,7 +433,7 @@ def _dtw_kernel(a, b):
     return previous[m]
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _frechet_kernel(a, b):
     n, m = a.shape[0], b.shape[0]
     previous = np.empty(m)
