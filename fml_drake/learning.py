@@ -840,7 +840,7 @@ class FastMarchingLearner:
         if point.shape != (self.grid.ndim,):
             raise ValueError(f"{name} must have shape ({self.grid.ndim},), got {point.shape}")
         point = self.grid.check_inside(point, name)[0]
-        cell = tuple(self.grid.cell_of(point)[0])
+        cell = tuple(int(c) for c in self.grid.cell_of(point)[0])
         if self._speed[cell] <= 0:
             raise ValueError(f"{name} {point.tolist()} lies inside an obstacle (cell {list(cell)})")
         return point

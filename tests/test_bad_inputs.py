@@ -130,9 +130,16 @@ INSIDE_OBSTACLE = [0.5, 0.5]
 def test_a_refused_call_names_the_problem_and_changes_nothing(call, error, match):
     dut = _learner()
     before = learner_state(dut)
-    with pytest.raises(error, match=match):
+    with pytest.raises(error, match=match) as raised:
         call(dut)
     assert same_state(before, learner_state(dut))
+    # numbers read as plain numbers, never as numpy reprs such as np.int64(35)
+    assert "np." not in str(raised.value) and "float64" not in str(raised.value), str(raised.value)
+
+
+def test_an_obstacle_cell_in_a_message_is_a_list_of_plain_ints():
+    with pytest.raises(ValueError, match=r"lies inside an obstacle \(cell \[10, 10\]\)"):
+        _learner().plan(INSIDE_OBSTACLE)
 
 
 def test_a_failed_auto_learning_update_leaves_the_experience_as_it_was(monkeypatch):
