@@ -385,7 +385,8 @@ def _write_files(out, experiment, workcell, taught, learner, run, learned, resul
     demos_W = taught.demonstrations.in_world()
     started = time.perf_counter()
     files.update(write_playback(out, "playback", playback_of(run, learned.learner, demos_W), meshcat=meshcat, rrd=rrd,
-                                application_id=f"fml_drake_experiment_{experiment.number}"))
+                                application_id=f"fml_drake_experiment_{experiment.number}",
+                                title=f"Experiment {experiment.number}: {experiment.title}"))
     timings["playback"] = time.perf_counter() - started
     if figure:
         started = time.perf_counter()

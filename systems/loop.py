@@ -177,7 +177,8 @@ def _playback(out, run, learned, learner, demonstrations, meshcat, rrd: bool) ->
     if run.execution is None or run.final_plan is None:
         return {}
     shown = learned.learner if learned is not None else learner
-    return write_playback(out, "loop", playback_of(run, shown, demonstrations.in_world()), meshcat=meshcat, rrd=rrd)
+    return write_playback(out, "loop", playback_of(run, shown, demonstrations.in_world()), meshcat=meshcat, rrd=rrd,
+                          title=f"fml-drake loop: scenario '{run.station.workcell.scenario.name}'")
 
 
 def _late_obstacles(workcell) -> list:

@@ -30,14 +30,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Playback", "arm_chain", "playback_of", "save_meshcat_html", "tool_axes", "velocity_slice_rgb",
-           "write_playback", "write_rerun_recording"]
+__all__ = ["Playback", "arm_chain", "frame_view", "legend_html", "playback_of", "save_meshcat_html", "scene_points",
+           "tool_axes", "tube_mesh", "velocity_slice_rgb", "write_playback", "write_rerun_recording"]
 
-DEMONSTRATION_RGBA = (0.12, 0.47, 0.71, 1.0)
-PLAN_RGBA = (1.0, 0.5, 0.05, 1.0)
 AXIS_RGB = ((214, 39, 40), (44, 160, 44), (31, 119, 180))  # tool x, y, z (the pointer)
 FRAME_SPACING = 0.03  # m of path between drawn tool frames
 FRAME_LENGTH = 0.025  # m, length of a drawn tool axis
+# m, radii of the tubes drawn for the paths (meshcat draws lines 1 pixel wide whatever their width)
+TUBE_RADII = {"demonstrations": 0.004, "planned": 0.006, "executed": 0.0025, "rejected": 0.004, "stopped": 0.004}
+MARKER_RADIUS = 0.018  # m, start and goal spheres
+ARM_PAD = 0.07  # m, the UR3's links reach about this far from the chain of its joint origins
+CAMERA_FOV_DEG = 40.0  # vertical field of view of the playback camera
+CAMERA_ASPECT = 1.4  # the narrowest width / height the framing is made for (1400 x 900 is 1.56)
+CAMERA_FILL = 0.92  # share of the frame's half-height (and half-width) the framed points may reach
 
 
 def tool_axes(positions, orientations, *, spacing: float = FRAME_SPACING, length: float = FRAME_LENGTH):
@@ -59,11 +64,143 @@ def tool_axes(positions, orientations, *, spacing: float = FRAME_SPACING, length
     return origins, length * np.transpose(matrices, (2, 0, 1))
 
 
-def save_meshcat_html(meshcat, path) -> pathlib.Path:
-    """Write meshcat's current scene (and its published recording) as one HTML file."""
+def save_meshcat_html(meshcat, path, *, title: str | None = None, legend: str | None = None) -> pathlib.Path:
+    """Write meshcat's current scene (and its published recording) as one HTML file.
+
+    ``title`` replaces the page's title; ``legend`` (HTML, see :func:`legend_html`) is laid over
+    the scene's top-left corner."""
     path = pathlib.Path(path)
-    path.write_text(meshcat.StaticHtml(), encoding="utf-8")
+    page = meshcat.StaticHtml()
+    if title is not None:
+        page = page.replace("<title>Drake MeshCat</title>", f"<title>{_escape(title)}</title>", 1)
+    if legend is not None:
+        at = page.rfind("</body>")
+        page = page[:at] + legend + "\n" + page[at:]
+    path.write_text(page, encoding="utf-8")
     return path
+
+
+def _escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def legend_html(title: str, entries) -> str:
+    """A small fixed box over the page's top-left corner: ``title`` and one line per ``(style key,
+    "line" | "dot")`` entry of :data:`fml_drake.style.COLOURS`, named by :data:`fml_drake.style.LABELS`."""
+    from fml_drake.style import LABELS, hex_colour
+
+    rows = []
+    for key, kind in entries:
+        swatch = ("width:18px;height:5px;border-radius:2px" if kind == "line"
+                  else "width:10px;height:10px;border-radius:50%;margin:0 4px")
+        rows.append(f'<div style="display:flex;align-items:center;gap:6px;margin-top:3px">'
+                    f'<span style="display:inline-block;{swatch};background:{hex_colour(key)}"></span>'
+                    f"{_escape(LABELS[key])}</div>")
+    return ('<div id="fml-legend" style="position:fixed;top:8px;left:8px;z-index:10;max-width:300px;'
+            "padding:6px 9px;background:rgba(255,255,255,0.85);border:1px solid #bbb;border-radius:4px;"
+            'font:12px/1.3 sans-serif;color:#222;pointer-events:none">'
+            f"<div style=\"font-weight:bold\">{_escape(title)}</div>{''.join(rows)}</div>")
+
+
+def tube_mesh(points, radius: float, *, sides: int = 8, max_rings: int = 400):
+    """A tube of ``radius`` round a polyline, as a triangle mesh for meshcat.
+
+    Args:
+        points: (n, 3) the polyline (repeated points are dropped; at most ``max_rings`` of the
+            rest are kept, evenly by index, ends included).
+
+    Returns:
+        ``(vertices (3, V) float64, faces (3, F) int32)``, both Fortran-ordered, or None when the
+        polyline does not move.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(points) > 1:
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9])
+        points = points[keep]
+    if len(points) < 2:
+        return None
+    if len(points) > max_rings:
+        points = points[np.unique(np.linspace(0, len(points) - 1, max_rings).round().astype(int))]
+    tangents = np.gradient(points, axis=0)
+    tangents /= np.maximum(np.linalg.norm(tangents, axis=1, keepdims=True), 1e-15)
+    # the ring's frame carried along the path (parallel transport), so the tube does not twist
+    normal = np.cross(tangents[0], [0.0, 0.0, 1.0] if abs(tangents[0][2]) < 0.9 else [1.0, 0.0, 0.0])
+    normals = np.empty_like(points)
+    for i, t in enumerate(tangents):
+        normal = normal - np.dot(normal, t) * t
+        norm = np.linalg.norm(normal)
+        if norm < 1e-9:
+            normal = np.cross(t, [0.0, 0.0, 1.0] if abs(t[2]) < 0.9 else [1.0, 0.0, 0.0])
+            norm = np.linalg.norm(normal)
+        normal = normal / norm
+        normals[i] = normal
+    binormals = np.cross(tangents, normals)
+    angles = 2 * np.pi * np.arange(sides) / sides
+    rings = (points[:, None, :] + radius * (np.cos(angles)[None, :, None] * normals[:, None, :]
+                                             + np.sin(angles)[None, :, None] * binormals[:, None, :]))
+    i, k = np.meshgrid(np.arange(len(points) - 1), np.arange(sides), indexing="ij")
+    a, b = i * sides + k, i * sides + (k + 1) % sides
+    c, d = a + sides, b + sides
+    faces = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)])
+    return np.asfortranarray(rings.reshape(-1, 3).T), np.asfortranarray(faces.T.astype(np.int32))
+
+
+def scene_points(playback, *, pad: float = ARM_PAD) -> np.ndarray:
+    """The points a view of the playback must hold: the corners of the box round the arm at
+    every drawn time (its joint origins, ``pad`` m wider on every side for the links' own
+    size), every path, the start and the goal (W, m)."""
+    arm = np.asarray(playback.arm_points_W).reshape(-1, 3)
+    if len(arm):
+        lower, upper = arm.min(axis=0) - pad, arm.max(axis=0) + pad
+        arm = np.array([[(lower, upper)[c >> a & 1][a] for a in range(3)] for c in range(8)])
+    parts = [arm, np.asarray(playback.goal_W).reshape(-1, 3),
+             np.asarray(playback.planned_path_W).reshape(-1, 3), np.asarray(playback.tool_W).reshape(-1, 3)]
+    parts += [np.asarray(p).reshape(-1, 3) for p in playback.demonstrations_W]
+    parts += [np.asarray(p).reshape(-1, 3) for p in list(playback.rejected_paths_W) + list(playback.stopped_paths_W)]
+    if playback.start_W is not None:
+        parts.append(np.asarray(playback.start_W).reshape(-1, 3))
+    return np.concatenate([p for p in parts if len(p)])
+
+
+def frame_view(points, direction, *, fov_deg: float = CAMERA_FOV_DEG, aspect: float = CAMERA_ASPECT,
+               fill: float = CAMERA_FILL):
+    """Where a perspective camera looking along ``-direction`` (z up) must stand to frame ``points``.
+
+    The camera is moved along ``direction`` until every point lies within ``fill`` of the
+    frame's half-height (vertical field of view ``fov_deg``) and half-width (``aspect`` times
+    that), and its target is shifted so the points' extent sits in the middle of the frame.
+
+    Returns:
+        ``(eye (3,), target (3,))`` in the points' frame.
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    u = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    forward = -u
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    half_height = np.tan(np.radians(fov_deg) / 2) * fill
+    half_width = half_height * aspect
+    target = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    size = float(np.max(np.linalg.norm(points - target, axis=1))) or 0.1
+
+    def extents(distance, target):
+        relative = points - (target + distance * u)
+        depth = relative @ forward
+        return (relative @ right) / depth, (relative @ up) / depth, depth
+
+    distance = size
+    for _ in range(4):  # fit the distance, then centre the extent; repeat as the two interact
+        near, far = 1e-3, 1e3 * size
+        for _ in range(60):
+            distance = 0.5 * (near + far)
+            x, y, depth = extents(distance, target)
+            fits = np.all(depth > 1e-6) and np.max(np.abs(x)) <= half_width and np.max(np.abs(y)) <= half_height
+            near, far = (near, distance) if fits else (distance, far)
+        distance = far
+        x, y, _ = extents(distance, target)
+        target = target + distance * (0.5 * (x.max() + x.min()) * right + 0.5 * (y.max() + y.min()) * up)
+    return target + distance * u, target
 
 
 def arm_chain(scene, times, q, period: float = 0.05):
@@ -114,7 +251,8 @@ class Playback:
         demonstrations_W: list of (N_i, 3). planned_path_W: (M, 3) the plan that reached the goal.
         rejected_paths_W, stopped_paths_W: plans the check rejected, plans stopped while running.
         times: (K,) s. tool_W: (K, 3) executed tool. q, q_desired: (K, 6) joints.
-        goal_W: (3,). arm_times, arm_points_W: (F,), (F, n, 3) the arm as a chain.
+        goal_W: (3,). start_W: (3,) where the tool started (None: the executed path's first point).
+        arm_times, arm_points_W: (F,), (F, n, 3) the arm as a chain.
         planned_orientations_W: (M, 4) the plan's tool orientations (unit quaternions w, x, y,
             z), None when the tool was held. tool_orientations_W: (K, 4) the executed ones.
     """
@@ -135,6 +273,7 @@ class Playback:
     stopped_paths_W: list = field(default_factory=list)
     planned_orientations_W: np.ndarray | None = None
     tool_orientations_W: np.ndarray | None = None
+    start_W: np.ndarray | None = None
 
 
 def playback_of(run, learner, demonstrations_W) -> Playback:
@@ -158,17 +297,58 @@ def playback_of(run, learner, demonstrations_W) -> Playback:
         planned_orientations_W=None if final is None else final.orientations,
         tool_orientations_W=None if final is None or final.orientations is None or execution.tool_orientations_W is None
         else execution.tool_orientations_W[stride],
+        start_W=np.asarray(execution.tool_W[0], dtype=float),
     )
 
 
-def draw_paths(meshcat, playback: Playback) -> None:
-    """Static lines in meshcat: the demonstrations and the plan that reached the goal."""
-    from pydrake.geometry import Rgba
+def _start(playback: Playback) -> np.ndarray | None:
+    if playback.start_W is not None:
+        return np.asarray(playback.start_W, dtype=float)
+    for path in (playback.tool_W, playback.planned_path_W):
+        if len(path):
+            return np.asarray(path[0], dtype=float)
+    return None
 
-    for i, demo in enumerate(playback.demonstrations_W):
-        meshcat.SetLine(f"paths/demonstration_{i}", np.asarray(demo, dtype=float).T, 2.0, Rgba(*DEMONSTRATION_RGBA))
+
+def _groups(playback: Playback):
+    """(style key, meshcat name, path) of every path drawn, in drawing order."""
+    yield from (("demonstrations", f"demonstration_{i}", d) for i, d in enumerate(playback.demonstrations_W))
+    yield from (("rejected", f"rejected_plan_{i}", d) for i, d in enumerate(playback.rejected_paths_W))
+    yield from (("stopped", f"stopped_plan_{i}", d) for i, d in enumerate(playback.stopped_paths_W))
     if len(playback.planned_path_W):
-        meshcat.SetLine("paths/planned_path", np.asarray(playback.planned_path_W).T, 2.0, Rgba(*PLAN_RGBA))
+        yield "planned", "planned_path", playback.planned_path_W
+    if len(playback.tool_W):
+        yield "executed", "executed_tool", playback.tool_W
+
+
+def legend_entries(playback: Playback) -> list:
+    """The legend's ``(style key, kind)`` entries for what the playback draws."""
+    drawn = []
+    for key, _, _ in _groups(playback):
+        if (key, "line") not in drawn:
+            drawn.append((key, "line"))
+    if _start(playback) is not None:
+        drawn.append(("start", "dot"))
+    return drawn + [("goal", "dot")]
+
+
+def draw_paths(meshcat, playback: Playback) -> None:
+    """Static marks in meshcat: every path as a tube in its :data:`fml_drake.style.COLOURS` colour
+    (the planned one see-through round the executed one), start and goal spheres, and the
+    planned tool frames."""
+    from pydrake.geometry import Rgba, Sphere
+    from pydrake.math import RigidTransform
+
+    from fml_drake.style import rgb01
+
+    for key, name, path in _groups(playback):
+        mesh = tube_mesh(path, TUBE_RADII[key])
+        if mesh is not None:
+            meshcat.SetTriangleMesh(f"paths/{name}", *mesh, Rgba(*rgb01(key), 0.45 if key == "planned" else 1.0))
+    for key, point in (("start", _start(playback)), ("goal", playback.goal_W)):
+        if point is not None:
+            meshcat.SetObject(f"markers/{key}", Sphere(MARKER_RADIUS), Rgba(*rgb01(key), 1.0))
+            meshcat.SetTransform(f"markers/{key}", RigidTransform(np.asarray(point, dtype=float)))
     if playback.planned_orientations_W is not None:
         origins, axes = tool_axes(playback.planned_path_W, playback.planned_orientations_W)
         for name, axis, rgb in zip("xyz", axes, AXIS_RGB):
@@ -176,26 +356,69 @@ def draw_paths(meshcat, playback: Playback) -> None:
                                     Rgba(*(np.asarray(rgb) / 255.0), 1.0))
 
 
+def set_view(meshcat, playback: Playback, direction=None) -> tuple:
+    """The playback's camera framed on the scene (:func:`frame_view` of :func:`scene_points`,
+    looking along ``-direction``, default :func:`fml_drake.style.view_direction`), on a plain
+    white background without meshcat's grid and axes; returns ``(eye, target)``."""
+    from pydrake.geometry import Meshcat
+
+    from fml_drake.style import view_direction
+
+    eye, target = frame_view(scene_points(playback), view_direction() if direction is None else direction)
+    meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=CAMERA_FOV_DEG, aspect=CAMERA_ASPECT, near=0.01, far=100.0))
+    meshcat.SetCameraPose(eye, target)
+    meshcat.SetProperty("/Background/<object>", "top_color", [1.0, 1.0, 1.0])
+    meshcat.SetProperty("/Background/<object>", "bottom_color", [1.0, 1.0, 1.0])
+    meshcat.SetProperty("/Grid", "visible", False)
+    meshcat.SetProperty("/Axes", "visible", False)
+    return eye, target
+
+
 def write_playback(out, stem: str, playback: Playback, *, meshcat=None, rrd: bool = True,
-                   application_id: str = "fml_drake_loop") -> dict:
-    """Write ``<stem>.html`` (if ``meshcat`` holds the recording) and ``<stem>.rrd``; returns their paths."""
+                   application_id: str = "fml_drake_loop", title: str | None = None, view_direction=None) -> dict:
+    """Write ``<stem>.html`` (if ``meshcat`` holds the recording) and ``<stem>.rrd``; returns their paths.
+
+    Both open framed on the scene (:func:`frame_view`, looking along ``-view_direction``); the
+    HTML page carries ``title`` and a legend of its marks."""
     out = pathlib.Path(out)
+    title = application_id.replace("_", " ") if title is None else title
     files = {}
     if meshcat is not None:
         draw_paths(meshcat, playback)
-        files["html"] = str(save_meshcat_html(meshcat, out / f"{stem}.html"))
+        set_view(meshcat, playback, view_direction)
+        files["html"] = str(save_meshcat_html(meshcat, out / f"{stem}.html", title=title,
+                                              legend=legend_html(title, legend_entries(playback))))
     if rrd:
-        files["rrd"] = str(write_rerun_recording(out / f"{stem}.rrd", playback, application_id=application_id))
+        files["rrd"] = str(write_rerun_recording(out / f"{stem}.rrd", playback, application_id=application_id,
+                                                 view_direction=view_direction))
     return files
 
 
-def write_rerun_recording(path, playback: Playback, *, application_id: str = "fml_drake_loop") -> pathlib.Path:
-    """Write a :class:`Playback` to a rerun ``.rrd`` file (see the module docstring for its layout)."""
+def rerun_blueprint(playback: Playback, view_direction=None):
+    """The recording's layout: the 3-D view of ``world`` framed on the scene (the eye as in the
+    HTML playback), beside the joint curves over time (``joints``) above the velocity map's slice."""
+    import rerun.blueprint as rrb
+
+    from fml_drake.style import view_direction as default_direction
+
+    eye, target = frame_view(scene_points(playback), default_direction() if view_direction is None else view_direction)
+    scene = rrb.Spatial3DView(origin="world", name="scene (m)",
+                              eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=[0.0, 0.0, 1.0]))
+    joints = rrb.TimeSeriesView(origin="joints", name="joints (rad): q and q_desired")
+    speed = rrb.Spatial2DView(origin="velocity_map", name="F on the slice through the goal")
+    return rrb.Blueprint(rrb.Horizontal(scene, rrb.Vertical(joints, speed, row_shares=[2, 1]), column_shares=[3, 2]),
+                         collapse_panels=True)
+
+
+def write_rerun_recording(path, playback: Playback, *, application_id: str = "fml_drake_loop",
+                          view_direction=None) -> pathlib.Path:
+    """Write a :class:`Playback` to a rerun ``.rrd`` file (see the module docstring for its layout),
+    with :func:`rerun_blueprint` as its default layout."""
     import rerun as rr
 
     path = pathlib.Path(path)
     recording = rr.RecordingStream(application_id, recording_id=f"{application_id}-{path.stem}")
-    recording.save(str(path))
+    recording.save(str(path), default_blueprint=rerun_blueprint(playback, view_direction))
     recording.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     _log_paths(rr, recording, playback)
     _log_obstacles_and_map(rr, recording, playback)
@@ -208,21 +431,26 @@ def write_rerun_recording(path, playback: Playback, *, application_id: str = "fm
 
 
 def _log_paths(rr, recording, playback: Playback) -> None:
-    colours = [(31, 119, 180), (44, 160, 44), (148, 103, 189), (140, 86, 75), (227, 119, 194)]
+    from fml_drake.style import COLOURS
+
     for i, demo in enumerate(playback.demonstrations_W):
-        recording.log(f"world/demonstrations/{i}", rr.LineStrips3D([np.asarray(demo)], colors=[colours[i % len(colours)]],
+        recording.log(f"world/demonstrations/{i}", rr.LineStrips3D([np.asarray(demo)], colors=[COLOURS["demonstrations"]],
                                                                    radii=0.002), static=True)
-    for group, paths, colour in (("rejected_plans", playback.rejected_paths_W, (214, 39, 40)),
-                                 ("stopped_plans", playback.stopped_paths_W, (188, 189, 34))):
+    for group, paths, key in (("rejected_plans", playback.rejected_paths_W, "rejected"),
+                              ("stopped_plans", playback.stopped_paths_W, "stopped")):
         for i, path in enumerate(paths):
-            recording.log(f"world/{group}/{i}", rr.LineStrips3D([np.asarray(path)], colors=[colour], radii=0.002),
+            recording.log(f"world/{group}/{i}", rr.LineStrips3D([np.asarray(path)], colors=[COLOURS[key]], radii=0.002),
                           static=True)
-    recording.log("world/planned_path", rr.LineStrips3D([np.asarray(playback.planned_path_W)], colors=[(255, 127, 14)],
-                                                        radii=0.003), static=True)
-    recording.log("world/executed_tool", rr.LineStrips3D([np.asarray(playback.tool_W)], colors=[(23, 190, 207)],
+    recording.log("world/planned_path", rr.LineStrips3D([np.asarray(playback.planned_path_W)],
+                                                        colors=[COLOURS["planned"]], radii=0.003), static=True)
+    recording.log("world/executed_tool", rr.LineStrips3D([np.asarray(playback.tool_W)], colors=[COLOURS["executed"]],
                                                          radii=0.0015), static=True)
-    recording.log("world/goal", rr.Points3D([np.asarray(playback.goal_W)], colors=[(214, 39, 40)], radii=0.008),
-                  static=True)
+    recording.log("world/goal", rr.Points3D([np.asarray(playback.goal_W)], colors=[COLOURS["goal"]], radii=MARKER_RADIUS,
+                                            labels=["goal"]), static=True)
+    start = _start(playback)
+    if start is not None:
+        recording.log("world/start", rr.Points3D([start], colors=[COLOURS["start"]], radii=MARKER_RADIUS,
+                                                 labels=["start"]), static=True)
 
 
 def _log_obstacles_and_map(rr, recording, playback: Playback) -> None:

@@ -42,7 +42,7 @@ SCENARIO = "pour"
 NEW_STARTS_W = ((0.35, 0.85, 1.13), (0.21, 0.90, 1.18))
 # m: arc length between the samples every path is measured at
 MEASURE_SPACING = 0.005
-# m, W: where the playback's camera looks from
+# m, W: the playback's camera looks from this side (its distance is fitted to the scene)
 CAMERA_W = (-0.25, 0.70, 1.35)
 # targets of the issue (degrees): from the demonstrations' starts
 TARGET_MEAN_DEG, TARGET_MAX_DEG = 5.0, 15.0
@@ -338,11 +338,11 @@ def _playback_files(out, number: int, reproduction, learner, demos_W, meshcat, r
 
     if not reproduction.run.reached:
         return {}
-    if meshcat is not None:
-        # close in, from the side of the box away from the arm: the tool frames turning over it
-        meshcat.SetCameraPose(CAMERA_W, np.asarray(reproduction.run.goal) + [0.0, -0.2, 0.0])
+    # from the side of the box away from the arm: the tool frames turning over it
+    direction = np.asarray(CAMERA_W) - (np.asarray(reproduction.run.goal) + [0.0, -0.2, 0.0])
     written = write_playback(out, f"playback_{number}", playback_of(reproduction.run, learner, demos_W),
-                             meshcat=meshcat, rrd=rrd, application_id=f"fml_drake_pour_{number}")
+                             meshcat=meshcat, rrd=rrd, application_id=f"fml_drake_pour_{number}",
+                             title=f"Pouring over a box: FML from {reproduction.label}", view_direction=direction)
     return {f"{kind}_{number}": path for kind, path in written.items()}
 
 

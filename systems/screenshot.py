@@ -1,0 +1,132 @@
+"""Screenshots of the HTML playback files in headless Chromium, and how much of the frame the scene fills.
+
+:func:`screenshot` renders a page with Debian's ``chromium`` (software WebGL, a fresh profile each
+time) at 1400 x 900; :func:`measure` reads the PNG back and reports, with the page's own overlays
+(the legend box and meshcat's "Open Controls" bar) left out:
+
+- ``bbox_fraction``: the share of the frame covered by the bounding box of the pixels that are
+  not the white background (the scene's extent on screen);
+- ``fill_fraction``: the share of the frame's pixels that are not background;
+- ``marks``: for each mark of :data:`fml_drake.style.COLOURS` looked for, how many pixels have
+  its hue (and enough saturation): the start, goal, planned path and demonstrations on screen.
+
+``python -m fml_drake.systems.screenshot FILE.html ...`` prints these for each file and writes
+``FILE.png`` beside it.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+__all__ = ["CHROMIUM_FLAGS", "WINDOW", "chromium", "measure", "screenshot"]
+
+WINDOW = (1400, 900)
+CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+                  "--enable-unsafe-swiftshader", "--virtual-time-budget=15000", "--hide-scrollbars")
+# pixels of the page's overlays, (x0, y0, x1, y1): the legend (top left) and meshcat's controls bar
+OVERLAYS = ((0, 0, 330, 200), (1120, 0, 1400, 24))
+BACKGROUND_LEVEL = 245  # a pixel with every channel at or above this is background (white)
+# hue half-width (degrees) and least saturation a pixel needs to count as a mark's colour
+MARK_TOLERANCE = {"start": (8.0, 0.8), "goal": (12.0, 0.6), "planned": (12.0, 0.35),
+                  "demonstrations": (12.0, 0.25), "executed": (8.0, 0.5), "rejected": (8.0, 0.6)}
+
+
+def chromium() -> str | None:
+    """The Chromium executable (``chromium``, ``chromium-browser``), or None."""
+    for name in ("chromium", "chromium-browser"):
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def screenshot(html, png=None, *, timeout: float = 600.0) -> pathlib.Path:
+    """Render ``html`` in headless Chromium at :data:`WINDOW` and write ``png`` (default: beside it).
+
+    Raises:
+        FileNotFoundError: no Chromium, or no such page. RuntimeError: Chromium wrote no picture.
+    """
+    html = pathlib.Path(html).resolve()
+    if not html.is_file():
+        raise FileNotFoundError(f"no such page: {html}")
+    executable = chromium()
+    if executable is None:
+        raise FileNotFoundError("chromium is not installed (Debian: apt-get install chromium)")
+    png = html.with_suffix(".png") if png is None else pathlib.Path(png).resolve()
+    png.unlink(missing_ok=True)
+    with tempfile.TemporaryDirectory(prefix="fml-chromium-") as profile:  # a fresh profile: no stale lock
+        command = [executable, *CHROMIUM_FLAGS, f"--window-size={WINDOW[0]},{WINDOW[1]}",
+                   f"--user-data-dir={profile}", f"--screenshot={png}", html.as_uri()]
+        result = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
+    if not png.is_file():
+        raise RuntimeError(f"chromium wrote no screenshot of {html} (exit {result.returncode}): {result.stderr[-2000:]}")
+    return png
+
+
+def _hues(rgb: np.ndarray):
+    """Hue (degrees), saturation and value of (n, 3) uint8 pixels."""
+    values = rgb.astype(float) / 255.0
+    top, bottom = values.max(axis=1), values.min(axis=1)
+    span = np.where(top > bottom, top - bottom, 1.0)
+    r, g, b = values.T
+    hue = np.where(top == r, (g - b) / span % 6, np.where(top == g, (b - r) / span + 2, (r - g) / span + 4)) * 60.0
+    saturation = np.where(top > 0, (top - bottom) / np.where(top > 0, top, 1.0), 0.0)
+    return np.where(top > bottom, hue, 0.0), saturation, top
+
+
+def measure(png, marks=("start", "goal", "planned", "demonstrations")) -> dict:
+    """What a screenshot shows (see the module docstring); fractions in [0, 1], marks in pixels."""
+    from matplotlib import image
+
+    from fml_drake.style import COLOURS
+
+    picture = image.imread(str(png))
+    rgb = np.asarray(picture[..., :3] * 255 if picture.dtype != np.uint8 else picture[..., :3]).round().astype(np.uint8)
+    height, width = rgb.shape[:2]
+    keep = np.ones((height, width), dtype=bool)
+    for x0, y0, x1, y1 in OVERLAYS:
+        keep[y0:y1, x0:x1] = False
+    scene = keep & np.any(rgb < BACKGROUND_LEVEL, axis=2)
+    rows, columns = np.nonzero(scene)
+    bbox = 0.0 if len(rows) == 0 else (rows.max() - rows.min() + 1) * (columns.max() - columns.min() + 1) / (height * width)
+    hue, saturation, value = _hues(rgb[keep])
+    found = {}
+    for key in marks:
+        h, s, _ = colorsys.rgb_to_hsv(*(c / 255.0 for c in COLOURS[key]))
+        half_width, least = MARK_TOLERANCE[key]
+        distance = np.abs((hue - h * 360.0 + 180.0) % 360.0 - 180.0)
+        found[key] = int(np.count_nonzero((distance <= half_width) & (saturation >= min(least, s * 0.8)) & (value >= 0.2)))
+    return {"png": str(png), "size": [width, height], "bbox_fraction": float(bbox),
+            "fill_fraction": float(np.count_nonzero(scene) / keep.sum()), "marks": found}
+
+
+def main(argv=None) -> int:
+    pages = list(sys.argv[1:] if argv is None else argv)
+    if not pages:
+        print("usage: python -m fml_drake.systems.screenshot FILE.html [FILE.html ...]", file=sys.stderr)
+        return 2
+    status = 0
+    for page in pages:
+        try:
+            result = measure(screenshot(page))
+        except (FileNotFoundError, RuntimeError, subprocess.TimeoutExpired) as error:
+            print(f"{page}: {error}", file=sys.stderr)
+            status = 2
+            continue
+        marks = ", ".join(f"{k} {v} px" for k, v in result["marks"].items())
+        print(f"{page}: scene bounding box {100 * result['bbox_fraction']:.1f} % of the frame, non-background "
+              f"pixels {100 * result['fill_fraction']:.1f} %; {marks}; {result['png']}")
+    return status
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    sys.exit(main())
