@@ -1,7 +1,7 @@
 """Record -> learn -> plan -> check -> execute on the default UR3 scene, headless.
 
 Runs the same loop as ``fml-drake loop`` from Python and prints where each second went and what
-the station decided. Writes ``loop_output/`` (or the directory given as the first argument): the
+the station decided. Writes ``out/loop/`` (or the directory given as the first argument): the
 taught demonstrations (``demonstrations.csv``), ``loop.html`` (meshcat animation, open it in any
 browser later), ``loop.rrd`` (open with ``rerun loop.rrd``) and ``summary.json``.
 
@@ -25,7 +25,7 @@ def main(argv=None) -> int:
     from fml_drake.systems.loop import format_summary, run_loop
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out", nargs="?", default="loop_output")
+    parser.add_argument("out", nargs="?", default="out/loop")
     parser.add_argument("--goal", nargs=3, type=float, default=None, metavar=("X", "Y", "Z"))
     parser.add_argument("--scenario", default="default")
     args = parser.parse_args(argv)

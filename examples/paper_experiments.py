@@ -25,7 +25,7 @@ def main(argv=None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("which", nargs="?", default="all", help="1..5 or 'all' (default)")
-    parser.add_argument("--out", default="experiments_output", help="output directory")
+    parser.add_argument("--out", default="out/experiment", help="output directory")
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML (no local server)")
     args = parser.parse_args(argv)
     numbers = (1, 2, 3, 4, 5) if args.which == "all" else (int(args.which),)

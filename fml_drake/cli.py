@@ -1,15 +1,25 @@
-"""The ``fml-drake`` command line.
+"""The ``fml-drake`` command line (also ``python -m fml_drake``).
 
 Each subcommand lives in the module that implements it; that module exposes
 ``add_arguments(parser)`` and ``run(args) -> int``. This file only wires them
 together, so every job stays callable from Python without the command line.
+Only the module of the subcommand asked for is imported, so ``fml-drake --help``
+and ``fml-drake --version`` answer at once.
+
+Every subcommand writes to ``out/<command>`` unless told otherwise, shows its
+defaults in ``--help``, reports a bad input on stderr with exit code 2 (no
+traceback), and keeps Drake's informational log lines (e.g. "Meshcat listening
+at http://localhost:7000", an address that dies with the command) out of the output.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
+
+from fml_drake import __version__
 
 # subcommand -> (module, one-line help)
 SUBCOMMANDS = {
@@ -20,16 +30,43 @@ SUBCOMMANDS = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Adds "(default: X)" to every option's help that does not state its default already."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("default" in text or action.default in (None, False, argparse.SUPPRESS) or not action.option_strings
+                or isinstance(action, argparse._HelpAction)):
+            return text
+        value = " ".join(map(str, action.default)) if isinstance(action.default, (list, tuple)) else action.default
+        return f"{text} (default: {value})"
+
+
+def _chosen(argv) -> str | None:
+    """The subcommand named on the command line (the first word that is one), or None."""
+    for word in argv:
+        if word in SUBCOMMANDS:
+            return word
+        if not word.startswith("-"):
+            return None
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``argv``, only the subcommand it names gets its options (and its module imported)."""
     parser = argparse.ArgumentParser(
         prog="fml-drake",
         description="Fast Marching Learning of robot motions, with a Drake simulation loop.",
     )
+    parser.add_argument("--version", action="version", version=f"fml-drake {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
+    chosen = _chosen(argv) if argv is not None else None
     for name, (module_name, help_text) in SUBCOMMANDS.items():
-        sub = subparsers.add_parser(name, help=help_text, description=help_text)
+        sub = subparsers.add_parser(name, help=help_text, description=help_text, formatter_class=DefaultsHelpFormatter)
         sub.set_defaults(_module=module_name)
+        if argv is not None and name != chosen:
+            continue
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as error:
@@ -41,8 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def quiet_drake() -> None:
+    """Keep Drake's informational lines (Meshcat's address, context parallelism) out of the output."""
+    logging.getLogger("drake").setLevel(logging.WARNING)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    quiet_drake()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     missing = getattr(args, "_missing", None)
     if missing:

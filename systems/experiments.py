@@ -202,9 +202,9 @@ def teaching_key(scenario) -> str:
     return yaml_dump_typed(taught)
 
 
-def run_experiment(number: int, out_dir="experiments_output", *, html: bool = True, rrd: bool = True,
+def run_experiment(number: int, out_dir="out/experiment", *, html: bool = True, rrd: bool = True,
                    figure: bool = True, meshcat=None, taught=None, eq7_margin: str | None = None,
-                   policy=None) -> ExperimentResult:
+                   policy=None, say=None) -> ExperimentResult:
     """Run experiment ``number`` (1..5) and write its files to ``out_dir/experiment_<number>``.
 
     Args:
@@ -215,6 +215,7 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         taught: demonstrations already taught for this experiment's scene and moves.
         eq7_margin: ``"paper"`` or ``"core"`` (default: the scenario's, ``paper``).
         policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
+        say: called with a line of text as each long stage starts and ends (None: quiet).
 
     Raises:
         ValueError: an unknown experiment, or a goal out of the workspace or the arm's reach
@@ -239,17 +240,28 @@ def run_experiment(number: int, out_dir="experiments_output", *, html: bool = Tr
         _write_json(out, results)
         raise
     out.mkdir(parents=True, exist_ok=True)
+    say = say or (lambda text: None)
     reused = taught is not None
+    if not reused:
+        say(f"experiment {number}: teaching {len(task.demonstrations)} demonstrations ...")
     taught = taught if reused else teach_task(workcell)
     timings["teach"] = 0.0 if reused else taught.seconds
+    points = ", ".join(str(len(d)) for d in taught.demonstrations.in_world())
+    say(f"  {'reused the teaching of an earlier experiment:' if reused else 'taught'} demonstrations ({points} points)"
+        + ("" if reused else f" in {timings['teach']:.1f} s"))
+    say(f"experiment {number}: learning on the {'x'.join(map(str, workcell.grid.shape))} grid ...")
     started = time.perf_counter()
     learner = learn(workcell, taught.demonstrations, eq7_margin=eq7_margin)
     timings["learn"] = time.perf_counter() - started
+    say(f"  learned in {timings['learn']:.1f} s")
     kappa_before = _kappa_on_the_map_as_taught(workcell, learner)
     meshcat = _meshcat(meshcat, html)
+    say(f"experiment {number}: planning, checking the whole arm and executing ...")
     started = time.perf_counter()
     run = plan_checked_motion(workcell, learner, policy=policy, meshcat=meshcat, seed=number)
     timings["plan_check_execute"] = time.perf_counter() - started
+    motion = f", a {run.execution.duration:.2f} s motion" if run.execution is not None else ""
+    say(f"  {run.status.value}: {len(run.plans)} plan(s){motion}, in {timings['plan_check_execute']:.1f} s")
     learned = auto_learn(run)
     results = _results(experiment, workcell, taught, learner, run, learned, kappa_before)
     results["demonstrations"]["reused_from_previous_run"] = reused
@@ -417,11 +429,12 @@ def _write_json(out: pathlib.Path, results: dict) -> pathlib.Path:
     return path
 
 
-def run_all(out_dir="experiments_output", *, numbers=(1, 2, 3, 4, 5), html: bool = True, rrd: bool = True,
-            figure: bool = True, meshcat=None, progress=None, eq7_margin: str | None = None) -> list:
+def run_all(out_dir="out/experiment", *, numbers=(1, 2, 3, 4, 5), html: bool = True, rrd: bool = True,
+            figure: bool = True, meshcat=None, progress=None, eq7_margin: str | None = None, say=None) -> list:
     """Run several experiments in order, teaching each scene-and-moves once (:func:`teaching_key`).
 
-    ``progress``, if given, is called with each :class:`ExperimentResult` as soon as it finishes.
+    ``progress``, if given, is called with each :class:`ExperimentResult` as soon as it finishes;
+    ``say`` with a line of text as each long stage starts and ends.
     Writes ``summary.json`` and ``summary.txt`` (the table) and returns the results.
     """
     from fml_drake.systems.scenario import load_scenario
@@ -434,7 +447,7 @@ def run_all(out_dir="experiments_output", *, numbers=(1, 2, 3, 4, 5), html: bool
     for number in numbers:
         key = teaching_key(load_scenario(EXPERIMENTS[number].scenario))
         result = run_experiment(number, out_dir, html=html, rrd=rrd, figure=figure, meshcat=meshcat,
-                                taught=taught.get(key), eq7_margin=eq7_margin)
+                                taught=taught.get(key), eq7_margin=eq7_margin, say=say)
         taught[key] = result.taught
         everything.append(result)
         if progress is not None:
@@ -497,8 +510,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-figure", action="store_true", help="skip the matplotlib figure")
     parser.add_argument("--eq7-margin", choices=EQ7_MARGINS, default=defaults["eq7_margin"],
                         help="how far Eq. 7 slows F round obstacles: 'paper' (within sat^2 of the largest obstacle "
-                             "distance, the paper's FM2 saturation; the scenarios' setting) or 'core' (the learner's "
-                             "default, aoi cells)")
+                             "distance, the paper's FM2 saturation) or 'core' (the learner's default: within aoi cells, "
+                             "obstacle_aoi = aoi) (default: the scenario's, 'paper' in the shipped ones)")
 
 
 def run(args) -> int:
@@ -525,7 +538,7 @@ def run(args) -> int:
 
     try:
         results = run_all(args.out, numbers=numbers, html=not args.no_html, rrd=not args.no_rrd,
-                          figure=not args.no_figure, progress=report, eq7_margin=args.eq7_margin)
+                          figure=not args.no_figure, progress=report, eq7_margin=args.eq7_margin, say=_say)
     except (FileNotFoundError, ValueError) as error:
         print(f"fml-drake experiment: {error}", file=sys.stderr)
         return 2
@@ -534,12 +547,17 @@ def run(args) -> int:
     return 0 if all(r.results.get("reached") for r in results) else 1
 
 
+def _say(text: str) -> None:
+    """Progress of the command line's long stages, on stderr (stdout carries the results)."""
+    print(text, file=sys.stderr, flush=True)
+
+
 def _run_pour(args) -> int:
     from fml_drake.systems.pour import format_pour_table, run_pour
 
     started = time.perf_counter()
     try:
-        result = run_pour(args.out, html=not args.no_html, rrd=not args.no_rrd, figure=not args.no_figure)
+        result = run_pour(args.out, html=not args.no_html, rrd=not args.no_rrd, figure=not args.no_figure, say=_say)
     except (FileNotFoundError, ValueError) as error:
         print(f"fml-drake experiment: {error}", file=sys.stderr)
         return 2

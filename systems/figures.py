@@ -1,11 +1,14 @@
 """The paper-style figure of one 3-D experiment (matplotlib, Agg), axes in cm in the grid frame,
 and the pouring experiment's figure (:func:`pour_figure`, tool frames along the paths).
 
-(a) demonstrations (blue), planned path (green), start point (red dot), goal (red star),
-obstacle surface cells (grey; an obstacle added after teaching in brown). (b) the 3-D velocity
-map: the cells with F >= ``high_speed`` coloured by F, the fast "lines" the planner can use.
-(c) F on the horizontal slice through the goal, with the demonstrations and the path projected
-on it; or, when an obstacle was added after teaching, the fast cells before it was added.
+Colours follow :mod:`fml_drake.style` (the playback's too): demonstrations purple, planned path
+green, start gold, goal magenta. (a) the demonstrations, the planned path, the start and the goal
+over the obstacles' surface cells: the table top light grey, what stands on it dark grey, an
+obstacle added after teaching brown. (b) the 3-D velocity map: the cells with F >= ``high_speed``
+coloured by F (its colour bar), the fast "lines" the planner can use. (c) F on the horizontal
+slice through the goal (its colour bar), with the demonstrations and the path projected on it;
+or, when an obstacle was added after teaching, the fast cells before it was added. Every panel
+has a legend of its marks; axes in cm.
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ import numpy as np
 __all__ = ["FigureData", "PourFigureData", "experiment_figure", "pour_figure"]
 
 CM = 100.0
+# surface cells of the obstacles: the table top (and below), what stands on it, what was added after teaching
+TABLE_GREY, OBSTACLE_GREY, LATE_OBSTACLE = "0.6", "0.3", "#8c564b"
 TABLE_TOP_Z = 0.80  # m, in every shipped scenario (the pedestal's top too)
 
 
@@ -98,29 +103,38 @@ class _Figure:
         if len(centres):
             # the table top (and lower) light, anything standing above it darker
             above = centres[:, 2] > TABLE_TOP_Z + grid.resolution
-            axes.scatter(*(centres[~above].T * CM), s=1.5, c="0.6", alpha=0.25, depthshade=False)
-            axes.scatter(*(centres[above].T * CM), s=2.5, c="0.3", alpha=0.45, depthshade=False)
+            axes.scatter(*(centres[~above].T * CM), s=1.5, c=TABLE_GREY, alpha=0.25, depthshade=False,
+                         label="table top (surface cells)")
+            axes.scatter(*(centres[above].T * CM), s=2.5, c=OBSTACLE_GREY, alpha=0.45, depthshade=False,
+                         label="obstacles on the table (surface cells)")
         if self.late_surface is not None:
             centres, _ = _cells_in_box(grid, self.late_surface, self.lower, self.upper, 3000, self.rng)
-            axes.scatter(*(centres.T * CM), s=3, c="#8c564b", alpha=0.5, depthshade=False)
+            axes.scatter(*(centres.T * CM), s=3, c=LATE_OBSTACLE, alpha=0.5, depthshade=False,
+                         label="box added after teaching (surface cells)")
 
-    def paths(self, axes):
+    def paths(self, axes, *, demonstrations: bool = True):
+        from fml_drake.style import hex_colour
+
         data = self.data
-        for i, demo in enumerate(data.demonstrations_W):
-            axes.plot(*(np.asarray(demo).T * CM), color="tab:blue", lw=1.2, label="demonstrations" if i == 0 else None)
-        axes.plot(*(np.asarray(data.path_W).T * CM), color="tab:green", lw=2.5, label="planned path")
-        axes.scatter(*(np.asarray(data.start_W) * CM), color="red", s=40, label="start P0", depthshade=False)
-        axes.scatter(*(np.asarray(data.goal_W) * CM), color="red", marker="*", s=90, label="goal Pf", depthshade=False)
+        if demonstrations:
+            for i, demo in enumerate(data.demonstrations_W):
+                axes.plot(*(np.asarray(demo).T * CM), color=hex_colour("demonstrations"), lw=1.2,
+                          label="demonstrations" if i == 0 else None)
+        axes.plot(*(np.asarray(data.path_W).T * CM), color=hex_colour("planned"), lw=2.5, label="planned path")
+        axes.scatter(*(np.asarray(data.start_W) * CM), color=hex_colour("start"), edgecolors="k", s=45,
+                     label="start P0", depthshade=False)
+        axes.scatter(*(np.asarray(data.goal_W) * CM), color=hex_colour("goal"), edgecolors="k", marker="*", s=110,
+                     label="goal Pf", depthshade=False)
 
     def fast_cells(self, axes, speed, label):
         centres, cells = _cells_in_box(self.data.grid, speed >= self.high_speed, self.lower, self.upper, 7000, self.rng)
         values = speed[tuple(cells.T)] if len(cells) else np.zeros(0)
         artist = axes.scatter(*(centres.T * CM), s=2, c=values, cmap="autumn_r", vmin=self.high_speed, vmax=1.0,
-                              alpha=0.35, depthshade=False)
+                              alpha=0.35, depthshade=False, label=f"cells with F >= {self.high_speed:g} (colour: F)")
         self.obstacles(axes)
-        axes.plot(*(np.asarray(self.data.path_W).T * CM), color="tab:green", lw=2.5)
-        axes.scatter(*(np.asarray(self.data.start_W) * CM), color="red", s=40, depthshade=False)
+        self.paths(axes, demonstrations=False)
         self.decorate(axes, label)
+        _legend(axes)
         return artist
 
     def goal_slice(self, figure, axes):
@@ -131,17 +145,34 @@ class _Figure:
         window = data.velocity_map[lo[0]:hi[0], lo[1]:hi[1], k]
         extent = [(grid.lower[0] + lo[0] * grid.resolution) * CM, (grid.lower[0] + hi[0] * grid.resolution) * CM,
                   (grid.lower[1] + lo[1] * grid.resolution) * CM, (grid.lower[1] + hi[1] * grid.resolution) * CM]
+        from fml_drake.style import hex_colour
+
         image = axes.imshow(window.T, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=1)
-        for demo in data.demonstrations_W:
-            axes.plot(*(np.asarray(demo)[:, :2].T * CM), color="tab:blue", lw=0.8)
-        axes.plot(*(np.asarray(data.path_W)[:, :2].T * CM), color="tab:green", lw=2)
-        axes.scatter(*(np.asarray(data.start_W)[:2] * CM), color="red", s=30, zorder=3)
-        axes.scatter(*(np.asarray(data.goal_W)[:2] * CM), color="red", marker="*", s=70, zorder=3)
+        for i, demo in enumerate(data.demonstrations_W):
+            axes.plot(*(np.asarray(demo)[:, :2].T * CM), color=hex_colour("demonstrations"), lw=0.8,
+                      label="demonstrations (projected)" if i == 0 else None)
+        axes.plot(*(np.asarray(data.path_W)[:, :2].T * CM), color=hex_colour("planned"), lw=2,
+                  label="planned path (projected)")
+        axes.scatter(*(np.asarray(data.start_W)[:2] * CM), color=hex_colour("start"), edgecolors="k", s=35, zorder=3,
+                     label="start P0")
+        axes.scatter(*(np.asarray(data.goal_W)[:2] * CM), color=hex_colour("goal"), edgecolors="k", marker="*", s=90,
+                     zorder=3, label="goal Pf")
+        axes.legend(loc="upper left", fontsize=7, framealpha=0.85)
         axes.set_xlabel("x (cm)")
         axes.set_ylabel("y (cm)")
         axes.set_title(f"(c) F on the slice z = {(grid.lower[2] + (k + 0.5) * grid.resolution) * CM:.0f} cm "
                        "(paths projected)", fontsize=10)
-        figure.colorbar(image, ax=axes, shrink=0.8, label="F")
+        figure.colorbar(image, ax=axes, shrink=0.8, label="F (speed, 0-1)")
+
+
+def _legend(axes) -> None:
+    """The axes' legend, its point marks drawn opaque and large enough to read."""
+    legend = axes.legend(loc="upper left", fontsize=7, framealpha=0.85, markerscale=1.0)
+    for handle in legend.legend_handles:
+        if hasattr(handle, "set_alpha"):
+            handle.set_alpha(1.0)
+        if hasattr(handle, "set_sizes") and len(handle.get_sizes()) and handle.get_sizes()[0] < 20:
+            handle.set_sizes([20])
 
 
 def experiment_figure(path, data: FigureData, *, high_speed: float = 0.8) -> pathlib.Path:
@@ -157,14 +188,15 @@ def experiment_figure(path, data: FigureData, *, high_speed: float = 0.8) -> pat
     axes = figure.add_subplot(1, 3, 1, projection="3d")
     drawing.obstacles(axes)
     drawing.paths(axes)
-    axes.legend(loc="upper left", fontsize=8)
-    drawing.decorate(axes, "(a) learned data (blue) and generated path (green)")
+    _legend(axes)
+    drawing.decorate(axes, "(a) learned data and generated path")
     axes = figure.add_subplot(1, 3, 2, projection="3d")
     artist = drawing.fast_cells(axes, data.velocity_map, f"(b) velocity map: cells with F >= {high_speed}")
-    figure.colorbar(artist, ax=axes, shrink=0.6, label="F")
+    figure.colorbar(artist, ax=axes, shrink=0.6, label="F (speed, 0-1)")
     if data.velocity_map_before is not None:
         axes = figure.add_subplot(1, 3, 3, projection="3d")
-        drawing.fast_cells(axes, data.velocity_map_before, "(c) the same cells before the box was added (Eq. 7)")
+        artist = drawing.fast_cells(axes, data.velocity_map_before, "(c) the same cells before the box was added (Eq. 7)")
+        figure.colorbar(artist, ax=axes, shrink=0.6, label="F (speed, 0-1)")
     else:
         drawing.goal_slice(figure, figure.add_subplot(1, 3, 3))
     figure.tight_layout()
@@ -203,7 +235,8 @@ class PourFigureData:
     title: str = ""
 
 
-POUR_COLOURS = {"demonstrations": "0.35", "fml": "tab:green", "dmp": "tab:purple"}
+# demonstrations and FML's plans as in every output (fml_drake.style); the DMP peer in a colour of its own
+POUR_COLOURS = {"demonstrations": "#9467bd", "fml": "#2ca02c", "dmp": "tab:orange"}
 POUR_FRAME_SPACING = 0.05  # m of path between the tool frames drawn
 AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
@@ -236,6 +269,9 @@ def pour_figure(path, data: PourFigureData) -> pathlib.Path:
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
+    from fml_drake.style import hex_colour
+
+    start_colour, goal_colour = hex_colour("start"), hex_colour("goal")
     figure = plt.figure(figsize=(19, 12.5))
     figure.suptitle(data.title, fontsize=11)
     everything = list(data.demonstrations_W) + list(data.fml_W) + list(data.dmp_W) + [data.goal_W]
@@ -259,9 +295,9 @@ def pour_figure(path, data: PourFigureData) -> pathlib.Path:
             axes.plot(*(np.asarray(p).T * CM), color=colour, lw=1.6)
             _tool_frames(axes, p, q)
         for start, kind in zip(data.starts_W, data.start_kinds):
-            axes.scatter(*(np.asarray(start) * CM), color="red", marker="o" if kind == "demonstration start" else "^",
-                         s=36, depthshade=False)
-        axes.scatter(*(np.asarray(data.goal_W) * CM), color="red", marker="*", s=110, depthshade=False)
+            axes.scatter(*(np.asarray(start) * CM), color=start_colour, edgecolors="k",
+                         marker="o" if kind == "demonstration start" else "^", s=40, depthshade=False)
+        axes.scatter(*(np.asarray(data.goal_W) * CM), color=goal_colour, edgecolors="k", marker="*", s=120, depthshade=False)
         # seen from the side: the tool turns about -x, so the pointer swings in the y-z plane
         _decorate_3d(axes, lower, upper, label, elev=14, azim=-28, zoom=1.25)
     handles = [Line2D([], [], color=POUR_COLOURS["demonstrations"], lw=1.6, label="demonstration"),
@@ -270,9 +306,9 @@ def pour_figure(path, data: PourFigureData) -> pathlib.Path:
                Line2D([], [], color="0.7", lw=0.8, label="demonstrations (for comparison)")]
     handles += [Line2D([], [], color=c, lw=1.3, label=f"tool {a} axis" + (" (the pointer)" if a == "z" else ""))
                 for a, c in zip("xyz", AXIS_COLOURS)]
-    handles += [Line2D([], [], color="red", marker="o", ls="", label="start of a demonstration"),
-                Line2D([], [], color="red", marker="^", ls="", label="new start"),
-                Line2D([], [], color="red", marker="*", ms=11, ls="", label="goal"),
+    handles += [Line2D([], [], color=start_colour, mec="k", marker="o", ls="", label="start of a demonstration"),
+                Line2D([], [], color=start_colour, mec="k", marker="^", ls="", label="new start"),
+                Line2D([], [], color=goal_colour, mec="k", marker="*", ms=11, ls="", label="goal"),
                 Line2D([], [], color="0.55", marker=".", ls="", label="box (surface cells)")]
     figure.legend(handles=handles, loc="lower left", ncol=6, fontsize=9, bbox_to_anchor=(0.02, 0.005))
     axes = figure.add_subplot(2, 2, 4)

@@ -73,8 +73,8 @@ class _Stopwatch(dict):
             self[name] = self.get(name, 0.0) + time.perf_counter() - started
 
 
-def run_loop(scenario="default", goal=None, out_dir="loop_output", *, resolution: float | None = None, policy=None,
-             html: bool = True, rrd: bool = True, meshcat=None, demonstrations_file=None) -> LoopResult:
+def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: float | None = None, policy=None,
+             html: bool = True, rrd: bool = True, meshcat=None, demonstrations_file=None, say=None) -> LoopResult:
     """Run the whole loop and write ``out_dir`` (created only once the inputs are accepted).
 
     Args:
@@ -88,6 +88,7 @@ def run_loop(scenario="default", goal=None, out_dir="loop_output", *, resolution
         demonstrations_file: a demonstrations CSV (see :mod:`fml_drake.systems.demonstrations`)
             used instead of simulated teaching; base-frame data without ``X_WB`` are placed at
             this scenario's base.
+        say: called with a line of text as each long stage starts and ends (None: quiet).
 
     Raises:
         FileNotFoundError, ValueError: a bad scenario, demonstrations file or goal (nothing written).
@@ -113,17 +114,31 @@ def run_loop(scenario="default", goal=None, out_dir="loop_output", *, resolution
         _write_summary(out, _rejected_summary(scenario, workcell, goal, error, timings))
         raise
     out.mkdir(parents=True, exist_ok=True)
+    say = say or (lambda text: None)
+    if recorded is None:
+        say(f"teaching the task's {len(scenario.task.demonstrations)} demonstrations by simulated kinesthetic teaching ...")
     taught, demonstrations = _teach(workcell, recorded, timings)
+    points = [len(d) for d in demonstrations.in_world()]
+    say(f"  {'taught' if recorded is None else 'read'} {len(points)} demonstrations ({', '.join(map(str, points))} "
+        f"points)" + (f" in {timings['teach']:.1f} s" if "teach" in timings else ""))
     files = {"demonstrations": str(_save_demonstrations(out, demonstrations))}
+    shape = "x".join(map(str, workcell.grid.shape))
+    say(f"learning them with FML on the {shape} grid ({workcell.grid.resolution * 100:g} cm cells) ...")
     with timings("learn"):
         learner = learn(workcell, demonstrations)
+    say(f"  learned in {timings['learn']:.1f} s")
     meshcat, html_note = _meshcat(meshcat, html)
+    say("planning, checking the whole arm and executing in the station ...")
     with timings("plan_check_execute"):
         run = plan_checked_motion(workcell, learner, goal=goal, policy=policy, meshcat=meshcat)
+    motion = f", a {run.execution.duration:.2f} s motion" if run.execution is not None else ""
+    say(f"  {run.status.value}: {len(run.plans)} plan(s){motion}, in {timings['plan_check_execute']:.1f} s")
     with timings("auto_learn"):
         learned = auto_learn(run)
     with timings("playback"):
         files.update(_playback(out, run, learned, learner, demonstrations, meshcat, rrd))
+    if "html" in files or "rrd" in files:
+        say(f"  playback written in {timings['playback']:.1f} s")
     timings["total"] = time.perf_counter() - total
     files["summary"] = str(out / "summary.json")
     summary = _summary(scenario, workcell, demonstrations, taught, run, learned, timings, files, html_note)
@@ -267,12 +282,17 @@ def run(args) -> int:
                                      max_ik_deviation=args.max_ik_deviation)
         result = run_loop(scenario=args.scenario, goal=args.goal, out_dir=args.out, resolution=args.resolution,
                           policy=policy, demonstrations_file=args.demonstrations, html=not args.no_html,
-                          rrd=not args.no_rrd)
+                          rrd=not args.no_rrd, say=_say)
     except (FileNotFoundError, ValueError) as error:  # GoalOutOfReach is a ValueError
         print(f"fml-drake loop: {error}", file=sys.stderr)
         return 2
     print(format_summary(result.summary))
     return 0 if result.summary["reached"] else 1
+
+
+def _say(text: str) -> None:
+    """Progress of the command line's long stages, on stderr (stdout carries the summary)."""
+    print(text, file=sys.stderr, flush=True)
 
 
 def format_summary(summary: dict) -> str:

@@ -189,17 +189,20 @@ def frame_view(points, direction, *, fov_deg: float = CAMERA_FOV_DEG, aspect: fl
         depth = relative @ forward
         return (relative @ right) / depth, (relative @ up) / depth, depth
 
-    distance = size
-    for _ in range(4):  # fit the distance, then centre the extent; repeat as the two interact
+    def fitted(target):
         near, far = 1e-3, 1e3 * size
         for _ in range(60):
             distance = 0.5 * (near + far)
             x, y, depth = extents(distance, target)
             fits = np.all(depth > 1e-6) and np.max(np.abs(x)) <= half_width and np.max(np.abs(y)) <= half_height
             near, far = (near, distance) if fits else (distance, far)
-        distance = far
+        return far
+
+    for _ in range(4):  # fit the distance, then centre the extent; repeat as the two interact
+        distance = fitted(target)
         x, y, _ = extents(distance, target)
         target = target + distance * (0.5 * (x.max() + x.min()) * right + 0.5 * (y.max() + y.min()) * up)
+    distance = fitted(target)
     return target + distance * u, target
 
 

@@ -255,8 +255,8 @@ def _parameters(workcell, learner, peer) -> dict:
             "measure_spacing_m": MEASURE_SPACING, "new_starts_W_m": [list(s) for s in NEW_STARTS_W]}
 
 
-def run_pour(out_dir="experiments_output", *, html: bool = True, rrd: bool = True, figure: bool = True, meshcat=None,
-             policy=None, resolution: float | None = None, starts=None) -> PourResult:
+def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, figure: bool = True, meshcat=None,
+             policy=None, resolution: float | None = None, starts=None, say=None) -> PourResult:
     """Run the pouring experiment and write ``out_dir/pour`` (see the module docstring).
 
     Args:
@@ -266,6 +266,7 @@ def run_pour(out_dir="experiments_output", *, html: bool = True, rrd: bool = Tru
         resolution: grid cell size, m (default: the scenario's, 1 cm).
         starts: indices of the reproductions to run, in the order of the three demonstrations'
             starts then :data:`NEW_STARTS_W` (default: all five).
+        say: called with a line of text as each long stage starts and ends (None: quiet).
     """
     from fml_drake.orientation import angles_between
     from fml_drake.systems.demonstrations import save_demonstrations
@@ -279,14 +280,20 @@ def run_pour(out_dir="experiments_output", *, html: bool = True, rrd: bool = Tru
     timings["scene"] = time.perf_counter() - started
     out = pathlib.Path(out_dir) / SCENARIO
     out.mkdir(parents=True, exist_ok=True)
+    say = say or (lambda text: None)
+    say(f"pour: teaching {len(workcell.scenario.task.demonstrations)} demonstrations with the tool's orientation ...")
     started = time.perf_counter()
     taught = teach_task(workcell)
     timings["teach"] = time.perf_counter() - started
+    say(f"  taught demonstrations ({', '.join(str(len(p)) for p in taught.demonstrations.paths)} points) "
+        f"in {timings['teach']:.1f} s")
+    say(f"pour: learning on the {'x'.join(map(str, workcell.grid.shape))} grid, and the Cartesian DMP ...")
     started = time.perf_counter()
     learner = learn(workcell, taught.demonstrations)
     demos_W, demos_q = taught.demonstrations.in_world(), taught.demonstrations.orientations_in_world()
     peer = CartesianDmpPeer().imitate(demos_W, demos_q, taught.demonstrations.times)
     timings["learn"] = time.perf_counter() - started
+    say(f"  learned in {timings['learn']:.1f} s")
     if html and meshcat is None:
         from pydrake.geometry import StartMeshcat
 
@@ -296,10 +303,12 @@ def run_pour(out_dir="experiments_output", *, html: bool = True, rrd: bool = Tru
     chosen = _starts(demos_W)
     chosen = chosen if starts is None else [chosen[i] for i in starts]
     for i, (label, kind, start) in enumerate(chosen, start=1):
+        say(f"pour: reproducing from {label} ({i} of {len(chosen)}): plan, check, execute ...")
         started = time.perf_counter()
         reproductions.append(_reproduce(workcell, learner, peer, label, kind, start, demos_W, demos_q,
                                         meshcat if html else None, policy))
         timings["reproduce"] += time.perf_counter() - started
+        say(f"  {reproductions[-1].run.status.value} in {time.perf_counter() - started:.1f} s")
         started = time.perf_counter()
         # now, before the next run replaces this one's meshcat recording
         files.update(_playback_files(out, i, reproductions[-1], learner, demos_W, meshcat if html else None, rrd))

@@ -83,3 +83,36 @@ def brisk_file(path, scenario="default"):
 
     path.write_text(yaml_dump_typed(brisk(scenario)))
     return path
+
+
+def check_screenshot(html, *, least_bbox: float = 0.40, least_mark_pixels: int = 20, marks=None):
+    """Render a playback page in headless Chromium at 1400 x 900 (``<page>.png`` beside it, and
+    copied to ``$FML_DRAKE_ARTEFACTS`` when that is set) and check what it shows: the scene's
+    bounding box covers ``least_bbox`` of the frame and the start, goal, planned path and
+    demonstrations are on screen. Skips when Chromium is not installed, except under CI."""
+    import os
+    import pathlib
+    import shutil
+
+    import pytest
+
+    from fml_drake.systems import screenshot as shot
+
+    if shot.chromium() is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed: .ci/run installs it (apt-get install chromium)")
+        pytest.skip("chromium is not installed (Debian: apt-get install chromium); the screenshot check needs it")
+    kept = ("start", "goal", "planned", "demonstrations") if marks is None else marks
+    result = shot.measure(shot.screenshot(html), marks=kept)
+    artefacts = os.environ.get("FML_DRAKE_ARTEFACTS")
+    if artefacts:
+        target = pathlib.Path(artefacts)
+        target.mkdir(parents=True, exist_ok=True)
+        html = pathlib.Path(html)
+        shutil.copy(result["png"], target / f"{html.parent.name}_{html.stem}.png")
+    print(f"{html}: bbox {100 * result['bbox_fraction']:.1f} %, fill {100 * result['fill_fraction']:.1f} %, "
+          f"marks {result['marks']}")
+    assert result["bbox_fraction"] >= least_bbox, result
+    for key in kept:
+        assert result["marks"][key] >= least_mark_pixels, (key, result)
+    return result

@@ -343,3 +343,14 @@ def test_single_experiment_from_the_command_line(tmp_path):
     assert main(["experiment", "5", "--out", str(tmp_path), "--no-html"]) == 0
     written = json.loads((tmp_path / "experiment_5" / "results.json").read_text())
     assert written["executed"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
+def test_experiment_playback_screenshot_shows_the_scene_large_with_start_goal_and_paths(runs, number):
+    from _systems_support import check_screenshot
+
+    out, _, _ = runs
+    page = out / f"experiment_{number}" / "playback.html"
+    assert f"<title>Experiment {number}: {mut.EXPERIMENTS[number].title}</title>" in page.read_text()
+    check_screenshot(page)

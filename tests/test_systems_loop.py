@@ -10,7 +10,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from _systems_support import brisk, brisk_file, save_default_demonstrations
+from _systems_support import brisk, brisk_file, check_screenshot, save_default_demonstrations
 from fml_drake.systems import loop as mut
 
 
@@ -69,6 +69,26 @@ def test_html_file_contains_the_animation(default_loop):
     assert b"planned_path" in commands
 
 
+def test_html_opens_framed_on_the_scene_with_marks_and_a_legend(default_loop):
+    from fml_drake.style import COLOURS
+
+    out, _ = default_loop
+    page = (out / "loop.html").read_text()
+    commands = _meshcat_commands(page)
+    assert "<title>fml-drake loop: scenario 'default'</title>" in page
+    assert 'id="fml-legend"' in page and "planned path" in page and "demonstrations" in page
+    for name in (b"markers/start", b"markers/goal", b"paths/demonstration_0", b"paths/executed_tool"):
+        assert name in commands
+    assert b"/Cameras/default/rotated" in commands and b"top_color" in commands
+    assert set(COLOURS) >= {"demonstrations", "planned", "rejected", "executed", "start", "goal"}
+
+
+@pytest.mark.slow
+def test_html_screenshot_shows_the_scene_large_with_start_goal_and_paths(default_loop):
+    out, _ = default_loop
+    check_screenshot(out / "loop.html")
+
+
 @pytest.mark.skipif(shutil.which("rerun") is None, reason="the rerun command line is not installed")
 def test_rrd_passes_rerun_verify(default_loop, tmp_path):
     out, _ = default_loop
@@ -77,6 +97,18 @@ def test_rrd_passes_rerun_verify(default_loop, tmp_path):
     result = subprocess.run(["rerun", "rrd", "verify", str(out / "loop.rrd")], env=environment,
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.skipif(shutil.which("rerun") is None, reason="the rerun command line is not installed")
+def test_rrd_opens_on_a_blueprint_framed_on_the_scene_beside_the_joints(default_loop, tmp_path):
+    out, result = default_loop
+    environment = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path))
+    subprocess.run(["rerun", "analytics", "disable"], env=environment, check=True, capture_output=True)
+    printed = subprocess.run(["rerun", "rrd", "print", str(out / "loop.rrd")], env=environment, capture_output=True,
+                             text=True, check=True).stdout
+    assert "EyeControls3D:position" in printed and "EyeControls3D:look_target" in printed
+    assert printed.count("ViewBlueprint:space_origin") == 3  # the scene, the joints, the velocity slice
+    assert "ViewportBlueprint:root_container" in printed
 
 
 @pytest.fixture(scope="module")

@@ -270,3 +270,12 @@ def test_pour_from_the_command_line_meets_the_targets(tmp_path):
     assert all(r["status"] == "reached" for r in results["reproductions"])
     assert all(r["fml_executed"]["orientation_to_plan_max_deg"] < 2.0 for r in results["reproductions"])
     assert all(r["fml_executed"]["collision_free_every_step"] for r in results["reproductions"])
+
+
+@pytest.mark.slow
+def test_pour_playback_screenshot_shows_the_box_the_tool_and_the_paths(tmp_path):
+    from _systems_support import check_screenshot
+    from fml_drake.systems.pour import run_pour
+
+    run_pour(tmp_path, html=True, rrd=False, figure=False, resolution=0.02, starts=(0,))
+    check_screenshot(tmp_path / "pour" / "playback_1.html")
