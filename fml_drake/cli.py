@@ -78,20 +78,28 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def quiet_drake() -> None:
-    """Keep Drake's informational lines (Meshcat's address, context parallelism) out of the output."""
+def quiet_drake(*, load: bool = True) -> None:
+    """Keep Drake's informational lines (Meshcat's address, context parallelism) out of the output.
+
+    pydrake ties its C++ log level to the Python ``drake`` logger only once it is imported, so with
+    ``load`` pydrake is imported first (when installed) and the level set after."""
+    if load:
+        import importlib.util
+
+        if importlib.util.find_spec("pydrake") is not None:
+            import pydrake.common  # noqa: F401
     logging.getLogger("drake").setLevel(logging.WARNING)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    quiet_drake()
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     missing = getattr(args, "_missing", None)
     if missing:
         print(f"fml-drake: {missing}", file=sys.stderr)
         return 2
+    quiet_drake(load=args._module.startswith("fml_drake.systems"))  # the Drake layer's commands
     module = importlib.import_module(args._module)
     return int(module.run(args) or 0)
 

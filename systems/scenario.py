@@ -22,6 +22,7 @@ import dataclasses as dc
 import typing
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.parsing import ModelDirective
 
@@ -208,6 +209,8 @@ def load_scenario(name_or_file) -> Scenario:
         scenario = yaml_load_typed(schema=Scenario, filename=str(path))
     except RuntimeError as error:  # unknown keys, wrong types: Drake's message names the key
         raise ValueError(f"{path}: {error}") from None
+    except yaml.YAMLError as error:  # not YAML at all: the parser's message says where
+        raise ValueError(f"{path} is not valid YAML: {' '.join(str(error).split())}") from None
     if not scenario.name:
         scenario.name = path.name.split(".")[0]
     _validate(scenario, str(path))

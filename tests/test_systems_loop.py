@@ -124,7 +124,11 @@ def test_command_line_runs_and_prints_the_summary(tmp_path, capsys, recorded):
                  "--demonstrations", str(recorded), "--no-html", "--no-rrd"])
     captured = capsys.readouterr()
     assert code == 0, captured.err
-    assert "tracking error max" in captured.out and "wall time" in captured.out and captured.err == ""
+    assert "tracking error max" in captured.out and "wall time" in captured.out
+    # stderr: the long stages' progress, a line as each starts and a summary as it ends; nothing from Drake
+    assert "learning them with FML on the 50x50x50 grid" in captured.err and "  learned in" in captured.err
+    assert "  read 3 demonstrations" in captured.err and "  reached: 1 plan(s), a " in captured.err
+    assert "INFO" not in captured.err and "Traceback" not in captured.err
     assert json.loads((tmp_path / "cli" / "summary.json").read_text())["reached"]
 
 
