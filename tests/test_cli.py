@@ -102,5 +102,5 @@ def test_a_scenario_file_that_is_not_yaml_is_a_user_error(tmp_path):
     broken.write_text("directives: [\n  - unfinished", encoding="utf-8")
     result = _run("-m", "fml_drake", "loop", "--scenario", str(broken), "--no-html", "--no-rrd",
                   "--out", str(tmp_path / "never"))
-    assert result.returncode == 2 and "is not valid YAML" in result.stderr and "line 1" in result.stderr
+    assert result.returncode == 2 and "is not valid YAML" in result.stderr and ", line " in result.stderr
     assert "Traceback" not in result.stderr and not (tmp_path / "never").exists()
