@@ -30,14 +30,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Playback", "arm_chain", "frame_view", "legend_html", "playback_of", "save_meshcat_html", "scene_points",
+__all__ = ["Playback", "arm_chain", "best_view", "frame_view", "legend_html", "playback_of", "save_meshcat_html", "scene_points",
            "tool_axes", "tube_mesh", "velocity_slice_rgb", "write_playback", "write_rerun_recording"]
 
 AXIS_RGB = ((214, 39, 40), (44, 160, 44), (31, 119, 180))  # tool x, y, z (the pointer)
 FRAME_SPACING = 0.03  # m of path between drawn tool frames
 FRAME_LENGTH = 0.025  # m, length of a drawn tool axis
 # m, radii of the tubes drawn for the paths (meshcat draws lines 1 pixel wide whatever their width)
-TUBE_RADII = {"demonstrations": 0.004, "planned": 0.006, "executed": 0.0025, "rejected": 0.004, "stopped": 0.004}
+TUBE_RADII = {"demonstrations": 0.0035, "planned": 0.007, "rejected": 0.0045, "stopped": 0.0045}
 MARKER_RADIUS = 0.018  # m, start and goal spheres
 ARM_PAD = 0.07  # m, the UR3's links reach about this far from the chain of its joint origins
 CAMERA_FOV_DEG = 40.0  # vertical field of view of the playback camera
@@ -146,13 +146,16 @@ def tube_mesh(points, radius: float, *, sides: int = 8, max_rings: int = 400):
 
 
 def scene_points(playback, *, pad: float = ARM_PAD) -> np.ndarray:
-    """The points a view of the playback must hold: the corners of the box round the arm at
-    every drawn time (its joint origins, ``pad`` m wider on every side for the links' own
-    size), every path, the start and the goal (W, m)."""
-    arm = np.asarray(playback.arm_points_W).reshape(-1, 3)
-    if len(arm):
-        lower, upper = arm.min(axis=0) - pad, arm.max(axis=0) + pad
-        arm = np.array([[(lower, upper)[c >> a & 1][a] for a in range(3)] for c in range(8)])
+    """The points a view of the playback must hold: the arm's joint origins at about 30 of its
+    drawn times, each also ``pad`` m off along every axis (for the links' own size), every path,
+    the start and the goal (W, m)."""
+    arm = np.asarray(playback.arm_points_W)
+    if arm.size:
+        arm = arm[:: max(1, len(arm) // 30)].reshape(-1, 3)  # about 30 drawn times are enough
+        offsets = pad * np.concatenate([np.zeros((1, 3)), np.eye(3), -np.eye(3)])
+        arm = (arm[:, None, :] + offsets[None]).reshape(-1, 3)
+    else:
+        arm = arm.reshape(-1, 3)
     parts = [arm, np.asarray(playback.goal_W).reshape(-1, 3),
              np.asarray(playback.planned_path_W).reshape(-1, 3), np.asarray(playback.tool_W).reshape(-1, 3)]
     parts += [np.asarray(p).reshape(-1, 3) for p in playback.demonstrations_W]
@@ -191,7 +194,7 @@ def frame_view(points, direction, *, fov_deg: float = CAMERA_FOV_DEG, aspect: fl
 
     def fitted(target):
         near, far = 1e-3, 1e3 * size
-        for _ in range(60):
+        for _ in range(40):
             distance = 0.5 * (near + far)
             x, y, depth = extents(distance, target)
             fits = np.all(depth > 1e-6) and np.max(np.abs(x)) <= half_width and np.max(np.abs(y)) <= half_height
@@ -320,8 +323,6 @@ def _groups(playback: Playback):
     yield from (("stopped", f"stopped_plan_{i}", d) for i, d in enumerate(playback.stopped_paths_W))
     if len(playback.planned_path_W):
         yield "planned", "planned_path", playback.planned_path_W
-    if len(playback.tool_W):
-        yield "executed", "executed_tool", playback.tool_W
 
 
 def legend_entries(playback: Playback) -> list:
@@ -337,8 +338,9 @@ def legend_entries(playback: Playback) -> list:
 
 def draw_paths(meshcat, playback: Playback) -> None:
     """Static marks in meshcat: every path as a tube in its :data:`fml_drake.style.COLOURS` colour
-    (the planned one see-through round the executed one), start and goal spheres, and the
-    planned tool frames."""
+    (the planned one thickest, drawn last), start and goal spheres, and the planned tool frames.
+    The executed tool path is the animated arm's own (it keeps within a millimetre of the plan);
+    the rerun recording draws it as a line."""
     from pydrake.geometry import Rgba, Sphere
     from pydrake.math import RigidTransform
 
@@ -347,7 +349,7 @@ def draw_paths(meshcat, playback: Playback) -> None:
     for key, name, path in _groups(playback):
         mesh = tube_mesh(path, TUBE_RADII[key])
         if mesh is not None:
-            meshcat.SetTriangleMesh(f"paths/{name}", *mesh, Rgba(*rgb01(key), 0.45 if key == "planned" else 1.0))
+            meshcat.SetTriangleMesh(f"paths/{name}", *mesh, Rgba(*rgb01(key), 1.0))
     for key, point in (("start", _start(playback)), ("goal", playback.goal_W)):
         if point is not None:
             meshcat.SetObject(f"markers/{key}", Sphere(MARKER_RADIUS), Rgba(*rgb01(key), 1.0))
@@ -359,15 +361,53 @@ def draw_paths(meshcat, playback: Playback) -> None:
                                     Rgba(*(np.asarray(rgb) / 255.0), 1.0))
 
 
+def best_view(points, *, elevations=(25.0, 40.0), azimuth_step: float = 30.0, fov_deg: float = CAMERA_FOV_DEG,
+              aspect: float = CAMERA_ASPECT):
+    """The view of ``points`` that fills most of the frame: :func:`frame_view` from every
+    azimuth ``azimuth_step`` degrees apart at each elevation, the one whose points' extent on
+    screen covers the largest share of the frame (the default view of
+    :func:`fml_drake.style.view_direction` wins ties within 5 %). Returns ``(eye, target)``."""
+    from fml_drake.style import VIEW_AZIMUTH_DEG, VIEW_ELEVATION_DEG, view_direction
+
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    half_height = np.tan(np.radians(fov_deg) / 2)
+
+    def covered(eye, target):
+        forward = (target - eye) / np.linalg.norm(target - eye)
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        up = np.cross(right, forward)
+        relative = points - eye
+        depth = relative @ forward
+        x, y = relative @ right / depth, relative @ up / depth
+        return float(np.ptp(x) * np.ptp(y) / (4 * half_height ** 2 * aspect))
+
+    default = frame_view(points, view_direction(), fov_deg=fov_deg, aspect=aspect)
+    best, best_share = default, covered(*default) * 1.05
+    for elevation in elevations:
+        for azimuth in VIEW_AZIMUTH_DEG + np.arange(0.0, 360.0, azimuth_step):
+            if elevation == VIEW_ELEVATION_DEG and azimuth == VIEW_AZIMUTH_DEG:
+                continue
+            view = frame_view(points, view_direction(elevation, azimuth), fov_deg=fov_deg, aspect=aspect)
+            share = covered(*view)
+            if share > best_share:
+                best, best_share = view, share
+    return best
+
+
+def _view(playback: Playback, direction=None):
+    """``(eye, target)`` of the playback: framed from ``direction``, or the :func:`best_view`."""
+    points = scene_points(playback)
+    return best_view(points) if direction is None else frame_view(points, direction)
+
+
 def set_view(meshcat, playback: Playback, direction=None) -> tuple:
     """The playback's camera framed on the scene (:func:`frame_view` of :func:`scene_points`,
-    looking along ``-direction``, default :func:`fml_drake.style.view_direction`), on a plain
-    white background without meshcat's grid and axes; returns ``(eye, target)``."""
+    looking along ``-direction``, default the :func:`best_view`), on a plain white background
+    without meshcat's grid and axes; returns ``(eye, target)``."""
     from pydrake.geometry import Meshcat
 
-    from fml_drake.style import view_direction
-
-    eye, target = frame_view(scene_points(playback), view_direction() if direction is None else direction)
+    eye, target = _view(playback, direction)
     meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=CAMERA_FOV_DEG, aspect=CAMERA_ASPECT, near=0.01, far=100.0))
     meshcat.SetCameraPose(eye, target)
     meshcat.SetProperty("/Background/<object>", "top_color", [1.0, 1.0, 1.0])
@@ -381,8 +421,8 @@ def write_playback(out, stem: str, playback: Playback, *, meshcat=None, rrd: boo
                    application_id: str = "fml_drake_loop", title: str | None = None, view_direction=None) -> dict:
     """Write ``<stem>.html`` (if ``meshcat`` holds the recording) and ``<stem>.rrd``; returns their paths.
 
-    Both open framed on the scene (:func:`frame_view`, looking along ``-view_direction``); the
-    HTML page carries ``title`` and a legend of its marks."""
+    Both open framed on the scene (:func:`frame_view` looking along ``-view_direction``, default the
+    :func:`best_view`); the HTML page carries ``title`` and a legend of its marks."""
     out = pathlib.Path(out)
     title = application_id.replace("_", " ") if title is None else title
     files = {}
@@ -402,9 +442,7 @@ def rerun_blueprint(playback: Playback, view_direction=None):
     HTML playback), beside the joint curves over time (``joints``) above the velocity map's slice."""
     import rerun.blueprint as rrb
 
-    from fml_drake.style import view_direction as default_direction
-
-    eye, target = frame_view(scene_points(playback), default_direction() if view_direction is None else view_direction)
+    eye, target = _view(playback, view_direction)
     scene = rrb.Spatial3DView(origin="world", name="scene (m)",
                               eye_controls=rrb.EyeControls3D(position=eye, look_target=target, eye_up=[0.0, 0.0, 1.0]))
     joints = rrb.TimeSeriesView(origin="joints", name="joints (rad): q and q_desired")

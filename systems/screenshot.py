@@ -30,7 +30,10 @@ __all__ = ["CHROMIUM_FLAGS", "WINDOW", "chromium", "measure", "screenshot"]
 
 WINDOW = (1400, 900)
 CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-                  "--enable-unsafe-swiftshader", "--virtual-time-budget=15000", "--hide-scrollbars")
+                  "--enable-unsafe-swiftshader", "--hide-scrollbars")
+# first 15 s of virtual time (the animation played through); should that not finish (software
+# WebGL on a loaded machine can starve it), 20 s of real time
+WAITS = (("--virtual-time-budget=15000", 300.0), ("--timeout=20000", 300.0))
 # pixels of the page's overlays, (x0, y0, x1, y1): the legend (top left) and meshcat's controls bar
 OVERLAYS = ((0, 0, 330, 200), (1120, 0, 1400, 24))
 BACKGROUND_LEVEL = 245  # a pixel with every channel at or above this is background (white)
@@ -48,8 +51,9 @@ def chromium() -> str | None:
     return None
 
 
-def screenshot(html, png=None, *, timeout: float = 600.0) -> pathlib.Path:
-    """Render ``html`` in headless Chromium at :data:`WINDOW` and write ``png`` (default: beside it).
+def screenshot(html, png=None) -> pathlib.Path:
+    """Render ``html`` in headless Chromium at :data:`WINDOW` and write ``png`` (default: beside it),
+    waiting as :data:`WAITS` says.
 
     Raises:
         FileNotFoundError: no Chromium, or no such page. RuntimeError: Chromium wrote no picture.
@@ -62,13 +66,19 @@ def screenshot(html, png=None, *, timeout: float = 600.0) -> pathlib.Path:
         raise FileNotFoundError("chromium is not installed (Debian: apt-get install chromium)")
     png = html.with_suffix(".png") if png is None else pathlib.Path(png).resolve()
     png.unlink(missing_ok=True)
-    with tempfile.TemporaryDirectory(prefix="fml-chromium-") as profile:  # a fresh profile: no stale lock
-        command = [executable, *CHROMIUM_FLAGS, f"--window-size={WINDOW[0]},{WINDOW[1]}",
-                   f"--user-data-dir={profile}", f"--screenshot={png}", html.as_uri()]
-        result = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
-    if not png.is_file():
-        raise RuntimeError(f"chromium wrote no screenshot of {html} (exit {result.returncode}): {result.stderr[-2000:]}")
-    return png
+    notes = []
+    for wait, timeout in WAITS:
+        with tempfile.TemporaryDirectory(prefix="fml-chromium-") as profile:  # a fresh profile: no stale lock
+            command = [executable, *CHROMIUM_FLAGS, wait, f"--window-size={WINDOW[0]},{WINDOW[1]}",
+                       f"--user-data-dir={profile}", f"--screenshot={png}", html.as_uri()]
+            try:
+                result = subprocess.run(command, capture_output=True, text=True, timeout=timeout)
+                notes.append(f"{wait}: exit {result.returncode}, {result.stderr[-1000:]}")
+            except subprocess.TimeoutExpired:
+                notes.append(f"{wait}: no picture within {timeout:g} s")
+        if png.is_file():
+            return png
+    raise RuntimeError(f"chromium wrote no screenshot of {html}: " + "; ".join(notes))
 
 
 def _hues(rgb: np.ndarray):
@@ -117,7 +127,7 @@ def main(argv=None) -> int:
     for page in pages:
         try:
             result = measure(screenshot(page))
-        except (FileNotFoundError, RuntimeError, subprocess.TimeoutExpired) as error:
+        except (FileNotFoundError, RuntimeError) as error:
             print(f"{page}: {error}", file=sys.stderr)
             status = 2
             continue

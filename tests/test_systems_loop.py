@@ -77,7 +77,7 @@ def test_html_opens_framed_on_the_scene_with_marks_and_a_legend(default_loop):
     commands = _meshcat_commands(page)
     assert "<title>fml-drake loop: scenario 'default'</title>" in page
     assert 'id="fml-legend"' in page and "planned path" in page and "demonstrations" in page
-    for name in (b"markers/start", b"markers/goal", b"paths/demonstration_0", b"paths/executed_tool"):
+    for name in (b"markers/start", b"markers/goal", b"paths/demonstration_0", b"paths/planned_path"):
         assert name in commands
     assert b"/Cameras/default/rotated" in commands and b"top_color" in commands
     assert set(COLOURS) >= {"demonstrations", "planned", "rejected", "executed", "start", "goal"}
