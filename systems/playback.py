@@ -20,7 +20,16 @@ The ``.rrd`` holds (entity paths):
   3 cm along the plan, x red, y green, z blue: the pointer) and ``world/tool_frame``, the
   executed tool frame animated over ``time``.
 
-The meshcat HTML shows the same planned tool frames as line segments (``paths/planned_tool_frames``).
+- ``world/start`` and ``world/goal``: the start and goal points.
+
+Colours follow :mod:`fml_drake.style` (docs/playback.md). The recording's blueprint
+(:func:`rerun_blueprint`) opens a 3-D view of ``world`` framed like the HTML page's camera, beside
+the joint curves and the velocity map's slice.
+
+The meshcat HTML shows the paths as tubes (``paths/...``), the start and goal as spheres
+(``markers/start``, ``markers/goal``), the same planned tool frames as line segments
+(``paths/planned_tool_frames``), a title and a legend; its camera is framed on the scene
+(:func:`set_view`).
 """
 
 from __future__ import annotations
