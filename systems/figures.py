@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fml_drake.style import hex_colour
+
 __all__ = ["FigureData", "PourFigureData", "experiment_figure", "pour_figure"]
 
 CM = 100.0
@@ -113,8 +115,6 @@ class _Figure:
                          label="box added after teaching (surface cells)")
 
     def paths(self, axes, *, demonstrations: bool = True):
-        from fml_drake.style import hex_colour
-
         data = self.data
         if demonstrations:
             for i, demo in enumerate(data.demonstrations_W):
@@ -145,8 +145,6 @@ class _Figure:
         window = data.velocity_map[lo[0]:hi[0], lo[1]:hi[1], k]
         extent = [(grid.lower[0] + lo[0] * grid.resolution) * CM, (grid.lower[0] + hi[0] * grid.resolution) * CM,
                   (grid.lower[1] + lo[1] * grid.resolution) * CM, (grid.lower[1] + hi[1] * grid.resolution) * CM]
-        from fml_drake.style import hex_colour
-
         image = axes.imshow(window.T, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=1)
         for i, demo in enumerate(data.demonstrations_W):
             axes.plot(*(np.asarray(demo)[:, :2].T * CM), color=hex_colour("demonstrations"), lw=0.8,
@@ -236,7 +234,7 @@ class PourFigureData:
 
 
 # demonstrations and FML's plans as in every output (fml_drake.style); the DMP peer in a colour of its own
-POUR_COLOURS = {"demonstrations": "#9467bd", "fml": "#2ca02c", "dmp": "tab:orange"}
+POUR_COLOURS = {"demonstrations": hex_colour("demonstrations"), "fml": hex_colour("planned"), "dmp": "tab:orange"}
 POUR_FRAME_SPACING = 0.05  # m of path between the tool frames drawn
 AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
@@ -268,8 +266,6 @@ def pour_figure(path, data: PourFigureData) -> pathlib.Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
-
-    from fml_drake.style import hex_colour
 
     start_colour, goal_colour = hex_colour("start"), hex_colour("goal")
     figure = plt.figure(figsize=(19, 12.5))
