@@ -47,7 +47,7 @@ FRAME_SPACING = 0.03  # m of path between drawn tool frames
 FRAME_LENGTH = 0.025  # m, length of a drawn tool axis
 # m, radii of the tubes drawn for the paths (meshcat draws lines 1 pixel wide whatever their width)
 TUBE_RADII = {"demonstrations": 0.0035, "planned": 0.007, "rejected": 0.0045, "stopped": 0.0045}
-MARKER_RADIUS = 0.018  # m, start and goal spheres
+MARKER_RADIUS = 0.022  # m, start and goal spheres
 ARM_PAD = 0.07  # m, the UR3's links reach about this far from the chain of its joint origins
 CAMERA_FOV_DEG = 40.0  # vertical field of view of the playback camera
 CAMERA_ASPECT = 1.4  # the narrowest width / height the framing is made for (1400 x 900 is 1.56)
@@ -371,11 +371,13 @@ def draw_paths(meshcat, playback: Playback) -> None:
 
 
 def best_view(points, *, elevations=(25.0, 40.0), azimuth_step: float = 30.0, fov_deg: float = CAMERA_FOV_DEG,
-              aspect: float = CAMERA_ASPECT):
+              aspect: float = CAMERA_ASPECT, towards=None):
     """The view of ``points`` that fills most of the frame: :func:`frame_view` from every
     azimuth ``azimuth_step`` degrees apart at each elevation, the one whose points' extent on
     screen covers the largest share of the frame (the default view of
-    :func:`fml_drake.style.view_direction` wins ties within 5 %). Returns ``(eye, target)``."""
+    :func:`fml_drake.style.view_direction` wins ties within 5 %). With ``towards`` (a horizontal
+    direction), only eyes on that side of the scene are tried (all if none is). Returns
+    ``(eye, target)``."""
     from fml_drake.style import VIEW_AZIMUTH_DEG, VIEW_ELEVATION_DEG, view_direction
 
     points = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -391,23 +393,36 @@ def best_view(points, *, elevations=(25.0, 40.0), azimuth_step: float = 30.0, fo
         x, y = relative @ right / depth, relative @ up / depth
         return float(np.ptp(x) * np.ptp(y) / (4 * half_height ** 2 * aspect))
 
-    default = frame_view(points, view_direction(), fov_deg=fov_deg, aspect=aspect)
-    best, best_share = default, covered(*default) * 1.05
-    for elevation in elevations:
-        for azimuth in VIEW_AZIMUTH_DEG + np.arange(0.0, 360.0, azimuth_step):
-            if elevation == VIEW_ELEVATION_DEG and azimuth == VIEW_AZIMUTH_DEG:
-                continue
-            view = frame_view(points, view_direction(elevation, azimuth), fov_deg=fov_deg, aspect=aspect)
-            share = covered(*view)
-            if share > best_share:
-                best, best_share = view, share
+    def allowed(direction):
+        return towards is None or float(np.dot(direction[:2], np.asarray(towards, dtype=float)[:2])) > 0.0
+
+    candidates = [view_direction(e, a) for e in elevations for a in VIEW_AZIMUTH_DEG + np.arange(0.0, 360.0, azimuth_step)]
+    candidates = [d for d in candidates if allowed(d)] or candidates
+    best, best_share = None, -1.0
+    if allowed(view_direction()):
+        best = frame_view(points, view_direction(), fov_deg=fov_deg, aspect=aspect)
+        best_share = covered(*best) * 1.05
+    for direction in candidates:
+        view = frame_view(points, direction, fov_deg=fov_deg, aspect=aspect)
+        share = covered(*view)
+        if share > best_share:
+            best, best_share = view, share
     return best
 
 
 def _view(playback: Playback, direction=None):
     """``(eye, target)`` of the playback: framed from ``direction``, or the :func:`best_view`."""
     points = scene_points(playback)
-    return best_view(points) if direction is None else frame_view(points, direction)
+    if direction is not None:
+        return frame_view(points, direction)
+    # look from beyond the goal, away from the arm's base: the arm stands behind the paths, not before them
+    arm = np.asarray(playback.arm_points_W).reshape(-1, 3)
+    towards = None
+    if len(arm):
+        towards = np.asarray(playback.goal_W, dtype=float) - arm[0]
+        towards[2] = 0.0
+        towards = towards if np.linalg.norm(towards) > 1e-6 else None
+    return best_view(points, towards=towards)
 
 
 def set_view(meshcat, playback: Playback, direction=None) -> tuple:
