@@ -51,6 +51,7 @@ MARKER_RADIUS = 0.022  # m, start and goal spheres
 ARM_PAD = 0.07  # m, the UR3's links reach about this far from the chain of its joint origins
 CAMERA_FOV_DEG = 40.0  # vertical field of view of the playback camera
 CAMERA_ASPECT = 1.4  # the narrowest width / height the framing is made for (1400 x 900 is 1.56)
+LINK_RADIUS = 0.08  # m round the chain of joint origins the arm's links may hide a marker (their offsets, their size)
 CAMERA_FILL = 0.92  # share of the frame's half-height (and half-width) the framed points may reach
 
 
@@ -370,13 +371,32 @@ def draw_paths(meshcat, playback: Playback) -> None:
                                     Rgba(*(np.asarray(rgb) / 255.0), 1.0))
 
 
+def _sight_blocked(eye, marker, chain, *, radius: float = LINK_RADIUS, keep_clear: float = 0.0) -> bool:
+    """Whether the arm drawn as the chain of joint origins ``chain`` ((n, 3), W), links
+    ``radius`` m thick, crosses the line of sight from ``eye`` to ``marker`` (the last
+    ``keep_clear`` m before the marker left out)."""
+    sight = np.asarray(marker, dtype=float) - eye
+    length = float(np.linalg.norm(sight))
+    if length <= keep_clear or len(chain) < 2:
+        return False
+    ray = eye + np.linspace(0.0, 1.0 - keep_clear / length, 64)[:, None] * sight  # points along the sight
+    a, b = chain[:-1], chain[1:]
+    ab = b - a
+    lengths2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    along = np.clip(np.einsum("kij,ij->ki", ray[:, None, :] - a[None], ab) / lengths2, 0.0, 1.0)
+    nearest = a[None] + along[..., None] * ab[None]
+    return bool(np.min(np.linalg.norm(ray[:, None, :] - nearest, axis=-1)) < radius)
+
+
 def best_view(points, *, elevations=(25.0, 40.0), azimuth_step: float = 30.0, fov_deg: float = CAMERA_FOV_DEG,
-              aspect: float = CAMERA_ASPECT, towards=None):
+              aspect: float = CAMERA_ASPECT, towards=None, markers=(), chain=None):
     """The view of ``points`` that fills most of the frame: :func:`frame_view` from every
     azimuth ``azimuth_step`` degrees apart at each elevation, the one whose points' extent on
     screen covers the largest share of the frame (the default view of
     :func:`fml_drake.style.view_direction` wins ties within 5 %). With ``towards`` (a horizontal
-    direction), only eyes on that side of the scene are tried (all if none is). Returns
+    direction), only eyes on that side of the scene are tried (all if none is). Views in which the arm's
+    ``chain`` (its joint origins at the end of the motion, (n, 3)) hides one of ``markers``
+    (the start, the goal) are left out while any view sees them all. Returns
     ``(eye, target)``."""
     from fml_drake.style import VIEW_AZIMUTH_DEG, VIEW_ELEVATION_DEG, view_direction
 
@@ -398,12 +418,21 @@ def best_view(points, *, elevations=(25.0, 40.0), azimuth_step: float = 30.0, fo
 
     candidates = [view_direction(e, a) for e in elevations for a in VIEW_AZIMUTH_DEG + np.arange(0.0, 360.0, azimuth_step)]
     candidates = [d for d in candidates if allowed(d)] or candidates
+    chain = np.zeros((0, 3)) if chain is None else np.asarray(chain, dtype=float).reshape(-1, 3)
+
+    def sees_markers(view):
+        return not any(_sight_blocked(view[0], m, chain) for m in markers)
+
+    views = [frame_view(points, d, fov_deg=fov_deg, aspect=aspect) for d in candidates]
+    default = frame_view(points, view_direction(), fov_deg=fov_deg, aspect=aspect) if allowed(view_direction()) else None
+    unblocked = [v for v in views if sees_markers(v)]
+    if unblocked:
+        views = unblocked
+        default = default if default is not None and sees_markers(default) else None
     best, best_share = None, -1.0
-    if allowed(view_direction()):
-        best = frame_view(points, view_direction(), fov_deg=fov_deg, aspect=aspect)
-        best_share = covered(*best) * 1.05
-    for direction in candidates:
-        view = frame_view(points, direction, fov_deg=fov_deg, aspect=aspect)
+    if default is not None:
+        best, best_share = default, covered(*default) * 1.05
+    for view in views:
         share = covered(*view)
         if share > best_share:
             best, best_share = view, share
@@ -422,7 +451,10 @@ def _view(playback: Playback, direction=None):
         towards = np.asarray(playback.goal_W, dtype=float) - arm[0]
         towards[2] = 0.0
         towards = towards if np.linalg.norm(towards) > 1e-6 else None
-    return best_view(points, towards=towards)
+    # the start: the goal is where the tool ends, drawn round it from every side
+    markers = [m for m in (_start(playback),) if m is not None]
+    chain = np.asarray(playback.arm_points_W)[-1] if len(arm) else None  # the arm at the end of the motion
+    return best_view(points, towards=towards, markers=markers, chain=chain)
 
 
 def set_view(meshcat, playback: Playback, direction=None) -> tuple:

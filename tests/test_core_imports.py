@@ -10,9 +10,11 @@ import fml_drake
 
 HEAVY = ("pydrake", "matplotlib", "movement_primitives", "gmr", "tqdm", "dask", "distributed")
 
-# every module of the core package (new modules are checked without listing them here)
+# every module of the core package (new modules are checked without listing them here);
+# not __main__, which runs the command line when imported
 CORE = sorted(
-    f"fml_drake.{info.name}" for info in pkgutil.iter_modules([str(Path(fml_drake.__file__).parent)]) if not info.ispkg
+    f"fml_drake.{info.name}" for info in pkgutil.iter_modules([str(Path(fml_drake.__file__).parent)])
+    if not info.ispkg and info.name != "__main__"
 )
 
 

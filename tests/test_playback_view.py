@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from fml_drake import style
+from fml_drake.systems import playback as mut
 from fml_drake.systems.playback import frame_view, legend_html, tube_mesh
 
 
@@ -72,3 +73,23 @@ def test_the_colours_of_the_marks_are_distinct_and_clear_of_the_scene():
 @pytest.mark.parametrize("name", sorted(style.COLOURS))
 def test_hex_and_float_colours_agree(name):
     assert style.hex_colour(name) == "#" + "".join(f"{round(c * 255):02x}" for c in style.rgb01(name))
+
+
+def test_the_view_leaves_out_eyes_from_which_the_arm_hides_a_marker():
+    rng = np.random.default_rng(5)
+    points = rng.uniform(-0.3, 0.3, size=(40, 3))
+    start, goal = np.array([0.25, 0.0, 0.1]), np.array([-0.2, 0.1, 0.0])
+    eye, _ = mut.best_view(points, markers=[start, goal])
+    # an arm link put across the line of sight from that eye to the start
+    across = start + 0.4 * (eye - start)
+    side = np.cross(eye - start, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    chain = np.array([across - 0.2 * side, across + 0.2 * side])
+    assert mut._sight_blocked(eye, start, chain)
+    blocked_eye, _ = mut.best_view(points, markers=[start, goal], chain=chain)
+    assert not mut._sight_blocked(blocked_eye, start, chain)
+    assert not mut._sight_blocked(blocked_eye, goal, chain)
+    assert not np.allclose(blocked_eye, eye)
+    # the last part of a line of sight may be left out (a tool touching a marker)
+    touching = np.array([goal + [0.0, 0.0, 0.3], goal + [0.0, 0.0, 0.01]])
+    assert mut._sight_blocked(eye, goal, touching) and not mut._sight_blocked(eye, goal, touching, keep_clear=0.2)
