@@ -547,6 +547,21 @@ def _march(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, nei
                     theta = time[y]
 
 
+@njit(cache=True, inline="always")
+def block_of(p, shape3, base, frac):
+    """Write into ``base`` and ``frac`` the lowest corner of the 2-cell block round the
+    continuous index ``p`` (3,) and p's place in it, per axis (0 along a single-cell axis)."""
+    for a in range(3):
+        if shape3[a] == 1:
+            base[a] = 0
+            frac[a] = 0.0
+        else:
+            b = int(math.floor(p[a]))
+            b = min(max(b, 0), shape3[a] - 2)
+            base[a] = b
+            frac[a] = min(max(p[a] - b, 0.0), 1.0)
+
+
 @njit(cache=True)
 def _seed(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
           rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter, seed3, seeded):
@@ -555,15 +570,7 @@ def _seed(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neig
     idx = np.empty(3, dtype=np.int64)
     base = np.empty(3, dtype=np.int64)
     frac = np.empty(3)
-    for a in range(3):
-        if shape3[a] == 1:
-            base[a] = 0
-            frac[a] = 0.0
-        else:
-            b = int(math.floor(seed3[a]))
-            b = min(max(b, 0), shape3[a] - 2)
-            base[a] = b
-            frac[a] = min(max(seed3[a] - b, 0.0), 1.0)
+    block_of(seed3, shape3, base, frac)
     # speed at the seed, interpolated over its block's free cells
     seed_speed = 0.0
     weight_sum = 0.0

@@ -39,7 +39,7 @@ import numpy as np
 from fml_drake._jit import njit
 from fml_drake._cells import flat as _flat
 from fml_drake._cells import segment_clear
-from fml_drake.eikonal import _DIRECTION_AWARE, KNOWN, CellMap, coords, face_update, selling_update
+from fml_drake.eikonal import _DIRECTION_AWARE, KNOWN, CellMap, block_of, coords, face_update, selling_update
 
 
 class NoPathError(RuntimeError):
@@ -136,15 +136,7 @@ def interpolate_usable(time, state, theta, shape3, p):
     """Multilinear interpolation of T at p (3,) over the usable corners of its block (renormalised); inf if none."""
     base = np.empty(3, dtype=np.int64)
     frac = np.empty(3)
-    for a in range(3):
-        if shape3[a] == 1:
-            base[a] = 0
-            frac[a] = 0.0
-        else:
-            b = int(math.floor(p[a]))
-            b = min(max(b, 0), shape3[a] - 2)
-            base[a] = b
-            frac[a] = min(max(p[a] - b, 0.0), 1.0)
+    block_of(p, shape3, base, frac)
     total = 0.0
     weight = 0.0
     for corner in range(8):
@@ -258,14 +250,7 @@ def _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_o
     frac = np.empty(3)
     for a in range(3):
         out[a] = 0.0
-        if shape3[a] == 1:
-            base[a] = 0
-            frac[a] = 0.0
-        else:
-            b = int(math.floor(p[a]))
-            b = min(max(b, 0), shape3[a] - 2)
-            base[a] = b
-            frac[a] = min(max(p[a] - b, 0.0), 1.0)
+    block_of(p, shape3, base, frac)
     weight = 0.0
     idx = np.empty(3, dtype=np.int64)
     for corner in range(8):
