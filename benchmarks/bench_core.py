@@ -103,6 +103,18 @@ def _timed(function, repeats, warm_up=True):
     return min(times), statistics.median(times), result
 
 
+def _timed_second_plan(planned, start, goal, repeats):
+    """min and median seconds of one new start's plan, each on a freshly planned learner."""
+    planned().plan(start, goal=goal)  # kernels
+    times, learner = [], None
+    for _ in range(repeats):
+        learner = planned()
+        begin = time.perf_counter()
+        learner.plan(start, goal=goal)
+        times.append(time.perf_counter() - begin)
+    return min(times), statistics.median(times), learner
+
+
 def _peak_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
@@ -172,11 +184,14 @@ def learner_part(part, repeats, anisotropy, naive_median):
         t_min, t_med, learner = _timed(lambda: _planned(fresh(), demos, start, goal_point), repeats)
         _row("learn + first plan: " + label, t_min, t_med, naive_median, diagnosis(learner, start, goal_point))
         figures[label] = t_med
-    planned = _planned(fresh(), demos, on_demo, goal)
     step = scene["off"] / np.linalg.norm(scene["off"])
     for label, start in (("near the demonstrations, 2.5 cm away" if grid.ndim == 3 else "near them, 25 mm away",
                           on_demo + 0.025 * step), ("30 cm off them", off_demo)):
-        t_min, t_med, _ = _timed(lambda: planned.plan(start, goal=goal), repeats)
+        # each run is a start the learner has not seen: a fresh learner planned from the
+        # demonstrations' start (untimed), then the new start (timed); a repeated start
+        # would find the kept wave already marched to it
+        t_min, t_med, planned = _timed_second_plan(lambda: _planned(fresh(), demos, on_demo, goal), start, goal,
+                                                   repeats)
         _row("new start to the planned goal: " + label, t_min, t_med, None, diagnosis(planned, start, goal))
     # one auto-learning update against a full relearn, on the same learner
     updates, relearns = [], []
