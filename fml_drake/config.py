@@ -116,7 +116,7 @@ class FmlConfig:
     anisotropy: float = 1.0
     tangent_neighbours: int = 8
     stencil_radius: int = 1
-    exact_budget: int = 600_000
+    exact_budget: int = 300_000
     coarsening: int | None = None
 
     def __post_init__(self):

@@ -168,7 +168,7 @@ class BoundedPlanner:
         step: arc-length step of the descent, cells.
     """
 
-    def __init__(self, space: PlanningMap, goal_index, *, budget: int = 600_000, epsilon: float = 0.02,
+    def __init__(self, space: PlanningMap, goal_index, *, budget: int = 300_000, epsilon: float = 0.02,
                  margin: int = 1, sources_slack: float = 1.0, step: float = 0.25):
         self.space = space
         self.goal = np.asarray(goal_index, dtype=float).reshape(-1)
