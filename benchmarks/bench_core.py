@@ -97,6 +97,7 @@ def _timed(function, repeats, warm_up=True):
         function()
     times, result = [], None
     for _ in range(repeats):
+        result = None  # the previous result is not kept alive while the next one is made
         begin = time.perf_counter()
         result = function()
         times.append(time.perf_counter() - begin)
@@ -108,6 +109,7 @@ def _timed_second_plan(planned, start, goal, repeats):
     planned().plan(start, goal=goal)  # kernels
     times, learner = [], None
     for _ in range(repeats):
+        learner = None  # one learner alive at a time, so the part's peak memory is one learner's
         learner = planned()
         begin = time.perf_counter()
         learner.plan(start, goal=goal)
