@@ -299,7 +299,7 @@ def _nearest_cell(p, shape3):
 
 
 @njit(cache=True)
-def _lower_neighbour(time, state, theta, shape3, has_stencils, kind, aniso_of, neighbours, m, x):
+def lower_neighbour(time, state, theta, shape3, has_stencils, kind, aniso_of, neighbours, m, x):
     """The usable face or stencil neighbour of x with the lowest T below T[x]; -1 if none.
 
     A known cell's value came from such a neighbour (a face neighbour, or for a
@@ -417,7 +417,7 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
                             at_centre = False
                     nxt = x
                     if at_centre:
-                        nxt = _lower_neighbour(time, state, theta, shape3, has_stencils, kind, aniso_of, neighbours,
+                        nxt = lower_neighbour(time, state, theta, shape3, has_stencils, kind, aniso_of, neighbours,
                                                m, x)
                         if nxt < 0 and not _is_seed(seeds, x):
                             return count, STUCK

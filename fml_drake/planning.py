@@ -41,7 +41,7 @@ import numpy as np
 from fml_drake._jit import njit
 from fml_drake import eikonal
 from fml_drake.eikonal import CLOSED, FAR, KNOWN, CellMap, Wave
-from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable
+from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable, lower_neighbour
 
 __all__ = ["BoundedPlanner", "NoPath", "Plan", "PlanningMap", "coarse_speed_map", "default_coarsening"]
 
@@ -266,7 +266,8 @@ class BoundedPlanner:
         # relative slack for route choice, absolute slack for the coarse wave's error
         # near its point sources (a few blocks' travel time at the end points' speed)
         band = total <= best + self.epsilon * best + self.sources_slack * block_time
-        _coarse_chain(goal_wave.time, goal_wave.state, coarse.shape3, start_flat, band)
+        _coarse_chain(goal_wave.time, goal_wave.state, coarse.shape3, coarse.kind, coarse.aniso_of,
+                      coarse.neighbours, start_flat, band)
         band = band.reshape(coarse_shape)
         if self.margin > 0:
             band = ndimage.binary_dilation(band, iterations=self.margin,
@@ -371,30 +372,16 @@ def _open_blocks(blocks, c, ends, blocked, shape3, state):
 
 
 @njit(cache=True)
-def _coarse_chain(time, state, shape3, start, out):
+def _coarse_chain(time, state, shape3, kind, aniso_of, neighbours, start, out):
     """Mark in ``out`` the walk from ``start`` to the face neighbour of lowest T, down to a seed cell."""
     x = start
-    strides = (shape3[1] * shape3[2], shape3[2], 1)
     for _ in range(time.shape[0]):
         out[x] = True
         if state[x] != KNOWN:
             return
-        i, j, k = eikonal.coords(x, shape3)
-        c = (i, j, k)
-        best = time[x]
-        nxt = -1
-        for a in range(3):
-            for direction in (-1, 1):
-                n = c[a] + direction
-                if n < 0 or n >= shape3[a]:
-                    continue
-                nb = x + direction * strides[a]
-                if state[nb] == KNOWN and time[nb] < best:
-                    best = time[nb]
-                    nxt = nb
-        if nxt < 0:
+        x = lower_neighbour(time, state, np.inf, shape3, False, kind, aniso_of, neighbours, 0, x)
+        if x < 0:
             return  # a seed cell
-        x = nxt
 
 
 def _seed_speed(cells: CellMap, wave: Wave) -> float:
