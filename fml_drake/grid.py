@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from fml_drake._checks import real_array
 from fml_drake._jit import njit
 
 
@@ -28,12 +29,7 @@ def as_points(points, ndim: int, name: str = "points", allow_empty: bool = False
 
     An empty input is refused unless ``allow_empty`` (then it gives shape ``(0, ndim)``).
     """
-    if isinstance(points, (str, bytes)) or np.iscomplexobj(points):
-        raise ValueError(f"{name} must be an array of real numbers, got {type(points).__name__} {points!r}")
-    try:
-        array = np.asarray(points, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must be an array of numbers of shape (n, {ndim}) ({error})") from None
+    array = real_array(points, name, f"an array of numbers of shape (n, {ndim})")
     if array.size == 0:
         if allow_empty:
             return np.zeros((0, ndim))

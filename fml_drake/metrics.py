@@ -56,6 +56,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fml_drake._checks import real_array
 from fml_drake._jit import njit
 
 __all__ = [
@@ -114,12 +115,7 @@ class TimedPath:
 
 
 def _as_points(points, name: str, min_points: int = 1) -> np.ndarray:
-    if isinstance(points, (str, bytes)) or np.iscomplexobj(points):
-        raise ValueError(f"{name} must be an array of real numbers, got {type(points).__name__}")
-    try:
-        array = np.asarray(points, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must be an array of real numbers ({error})") from None
+    array = real_array(points, name, "an array of real numbers")
     if array.ndim != 2 or array.shape[0] < min_points:
         raise ValueError(f"{name} must have shape (n >= {min_points}, d), got {array.shape}")
     if not np.all(np.isfinite(array)):

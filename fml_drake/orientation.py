@@ -43,6 +43,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation, Slerp
 
+from fml_drake._checks import real_array
+
 __all__ = [
     "angles_between",
     "as_quaternions",
@@ -68,12 +70,7 @@ def as_quaternions(values, name: str = "orientations", count: int | None = None)
     One quaternion may be given as ``(4,)``. Raises ValueError for another shape, ``count``
     rows expected and not given, non-finite values or a zero quaternion.
     """
-    if isinstance(values, (str, bytes)) or np.iscomplexobj(values):
-        raise ValueError(f"{name} must be an array of real numbers, got {type(values).__name__}")
-    try:
-        array = np.array(values, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must be an array of quaternions (w, x, y, z) ({error})") from None
+    array = real_array(values, name, "an array of quaternions (w, x, y, z)", copy=True)
     if array.ndim == 1:
         array = array[None, :]
     if array.ndim != 2 or array.shape[1] != 4 or len(array) == 0:
