@@ -562,6 +562,24 @@ def block_of(p, shape3, base, frac):
             frac[a] = min(max(p[a] - b, 0.0), 1.0)
 
 
+@njit(cache=True, inline="always")
+def block_corner(corner, shape3, base, frac, idx):
+    """Corner ``corner`` (0-7; bit a set: the upper cell along axis a) of the block at ``base``
+    (:func:`block_of`): writes its cell into ``idx`` and returns its multilinear weight for
+    ``frac``; -1 for a corner past a single-cell axis."""
+    w = 1.0
+    for a in range(3):
+        off = (corner >> a) & 1
+        if shape3[a] == 1:
+            if off == 1:
+                return -1.0
+            idx[a] = 0
+        else:
+            idx[a] = base[a] + off
+            w *= frac[a] if off == 1 else 1.0 - frac[a]
+    return w
+
+
 @njit(cache=True)
 def _seed(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
           rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter, seed3, seeded):
@@ -575,17 +593,8 @@ def _seed(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neig
     seed_speed = 0.0
     weight_sum = 0.0
     for corner in range(8):
-        w = 1.0
-        ok = True
-        for a in range(3):
-            off = (corner >> a) & 1
-            if shape3[a] == 1 and off == 1:
-                ok = False
-                break
-            idx[a] = base[a] + off
-            if shape3[a] > 1:
-                w *= frac[a] if off == 1 else 1.0 - frac[a]
-        if not ok:
+        w = block_corner(corner, shape3, base, frac, idx)
+        if w < 0.0:
             continue
         flat = _flat(idx[0], idx[1], idx[2], shape3)
         if speed[flat] > 0.0:
@@ -596,14 +605,7 @@ def _seed(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neig
     centre = np.empty(3)
     n_seeded = 0
     for corner in range(8):
-        ok = True
-        for a in range(3):
-            off = (corner >> a) & 1
-            if shape3[a] == 1 and off == 1:
-                ok = False
-                break
-            idx[a] = base[a] + off
-        if not ok:
+        if block_corner(corner, shape3, base, frac, idx) < 0.0:
             continue
         flat = _flat(idx[0], idx[1], idx[2], shape3)
         if state[flat] != FAR:  # blocked, outside the domain, or seeded already

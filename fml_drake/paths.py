@@ -39,7 +39,8 @@ import numpy as np
 from fml_drake._jit import njit
 from fml_drake._cells import flat as _flat
 from fml_drake._cells import segment_clear
-from fml_drake.eikonal import _DIRECTION_AWARE, KNOWN, CellMap, block_of, coords, face_update, selling_update
+from fml_drake.eikonal import (_DIRECTION_AWARE, KNOWN, CellMap, block_corner, block_of, coords, face_update,
+                               selling_update)
 
 
 class NoPathError(RuntimeError):
@@ -137,31 +138,14 @@ def interpolate_usable(time, state, theta, shape3, p):
     base = np.empty(3, dtype=np.int64)
     frac = np.empty(3)
     block_of(p, shape3, base, frac)
+    idx = np.empty(3, dtype=np.int64)
     total = 0.0
     weight = 0.0
     for corner in range(8):
-        w = 1.0
-        ok = True
-        idx0 = 0
-        idx1 = 0
-        idx2 = 0
-        for a in range(3):
-            off = (corner >> a) & 1
-            if shape3[a] == 1:
-                if off == 1:
-                    ok = False
-                    break
-                continue
-            w *= frac[a] if off == 1 else 1.0 - frac[a]
-            if a == 0:
-                idx0 = base[0] + off
-            elif a == 1:
-                idx1 = base[1] + off
-            else:
-                idx2 = base[2] + off
-        if not ok or w <= 0.0:
+        w = block_corner(corner, shape3, base, frac, idx)
+        if w <= 0.0:
             continue
-        t = _usable_time(time, state, theta, _flat(idx0, idx1, idx2, shape3))
+        t = _usable_time(time, state, theta, _flat(idx[0], idx[1], idx[2], shape3))
         if t < np.inf:
             total += w * t
             weight += w
@@ -254,19 +238,8 @@ def _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_o
     weight = 0.0
     idx = np.empty(3, dtype=np.int64)
     for corner in range(8):
-        w = 1.0
-        ok = True
-        for a in range(3):
-            off = (corner >> a) & 1
-            if shape3[a] == 1:
-                if off == 1:
-                    ok = False
-                    break
-                idx[a] = 0
-                continue
-            idx[a] = base[a] + off
-            w *= frac[a] if off == 1 else 1.0 - frac[a]
-        if not ok or w <= 0.0:
+        w = block_corner(corner, shape3, base, frac, idx)
+        if w <= 0.0:
             continue
         flat = _flat(idx[0], idx[1], idx[2], shape3)
         if _usable_time(time, state, theta, flat) == np.inf:
