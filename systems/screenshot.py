@@ -29,11 +29,13 @@ import numpy as np
 __all__ = ["CHROMIUM_FLAGS", "WINDOW", "chromium", "measure", "screenshot"]
 
 WINDOW = (1400, 900)
+# --run-all-compositor-stages-before-draw: without it Chromium 156's virtual time stalled on
+# these WebGL pages (7 of 13 runs never ended; with it 17 of 17 took 7-27 s)
 CHROMIUM_FLAGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-                  "--enable-unsafe-swiftshader", "--hide-scrollbars")
-# first 15 s of virtual time (the animation played through); should that not finish (software
-# WebGL on a loaded machine can starve it), 20 s of real time
-WAITS = (("--virtual-time-budget=15000", 300.0), ("--timeout=20000", 300.0))
+                  "--enable-unsafe-swiftshader", "--hide-scrollbars", "--run-all-compositor-stages-before-draw")
+# first 15 s of virtual time (the animation played through, the arm at the goal); should that not
+# finish within 120 s of real time, a picture of the page as loaded (the animation's first frame)
+WAITS = (("--virtual-time-budget=15000", 120.0), ("--timeout=20000", 120.0))
 # pixels of the page's overlays, (x0, y0, x1, y1): the legend (top left) and meshcat's controls bar
 OVERLAYS = ((0, 0, 330, 200), (1120, 0, 1400, 24))
 BACKGROUND_LEVEL = 245  # a pixel with every channel at or above this is background (white)
