@@ -164,6 +164,18 @@ def test_ci_run_csv_recomputes_from_saved_reproductions(ci_run):
         assert row["auto_learned"] == original["auto_learned"]
 
 
+def test_a_serial_run_gives_the_cluster_runs_rows_character_for_character(ci_run, tmp_path):
+    """Every method, FML and peers: in this process BLAS would otherwise use both cores and
+    sum the peers' products in another order than the one-thread workers (DMP's final
+    distance then differs in the tenth digit)."""
+    shape = CI_SHAPES[0]
+    protocol.run_benchmark([shape], out_dir=tmp_path, workers=1, figures=False, progress=False)
+    serial = (tmp_path / "metrics.csv").read_text().splitlines()
+    cluster = (ci_run.out_dir / "metrics.csv").read_text().splitlines()
+    assert serial[0] == cluster[0]
+    assert serial[1:] == [line for line in cluster[1:] if line.startswith(shape + ",")]
+
+
 def test_every_fml_reproduction_ends_within_1mm_of_the_goal(ci_run):
     fml_rows = [r for r in ci_run.rows if r["method"].startswith("fml")]
     assert len(fml_rows) == len(CI_SHAPES) * 7 * len(methods.fml_variants())

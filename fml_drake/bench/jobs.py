@@ -3,7 +3,8 @@
 :func:`run_jobs` runs one function over a list of jobs and returns the values in job
 order. Three ways, with the same values:
 
-- ``workers=1`` and no scheduler: one after the other in this process (the serial run);
+- ``workers=1`` and no scheduler: one after the other in this process (the serial run),
+  BLAS/OpenMP held to one thread as in the workers, so the values are the cluster's bit for bit;
 - no scheduler: on a ``dask.distributed.LocalCluster`` started for the call, its workers
   one process each on 127.0.0.1 with one thread, and BLAS/OpenMP limited to one thread
   per worker (:data:`WORKER_ENV`), since the peers' small matrix products slow down
@@ -104,19 +105,29 @@ def run_jobs(
     failures: list[JobFailure] = []
     with tqdm(total=len(jobs), desc=description, disable=not progress, unit="job") as bar:
         if scheduler is None and workers == 1:
-            for index, job in enumerate(jobs):
-                try:
-                    values[index] = function(job)
-                except Exception as error:  # reported with its job; the others run on
-                    failures.append(JobFailure(index, labels[index], _describe(error)))
-                else:
-                    if on_result is not None:
-                        on_result(index, values[index])
-                bar.update(1)
+            _run_here(function, jobs, labels, values, failures, bar, on_result)
         else:
             _run_on_cluster(function, jobs, labels, workers, scheduler, values, failures, bar, on_result)
     failures.sort(key=lambda failure: failure.index)
     return JobResults(values, failures)
+
+
+def _run_here(function, jobs, labels, values, failures, bar, on_result) -> None:
+    """The jobs one after the other in this process, with BLAS and OpenMP held to one thread
+    as in the workers: a multi-threaded product sums in another order, and the peers' values
+    then differ from a cluster run's in the tenth digit."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        for index, job in enumerate(jobs):
+            try:
+                values[index] = function(job)
+            except Exception as error:  # reported with its job; the others run on
+                failures.append(JobFailure(index, labels[index], _describe(error)))
+            else:
+                if on_result is not None:
+                    on_result(index, values[index])
+            bar.update(1)
 
 
 def _run_on_cluster(function, jobs, labels, workers, scheduler, values, failures, bar, on_result) -> None:
