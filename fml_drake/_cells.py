@@ -1,8 +1,8 @@
 """Compiled helpers for cell arrays padded to three axes (unused axes have length 1).
 
 A continuous index ``p`` (cell centres on whole numbers) lies in the block of ``2^d``
-cells whose lowest corner is ``base(p)`` on each axis; multilinear interpolation weighs
-each corner of that block.
+cells whose lowest corner :func:`block_of` gives; multilinear interpolation weighs each
+corner of that block (:func:`block_corner`).
 
 :func:`segment_clear` is the one test of whether a straight segment keeps out of blocked
 cells; every path step, the seeding of the waves round a goal and the direction-aware
@@ -21,21 +21,26 @@ def flat(i, j, k, shape3):
     return (i * shape3[1] + j) * shape3[2] + k
 
 
-@njit(cache=True)
-def base(p, n):
-    b = int(math.floor(p))
-    if b > n - 2:
-        b = n - 2
-    if b < 0:
-        b = 0
-    return b
+@njit(cache=True, inline="always")
+def block_of(p, shape3, base, frac):
+    """Write into ``base`` and ``frac`` the lowest corner of the 2-cell block round the
+    continuous index ``p`` (3,) and p's place in it, per axis (0 along a single-cell axis)."""
+    for a in range(3):
+        if shape3[a] == 1:
+            base[a] = 0
+            frac[a] = 0.0
+        else:
+            b = int(math.floor(p[a]))
+            b = min(max(b, 0), shape3[a] - 2)
+            base[a] = b
+            frac[a] = min(max(p[a] - b, 0.0), 1.0)
 
 
-@njit(cache=True)
-def block_corner(p, shape3, corner, idx):
-    """Cell ``idx`` and multilinear weight of one of the 2^d corners of the block round p.
-
-    Returns a negative weight for corners that do not exist (unused axes)."""
+@njit(cache=True, inline="always")
+def block_corner(corner, shape3, base, frac, idx):
+    """Corner ``corner`` (0-7; bit a set: the upper cell along axis a) of the block at ``base``
+    (:func:`block_of`): writes its cell into ``idx`` and returns its multilinear weight for
+    ``frac``; -1 for a corner past a single-cell axis."""
     w = 1.0
     for a in range(3):
         off = (corner >> a) & 1
@@ -43,11 +48,9 @@ def block_corner(p, shape3, corner, idx):
             if off == 1:
                 return -1.0
             idx[a] = 0
-            continue
-        low = base(p[a], shape3[a])
-        idx[a] = low + off
-        frac = min(max(p[a] - low, 0.0), 1.0)
-        w *= frac if off == 1 else 1.0 - frac
+        else:
+            idx[a] = base[a] + off
+            w *= frac[a] if off == 1 else 1.0 - frac[a]
     return w
 
 

@@ -44,6 +44,7 @@ from typing import NamedTuple
 import numpy as np
 
 from fml_drake._jit import njit
+from fml_drake._cells import block_corner, block_of
 from fml_drake._cells import flat as _flat
 from fml_drake._cells import segment_clear
 from fml_drake._heap import decrease as _decrease
@@ -545,39 +546,6 @@ def _march(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, nei
                 remaining -= 1
                 if time[y] > theta:
                     theta = time[y]
-
-
-@njit(cache=True, inline="always")
-def block_of(p, shape3, base, frac):
-    """Write into ``base`` and ``frac`` the lowest corner of the 2-cell block round the
-    continuous index ``p`` (3,) and p's place in it, per axis (0 along a single-cell axis)."""
-    for a in range(3):
-        if shape3[a] == 1:
-            base[a] = 0
-            frac[a] = 0.0
-        else:
-            b = int(math.floor(p[a]))
-            b = min(max(b, 0), shape3[a] - 2)
-            base[a] = b
-            frac[a] = min(max(p[a] - b, 0.0), 1.0)
-
-
-@njit(cache=True, inline="always")
-def block_corner(corner, shape3, base, frac, idx):
-    """Corner ``corner`` (0-7; bit a set: the upper cell along axis a) of the block at ``base``
-    (:func:`block_of`): writes its cell into ``idx`` and returns its multilinear weight for
-    ``frac``; -1 for a corner past a single-cell axis."""
-    w = 1.0
-    for a in range(3):
-        off = (corner >> a) & 1
-        if shape3[a] == 1:
-            if off == 1:
-                return -1.0
-            idx[a] = 0
-        else:
-            idx[a] = base[a] + off
-            w *= frac[a] if off == 1 else 1.0 - frac[a]
-    return w
 
 
 @njit(cache=True)

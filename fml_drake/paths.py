@@ -37,10 +37,10 @@ import math
 import numpy as np
 
 from fml_drake._jit import njit
+from fml_drake._cells import block_corner, block_of
 from fml_drake._cells import flat as _flat
 from fml_drake._cells import segment_clear
-from fml_drake.eikonal import (_DIRECTION_AWARE, KNOWN, CellMap, block_corner, block_of, coords, face_update,
-                               selling_update)
+from fml_drake.eikonal import _DIRECTION_AWARE, KNOWN, CellMap, coords, face_update, selling_update
 
 
 class NoPathError(RuntimeError):
