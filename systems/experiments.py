@@ -39,6 +39,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fml_drake.systems.tables import Column, text_table
+
 __all__ = [
     "EXPERIMENTS",
     "Experiment",
@@ -461,14 +463,19 @@ def run_all(out_dir="out/experiment", *, numbers=(1, 2, 3, 4, 5), html: bool = T
     return everything
 
 
+TABLE_COLUMNS = (
+    Column("exp", 3), Column("scenario", 16, left=True, gap=2), Column("kappa", 7, spec=".3f"), Column("paper", 7),
+    Column("side", 5), Column("auto-learned", 13, "ours/paper"), Column("again", 6, "kappa"),
+    Column("goal err", 9, "mm", ".3f"), Column("free", 5), Column("clearance", 10, "mm", ".1f"),
+    Column("track max", 10, "mm", ".3f"), Column("length", 7, "m", ".3f"), Column("plan", 6, "s", ".2f"),
+    Column("total", 6, "s", ".1f"),
+)  # fmt: skip
+"""The columns of :func:`format_table`."""
+
+
 def format_table(results: list) -> str:
     """One table of the experiments (their ``results`` records) next to the paper's κ values."""
-    header = (f"{'exp':>3}  {'scenario':<16} {'kappa':>7} {'paper':>7} {'side':>5} {'auto-learned':>13} "
-              f"{'again':>6} {'goal err':>9} {'free':>5} {'clearance':>10} {'track max':>10} "
-              f"{'length':>7} {'plan':>6} {'total':>6}")
-    units = (f"{'':>3}  {'':<16} {'':>7} {'':>7} {'':>5} {'ours/paper':>13} {'kappa':>6} {'mm':>9} {'':>5} "
-             f"{'mm':>10} {'mm':>10} {'m':>7} {'s':>6} {'s':>6}")
-    lines = [header, units] + [_table_row(r) for r in results]
+    lines = text_table(TABLE_COLUMNS, [_table_row(r) for r in results])
     for r in results:
         if r.get("reached") and r["experiment"] == 5:
             lines.append(
@@ -482,7 +489,7 @@ def format_table(results: list) -> str:
     return "\n".join(lines)
 
 
-def _table_row(r: dict) -> str:
+def _table_row(r: dict):
     if not r.get("reached"):
         return f"{r['experiment']:>3}  {r['scenario']:<16} not executed: {r['reason']}"
     paper = r["paper"]
@@ -491,10 +498,9 @@ def _table_row(r: dict) -> str:
     paper_auto = "-" if paper["auto_learned"] is None else ("yes" if paper["auto_learned"] else "no")
     auto = f"{'yes' if r['auto_learned'] else 'no'}/{paper_auto}"
     again = f"{r['replanned_same_query']['kappa']:.3f}" if "replanned_same_query" in r else "-"
-    return (f"{r['experiment']:>3}  {r['scenario']:<16} {r['kappa']:>7.3f} {paper_kappa:>7} {side:>5} {auto:>13} "
-            f"{again:>6} {r['goal_error_m'] * 1000:>9.3f} {'yes' if r['collision_free'] else 'no':>5} "
-            f"{r['min_clearance_m'] * 1000:>10.1f} {r['tracking_error_max_m'] * 1000:>10.3f} "
-            f"{r['path_length_m']:>7.3f} {r['planning_time_s']:>6.2f} {r['wall_time_s']['total']:>6.1f}")
+    return (r["experiment"], r["scenario"], r["kappa"], paper_kappa, side, auto, again, r["goal_error_m"] * 1000,
+            "yes" if r["collision_free"] else "no", r["min_clearance_m"] * 1000, r["tracking_error_max_m"] * 1000,
+            r["path_length_m"], r["planning_time_s"], r["wall_time_s"]["total"])
 
 
 # -- command line -------------------------------------------------------------------------------

@@ -35,6 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fml_drake.systems.tables import Column, text_table
+
 __all__ = ["CartesianDmpPeer", "NEW_STARTS_W", "PourResult", "format_pour_table", "pose_measures", "run_pour"]
 
 SCENARIO = "pour"
@@ -385,26 +387,30 @@ def _figure_title(summary) -> str:
             "z blue)\n" + "; ".join(parts))
 
 
+POUR_TABLE_COLUMNS = (
+    Column("start", 24, left=True), Column("FML err mean", 12, "deg", ".2f"), Column("max", 6, "deg", ".1f"),
+    Column("DMP err mean", 12, "deg", ".2f"), Column("max", 6, "deg", ".1f"), Column("FML dist", 9, "mm", ".1f"),
+    Column("DMP dist", 9, "mm", ".1f"), Column("FML Frechet", 11, "mm", ".1f"), Column("DMP Frechet", 11, "mm", ".1f"),
+    Column("to plan", 8, "deg", ".2f"), Column("track", 6, "mm", ".3f"), Column("clear", 6, "mm", ".1f"),
+)  # fmt: skip
+"""The columns of :func:`format_pour_table`."""
+
+
 def format_pour_table(results: dict) -> str:
     """The table of ``summary.txt``: every reproduction, FML (executed) against the Cartesian DMP."""
-    header = (f"{'start':<24} {'FML err mean':>12} {'max':>6} {'DMP err mean':>12} {'max':>6} "
-              f"{'FML dist':>9} {'DMP dist':>9} {'FML Frechet':>11} {'DMP Frechet':>11} {'to plan':>8} "
-              f"{'track':>6} {'clear':>6}")
-    units = (f"{'':<24} {'deg':>12} {'deg':>6} {'deg':>12} {'deg':>6} {'mm':>9} {'mm':>9} {'mm':>11} {'mm':>11} "
-             f"{'deg':>8} {'mm':>6} {'mm':>6}")
-    lines = [header, units]
+    rows = []
     for r in results["reproductions"]:
         d = r["dmp"]
         if "fml_executed" not in r:
-            lines.append(f"{r['label']:<24} not reached ({r['status']})")
+            rows.append(f"{r['label']:<24} not reached ({r['status']})")
             continue
         f = r["fml_executed"]
-        lines.append(f"{r['label']:<24} {f['orientation_error_mean_deg']:>12.2f} {f['orientation_error_max_deg']:>6.1f} "
-                     f"{d['orientation_error_mean_deg']:>12.2f} {d['orientation_error_max_deg']:>6.1f} "
-                     f"{f['distance_to_demonstrations_mean_mm']:>9.1f} {d['distance_to_demonstrations_mean_mm']:>9.1f} "
-                     f"{f['frechet_to_closest_demonstration_mm']:>11.1f} {d['frechet_to_closest_demonstration_mm']:>11.1f} "
-                     f"{f['orientation_to_plan_max_deg']:>8.2f} {f['tracking_error_max_mm']:>6.3f} "
-                     f"{f['min_clearance_mm']:>6.1f}")
+        rows.append((r["label"], f["orientation_error_mean_deg"], f["orientation_error_max_deg"],
+                     d["orientation_error_mean_deg"], d["orientation_error_max_deg"],
+                     f["distance_to_demonstrations_mean_mm"], d["distance_to_demonstrations_mean_mm"],
+                     f["frechet_to_closest_demonstration_mm"], d["frechet_to_closest_demonstration_mm"],
+                     f["orientation_to_plan_max_deg"], f["tracking_error_max_mm"], f["min_clearance_mm"]))
+    lines = text_table(POUR_TABLE_COLUMNS, rows)
     targets = results["summary"]["targets"]
     if "mean_met" in targets:
         demos = results["summary"]["demonstration_starts"]
