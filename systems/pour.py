@@ -270,7 +270,6 @@ def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, f
             starts then :data:`NEW_STARTS_W` (default: all five).
         say: called with a line of text as each long stage starts and ends (None: quiet).
     """
-    from fml_drake.orientation import angles_between
     from fml_drake.systems.demonstrations import save_demonstrations
     from fml_drake.systems.pipeline import learn
     from fml_drake.systems.station import make_workcell
@@ -315,11 +314,30 @@ def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, f
         # now, before the next run replaces this one's meshcat recording
         files.update(_playback_files(out, i, reproductions[-1], learner, demos_W, meshcat if html else None, rrd))
         timings["playback"] += time.perf_counter() - started
+    results = _results(workcell, learner, peer, taught, reproductions)
+    summary = results["summary"]
+    if figure:
+        started = time.perf_counter()
+        files["figure"] = str(_figure(out, workcell, reproductions, demos_W, demos_q, summary))
+        timings["figure"] = time.perf_counter() - started
+    timings["total"] = time.perf_counter() - total
+    results.update(wall_time_s=timings, files=files)
+    (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
+    (out / "summary.txt").write_text(format_pour_table(results) + "\n", encoding="utf-8")
+    files["results"] = str(out / "results.json")
+    return PourResult(results=results, taught=taught, learner=learner, reproductions=reproductions, files=files)
+
+
+def _results(workcell, learner, peer, taught, reproductions) -> dict:
+    """The run's ``results.json`` content, without the wall times and files."""
+    from fml_drake.orientation import angles_between
+
+    demos_W, demos_q = taught.demonstrations.in_world(), taught.demonstrations.orientations_in_world()
     down = workcell.scene.X_WE(workcell.scene.q_home).rotation().ToQuaternion().wxyz()
     summary = {"demonstration_starts": _aggregate(reproductions, "demonstration start"),
                "new_starts": _aggregate(reproductions, "new start")}
     summary["targets"] = _targets(summary)
-    results = {
+    return {
         "experiment": SCENARIO, "scenario": SCENARIO, "goal_W_m": workcell.scenario.task.goal.tolist(),
         "parameters": _parameters(workcell, learner, peer),
         "demonstrations": {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
@@ -331,16 +349,6 @@ def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, f
         "reproductions": [r.measures for r in reproductions],
         "summary": summary,
     }
-    if figure:
-        started = time.perf_counter()
-        files["figure"] = str(_figure(out, workcell, reproductions, demos_W, demos_q, summary))
-        timings["figure"] = time.perf_counter() - started
-    timings["total"] = time.perf_counter() - total
-    results.update(wall_time_s=timings, files=files)
-    (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
-    (out / "summary.txt").write_text(format_pour_table(results) + "\n", encoding="utf-8")
-    files["results"] = str(out / "results.json")
-    return PourResult(results=results, taught=taught, learner=learner, reproductions=reproductions, files=files)
 
 
 def _playback_files(out, number: int, reproduction, learner, demos_W, meshcat, rrd: bool) -> dict:
