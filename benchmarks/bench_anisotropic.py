@@ -30,7 +30,6 @@ import sys
 import time
 
 import numpy as np
-from scipy import ndimage
 
 from fml_drake import anisotropic
 from fml_drake.grid import Grid
@@ -65,11 +64,7 @@ def _record(out: dict, label: str, function, repeats: int):
 
 
 def _tube_scene(grid: Grid, demonstration: np.ndarray, aoi_cells: float, sat: float, a: float, k: int = 16):
-    on_demo = grid.rasterize(demonstration)
-    tube = ndimage.distance_transform_edt(~on_demo) <= aoi_cells
-    speed = np.where(tube, 1.0, sat)
-    tangents = anisotropic.tangent_field(grid, [demonstration], tube, k=k)
-    return anisotropic.riemannian_metric(speed, tangents, a, tube), speed
+    return anisotropic.tube_metric(grid, [demonstration], aoi_cells, sat, a, k=k)
 
 
 def case_2d(repeats: int) -> dict:
@@ -160,13 +155,7 @@ def lasa_reproductions(shape, a: float, aoi_cells: float, sat: float, k: int = 1
     start = time.perf_counter()
     grid = lasa_grid(shape)
     demonstrations = [d.positions for d in shape.demonstrations]
-    on_demo = np.zeros(grid.shape, bool)
-    for demonstration in demonstrations:
-        grid.rasterize(demonstration, out=on_demo)
-    tube = ndimage.distance_transform_edt(~on_demo) <= aoi_cells
-    speed = np.where(tube, 1.0, sat)
-    tangents = anisotropic.tangent_field(grid, demonstrations, tube, k=k)
-    metric = anisotropic.riemannian_metric(speed, tangents, a, tube)
+    metric, _ = anisotropic.tube_metric(grid, demonstrations, aoi_cells, sat, a, k=k)
     goal = shape.goal
     T = anisotropic.riemannian_travel_time(metric, grid, goal, stencil_radius=stencil_radius)
     tracer = anisotropic.GeodesicTracer(T, metric, grid, goal, stencil_radius=stencil_radius)

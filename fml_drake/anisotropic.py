@@ -78,6 +78,7 @@ __all__ = [
     "geodesic_path",
     "riemannian_metric",
     "riemannian_travel_time",
+    "tube_metric",
     "tangent_field",
     "tangents_at",
 ]
@@ -283,6 +284,35 @@ def riemannian_metric(
     for axis in range(d):
         metric[..., axis, axis][blocked] = np.inf
     return metric
+
+
+def tube_metric(
+    grid: Grid,
+    demonstrations: Sequence[np.ndarray],
+    aoi_cells: float,
+    sat: float,
+    anisotropy: float,
+    k: int = 8,
+    blocked: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The metric of a plain tube round the demonstrations, for studies of the solver.
+
+    Every cell within ``aoi_cells`` (Euclidean, in cells) of a demonstration's polyline is
+    the tube, with F = 1 and the tangents of :func:`tangent_field` (``k`` samples); the
+    rest has F = ``sat``, and ``blocked`` cells F = 0. This is not Algorithm 1's map (no
+    depth rescale, no saturation wave): the learner builds that one.
+
+    Returns ``(metric, speed)``: :func:`riemannian_metric`'s tensors and the speed map.
+    """
+    painted = np.zeros(grid.shape, bool)
+    for demonstration in demonstrations:
+        grid.rasterize(demonstration, out=painted)
+    tube = ndimage.distance_transform_edt(~painted) <= aoi_cells
+    speed = np.where(tube, 1.0, sat)
+    if blocked is not None:
+        speed[np.asarray(blocked, dtype=bool)] = 0.0
+    tangents = tangent_field(grid, demonstrations, tube, k=k)
+    return riemannian_metric(speed, tangents, anisotropy, tube), speed
 
 
 # ---------------------------------------------------------------------------

@@ -321,16 +321,11 @@ def arc_scene(a: float, aoi_cells: float = 6.0, sat: float = 0.1, n: int = 150, 
     grid = Grid([0, 0], [1, 1], 1.0 / n)
     angle = np.linspace(np.pi / 2, 3 * np.pi / 2, 800)
     demo = np.stack([0.5 + 0.3 * np.cos(angle), 0.5 + 0.3 * np.sin(angle)], axis=1)
-    on_demo = grid.rasterize(demo)
-    tube = ndimage.distance_transform_edt(~on_demo) <= aoi_cells
-    speed = np.where(tube, 1.0, sat)
+    box = np.zeros(grid.shape, bool)
     if obstacle:
-        box = np.zeros(grid.shape, bool)
         lo, hi = grid.cell_of([[0.6, 0.35], [0.9, 0.65]])
         box[lo[0]:hi[0], lo[1]:hi[1]] = True
-        speed[box] = 0.0
-    tangents = mut.tangent_field(grid, [demo], tube, k=16)
-    metric = mut.riemannian_metric(speed, tangents, a, tube)
+    metric, speed = mut.tube_metric(grid, [demo], aoi_cells, sat, a, k=16, blocked=box)
     goal = demo[-1]
     T = mut.riemannian_travel_time(metric, grid, goal, stencil_radius=R2)
     return grid, demo, metric, T, goal, speed == 0
@@ -466,12 +461,7 @@ def lasa_paths(shape, a: float, aoi_cells: float, k: int, stencil_radius: int, s
 
     grid = lasa_grid(shape)
     demonstrations = [d.positions for d in shape.demonstrations]
-    on_demo = np.zeros(grid.shape, bool)
-    for demonstration in demonstrations:
-        grid.rasterize(demonstration, out=on_demo)
-    tube = ndimage.distance_transform_edt(~on_demo) <= aoi_cells
-    tangents = mut.tangent_field(grid, demonstrations, tube, k=k)
-    metric = mut.riemannian_metric(np.where(tube, 1.0, sat), tangents, a, tube)
+    metric, _ = mut.tube_metric(grid, demonstrations, aoi_cells, sat, a, k=k)
     T = mut.riemannian_travel_time(metric, grid, shape.goal, stencil_radius=stencil_radius)
     return [mut.geodesic_path(T, metric, grid, d[0], shape.goal, stencil_radius=stencil_radius)
             for d in demonstrations]
@@ -504,3 +494,22 @@ def test_lasa_extreme_anisotropy_still_reaches_the_goal():
     shape = load_shape("Sine")
     for path in lasa_paths(shape, a=80.0, aoi_cells=0.0, k=32, stencil_radius=1):
         np.testing.assert_array_equal(path[-1], shape.goal)
+
+
+def test_tube_metric_is_fast_in_the_tube_sat_outside_and_blocked_where_asked():
+    grid = Grid([0, 0], [1, 1], 0.05)
+    demo = np.array([[0.1, 0.5], [0.9, 0.5]])
+    blocked = np.zeros(grid.shape, bool)
+    blocked[2, 2] = True
+    metric, speed = mut.tube_metric(grid, [demo], 1.0, 0.25, 1.0, blocked=blocked)
+    painted = grid.rasterize(demo)
+    assert np.all(speed[painted] == 1.0)
+    assert speed[2, 2] == 0.0 and np.all(np.isinf(np.diagonal(metric[2, 2])))
+    far = ndimage.distance_transform_edt(~painted) > 1.0
+    far[2, 2] = False
+    assert np.all(speed[far] == 0.25)
+    free = speed > 0
+    np.testing.assert_array_equal(metric[free], np.eye(2) / speed[free][:, None, None] ** 2)
+    along, _ = mut.tube_metric(grid, [demo], 1.0, 0.25, 10.0)
+    cell = tuple(grid.cell_of([[0.5, 0.5]])[0])
+    assert along[cell][0, 0] == pytest.approx(1 / 100) and along[cell][1, 1] == pytest.approx(1.0)
