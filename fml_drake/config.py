@@ -63,6 +63,15 @@ def _whole(value, name: str) -> int:
     return int(value)
 
 
+def _within(value, name: str, low, high, *, open_low: bool = False, open_high: bool = False, unit: str = ""):
+    """``value`` if it lies in the interval from ``low`` to ``high`` (closed unless said open), else ValueError."""
+    inside = (low < value if open_low else low <= value) and (value < high if open_high else value <= high)
+    if not inside:
+        interval = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+        raise ValueError(f"{name} must lie in {interval}{' ' + unit if unit else ''}, got {value}")
+    return value
+
+
 def _flag(value, name: str) -> bool:
     if not isinstance(value, (bool, numbers.Integral)) or int(value) not in (0, 1):
         raise TypeError(f"{name} must be True or False, got {type(value).__name__} {value!r}")
@@ -121,25 +130,14 @@ class FmlConfig:
 
     def __post_init__(self):
         values = {}
-        sat = _real(self.sat, "sat")
-        if not MIN_SAT <= sat < 1.0:
-            raise ValueError(f"sat must lie in [{MIN_SAT:g}, 1), got {sat}")
-        values["sat"] = sat
-        aoi = _real(self.aoi, "aoi")
-        if not 0.0 <= aoi <= MAX_AOI:
-            raise ValueError(f"aoi must lie in [0, {MAX_AOI:g}] cells, got {aoi}")
-        values["aoi"] = aoi
+        values["sat"] = _within(_real(self.sat, "sat"), "sat", MIN_SAT, 1.0, open_high=True)
+        values["aoi"] = _within(_real(self.aoi, "aoi"), "aoi", 0.0, MAX_AOI, unit="cells")
         values["kappa_threshold"] = _real(self.kappa_threshold, "kappa_threshold")
         values["auto_learning"] = _flag(self.auto_learning, "auto_learning")
         if self.obstacle_aoi is not None:
-            obstacle_aoi = _real(self.obstacle_aoi, "obstacle_aoi")
-            if not 0.0 < obstacle_aoi <= MAX_AOI:
-                raise ValueError(f"obstacle_aoi must lie in (0, {MAX_AOI:g}] cells, got {obstacle_aoi}")
-            values["obstacle_aoi"] = obstacle_aoi
-        step = _real(self.step, "step")
-        if not MIN_STEP <= step <= 1.0:
-            raise ValueError(f"step must lie in [{MIN_STEP:g}, 1] cells, got {step}")
-        values["step"] = step
+            values["obstacle_aoi"] = _within(_real(self.obstacle_aoi, "obstacle_aoi"), "obstacle_aoi", 0.0, MAX_AOI,
+                                             open_low=True, unit="cells")
+        values["step"] = _within(_real(self.step, "step"), "step", MIN_STEP, 1.0, unit="cells")
         if not isinstance(self.depth_scale, str) or self.depth_scale not in DEPTH_SCALES:
             raise ValueError(f"depth_scale must be 'tube' or 'max', got {self.depth_scale!r}")
         radius = _whole(self.stencil_radius, "stencil_radius")
@@ -158,19 +156,13 @@ class FmlConfig:
                 f"direction-aware solver's work grows steeply; got {anisotropy:g}"
             )
         values["anisotropy"] = anisotropy
-        neighbours = _whole(self.tangent_neighbours, "tangent_neighbours")
-        if not 1 <= neighbours <= MAX_TANGENT_NEIGHBOURS:
-            raise ValueError(f"tangent_neighbours must lie in [1, {MAX_TANGENT_NEIGHBOURS}], got {neighbours}")
-        values["tangent_neighbours"] = neighbours
-        budget = _whole(self.exact_budget, "exact_budget")
-        if not 0 <= budget <= MAX_EXACT_BUDGET:
-            raise ValueError(f"exact_budget must lie in [0, {MAX_EXACT_BUDGET:g}] cells, got {budget}")
-        values["exact_budget"] = budget
+        values["tangent_neighbours"] = _within(_whole(self.tangent_neighbours, "tangent_neighbours"),
+                                               "tangent_neighbours", 1, MAX_TANGENT_NEIGHBOURS)
+        values["exact_budget"] = _within(_whole(self.exact_budget, "exact_budget"), "exact_budget", 0,
+                                         MAX_EXACT_BUDGET, unit="cells")
         if self.coarsening is not None:
-            coarsening = _whole(self.coarsening, "coarsening")
-            if not 1 <= coarsening <= MAX_COARSENING:
-                raise ValueError(f"coarsening must lie in [1, {MAX_COARSENING}] cells, got {coarsening}")
-            values["coarsening"] = coarsening
+            values["coarsening"] = _within(_whole(self.coarsening, "coarsening"), "coarsening", 1, MAX_COARSENING,
+                                           unit="cells")
         for name, value in values.items():
             object.__setattr__(self, name, value)
 
