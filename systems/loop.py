@@ -245,9 +245,12 @@ def _defaults(function) -> dict:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from fml_drake.systems.planner import ReplanPolicy
 
+    from fml_drake.models import scenario_names
+
     loop, policy = _defaults(run_loop), ReplanPolicy()
     parser.add_argument("--scenario", default=loop["scenario"],
-                        help=f"shipped scenario name or a *.scenario.yaml file (default: {loop['scenario']})")
+                        help=f"shipped scenario name ({', '.join(scenario_names())}) or a *.scenario.yaml "
+                             f"file (default: {loop['scenario']})")
     parser.add_argument("--goal", nargs=3, type=float, metavar=("X", "Y", "Z"), default=loop["goal"],
                         help="goal of the tool in the world/grid frame, metres (default: the task's goal)")
     parser.add_argument("--out", default=loop["out_dir"], help=f"output directory (default: {loop['out_dir']})")

@@ -63,6 +63,14 @@ def test_output_defaults_to_out_slash_command(name, folder):
     assert sub.get_default("out") == folder
 
 
+def test_loop_help_names_every_shipped_scenario():
+    from fml_drake.models import scenario_names
+
+    text = re.sub(r"\s+", " ", _subparser("loop").format_help())
+    assert scenario_names() and all(name in text for name in scenario_names())
+    assert "box_appears_mid_motion" in text
+
+
 def test_experiment_help_states_the_core_margin_the_code_uses():
     from fml_drake.systems.pipeline import obstacle_aoi_for
 
