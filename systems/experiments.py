@@ -489,9 +489,9 @@ def format_table(results: list) -> str:
     return "\n".join(lines)
 
 
-def _table_row(r: dict):
+def _table_row(r: dict) -> tuple:
     if not r.get("reached"):
-        return f"{r['experiment']:>3}  {r['scenario']:<16} not executed: {r['reason']}"
+        return r["experiment"], r["scenario"], f"not executed: {r['reason']}"
     paper = r["paper"]
     paper_kappa = "-" if paper["kappa"] is None else f"{paper['kappa']:.4g}"
     side = "-" if r.get("kappa_side_matches_paper") is None else ("same" if r["kappa_side_matches_paper"] else "DIFF")

@@ -243,9 +243,8 @@ def _defaults(function) -> dict:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from fml_drake.systems.planner import ReplanPolicy
-
     from fml_drake.models import scenario_names
+    from fml_drake.systems.planner import ReplanPolicy
 
     loop, policy = _defaults(run_loop), ReplanPolicy()
     parser.add_argument("--scenario", default=loop["scenario"],

@@ -314,7 +314,7 @@ def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, f
         # now, before the next run replaces this one's meshcat recording
         files.update(_playback_files(out, i, reproductions[-1], learner, demos_W, meshcat if html else None, rrd))
         timings["playback"] += time.perf_counter() - started
-    results = _results(workcell, learner, peer, taught, reproductions)
+    results = _results(workcell, learner, peer, taught, reproductions, demos_W, demos_q)
     summary = results["summary"]
     if figure:
         started = time.perf_counter()
@@ -328,11 +328,10 @@ def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, f
     return PourResult(results=results, taught=taught, learner=learner, reproductions=reproductions, files=files)
 
 
-def _results(workcell, learner, peer, taught, reproductions) -> dict:
+def _results(workcell, learner, peer, taught, reproductions, demos_W, demos_q) -> dict:
     """The run's ``results.json`` content, without the wall times and files."""
     from fml_drake.orientation import angles_between
 
-    demos_W, demos_q = taught.demonstrations.in_world(), taught.demonstrations.orientations_in_world()
     down = workcell.scene.X_WE(workcell.scene.q_home).rotation().ToQuaternion().wxyz()
     summary = {"demonstration_starts": _aggregate(reproductions, "demonstration start"),
                "new_starts": _aggregate(reproductions, "new start")}
@@ -410,7 +409,7 @@ def format_pour_table(results: dict) -> str:
     for r in results["reproductions"]:
         d = r["dmp"]
         if "fml_executed" not in r:
-            rows.append(f"{r['label']:<24} not reached ({r['status']})")
+            rows.append((r["label"], f"not reached ({r['status']})"))
             continue
         f = r["fml_executed"]
         rows.append((r["label"], f["orientation_error_mean_deg"], f["orientation_error_max_deg"],

@@ -28,12 +28,13 @@ class Column:
 def text_table(columns, rows) -> list[str]:
     """The title line, the unit line and a line per row.
 
-    A row is a sequence of values, one per column, or a string written as the whole line
-    (a row with nothing to measure, saying why).
+    A row is a sequence of values, one per column. A shorter row (a row with nothing to
+    measure) has its last value written as free text where its column starts, for example
+    ``(3, "box_added_later", "not executed: ...")``.
     """
     def line(values):
-        return "".join((" " * c.gap if i else "") + c.cell(v) for i, (c, v) in enumerate(zip(columns, values)))
+        free = len(values) < len(columns)
+        return "".join((" " * c.gap if i else "") + (str(v) if free and i == len(values) - 1 else c.cell(v))
+                       for i, (c, v) in enumerate(zip(columns, values)))
 
-    lines = [line([c.title for c in columns]), line([c.unit for c in columns])]
-    lines += [row if isinstance(row, str) else line(row) for row in rows]
-    return lines
+    return [line([c.title for c in columns]), line([c.unit for c in columns])] + [line(row) for row in rows]
