@@ -6,7 +6,7 @@ together, so every job stays callable from Python without the command line.
 Only the module of the subcommand asked for is imported, so ``fml-drake --help``
 and ``fml-drake --version`` answer at once.
 
-Every subcommand writes to ``out/<command>`` unless told otherwise, shows its
+Every subcommand that writes files writes to ``out/<command>`` unless told otherwise; each shows its
 defaults in ``--help``, reports a bad input on stderr with exit code 2 (no
 traceback), and keeps Drake's informational log lines (e.g. "Meshcat listening
 at http://localhost:7000", an address that dies with the command) out of the output.
@@ -26,6 +26,7 @@ SUBCOMMANDS = {
     "lasa": ("fml_drake.bench.cli", "LASA handwriting benchmark: FML against its peers"),
     "loop": ("fml_drake.systems.loop", "record -> plan -> check -> execute a UR3 in Drake"),
     "experiment": ("fml_drake.systems.experiments", "the paper's five 3-D UR3 experiments"),
+    "compile": ("fml_drake._warm", "compile the fast-marching kernels ahead of a first run"),
 }
 
 
