@@ -76,15 +76,20 @@ def _exercise_maps() -> None:
 
 
 def compile_kernels(out=sys.stderr) -> float:
-    """Compile (or load) every kernel; returns the seconds it took."""
-    began = time.perf_counter()
-    for ndim in (3, 2):
-        for anisotropy in (1.0, 25.0):
-            _exercise(ndim, anisotropy)
-    _exercise_maps()
-    seconds = time.perf_counter() - began
+    """Compile (or load) every kernel, a line on ``out`` per stage; returns the seconds it took."""
     from fml_drake._jit import cache_location
 
+    stages = [(f"{ndim}-D {'isotropic' if anisotropy == 1.0 else 'direction-aware'} learning and planning",
+               lambda ndim=ndim, anisotropy=anisotropy: _exercise(ndim, anisotropy))
+              for ndim in (3, 2) for anisotropy in (1.0, 25.0)]
+    stages.append(("FM² maps and trajectory distances", _exercise_maps))
+    began = time.perf_counter()
+    for number, (name, stage) in enumerate(stages, 1):
+        stage_began = time.perf_counter()
+        stage()
+        print(f"fml_drake: [{number}/{len(stages)}] {name} ({time.perf_counter() - stage_began:.1f} s)",
+              file=out, flush=True)
+    seconds = time.perf_counter() - began
     print(f"fml_drake: kernels ready in {cache_location()} ({seconds:.1f} s)", file=out, flush=True)
     return seconds
 

@@ -79,6 +79,7 @@ def test_after_fml_drake_compile_a_first_loop_compiles_nothing(tmp_path):
     assert warm.returncode == 0, warm.stderr
     assert NOTICE_START in warm.stderr  # an empty cache: it compiled, and said so
     assert f"kernels ready in {tmp_path / 'kernels'}" in warm.stderr
+    assert "[5/5]" in warm.stderr  # a line per stage: a minute of work shows its progress
     loop = subprocess.run([sys.executable, "-m", "fml_drake", "loop", "--no-html", "--no-rrd",
                            "--out", str(tmp_path / "loop")], env=env, capture_output=True, text=True, timeout=1200)
     assert loop.returncode == 0, loop.stderr
