@@ -149,10 +149,11 @@ class LearnerConfig:
         aoi: tube radius round each path, cells.
         kappa_threshold: a checked plan with κ below it is auto-learned.
         eq7_margin: ``"core"`` or ``"paper"`` (see ``EQ7_MARGINS``).
-        anisotropy: direction-aware FML's along/across speed ratio ``a`` (1, the default: the
-            paper's isotropic FML). a = 25 reproduces the taught moves closer, but in
-            experiment 3 the same query after auto-learning stays below the κ threshold and
-            the run is ten times slower (docs/fast_planning.md), so it is not the default.
+        anisotropy: direction-aware FML's along/across speed ratio ``a`` (1: the paper's
+            isotropic FML). The default, 4, reproduces the experiments' taught moves at 9.0 mm
+            DTW per point against isotropic FML's 20.1 and keeps every experiment's κ on the
+            paper's side of 0.6; a = 25 reproduces no closer (13.1 mm) and after auto-learning
+            experiment 3's same query stays below the threshold (docs/fast_planning.md).
     """
 
     resolution: float = 0.01
@@ -160,7 +161,7 @@ class LearnerConfig:
     aoi: float = 5.0
     kappa_threshold: float = 0.6
     eq7_margin: str = "core"
-    anisotropy: float = 1.0
+    anisotropy: float = 4.0
 
 
 @dc.dataclass

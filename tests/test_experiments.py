@@ -247,6 +247,34 @@ def test_an_auto_learned_path_is_experience_for_the_same_query(runs, number):
     assert r["replanned_same_query"]["kappa"] >= 0.6
 
 
+def test_the_experiments_run_direction_aware_fml_which_follows_the_taught_moves_closer(runs):
+    """Experiments 1-4 run a = 4 (experiment 5 isotropic); on experiment 2's taught moves, each
+    reproduced from its start to its end, a = 4 stays closer to them than isotropic FML."""
+    from fml_drake import FastMarchingLearner
+    from fml_drake.metrics import dtw_distance, resample_for_sea
+    from fml_drake.systems.pipeline import obstacle_aoi_for
+    from fml_drake.systems.station import make_workcell
+
+    _, results, by_number = runs
+    assert [results[n]["parameters"]["anisotropy"] for n in (1, 2, 3, 4, 5)] == [4.0, 4.0, 4.0, 4.0, 1.0]
+    workcell = make_workcell(mut.EXPERIMENTS[2].scenario)
+    config = workcell.scenario.learner
+    paths = by_number[2].taught.demonstrations.in_world()
+    options = dict(sat=config.sat, aoi=config.aoi, auto_learning=False,
+                   obstacle_aoi=obstacle_aoi_for(workcell.all_obstacles, config.sat, config.eq7_margin))
+    mean_dtw = {}
+    for a in (1.0, config.anisotropy):
+        learner = FastMarchingLearner(workcell.grid, obstacles=workcell.taught_occupancy, anisotropy=a, **options)
+        learner.learn(paths)
+        scores = []
+        for demo in paths:
+            even, paired = resample_for_sea(demo, learner.plan(demo[0], goal=demo[-1]).path)
+            scores.append(dtw_distance(even, paired) / len(even))
+        mean_dtw[a] = float(np.mean(scores))
+    # measured: 38.0 mm isotropic, 8.1 mm direction-aware
+    assert mean_dtw[config.anisotropy] < 0.5 * mean_dtw[1.0], mean_dtw
+
+
 def test_playback_files_are_valid_rerun_recordings(runs):
     import shutil
     import subprocess

@@ -41,7 +41,10 @@ def test_the_experiments_tasks_are_the_papers_points():
         np.testing.assert_allclose(task.start, np.asarray(start_cm) / 100.0, atol=1e-12)
         np.testing.assert_allclose(task.goal, np.asarray(goal_cm) / 100.0, atol=1e-12)
         assert task.teach_from == "first_via_point"
-        assert dataclasses.astuple(mut.load_scenario(experiment.scenario).learner) == (0.01, 0.25, 5.0, 0.6, "paper", 1.0)
+        learner = dataclasses.astuple(mut.load_scenario(experiment.scenario).learner)
+        assert learner[:5] == (0.01, 0.25, 5.0, 0.6, "paper")  # the paper's parameters
+        # direction-aware FML (a = 4), except experiment 5, whose point is ignoring the data's turns
+        assert learner[5] == (1.0 if number == 5 else 4.0)
 
 
 def test_experiment_3_is_taught_experiment_1s_moves_in_the_same_scene():
@@ -124,8 +127,9 @@ def test_via_point_orientations_are_roll_pitch_yaw_in_degrees(tmp_path):
     assert mut.load_scenario("default").task.demonstrations[0].via_orientations() is None
 
 
-def test_the_learner_is_isotropic_by_default_and_a_file_may_ask_for_direction_aware_fml(tmp_path):
-    assert mut.load_scenario("default").learner.anisotropy == 1.0
+def test_the_learner_is_direction_aware_by_default_and_a_file_may_ask_for_isotropic_fml(tmp_path):
+    assert mut.load_scenario("default").learner.anisotropy == 4.0  # direction-aware by default
+    assert mut.load_scenario("incorrect_data").learner.anisotropy == 1.0  # its point is ignoring the data
     task = "  demonstrations:\n  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06]]\n  goal: [0.24, 1.30, 0.88]\n"
     text = _with_task(task) + "learner:\n  anisotropy: 25\n"
     assert mut.load_scenario(_write(tmp_path, text)).learner.anisotropy == 25.0

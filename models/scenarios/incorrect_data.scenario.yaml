@@ -53,6 +53,10 @@ learner:
   aoi: 5
   kappa_threshold: 0.6
   eq7_margin: paper
+  # isotropic FML: the point of this experiment is a smooth path that ignores the bad data, and
+  # direction-aware FML (the default a = 4) follows the demonstrations' turns (61.8 deg/cm against
+  # 15.4 deg/cm isotropic, docs/experiments.md)
+  anisotropy: 1
 motion:
   max_tool_speed: 0.25
   max_tool_acceleration: 0.5
