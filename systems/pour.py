@@ -250,7 +250,8 @@ def _parameters(workcell, learner, peer) -> dict:
     h = workcell.grid.resolution
     smoothing = inspect.signature(learner.orientations_along).parameters["smoothing_cells"].default
     return {"grid_shape": list(workcell.grid.shape), "resolution_m": h, "aoi_voxels": config.aoi, "sat": config.sat,
-            "kappa_threshold": config.kappa_threshold, "max_tool_speed_m_s": workcell.scenario.motion.max_tool_speed,
+            "anisotropy": config.anisotropy, "kappa_threshold": config.kappa_threshold,
+            "max_tool_speed_m_s": workcell.scenario.motion.max_tool_speed,
             "orientation": {"neighbours": learner.tangent_neighbours, "radius_m": (learner.aoi + 1) * h,
                             "smoothing_m": smoothing * h, "blend_m": (learner.aoi + 1) * h},
             "dmp": {"n_weights_per_dim": peer.n_weights_per_dim, "dt_s": peer.dt, "duration_s": peer.duration_},
