@@ -5,7 +5,7 @@ Scenes:
 - **3-D, the robot's scale**: a 150³ grid at 1 cm over a 1.5 m cube, a table top (the
   lowest 4 cm) and a 16 x 10 x 25 cm box standing on it as obstacles, 5 demonstrations
   1.2 m long that pass over the box; sat 0.25, aoi 5; isotropic FML and direction-aware
-  FML (``--anisotropy``, default 25, the project's LASA setting);
+  FML (``--anisotropy``, default 4, the Drake layer's; 25 is LASA's);
 - **2-D**: a 1000² grid at 1 mm, 5 demonstrations, no obstacles; sat 0.1, aoi 25.
 
 Rows, each "learn + first plan" on a fresh learner (constructor with the obstacles,
@@ -21,7 +21,7 @@ Every part runs in a process of its own, so its peak resident memory (printed) i
 own. Each row is run once untimed (which loads or compiles the kernels it uses), then
 timed: min and median of ``--repeats`` runs.
 
-    python benchmarks/bench_core.py [--repeats 3] [--only iso3d aniso3d iso2d] [--anisotropy 25]
+    python benchmarks/bench_core.py [--repeats 3] [--only iso3d aniso3d iso2d] [--anisotropy 4]
 """
 
 from __future__ import annotations
@@ -239,7 +239,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--only", choices=PARTS, nargs="+")
-    parser.add_argument("--anisotropy", type=float, default=25.0, metavar="A")
+    parser.add_argument("--anisotropy", type=float, default=4.0, metavar="A",
+                        help="direction-aware FML's a (4: the Drake layer's default)")
     parser.add_argument("--naive", help=argparse.SUPPRESS)  # internal: one naive part
     parser.add_argument("--part", help=argparse.SUPPRESS)  # internal: one learner part
     parser.add_argument("--naive-median", type=float, help=argparse.SUPPRESS)

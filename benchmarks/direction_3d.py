@@ -20,7 +20,7 @@ same sat and aoi (``--anisotropy``); no auto-learning (every reproduction on the
 the demonstrations alone). κ is the mean F along the FML path from the task's start
 to its goal (experiments, on the map as taught) and over the reproductions.
 
-    python benchmarks/direction_3d.py [--set lasa-3d experiments] [--shapes N] [--anisotropy 25]
+    python benchmarks/direction_3d.py [--set lasa-3d experiments] [--shapes N] [--anisotropy 4]
 """
 
 from __future__ import annotations
@@ -212,7 +212,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--set", nargs="+", choices=["lasa-3d", "experiments"], default=["lasa-3d", "experiments"])
     parser.add_argument("--shapes", type=int, default=len(lasa_data.SHAPE_NAMES), help="the first N LASA shapes")
-    parser.add_argument("--anisotropy", type=float, default=25.0)
+    parser.add_argument("--anisotropy", type=float, default=4.0,
+                        help="direction-aware FML's a (4: the Drake layer's default)")
     parser.add_argument("--sat", type=float, default=0.25, help="lasa-3d (the experiments use their scenario's)")
     parser.add_argument("--aoi", type=float, default=5.0, help="lasa-3d, cells")
     args = parser.parse_args()
