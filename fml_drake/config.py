@@ -109,6 +109,10 @@ class FmlConfig:
         coarsening: edge in cells of the corridor's coarse blocks (whole, in
             ``[1, MAX_COARSENING]``); None (the default) follows the grid's size
             (:func:`fml_drake.planning.default_coarsening`: 5 at 150³, 6 at 1000²).
+        region_budget: most cells the experience region's blocks may hold for a goal's
+            wave over it to serve starts near the experience (whole, in
+            ``[0, MAX_EXACT_BUDGET]``; 0 turns the experience branch off; see
+            :mod:`fml_drake.planning`).
 
     Raises:
         TypeError: a value of the wrong kind (a string for a number, ...).
@@ -127,6 +131,7 @@ class FmlConfig:
     stencil_radius: int = 1
     exact_budget: int = 300_000
     coarsening: int | None = None
+    region_budget: int = 600_000
 
     def __post_init__(self):
         values = {}
@@ -160,6 +165,8 @@ class FmlConfig:
                                                "tangent_neighbours", 1, MAX_TANGENT_NEIGHBOURS)
         values["exact_budget"] = _within(_whole(self.exact_budget, "exact_budget"), "exact_budget", 0,
                                          MAX_EXACT_BUDGET, unit="cells")
+        values["region_budget"] = _within(_whole(self.region_budget, "region_budget"), "region_budget", 0,
+                                          MAX_EXACT_BUDGET, unit="cells")
         if self.coarsening is not None:
             values["coarsening"] = _within(_whole(self.coarsening, "coarsening"), "coarsening", 1, MAX_COARSENING,
                                            unit="cells")

@@ -393,7 +393,7 @@ class FastMarchingLearner:
             if self._space is None:
                 self._space = self._planning_map()
             planner = BoundedPlanner(self._space, self.grid.to_index(goal)[0], budget=self._config.exact_budget,
-                                     step=self.step)
+                                     step=self.step, region_budget=self._config.region_budget)
             self._planners = {key: planner}  # one goal at a time keeps memory bounded
         return planner
 
@@ -404,13 +404,14 @@ class FastMarchingLearner:
 
         coarsening = self._config.coarsening
         if self.direction_aware_scheme() != "selling" or not len(self.experience):
-            return PlanningMap(self._map.speed, self.grid.resolution, coarsening=coarsening)
+            return PlanningMap(self._map.speed, self.grid.resolution, coarsening=coarsening,
+                               experience=self._map.tube if len(self.experience) else None)
         cells = np.flatnonzero((self._map.tube & (self._map.speed > 0)).reshape(-1))
         index = np.stack(np.unravel_index(cells, self.grid.shape), axis=1)
         tangents = anisotropic.tangents_at(self.grid, self.experience.paths, index, k=self.tangent_neighbours)
         dual = direction_metric_dual(self._map.speed.reshape(-1)[cells], tangents, self.anisotropy)
         return PlanningMap(self._map.speed, self.grid.resolution, aniso_cells=cells, aniso_dual=dual,
-                           coarsening=coarsening)
+                           coarsening=coarsening, experience=self._map.tube)
 
     def _plan_geodesic(self, start: np.ndarray, goal: np.ndarray):
         time, tracer = self._geodesic_solution(goal)

@@ -21,12 +21,20 @@ path will run, so :class:`BoundedPlanner` bounds the work of a query in two step
    coarse block bridged a thin wall) the fine wave is marched over the whole grid, so the
    planner is complete: a path exists iff the start and the goal are face-connected
    through free cells.
+3. **Experience region**, tried after 1 and before 2 when the map has experience. The coarse blocks
+   holding an experience cell (the demonstrations' tube), dilated by ``region_margin``
+   blocks, form a region fixed by the map. A start whose corridor lies inside the region
+   (and whose goal's block is in it) is served by the goal's wave over the whole region:
+   marched once per goal, by the first query it serves (within ``region_budget`` cells),
+   then kept, so every later start near the experience costs the corridor's coarse part
+   and the descent, a few milliseconds. Its domain holds the corridor's blocks; the
+   guarantee is the corridor's, measured the same way (``tests/test_planning.py``).
 
 Which branch serves a query — decided before any fine cell is marched, from the coarse
 goal wave's estimate of the cells an exact march would accept — and every value it
 computes are functions of the speed map (and metric), the goal and the start alone,
-never of earlier queries; the caches (the map's coarse speeds, a goal's coarse wave and
-exact wave) only save work.
+never of earlier queries; the caches (the map's coarse speeds, a goal's coarse wave,
+exact wave and region wave) only save work.
 
 Points are continuous indices of the grid (cell centres on whole numbers), ``(d,)``.
 """
@@ -59,8 +67,9 @@ class Plan:
 
     Attributes:
         path: (m, d) continuous indices from the start to the goal (both exact).
-        mode: ``"exact"`` (full-march values), ``"corridor"`` (exact march inside the
-            coarse corridor) or ``"full"`` (the corridor could not serve).
+        mode: ``"exact"`` (full-march values), ``"experience"`` (the goal's kept wave over
+            the experience region), ``"corridor"`` (exact march inside the coarse corridor)
+            or ``"full"`` (the corridor could not serve).
         arrival_time: T interpolated at the start.
         cells: fine cells accepted for this query (0 when a kept wave already covered it).
     """
@@ -88,15 +97,17 @@ def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
     coarse grid never disconnects what the fine one connects.
     """
     speed = np.asarray(speed, dtype=float)
+    return _blocks(speed, factor).max(axis=tuple(range(1, 2 * speed.ndim, 2)))
+
+
+def _blocks(values: np.ndarray, factor: int) -> np.ndarray:
+    """``values`` padded with zeros (False) to whole blocks of ``factor^d`` cells, as (n0, c, n1, c, ...)."""
     c = int(factor)
-    pad = [(0, (-n) % c) for n in speed.shape]
-    padded = np.pad(speed, pad, constant_values=0.0)
+    padded = np.pad(values, [(0, (-n) % c) for n in values.shape])
     shape = []
     for n in padded.shape:
         shape += [n // c, c]
-    blocks = padded.reshape(shape)
-    axes = tuple(range(1, 2 * speed.ndim, 2))
-    return blocks.max(axis=axes)
+    return padded.reshape(shape)
 
 
 class PlanningMap:
@@ -109,9 +120,13 @@ class PlanningMap:
         aniso_dual: their dual metrics ``D = M^-1``, shape (n, d, d)
             (:func:`fml_drake.eikonal.direction_metric_dual`).
         coarsening: edge of a coarse block in cells; default :func:`default_coarsening`.
+        experience: optional bool mask of the grid's shape, the experience's cells (the
+            tube); with it the planner has an experience region (see the module docstring).
+        region_margin: dilation of the experience's blocks into the region, in blocks.
     """
 
-    def __init__(self, speed, resolution, *, aniso_cells=None, aniso_dual=None, coarsening: int | None = None):
+    def __init__(self, speed, resolution, *, aniso_cells=None, aniso_dual=None, coarsening: int | None = None,
+                 experience=None, region_margin: int = 2):
         speed = np.ascontiguousarray(speed, dtype=np.float64)
         if speed.ndim not in (2, 3):
             raise ValueError(f"the planner works on 2-D and 3-D grids, got {speed.ndim}-D")
@@ -137,6 +152,36 @@ class PlanningMap:
         self.coarse = eikonal.cell_map(coarse, self.h * self.coarsening)
         self.coarse_shape = coarse.shape
         self._closed = None  # the fine state template: CLOSED on blocked cells
+        self.region = None  # coarse blocks of the experience region (bool, coarse shape), or None
+        self.region_cells = 0  # fine cells in its blocks
+        if experience is not None:
+            self._set_region(np.asarray(experience, dtype=bool), int(region_margin))
+
+    def _set_region(self, experience: np.ndarray, margin: int) -> None:
+        """The experience region: coarse blocks holding a free experience cell, dilated by ``margin`` blocks."""
+        from scipy import ndimage
+
+        if experience.shape != self.shape:
+            raise ValueError(f"experience must have the grid's shape {self.shape}, got {experience.shape}")
+        cells = np.flatnonzero(experience.reshape(-1) & ~self.cells.blocked)
+        if cells.size == 0:
+            return
+        region = np.zeros(self.coarse_shape, dtype=bool)
+        region[tuple(np.stack(np.unravel_index(cells, self.shape)) // self.coarsening)] = True
+        if margin > 0:
+            region = ndimage.binary_dilation(region, iterations=margin, structure=np.ones((3,) * self.ndim, dtype=bool))
+        self.region = region
+        self.region_cells = int(np.count_nonzero(region)) * self.coarsening ** self.ndim
+        self._region_state = None
+
+    def region_state(self) -> np.ndarray:
+        """A wave state over the experience region: ``FAR`` on its free cells, ``CLOSED`` elsewhere."""
+        if self._region_state is None:
+            state = np.full(self.cells.speed.size, np.int8(CLOSED))
+            _open_blocks(np.argwhere(self.region).astype(np.int64), self.coarsening,
+                         np.zeros((0, 2, self.ndim), np.int64), self.cells.blocked, self.cells.shape3, state)
+            self._region_state = state
+        return self._region_state.copy()
 
     def fresh_state(self) -> np.ndarray:
         """A wave state over the whole grid: ``CLOSED`` on blocked cells, ``FAR`` elsewhere."""
@@ -166,10 +211,12 @@ class BoundedPlanner:
         sources_slack: absolute slack of that set, in coarse blocks' travel time at the
             end points' speed (the coarse wave's error near its point sources).
         step: arc-length step of the descent, cells.
+        region_budget: the experience region serves only if its blocks hold at most this
+            many cells (its wave is marched whole).
     """
 
     def __init__(self, space: PlanningMap, goal_index, *, budget: int = 300_000, epsilon: float = 0.02,
-                 margin: int = 1, sources_slack: float = 1.0, step: float = 0.25):
+                 margin: int = 1, sources_slack: float = 1.0, step: float = 0.25, region_budget: int = 600_000):
         self.space = space
         self.goal = np.asarray(goal_index, dtype=float).reshape(-1)
         if self.goal.shape != (space.ndim,) or not np.all(np.isfinite(self.goal)):
@@ -181,7 +228,9 @@ class BoundedPlanner:
         self.margin = int(margin)
         self.sources_slack = float(sources_slack)
         self.step = float(step)
+        self.region_budget = int(region_budget)
         self._exact_wave = None  # the budgeted wave from the goal, made on first use
+        self._region_wave = None  # the goal's wave over the experience region, made on first use
         self._coarse_wave = None  # the coarse goal wave, made on first use
         self._coarse_sorted = None
 
@@ -210,7 +259,14 @@ class BoundedPlanner:
                 return self._finish(wave, theta, start, "exact", wave.accepted - before)
             if reason == "empty":
                 raise NoPath("the start is not connected to the goal through free cells")
-        wave = Wave(space.cells, self.goal, self.corridor_state(start))
+        band = self._band(start)
+        if self._region_serves(band):
+            wave = self._region_wave
+            before = wave.accepted if wave is not None else 0
+            wave = self._region
+            if self._known(wave, start):
+                return self._finish(wave, np.inf, start, "experience", wave.accepted - before)
+        wave = Wave(space.cells, self.goal, self._corridor_state(band, start))
         reason, theta = wave.march(wanted)
         if self._known(wave, start):
             return self._finish(wave, theta, start, "corridor", wave.accepted)
@@ -236,9 +292,23 @@ class BoundedPlanner:
         The corridor is the union of (a) the coarse chain from the start down the coarse
         goal wave to the goal (face neighbours of decreasing T, so it is connected) and (b)
         the coarse blocks on near-optimal routes, ``T_goal + T_start <= (1 + epsilon) T* +
-        slack``, dilated by ``margin`` blocks, plus the cell blocks round the start and the
-        goal.
+        slack``, dilated by ``margin`` blocks (together: :meth:`_band`), plus the cell
+        blocks round the start and the goal.
         """
+        start = np.asarray(start, dtype=float)
+        return self._corridor_state(self._band(start), start)
+
+    def _corridor_state(self, band, start) -> np.ndarray:
+        space = self.space
+        state = np.full(space.cells.speed.size, np.int8(CLOSED))
+        blocks = np.argwhere(band)
+        ends = np.stack([_block_round(p, space.shape) for p in (start, self.goal)])
+        _open_blocks(blocks.astype(np.int64), space.coarsening, ends.astype(np.int64), space.cells.blocked,
+                     space.cells.shape3, state)
+        return state
+
+    def _band(self, start) -> np.ndarray:
+        """The corridor's coarse blocks (bool, coarse shape): see :meth:`corridor_state`."""
         from scipy import ndimage
 
         space = self.space
@@ -272,11 +342,7 @@ class BoundedPlanner:
         if self.margin > 0:
             band = ndimage.binary_dilation(band, iterations=self.margin,
                                            structure=np.ones((3,) * space.ndim, dtype=bool))
-        state = np.full(space.cells.speed.size, np.int8(CLOSED))
-        blocks = np.argwhere(band)
-        ends = np.stack([_block_round(p, space.shape) for p in (start, self.goal)])
-        _open_blocks(blocks.astype(np.int64), c, ends.astype(np.int64), space.cells.blocked, space.cells.shape3, state)
-        return state
+        return band
 
     def exact_estimate(self, start) -> float:
         """Fine cells an exact march to ``start`` would accept, estimated from the coarse goal wave.
@@ -305,6 +371,30 @@ class BoundedPlanner:
         if self._exact_wave is None:
             self._exact_wave = Wave(self.space.cells, self.goal, self.space.fresh_state())
         return self._exact_wave
+
+    def _region_serves(self, band) -> bool:
+        """Whether the experience region's wave serves a query whose corridor is ``band``: the
+        region exists, is within ``region_budget`` cells, holds the goal's block and every
+        block of the band. A function of the map, the goal and the start alone."""
+        space = self.space
+        if space.region is None or space.region_cells > self.region_budget:
+            return False
+        goal_block = np.clip(np.floor(space.to_coarse(self.goal) + 0.5).astype(int), 0,
+                             np.asarray(space.coarse_shape) - 1)
+        return bool(space.region[tuple(goal_block)]) and not np.any(band & ~space.region)
+
+    @property
+    def _region(self) -> Wave:
+        """The goal's wave over the experience region (and the goal's block), marched to its end."""
+        if self._region_wave is None:
+            state = self.space.region_state()
+            lo_hi = _block_round(self.goal, self.space.shape)[None].astype(np.int64)
+            _open_blocks(np.zeros((0, self.space.ndim), np.int64), self.space.coarsening, lo_hi,
+                         self.space.cells.blocked, self.space.cells.shape3, state)
+            wave = Wave(self.space.cells, self.goal, state)
+            wave.march()
+            self._region_wave = wave
+        return self._region_wave
 
     def _coarse_goal(self) -> Wave:
         if self._coarse_wave is None:

@@ -34,17 +34,21 @@ from fml_drake import FastMarchingLearner, Grid, NoPathError
 
 PLANNERS = {
     "isotropic": {},
-    "isotropic corridor": {"exact_budget": 0, "coarsening": 2},
+    "isotropic corridor": {"exact_budget": 0, "coarsening": 2, "region_budget": 0},
+    "isotropic experience": {"exact_budget": 0, "coarsening": 2},
     "direction-aware r1": {"anisotropy": 6.0, "stencil_radius": 1},
     "direction-aware r2": {"anisotropy": 6.0, "stencil_radius": 2},
     "direction-aware r3": {"anisotropy": 6.0, "stencil_radius": 3},
     "direction-aware selling": {"anisotropy": 6.0, "aoi": 2.0},
-    "direction-aware selling corridor": {"anisotropy": 6.0, "aoi": 2.0, "exact_budget": 0, "coarsening": 2},
+    "direction-aware selling corridor": {"anisotropy": 6.0, "aoi": 2.0, "exact_budget": 0, "coarsening": 2,
+                                         "region_budget": 0},
+    "direction-aware selling experience": {"anisotropy": 6.0, "aoi": 2.0, "exact_budget": 0, "coarsening": 2},
 }
 """Planner name -> learner options. Every path of the learner's bounded planner
 (:mod:`fml_drake.planning`) is covered: the exact branch (the default budget covers these
-small grids), the corridor branch (``exact_budget`` 0, coarse blocks of 2 cells) and its
-full-grid fallback; the direction-aware schemes: semi-Lagrangian (2-D; 3-D with
+small grids), the corridor branch (``exact_budget`` 0, coarse blocks of 2 cells, the
+experience branch off) and its full-grid fallback, the experience branch (the same with
+``region_budget`` at its default: on these small scenes it serves most queries); the direction-aware schemes: semi-Lagrangian (2-D; 3-D with
 ``aoi < 2``; stencil radii 2 and 3 in 2-D only) and Selling (3-D with ``aoi >= 2``)."""
 
 

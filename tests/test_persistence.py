@@ -100,7 +100,7 @@ def test_save_then_load_round_trips_every_configuration_field(tmp_path):
     grid = Grid((0, 0), (0.4, 0.3), 0.01)
     config = FmlConfig(sat=0.15, aoi=3.0, kappa_threshold=0.55, auto_learning=False, obstacle_aoi=2.5, step=0.3,
                        depth_scale="max", anisotropy=4.0, tangent_neighbours=5, stencil_radius=2)
-    config = config.replace(exact_budget=1234, coarsening=3)
+    config = config.replace(exact_budget=1234, coarsening=3, region_budget=4321)
     default = FmlConfig()
     for f in dataclasses.fields(FmlConfig):
         assert getattr(config, f.name) != getattr(default, f.name), f"{f.name} must differ from its default"

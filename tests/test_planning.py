@@ -45,8 +45,9 @@ def _kappa(speed, path):
     return float(np.mean(map_coordinates(speed, path.T, order=1, mode="nearest")))
 
 
-def _tube_scene(shape, rng, anisotropy=1.0):
-    """A speed map with a fast tube along a curve, a box, and (optionally) direction-aware tube cells."""
+def _tube_scene(shape, rng, anisotropy=1.0, experience=False):
+    """A speed map with a fast tube along a curve, a box, (optionally) direction-aware tube cells,
+    and (optionally) the tube as the map's experience."""
     d = len(shape)
     speed = np.full(shape, 0.25)
     grid = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), -1).astype(float)
@@ -67,8 +68,20 @@ def _tube_scene(shape, rng, anisotropy=1.0):
         cells = np.flatnonzero(tube.reshape(-1))
         options = dict(aniso_cells=cells, aniso_dual=eikonal.direction_metric_dual(
             speed.reshape(-1)[cells], tangent[nearest[cells]], anisotropy))
+    if experience:
+        options["experience"] = tube
     goal = curve[-1] + rng.uniform(-0.3, 0.3, d)
     return speed, goal, options
+
+
+def _tube_point(rng, speed, options):
+    """A free point in a random cell of the experience tube, or a few cells from it."""
+    cells = np.argwhere(options["experience"])
+    while True:
+        point = cells[rng.integers(len(cells))] + rng.uniform(-3.0, 3.0, speed.ndim)
+        point = np.clip(point, 0, np.asarray(speed.shape) - 1)
+        if speed[tuple(np.floor(point + 0.5).astype(int))] > 0:
+            return point
 
 
 def _planner(speed, goal, options, coarsening=None, h=0.01, **kwargs):
@@ -157,6 +170,68 @@ def test_corridor_paths_stay_within_a_cell_of_the_full_march_path(anisotropy, co
         worst_h = max(worst_h, _hausdorff(plan.path, full.path))
         worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
     assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k)
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
+@pytest.mark.parametrize("coarsening", [3, 5])
+def test_experience_region_paths_stay_within_a_cell_of_the_full_march_path(anisotropy, coarsening):
+    """The experience branch (the goal's wave over the tube's blocks, kept for every start whose
+    corridor lies inside them) keeps the corridor's guarantee, over many random starts near the tube."""
+    rng = np.random.default_rng(23 + coarsening + int(anisotropy))
+    speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy, experience=True)
+    reference = _planner(speed, goal, options, coarsening=coarsening, budget=10**9)
+    reference.arrival_time()
+    dut = _planner(speed, goal, options, coarsening=coarsening, budget=0)
+    worst_h = worst_k = 0.0
+    modes = []
+    for trial in range(30):
+        start = _tube_point(rng, speed, options) if trial % 3 else _free_point(rng, speed)
+        plan = dut.plan(start)
+        modes.append(plan.mode)
+        full = reference.plan(start)
+        worst_h = max(worst_h, _hausdorff(plan.path, full.path))
+        worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
+    assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k, modes)
+    assert modes.count("experience") >= 10, modes
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
+def test_the_experience_branch_does_not_depend_on_earlier_queries(anisotropy):
+    rng = np.random.default_rng(29)
+    speed, goal, options = _tube_scene((36, 36, 30), rng, anisotropy, experience=True)
+    starts = [_tube_point(rng, speed, options) for _ in range(4)] + [_free_point(rng, speed) for _ in range(3)]
+
+    def planner():
+        return _planner(speed, goal, options, coarsening=4, budget=0)
+
+    alone = [planner().plan(s) for s in starts]
+    dut = planner()
+    in_order = [dut.plan(s) for s in starts]
+    again = [dut.plan(s) for s in reversed(starts)][::-1]
+    for a, b, c in zip(alone, in_order, again):
+        assert a.mode == b.mode == c.mode
+        np.testing.assert_array_equal(a.path, b.path)
+        np.testing.assert_array_equal(a.path, c.path)
+    assert "experience" in {p.mode for p in alone}
+    # a kept region wave serves a later start with the descent alone
+    assert [p.cells for p in in_order if p.mode == "experience"][1:] == [0] * (
+        sum(p.mode == "experience" for p in in_order) - 1)
+
+
+def test_no_experience_region_beyond_its_budget_or_without_the_goal():
+    rng = np.random.default_rng(31)
+    speed, goal, options = _tube_scene((36, 36, 30), rng, experience=True)
+    start = _tube_point(rng, speed, options)
+    assert _planner(speed, goal, options, coarsening=4, budget=0).plan(start).mode == "experience"
+    small = _planner(speed, goal, options, coarsening=4, budget=0, region_budget=100)
+    assert small.plan(start).mode in ("corridor", "full")
+    far_goal = _free_point(rng, np.where(ndimage.binary_dilation(options["experience"], iterations=16), 0, speed))
+    assert _planner(speed, far_goal, options, coarsening=4, budget=0).plan(start).mode in ("corridor", "full")
+
+
+def test_an_experience_mask_of_another_shape_is_refused():
+    with pytest.raises(ValueError, match="experience must have the grid's shape"):
+        mut.PlanningMap(np.ones((8, 8)), 1.0, experience=np.ones((8, 9), bool))
 
 
 @pytest.mark.parametrize("shape", [(30, 30), (14, 14, 14)])
