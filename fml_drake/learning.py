@@ -405,7 +405,7 @@ class FastMarchingLearner:
         coarsening = self._config.coarsening
         if self.direction_aware_scheme() != "selling" or not len(self.experience):
             return PlanningMap(self._map.speed, self.grid.resolution, coarsening=coarsening,
-                               experience=self._map.tube if len(self.experience) else None)
+                               experience=self._map.tube)
         cells = np.flatnonzero((self._map.tube & (self._map.speed > 0)).reshape(-1))
         index = np.stack(np.unravel_index(cells, self.grid.shape), axis=1)
         tangents = anisotropic.tangents_at(self.grid, self.experience.paths, index, k=self.tangent_neighbours)

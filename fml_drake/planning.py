@@ -97,17 +97,15 @@ def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
     coarse grid never disconnects what the fine one connects.
     """
     speed = np.asarray(speed, dtype=float)
-    return _blocks(speed, factor).max(axis=tuple(range(1, 2 * speed.ndim, 2)))
-
-
-def _blocks(values: np.ndarray, factor: int) -> np.ndarray:
-    """``values`` padded with zeros (False) to whole blocks of ``factor^d`` cells, as (n0, c, n1, c, ...)."""
     c = int(factor)
-    padded = np.pad(values, [(0, (-n) % c) for n in values.shape])
+    pad = [(0, (-n) % c) for n in speed.shape]
+    padded = np.pad(speed, pad, constant_values=0.0)
     shape = []
     for n in padded.shape:
         shape += [n // c, c]
-    return padded.reshape(shape)
+    blocks = padded.reshape(shape)
+    axes = tuple(range(1, 2 * speed.ndim, 2))
+    return blocks.max(axis=axes)
 
 
 class PlanningMap:
@@ -172,16 +170,6 @@ class PlanningMap:
             region = ndimage.binary_dilation(region, iterations=margin, structure=np.ones((3,) * self.ndim, dtype=bool))
         self.region = region
         self.region_cells = int(np.count_nonzero(region)) * self.coarsening ** self.ndim
-        self._region_state = None
-
-    def region_state(self) -> np.ndarray:
-        """A wave state over the experience region: ``FAR`` on its free cells, ``CLOSED`` elsewhere."""
-        if self._region_state is None:
-            state = np.full(self.cells.speed.size, np.int8(CLOSED))
-            _open_blocks(np.argwhere(self.region).astype(np.int64), self.coarsening,
-                         np.zeros((0, 2, self.ndim), np.int64), self.cells.blocked, self.cells.shape3, state)
-            self._region_state = state
-        return self._region_state.copy()
 
     def fresh_state(self) -> np.ndarray:
         """A wave state over the whole grid: ``CLOSED`` on blocked cells, ``FAR`` elsewhere."""
@@ -196,6 +184,11 @@ class PlanningMap:
     def to_coarse(self, index) -> np.ndarray:
         """A fine continuous index in coarse continuous-index units."""
         return (np.asarray(index, dtype=float) + 0.5) / self.coarsening - 0.5
+
+    def coarse_cell(self, index) -> tuple:
+        """The coarse cell holding a fine continuous index."""
+        cell = np.floor(self.to_coarse(index) + 0.5).astype(int)
+        return tuple(np.clip(cell, 0, np.asarray(self.coarse_shape) - 1))
 
 
 class BoundedPlanner:
@@ -261,12 +254,11 @@ class BoundedPlanner:
                 raise NoPath("the start is not connected to the goal through free cells")
         band = self._band(start)
         if self._region_serves(band):
-            wave = self._region_wave
-            before = wave.accepted if wave is not None else 0
+            marched_now = self._region_wave is None
             wave = self._region
             if self._known(wave, start):
-                return self._finish(wave, np.inf, start, "experience", wave.accepted - before)
-        wave = Wave(space.cells, self.goal, self._corridor_state(band, start))
+                return self._finish(wave, np.inf, start, "experience", wave.accepted if marched_now else 0)
+        wave = Wave(space.cells, self.goal, self._state_over(band, (start, self.goal)))
         reason, theta = wave.march(wanted)
         if self._known(wave, start):
             return self._finish(wave, theta, start, "corridor", wave.accepted)
@@ -296,15 +288,16 @@ class BoundedPlanner:
         blocks round the start and the goal.
         """
         start = np.asarray(start, dtype=float)
-        return self._corridor_state(self._band(start), start)
+        return self._state_over(self._band(start), (start, self.goal))
 
-    def _corridor_state(self, band, start) -> np.ndarray:
+    def _state_over(self, blocks, points) -> np.ndarray:
+        """A wave state ``FAR`` on the free cells of the coarse ``blocks`` (bool, coarse shape) and
+        of the cell blocks round ``points`` (and their rings), ``CLOSED`` elsewhere."""
         space = self.space
         state = np.full(space.cells.speed.size, np.int8(CLOSED))
-        blocks = np.argwhere(band)
-        ends = np.stack([_block_round(p, space.shape) for p in (start, self.goal)])
-        _open_blocks(blocks.astype(np.int64), space.coarsening, ends.astype(np.int64), space.cells.blocked,
-                     space.cells.shape3, state)
+        ends = np.stack([_block_round(p, space.shape) for p in points])
+        _open_blocks(np.argwhere(blocks).astype(np.int64), space.coarsening, ends.astype(np.int64),
+                     space.cells.blocked, space.cells.shape3, state)
         return state
 
     def _band(self, start) -> np.ndarray:
@@ -318,8 +311,7 @@ class BoundedPlanner:
         coarse_shape = space.coarse_shape
         c_start = space.to_coarse(start)
         start_wave = Wave(coarse, c_start)
-        start_cell = np.clip(np.floor(c_start + 0.5).astype(int), 0, np.asarray(coarse_shape) - 1)
-        start_flat = int(np.ravel_multi_index(tuple(start_cell), coarse_shape))
+        start_flat = int(np.ravel_multi_index(space.coarse_cell(start), coarse_shape))
         goal_time = goal_wave.known_time()
         reach = float(goal_time[start_flat])
         slowness = 1.0 / _seed_speed(coarse, goal_wave) + 1.0 / _seed_speed(coarse, start_wave)
@@ -379,19 +371,13 @@ class BoundedPlanner:
         space = self.space
         if space.region is None or space.region_cells > self.region_budget:
             return False
-        goal_block = np.clip(np.floor(space.to_coarse(self.goal) + 0.5).astype(int), 0,
-                             np.asarray(space.coarse_shape) - 1)
-        return bool(space.region[tuple(goal_block)]) and not np.any(band & ~space.region)
+        return bool(space.region[space.coarse_cell(self.goal)]) and not np.any(band & ~space.region)
 
     @property
     def _region(self) -> Wave:
         """The goal's wave over the experience region (and the goal's block), marched to its end."""
         if self._region_wave is None:
-            state = self.space.region_state()
-            lo_hi = _block_round(self.goal, self.space.shape)[None].astype(np.int64)
-            _open_blocks(np.zeros((0, self.space.ndim), np.int64), self.space.coarsening, lo_hi,
-                         self.space.cells.blocked, self.space.cells.shape3, state)
-            wave = Wave(self.space.cells, self.goal, state)
+            wave = Wave(self.space.cells, self.goal, self._state_over(self.space.region, (self.goal,)))
             wave.march()
             self._region_wave = wave
         return self._region_wave

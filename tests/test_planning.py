@@ -88,6 +88,20 @@ def _planner(speed, goal, options, coarsening=None, h=0.01, **kwargs):
     return mut.BoundedPlanner(mut.PlanningMap(speed, h, coarsening=coarsening, **options), goal, **kwargs)
 
 
+def _plans_alone_in_order_and_reversed(make_planner, starts):
+    """Each start planned on a fresh planner, then all on one planner in order and in reverse:
+    asserts the three give the same mode and path; returns the plans alone and in order."""
+    alone = [make_planner().plan(s) for s in starts]
+    dut = make_planner()
+    in_order = [dut.plan(s) for s in starts]
+    again = [dut.plan(s) for s in reversed(starts)][::-1]
+    for a, b, c in zip(alone, in_order, again):
+        assert a.mode == b.mode == c.mode
+        np.testing.assert_array_equal(a.path, b.path)
+        np.testing.assert_array_equal(a.path, c.path)
+    return alone, in_order
+
+
 def test_the_default_coarsening_follows_the_grid_size():
     assert mut.default_coarsening((150, 150, 150)) == 5
     assert mut.default_coarsening((1000, 1000)) == 6
@@ -117,17 +131,8 @@ def test_a_plan_does_not_depend_on_earlier_queries_or_on_the_planner_instance(an
     starts = [_free_point(rng, speed) for _ in range(6)]
     starts.insert(2, goal + np.array([2.0, -1.5, 0.5]))  # within the exact budget
 
-    def planner():
-        return _planner(speed, goal, options, coarsening=4, budget=3000)
-
-    alone = [planner().plan(s) for s in starts]
-    dut = planner()
-    in_order = [dut.plan(s) for s in starts]
-    again = [dut.plan(s) for s in reversed(starts)][::-1]
-    for a, b, c in zip(alone, in_order, again):
-        assert a.mode == b.mode == c.mode
-        np.testing.assert_array_equal(a.path, b.path)
-        np.testing.assert_array_equal(a.path, c.path)
+    alone, _ = _plans_alone_in_order_and_reversed(
+        lambda: _planner(speed, goal, options, coarsening=4, budget=3000), starts)
     assert {p.mode for p in alone} >= {"exact", "corridor"}
 
 
@@ -201,21 +206,12 @@ def test_the_experience_branch_does_not_depend_on_earlier_queries(anisotropy):
     speed, goal, options = _tube_scene((36, 36, 30), rng, anisotropy, experience=True)
     starts = [_tube_point(rng, speed, options) for _ in range(4)] + [_free_point(rng, speed) for _ in range(3)]
 
-    def planner():
-        return _planner(speed, goal, options, coarsening=4, budget=0)
-
-    alone = [planner().plan(s) for s in starts]
-    dut = planner()
-    in_order = [dut.plan(s) for s in starts]
-    again = [dut.plan(s) for s in reversed(starts)][::-1]
-    for a, b, c in zip(alone, in_order, again):
-        assert a.mode == b.mode == c.mode
-        np.testing.assert_array_equal(a.path, b.path)
-        np.testing.assert_array_equal(a.path, c.path)
+    alone, in_order = _plans_alone_in_order_and_reversed(
+        lambda: _planner(speed, goal, options, coarsening=4, budget=0), starts)
     assert "experience" in {p.mode for p in alone}
-    # a kept region wave serves a later start with the descent alone
-    assert [p.cells for p in in_order if p.mode == "experience"][1:] == [0] * (
-        sum(p.mode == "experience" for p in in_order) - 1)
+    # the first query the region serves marches it; a later one is served by the kept wave
+    cells = [p.cells for p in in_order if p.mode == "experience"]
+    assert cells[0] > 0 and all(n == 0 for n in cells[1:]), cells
 
 
 def test_no_experience_region_beyond_its_budget_or_without_the_goal():
