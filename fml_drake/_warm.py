@@ -2,9 +2,9 @@
 
 ``python -m fml_drake._warm`` runs a small version of every kind of work the package does
 — isotropic and direction-aware learning and planning in 2-D and 3-D, on the bounded
-planner's branches (the exact wave, the experience region, the corridor), auto-learning, dynamic
-obstacles, the FM² map and the benchmark's distances — so that numba compiles each
-kernel with the argument types a real run passes, and writes it to the on-disk cache
+planner's branches (the exact wave, the experience region and its continuation, the
+corridor), auto-learning, dynamic obstacles, the FM² map and the benchmark's distances — so
+that numba compiles each kernel with the argument types a real run passes, and writes it to the on-disk cache
 (see :mod:`fml_drake._jit`). A later process loads the machine code instead of
 compiling it: the first ``fml-drake loop`` after an install then runs about as fast as
 the second.
@@ -47,7 +47,7 @@ def _exercise(ndim: int, anisotropy: float) -> None:
     demos = [_arc(start + o * size, goal, 25, 0.15 * size) for o in (0.0, 0.03, -0.03)]
     off_start = start.copy()
     off_start[0] = 0.85 * size
-    for exact_budget in (300_000, 0):  # the exact wave; then the experience region and the corridor
+    for exact_budget in (300_000, 0):  # the exact wave; then the region, its continuation, the corridor
         learner = FastMarchingLearner(grid, sat=0.25, aoi=3, anisotropy=anisotropy, obstacles=obstacles,
                                       exact_budget=exact_budget)
         learner.learn(demos, times=[np.linspace(0.0, 2.0, len(d)) for d in demos])

@@ -29,6 +29,12 @@ path will run, so :class:`BoundedPlanner` bounds the work of a query in two step
    then kept, so every later start near the experience costs the corridor's coarse part
    and the descent, a few milliseconds. Its domain holds the corridor's blocks; the
    guarantee is the corridor's, measured the same way (``tests/test_planning.py``).
+   A start whose corridor leaves the region is served by the kept region wave *continued*
+   into the corridor's blocks outside it, the region's values held fixed, so it marches
+   only those blocks. The continuation serves only if none of its known cells would lower
+   a region value the descent may read: its values then solve the eikonal equation on the
+   region and the corridor together, a domain that holds the corridor's; otherwise (the
+   corridor offers a shortcut between two parts of the region) the query takes step 2.
 
 Which branch serves a query — decided before any fine cell is marched, from the coarse
 goal wave's estimate of the cells an exact march would accept — and every value it
@@ -48,13 +54,18 @@ import numpy as np
 
 from fml_drake._jit import njit
 from fml_drake import eikonal
-from fml_drake.eikonal import CLOSED, FAR, KNOWN, CellMap, Wave
+from fml_drake.eikonal import _DIRECTION_AWARE, _IN_A_STENCIL, CLOSED, FAR, KNOWN, TRIAL, CellMap, Wave
+from fml_drake.eikonal import coords, face_update, selling_update
+from fml_drake._heap import push as _push
 from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable, lower_neighbour
 
 __all__ = ["BoundedPlanner", "NoPath", "Plan", "PlanningMap", "coarse_speed_map", "default_coarsening"]
 
 COARSE_CELLS = 32_768
 """About how many cells the coarse grid has (see :func:`default_coarsening`)."""
+
+_LOWERING_TOLERANCE = 1e-9
+"""Relative change of a known value that a continuation of the region wave may make (rounding)."""
 
 
 class NoPath(RuntimeError):
@@ -68,10 +79,12 @@ class Plan:
     Attributes:
         path: (m, d) continuous indices from the start to the goal (both exact).
         mode: ``"exact"`` (full-march values), ``"experience"`` (the goal's kept wave over
-            the experience region), ``"corridor"`` (exact march inside the coarse corridor)
-            or ``"full"`` (the corridor could not serve).
+            the experience region), ``"extended"`` (that wave continued into the corridor's
+            blocks outside the region), ``"corridor"`` (exact march inside the coarse
+            corridor) or ``"full"`` (the corridor could not serve).
         arrival_time: T interpolated at the start.
-        cells: fine cells accepted for this query (0 when a kept wave already covered it).
+        cells: fine cells accepted for this query (0 when a kept wave already covered it;
+            a continuation's cells, plus the region's if this query marched it).
     """
 
     path: np.ndarray
@@ -225,6 +238,7 @@ class BoundedPlanner:
         self._exact_wave = None  # the budgeted wave from the goal, made on first use
         self._region_wave = None  # the goal's wave over the experience region, made on first use
         self._coarse_wave = None  # the coarse goal wave, made on first use
+        self._opened_mask = None  # cells a continuation of the region wave opened (False between queries)
         self._coarse_sorted = None
 
     # -- queries ------------------------------------------------------------------------------
@@ -253,11 +267,16 @@ class BoundedPlanner:
             if reason == "empty":
                 raise NoPath("the start is not connected to the goal through free cells")
         band = self._band(start)
-        if self._region_serves(band):
+        if self._region_serves():
             marched_now = self._region_wave is None
             wave = self._region
-            if self._known(wave, start):
-                return self._finish(wave, np.inf, start, "experience", wave.accepted if marched_now else 0)
+            region_cells = wave.accepted if marched_now else 0
+            outside = band & ~space.region
+            if not outside.any() and self._known(wave, start):
+                return self._finish(wave, np.inf, start, "experience", region_cells)
+            plan = self._extended(wave, outside, start, wanted, region_cells)
+            if plan is not None:
+                return plan
         wave = Wave(space.cells, self.goal, self._state_over(band, (start, self.goal)))
         reason, theta = wave.march(wanted)
         if self._known(wave, start):
@@ -296,8 +315,11 @@ class BoundedPlanner:
         space = self.space
         state = np.full(space.cells.speed.size, np.int8(CLOSED))
         ends = np.stack([_block_round(p, space.shape) for p in points])
-        _open_blocks(np.argwhere(blocks).astype(np.int64), space.coarsening, ends.astype(np.int64),
-                     space.cells.blocked, space.cells.shape3, state)
+        blocks = np.argwhere(blocks).astype(np.int64)
+        opened = np.empty(blocks.shape[0] * space.coarsening ** space.ndim
+                          + int(np.prod(ends[:, 1] - ends[:, 0], axis=1).sum()), dtype=np.int64)
+        _open_blocks(blocks, space.coarsening, ends.astype(np.int64), space.cells.blocked, space.cells.shape3, state,
+                     opened)
         return state
 
     def _band(self, start) -> np.ndarray:
@@ -364,14 +386,56 @@ class BoundedPlanner:
             self._exact_wave = Wave(self.space.cells, self.goal, self.space.fresh_state())
         return self._exact_wave
 
-    def _region_serves(self, band) -> bool:
-        """Whether the experience region's wave serves a query whose corridor is ``band``: the
-        region exists, is within ``region_budget`` cells, holds the goal's block and every
-        block of the band. A function of the map, the goal and the start alone."""
+    def _region_serves(self) -> bool:
+        """Whether the experience region's wave may serve this goal: the region exists, is within
+        ``region_budget`` cells and holds the goal's block. A function of the map and the goal."""
         space = self.space
         if space.region is None or space.region_cells > self.region_budget:
             return False
-        return bool(space.region[space.coarse_cell(self.goal)]) and not np.any(band & ~space.region)
+        return bool(space.region[space.coarse_cell(self.goal)])
+
+    def _extended(self, wave, outside, start, wanted, region_cells):
+        """The kept region wave continued into the corridor's blocks ``outside`` the region (and
+        the cell block round the start), the region's values held fixed; None if that does not
+        serve the query.
+
+        The new cells are opened on the kept wave, marched from the region's known cells until
+        the start is known, the path descended, and the wave put back as it was (the new cells
+        closed, the heap emptied, the count restored), so the kept wave stays the goal's wave
+        over the region. The continuation serves only if none of its known cells would lower a
+        known region value at ``T <= theta`` (the values the descent may read): then the values
+        solve the discrete eikonal equation on the region and the new cells together, the
+        march over that union, whose domain holds the corridor's.
+        """
+        space = self.space
+        cells = space.cells
+        arrays = wave._arrays
+        c, d = space.coarsening, space.ndim
+        blocks = np.argwhere(outside).astype(np.int64)
+        ends = _block_round(start, space.shape)[None].astype(np.int64)
+        opened = np.empty(blocks.shape[0] * c ** d + int(np.prod(ends[0, 1] - ends[0, 0])), dtype=np.int64)
+        n = _open_blocks(blocks, c, ends, cells.blocked, cells.shape3, arrays.state, opened)
+        if n == 0:
+            return None
+        opened = opened[:n]
+        if self._opened_mask is None:
+            self._opened_mask = np.zeros(cells.speed.size, dtype=bool)
+        mask = self._opened_mask
+        before = wave.accepted
+        try:
+            mask[opened] = True
+            _enter_from_known(*cells, *arrays, opened)
+            reason, theta = wave.march(wanted)
+            if not self._known(wave, start):
+                return None
+            if _lowers_a_known_value(*cells, arrays.time, arrays.state, opened, mask, theta, wave.seeds()):
+                return None
+            return self._finish(wave, theta, start, "extended", region_cells + wave.accepted - before)
+        finally:
+            mask[opened] = False
+            arrays.state[opened] = CLOSED
+            arrays.heap_size[0] = 0
+            arrays.counter[0] = before
 
     @property
     def _region(self) -> Wave:
@@ -379,6 +443,9 @@ class BoundedPlanner:
         if self._region_wave is None:
             wave = Wave(self.space.cells, self.goal, self._state_over(self.space.region, (self.goal,)))
             wave.march()
+            # the region's cells the wave cannot reach are outside its domain: a continuation
+            # (:meth:`_extended`) then changes only the cells it opens
+            wave.state[wave.state == FAR] = CLOSED
             self._region_wave = wave
         return self._region_wave
 
@@ -426,11 +493,13 @@ def _block_round(point, shape) -> np.ndarray:
 
 
 @njit(cache=True)
-def _open_blocks(blocks, c, ends, blocked, shape3, state):
-    """Mark FAR every free cell of the coarse ``blocks`` (k, d) of edge c and of the boxes ``ends`` (2, 2, d)."""
+def _open_blocks(blocks, c, ends, blocked, shape3, state, opened):
+    """Mark FAR every free ``CLOSED`` cell of the coarse ``blocks`` (k, d) of edge c and of the
+    boxes ``ends`` (e, 2, d); write those cells to ``opened``; return their number."""
     d = blocks.shape[1]
     lo = np.zeros(3, dtype=np.int64)
     hi = np.ones(3, dtype=np.int64)
+    n = 0
     for b in range(blocks.shape[0] + ends.shape[0]):
         for a in range(d):
             if b < blocks.shape[0]:
@@ -443,8 +512,119 @@ def _open_blocks(blocks, c, ends, blocked, shape3, state):
             for j in range(lo[1], hi[1]):
                 base = (i * shape3[1] + j) * shape3[2]
                 for k in range(lo[2], hi[2]):
-                    if not blocked[base + k]:
-                        state[base + k] = FAR
+                    x = base + k
+                    if state[x] == CLOSED and not blocked[x]:
+                        state[x] = FAR
+                        opened[n] = x
+                        n += 1
+    return n
+
+
+@njit(cache=True)
+def _update_of(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, x):
+    """The march's update of cell x from its known neighbours (face, and its stencil's)."""
+    i, j, k = coords(x, shape3)
+    t = face_update(speed[x], shape3, h, time, state, x, i, j, k)
+    if has_stencils and kind[x] & _DIRECTION_AWARE:
+        ts = selling_update(aniso_of[x], weights, neighbours, time, state, h, m)
+        if ts < t:
+            t = ts
+    return t
+
+
+@njit(cache=True)
+def _touches_known(x, shape3, has_stencils, kind, aniso_of, neighbours, m, state):
+    """Whether cell x has a known face neighbour or a known cell in its stencil."""
+    s1 = shape3[2]
+    s0 = shape3[1] * s1
+    i, j, k = coords(x, shape3)
+    if (i > 0 and state[x - s0] == KNOWN) or (i < shape3[0] - 1 and state[x + s0] == KNOWN):
+        return True
+    if (j > 0 and state[x - s1] == KNOWN) or (j < shape3[1] - 1 and state[x + s1] == KNOWN):
+        return True
+    if (k > 0 and state[x - 1] == KNOWN) or (k < shape3[2] - 1 and state[x + 1] == KNOWN):
+        return True
+    if has_stencils and kind[x] & _DIRECTION_AWARE:
+        q = aniso_of[x]
+        for r in range(2 * m):
+            nb = neighbours[q, r]
+            if nb >= 0 and state[nb] == KNOWN:
+                return True
+    return False
+
+
+@njit(cache=True)
+def _enter_from_known(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours,
+                      inverse_metric, rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter, opened):
+    """Put the ``opened`` (FAR) cells that have a known neighbour on the heap, at their update's value."""
+    for x in opened:
+        if not _touches_known(x, shape3, has_stencils, kind, aniso_of, neighbours, m, state):
+            continue
+        t = _update_of(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, x)
+        if t < np.inf:
+            time[x] = t
+            state[x] = TRIAL
+            _push(hc, hk, hp, hs, x, t)
+
+
+@njit(cache=True)
+def _lowers_a_known_value(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours,
+                          inverse_metric, rev_ptr, rev, m, time, state, opened, is_opened, theta, seeds):
+    """Whether a known cell of ``opened`` (``is_opened``: their mask) would lower (by more than
+    rounding) the value of a known cell outside them at ``T <= theta``: a face neighbour, or a
+    cell whose stencil holds it."""
+    n0 = shape3[0]
+    n1 = shape3[1]
+    n2 = shape3[2]
+    s0 = n1 * n2
+    for y in opened:
+        if state[y] != KNOWN:
+            continue
+        i, j, k = coords(y, shape3)
+        first = 0
+        last = 0
+        if has_stencils and kind[y] & _IN_A_STENCIL:
+            first = rev_ptr[y]
+            last = rev_ptr[y + 1]
+        for e in range(6 + last - first):
+            if e == 0:
+                if i == 0:
+                    continue
+                z = y - s0
+            elif e == 1:
+                if i == n0 - 1:
+                    continue
+                z = y + s0
+            elif e == 2:
+                if j == 0:
+                    continue
+                z = y - n2
+            elif e == 3:
+                if j == n1 - 1:
+                    continue
+                z = y + n2
+            elif e == 4:
+                if k == 0:
+                    continue
+                z = y - 1
+            elif e == 5:
+                if k == n2 - 1:
+                    continue
+                z = y + 1
+            else:
+                z = rev[first + e - 6]
+            if state[z] != KNOWN or time[z] > theta or is_opened[z]:
+                continue
+            seeded = False
+            for s in seeds:
+                if s == z:
+                    seeded = True
+            if seeded:
+                continue
+            t = _update_of(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z)
+            if t < time[z] * (1.0 - _LOWERING_TOLERANCE):
+                return True
+    return False
 
 
 @njit(cache=True)

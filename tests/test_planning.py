@@ -200,18 +200,79 @@ def test_experience_region_paths_stay_within_a_cell_of_the_full_march_path(aniso
     assert modes.count("experience") >= 10, modes
 
 
+def _off_tube_point(rng, speed, options, near=4.0, far=20.0):
+    """A free point between ``near`` and ``far`` cells from the experience tube."""
+    distance = ndimage.distance_transform_edt(~options["experience"])
+    while True:
+        point = rng.uniform(0, np.asarray(speed.shape) - 1)
+        cell = tuple(np.floor(point + 0.5).astype(int))
+        if speed[cell] > 0 and near <= distance[cell] <= far:
+            return point
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
+@pytest.mark.parametrize("coarsening", [3, 5])
+def test_paths_continued_from_the_region_stay_within_a_cell_of_the_full_march_path(anisotropy, coarsening):
+    """A start whose corridor leaves the experience region is served by the kept region wave
+    continued into the corridor's outside blocks (or, where that continuation would lower a
+    region value, by the corridor): over random starts 4 to 20 cells off the tube, the
+    corridor's guarantee holds."""
+    rng = np.random.default_rng(41 + coarsening + int(anisotropy))
+    speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy, experience=True)
+    reference = _planner(speed, goal, options, coarsening=coarsening, budget=10**9)
+    reference.arrival_time()
+    dut = _planner(speed, goal, options, coarsening=coarsening, budget=0)
+    worst_h = worst_k = 0.0
+    modes = []
+    for _ in range(30):
+        start = _off_tube_point(rng, speed, options)
+        plan = dut.plan(start)
+        modes.append(plan.mode)
+        full = reference.plan(start)
+        worst_h = max(worst_h, _hausdorff(plan.path, full.path))
+        worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
+    assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k, modes)
+    assert modes.count("extended") >= 10, modes
+    if anisotropy == 1.0 and coarsening == 3:
+        # on this scene some continuations would lower region values: those go to the corridor
+        assert "corridor" in modes, modes
+
+
+def test_a_continuation_leaves_the_kept_region_wave_as_it_was():
+    rng = np.random.default_rng(43)
+    speed, goal, options = _tube_scene((36, 36, 30), rng, 4.0, experience=True)
+    dut = _planner(speed, goal, options, coarsening=4, budget=0)
+    dut.plan(_tube_point(rng, speed, options))
+    region = dut._region_wave
+    state, accepted = region.state.copy(), region.accepted
+    time = np.where(state == mut.KNOWN, region.time, np.nan)
+    modes = [dut.plan(_off_tube_point(rng, speed, options)).mode for _ in range(8)]
+    assert "extended" in modes, modes
+    np.testing.assert_array_equal(region.state, state)
+    np.testing.assert_array_equal(np.where(state == mut.KNOWN, region.time, np.nan), time)
+    assert region.accepted == accepted and region._arrays.heap_size[0] == 0
+    assert not dut._opened_mask.any()
+
+
 @pytest.mark.parametrize("anisotropy", [1.0, 4.0])
 def test_the_experience_branch_does_not_depend_on_earlier_queries(anisotropy):
     rng = np.random.default_rng(29)
     speed, goal, options = _tube_scene((36, 36, 30), rng, anisotropy, experience=True)
     starts = [_tube_point(rng, speed, options) for _ in range(4)] + [_free_point(rng, speed) for _ in range(3)]
+    starts += [_off_tube_point(rng, speed, options) for _ in range(3)]
 
     alone, in_order = _plans_alone_in_order_and_reversed(
         lambda: _planner(speed, goal, options, coarsening=4, budget=0), starts)
-    assert "experience" in {p.mode for p in alone}
+    assert {"experience", "extended"} <= {p.mode for p in alone}, [p.mode for p in alone]
     # the first query the region serves marches it; a later one is served by the kept wave
-    cells = [p.cells for p in in_order if p.mode == "experience"]
-    assert cells[0] > 0 and all(n == 0 for n in cells[1:]), cells
+    # the first query the region serves marches it; a later one inside it is served by the kept
+    # wave, and a later one outside it marches only its continuation
+    served = [p for p in in_order if p.mode in ("experience", "extended")]
+    region_cells = served[0].cells
+    assert region_cells > 0
+    later = [p.cells for p in served[1:] if p.mode == "experience"]
+    assert all(n == 0 for n in later), later
+    assert all(0 < p.cells < region_cells for p in served[1:] if p.mode == "extended")
 
 
 def test_no_experience_region_beyond_its_budget_or_without_the_goal():
