@@ -25,8 +25,8 @@ path will run, so :class:`BoundedPlanner` bounds the work of a query in two step
    holding an experience cell (the demonstrations' tube), dilated by ``region_margin``
    blocks, form a region fixed by the map. A start whose corridor lies inside the region
    (and whose goal's block is in it) is served by the goal's wave over the whole region:
-   marched once per goal, by the first query it serves (within ``region_budget`` cells),
-   then kept, so every later start near the experience costs the corridor's coarse part
+   marched once per goal, by the goal's first query whichever branch serves it (within
+   ``region_budget`` cells), then kept, so every later start near the experience costs the corridor's coarse part
    and the descent, a few milliseconds. Its domain holds the corridor's blocks; the
    guarantee is the corridor's, measured the same way (``tests/test_planning.py``).
    A start whose corridor leaves the region is served by the kept region wave *continued*
@@ -83,8 +83,8 @@ class Plan:
             blocks outside the region), ``"corridor"`` (exact march inside the coarse
             corridor) or ``"full"`` (the corridor could not serve).
         arrival_time: T interpolated at the start.
-        cells: fine cells accepted for this query (0 when a kept wave already covered it;
-            a continuation's cells, plus the region's if this query marched it).
+        cells: fine cells accepted for this query (0 when a kept wave already covered it),
+            the region wave's included when this query marched it.
     """
 
     path: np.ndarray
@@ -258,19 +258,23 @@ class BoundedPlanner:
         if space.blocked_at(start):
             raise ValueError(f"start {start.tolist()} lies in a blocked cell")
         wanted = self._neighbourhood(start)
+        # a goal the experience region serves has its region wave marched by its first query,
+        # whichever branch serves that query, so every later start near or off the
+        # experience finds it kept
+        region_cells = 0
+        if self._region_serves() and self._region_wave is None:
+            region_cells = self._region.accepted
         if self.exact_estimate(start) <= self.budget:
             wave = self._exact
             before = wave.accepted
             reason, theta = wave.march(wanted, budget=self.budget)
             if reason != "budget" and self._known(wave, start):
-                return self._finish(wave, theta, start, "exact", wave.accepted - before)
+                return self._finish(wave, theta, start, "exact", region_cells + wave.accepted - before)
             if reason == "empty":
                 raise NoPath("the start is not connected to the goal through free cells")
         band = self._band(start)
         if self._region_serves():
-            marched_now = self._region_wave is None
             wave = self._region
-            region_cells = wave.accepted if marched_now else 0
             outside = band & ~space.region
             if not outside.any() and self._known(wave, start):
                 return self._finish(wave, np.inf, start, "experience", region_cells)
@@ -280,12 +284,12 @@ class BoundedPlanner:
         wave = Wave(space.cells, self.goal, self._state_over(band, (start, self.goal)))
         reason, theta = wave.march(wanted)
         if self._known(wave, start):
-            return self._finish(wave, theta, start, "corridor", wave.accepted)
+            return self._finish(wave, theta, start, "corridor", region_cells + wave.accepted)
         wave = Wave(space.cells, self.goal, space.fresh_state())
         reason, theta = wave.march(wanted)
         if not self._known(wave, start):
             raise NoPath("the start is not connected to the goal through free cells")
-        return self._finish(wave, theta, start, "full", wave.accepted)
+        return self._finish(wave, theta, start, "full", region_cells + wave.accepted)
 
     def arrival_time(self) -> np.ndarray:
         """T over the whole grid (the exact wave marched to its end); inf where unreachable."""

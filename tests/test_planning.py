@@ -238,6 +238,19 @@ def test_paths_continued_from_the_region_stay_within_a_cell_of_the_full_march_pa
         assert "corridor" in modes, modes
 
 
+def test_the_goals_first_query_marches_the_region_whichever_branch_serves_it():
+    rng = np.random.default_rng(47)
+    speed, goal, options = _tube_scene((36, 36, 30), rng, 4.0, experience=True)
+    dut = _planner(speed, goal, options, coarsening=4, budget=3000)
+    first = dut.plan(goal + np.array([2.0, -1.5, 0.5]))  # within the exact budget
+    assert first.mode == "exact" and dut._region_wave is not None
+    assert first.cells >= dut._region_wave.accepted > 0
+    later = [dut.plan(_off_tube_point(rng, speed, options)) for _ in range(3)]
+    assert "extended" in {p.mode for p in later}, [p.mode for p in later]
+    # the kept region wave was not marched again
+    assert all(p.cells < dut._region_wave.accepted for p in later if p.mode == "extended")
+
+
 def test_a_continuation_leaves_the_kept_region_wave_as_it_was():
     rng = np.random.default_rng(43)
     speed, goal, options = _tube_scene((36, 36, 30), rng, 4.0, experience=True)
@@ -265,14 +278,13 @@ def test_the_experience_branch_does_not_depend_on_earlier_queries(anisotropy):
         lambda: _planner(speed, goal, options, coarsening=4, budget=0), starts)
     assert {"experience", "extended"} <= {p.mode for p in alone}, [p.mode for p in alone]
     # the first query the region serves marches it; a later one is served by the kept wave
-    # the first query the region serves marches it; a later one inside it is served by the kept
-    # wave, and a later one outside it marches only its continuation
-    served = [p for p in in_order if p.mode in ("experience", "extended")]
-    region_cells = served[0].cells
+    # the goal's first query marches the region, whatever serves it; a later one inside the
+    # region is served by the kept wave, a later one outside it marches only its continuation
+    region_cells = in_order[0].cells
     assert region_cells > 0
-    later = [p.cells for p in served[1:] if p.mode == "experience"]
-    assert all(n == 0 for n in later), later
-    assert all(0 < p.cells < region_cells for p in served[1:] if p.mode == "extended")
+    later = in_order[1:]
+    assert all(p.cells == 0 for p in later if p.mode == "experience"), [p.cells for p in later]
+    assert all(0 < p.cells < region_cells for p in later if p.mode == "extended")
 
 
 def test_no_experience_region_beyond_its_budget_or_without_the_goal():
