@@ -170,8 +170,6 @@ class PlanningMap:
 
     def _set_region(self, experience: np.ndarray, margin: int) -> None:
         """The experience region: coarse blocks holding a free experience cell, dilated by ``margin`` blocks."""
-        from scipy import ndimage
-
         if experience.shape != self.shape:
             raise ValueError(f"experience must have the grid's shape {self.shape}, got {experience.shape}")
         cells = np.flatnonzero(experience.reshape(-1) & ~self.cells.blocked)
@@ -179,8 +177,7 @@ class PlanningMap:
             return
         region = np.zeros(self.coarse_shape, dtype=bool)
         region[tuple(np.stack(np.unravel_index(cells, self.shape)) // self.coarsening)] = True
-        if margin > 0:
-            region = ndimage.binary_dilation(region, iterations=margin, structure=np.ones((3,) * self.ndim, dtype=bool))
+        region = _dilated(region, margin)
         self.region = region
         self.region_cells = int(np.count_nonzero(region)) * self.coarsening ** self.ndim
 
@@ -328,8 +325,6 @@ class BoundedPlanner:
 
     def _band(self, start) -> np.ndarray:
         """The corridor's coarse blocks (bool, coarse shape): see :meth:`corridor_state`."""
-        from scipy import ndimage
-
         space = self.space
         c = space.coarsening
         goal_wave = self._coarse_goal()
@@ -357,10 +352,7 @@ class BoundedPlanner:
         _coarse_chain(goal_wave.time, goal_wave.state, coarse.shape3, coarse.kind, coarse.aniso_of,
                       coarse.neighbours, start_flat, band)
         band = band.reshape(coarse_shape)
-        if self.margin > 0:
-            band = ndimage.binary_dilation(band, iterations=self.margin,
-                                           structure=np.ones((3,) * space.ndim, dtype=bool))
-        return band
+        return _dilated(band, self.margin)
 
     def exact_estimate(self, start) -> float:
         """Fine cells an exact march to ``start`` would accept, estimated from the coarse goal wave.
@@ -488,6 +480,23 @@ class BoundedPlanner:
         start3[: space.ndim] = start
         arrival = interpolate_usable(wave.time, wave.state, theta, space.cells.shape3, start3)
         return Plan(path=path, mode=mode, arrival_time=float(arrival), cells=int(cells))
+
+
+def _dilated(blocks: np.ndarray, margin: int) -> np.ndarray:
+    """``blocks`` (bool) dilated by ``margin`` steps of the full 3^d neighbourhood; the
+    dilation runs over the blocks' bounding box widened by ``margin`` only (the same result)."""
+    from scipy import ndimage
+
+    if margin <= 0 or not blocks.any():
+        return blocks
+    where = np.argwhere(blocks)
+    lo = np.maximum(where.min(axis=0) - margin, 0)
+    hi = np.minimum(where.max(axis=0) + margin + 1, blocks.shape)
+    box = tuple(slice(a, b) for a, b in zip(lo, hi))
+    out = np.zeros_like(blocks)
+    out[box] = ndimage.binary_dilation(blocks[box], iterations=margin,
+                                       structure=np.ones((3,) * blocks.ndim, dtype=bool))
+    return out
 
 
 def _block_round(point, shape) -> np.ndarray:

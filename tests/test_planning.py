@@ -3,6 +3,9 @@ history independence, safety and completeness."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 from scipy import ndimage
 from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
@@ -122,6 +125,15 @@ def test_the_coarse_map_takes_each_blocks_largest_speed_and_blocks_only_fully_bl
     dut = mut.coarse_speed_map(speed, 3)
     assert dut.shape == (3, 2)
     assert dut[0, 0] == 0.9 and dut[2, 1] == 0.5 and dut[1, 0] == 0.0
+
+
+@settings(max_examples=150, derandomize=True, deadline=None)
+@given(blocks=st.integers(2, 3).flatmap(lambda d: arrays(bool, st.tuples(*[st.integers(1, 9)] * d))),
+       margin=st.integers(0, 3))
+def test_the_block_dilation_is_scipys_over_the_whole_array(blocks, margin):
+    expected = blocks if margin == 0 else ndimage.binary_dilation(
+        blocks, iterations=margin, structure=np.ones((3,) * blocks.ndim, dtype=bool))
+    np.testing.assert_array_equal(mut._dilated(blocks, margin), expected)
 
 
 @pytest.mark.parametrize("anisotropy", [1.0, 4.0])
