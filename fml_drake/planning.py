@@ -204,6 +204,10 @@ class PlanningMap:
 class BoundedPlanner:
     """Paths from any start to one goal at a cost bounded by the query's corridor, not the grid.
 
+    A planner keeps its waves between queries and works on them during one (the exact wave
+    resumes, a continuation opens cells on the region wave and closes them again), so a
+    planner serves one thread at a time.
+
     Args:
         space: the :class:`PlanningMap`.
         goal_index: continuous index of the goal, shape (d,), in a free cell.
