@@ -429,6 +429,18 @@ def selling_update(q, weights, neighbours, time, state, h, m):
     return t
 
 
+@njit(cache=True)
+def cell_update(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, x, i, j, k):
+    """The march's update of cell x at (i, j, k) from its known neighbours: the face update,
+    or for a direction-aware cell the smaller of it and its stencil's (Selling) update."""
+    t = face_update(speed[x], shape3, h, time, state, x, i, j, k)
+    if has_stencils and kind[x] & _DIRECTION_AWARE:
+        ts = selling_update(aniso_of[x], weights, neighbours, time, state, h, m)
+        if ts < t:
+            t = ts
+    return t
+
+
 # -- the march ----------------------------------------------------------------------------------------
 # The kernels take the CellMap's and the wave's arrays one by one (``*cells, *arrays``):
 # a call per accepted cell, none per neighbour, keeps a 150³ march near a microsecond a cell.
@@ -488,6 +500,7 @@ def _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weigh
         s = state[x]
         if s >= KNOWN:  # known, blocked or outside the domain
             continue
+        # cell_update, written out: through the call the march ran 15-30 % slower (measured)
         t = face_update(speed[x], shape3, h, time, state, x, xi, xj, xk)
         if has_stencils and kind[x] & _DIRECTION_AWARE:
             ts = selling_update(aniso_of[x], weights, neighbours, time, state, h, m)

@@ -55,7 +55,7 @@ import numpy as np
 from fml_drake._jit import njit
 from fml_drake import eikonal
 from fml_drake.eikonal import _DIRECTION_AWARE, _IN_A_STENCIL, CLOSED, FAR, KNOWN, TRIAL, CellMap, Wave
-from fml_drake.eikonal import coords, face_update, selling_update
+from fml_drake.eikonal import cell_update, coords
 from fml_drake._heap import push as _push
 from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable, lower_neighbour
 
@@ -538,18 +538,6 @@ def _open_blocks(blocks, c, ends, blocked, shape3, state, opened):
 
 
 @njit(cache=True)
-def _update_of(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, x):
-    """The march's update of cell x from its known neighbours (face, and its stencil's)."""
-    i, j, k = coords(x, shape3)
-    t = face_update(speed[x], shape3, h, time, state, x, i, j, k)
-    if has_stencils and kind[x] & _DIRECTION_AWARE:
-        ts = selling_update(aniso_of[x], weights, neighbours, time, state, h, m)
-        if ts < t:
-            t = ts
-    return t
-
-
-@njit(cache=True)
 def _touches_known(x, shape3, has_stencils, kind, aniso_of, neighbours, m, state):
     """Whether cell x has a known face neighbour or a known cell in its stencil."""
     s1 = shape3[2]
@@ -577,7 +565,8 @@ def _enter_from_known(speed, blocked, shape3, h, has_stencils, kind, aniso_of, w
     for x in opened:
         if not _touches_known(x, shape3, has_stencils, kind, aniso_of, neighbours, m, state):
             continue
-        t = _update_of(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, x)
+        i, j, k = coords(x, shape3)
+        t = cell_update(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, x, i, j, k)
         if t < np.inf:
             time[x] = t
             state[x] = TRIAL
@@ -590,58 +579,39 @@ def _lowers_a_known_value(speed, blocked, shape3, h, has_stencils, kind, aniso_o
     """Whether a known cell of ``opened`` (``is_opened``: their mask) would lower (by more than
     rounding) the value of a known cell outside them at ``T <= theta``: a face neighbour, or a
     cell whose stencil holds it."""
-    n0 = shape3[0]
-    n1 = shape3[1]
-    n2 = shape3[2]
-    s0 = n1 * n2
+    strides = (shape3[1] * shape3[2], shape3[2], 1)
     for y in opened:
         if state[y] != KNOWN:
             continue
-        i, j, k = coords(y, shape3)
-        first = 0
-        last = 0
+        c = coords(y, shape3)
+        for a in range(3):
+            for direction in (-1, 1):
+                n = c[a] + direction
+                if 0 <= n < shape3[a] and _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights,
+                                                       neighbours, m, time, state, y + direction * strides[a],
+                                                       is_opened, theta, seeds):
+                    return True
         if has_stencils and kind[y] & _IN_A_STENCIL:
-            first = rev_ptr[y]
-            last = rev_ptr[y + 1]
-        for e in range(6 + last - first):
-            if e == 0:
-                if i == 0:
-                    continue
-                z = y - s0
-            elif e == 1:
-                if i == n0 - 1:
-                    continue
-                z = y + s0
-            elif e == 2:
-                if j == 0:
-                    continue
-                z = y - n2
-            elif e == 3:
-                if j == n1 - 1:
-                    continue
-                z = y + n2
-            elif e == 4:
-                if k == 0:
-                    continue
-                z = y - 1
-            elif e == 5:
-                if k == n2 - 1:
-                    continue
-                z = y + 1
-            else:
-                z = rev[first + e - 6]
-            if state[z] != KNOWN or time[z] > theta or is_opened[z]:
-                continue
-            seeded = False
-            for s in seeds:
-                if s == z:
-                    seeded = True
-            if seeded:
-                continue
-            t = _update_of(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z)
-            if t < time[z] * (1.0 - _LOWERING_TOLERANCE):
-                return True
+            for r in range(rev_ptr[y], rev_ptr[y + 1]):
+                if _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state,
+                               rev[r], is_opened, theta, seeds):
+                    return True
     return False
+
+
+@njit(cache=True)
+def _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z, is_opened,
+                theta, seeds):
+    """Whether the known cell z, not opened, not a seed and at ``T <= theta``, would now take a
+    value lower than its own by more than rounding."""
+    if state[z] != KNOWN or time[z] > theta or is_opened[z]:
+        return False
+    for s in seeds:
+        if s == z:
+            return False
+    i, j, k = coords(z, shape3)
+    t = cell_update(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z, i, j, k)
+    return t < time[z] * (1.0 - _LOWERING_TOLERANCE)
 
 
 @njit(cache=True)
