@@ -91,6 +91,23 @@ def _planner(speed, goal, options, coarsening=None, h=0.01, **kwargs):
     return mut.BoundedPlanner(mut.PlanningMap(speed, h, coarsening=coarsening, **options), goal, **kwargs)
 
 
+def _against_the_full_march(speed, goal, options, coarsening, starts):
+    """Plan each start with the bounded planner (exact branch off) and with a full march:
+    the worst Hausdorff distance (cells) and κ difference between the two paths, and the modes."""
+    reference = _planner(speed, goal, options, coarsening=coarsening, budget=10**9)
+    reference.arrival_time()
+    dut = _planner(speed, goal, options, coarsening=coarsening, budget=0)
+    worst_h = worst_k = 0.0
+    modes = []
+    for start in starts:
+        plan = dut.plan(start)
+        modes.append(plan.mode)
+        full = reference.plan(start)
+        worst_h = max(worst_h, _hausdorff(plan.path, full.path))
+        worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
+    return worst_h, worst_k, modes
+
+
 def _plans_alone_in_order_and_reversed(make_planner, starts):
     """Each start planned on a fresh planner, then all on one planner in order and in reverse:
     asserts the three give the same mode and path; returns the plans alone and in order."""
@@ -175,17 +192,9 @@ def test_corridor_paths_stay_within_a_cell_of_the_full_march_path(anisotropy, co
     """The documented guarantee of the corridor branch, over many random queries."""
     rng = np.random.default_rng(13 + coarsening)
     speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy)
-    reference = _planner(speed, goal, options, coarsening=coarsening, budget=10**9)
-    reference.arrival_time()
-    dut = _planner(speed, goal, options, coarsening=coarsening, budget=0)
-    worst_h = worst_k = 0.0
-    for _ in range(30):
-        start = _free_point(rng, speed)
-        plan = dut.plan(start)
-        assert plan.mode in ("corridor", "full")
-        full = reference.plan(start)
-        worst_h = max(worst_h, _hausdorff(plan.path, full.path))
-        worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
+    worst_h, worst_k, modes = _against_the_full_march(speed, goal, options, coarsening,
+                                                      [_free_point(rng, speed) for _ in range(30)])
+    assert set(modes) <= {"corridor", "full"}, modes
     assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k)
 
 
@@ -196,18 +205,8 @@ def test_experience_region_paths_stay_within_a_cell_of_the_full_march_path(aniso
     corridor lies inside them) keeps the corridor's guarantee, over many random starts near the tube."""
     rng = np.random.default_rng(23 + coarsening + int(anisotropy))
     speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy, experience=True)
-    reference = _planner(speed, goal, options, coarsening=coarsening, budget=10**9)
-    reference.arrival_time()
-    dut = _planner(speed, goal, options, coarsening=coarsening, budget=0)
-    worst_h = worst_k = 0.0
-    modes = []
-    for trial in range(30):
-        start = _tube_point(rng, speed, options) if trial % 3 else _free_point(rng, speed)
-        plan = dut.plan(start)
-        modes.append(plan.mode)
-        full = reference.plan(start)
-        worst_h = max(worst_h, _hausdorff(plan.path, full.path))
-        worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
+    starts = [_tube_point(rng, speed, options) if trial % 3 else _free_point(rng, speed) for trial in range(30)]
+    worst_h, worst_k, modes = _against_the_full_march(speed, goal, options, coarsening, starts)
     assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k, modes)
     assert modes.count("experience") >= 10, modes
 
@@ -231,18 +230,8 @@ def test_paths_continued_from_the_region_stay_within_a_cell_of_the_full_march_pa
     corridor's guarantee holds."""
     rng = np.random.default_rng(41 + coarsening + int(anisotropy))
     speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy, experience=True)
-    reference = _planner(speed, goal, options, coarsening=coarsening, budget=10**9)
-    reference.arrival_time()
-    dut = _planner(speed, goal, options, coarsening=coarsening, budget=0)
-    worst_h = worst_k = 0.0
-    modes = []
-    for _ in range(30):
-        start = _off_tube_point(rng, speed, options)
-        plan = dut.plan(start)
-        modes.append(plan.mode)
-        full = reference.plan(start)
-        worst_h = max(worst_h, _hausdorff(plan.path, full.path))
-        worst_k = max(worst_k, abs(_kappa(speed, plan.path) - _kappa(speed, full.path)))
+    worst_h, worst_k, modes = _against_the_full_march(speed, goal, options, coarsening,
+                                                      [_off_tube_point(rng, speed, options) for _ in range(30)])
     assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k, modes)
     assert modes.count("extended") >= 10, modes
     if anisotropy == 1.0 and coarsening == 3:
