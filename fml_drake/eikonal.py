@@ -519,15 +519,16 @@ def _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weigh
 
 @njit(cache=True)
 def _march(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
-           rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter, wanted, budget, bound):
+           rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter, wanted, budget, bound, other):
     """Accept cells in arrival-time order until the wanted cells are known, then finish ties.
 
     ``wanted`` are sorted, duplicate-free flat cells (empty: march until the heap is
     empty, or until the smallest trial value exceeds ``bound``). Once all are known, the
     march goes on while the smallest trial value is ``<=`` the largest wanted value, so
     every cell with ``T <= theta`` is known whatever the order of equal keys. The march
-    stops when the wave's count of accepted cells reaches ``budget``. Returns
-    (reason, theta).
+    stops when the wave's count of accepted cells reaches ``budget``. ``other`` (flat
+    times of another wave, or empty): a cell with ``T + other > bound`` is accepted but
+    updates no neighbour. Returns (reason, theta).
     """
     remaining = 0
     theta = -np.inf
@@ -551,8 +552,9 @@ def _march(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, nei
         y = _pop(hc, hk, hp, hs)
         counter[0] += 1
         state[y] = KNOWN
-        _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
-                      rev_ptr, rev, m, time, state, hc, hk, hp, hs, y)
+        if other.size == 0 or time[y] + other[y] <= bound:
+            _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours,
+                          inverse_metric, rev_ptr, rev, m, time, state, hc, hk, hp, hs, y)
         if check and remaining > 0 and y >= wanted[0] and y <= wanted[-1]:
             p = np.searchsorted(wanted, y)
             if p < wanted.size and wanted[p] == y:
@@ -617,6 +619,9 @@ def _seed(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neig
         _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
                       rev_ptr, rev, m, time, state, hc, hk, hp, hs, seeded[s])
     return n_seeded
+
+
+_NO_TIMES = np.zeros(0)
 
 
 # -- the wave object -------------------------------------------------------------------------------
@@ -684,12 +689,22 @@ class Wave:
         """
         wanted = np.unique(np.asarray([] if wanted is None else wanted, dtype=np.int64))
         budget = np.iinfo(np.int64).max if budget is None else int(budget)
-        reason, theta = _march(*self.cells, *self._arrays, wanted, budget, np.inf)
+        reason, theta = _march(*self.cells, *self._arrays, wanted, budget, np.inf, _NO_TIMES)
         return ("done", "budget", "empty")[reason], float(theta)
 
-    def march_below(self, bound: float) -> None:
-        """Advance until every cell with ``T <= bound`` is known (cells above may stay trial)."""
-        _march(*self.cells, *self._arrays, np.zeros(0, dtype=np.int64), np.iinfo(np.int64).max, float(bound))
+    def march_below(self, bound: float, other: np.ndarray | None = None) -> None:
+        """Advance until every cell with ``T <= bound`` is known (cells above may stay trial).
+
+        ``other``: flat times of another wave (``inf`` where unknown). A cell with
+        ``T + other > bound`` is then accepted but updates no neighbour: the wave serves
+        only the cells where the two times sum to at most ``bound``. Along a path from
+        the seed the sum never drops (the other time falls by at most what this one
+        grows), so in the continuum no such cell lies upstream of one where the sum is
+        at most ``bound`` and pruning changes none of their values. On the grid an upwind
+        update is not the continuum's path: values can only rise, but on rough speed maps
+        some rise well inside that set, so a caller passes ``other`` lowered by a slack."""
+        other = _NO_TIMES if other is None else np.ascontiguousarray(other, dtype=float)
+        _march(*self.cells, *self._arrays, np.zeros(0, dtype=np.int64), np.iinfo(np.int64).max, float(bound), other)
 
     def known_time(self) -> np.ndarray:
         """Flat T of the known cells, ``inf`` elsewhere."""

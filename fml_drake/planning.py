@@ -236,6 +236,12 @@ class BoundedPlanner:
         self.sources_slack = float(sources_slack)
         self.step = float(step)
         self.region_budget = int(region_budget)
+        # the coarse start wave goes on only from cells with T_goal + T_start below the
+        # band's bound plus this many blocks' travel time (None: over the whole grid). At
+        # 4 its band equalled the whole wave's on 590 random starts of the benchmark's maps
+        # and 400 on random mazes (at 1 on 532 of the 590; a test compares them), in
+        # 40-46 % of the time
+        self._prune_slack: float | None = 4.0
         self._exact_wave = None  # the budgeted wave from the goal, made on first use
         self._region_wave = None  # the goal's wave over the experience region, made on first use
         self._coarse_wave = None  # the coarse goal wave, made on first use
@@ -343,9 +349,12 @@ class BoundedPlanner:
         block_time = space.h * c * slowness
         if np.isfinite(reach):
             # best <= reach + T_start(start cell) <= reach + h c / F_start, so every cell of
-            # the band (and the minimum) has T_start below this bound: the band is the one
-            # a start wave over the whole coarse grid gives
-            start_wave.march_below((reach + block_time) * (1.0 + self.epsilon) + self.sources_slack * block_time)
+            # the band (and the minimum) has T_start, and T_goal + T_start, below this bound;
+            # the start wave goes on only from cells a little above it at most
+            # (Wave.march_below; the slack covers the grid's departure from the continuum)
+            bound = (reach + block_time) * (1.0 + self.epsilon) + self.sources_slack * block_time
+            other = None if self._prune_slack is None else goal_time - self._prune_slack * block_time
+            start_wave.march_below(bound, other)
         else:
             start_wave.march()
         total = goal_time + start_wave.known_time()
@@ -538,34 +547,27 @@ def _open_blocks(blocks, c, ends, blocked, shape3, state, opened):
 
 
 @njit(cache=True)
-def _touches_known(x, shape3, has_stencils, kind, aniso_of, neighbours, m, state):
-    """Whether cell x has a known face neighbour or a known cell in its stencil."""
-    s1 = shape3[2]
-    s0 = shape3[1] * s1
-    i, j, k = coords(x, shape3)
-    if (i > 0 and state[x - s0] == KNOWN) or (i < shape3[0] - 1 and state[x + s0] == KNOWN):
-        return True
-    if (j > 0 and state[x - s1] == KNOWN) or (j < shape3[1] - 1 and state[x + s1] == KNOWN):
-        return True
-    if (k > 0 and state[x - 1] == KNOWN) or (k < shape3[2] - 1 and state[x + 1] == KNOWN):
-        return True
-    if has_stencils and kind[x] & _DIRECTION_AWARE:
-        q = aniso_of[x]
-        for r in range(2 * m):
-            nb = neighbours[q, r]
-            if nb >= 0 and state[nb] == KNOWN:
-                return True
-    return False
-
-
-@njit(cache=True)
 def _enter_from_known(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours,
                       inverse_metric, rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter, opened):
     """Put the ``opened`` (FAR) cells that have a known neighbour on the heap, at their update's value."""
+    s1 = shape3[2]
+    s0 = shape3[1] * s1
     for x in opened:
-        if not _touches_known(x, shape3, has_stencils, kind, aniso_of, neighbours, m, state):
-            continue
+        # whether x has a known face neighbour or a known cell in its stencil, written out
+        # (most opened cells have none, and a call per cell cost more than the test)
         i, j, k = coords(x, shape3)
+        touches = ((i > 0 and state[x - s0] == KNOWN) or (i < shape3[0] - 1 and state[x + s0] == KNOWN)
+                   or (j > 0 and state[x - s1] == KNOWN) or (j < shape3[1] - 1 and state[x + s1] == KNOWN)
+                   or (k > 0 and state[x - 1] == KNOWN) or (k < shape3[2] - 1 and state[x + 1] == KNOWN))
+        if not touches and has_stencils and kind[x] & _DIRECTION_AWARE:
+            q = aniso_of[x]
+            for r in range(2 * m):
+                nb = neighbours[q, r]
+                if nb >= 0 and state[nb] == KNOWN:
+                    touches = True
+                    break
+        if not touches:
+            continue
         t = cell_update(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, x, i, j, k)
         if t < np.inf:
             time[x] = t
@@ -587,25 +589,30 @@ def _lowers_a_known_value(speed, blocked, shape3, h, has_stencils, kind, aniso_o
         for a in range(3):
             for direction in (-1, 1):
                 n = c[a] + direction
-                if 0 <= n < shape3[a] and _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights,
-                                                       neighbours, m, time, state, y + direction * strides[a],
-                                                       is_opened, theta, seeds):
+                if not 0 <= n < shape3[a]:
+                    continue
+                z = y + direction * strides[a]
+                # a held value (known, not opened, T <= theta) first, written out: most
+                # neighbours of an opened cell are opened too, and a call per neighbour
+                # (each array argument counted in and out) cost 17x the whole check
+                if state[z] == KNOWN and time[z] <= theta and not is_opened[z] and _would_drop(
+                        speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z,
+                        seeds):
                     return True
         if has_stencils and kind[y] & _IN_A_STENCIL:
             for r in range(rev_ptr[y], rev_ptr[y + 1]):
-                if _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state,
-                               rev[r], is_opened, theta, seeds):
+                z = rev[r]
+                if state[z] == KNOWN and time[z] <= theta and not is_opened[z] and _would_drop(
+                        speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z,
+                        seeds):
                     return True
     return False
 
 
 @njit(cache=True)
-def _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z, is_opened,
-                theta, seeds):
-    """Whether the known cell z, not opened, not a seed and at ``T <= theta``, would now take a
-    value lower than its own by more than rounding."""
-    if state[z] != KNOWN or time[z] > theta or is_opened[z]:
-        return False
+def _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z, seeds):
+    """Whether the held cell z (known, not opened, at ``T <= theta``), if not a seed, would now
+    take a value lower than its own by more than rounding."""
     for s in seeds:
         if s == z:
             return False

@@ -166,6 +166,40 @@ def test_march_until_wanted_cells_knows_every_cell_up_to_their_largest_time():
     np.testing.assert_array_equal(dut.time[known], full.time[known])
 
 
+def test_a_pruned_march_only_raises_values_and_does_less_work():
+    """march_below with another wave's times: a cell with T + other > bound updates no
+    neighbour. Values can then only rise (fewer upwind values), zero times prune nothing,
+    and the wave accepts fewer cells."""
+    rng = np.random.default_rng(6)
+    accepted_full = accepted_pruned = 0
+    for trial in range(20):
+        shape = [(30, 30), (12, 12, 12)][trial % 2]
+        speed = _random_speed(rng, shape, 0.2)
+        start, goal = (rng.uniform(0, np.asarray(shape) - 1) for _ in range(2))
+        _clear_block(speed, start)
+        _clear_block(speed, goal)
+        cells = mut.cell_map(speed, 1.0)
+        goal_wave = mut.Wave(cells, goal)
+        goal_wave.march()
+        other = goal_wave.known_time()
+        reach = other[np.ravel_multi_index(tuple(np.floor(start + 0.5).astype(int)), shape)]
+        assert np.isfinite(reach)  # the cleared blocks are connected on these seeds
+        bound = 1.1 * reach + 2.0
+        full = mut.Wave(cells, start)
+        full.march_below(bound)
+        dut = mut.Wave(cells, start)
+        dut.march_below(bound, other)
+        known = dut.state == mut.KNOWN
+        assert np.all(dut.time[known] >= full.known_time()[known])
+        assert np.all(full.known_time()[known] < np.inf)
+        zero = mut.Wave(cells, start)
+        zero.march_below(bound, np.zeros(speed.size))
+        np.testing.assert_array_equal(zero.known_time(), full.known_time())
+        accepted_full += full.accepted
+        accepted_pruned += dut.accepted
+    assert accepted_pruned < 0.5 * accepted_full, (accepted_pruned, accepted_full)
+
+
 def test_a_wave_never_enters_closed_cells():
     rng = np.random.default_rng(5)
     speed = _random_speed(rng, (30, 30), 0.0)

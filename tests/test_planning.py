@@ -153,6 +153,39 @@ def test_the_block_dilation_is_scipys_over_the_whole_array(blocks, margin):
     np.testing.assert_array_equal(mut._dilated(blocks, margin), expected)
 
 
+@pytest.mark.parametrize("anisotropy", [1.0, 5.0])
+def test_the_pruned_coarse_start_wave_gives_the_whole_waves_corridor(anisotropy):
+    """The coarse start wave goes on only from cells with T_goal + T_start near the band's
+    bound: on random mazes (2-D and 3-D) and a tube scene its band is the band of a start wave
+    over the whole coarse grid."""
+    rng = np.random.default_rng(53 + int(anisotropy))
+    scenes = []
+    for shape in [(40, 40), (20, 20, 20)] * 3:
+        speed = rng.uniform(0.05, 1.0, shape)
+        speed[rng.random(shape) < 0.3] = 0.0
+        speed = ndimage.uniform_filter(speed, 2) * (speed > 0)
+        options = {}
+        if anisotropy > 1.0:
+            cells = np.flatnonzero(speed.reshape(-1) > 0)
+            options = dict(aniso_cells=cells, aniso_dual=eikonal.direction_metric_dual(
+                speed.reshape(-1)[cells], rng.normal(size=(len(cells), len(shape))), anisotropy))
+        scenes.append((speed, _free_point(rng, speed), options, 3))
+    speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy)
+    scenes.append((speed, goal, options, 4))
+    compared = 0
+    for speed, goal, options, coarsening in scenes:
+        dut = _planner(speed, goal, options, coarsening=coarsening, h=1.0, budget=0)
+        assert dut._prune_slack == 4.0
+        for _ in range(8):
+            start = _free_point(rng, speed)
+            dut._prune_slack = None
+            whole = dut._band(start)
+            dut._prune_slack = 4.0
+            np.testing.assert_array_equal(dut._band(start), whole)
+            compared += 1
+    assert compared == 56
+
+
 @pytest.mark.parametrize("anisotropy", [1.0, 4.0])
 def test_a_plan_does_not_depend_on_earlier_queries_or_on_the_planner_instance(anisotropy):
     rng = np.random.default_rng(11)
