@@ -135,10 +135,15 @@ def _usable_time(time, state, theta, flat):
 @njit(cache=True)
 def interpolate_usable(time, state, theta, shape3, p):
     """Multilinear interpolation of T at p (3,) over the usable corners of its block (renormalised); inf if none."""
-    base = np.empty(3, dtype=np.int64)
-    frac = np.empty(3)
+    return _interpolate_with(time, state, theta, shape3, p, np.empty(3, dtype=np.int64), np.empty(3),
+                             np.empty(3, dtype=np.int64))
+
+
+@njit(cache=True)
+def _interpolate_with(time, state, theta, shape3, p, base, frac, idx):
+    """:func:`interpolate_usable` with scratch arrays (base, frac, idx: (3,)), as the descent calls it
+    at every step."""
     block_of(p, shape3, base, frac)
-    idx = np.empty(3, dtype=np.int64)
     total = 0.0
     weight = 0.0
     for corner in range(8):
@@ -227,16 +232,14 @@ def _node_direction(time, state, theta, speed, shape3, h, has_stencils, kind, an
 
 
 @njit(cache=True)
-def _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, p, out):
-    """Multilinear interpolation of the unit node directions of the usable cells of the block round p."""
-    g = np.empty(3)
-    base = np.empty(3, dtype=np.int64)
-    frac = np.empty(3)
+def _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, p, out,
+               g, base, frac, idx):
+    """Multilinear interpolation of the unit node directions of the usable cells of the block
+    round p, into ``out``; g, base, frac, idx: scratch arrays (3,)."""
     for a in range(3):
         out[a] = 0.0
     block_of(p, shape3, base, frac)
     weight = 0.0
-    idx = np.empty(3, dtype=np.int64)
     for corner in range(8):
         w = block_corner(corner, shape3, base, frac, idx)
         if w <= 0.0:
@@ -263,12 +266,12 @@ def _is_seed(seeds, x):
 
 
 @njit(cache=True)
-def _nearest_cell(p, shape3):
-    c = np.empty(3, dtype=np.int64)
+def _nearest_cell(p, shape3, c):
+    """Write into ``c`` (3,) the cell nearest p; return its flat index."""
     for a in range(3):
         v = int(math.floor(p[a] + 0.5))
         c[a] = min(max(v, 0), shape3[a] - 1)
-    return c
+    return _flat(c[0], c[1], c[2], shape3)
 
 
 @njit(cache=True)
@@ -322,8 +325,14 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
     for a in range(3):
         out[count, a] = p[a]
     count += 1
-    c0 = _nearest_cell(p, shape3)
-    if _usable_time(time, state, theta, _flat(c0[0], c0[1], c0[2], shape3)) == np.inf:
+    # scratch arrays, made once: the loop below allocates nothing
+    c = np.empty(3, dtype=np.int64)
+    cc = np.empty(3, dtype=np.int64)
+    g = np.empty(3)
+    base = np.empty(3, dtype=np.int64)
+    frac = np.empty(3)
+    idx = np.empty(3, dtype=np.int64)
+    if _usable_time(time, state, theta, _nearest_cell(p, shape3, c)) == np.inf:
         return count, UNREACHABLE
     v = np.empty(3)
     candidate = np.empty(3)
@@ -332,7 +341,7 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
     have_target = False
     to_the_goal = False
     entry = np.inf
-    t_here = interpolate_usable(time, state, theta, shape3, p)
+    t_here = _interpolate_with(time, state, theta, shape3, p, base, frac, idx)
     lowest_cell = np.inf
     since_lower = 0
     for _ in range(max_steps):
@@ -340,8 +349,7 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
         for a in range(3):
             to_goal += (goal[a] - p[a]) ** 2
         to_goal = math.sqrt(to_goal)
-        c = _nearest_cell(p, shape3)
-        x = _flat(c[0], c[1], c[2], shape3)
+        x = _nearest_cell(p, shape3, c)
         t_cell = _usable_time(time, state, theta, x)
         if t_cell < lowest_cell:
             lowest_cell = t_cell
@@ -364,7 +372,7 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
             moved = False
             if not discrete and since_lower <= patience and \
                     _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights,
-                               neighbours, m, p, v):
+                               neighbours, m, p, v, g, base, frac, idx):
                 norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
                 if norm > 1e-12:
                     for a in range(3):
@@ -372,9 +380,8 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
                         if shape3[a] == 1:
                             candidate[a] = 0.0
                     if segment_clear(p, candidate, blocked, shape3, 0.5):
-                        cc = _nearest_cell(candidate, shape3)
-                        if _usable_time(time, state, theta, _flat(cc[0], cc[1], cc[2], shape3)) < np.inf:
-                            if interpolate_usable(time, state, theta, shape3, candidate) < t_here:
+                        if _usable_time(time, state, theta, _nearest_cell(candidate, shape3, cc)) < np.inf:
+                            if _interpolate_with(time, state, theta, shape3, candidate, base, frac, idx) < t_here:
                                 moved = True
             if not moved:
                 if not discrete:
@@ -429,5 +436,5 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
             p[a] = candidate[a]
             out[count, a] = p[a]
         count += 1
-        t_here = interpolate_usable(time, state, theta, shape3, p)
+        t_here = _interpolate_with(time, state, theta, shape3, p, base, frac, idx)
     return count, STUCK
