@@ -159,7 +159,7 @@ def _interpolate_with(time, state, theta, shape3, p, base, frac, idx):
     return total / weight
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _row(has_stencils, kind, aniso_of, x):
     """Stencil row of a direction-aware cell, -1 for an isotropic one."""
     if has_stencils and kind[x] & _DIRECTION_AWARE:
@@ -167,7 +167,7 @@ def _row(has_stencils, kind, aniso_of, x):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _node_direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m,
                     x, g):
     """Descent direction at the centre of cell x (index units): -grad T, or -D grad T of its Selling update."""
