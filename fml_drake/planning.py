@@ -13,7 +13,8 @@ path will run, so :class:`BoundedPlanner` bounds the work of a query in two step
 2. **Corridor.** Otherwise a coarse wave (blocks of ``coarsening``\ :sup:`d` cells, each at
    the largest speed of its cells) from the goal and one from the start give the coarse
    blocks on near-optimal routes, ``T_goal + T_start <= (1 + epsilon) T* + slack``, with the
-   coarse chain from the start down ``T_goal``, dilated by ``margin`` blocks; the fine wave
+   coarse chain from the start down ``T_goal``, dilated by ``margin`` blocks (the start wave
+   goes on only from blocks whose sum is near that bound: :meth:`Wave.march_below`); the fine wave
    is marched exactly *inside that corridor* until the start is known. Its path is not
    bit-identical to the full-march path; the documented guarantee, measured over many
    random queries (``tests/test_planning.py``), is a path within one cell (Hausdorff) of
