@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fml_drake import eikonal as mut
 from fml_drake._cells import segment_clear
@@ -164,6 +166,33 @@ def test_march_until_wanted_cells_knows_every_cell_up_to_their_largest_time():
     known = dut.state == mut.KNOWN
     assert known.sum() > (full.known_time() <= theta).sum()
     np.testing.assert_array_equal(dut.time[known], full.time[known])
+
+
+@settings(max_examples=60, derandomize=True, deadline=None)
+@given(shape=st.sampled_from([(9, 12), (16, 16), (6, 7, 8)]), data=st.data(),
+       blocked=st.floats(0.0, 0.4), scale=st.floats(0.0, 2.0), slack=st.floats(0.0, 10.0))
+def test_a_pruned_march_never_lowers_a_value_nor_knows_a_cell_the_whole_march_does_not(
+        shape, data, blocked, scale, slack):
+    seed = data.draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    speed = _random_speed(rng, shape, blocked)
+    start, goal = (rng.uniform(0, np.asarray(shape) - 1) for _ in range(2))
+    _clear_block(speed, start)
+    _clear_block(speed, goal)
+    cells = mut.cell_map(speed, 1.0)
+    goal_wave = mut.Wave(cells, goal)
+    goal_wave.march()
+    other = goal_wave.known_time()  # inf where the goal's wave does not reach
+    finite = other[np.isfinite(other)]
+    bound = scale * float(finite.max()) + slack
+    full = mut.Wave(cells, start)
+    full.march_below(bound)
+    dut = mut.Wave(cells, start)
+    dut.march_below(bound, other)
+    known = dut.state == mut.KNOWN
+    assert np.all(full.state[known] == mut.KNOWN)
+    assert np.all(dut.time[known] >= full.time[known])
+    assert dut.accepted <= full.accepted
 
 
 def test_a_pruned_march_only_raises_values_and_does_less_work():
