@@ -412,10 +412,11 @@ class BoundedPlanner:
         The new cells are opened on the kept wave, marched from the region's known cells until
         the start is known, the path descended, and the wave put back as it was (the new cells
         closed, the heap emptied, the count restored), so the kept wave stays the goal's wave
-        over the region. The continuation serves only if none of its known cells would lower a
-        known region value at ``T <= theta`` (the values the descent may read): then the values
-        solve the discrete eikonal equation on the region and the new cells together, the
-        march over that union, whose domain holds the corridor's.
+        over the region. The continuation serves only if none of its known cells would give a
+        region cell a lower value ``<= theta`` (the values the descent may read, and any region
+        value that would drop to them, :func:`_lowers_a_known_value`): then the values up to
+        theta solve the discrete eikonal equation on the region and the new cells together,
+        the march over that union, whose domain holds the corridor's.
         """
         space = self.space
         cells = space.cells
@@ -438,7 +439,8 @@ class BoundedPlanner:
             reason, theta = wave.march(wanted)
             if not self._known(wave, start):
                 return None
-            if _lowers_a_known_value(*cells, arrays.time, arrays.state, opened, mask, theta, wave.seeds()):
+            if _lowers_a_known_value(*cells, arrays.time, arrays.state, opened, mask, theta, wave.seeds(),
+                                     space.region.reshape(-1), space.coarse.shape3, c):
                 return None
             return self._finish(wave, theta, start, "extended", region_cells + wave.accepted - before)
         finally:
@@ -578,47 +580,70 @@ def _enter_from_known(speed, blocked, shape3, h, has_stencils, kind, aniso_of, w
 
 @njit(cache=True)
 def _lowers_a_known_value(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours,
-                          inverse_metric, rev_ptr, rev, m, time, state, opened, is_opened, theta, seeds):
-    """Whether a known cell of ``opened`` (``is_opened``: their mask) would lower (by more than
-    rounding) the value of a known cell outside them at ``T <= theta``: a face neighbour, or a
-    cell whose stencil holds it."""
+                          inverse_metric, rev_ptr, rev, m, time, state, opened, is_opened, theta, seeds,
+                          region, coarse_shape3, c):
+    """Whether the known cells of ``opened`` (``is_opened``: their mask) would give a cell of
+    the region a value ``<= theta`` lower (by more than rounding) than the one it holds: a
+    known region cell whose update from its neighbours now drops to ``<= theta``, or a free
+    region cell the region's own march could not reach (closed) whose update is ``<= theta``;
+    the cells checked are the face neighbours of the known opened cells and the cells whose
+    stencils hold them. ``region``: the region's coarse blocks, flat over ``coarse_shape3``
+    (blocks of ``c`` cells a side).
+
+    The test is on the new value, not the old: a region cell above theta lowered below it
+    would carry the lower value on to the cells the descent reads. If no such cell exists,
+    every value ``<= theta`` is the march's over the region and the opened cells together (the
+    first cell, in the order of that march, whose value differed would be one of them)."""
     strides = (shape3[1] * shape3[2], shape3[2], 1)
     for y in opened:
         if state[y] != KNOWN:
             continue
-        c = coords(y, shape3)
+        cy = coords(y, shape3)
         for a in range(3):
             for direction in (-1, 1):
-                n = c[a] + direction
+                n = cy[a] + direction
                 if not 0 <= n < shape3[a]:
                     continue
                 z = y + direction * strides[a]
-                # a held value (known, not opened, T <= theta) first, written out: most
-                # neighbours of an opened cell are opened too, and a call per neighbour
-                # (each array argument counted in and out) cost 17x the whole check
-                if state[z] == KNOWN and time[z] <= theta and not is_opened[z] and _would_drop(
+                # the cheap tests first, written out: most neighbours of an opened cell are
+                # opened too, and a call per neighbour (each array argument counted in and
+                # out) cost 17x the whole check
+                if is_opened[z] or blocked[z]:
+                    continue
+                if (state[z] == KNOWN or state[z] == CLOSED) and _would_drop(
                         speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z,
-                        seeds):
+                        theta, seeds, region, coarse_shape3, c):
                     return True
         if has_stencils and kind[y] & _IN_A_STENCIL:
             for r in range(rev_ptr[y], rev_ptr[y + 1]):
                 z = rev[r]
-                if state[z] == KNOWN and time[z] <= theta and not is_opened[z] and _would_drop(
+                if is_opened[z] or blocked[z]:
+                    continue
+                if (state[z] == KNOWN or state[z] == CLOSED) and _would_drop(
                         speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z,
-                        seeds):
+                        theta, seeds, region, coarse_shape3, c):
                     return True
     return False
 
 
 @njit(cache=True)
-def _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z, seeds):
-    """Whether the held cell z (known, not opened, at ``T <= theta``), if not a seed, would now
-    take a value lower than its own by more than rounding."""
+def _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z, theta, seeds,
+                region, coarse_shape3, c):
+    """Whether the free, not opened cell z (known or closed), if a region cell and not a seed,
+    would now take a value ``<= theta`` below its own (by more than rounding; a closed cell's
+    own is infinite)."""
+    i, j, k = coords(z, shape3)
+    block = ((i // c) * coarse_shape3[1] + j // c) * coarse_shape3[2] + k // c
+    if not region[block]:
+        return False  # outside the region and the opened blocks: outside the continuation's domain
     for s in seeds:
         if s == z:
             return False
-    i, j, k = coords(z, shape3)
     t = cell_update(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z, i, j, k)
+    if t > theta:
+        return False
+    if state[z] != KNOWN:
+        return True
     return t < time[z] * (1.0 - _LOWERING_TOLERANCE)
 
 

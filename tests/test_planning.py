@@ -272,6 +272,31 @@ def test_paths_continued_from_the_region_stay_within_a_cell_of_the_full_march_pa
         assert "corridor" in modes, modes
 
 
+def _u_tube_scene(shape=(48, 40, 10)):
+    """A U-shaped fast tube (the experience) whose two arms end 28 cells apart: along the tube
+    a start near one arm's end is 84 cells from the other's, straight across the slow gap
+    (outside the experience region) it is 62 cells' travel time away."""
+    grid = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), -1).astype(float)
+    corners = np.array([[10.0, 34.0], [10.0, 6.0], [38.0, 6.0], [38.0, 34.0]])
+    s = np.linspace(0.0, 1.0, 400)[:, None]
+    curve = np.concatenate([a + s * (b - a) for a, b in zip(corners[:-1], corners[1:])])
+    distance, _ = cKDTree(curve).query(grid[..., :2].reshape(-1, 2))
+    tube = (distance.reshape(shape) <= 2.5) & (np.abs(grid[..., 2] - 5.0) <= 2.5)
+    return np.where(tube, 1.0, 0.45), tube
+
+
+def test_a_continuation_that_would_lower_region_values_above_theta_is_not_served():
+    """Starts a little down one arm: the route across the gap reaches the arm's end, whose
+    region values (round the tube, beyond the start) lie above theta, and would carry lower
+    values down the arm to the start. The continuation must not serve them (it did, with
+    paths 25 cells from the full march's)."""
+    speed, tube = _u_tube_scene()
+    goal = np.array([38.0, 33.0, 5.0])
+    starts = [np.array([10.0, y, 5.0]) for y in (24.0, 26.0, 28.0, 30.0)]
+    worst_h, worst_k, modes = _against_the_full_march(speed, goal, dict(experience=tube), 3, starts)
+    assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k, modes)
+
+
 def test_the_goals_first_query_marches_the_region_whichever_branch_serves_it():
     rng = np.random.default_rng(47)
     speed, goal, options = _tube_scene((36, 36, 30), rng, 4.0, experience=True)
