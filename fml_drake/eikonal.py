@@ -441,6 +441,16 @@ def cell_update(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbo
     return t
 
 
+@njit(cache=True, inline="always")
+def holders_of(has_stencils, kind, rev_ptr, y):
+    """(first, last): the range of ``rev`` listing the cells whose stencils hold cell y (empty
+    for a cell in no stencil). A cell's neighbours in the march are its six face neighbours,
+    then these."""
+    if has_stencils and kind[y] & _IN_A_STENCIL:
+        return rev_ptr[y], rev_ptr[y + 1]
+    return 0, 0
+
+
 # -- the march ----------------------------------------------------------------------------------------
 # The kernels take the CellMap's and the wave's arrays one by one (``*cells, *arrays``):
 # a call per accepted cell, none per neighbour, keeps a 150³ march near a microsecond a cell.
@@ -455,11 +465,7 @@ def _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weigh
     s1 = n2
     s0 = n1 * n2
     i, j, k = coords(y, shape3)
-    first = 0
-    last = 0
-    if has_stencils and kind[y] & _IN_A_STENCIL:
-        first = rev_ptr[y]
-        last = rev_ptr[y + 1]
+    first, last = holders_of(has_stencils, kind, rev_ptr, y)
     for d in range(6 + last - first):
         xi = i
         xj = j

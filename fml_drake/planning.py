@@ -55,8 +55,8 @@ import numpy as np
 
 from fml_drake._jit import njit
 from fml_drake import eikonal
-from fml_drake.eikonal import _DIRECTION_AWARE, _IN_A_STENCIL, CLOSED, FAR, KNOWN, TRIAL, CellMap, Wave
-from fml_drake.eikonal import cell_update, coords
+from fml_drake.eikonal import _DIRECTION_AWARE, CLOSED, FAR, KNOWN, TRIAL, CellMap, Wave
+from fml_drake.eikonal import cell_update, coords, holders_of
 from fml_drake._heap import push as _push
 from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable, lower_neighbour
 
@@ -599,30 +599,26 @@ def _lowers_a_known_value(speed, blocked, shape3, h, has_stencils, kind, aniso_o
         if state[y] != KNOWN:
             continue
         cy = coords(y, shape3)
-        for a in range(3):
-            for direction in (-1, 1):
+        first, last = holders_of(has_stencils, kind, rev_ptr, y)
+        # the six face neighbours, then the cells whose stencils hold y (as the march relaxes)
+        for d in range(6 + last - first):
+            if d < 6:
+                a = d // 2
+                direction = 2 * (d % 2) - 1
                 n = cy[a] + direction
                 if not 0 <= n < shape3[a]:
                     continue
                 z = y + direction * strides[a]
-                # the cheap tests first, written out: most neighbours of an opened cell are
-                # opened too, and a call per neighbour (each array argument counted in and
-                # out) cost 17x the whole check
-                if is_opened[z] or blocked[z]:
-                    continue
-                if (state[z] == KNOWN or state[z] == CLOSED) and _would_drop(
-                        speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z,
-                        theta, seeds, region, coarse_shape3, c):
-                    return True
-        if has_stencils and kind[y] & _IN_A_STENCIL:
-            for r in range(rev_ptr[y], rev_ptr[y + 1]):
-                z = rev[r]
-                if is_opened[z] or blocked[z]:
-                    continue
-                if (state[z] == KNOWN or state[z] == CLOSED) and _would_drop(
-                        speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z,
-                        theta, seeds, region, coarse_shape3, c):
-                    return True
+            else:
+                z = rev[first + d - 6]
+            # the cheap tests first, written out: most neighbours of an opened cell are
+            # opened too, and a call per neighbour (each array argument counted in and
+            # out) cost 17x the whole check
+            if is_opened[z] or blocked[z] or (state[z] != KNOWN and state[z] != CLOSED):
+                continue
+            if _would_drop(speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, time, state, z,
+                           theta, seeds, region, coarse_shape3, c):
+                return True
     return False
 
 
