@@ -327,11 +327,8 @@ class BoundedPlanner:
         space = self.space
         state = np.full(space.cells.speed.size, np.int8(CLOSED))
         ends = np.stack([_block_round(p, space.shape) for p in points])
-        blocks = np.argwhere(blocks).astype(np.int64)
-        opened = np.empty(blocks.shape[0] * space.coarsening ** space.ndim
-                          + int(np.prod(ends[:, 1] - ends[:, 0], axis=1).sum()), dtype=np.int64)
-        _open_blocks(blocks, space.coarsening, ends.astype(np.int64), space.cells.blocked, space.cells.shape3, state,
-                     opened)
+        _open_blocks(np.argwhere(blocks).astype(np.int64), space.coarsening, ends.astype(np.int64),
+                     space.cells.blocked, space.cells.shape3, state, np.empty(0, dtype=np.int64))
         return state
 
     def _band(self, start) -> np.ndarray:
@@ -524,7 +521,8 @@ def _block_round(point, shape) -> np.ndarray:
 @njit(cache=True)
 def _open_blocks(blocks, c, ends, blocked, shape3, state, opened):
     """Mark FAR every free ``CLOSED`` cell of the coarse ``blocks`` (k, d) of edge c and of the
-    boxes ``ends`` (e, 2, d); write those cells to ``opened``; return their number."""
+    boxes ``ends`` (e, 2, d); write those cells to ``opened`` (unless it is empty: a new
+    wave's state needs no list); return their number."""
     d = blocks.shape[1]
     lo = np.zeros(3, dtype=np.int64)
     hi = np.ones(3, dtype=np.int64)
@@ -544,7 +542,8 @@ def _open_blocks(blocks, c, ends, blocked, shape3, state, opened):
                     x = base + k
                     if state[x] == CLOSED and not blocked[x]:
                         state[x] = FAR
-                        opened[n] = x
+                        if opened.size > 0:
+                            opened[n] = x
                         n += 1
     return n
 
