@@ -168,27 +168,37 @@ def test_march_until_wanted_cells_knows_every_cell_up_to_their_largest_time():
     np.testing.assert_array_equal(dut.time[known], full.time[known])
 
 
-@settings(max_examples=60, derandomize=True, deadline=None)
-@given(shape=st.sampled_from([(9, 12), (16, 16), (6, 7, 8)]), data=st.data(),
-       blocked=st.floats(0.0, 0.4), scale=st.floats(0.0, 2.0), slack=st.floats(0.0, 10.0))
-def test_a_pruned_march_never_lowers_a_value_nor_knows_a_cell_the_whole_march_does_not(
-        shape, data, blocked, scale, slack):
-    seed = data.draw(st.integers(0, 2**32 - 1))
-    rng = np.random.default_rng(seed)
-    speed = _random_speed(rng, shape, blocked)
+def _start_and_goal_times(rng, shape, blocked_fraction):
+    """A random map (the blocks round a random start and goal cleared), the start, and the
+    goal wave's times (inf where it does not reach)."""
+    speed = _random_speed(rng, shape, blocked_fraction)
     start, goal = (rng.uniform(0, np.asarray(shape) - 1) for _ in range(2))
     _clear_block(speed, start)
     _clear_block(speed, goal)
     cells = mut.cell_map(speed, 1.0)
     goal_wave = mut.Wave(cells, goal)
     goal_wave.march()
-    other = goal_wave.known_time()  # inf where the goal's wave does not reach
-    finite = other[np.isfinite(other)]
-    bound = scale * float(finite.max()) + slack
+    return cells, start, goal_wave.known_time()
+
+
+def _whole_and_pruned(cells, start, bound, other):
+    """The start wave marched below ``bound``, then the same pruned by ``other``."""
     full = mut.Wave(cells, start)
     full.march_below(bound)
-    dut = mut.Wave(cells, start)
-    dut.march_below(bound, other)
+    pruned = mut.Wave(cells, start)
+    pruned.march_below(bound, other)
+    return full, pruned
+
+
+@settings(max_examples=60, derandomize=True, deadline=None)
+@given(shape=st.sampled_from([(9, 12), (16, 16), (6, 7, 8)]), data=st.data(),
+       blocked=st.floats(0.0, 0.4), scale=st.floats(0.0, 2.0), slack=st.floats(0.0, 10.0))
+def test_a_pruned_march_never_lowers_a_value_nor_knows_a_cell_the_whole_march_does_not(
+        shape, data, blocked, scale, slack):
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    cells, start, other = _start_and_goal_times(rng, shape, blocked)
+    finite = other[np.isfinite(other)]
+    full, dut = _whole_and_pruned(cells, start, scale * float(finite.max()) + slack, other)
     known = dut.state == mut.KNOWN
     assert np.all(full.state[known] == mut.KNOWN)
     assert np.all(dut.time[known] >= full.time[known])
@@ -203,26 +213,16 @@ def test_a_pruned_march_only_raises_values_and_does_less_work():
     accepted_full = accepted_pruned = 0
     for trial in range(20):
         shape = [(30, 30), (12, 12, 12)][trial % 2]
-        speed = _random_speed(rng, shape, 0.2)
-        start, goal = (rng.uniform(0, np.asarray(shape) - 1) for _ in range(2))
-        _clear_block(speed, start)
-        _clear_block(speed, goal)
-        cells = mut.cell_map(speed, 1.0)
-        goal_wave = mut.Wave(cells, goal)
-        goal_wave.march()
-        other = goal_wave.known_time()
+        cells, start, other = _start_and_goal_times(rng, shape, 0.2)
         reach = other[np.ravel_multi_index(tuple(np.floor(start + 0.5).astype(int)), shape)]
         assert np.isfinite(reach)  # the cleared blocks are connected on these seeds
         bound = 1.1 * reach + 2.0
-        full = mut.Wave(cells, start)
-        full.march_below(bound)
-        dut = mut.Wave(cells, start)
-        dut.march_below(bound, other)
+        full, dut = _whole_and_pruned(cells, start, bound, other)
         known = dut.state == mut.KNOWN
         assert np.all(dut.time[known] >= full.known_time()[known])
         assert np.all(full.known_time()[known] < np.inf)
         zero = mut.Wave(cells, start)
-        zero.march_below(bound, np.zeros(speed.size))
+        zero.march_below(bound, np.zeros(cells.speed.size))
         np.testing.assert_array_equal(zero.known_time(), full.known_time())
         accepted_full += full.accepted
         accepted_pruned += dut.accepted
