@@ -50,6 +50,9 @@ class NoPathError(RuntimeError):
 # status codes of the compiled descent
 REACHED, UNREACHABLE, STUCK = 0, 1, 2
 
+# what the descent holds of a block corner's node direction
+_NOT_YET, _NO_DIRECTION, _DIRECTION = 0, 1, 2
+
 # steps a descent may take per cell of the grid and unit of step: a cap on its time and
 # memory whatever T says
 _STEPS_PER_CELL = 3.0
@@ -233,26 +236,41 @@ def _node_direction(time, state, theta, speed, shape3, h, has_stencils, kind, an
 
 @njit(cache=True)
 def _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, p, out,
-               g, base, frac, idx):
+               g, base, frac, idx, held):
     """Multilinear interpolation of the unit node directions of the usable cells of the block
-    round p, into ``out``; g, base, frac, idx: scratch arrays (3,)."""
+    round p, into ``out``; g, base, frac, idx: scratch arrays (3,).
+
+    ``held`` (block (3,) int, state (8,) int8, g (8, 3), norm (8,)) keeps the corners' node
+    directions while the descent stays in one block, which most of its quarter-cell steps
+    do; its block starts at -1. The sum is the one of directions computed afresh, bit for bit."""
+    held_block, held_state, held_g, held_norm = held
     for a in range(3):
         out[a] = 0.0
     block_of(p, shape3, base, frac)
+    if base[0] != held_block[0] or base[1] != held_block[1] or base[2] != held_block[2]:
+        for a in range(3):
+            held_block[a] = base[a]
+        for corner in range(8):
+            held_state[corner] = _NOT_YET
     weight = 0.0
     for corner in range(8):
         w = block_corner(corner, shape3, base, frac, idx)
         if w <= 0.0:
             continue
-        flat = _flat(idx[0], idx[1], idx[2], shape3)
-        if _usable_time(time, state, theta, flat) == np.inf:
+        if held_state[corner] == _NOT_YET:
+            held_state[corner] = _NO_DIRECTION
+            flat = _flat(idx[0], idx[1], idx[2], shape3)
+            if _usable_time(time, state, theta, flat) < np.inf and _node_direction(
+                    time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m,
+                    flat, g):
+                held_state[corner] = _DIRECTION
+                for a in range(3):
+                    held_g[corner, a] = g[a]
+                held_norm[corner] = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+        if held_state[corner] == _NO_DIRECTION:
             continue
-        if not _node_direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights,
-                               neighbours, m, flat, g):
-            continue
-        norm = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
         for a in range(3):
-            out[a] += w * g[a] / norm
+            out[a] += w * held_g[corner, a] / held_norm[corner]
         weight += w
     return weight > 0.0
 
@@ -332,6 +350,7 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
     base = np.empty(3, dtype=np.int64)
     frac = np.empty(3)
     idx = np.empty(3, dtype=np.int64)
+    held = (np.full(3, -1, dtype=np.int64), np.zeros(8, dtype=np.int8), np.empty((8, 3)), np.empty(8))
     if _usable_time(time, state, theta, _nearest_cell(p, shape3, c)) == np.inf:
         return count, UNREACHABLE
     v = np.empty(3)
@@ -372,7 +391,7 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
             moved = False
             if not discrete and since_lower <= patience and \
                     _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights,
-                               neighbours, m, p, v, g, base, frac, idx):
+                               neighbours, m, p, v, g, base, frac, idx, held):
                 norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
                 if norm > 1e-12:
                     for a in range(3):

@@ -99,3 +99,56 @@ def test_time_parametrisation_integrates_the_speed():
         time_parametrize(path, np.array([1.0, 0.0, 1.0]))
     with pytest.raises(ValueError, match="one value per path point"):
         time_parametrize(path, np.array([1.0, 1.0]))
+
+
+def _direction_at(cells, wave, theta, p, held):
+    """The descent's interpolated direction at p (3,) with the corner directions ``held``."""
+    from fml_drake.paths import _direction
+
+    out, g, frac = np.empty(3), np.empty(3), np.empty(3)
+    base, idx = np.empty(3, dtype=np.int64), np.empty(3, dtype=np.int64)
+    found = _direction(wave.time, wave.state, theta, cells.speed, cells.shape3, cells.h, cells.has_stencils,
+                       cells.kind, cells.aniso_of, cells.weights, cells.neighbours, cells.m, np.asarray(p, float),
+                       out, g, base, frac, idx, held)
+    return found, out
+
+
+def _fresh_held():
+    return np.full(3, -1, dtype=np.int64), np.zeros(8, dtype=np.int8), np.empty((8, 3)), np.empty(8)
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
+def test_directions_held_through_a_block_are_the_ones_computed_afresh(anisotropy):
+    """The descent keeps a block's corner directions while it stays in the block: each
+    direction it then gives equals, bit for bit, the one from nothing held, on walks that
+    stay in a block, cross into the next and come back (3-D tube scene with a box, a wave
+    stopped part way so some corners are not usable)."""
+    from fml_drake.eikonal import Wave
+
+    rng = np.random.default_rng(77)
+    grid = Grid((0, 0, 0), (0.3, 0.3, 0.2), 0.01)
+    obstacles = np.zeros(grid.shape, dtype=bool)
+    obstacles[12:16, 10:20, :9] = True
+    t = np.linspace(0, 1, 60)[:, None]
+    demo = (1 - t) * np.array([0.03, 0.05, 0.05]) + t * np.array([0.27, 0.25, 0.12]) + \
+        np.sin(np.pi * t) * np.array([0.0, 0.0, 0.06])
+    learner = FastMarchingLearner(grid, sat=0.25, aoi=3, anisotropy=anisotropy, obstacles=obstacles,
+                                  auto_learning=False).learn([demo])
+    cells = learner._planning_map().cells
+    wave = Wave(cells, grid.to_index(demo[-1])[0])
+    wave.march(budget=int(0.6 * grid.size))  # a part-marched wave: some corners unusable
+    theta = float(np.max(wave.known_time()[np.isfinite(wave.known_time())]))
+    upper = np.asarray(grid.shape, float) - 1.0
+    compared = found = 0
+    for _ in range(300):
+        held = _fresh_held()
+        p = rng.uniform(0, upper)
+        for _ in range(12):  # a walk of small steps through the block and out of it
+            p = np.clip(p + rng.normal(0, 0.3, 3), 0, upper)
+            expected = _direction_at(cells, wave, theta, p, _fresh_held())
+            got = _direction_at(cells, wave, theta, p, held)
+            assert got[0] == expected[0]
+            np.testing.assert_array_equal(got[1], expected[1])
+            compared += 1
+            found += bool(got[0])
+    assert 0.2 * compared < found < compared  # both kinds of point were met
