@@ -541,12 +541,17 @@ def _capped_distance(inside: np.ndarray, target, window: int, wanted: np.ndarray
 
     A separable transform with windows: along axis 0 the distance in each column (two
     sweeps), then along axis 1 and axis 2 the smallest ``g^2 + offset^2`` within the window,
-    only where an inside target cell can read it."""
-    shape3 = _shape3(inside.shape)
+    only where an inside target cell can read it.
+
+    A 2-D array is taken as (n0, 1, n1): the kernel's innermost loops run along axis 2, so
+    its second axis there is the long one (as (n0, n1, 1) every innermost loop has one
+    step, and the 2-D tube's transform took twice as long); the distances are the same."""
+    axes = (0, 2) if inside.ndim == 2 else tuple(range(inside.ndim))
+    shape3 = np.ones(3, dtype=np.int64)
     lo = np.zeros(3, dtype=np.int64)
     hi = np.ones(3, dtype=np.int64)
-    lo[: inside.ndim] = target[0]
-    hi[: inside.ndim] = target[1]
+    for axis, n, a, b in zip(axes, inside.shape, target[0], target[1]):
+        shape3[axis], lo[axis], hi[axis] = n, a, b
     out = np.zeros(tuple(hi - lo), dtype=np.float32)
     if wanted is None:
         wanted = np.ones(1, dtype=bool)
