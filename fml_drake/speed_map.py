@@ -402,7 +402,8 @@ class SpeedMap:
         return int(min(np.ceil(self.obstacle_aoi), max(self.shape))) + 1
 
     def _field(self, obstacles: np.ndarray) -> ObstacleField:
-        """The field of an obstacle array: a piece per cluster of blocks holding obstacles."""
+        """The field of an obstacle array: a piece per cluster of blocks holding obstacles, or per
+        part of a cluster (:func:`_split_blocks`: a table top and a box standing on it are two)."""
         from scipy import ndimage
 
         bounds = _bounds(obstacles)
@@ -420,22 +421,24 @@ class SpeedMap:
         labels, _ = ndimage.label(joined, structure=np.ones((3,) * sub.ndim, bool))
         pieces = []
         total = 0
+        reach = self._obstacle_reach()
         for index, region in enumerate(ndimage.find_objects(labels), start=1):
             inside = (labels[region] == index) & occupied[region]
             if not inside.any():
                 continue
-            mask = np.repeat(inside, b, axis=0)
-            for axis in range(1, sub.ndim):
-                mask = np.repeat(mask, b, axis=axis)
             start = np.array([s.start * b for s in region]) + lo
-            stop = np.minimum(start + np.asarray(mask.shape), hi)
-            cells = obstacles[_box(start, stop)] & mask[_box(np.zeros(sub.ndim, int), stop - start)]
-            own = _bounds(cells)
-            if own is None:
-                continue
-            piece = _widen((own[0] + start, own[1] + start), self._obstacle_reach(), self.shape)
-            pieces.append(piece)
-            total += int(np.prod(piece[1] - piece[0]))
+            for part in _split_blocks(inside, b, reach):
+                mask = np.repeat(part, b, axis=0)
+                for axis in range(1, sub.ndim):
+                    mask = np.repeat(mask, b, axis=axis)
+                stop = np.minimum(start + np.asarray(mask.shape), hi)
+                cells = obstacles[_box(start, stop)] & mask[_box(np.zeros(sub.ndim, int), stop - start)]
+                own = _bounds(cells)
+                if own is None:
+                    continue
+                piece = _widen((own[0] + start, own[1] + start), reach, self.shape)
+                pieces.append(piece)
+                total += int(np.prod(piece[1] - piece[0]))
         whole = _widen(bounds, self._obstacle_reach(), self.shape)
         if len(pieces) > 1 and total >= int(np.prod(whole[1] - whole[0])):
             pieces = [whole]
@@ -494,6 +497,42 @@ class SpeedMap:
         self._apply_field(speed, update.field, None)
         update.writes.append(("speed", (np.zeros(len(self.shape), int), np.asarray(self.shape)), speed))
         return update
+
+
+def _split_blocks(occupied: np.ndarray, block: int, reach: int) -> list:
+    """Parts of a cluster's occupied blocks (bool masks of its shape), each to get a piece of
+    field of its own: the cluster is cut in two along the block plane that makes the two
+    pieces' boxes (the blocks' boxes in cells, widened by ``reach``) smallest, while they hold
+    less than 0.7 of the one box, and so on in each part. A piece's field is the exact one of
+    its own obstacles over its box, and ``F_o`` is the smallest of the pieces', so any cut
+    gives the same field; the cuts only spare the transform the cells no obstacle of the part
+    reaches (a table top 150 x 150 cells and a box on it: 788 k cells in one box, ~0.3 M in
+    two)."""
+
+    def volume(mask):
+        bounds = _bounds(mask)
+        return int(np.prod((bounds[1] - bounds[0]) * block + 2 * reach))
+
+    parts, pending = [], [occupied]
+    while pending:
+        mask = pending.pop()
+        lo, hi = _bounds(mask)
+        best = (0.7 * volume(mask), None)
+        for axis in range(mask.ndim):
+            for cut in range(int(lo[axis]) + 1, int(hi[axis])):
+                low = mask.copy()
+                low[(slice(None),) * axis + (slice(cut, None),)] = False
+                high = mask & ~low
+                if not low.any() or not high.any():
+                    continue
+                cost = volume(low) + volume(high)
+                if cost < best[0]:
+                    best = (cost, (low, high))
+        if best[1] is None:
+            parts.append(mask)
+        else:
+            pending.extend(reversed(best[1]))
+    return parts
 
 
 def _whole(bounds, shape) -> bool:

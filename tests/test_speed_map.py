@@ -138,3 +138,35 @@ def test_obstacles_far_apart_get_a_piece_of_field_each(ndim):
     assert len(dut.field.pieces) == 2
     _, speed = _whole_grid_speed(np.zeros(shape, bool), obstacles, 0.25, 3.0, 3.0, "tube")
     np.testing.assert_array_equal(dut.speed, speed)
+
+
+def test_a_table_top_and_a_box_on_it_get_a_piece_of_field_each():
+    """A slab across the grid and a box standing on it are one cluster of blocks; cut in
+    two, their pieces hold well under half the cells of the cluster's one box, and F is
+    the whole-grid map's, bit for bit (with a tube crossing the box's field)."""
+    shape = (60, 60, 40)
+    obstacles = np.zeros(shape, bool)
+    obstacles[:, :, :3] = True  # the table top
+    obstacles[25:32, 20:28, 3:30] = True  # the box
+    painted = np.zeros(shape, bool)
+    painted[5:55, 24, 20] = True
+    dut = mut.SpeedMap(shape, sat=0.25, aoi=4.0, depth_scale="tube", obstacle_aoi=4.0, obstacles=obstacles)
+    assert len(dut.field.pieces) == 2
+    cells = sum(int(np.prod(hi - lo)) for (lo, hi), _ in dut.field.pieces)
+    assert cells < 0.5 * 60 * 60 * (30 + 5)
+    learned = dut.relearned(painted, obstacles)
+    _, speed = _whole_grid_speed(painted, obstacles, 0.25, 4.0, 4.0, "tube")
+    np.testing.assert_array_equal(learned.speed, speed)
+
+
+@SETTINGS
+@given(st.integers(1, 3), st.integers(0, 2**31 - 1), st.integers(0, 9))
+def test_the_parts_of_a_cluster_are_its_blocks_each_once(ndim, seed, reach):
+    rng = np.random.default_rng(seed)
+    shape = tuple(int(n) for n in rng.integers(1, 12 if ndim == 3 else 30, ndim))
+    occupied = rng.random(shape) < rng.choice([0.05, 0.3, 0.9])
+    if not occupied.any():
+        occupied[tuple(rng.integers(0, shape))] = True
+    parts = mut._split_blocks(occupied, 8, reach)
+    assert all(part.shape == shape and part.any() for part in parts)
+    np.testing.assert_array_equal(np.sum(parts, axis=0), occupied.astype(int))
