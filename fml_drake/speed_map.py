@@ -509,29 +509,48 @@ def _split_blocks(occupied: np.ndarray, block: int, reach: int) -> list:
     reaches (a table top 150 x 150 cells and a box on it: 788 k cells in one box, ~0.3 M in
     two)."""
 
-    def volume(mask):
-        bounds = _bounds(mask)
-        return int(np.prod((bounds[1] - bounds[0]) * block + 2 * reach))
+    def volume(lo, hi):
+        return np.prod((hi - lo) * block + 2 * reach, axis=-1)
 
     parts, pending = [], [occupied]
     while pending:
         mask = pending.pop()
         lo, hi = _bounds(mask)
-        best = (0.7 * volume(mask), None)
+        best, best_cut = 0.7 * volume(lo, hi), None
         for axis in range(mask.ndim):
-            for cut in range(int(lo[axis]) + 1, int(hi[axis])):
-                low = mask.copy()
-                low[(slice(None),) * axis + (slice(cut, None),)] = False
-                high = mask & ~low
-                if not low.any() or not high.any():
+            n = mask.shape[axis]
+            # the bounds of each slice across the axis (empty slices: lo = n, hi = 0)
+            slice_lo = np.full((n, mask.ndim), max(mask.shape))
+            slice_hi = np.zeros((n, mask.ndim), dtype=int)
+            filled = mask.any(axis=tuple(b for b in range(mask.ndim) if b != axis))
+            slice_lo[filled, axis] = np.flatnonzero(filled)
+            slice_hi[filled, axis] = np.flatnonzero(filled) + 1
+            for other in range(mask.ndim):
+                if other == axis:
                     continue
-                cost = volume(low) + volume(high)
-                if cost < best[0]:
-                    best = (cost, (low, high))
-        if best[1] is None:
+                rows = mask.any(axis=tuple(b for b in range(mask.ndim) if b not in (axis, other)))
+                if other < axis:
+                    rows = rows.T  # (n along axis, along other)
+                first = np.argmax(rows, axis=1)
+                last = rows.shape[1] - np.argmax(rows[:, ::-1], axis=1)
+                slice_lo[filled, other] = first[filled]
+                slice_hi[filled, other] = last[filled]
+            # the boxes of the slices below each cut and of those from it on
+            low_lo = np.minimum.accumulate(slice_lo, axis=0)[:-1]
+            low_hi = np.maximum.accumulate(slice_hi, axis=0)[:-1]
+            high_lo = np.minimum.accumulate(slice_lo[::-1], axis=0)[::-1][1:]
+            high_hi = np.maximum.accumulate(slice_hi[::-1], axis=0)[::-1][1:]
+            both = np.all(low_hi > low_lo, axis=1) & np.all(high_hi > high_lo, axis=1)
+            cost = np.where(both, volume(low_lo, low_hi) + volume(high_lo, high_hi), np.inf)
+            if cost.size and cost.min() < best:
+                best, best_cut = cost.min(), (axis, int(np.argmin(cost)) + 1)
+        if best_cut is None:
             parts.append(mask)
-        else:
-            pending.extend(reversed(best[1]))
+            continue
+        axis, cut = best_cut
+        low = mask.copy()
+        low[(slice(None),) * axis + (slice(cut, None),)] = False
+        pending.extend((mask & ~low, low))
     return parts
 
 
