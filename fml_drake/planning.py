@@ -110,16 +110,35 @@ def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
     so two face-connected free cells lie in the same or face-adjacent free blocks: the
     coarse grid never disconnects what the fine one connects.
     """
-    speed = np.asarray(speed, dtype=float)
+    speed = np.ascontiguousarray(speed, dtype=float)
     c = int(factor)
-    pad = [(0, (-n) % c) for n in speed.shape]
-    padded = np.pad(speed, pad, constant_values=0.0)
-    shape = []
-    for n in padded.shape:
-        shape += [n // c, c]
-    blocks = padded.reshape(shape)
-    axes = tuple(range(1, 2 * speed.ndim, 2))
-    return blocks.max(axis=axes)
+    coarse = tuple(-(-n // c) for n in speed.shape)
+    shape3 = np.ones(3, dtype=np.int64)
+    shape3[: speed.ndim] = speed.shape
+    out = np.zeros(coarse)
+    # one pass in memory order (numpy's max over the blocks' strided axes took 10x as long at 150³)
+    _block_max(speed.reshape(-1), shape3, c, out.reshape(-1), np.array(coarse + (1,) * (3 - speed.ndim)))
+    return out
+
+
+@njit(cache=True)
+def _block_max(speed, shape3, c, out, coarse3):
+    """``out`` (flat over ``coarse3``, zeros) := the largest ``speed`` (flat over ``shape3``, >= 0) of each block of c^d cells."""
+    n1, n2 = shape3[1], shape3[2]
+    o1, o2 = coarse3[1], coarse3[2]
+    ck = c if n2 > 1 else 1
+    cj = c if n1 > 1 else 1
+    for i in range(shape3[0]):
+        for j in range(n1):
+            base = (i * n1 + j) * n2
+            row = ((i // c) * o1 + j // cj) * o2
+            for kb in range(o2):
+                best = out[row + kb]
+                for k in range(kb * ck, min(kb * ck + ck, n2)):
+                    v = speed[base + k]
+                    if v > best:
+                        best = v
+                out[row + kb] = best
 
 
 class PlanningMap:

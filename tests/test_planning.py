@@ -145,6 +145,18 @@ def test_the_coarse_map_takes_each_blocks_largest_speed_and_blocks_only_fully_bl
 
 
 @settings(max_examples=150, derandomize=True, deadline=None)
+@given(ndim=st.integers(1, 3), seed=st.integers(0, 2**31 - 1), factor=st.integers(1, 7))
+def test_the_coarse_map_is_the_largest_speed_of_each_zero_padded_block(ndim, seed, factor):
+    rng = np.random.default_rng(seed)
+    speed = rng.random(tuple(int(n) for n in rng.integers(1, 20, ndim)))
+    speed[rng.random(speed.shape) < 0.4] = 0.0  # blocked cells
+    padded = np.pad(speed, [(0, (-n) % factor) for n in speed.shape])
+    blocks = padded.reshape(sum(([n // factor, factor] for n in padded.shape), []))
+    expected = blocks.max(axis=tuple(range(1, 2 * ndim, 2)))
+    np.testing.assert_array_equal(mut.coarse_speed_map(speed, factor), expected)
+
+
+@settings(max_examples=150, derandomize=True, deadline=None)
 @given(blocks=st.integers(2, 3).flatmap(lambda d: arrays(bool, st.tuples(*[st.integers(1, 9)] * d))),
        margin=st.integers(0, 3))
 def test_the_block_dilation_is_scipys_over_the_whole_array(blocks, margin):
