@@ -364,6 +364,7 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
     lowest_cell = np.inf
     since_lower = 0
     for _ in range(max_steps):
+        t_next = np.inf  # T at the candidate, when the gradient step computes it
         to_goal = 0.0
         for a in range(3):
             to_goal += (goal[a] - p[a]) ** 2
@@ -400,8 +401,11 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
                             candidate[a] = 0.0
                     if segment_clear(p, candidate, blocked, shape3, 0.5):
                         if _usable_time(time, state, theta, _nearest_cell(candidate, shape3, cc)) < np.inf:
-                            if _interpolate_with(time, state, theta, shape3, candidate, base, frac, idx) < t_here:
+                            t_next = _interpolate_with(time, state, theta, shape3, candidate, base, frac, idx)
+                            if t_next < t_here:
                                 moved = True
+                            else:
+                                t_next = np.inf
             if not moved:
                 if not discrete:
                     discrete = True
@@ -455,5 +459,6 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
             p[a] = candidate[a]
             out[count, a] = p[a]
         count += 1
-        t_here = _interpolate_with(time, state, theta, shape3, p, base, frac, idx)
+        # p is the gradient step's candidate: its T is known already (the same call, the same value)
+        t_here = t_next if t_next < np.inf else _interpolate_with(time, state, theta, shape3, p, base, frac, idx)
     return count, STUCK
