@@ -124,7 +124,8 @@ def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
 
 @njit(cache=True)
 def _block_max(speed, shape3, c, out, coarse3):
-    """``out`` (flat over ``coarse3``, zeros) := the largest ``speed`` (flat over ``shape3``, >= 0) of each block of c^d cells."""
+    """``out`` (flat over ``coarse3``, zeros) := the largest ``speed`` (flat over ``shape3``,
+    values >= 0) of each block of c^d cells."""
     n1, n2 = shape3[1], shape3[2]
     o1, o2 = coarse3[1], coarse3[2]
     ci = c if shape3[0] > 1 else 1

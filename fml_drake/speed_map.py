@@ -439,7 +439,7 @@ class SpeedMap:
                 piece = _widen((own[0] + start, own[1] + start), reach, self.shape)
                 pieces.append(piece)
                 total += int(np.prod(piece[1] - piece[0]))
-        whole = _widen(bounds, self._obstacle_reach(), self.shape)
+        whole = _widen(bounds, reach, self.shape)
         if len(pieces) > 1 and total >= int(np.prod(whole[1] - whole[0])):
             pieces = [whole]
         # F_o is 1 from obstacle_aoi on: the distance is needed exactly up to there only
@@ -519,7 +519,7 @@ def _split_blocks(occupied: np.ndarray, block: int, reach: int) -> list:
         best, best_cut = 0.7 * volume(lo, hi), None
         for axis in range(mask.ndim):
             n = mask.shape[axis]
-            # the bounds of each slice across the axis (empty slices: lo = n, hi = 0)
+            # the bounds of each slice across the axis (an empty slice: lo past every index, hi 0)
             slice_lo = np.full((n, mask.ndim), max(mask.shape))
             slice_hi = np.zeros((n, mask.ndim), dtype=int)
             filled = mask.any(axis=tuple(b for b in range(mask.ndim) if b != axis))
