@@ -45,14 +45,20 @@ def test_the_capped_distance_is_the_exact_transform_up_to_its_window(case):
     np.testing.assert_array_equal(got[held], np.float32(window + 1))
 
 
+def _random_mask(rng, ndim, largest, densities):
+    """A random bool array of ``ndim`` axes shorter than ``largest``, one of ``densities`` full, never empty."""
+    shape = tuple(int(n) for n in rng.integers(1, largest, ndim))
+    mask = rng.random(shape) < rng.choice(densities)
+    if not mask.any():
+        mask[tuple(rng.integers(0, shape))] = True
+    return mask
+
+
 @SETTINGS
 @given(st.integers(1, 3), st.floats(0.0, 6.5), st.integers(0, 2**31 - 1))
 def test_a_stamped_tube_is_the_transform_of_the_painted_cells(ndim, aoi, seed):
-    rng = np.random.default_rng(seed)
-    shape = tuple(int(n) for n in rng.integers(1, 16 if ndim == 3 else 40, ndim))
-    painted = rng.random(shape) < rng.choice([0.005, 0.05, 0.5])
-    if not painted.any():
-        painted[tuple(rng.integers(0, shape))] = True
+    painted = _random_mask(np.random.default_rng(seed), ndim, 16 if ndim == 3 else 40, [0.005, 0.05, 0.5])
+    shape = painted.shape
     dut = mut.SpeedMap(shape, sat=0.3, aoi=aoi, depth_scale="tube", obstacle_aoi=1.0)
     got = dut._stamped(np.argwhere(painted), shape)
     np.testing.assert_array_equal(got, distance_from(painted) <= aoi)
@@ -162,11 +168,8 @@ def test_a_table_top_and_a_box_on_it_get_a_piece_of_field_each():
 @SETTINGS
 @given(st.integers(1, 3), st.integers(0, 2**31 - 1), st.integers(0, 9))
 def test_the_parts_of_a_cluster_are_its_blocks_each_once(ndim, seed, reach):
-    rng = np.random.default_rng(seed)
-    shape = tuple(int(n) for n in rng.integers(1, 12 if ndim == 3 else 30, ndim))
-    occupied = rng.random(shape) < rng.choice([0.05, 0.3, 0.9])
-    if not occupied.any():
-        occupied[tuple(rng.integers(0, shape))] = True
+    occupied = _random_mask(np.random.default_rng(seed), ndim, 12 if ndim == 3 else 30, [0.05, 0.3, 0.9])
+    shape = occupied.shape
     parts = mut._split_blocks(occupied, 8, reach)
     assert all(part.shape == shape and part.any() for part in parts)
     np.testing.assert_array_equal(np.sum(parts, axis=0), occupied.astype(int))
