@@ -16,6 +16,13 @@ import numpy as np
 from fml_drake._jit import njit
 
 
+def shape3_of(shape) -> np.ndarray:
+    """A grid shape padded with ones to three axes (int64)."""
+    shape3 = np.ones(3, dtype=np.int64)
+    shape3[: len(shape)] = shape
+    return shape3
+
+
 @njit(cache=True)
 def flat(i, j, k, shape3):
     return (i * shape3[1] + j) * shape3[2] + k

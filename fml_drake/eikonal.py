@@ -46,7 +46,7 @@ import numpy as np
 from fml_drake._jit import njit
 from fml_drake._cells import block_corner, block_of
 from fml_drake._cells import flat as _flat
-from fml_drake._cells import segment_clear
+from fml_drake._cells import segment_clear, shape3_of
 from fml_drake._heap import decrease as _decrease
 from fml_drake._heap import pop as _pop
 from fml_drake._heap import push as _push
@@ -104,13 +104,6 @@ class _WaveArrays(NamedTuple):
     heap_pos: np.ndarray  # (n,) int32
     heap_size: np.ndarray  # (1,) int64
     counter: np.ndarray  # (1,) int64, cells accepted over the wave's life
-
-
-def shape3_of(shape) -> np.ndarray:
-    """A grid shape padded with ones to three axes (int64)."""
-    shape3 = np.ones(3, dtype=np.int64)
-    shape3[: len(shape)] = shape
-    return shape3
 
 
 def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=None) -> CellMap:

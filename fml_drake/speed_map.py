@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fml_drake._cells import shape3_of
 from fml_drake._jit import njit
 from fml_drake.fm2 import apply_obstacles
 from fml_drake.waves import distance_from
@@ -311,7 +312,7 @@ class SpeedMap:
             painted[tuple(cells.T)] = True
             return distance_from(painted) <= self.aoi
         out = np.zeros(box_shape, dtype=bool)
-        _stamp(cells, _ball(radius, len(box_shape), self.aoi), _shape3(box_shape), out.reshape(-1))
+        _stamp(cells, _ball(radius, len(box_shape), self.aoi), shape3_of(box_shape), out.reshape(-1))
         return out
 
     def _depth_of(self, tube: np.ndarray, target) -> np.ndarray:
@@ -361,7 +362,7 @@ class SpeedMap:
             ball = _ball(radius, joined.ndim, float(radius))
             order = np.argsort(np.sum(ball * ball, axis=1), kind="stable")
             ball = np.ascontiguousarray(ball[order])
-            _mark_near(contacts.astype(np.int64), ball, _shape3(joined.shape), old_tube.reshape(-1),
+            _mark_near(contacts.astype(np.int64), ball, shape3_of(joined.shape), old_tube.reshape(-1),
                        np.ascontiguousarray(old_depth).reshape(-1), wanted.reshape(-1))
         computed = _capped_distance(tube, local, w, wanted)
         depth = old_depth.copy()
@@ -556,12 +557,6 @@ def _split_blocks(occupied: np.ndarray, block: int, reach: int) -> list:
 
 def _whole(bounds, shape) -> bool:
     return bool(np.all(bounds[0] == 0) and np.all(bounds[1] == np.asarray(shape)))
-
-
-def _shape3(shape) -> np.ndarray:
-    shape3 = np.ones(3, dtype=np.int64)
-    shape3[: len(shape)] = shape
-    return shape3
 
 
 def _ball(radius: int, ndim: int, aoi: float) -> np.ndarray:
