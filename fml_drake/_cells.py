@@ -23,6 +23,20 @@ def shape3_of(shape) -> np.ndarray:
     return shape3
 
 
+def last_axis_inner(values, fill: int = 1) -> np.ndarray:
+    """Per-axis values of a grid (its shape, or a box's corner) placed among three axes with
+    its last axis last and the others first, ``fill`` on the axes it lacks: (n,) -> (1, 1, n),
+    (n0, n1) -> (n0, 1, n1). For kernels whose innermost loop runs along the third axis and
+    gains from a long one (padded at the end, as by :func:`shape3_of`, a 2-D array's
+    innermost loops would have one cell each); int64."""
+    values = [int(v) for v in values]
+    out = np.full(3, fill, dtype=np.int64)
+    if values:
+        out[: len(values) - 1] = values[:-1]
+        out[2] = values[-1]
+    return out
+
+
 @njit(cache=True)
 def flat(i, j, k, shape3):
     return (i * shape3[1] + j) * shape3[2] + k

@@ -55,6 +55,7 @@ import numpy as np
 
 from fml_drake._jit import njit
 from fml_drake import eikonal
+from fml_drake._cells import last_axis_inner
 from fml_drake.eikonal import _DIRECTION_AWARE, CLOSED, FAR, KNOWN, TRIAL, CellMap, Wave
 from fml_drake.eikonal import cell_update, coords, holders_of
 from fml_drake._heap import push as _push
@@ -113,12 +114,10 @@ def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
     speed = np.ascontiguousarray(speed, dtype=float)
     c = int(factor)
     coarse = tuple(-(-n // c) for n in speed.shape)
-    # the array's axes last, so the kernel's innermost loop runs along the long, contiguous one
-    shape3 = np.array((1,) * (3 - speed.ndim) + speed.shape, dtype=np.int64)
-    coarse3 = np.array((1,) * (3 - speed.ndim) + coarse, dtype=np.int64)
     out = np.zeros(coarse)
-    # one pass in memory order (numpy's max over the blocks' strided axes took 5x as long at 150³)
-    _block_max(speed.reshape(-1), shape3, c, out.reshape(-1), coarse3)
+    # one pass in memory order, the innermost loop along the array's last axis (numpy's max
+    # over the blocks' strided axes took 5x as long at 150³)
+    _block_max(speed.reshape(-1), last_axis_inner(speed.shape), c, out.reshape(-1), last_axis_inner(coarse))
     return out
 
 
@@ -128,16 +127,13 @@ def _block_max(speed, shape3, c, out, coarse3):
     values >= 0) of each block of c^d cells."""
     n1, n2 = shape3[1], shape3[2]
     o1, o2 = coarse3[1], coarse3[2]
-    ci = c if shape3[0] > 1 else 1
-    cj = c if n1 > 1 else 1
-    ck = c if n2 > 1 else 1
     for i in range(shape3[0]):
         for j in range(n1):
             base = (i * n1 + j) * n2
-            row = ((i // ci) * o1 + j // cj) * o2
+            row = ((i // c) * o1 + j // c) * o2
             for kb in range(o2):
                 best = out[row + kb]
-                for k in range(kb * ck, min(kb * ck + ck, n2)):
+                for k in range(kb * c, min(kb * c + c, n2)):
                     v = speed[base + k]
                     if v > best:
                         best = v

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fml_drake._cells import shape3_of
+from fml_drake._cells import last_axis_inner, shape3_of
 from fml_drake._jit import njit
 from fml_drake.fm2 import apply_obstacles
 from fml_drake.waves import distance_from
@@ -596,15 +596,12 @@ def _capped_distance(inside: np.ndarray, target, window: int, wanted: np.ndarray
     sweeps), then along axis 1 and axis 2 the smallest ``g^2 + offset^2`` within the window,
     only where an inside target cell can read it.
 
-    A 2-D array is taken as (n0, 1, n1): the kernel's innermost loops run along axis 2, so
-    its second axis there is the long one (as (n0, n1, 1) every innermost loop has one
-    step, and the 2-D tube's transform took twice as long); the distances are the same."""
-    axes = (0, 2) if inside.ndim == 2 else tuple(range(inside.ndim))
-    shape3 = np.ones(3, dtype=np.int64)
-    lo = np.zeros(3, dtype=np.int64)
-    hi = np.ones(3, dtype=np.int64)
-    for axis, n, a, b in zip(axes, inside.shape, target[0], target[1]):
-        shape3[axis], lo[axis], hi[axis] = n, a, b
+    The array is placed among the kernel's three axes by :func:`last_axis_inner` (a 2-D one
+    as (n0, 1, n1)), so the innermost loops run along its long last axis (as (n0, n1, 1) the
+    2-D tube's transform took twice as long); the distances are the same."""
+    shape3 = last_axis_inner(inside.shape)
+    lo = last_axis_inner(target[0], fill=0)
+    hi = last_axis_inner(target[1])
     out = np.zeros(tuple(hi - lo), dtype=np.float32)
     if wanted is None:
         wanted = np.ones(1, dtype=bool)
