@@ -235,14 +235,21 @@ def _node_direction(time, state, theta, speed, shape3, h, has_stencils, kind, an
 
 
 @njit(cache=True)
+def _held_directions():
+    """What :func:`_direction` holds of a block's corners, holding nothing yet: the block
+    (3,) at -1, each corner's state (8,), its node direction (8, 3) and that direction's norm (8,)."""
+    return np.full(3, -1, dtype=np.int64), np.zeros(8, dtype=np.int8), np.empty((8, 3)), np.empty(8)
+
+
+@njit(cache=True)
 def _direction(time, state, theta, speed, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, m, p, out,
                g, base, frac, idx, held):
     """Multilinear interpolation of the unit node directions of the usable cells of the block
     round p, into ``out``; g, base, frac, idx: scratch arrays (3,).
 
-    ``held`` (block (3,) int, state (8,) int8, g (8, 3), norm (8,)) keeps the corners' node
-    directions while the descent stays in one block, which most of its quarter-cell steps
-    do; its block starts at -1. The sum is the one of directions computed afresh, bit for bit."""
+    ``held`` (:func:`_held_directions`) keeps the corners' node directions while the descent
+    stays in one block, which most of its quarter-cell steps do. The sum is the one of
+    directions computed afresh, bit for bit."""
     held_block, held_state, held_g, held_norm = held
     for a in range(3):
         out[a] = 0.0
@@ -350,7 +357,7 @@ def _descend(time, state, theta, speed, blocked, shape3, h, has_stencils, kind, 
     base = np.empty(3, dtype=np.int64)
     frac = np.empty(3)
     idx = np.empty(3, dtype=np.int64)
-    held = (np.full(3, -1, dtype=np.int64), np.zeros(8, dtype=np.int8), np.empty((8, 3)), np.empty(8))
+    held = _held_directions()
     if _usable_time(time, state, theta, _nearest_cell(p, shape3, c)) == np.inf:
         return count, UNREACHABLE
     v = np.empty(3)

@@ -113,10 +113,6 @@ def _direction_at(cells, wave, theta, p, held):
     return found, out
 
 
-def _fresh_held():
-    return np.full(3, -1, dtype=np.int64), np.zeros(8, dtype=np.int8), np.empty((8, 3)), np.empty(8)
-
-
 @pytest.mark.parametrize("anisotropy", [1.0, 4.0])
 def test_directions_held_through_a_block_are_the_ones_computed_afresh(anisotropy):
     """The descent keeps a block's corner directions while it stays in the block: each
@@ -124,6 +120,7 @@ def test_directions_held_through_a_block_are_the_ones_computed_afresh(anisotropy
     stay in a block, cross into the next and come back (3-D tube scene with a box, a wave
     stopped part way so some corners are not usable)."""
     from fml_drake.eikonal import Wave
+    from fml_drake.paths import _held_directions
 
     rng = np.random.default_rng(77)
     grid = Grid((0, 0, 0), (0.3, 0.3, 0.2), 0.01)
@@ -141,11 +138,11 @@ def test_directions_held_through_a_block_are_the_ones_computed_afresh(anisotropy
     upper = np.asarray(grid.shape, float) - 1.0
     compared = found = 0
     for _ in range(300):
-        held = _fresh_held()
+        held = _held_directions()
         p = rng.uniform(0, upper)
         for _ in range(12):  # a walk of small steps through the block and out of it
             p = np.clip(p + rng.normal(0, 0.3, 3), 0, upper)
-            expected = _direction_at(cells, wave, theta, p, _fresh_held())
+            expected = _direction_at(cells, wave, theta, p, _held_directions())
             got = _direction_at(cells, wave, theta, p, held)
             assert got[0] == expected[0]
             np.testing.assert_array_equal(got[1], expected[1])
