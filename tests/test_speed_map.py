@@ -173,3 +173,43 @@ def test_the_parts_of_a_cluster_are_its_blocks_each_once(ndim, seed, reach):
     parts = mut._split_blocks(occupied, 8, reach)
     assert all(part.shape == shape and part.any() for part in parts)
     np.testing.assert_array_equal(np.sum(parts, axis=0), occupied.astype(int))
+
+
+def test_cut_clusters_of_random_slabs_and_boxes_give_the_whole_grid_map():
+    """Random scenes of a slab across the grid with boxes standing on it (one cluster each,
+    which the field cuts into parts on many of them), with a random tube: F is the
+    whole-grid map's bit for bit, from scratch and after the boxes are added one by one."""
+    rng = np.random.default_rng(2412)
+    cut = 0
+    for trial in range(40):
+        ndim = 2 if trial % 2 else 3
+        shape = tuple(int(n) for n in rng.integers(32, 56 if ndim == 3 else 160, ndim))
+        axis = int(rng.integers(ndim))
+        obstacles = np.zeros(shape, bool)
+        slab = [slice(None)] * ndim
+        thickness = int(rng.integers(1, 4))
+        slab[axis] = slice(0, thickness)
+        obstacles[tuple(slab)] = True
+        boxes = []
+        for _ in range(int(rng.integers(1, 4))):
+            box = np.zeros(shape, bool)
+            lo = rng.integers(0, np.asarray(shape) - 8)
+            size = rng.integers(2, 9, ndim)  # a post standing on the slab
+            lo[axis] = thickness
+            size[axis] = int(rng.integers(shape[axis] // 3, shape[axis] - thickness))
+            box[tuple(slice(a, a + s) for a, s in zip(lo, size))] = True
+            boxes.append(box)
+        painted = np.zeros(shape, bool)
+        painted[tuple(rng.integers(0, shape, size=(30, ndim)).T)] = True
+        aoi, obstacle_aoi = float(rng.choice([2.0, 3.5, 5.0])), float(rng.choice([1.5, 3.0, 6.0]))
+        everything = obstacles | np.logical_or.reduce(boxes)
+        _, speed = _whole_grid_speed(painted, everything, 0.25, aoi, obstacle_aoi, "tube")
+        empty = mut.SpeedMap(shape, sat=0.25, aoi=aoi, depth_scale="tube", obstacle_aoi=obstacle_aoi)
+        at_once = empty.relearned(painted.copy(), everything.copy())
+        np.testing.assert_array_equal(at_once.speed, speed)
+        cut += len(at_once.field.pieces) > 1
+        dut = empty.relearned(painted.copy(), obstacles.copy())
+        for box in boxes:
+            dut.apply(dut.obstacle_update(box))
+        np.testing.assert_array_equal(dut.speed, speed)
+    assert cut >= 10, cut  # the cut was exercised, not only the one-piece field
