@@ -103,9 +103,11 @@ class FmlConfig:
             a step from pricing slow cells at a tube's speed in tubes one or two cells wide.
         exact_budget: cells the exact wave from a goal may march (whole, in
             ``[0, MAX_EXACT_BUDGET]``): a query whose estimated cost is within it gets the
-            full-march path bit for bit, a costlier one the corridor path (within one
-            cell of it, see :mod:`fml_drake.planning`). A budget as large as the grid
-            makes every path exact, at a first-plan cost that grows with the query.
+            full-march path bit for bit (unless the goal's experience region holds the
+            query's corridor: then the region's wave serves it), a costlier one the corridor
+            path (within one cell of it, see :mod:`fml_drake.planning`). A budget as large
+            as the grid, with ``region_budget`` 0, makes every path exact, at a first-plan
+            cost that grows with the query.
         coarsening: edge in cells of the corridor's coarse blocks (whole, in
             ``[1, MAX_COARSENING]``); None (the default) follows the grid's size
             (:func:`fml_drake.planning.default_coarsening`: 5 at 150³, 6 at 1000²).

@@ -17,11 +17,12 @@ derived from it:
 5. obstacles (known at teaching time or added later) slow F by Eq. 7: within
    ``obstacle_aoi`` cells of an obstacle F rises linearly from 0 to ``sat``;
 6. planning: a wave from the goal under F gives T; the path is the descent on T
-   (:class:`fml_drake.planning.BoundedPlanner`: the exact wave when the query's
-   estimated cost is within ``exact_budget`` cells — the full-march path bit for bit —
-   and otherwise a wave marched exactly inside a coarse corridor of near-optimal routes,
-   whose path lies within one cell (Hausdorff) of the full-march path with κ within
-   0.01, measured over many random queries in ``tests/test_planning.py``).
+   (:class:`fml_drake.planning.BoundedPlanner`: the goal's wave over the blocks round
+   the experience when they hold the query's corridor; else the exact wave when the
+   query's estimated cost is within ``exact_budget`` cells — the full-march path bit for
+   bit — and otherwise a wave marched exactly inside a coarse corridor of near-optimal
+   routes; the non-exact paths lie within one cell (Hausdorff) of the full-march path
+   with κ within 0.01, measured over many random queries in ``tests/test_planning.py``).
 
 Direction-aware FML (``anisotropy=a > 1``, an extension of the paper): inside the tube
 travel along the demonstrations is ``a`` times cheaper than across them, through the

@@ -9,7 +9,7 @@ path will run, so :class:`BoundedPlanner` bounds the work of a query in two step
    trial value is ``<= theta``, the largest of them), but for at most ``budget`` accepted
    cells. Its values are those of a march over the whole grid, bit for bit, so the path
    is the full-march path. The wave is kept per goal: a later start it already covers
-   costs only the descent.
+   costs only the descent. (A start that the experience region of 3 holds is served there.)
 2. **Corridor.** Otherwise a coarse wave (blocks of ``coarsening``\ :sup:`d` cells, each at
    the largest speed of its cells) from the goal and one from the start give the coarse
    blocks on near-optimal routes, ``T_goal + T_start <= (1 + epsilon) T* + slack``, with the
@@ -22,16 +22,18 @@ path will run, so :class:`BoundedPlanner` bounds the work of a query in two step
    coarse block bridged a thin wall) the fine wave is marched over the whole grid, so the
    planner is complete: a path exists iff the start and the goal are face-connected
    through free cells.
-3. **Experience region**, tried after 1 and before 2 when the map has experience. The coarse blocks
+3. **Experience region**, tried first when the map has experience. The coarse blocks
    holding an experience cell (the demonstrations' tube), dilated by ``region_margin``
    blocks, form a region fixed by the map. A start whose corridor lies inside the region
    (and whose goal's block is in it) is served by the goal's wave over the whole region:
    marched once per goal, by the goal's first query whichever branch serves it (within
    ``region_budget`` cells), then kept, so every later start near the experience costs the corridor's coarse part
-   and the descent, a few milliseconds. Its domain holds the corridor's blocks; the
-   guarantee is the corridor's, measured the same way (``tests/test_planning.py``).
-   A start whose corridor leaves the region is served by the kept region wave *continued*
-   into the corridor's blocks outside it, the region's values held fixed, so it marches
+   and the descent, a few milliseconds. Since that query marches the region anyway, such a
+   start is not given the exact wave as well, even within ``budget``. Its domain holds the
+   corridor's blocks; the guarantee is the corridor's, measured the same way
+   (``tests/test_planning.py``; on the queries measured, the region's paths were the full march's).
+   A start whose corridor leaves the region is tried on the exact wave (1), then served
+   by the kept region wave *continued* into the corridor's blocks outside it, the region's values held fixed, so it marches
    only those blocks. The continuation serves only if none of its known cells would lower
    a region value the descent may read: its values then solve the eikonal equation on the
    region and the corridor together, a domain that holds the corridor's; otherwise (the
@@ -288,8 +290,17 @@ class BoundedPlanner:
         # whichever branch serves that query, so every later start near or off the
         # experience finds it kept
         region_cells = 0
-        if self._region_serves() and self._region_wave is None:
-            region_cells = self._region.accepted
+        region_serves = self._region_serves()
+        band = outside = None
+        if region_serves:
+            if self._region_wave is None:
+                region_cells = self._region.accepted
+            # a start whose corridor lies in the region: its wave is marched already (by
+            # this query if it is the goal's first), so the exact wave is not marched too
+            band = self._band(start)
+            outside = band & ~space.region
+            if not outside.any() and self._known(self._region, start):
+                return self._finish(self._region, np.inf, start, "experience", region_cells)
         if self.exact_estimate(start) <= self.budget:
             wave = self._exact
             before = wave.accepted
@@ -298,13 +309,10 @@ class BoundedPlanner:
                 return self._finish(wave, theta, start, "exact", region_cells + wave.accepted - before)
             if reason == "empty":
                 raise NoPath("the start is not connected to the goal through free cells")
-        band = self._band(start)
-        if self._region_serves():
-            wave = self._region
-            outside = band & ~space.region
-            if not outside.any() and self._known(wave, start):
-                return self._finish(wave, np.inf, start, "experience", region_cells)
-            plan = self._extended(wave, outside, start, wanted, region_cells)
+        if band is None:
+            band = self._band(start)
+        if region_serves:
+            plan = self._extended(self._region, outside, start, wanted, region_cells)
             if plan is not None:
                 return plan
         wave = Wave(space.cells, self.goal, self._state_over(band, (start, self.goal)))

@@ -309,17 +309,58 @@ def test_a_continuation_that_would_lower_region_values_above_theta_is_not_served
     assert worst_h <= 1.0 and worst_k <= 0.01, (worst_h, worst_k, modes)
 
 
+def test_a_start_whose_corridor_lies_in_the_region_is_served_by_it_within_the_exact_budget():
+    """The region wave is marched by the goal's first query anyway: a start whose corridor lies
+    in the region takes it, and the exact wave is not marched as well; its path is the full
+    march's (within a cell, as every region path)."""
+    rng = np.random.default_rng(53)
+    speed, goal, options = _tube_scene((36, 36, 30), rng, 4.0, experience=True)
+    reference = _planner(speed, goal, options, coarsening=4, budget=10**9, region_budget=0)
+    served = 0
+    for _ in range(12):
+        start = _tube_point(rng, speed, options)
+        dut = _planner(speed, goal, options, coarsening=4, budget=10**9)
+        if (dut._band(start) & ~dut.space.region).any():
+            continue
+        plan = dut.plan(start)
+        assert plan.mode == "experience" and dut._exact_wave is None, plan.mode
+        full = reference.plan(start)
+        assert full.mode == "exact"
+        assert _hausdorff(plan.path, full.path) <= 1.0
+        served += 1
+    assert served >= 6, served
+
+
+def _a_start_beside_the_goal_off_the_region(speed, goal, options, budget):
+    """The nearest point to the goal, along the axes, whose corridor leaves the region and whose
+    exact march is estimated within ``budget`` cells."""
+    probe = _planner(speed, goal, options, coarsening=4)
+    for r in np.arange(2.0, 15.0):
+        for axis in range(speed.ndim):
+            for sign in (1.0, -1.0):
+                start = goal.copy()
+                start[axis] += sign * r
+                if not np.all((start >= 0) & (start <= np.asarray(speed.shape) - 1)) or probe.space.blocked_at(start):
+                    continue
+                if probe.exact_estimate(start) <= budget and (probe._band(start) & ~probe.space.region).any():
+                    return start
+    raise AssertionError("no start beside the goal leaves the region")
+
+
 def test_the_goals_first_query_marches_the_region_whichever_branch_serves_it():
     rng = np.random.default_rng(47)
     speed, goal, options = _tube_scene((36, 36, 30), rng, 4.0, experience=True)
+    options["region_margin"] = 0  # a region that leaves room beside the goal
     dut = _planner(speed, goal, options, coarsening=4, budget=3000)
-    first = dut.plan(goal + np.array([2.0, -1.5, 0.5]))  # within the exact budget
+    first = dut.plan(_a_start_beside_the_goal_off_the_region(speed, goal, options, 3000))
     assert first.mode == "exact" and dut._region_wave is not None
-    assert first.cells >= dut._region_wave.accepted > 0
+    region = dut._region_wave
+    accepted = region.accepted
+    assert first.cells >= accepted > 0
     later = [dut.plan(_off_tube_point(rng, speed, options)) for _ in range(3)]
     assert "extended" in {p.mode for p in later}, [p.mode for p in later]
-    # the kept region wave was not marched again
-    assert all(p.cells < dut._region_wave.accepted for p in later if p.mode == "extended")
+    # the kept region wave was not marched again: the later queries counted only their own cells
+    assert dut._region_wave is region and region.accepted == accepted
 
 
 def test_a_continuation_leaves_the_kept_region_wave_as_it_was():
