@@ -30,7 +30,7 @@ from pydrake.planning import RobotCollisionType
 from pydrake.solvers import Solve
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from fml_drake.systems.planner import Immutable, _frozen_array
+from fml_drake.systems.values import NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
 
 __all__ = [
     "CheckCode",
@@ -322,7 +322,7 @@ class Rollout(Immutable):
 
     def __post_init__(self):
         for name in ("times", "q", "tool_W", "desired_W", "arc"):
-            object.__setattr__(self, name, _frozen_array(getattr(self, name)))
+            object.__setattr__(self, name, frozen_array(getattr(self, name)))
 
     @property
     def ik_error(self) -> float:
@@ -358,7 +358,7 @@ class CheckStatus(Immutable):
     R_WE_goal: RotationMatrix | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "colliding_positions", _frozen_array(self.colliding_positions).reshape(-1, 3))
+        object.__setattr__(self, "colliding_positions", frozen_array(self.colliding_positions).reshape(-1, 3))
 
 
 @dataclass(frozen=True)
@@ -414,13 +414,13 @@ class WholeArmCheck(LeafSystem):
         self._policy = policy
         self._tool_frames = [stage.checker.plant().GetFrameByName("tool_tip") for stage in self._stages]
         nq = dik.num_positions
-        self._plan_port = self.DeclareAbstractInputPort("plan", AbstractValue.Make(None))
+        self._plan_port = self.DeclareAbstractInputPort("plan", AbstractValue.Make(NO_PLAN))
         self._pose_port = self.DeclareAbstractInputPort("X_WE_desired", AbstractValue.Make(RigidTransform()))
         self._q_port = self.DeclareVectorInputPort("joint_positions_commanded", BasicVector(nq))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(CheckState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(policy.check_period, 0.0, self._update)
         ticket = {self.abstract_state_ticket(self._state_index)}
-        self.DeclareAbstractOutputPort("check_status", lambda: AbstractValue.Make(None), self._calc_status,
+        self.DeclareAbstractOutputPort("check_status", lambda: AbstractValue.Make(NO_VERDICT), self._calc_status,
                                        prerequisites_of_calc=ticket)
         self.DeclareAbstractOutputPort("check_history", lambda: AbstractValue.Make(()), self._calc_history,
                                        prerequisites_of_calc=ticket)
@@ -437,7 +437,7 @@ class WholeArmCheck(LeafSystem):
         return self._stages
 
     def _update(self, context, state):
-        motion = self._plan_port.Eval(context)
+        motion = present(self._plan_port.Eval(context))
         current = self.state(context)
         if motion is None:
             return EventStatus.DidNothing()
@@ -546,7 +546,7 @@ class WholeArmCheck(LeafSystem):
                   f"({result.first_collision}) {rollout.arc[first] - now:.3f} m further along the path"), **base)
 
     def _calc_status(self, context, output):
-        output.set_value(self.state(context).status)
+        output.set_value(optional_value(self.state(context).status, NO_VERDICT))
 
     def _calc_history(self, context, output):
         output.set_value(self.state(context).history)

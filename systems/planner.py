@@ -44,6 +44,7 @@ from pydrake.trajectories import PiecewiseQuaternionSlerp
 from fml_drake.paths import interpolate, time_parametrize
 from fml_drake.systems.scenario import TOOL_ORIENTATIONS
 from fml_drake.systems.scene import quaternions_of
+from fml_drake.systems.values import NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
 
 __all__ = [
     "FmlPlanner",
@@ -165,27 +166,6 @@ def _arc_length(path) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
 
 
-class Immutable:
-    """Mixin for the frozen dataclasses kept in a Context's abstract state.
-
-    Drake copies a system's abstract state (``copy.deepcopy`` for Python values) before every
-    unrestricted update, 100 times a second here; these values never change after
-    construction (frozen, their arrays read-only), so a copy may be the value itself.
-    """
-
-    def __deepcopy__(self, memo):
-        return self
-
-    def __copy__(self):
-        return self
-
-
-def _frozen_array(value, dtype=float) -> np.ndarray:
-    array = np.array(value, dtype=dtype)
-    array.flags.writeable = False
-    return array
-
-
 def learner_with_obstacles(learner, masks):
     """A copy of ``learner`` with the obstacle ``masks`` added (Eq. 7); ``learner`` itself is untouched."""
     working = copy.deepcopy(learner)
@@ -236,11 +216,11 @@ class Motion(Immutable):
     orientations: np.ndarray | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "waypoints", _frozen_array(self.waypoints))
-        object.__setattr__(self, "times", _frozen_array(self.times))
-        object.__setattr__(self, "goal", _frozen_array(self.goal))
+        object.__setattr__(self, "waypoints", frozen_array(self.waypoints))
+        object.__setattr__(self, "times", frozen_array(self.times))
+        object.__setattr__(self, "goal", frozen_array(self.goal))
         if self.orientations is not None:
-            object.__setattr__(self, "orientations", _frozen_array(self.orientations))
+            object.__setattr__(self, "orientations", frozen_array(self.orientations))
             if self.orientations.shape != (len(self.waypoints), 4):
                 raise ValueError(f"a motion needs one orientation per waypoint ({len(self.waypoints)}), "
                                  f"got shape {self.orientations.shape}")
@@ -342,13 +322,13 @@ class PlannerState(Immutable):
 class PlannerReport(Immutable):
     """The ``plan_history`` output: every motion made, every replan, how it stands."""
 
-    phase: PlannerPhase
-    status: MotionStatus | None
-    status_text: str
-    plans: tuple
-    replans: tuple
-    regions: tuple
-    arrived_at: float | None
+    phase: PlannerPhase = PlannerPhase.IDLE
+    status: MotionStatus | None = None
+    status_text: str = ""
+    plans: tuple = ()
+    replans: tuple = ()
+    regions: tuple = ()
+    arrived_at: float | None = None
 
     @property
     def released(self) -> list:
@@ -434,16 +414,16 @@ class FmlPlanner(LeafSystem):
             self._tool_port = self.DeclareVectorInputPort("robot_state", BasicVector(size))
         else:
             self._tool_port = self.DeclareVectorInputPort("tool_position", BasicVector(3))
-        self._check_port = self.DeclareAbstractInputPort("check_status", AbstractValue.Make(None))
+        self._check_port = self.DeclareAbstractInputPort("check_status", AbstractValue.Make(NO_VERDICT))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(PlannerState(hold=initial_pose)))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.policy.check_period, 0.0, self._update)
         ticket = {self.abstract_state_ticket(self._state_index)}
         self.DeclareAbstractOutputPort("X_WE_desired", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose,
                                        prerequisites_of_calc=ticket | {self.time_ticket()})
-        self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(None), self._calc_plan,
+        self.DeclareAbstractOutputPort("plan", lambda: AbstractValue.Make(NO_PLAN), self._calc_plan,
                                        prerequisites_of_calc=ticket)
-        self.DeclareAbstractOutputPort("plan_history", lambda: AbstractValue.Make(None), self._calc_history,
+        self.DeclareAbstractOutputPort("plan_history", lambda: AbstractValue.Make(PlannerReport()), self._calc_history,
                                        prerequisites_of_calc=ticket)
 
     # -- reading the context ----------------------------------------------------------------
@@ -470,13 +450,13 @@ class FmlPlanner(LeafSystem):
         return np.asarray(self._tool_pose(context).translation()).copy()
 
     def _verdict(self, context):
-        return self._check_port.Eval(context) if self._check_port.HasValue(context) else None
+        return present(self._check_port.Eval(context)) if self._check_port.HasValue(context) else None
 
     # -- the update ---------------------------------------------------------------------------
     def _update(self, context, state):
         current = self.state(context)
         t = context.get_time()
-        goal = _frozen_array(self._goal_port.Eval(context))
+        goal = frozen_array(self._goal_port.Eval(context))
         if current.hold is None:
             current = dataclasses.replace(current, hold=self._tool_pose(context))
         if current.goal is None or np.linalg.norm(goal - current.goal) > self._goal_tolerance:
@@ -628,7 +608,7 @@ class FmlPlanner(LeafSystem):
             output.set_value(s.hold if s.hold is not None else RigidTransform())
 
     def _calc_plan(self, context, output):
-        output.set_value(self.state(context).motion)
+        output.set_value(optional_value(self.state(context).motion, NO_PLAN))
 
     def _calc_history(self, context, output):
         s = self.state(context)

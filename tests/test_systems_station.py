@@ -8,6 +8,7 @@ from fml_drake.systems import station as mut
 from fml_drake.systems.check import CheckCode, distance_to_polyline
 from fml_drake.systems.pipeline import run_checked_motion, simulate, simulation_diagram
 from fml_drake.systems.planner import MotionKind, ReplanReason
+from fml_drake.systems.values import NO_PLAN
 
 GOAL = np.array([0.24, 1.30, 0.90])  # behind the default scene's box, off every demonstration's end
 OTHER_GOAL = np.array([0.33, 1.24, 0.98])
@@ -42,7 +43,7 @@ def test_station_exports_named_ports_and_starts_at_its_start_configuration(cell)
     np.testing.assert_array_equal(diagram.GetOutputPort("desired_state").Eval(context), np.r_[q_start, np.zeros(6)])
     X_WE = diagram.GetOutputPort("X_WE").Eval(context)
     np.testing.assert_allclose(X_WE.GetAsMatrix4(), workcell.scene.X_WE(q_start).GetAsMatrix4(), atol=1e-15)
-    assert diagram.GetOutputPort("plan").Eval(context) is None  # nothing planned before initialization
+    assert diagram.GetOutputPort("plan").Eval(context) is NO_PLAN  # nothing planned before initialization
 
 
 def test_station_reaches_the_goal_releasing_only_a_checked_plan(cell):
