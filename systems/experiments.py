@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fml_drake.systems.tables import Column, text_table
+from fml_drake.systems.viewer import LOCAL_HOST, start_meshcat
 
 __all__ = [
     "EXPERIMENTS",
@@ -207,15 +208,16 @@ def teaching_key(scenario) -> str:
 
 
 def run_experiment(number: int, out_dir="out/experiment", *, html: bool = True, rrd: bool = True,
-                   figure: bool = True, meshcat=None, taught=None, eq7_margin: str | None = None,
-                   policy=None, say=None) -> ExperimentResult:
+                   figure: bool = True, meshcat=None, meshcat_host: str = LOCAL_HOST, taught=None,
+                   eq7_margin: str | None = None, policy=None, say=None) -> ExperimentResult:
     """Run experiment ``number`` (1..5) and write its files to ``out_dir/experiment_<number>``.
 
     Args:
         number: the experiment.
         out_dir: parent output directory (created once the experiment is accepted).
         html, rrd, figure: write ``playback.html`` / ``playback.rrd`` / ``figure.png``.
-        meshcat: a Meshcat for the HTML recording (default: start one on localhost).
+        meshcat: a Meshcat for the HTML recording (default: start one listening on ``meshcat_host``).
+        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.viewer.start_meshcat`).
         taught: demonstrations already taught for this experiment's scene and moves.
         eq7_margin: ``"paper"`` or ``"core"`` (default: the scenario's, ``paper``).
         policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
@@ -259,7 +261,7 @@ def run_experiment(number: int, out_dir="out/experiment", *, html: bool = True, 
     timings["learn"] = time.perf_counter() - started
     say(f"  learned in {timings['learn']:.1f} s")
     kappa_before = _kappa_on_the_map_as_taught(workcell, learner)
-    meshcat = _meshcat(meshcat, html)
+    meshcat = _meshcat(meshcat, html, meshcat_host)
     say(f"experiment {number}: planning, checking the whole arm and executing ...")
     started = time.perf_counter()
     run = plan_checked_motion(workcell, learner, policy=policy, meshcat=meshcat, seed=number)
@@ -277,14 +279,12 @@ def run_experiment(number: int, out_dir="out/experiment", *, html: bool = True, 
     return ExperimentResult(number=number, results=results, taught=taught, run=run, learned=learned, files=files)
 
 
-def _meshcat(meshcat, html: bool):
+def _meshcat(meshcat, html: bool, host: str = LOCAL_HOST):
     """The Meshcat to record into, emptied (None without HTML)."""
     if not html:
         return None
     if meshcat is None:
-        from pydrake.geometry import StartMeshcat
-
-        return StartMeshcat()
+        return start_meshcat(host)
     meshcat.Delete()
     return meshcat
 
@@ -435,7 +435,8 @@ def _write_json(out: pathlib.Path, results: dict) -> pathlib.Path:
 
 
 def run_all(out_dir="out/experiment", *, numbers=(1, 2, 3, 4, 5), html: bool = True, rrd: bool = True,
-            figure: bool = True, meshcat=None, progress=None, eq7_margin: str | None = None, say=None) -> list:
+            figure: bool = True, meshcat=None, meshcat_host: str = LOCAL_HOST, progress=None,
+            eq7_margin: str | None = None, say=None) -> list:
     """Run several experiments in order, teaching each scene-and-moves once (:func:`teaching_key`).
 
     ``progress``, if given, is called with each :class:`ExperimentResult` as soon as it finishes;
@@ -445,9 +446,7 @@ def run_all(out_dir="out/experiment", *, numbers=(1, 2, 3, 4, 5), html: bool = T
     from fml_drake.systems.scenario import load_scenario
 
     if html and meshcat is None:
-        from pydrake.geometry import StartMeshcat
-
-        meshcat = StartMeshcat()
+        meshcat = start_meshcat(meshcat_host)
     taught, everything = {}, []
     for number in numbers:
         key = teaching_key(load_scenario(EXPERIMENTS[number].scenario))
@@ -517,6 +516,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     parser.add_argument("--no-figure", action="store_true", help="skip the matplotlib figure")
+    parser.add_argument("--meshcat-host", default=LOCAL_HOST, metavar="HOST",
+                        help="where the live meshcat server that records the HTML listens: 'localhost' (only this "
+                             "machine can connect) or '*' / an address for remote viewing (anyone who can reach the "
+                             "machine can then watch the run and use the viewer's controls)")
     parser.add_argument("--eq7-margin", choices=EQ7_MARGINS, default=defaults["eq7_margin"],
                         help="how far Eq. 7 slows F round obstacles: 'paper' (within sat^2 of the largest obstacle "
                              "distance, the paper's FM2 saturation) or 'core' (the learner's default: within aoi cells, "
@@ -547,7 +550,7 @@ def run(args) -> int:
 
     try:
         results = run_all(args.out, numbers=numbers, html=not args.no_html, rrd=not args.no_rrd,
-                          figure=not args.no_figure, progress=report, eq7_margin=args.eq7_margin, say=_say)
+                          figure=not args.no_figure, meshcat_host=args.meshcat_host, progress=report, eq7_margin=args.eq7_margin, say=_say)
     except (FileNotFoundError, ValueError) as error:
         print(f"fml-drake experiment: {error}", file=sys.stderr)
         return 2
@@ -566,7 +569,8 @@ def _run_pour(args) -> int:
 
     started = time.perf_counter()
     try:
-        result = run_pour(args.out, html=not args.no_html, rrd=not args.no_rrd, figure=not args.no_figure, say=_say)
+        result = run_pour(args.out, html=not args.no_html, rrd=not args.no_rrd, figure=not args.no_figure,
+                          meshcat_host=args.meshcat_host, say=_say)
     except (FileNotFoundError, ValueError) as error:
         print(f"fml-drake experiment: {error}", file=sys.stderr)
         return 2

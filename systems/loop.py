@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fml_drake.systems.viewer import LOCAL_HOST, start_meshcat
+
 __all__ = ["LoopResult", "add_arguments", "format_summary", "run", "run_loop"]
 
 
@@ -74,7 +76,8 @@ class _Stopwatch(dict):
 
 
 def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: float | None = None, policy=None,
-             html: bool = True, rrd: bool = True, meshcat=None, demonstrations_file=None, say=None) -> LoopResult:
+             html: bool = True, rrd: bool = True, meshcat=None, meshcat_host: str = LOCAL_HOST, demonstrations_file=None,
+             say=None) -> LoopResult:
     """Run the whole loop and write ``out_dir`` (created only once the inputs are accepted).
 
     Args:
@@ -84,7 +87,8 @@ def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: f
         resolution: grid cell size, m (default: the scenario's).
         policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
         html, rrd: write ``loop.html`` / ``loop.rrd``.
-        meshcat: a Meshcat for the HTML recording (default: start one on localhost).
+        meshcat: a Meshcat for the HTML recording (default: start one listening on ``meshcat_host``).
+        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.viewer.start_meshcat`).
         demonstrations_file: a demonstrations CSV (see :mod:`fml_drake.systems.demonstrations`)
             used instead of simulated teaching; base-frame data without ``X_WB`` are placed at
             this scenario's base.
@@ -127,7 +131,7 @@ def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: f
     with timings("learn"):
         learner = learn(workcell, demonstrations)
     say(f"  learned in {timings['learn']:.1f} s")
-    meshcat, html_note = _meshcat(meshcat, html)
+    meshcat, html_note = _meshcat(meshcat, html, meshcat_host)
     say("planning, checking the whole arm and executing in the station ...")
     with timings("plan_check_execute"):
         run = plan_checked_motion(workcell, learner, goal=goal, policy=policy, meshcat=meshcat)
@@ -172,16 +176,14 @@ def _save_demonstrations(out, demonstrations):
     return save_demonstrations(out / "demonstrations.csv", demonstrations)
 
 
-def _meshcat(meshcat, html: bool):
+def _meshcat(meshcat, html: bool, host: str = LOCAL_HOST):
     """The Meshcat to record into (None without HTML), and why HTML was skipped if it was."""
     if not html:
         return None, None
     if meshcat is not None:
         return meshcat, None
-    from pydrake.geometry import StartMeshcat
-
     try:
-        return StartMeshcat(), None  # serves on localhost only; no browser is opened
+        return start_meshcat(host), None  # no browser is opened
     except RuntimeError as error:  # e.g. DRAKE_ALLOW_NETWORK=none switches Meshcat off
         return None, str(error)
 
@@ -267,6 +269,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="use recorded demonstrations (fml_drake CSV, e.g. from a real arm) instead of teaching")
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
+    parser.add_argument("--meshcat-host", default=LOCAL_HOST, metavar="HOST",
+                        help="where the live meshcat server that records the HTML listens: 'localhost' (only this "
+                             "machine can connect) or '*' / an address for remote viewing (anyone who can reach the "
+                             "machine can then watch the run and use the viewer's controls)")
 
 
 def run(args) -> int:
@@ -284,7 +290,7 @@ def run(args) -> int:
                                      max_ik_deviation=args.max_ik_deviation)
         result = run_loop(scenario=args.scenario, goal=args.goal, out_dir=args.out, resolution=args.resolution,
                           policy=policy, demonstrations_file=args.demonstrations, html=not args.no_html,
-                          rrd=not args.no_rrd, say=_say)
+                          rrd=not args.no_rrd, meshcat_host=args.meshcat_host, say=_say)
     except (FileNotFoundError, ValueError) as error:  # GoalOutOfReach is a ValueError
         print(f"fml-drake loop: {error}", file=sys.stderr)
         return 2

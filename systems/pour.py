@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fml_drake.systems.tables import Column, text_table
+from fml_drake.systems.viewer import LOCAL_HOST, start_meshcat
 
 __all__ = ["CartesianDmpPeer", "NEW_STARTS_W", "PourResult", "format_pour_table", "pose_measures", "run_pour"]
 
@@ -259,12 +260,13 @@ def _parameters(workcell, learner, peer) -> dict:
 
 
 def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, figure: bool = True, meshcat=None,
-             policy=None, resolution: float | None = None, starts=None, say=None) -> PourResult:
+             meshcat_host: str = LOCAL_HOST, policy=None, resolution: float | None = None, starts=None, say=None) -> PourResult:
     """Run the pouring experiment and write ``out_dir/pour`` (see the module docstring).
 
     Args:
         out_dir: parent output directory. html, rrd, figure: which files to write.
-        meshcat: a Meshcat for the HTML recordings (default: start one on localhost).
+        meshcat: a Meshcat for the HTML recordings (default: start one listening on ``meshcat_host``).
+        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.viewer.start_meshcat`).
         policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
         resolution: grid cell size, m (default: the scenario's, 1 cm).
         starts: indices of the reproductions to run, in the order of the three demonstrations'
@@ -297,9 +299,7 @@ def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, f
     timings["learn"] = time.perf_counter() - started
     say(f"  learned in {timings['learn']:.1f} s")
     if html and meshcat is None:
-        from pydrake.geometry import StartMeshcat
-
-        meshcat = StartMeshcat()
+        meshcat = start_meshcat(meshcat_host)
     files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", taught.demonstrations))}
     timings["reproduce"], timings["playback"], reproductions = 0.0, 0.0, []
     chosen = _starts(demos_W)
