@@ -27,10 +27,11 @@ from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import DiagramBuilder
 
 from fml_drake import obstacles as shapes
+from fml_drake._deprecation import warn_deprecated
 from fml_drake.orientation import consistent_signs
 from fml_drake.grid import Grid
 from fml_drake.models import register_package
-from fml_drake.systems.scenario import LATE_PREFIX, ROBOT_NAME, late_model_names
+from fml_drake.systems.scenario import LATE_PREFIX, ROBOT_NAME, Scenario, late_model_names, load_scenario
 
 BASE_FRAME = "base_link"
 FLANGE_FRAME = "tool0"
@@ -192,16 +193,19 @@ def _scene_handles(plant, scene_graph, infos) -> Scene:
 
 
 def add_scene(builder: DiagramBuilder, directives: ModelDirectives, *, time_step: float = 0.001,
-              before_finalize=None) -> Scene:
+              before_finalize=None, include_late: bool | None = None) -> Scene:
     """Add plant + SceneGraph for ``directives`` to ``builder`` and finalize the plant.
 
     Args:
         builder: the DiagramBuilder to add to.
-        directives: the models to add (see :func:`scene_directives`).
+        directives: the models to add (see :func:`scene_directives`). Deprecated since 0.2.0: a
+            scenario (name, file or ``Scenario``) in its place, as in 0.1.0 (it warns).
         time_step: plant time step in seconds (0 for a continuous plant).
         before_finalize: optional callable ``f(plant, robot)`` run before ``Finalize()``
             (e.g. to set joint damping).
+        include_late: deprecated, with a scenario only: False leaves its ``late_*`` models out.
     """
+    directives = _directives(directives, "add_scene", include_late)
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=time_step)
     infos = _process(directives, make_parser(plant))
     if before_finalize is not None:
@@ -210,8 +214,11 @@ def add_scene(builder: DiagramBuilder, directives: ModelDirectives, *, time_step
     return _scene_handles(plant, scene_graph, infos)
 
 
-def build_scene(directives: ModelDirectives):
-    """A standalone diagram (continuous plant + SceneGraph) for queries; returns ``(diagram, scene)``."""
+def build_scene(directives: ModelDirectives, *, include_late: bool | None = None):
+    """A standalone diagram (continuous plant + SceneGraph) for queries; returns ``(diagram, scene)``.
+
+    ``directives`` as in :func:`add_scene` (a scenario is deprecated, and warns)."""
+    directives = _directives(directives, "build_scene", include_late)
     builder = DiagramBuilder()
     scene = add_scene(builder, directives, time_step=0.0)
     return builder.Build(), scene
@@ -221,12 +228,15 @@ def make_controller_plant(scene: Scene, q_default=None):
     """A plant holding only the UR3, welded where ``scene`` has it (for IK and control).
 
     Args:
-        scene: the full scene the arm stands in.
+        scene: the full scene the arm stands in. Deprecated since 0.2.0: a scenario (name, file
+            or ``Scenario``) in its place, as in 0.1.0 (it warns).
         q_default: the plant's default joint positions (6,); default ``scene.q_home``.
 
     Returns:
         ``(plant, controller_scene)``; ``controller_scene.obstacle_models`` is empty.
     """
+    if not isinstance(scene, Scene):
+        scene = build_scene(_directives(scene, "make_controller_plant", None, stacklevel=4))[1]
     plant = MultibodyPlant(0.0)
     make_parser(plant).AddModels(url="package://fml_drake_models/ur3.urdf")
     robot = plant.GetModelInstanceByName(ROBOT_NAME)
@@ -234,6 +244,21 @@ def make_controller_plant(scene: Scene, q_default=None):
     plant.Finalize()
     plant.SetDefaultPositions(robot, scene.q_home if q_default is None else np.asarray(q_default, dtype=float))
     return plant, _scene_handles(plant, None, [])
+
+
+def _directives(value, caller: str, include_late: bool | None, *, stacklevel: int = 4) -> ModelDirectives:
+    """``value`` if it is ModelDirectives; a scenario (0.1.0's form) warns and gives its directives."""
+    if isinstance(value, ModelDirectives):
+        if include_late is not None:
+            raise TypeError(f"{caller}: include_late goes with a scenario only; pass scene_directives(scenario, ...)")
+        return value
+    if isinstance(value, (str, os.PathLike, Scenario)):
+        new = "scene_directives(load_scenario(name), late_present=())" if include_late is False else \
+            "scene_directives(load_scenario(name))"
+        warn_deprecated(f"{caller}() with a scenario name", f"{caller}() with {new}", since="0.2.0",
+                        removed_in="0.3.0", stacklevel=stacklevel)
+        return scene_directives(load_scenario(value), None if include_late in (None, True) else ())
+    raise TypeError(f"{caller}: expected ModelDirectives (see scene_directives), got {type(value).__name__}")
 
 
 def make_collision_checker(directives: ModelDirectives, *, edge_step_size: float = 0.02,

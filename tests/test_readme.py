@@ -28,7 +28,7 @@ def test_the_readme_is_short_and_shows_the_ci_test_command():
 
 
 def test_the_local_links_of_the_readme_and_docs_exist():
-    pages = [ROOT / "README.md"] + sorted((ROOT / "docs").glob("*.md"))
+    pages = [ROOT / "README.md", ROOT / "CHANGELOG.md"] + sorted((ROOT / "docs").glob("*.md"))
     missing = []
     for page in pages:
         for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", page.read_text()):
