@@ -41,10 +41,7 @@ def _normalized(name: str) -> str:
 
 def _declared_requirements() -> dict[str, str]:
     """``[project].dependencies`` of pyproject.toml, by normalised distribution name."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
+    import tomllib
     with open(os.path.join(ROOT, "pyproject.toml"), "rb") as file:
         dependencies = tomllib.load(file)["project"]["dependencies"]
     requirements = {}
@@ -68,6 +65,19 @@ def _installed_version(distribution: str) -> str | None:
     return version if found.returncode == 0 and re.fullmatch(r"[0-9][0-9A-Za-z.+!-]*", version) else None
 
 
+def _admits(requirement: str, version: str) -> bool:
+    """Whether ``version`` satisfies ``requirement`` (False when that cannot be told)."""
+    try:
+        from packaging.requirements import InvalidRequirement, Requirement
+        from packaging.version import InvalidVersion
+    except ImportError:
+        return False
+    try:
+        return Requirement(requirement).specifier.contains(version, prereleases=True)
+    except (InvalidRequirement, InvalidVersion):
+        return False
+
+
 def _skipped() -> bool:
     return os.environ.get("FML_DRAKE_NO_PRECOMPILE", "").strip().lower() not in ("", "0", "false", "no")
 
@@ -79,8 +89,10 @@ def kernel_requirements() -> list[str]:
     for distribution in KERNEL_DISTRIBUTIONS:
         requirement = declared.get(_normalized(distribution), distribution)
         if distribution == "numba":
+            # numba ignores a cache written by another numba: compile with the target's own,
+            # unless the install is about to replace it (it is outside the declared range)
             version = _installed_version("numba")
-            if version is not None:
+            if version is not None and _admits(requirement, version):
                 requirement = f"numba=={version}"
         requirements.append(requirement)
     return requirements

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fml_drake.systems.tables import Column, text_table
-from fml_drake.systems.viewer import LOCAL_HOST, start_meshcat
+from fml_drake.systems.viewer import LOCAL_HOST, add_meshcat_host_argument, start_meshcat
 
 __all__ = [
     "EXPERIMENTS",
@@ -516,10 +516,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
     parser.add_argument("--no-figure", action="store_true", help="skip the matplotlib figure")
-    parser.add_argument("--meshcat-host", default=LOCAL_HOST, metavar="HOST",
-                        help="where the live meshcat server that records the HTML listens: 'localhost' (only this "
-                             "machine can connect) or '*' / an address for remote viewing (anyone who can reach the "
-                             "machine can then watch the run and use the viewer's controls)")
+    add_meshcat_host_argument(parser)
     parser.add_argument("--eq7-margin", choices=EQ7_MARGINS, default=defaults["eq7_margin"],
                         help="how far Eq. 7 slows F round obstacles: 'paper' (within sat^2 of the largest obstacle "
                              "distance, the paper's FM2 saturation) or 'core' (the learner's default: within aoi cells, "

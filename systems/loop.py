@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fml_drake.systems.viewer import LOCAL_HOST, start_meshcat
+from fml_drake.systems.viewer import LOCAL_HOST, add_meshcat_host_argument, start_meshcat
 
 __all__ = ["LoopResult", "add_arguments", "format_summary", "run", "run_loop"]
 
@@ -269,10 +269,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="use recorded demonstrations (fml_drake CSV, e.g. from a real arm) instead of teaching")
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat HTML recording")
     parser.add_argument("--no-rrd", action="store_true", help="skip the rerun recording")
-    parser.add_argument("--meshcat-host", default=LOCAL_HOST, metavar="HOST",
-                        help="where the live meshcat server that records the HTML listens: 'localhost' (only this "
-                             "machine can connect) or '*' / an address for remote viewing (anyone who can reach the "
-                             "machine can then watch the run and use the viewer's controls)")
+    add_meshcat_host_argument(parser)
 
 
 def run(args) -> int:

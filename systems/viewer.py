@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-__all__ = ["LOCAL_HOST", "REMOTE_HOST", "start_meshcat"]
+__all__ = ["LOCAL_HOST", "REMOTE_HOST", "add_meshcat_host_argument", "start_meshcat"]
 
 LOCAL_HOST = "localhost"
 """The default host: only programs on this machine can connect."""
@@ -44,6 +44,14 @@ def start_meshcat(host: str = LOCAL_HOST, *, port: int | None = None, say=None):
         (say or _stderr)(f"meshcat listens on {host!r}, port {meshcat.port()}: anyone who can reach this machine "
                          "can watch the run and use the viewer's controls while it lasts")
     return meshcat
+
+
+def add_meshcat_host_argument(parser) -> None:
+    """The ``--meshcat-host`` option of the commands that record a meshcat page."""
+    parser.add_argument("--meshcat-host", default=LOCAL_HOST, metavar="HOST",
+                        help="where the live meshcat server that records the HTML listens: 'localhost' (only this "
+                             "machine can connect) or '*' / an address for remote viewing (anyone who can reach the "
+                             "machine can then watch the run and use the viewer's controls)")
 
 
 def _stderr(text: str) -> None:

@@ -43,6 +43,10 @@ def test_the_editable_build_asks_for_the_kernels_dependencies_as_pyproject_decla
     # numba ignores a cache written by another numba: the build uses the target's version
     monkeypatch.setattr(backend, "_installed_version", lambda name: "0.68.1" if name == "numba" else None)
     assert "numba==0.68.1" in backend.kernel_requirements()
+    # an installed numba the declared range refuses is about to be replaced: ask for the range
+    numba_declared = next(r for r in declared if r.startswith("numba"))
+    monkeypatch.setattr(backend, "_installed_version", lambda name: "0.50.0" if name == "numba" else None)
+    assert numba_declared in backend.kernel_requirements() and "numba==0.50.0" not in backend.kernel_requirements()
 
 
 def test_the_version_probe_reads_this_environment():
