@@ -9,6 +9,7 @@ its ``late_*`` models, see :func:`scene_directives`), never a scenario name.
 from __future__ import annotations
 
 import contextlib
+import copy
 import os
 from dataclasses import dataclass, field
 
@@ -34,6 +35,7 @@ from fml_drake.models import register_package
 from fml_drake.systems.scenario import LATE_PREFIX, ROBOT_NAME, Scenario, late_model_names, load_scenario
 
 BASE_FRAME = "base_link"
+DEFAULT_ROBOT_FILE = "package://fml_drake_models/ur3.urdf"
 FLANGE_FRAME = "tool0"
 TOOL_FRAME = "tool_tip"
 
@@ -53,6 +55,7 @@ __all__ = [
     "obstacle_shapes",
     "quaternions_of",
     "scene_directives",
+    "with_robot_file",
     "workspace_grid",
 ]
 
@@ -124,6 +127,27 @@ def _process(directives: ModelDirectives, parser: Parser):
     return infos
 
 
+def with_robot_file(directives: ModelDirectives, file: str) -> ModelDirectives:
+    """A copy of ``directives`` whose arm is added from model ``file`` (a URL such as
+    ``package://fml_drake_models/ur3.urdf``); the other directives are shared."""
+    robot_model_file(directives)  # says so when there is no arm
+    replaced = []
+    for directive in directives.directives:
+        if directive.add_model is not None and directive.add_model.name == ROBOT_NAME:
+            directive = copy.deepcopy(directive)
+            directive.add_model.file = file
+        replaced.append(directive)
+    return ModelDirectives(directives=replaced)
+
+
+def robot_model_file(directives: ModelDirectives) -> str:
+    """The model file (URL) the directives add the arm from."""
+    for directive in directives.directives:
+        if directive.add_model is not None and directive.add_model.name == ROBOT_NAME:
+            return directive.add_model.file
+    raise ValueError(f"the scenario has no model instance named {ROBOT_NAME!r} (the UR3)")
+
+
 @dataclass
 class Scene:
     """Handles on a finalized plant built from model directives.
@@ -135,6 +159,7 @@ class Scene:
         X_WB: pose of the base in the world (= grid) frame.
         q_home: the directives' default joint positions, shape (6,).
         obstacle_models: names of the non-robot model instances.
+        robot_file: the model file (URL) the arm was added from.
     """
 
     plant: MultibodyPlant
@@ -145,6 +170,7 @@ class Scene:
     X_WB: RigidTransform
     q_home: np.ndarray
     obstacle_models: list = field(default_factory=list)
+    robot_file: str = DEFAULT_ROBOT_FILE
 
     def X_WE(self, q) -> RigidTransform:
         """Tool pose in W at joint positions ``q`` (6,) (forward kinematics on a scratch context)."""
@@ -176,7 +202,7 @@ def quaternions_of(rotations) -> np.ndarray:
     return consistent_signs(np.array([R.ToQuaternion().wxyz() for R in rotations]).reshape(-1, 4))
 
 
-def _scene_handles(plant, scene_graph, infos) -> Scene:
+def _scene_handles(plant, scene_graph, infos, robot_file: str = None) -> Scene:
     robot = plant.GetModelInstanceByName(ROBOT_NAME)
     context = plant.CreateDefaultContext()
     base_frame = plant.GetFrameByName(BASE_FRAME, robot)
@@ -189,6 +215,7 @@ def _scene_handles(plant, scene_graph, infos) -> Scene:
         X_WB=base_frame.CalcPoseInWorld(context),
         q_home=plant.GetPositions(context, robot).copy(),
         obstacle_models=[info.model_name for info in infos if info.model_name != ROBOT_NAME],
+        robot_file=DEFAULT_ROBOT_FILE if robot_file is None else robot_file,
     )
 
 
@@ -211,7 +238,7 @@ def add_scene(builder: DiagramBuilder, directives: ModelDirectives, *, time_step
     if before_finalize is not None:
         before_finalize(plant, plant.GetModelInstanceByName(ROBOT_NAME))
     plant.Finalize()
-    return _scene_handles(plant, scene_graph, infos)
+    return _scene_handles(plant, scene_graph, infos, robot_model_file(directives))
 
 
 def build_scene(directives: ModelDirectives, *, include_late: bool | None = None):
@@ -238,12 +265,12 @@ def make_controller_plant(scene: Scene, q_default=None):
     if not isinstance(scene, Scene):
         scene = build_scene(_directives(scene, "make_controller_plant", None, stacklevel=4))[1]
     plant = MultibodyPlant(0.0)
-    make_parser(plant).AddModels(url="package://fml_drake_models/ur3.urdf")
+    make_parser(plant).AddModels(url=scene.robot_file)
     robot = plant.GetModelInstanceByName(ROBOT_NAME)
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASE_FRAME, robot), scene.X_WB)
     plant.Finalize()
     plant.SetDefaultPositions(robot, scene.q_home if q_default is None else np.asarray(q_default, dtype=float))
-    return plant, _scene_handles(plant, None, [])
+    return plant, _scene_handles(plant, None, [], scene.robot_file)
 
 
 def _directives(value, caller: str, include_late: bool | None, *, stacklevel: int = 4) -> ModelDirectives:
@@ -279,7 +306,7 @@ def make_collision_checker(directives: ModelDirectives, *, edge_step_size: float
     infos = _process(directives, parser)
     plant = robot_builder.plant()
     plant.Finalize()
-    scene = _scene_handles(plant, robot_builder.scene_graph(), infos)
+    scene = _scene_handles(plant, robot_builder.scene_graph(), infos, robot_model_file(directives))
     checker = SceneGraphCollisionChecker(
         model=robot_builder.Build(),
         robot_model_instances=[scene.robot],

@@ -292,9 +292,10 @@ def test_experiment_5_path_is_smooth_although_its_demonstrations_are_not(runs):
     _, results, _ = runs
     r = results[5]
     # measure: the largest angle between consecutive 1 cm chords of the resampled path.
-    # 25 deg/cm is a bend radius of about 2.3 cm; every demonstration turns at least 60 deg/cm.
+    # 25 deg/cm is a bend radius of about 2.3 cm; every demonstration turns at least twice that
+    # (58-123 deg/cm as the UR3 records them).
     assert r["path_max_turning_angle_deg_per_cm"] < 25.0
-    assert min(r["demonstrations"]["max_turning_angle_deg_per_cm"]) > 60.0
+    assert min(r["demonstrations"]["max_turning_angle_deg_per_cm"]) > 50.0
 
 
 def test_table_lists_the_five_next_to_the_papers_kappa(runs):

@@ -1,5 +1,7 @@
 """The UR3 model and the scenario files."""
 
+import pathlib
+
 import numpy as np
 import pytest
 
@@ -44,14 +46,17 @@ def test_register_package_with_a_drake_package_map():
     assert package_map.GetPath(mut.PACKAGE_NAME) == str(mut.package_directory())
 
 
-@pytest.fixture(scope="module")
-def ur3_plant():
+UR3_MODELS = ("ur3.urdf", "ur3_cylinders.urdf")  # the manufacturer's meshes, the light DH cylinders
+
+
+@pytest.fixture(scope="module", params=UR3_MODELS)
+def ur3_plant(request):
     from pydrake.multibody.plant import MultibodyPlant
 
     from fml_drake.systems.scene import make_parser
 
     plant = MultibodyPlant(0.0)
-    make_parser(plant).AddModels(url="package://fml_drake_models/ur3.urdf")
+    make_parser(plant).AddModels(url=f"package://fml_drake_models/{request.param}")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link"))
     plant.Finalize()
     return plant
@@ -133,3 +138,54 @@ def test_forearm_inside_a_box_is_reported_in_collision():
     # the same configuration in the scene without the box is free
     free_checker, _ = make_collision_checker(scene_directives(load_scenario("default")))
     assert free_checker.CheckConfigCollisionFree(scene.q_home)
+
+
+# Universal Robots' published UR3 link masses (kg), shoulder to wrist 3
+UR3_MASSES = (2.0, 3.42, 1.26, 0.8, 0.8, 0.35)
+MOVING_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+
+
+def _geometries(plant, scene_graph, role):
+    """Per link, the shapes of ``role`` (the tool pointer on the flange, ours and not the arm's, left out)."""
+    inspector = scene_graph.model_inspector()
+    return {name: [inspector.GetShape(g) for g in inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(
+        plant.GetBodyByName(name).index()), role) if "tool_pointer" not in inspector.GetName(g)]
+        for name in ("base_link",) + MOVING_LINKS}
+
+
+def test_the_manufacturers_ur3_has_convex_collision_pieces_and_meshes_on_every_link():
+    from pydrake.geometry import Convex, Mesh, Role
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from fml_drake.systems.scene import make_parser
+
+    plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
+    make_parser(plant).AddModels(url="package://fml_drake_models/ur3.urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link"))
+    plant.Finalize()
+    collision = _geometries(plant, scene_graph, Role.kProximity)
+    visual = _geometries(plant, scene_graph, Role.kIllustration)
+    for name in ("base_link",) + MOVING_LINKS:
+        assert collision[name] and all(isinstance(shape, Convex) for shape in collision[name]), name
+        assert visual[name] and all(isinstance(shape, Mesh) for shape in visual[name]), name
+        for shape in collision[name] + visual[name]:
+            assert mut.package_directory() in pathlib.Path(shape.source().path()).parents
+    assert [plant.GetBodyByName(name).default_mass() for name in MOVING_LINKS] == list(UR3_MASSES)
+    for name in MOVING_LINKS:  # a rotational inertia Drake accepts as physical, and not a point mass
+        inertia = plant.GetBodyByName(name).default_rotational_inertia()
+        assert inertia.CouldBePhysicallyValid() and min(inertia.CalcPrincipalMomentsOfInertia()) > 1e-6
+
+
+def test_the_ur3s_limits_are_its_own_on_both_models():
+    import xml.etree.ElementTree as ET
+
+    limits = []
+    for model in UR3_MODELS:
+        root = ET.parse(mut.find_resource(model)).getroot()
+        limits.append([(j.get("name"), j.find("limit").get("effort"), j.find("limit").get("velocity"))
+                       for j in root.findall("joint") if j.get("type") == "revolute"])
+    assert limits[0] == limits[1]
+    assert [float(effort) for _, effort, _ in limits[0]] == [56, 56, 28, 12, 12, 12]
+    np.testing.assert_allclose([float(v) for _, _, v in limits[0]], np.radians([180, 180, 180, 360, 360, 360]),
+                               atol=4e-3)  # 3.14 and 6.28 rad/s as written
