@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Playback", "arm_chain", "best_view", "frame_view", "legend_html", "playback_of", "save_meshcat_html", "scene_points",
+__all__ = ["ArmMesh", "Playback", "arm_chain", "arm_meshes", "arm_poses", "best_view", "frame_view", "legend_html", "playback_of", "save_meshcat_html", "scene_points",
            "tool_axes", "tube_mesh", "velocity_slice_rgb", "write_playback", "write_rerun_recording"]
 
 AXIS_RGB = ((214, 39, 40), (44, 160, 44), (31, 119, 180))  # tool x, y, z (the pointer)
@@ -234,20 +234,69 @@ def arm_chain(scene, times, q, period: float = 0.05):
     Returns:
         ``(times (F,), points (F, n, 3))``: the sampled times and, per time, the n chain points.
     """
+    sampled, poses = arm_poses(scene, times, q, period, with_tool=True)
+    return sampled, poses[..., :3, 3]
+
+
+def arm_poses(scene, times, q, period: float = 0.05, *, with_tool: bool = False):
+    """The poses X_WB of the robot's bodies (in the plant's body order; with ``with_tool``, the tool
+    frame last) every ``period`` seconds of a joint path: ``(times (F,), X (F, n, 4, 4))``."""
     plant = scene.plant
     context = plant.CreateDefaultContext()
-    bodies = [plant.get_body(index) for index in plant.GetBodyIndices(scene.robot)]
-    frames = [body.body_frame() for body in bodies] + [scene.tool_frame]
+    frames = [plant.get_body(index).body_frame() for index in plant.GetBodyIndices(scene.robot)]
+    frames += [scene.tool_frame] if with_tool else []
     times = np.asarray(times, dtype=float)
     q = np.asarray(q, dtype=float)
     if len(times) != len(q):
         raise ValueError(f"times and q must have the same length, got {len(times)} and {len(q)}")
     stride = max(1, int(round(period / max(float(np.median(np.diff(times))), 1e-9)))) if len(times) > 1 else 1
-    chain = []
+    poses = []
     for q_sample in q[::stride]:
         plant.SetPositions(context, scene.robot, q_sample)
-        chain.append([frame.CalcPoseInWorld(context).translation() for frame in frames])
-    return times[::stride], np.asarray(chain).reshape(-1, len(frames), 3)
+        poses.append([frame.CalcPoseInWorld(context).GetAsMatrix4() for frame in frames])
+    return times[::stride], np.asarray(poses).reshape(-1, len(frames), 4, 4)
+
+
+@dataclass
+class ArmMesh:
+    """One visual mesh of the arm, in its body's frame: ``vertices`` (V, 3) m, ``triangles`` (T, 3),
+    ``rgba`` (4,) in [0, 1]; ``body`` indexes the robot's bodies in the plant's order."""
+
+    body: int
+    vertices: np.ndarray
+    triangles: np.ndarray
+    rgba: np.ndarray
+
+
+def arm_meshes(scene) -> list:
+    """The arm's visual (illustration) meshes, read from their OBJ files, in body frames.
+
+    Primitive shapes (the light model's cylinders, the tool pointer) are left out: the recording
+    draws the arm as a chain as well."""
+    from pydrake.geometry import Mesh, ReadObjToTriangleSurfaceMesh, Role
+
+    if scene.scene_graph is None:
+        return []
+    plant, inspector = scene.plant, scene.scene_graph.model_inspector()
+    meshes = []
+    for k, index in enumerate(plant.GetBodyIndices(scene.robot)):
+        for geometry in inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(index), Role.kIllustration):
+            shape = inspector.GetShape(geometry)
+            if not isinstance(shape, Mesh) or pathlib.Path(shape.source().path()).suffix.lower() != ".obj":
+                continue
+            surface = ReadObjToTriangleSurfaceMesh(shape.source().path(), shape.scale())
+            X_BG = inspector.GetPoseInFrame(geometry).GetAsMatrix4()
+            vertices = np.asarray([surface.vertex(i) for i in range(surface.num_vertices())]) @ X_BG[:3, :3].T \
+                + X_BG[:3, 3]
+            triangles = np.asarray([surface.element(i).vertex(j) for i in range(surface.num_triangles())
+                                    for j in range(3)], dtype=np.uint32).reshape(-1, 3)
+            properties = inspector.GetIllustrationProperties(geometry)
+            colour = np.full(4, 0.7)
+            if properties is not None and properties.HasProperty("phong", "diffuse"):
+                rgba = properties.GetProperty("phong", "diffuse")
+                colour = np.array([rgba.r(), rgba.g(), rgba.b(), rgba.a()])
+            meshes.append(ArmMesh(body=k, vertices=vertices, triangles=triangles, rgba=colour))
+    return meshes
 
 
 def velocity_slice_rgb(values: np.ndarray) -> np.ndarray:
@@ -269,6 +318,8 @@ class Playback:
         times: (K,) s. tool_W: (K, 3) executed tool. q, q_desired: (K, 6) joints.
         goal_W: (3,). start_W: (3,) where the tool started (None: the executed path's first point).
         arm_times, arm_points_W: (F,), (F, n, 3) the arm as a chain.
+        arm_meshes: the arm's visual meshes (:class:`ArmMesh`, body frames); arm_poses_W: (F, nb, 4, 4)
+            the poses of the robot's bodies at ``arm_times``.
         planned_orientations_W: (M, 4) the plan's tool orientations (unit quaternions w, x, y,
             z), None when the tool was held. tool_orientations_W: (K, 4) the executed ones.
     """
@@ -290,6 +341,8 @@ class Playback:
     planned_orientations_W: np.ndarray | None = None
     tool_orientations_W: np.ndarray | None = None
     start_W: np.ndarray | None = None
+    arm_meshes: list = field(default_factory=list)
+    arm_poses_W: np.ndarray | None = None
 
 
 def playback_of(run, learner, demonstrations_W) -> Playback:
@@ -302,7 +355,9 @@ def playback_of(run, learner, demonstrations_W) -> Playback:
     rejected = [m.waypoints for m in run.plans
                 if run.verdict(m.id) is not None and run.verdict(m.id).code is not CheckCode.FREE]
     stopped = [m.waypoints for m in run.plans if m.released_at is not None and m is not run.final_plan]
-    arm_times, arm_points = arm_chain(run.station.workcell.scene, execution.times, execution.q)
+    scene = run.station.workcell.scene
+    arm_times, poses = arm_poses(scene, execution.times, execution.q, with_tool=True)
+    arm_points = poses[..., :3, 3]
     final = run.final_plan
     return Playback(
         grid=learner.grid, velocity_map=np.asarray(learner.velocity_map), obstacles=np.asarray(learner.obstacles),
@@ -314,6 +369,7 @@ def playback_of(run, learner, demonstrations_W) -> Playback:
         tool_orientations_W=None if final is None or final.orientations is None or execution.tool_orientations_W is None
         else execution.tool_orientations_W[stride],
         start_W=np.asarray(execution.tool_W[0], dtype=float),
+        arm_meshes=arm_meshes(scene), arm_poses_W=poses[:, :-1],
     )
 
 
@@ -595,3 +651,22 @@ def _log_motion(rr, recording, playback: Playback) -> None:
     for t, points in zip(np.asarray(playback.arm_times, dtype=float), np.asarray(playback.arm_points_W)):
         recording.set_time("time", duration=float(t))
         recording.log("world/arm", rr.LineStrips3D([points], colors=[(90, 90, 200)], radii=0.012))
+    _log_arm_meshes(rr, recording, playback)
+
+
+def _log_arm_meshes(rr, recording, playback: Playback) -> None:
+    """The arm's meshes under ``world/arm_meshes/body_<k>``, each body moved at ``arm_times``."""
+    if not playback.arm_meshes or playback.arm_poses_W is None:
+        return
+    from scipy.spatial.transform import Rotation
+
+    poses = np.asarray(playback.arm_poses_W)
+    times = np.asarray(playback.arm_times, dtype=float)
+    for i, mesh in enumerate(playback.arm_meshes):
+        recording.log(f"world/arm_meshes/body_{mesh.body}/mesh_{i}",
+                      rr.Mesh3D(vertex_positions=mesh.vertices, triangle_indices=mesh.triangles,
+                                albedo_factor=np.asarray(mesh.rgba, dtype=float)), static=True)
+    for body in sorted({mesh.body for mesh in playback.arm_meshes}):
+        xyzw = Rotation.from_matrix(poses[:, body, :3, :3]).as_quat()
+        recording.send_columns(f"world/arm_meshes/body_{body}", indexes=[rr.TimeColumn("time", duration=times)],
+                               columns=rr.Transform3D.columns(translation=poses[:, body, :3, 3], quaternion=xyzw))

@@ -8,7 +8,9 @@ time) at 1400 x 900; :func:`measure` reads the PNG back and reports, with the pa
   not the white background (the scene's extent on screen);
 - ``fill_fraction``: the share of the frame's pixels that are not background;
 - ``marks``: for each mark of :data:`fml_drake.style.COLOURS` looked for, how many pixels have
-  its hue (and enough saturation): the start, goal, planned path and demonstrations on screen.
+  its hue (and enough saturation): the start, goal, planned path and demonstrations on screen;
+- ``arm_fraction``: the share of the frame's pixels drawn in the UR3's colours as lit (its grey
+  body and its steel-blue joint caps), and ``arm_caps``: how many pixels have the caps' colour.
 
 ``python -m fml_drake.systems.screenshot FILE.html ...`` prints these for each file and writes
 ``FILE.png`` beside it.
@@ -42,6 +44,11 @@ BACKGROUND_LEVEL = 245  # a pixel with every channel at or above this is backgro
 # hue half-width (degrees) and least saturation a pixel needs to count as a mark's colour
 MARK_TOLERANCE = {"start": (8.0, 0.8), "goal": (12.0, 0.6), "planned": (12.0, 0.35),
                   "demonstrations": (12.0, 0.25), "executed": (8.0, 0.5), "rejected": (8.0, 0.6)}
+# the UR3's colours as lit in the page: a grey body (saturation below ARM_GREY_SATURATION, value
+# within ARM_GREY_VALUES) and steel-blue caps (hue within 15 deg of ARM_CAP_HUE, saturation
+# within ARM_CAP_SATURATION)
+ARM_GREY_SATURATION, ARM_GREY_VALUES = 0.08, (0.12, 0.88)
+ARM_CAP_HUE, ARM_CAP_SATURATION = 201.0, (0.08, 0.35)
 
 
 def chromium() -> str | None:
@@ -116,8 +123,12 @@ def measure(png, marks=("start", "goal", "planned", "demonstrations")) -> dict:
         half_width, least = MARK_TOLERANCE[key]
         distance = np.abs((hue - h * 360.0 + 180.0) % 360.0 - 180.0)
         found[key] = int(np.count_nonzero((distance <= half_width) & (saturation >= min(least, s * 0.8)) & (value >= 0.2)))
+    grey = (saturation < ARM_GREY_SATURATION) & (value > ARM_GREY_VALUES[0]) & (value < ARM_GREY_VALUES[1])
+    caps = ((np.abs((hue - ARM_CAP_HUE + 180.0) % 360.0 - 180.0) <= 15.0) & (saturation >= ARM_CAP_SATURATION[0])
+            & (saturation <= ARM_CAP_SATURATION[1]) & (value >= 0.35))
     return {"png": str(png), "size": [width, height], "bbox_fraction": float(bbox),
-            "fill_fraction": float(np.count_nonzero(scene) / keep.sum()), "marks": found}
+            "fill_fraction": float(np.count_nonzero(scene) / keep.sum()), "marks": found,
+            "arm_fraction": float(np.count_nonzero(grey | caps) / keep.sum()), "arm_caps": int(np.count_nonzero(caps))}
 
 
 def main(argv=None) -> int:

@@ -86,7 +86,10 @@ def test_html_opens_framed_on_the_scene_with_marks_and_a_legend(default_loop):
 @pytest.mark.slow
 def test_html_screenshot_shows_the_scene_large_with_start_goal_and_paths(default_loop):
     out, _ = default_loop
-    check_screenshot(out / "loop.html")
+    result = check_screenshot(out / "loop.html")
+    # the manufacturer's UR3 drawn large: its grey body and steel-blue caps (11 % of the frame when
+    # measured; the table, the box, the paths and the white background have other colours)
+    assert result["arm_fraction"] >= 0.05 and result["arm_caps"] >= 2000, result
 
 
 @pytest.mark.skipif(shutil.which("rerun") is None, reason="the rerun command line is not installed")
@@ -109,6 +112,42 @@ def test_rrd_opens_on_a_blueprint_framed_on_the_scene_beside_the_joints(default_
     assert "EyeControls3D:position" in printed and "EyeControls3D:look_target" in printed
     assert printed.count("ViewBlueprint:space_origin") == 3  # the scene, the joints, the velocity slice
     assert "ViewportBlueprint:root_container" in printed
+
+
+@pytest.mark.skipif(shutil.which("rerun") is None, reason="the rerun command line is not installed")
+def test_rrd_draws_the_arms_own_meshes_moving_with_it(default_loop, tmp_path):
+    import re
+    import xml.etree.ElementTree as ET
+
+    from fml_drake.models import find_resource
+
+    out, _ = default_loop
+    environment = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path))
+    subprocess.run(["rerun", "analytics", "disable"], env=environment, check=True, capture_output=True)
+    printed = subprocess.run(["rerun", "rrd", "print", str(out / "loop.rrd")], env=environment, capture_output=True,
+                             text=True, check=True).stdout
+    visuals = [m.get("filename") for m in ET.parse(find_resource("ur3.urdf")).getroot().iter("mesh")
+               if "/visual/" in m.get("filename")]
+    meshes = re.findall(r"/world/arm_meshes/body_(\d+)/mesh_\d+ - data columns: \[.*Mesh3D:vertex_positions", printed)
+    assert len(meshes) == len(visuals) == 17  # every visual OBJ of the manufacturer's UR3, once
+    assert set(map(int, meshes)) == set(range(7))  # base to wrist 3
+    moved = re.findall(r"with (\d+) rows .* - /world/arm_meshes/body_(\d+) - data columns: \[Transform3D", printed)
+    assert {int(body) for _, body in moved} == set(range(7)) and len({rows for rows, _ in moved}) == 1
+
+
+def test_arm_meshes_sit_on_their_bodies():
+    from pydrake.systems.framework import DiagramBuilder
+
+    from fml_drake.systems.playback import arm_meshes
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scene import add_scene, scene_directives
+
+    scene = add_scene(DiagramBuilder(), scene_directives(load_scenario("default")))
+    meshes = arm_meshes(scene)
+    assert len(meshes) == 17 and {m.body for m in meshes} == set(range(7))
+    for mesh in meshes:  # in the body's own frame (world points lie a metre and more away): near its joint
+        assert mesh.triangles.max() < len(mesh.vertices) and np.linalg.norm(mesh.vertices, axis=1).max() < 0.4
+        assert np.all((0 <= mesh.rgba) & (mesh.rgba <= 1))
 
 
 @pytest.fixture(scope="module")
