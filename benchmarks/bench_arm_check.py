@@ -66,9 +66,9 @@ def main(argv=None) -> int:
         rows.append((label, pieces, per_config * 1e6, per_plan * 1e3, check_joint_path(checker, path).collision_free))
     print(f"whole-arm check, default scene, medians of {args.repeats} ({args.configurations} configurations; "
           f"a {args.plan_samples}-configuration plan with its edges)")
-    print(f"{'model':<26} {'pieces':>6} {'per config (us)':>16} {'per plan (ms)':>14} {'plan free':>9}")
+    print(f"{'model':<32} {'pieces':>6} {'per config (us)':>16} {'per plan (ms)':>14} {'plan free':>9}")
     for label, pieces, per_config, per_plan, free in rows:
-        print(f"{label:<26} {pieces:>6} {per_config:>16.1f} {per_plan:>14.1f} {str(free):>9}")
+        print(f"{label:<32} {pieces:>6} {per_config:>16.1f} {per_plan:>14.1f} {str(free):>9}")
     print(f"meshes / cylinders: {rows[1][2] / rows[0][2]:.2f}x per configuration, {rows[1][3] / rows[0][3]:.2f}x per plan")
     return 0
 

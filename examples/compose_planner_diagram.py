@@ -35,16 +35,15 @@ DATA = pathlib.Path(__file__).resolve().parent / "data" / "recorded_demonstratio
 def build(goal_W, demonstrations_file=DATA, resolution: float = 0.03):
     """The diagram, its plant's Scene, the planner and the goal (see the module docstring);
     ``goal_W`` None: the default task's goal, behind the box, where no demonstration ends."""
-    from pydrake.multibody.tree import PdControllerGains
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from fml_drake.systems.control import PD_DAMPING, PD_STIFFNESS, DifferentialIK, GravityFeedForward, add_first_order_hold
+    from fml_drake.systems.control import DifferentialIK, GravityFeedForward, add_first_order_hold
     from fml_drake.systems.demonstrations import load_demonstrations
     from fml_drake.systems.pipeline import learn
     from fml_drake.systems.planner import FmlPlanner
     from fml_drake.systems.scene import add_scene, make_controller_plant, scene_directives
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.station import make_workcell, set_pd_gains
 
     # the scene and the learner: the default scenario's table and box, the recorded demonstrations
     workcell = make_workcell("default", resolution=resolution)
@@ -54,9 +53,9 @@ def build(goal_W, demonstrations_file=DATA, resolution: float = 0.03):
 
     builder = DiagramBuilder()
     plant_time_step = 0.001
-    scene = add_scene(builder, scene_directives(workcell.scenario), time_step=plant_time_step)
-    for index, kp, kd in zip(scene.plant.GetJointActuatorIndices(scene.robot), PD_STIFFNESS, PD_DAMPING):
-        scene.plant.get_joint_actuator(index).set_controller_gains(PdControllerGains(p=kp, d=kd))
+    scene = add_scene(builder, scene_directives(workcell.scenario), robot=workcell.scenario.robot,
+                      time_step=plant_time_step)
+    set_pd_gains(scene)  # the joint PD gains of the scenario's arm description
     q_start = scene.q_home
     controller_plant, controller = make_controller_plant(scene, q_default=q_start)
 

@@ -28,13 +28,17 @@ import pathlib
 
 PACKAGE_NAME = "fml_drake_models"
 SCENARIO_SUFFIX = ".scenario.yaml"
+ROBOT_SUFFIX = ".robot.yaml"
 
 __all__ = [
     "PACKAGE_NAME",
+    "ROBOT_SUFFIX",
     "SCENARIO_SUFFIX",
     "find_resource",
     "package_directory",
     "register_package",
+    "robot_names",
+    "robot_path",
     "scenario_names",
     "scenario_path",
 ]
@@ -73,8 +77,7 @@ def register_package(package_map) -> None:
 
 def scenario_names() -> list[str]:
     """Names of the shipped scenarios (``scenarios/<name>.scenario.yaml``)."""
-    directory = package_directory() / "scenarios"
-    return sorted(p.name[: -len(SCENARIO_SUFFIX)] for p in directory.glob(f"*{SCENARIO_SUFFIX}"))
+    return _names("scenarios", SCENARIO_SUFFIX)
 
 
 def scenario_path(name_or_file) -> pathlib.Path:
@@ -84,13 +87,35 @@ def scenario_path(name_or_file) -> pathlib.Path:
         FileNotFoundError: if it is neither a shipped scenario nor an existing file;
             the message lists the shipped names.
     """
+    return _named_file("scenarios", SCENARIO_SUFFIX, name_or_file, "scenario")
+
+
+def robot_names() -> list[str]:
+    """Names of the shipped arm descriptions (``robots/<name>.robot.yaml``)."""
+    return _names("robots", ROBOT_SUFFIX)
+
+
+def robot_path(name_or_file) -> pathlib.Path:
+    """Resolve an arm description given by shipped name (``"default"``) or by a file path.
+
+    Raises:
+        FileNotFoundError: if it is neither a shipped description nor an existing file.
+    """
+    return _named_file("robots", ROBOT_SUFFIX, name_or_file, "robot description")
+
+
+def _names(folder: str, suffix: str) -> list[str]:
+    return sorted(p.name[: -len(suffix)] for p in (package_directory() / folder).glob(f"*{suffix}"))
+
+
+def _named_file(folder: str, suffix: str, name_or_file, what: str) -> pathlib.Path:
     text = str(name_or_file)
     candidate = pathlib.Path(text)
     if candidate.suffix in (".yaml", ".yml") or candidate.is_file():
         if candidate.is_file():
             return candidate.resolve()
-        raise FileNotFoundError(f"scenario file {text!r} does not exist")
-    path = package_directory() / "scenarios" / f"{text}{SCENARIO_SUFFIX}"
+        raise FileNotFoundError(f"{what} file {text!r} does not exist")
+    path = package_directory() / folder / f"{text}{suffix}"
     if not path.is_file():
-        raise FileNotFoundError(f"unknown scenario {text!r}; shipped scenarios: {', '.join(scenario_names())}")
+        raise FileNotFoundError(f"unknown {what} {text!r}; shipped {what}s: {', '.join(_names(folder, suffix))}")
     return path

@@ -1,4 +1,4 @@
-"""The Drake layer of fml_drake: a UR3 that is taught, plans with FML, is checked and moves.
+"""The Drake layer of fml_drake: a robot arm that is taught, plans with FML, is checked and moves.
 
 Modules, in the order a run goes through them (import what you need; nothing heavy is
 imported here):
@@ -26,6 +26,6 @@ imported here):
 - :mod:`~fml_drake.systems.loop` (``fml-drake loop``) and
   :mod:`~fml_drake.systems.experiments` (``fml-drake experiment``): short lists of the stages.
 
-Frames: W world = the planner's grid frame, B the UR3 base, E the tool tip (as in Drake's
+Frames: W world = the planner's grid frame, B the arm's base, E the tool tip (as in Drake's
 ``X_AE_desired``; T is the arrival time). Poses are ``RigidTransform`` s. SI units throughout.
 """

@@ -1,6 +1,6 @@
 """The whole-arm check: the planner only knows the tool point, this looks at every link.
 
-A joint path (K, 6) is checked configuration by configuration and along every edge between
+A joint path (K, nq) is checked configuration by configuration and along every edge between
 consecutive configurations (at the checker's ``edge_step_size``) with Drake's
 ``SceneGraphCollisionChecker``. When it collides, the tool positions of the colliding
 configurations, grown by a radius, become the *colliding region*: cells the planner is then
@@ -117,7 +117,7 @@ def check_joint_path(checker, q_path) -> CheckResult:
 
 def distance_to_polyline(points, polyline) -> np.ndarray:
     """Distance (n,) from each point (n, d) to the nearest point of a polyline (m, d) (d = 3 by
-    default for flat input; joint paths work the same with d = 6)."""
+    default for flat input; joint paths work the same with d = nq)."""
     polyline = np.asarray(polyline, dtype=float)
     dimension = polyline.shape[-1] if polyline.ndim == 2 else 3
     points = np.asarray(points, dtype=float).reshape(-1, dimension)
@@ -412,7 +412,7 @@ class WholeArmCheck(LeafSystem):
             raise ValueError("the first check stage must start at 0 s")
         self._dik = dik
         self._policy = policy
-        self._tool_frames = [stage.checker.plant().GetFrameByName("tool_tip") for stage in self._stages]
+        self._tool_frames = [stage.scene.tool_frame for stage in self._stages]
         nq = dik.num_positions
         self._plan_port = self.DeclareAbstractInputPort("plan", AbstractValue.Make(NO_PLAN))
         self._pose_port = self.DeclareAbstractInputPort("X_WE_desired", AbstractValue.Make(RigidTransform()))

@@ -19,11 +19,12 @@ from pydrake.multibody.inverse_kinematics import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-__all__ = ["DifferentialIK", "GravityFeedForward", "PD_DAMPING", "PD_STIFFNESS", "DIK_TIME_STEP", "add_first_order_hold"]
+from fml_drake.systems.scenario import robot_field_aliases
 
-# Joint PD gains (N m/rad, N m s/rad), stiff enough for millimetre tool tracking.
-PD_STIFFNESS = (6000.0, 6000.0, 3000.0, 800.0, 800.0, 400.0)
-PD_DAMPING = (150.0, 150.0, 75.0, 16.0, 16.0, 6.0)
+# 0.1.0's joint PD gains: the arm's description holds them now (models/robots/<name>.robot.yaml)
+__getattr__ = robot_field_aliases(__name__, {"PD_STIFFNESS": "pd_stiffness", "PD_DAMPING": "pd_damping"})
+
+__all__ = ["DifferentialIK", "GravityFeedForward", "DIK_TIME_STEP", "add_first_order_hold"]
 # s: differential IK step (a 5 ms step trails a 0.12 m/s target by under a millimetre)
 DIK_TIME_STEP = 0.005
 
@@ -93,9 +94,15 @@ class DifferentialIK(LeafSystem):
         tool_frame: frame E of ``plant``.
         q_start: (nq,) initial joint positions.
         time_step: integration step h, s.
+        q_nominal, posture_gain: for an arm with more joints than the tool's six degrees of
+            freedom, the posture its spare joints are pulled towards (default ``q_start``) and how
+            hard (1/s; 0: not at all).
+        velocity_limits, acceleration_limits: (nq,) joint limits (rad/s, rad/s^2); None: the
+            plant's velocity limits and no acceleration limit.
     """
 
-    def __init__(self, *, plant, tool_frame, q_start, time_step: float = DIK_TIME_STEP):
+    def __init__(self, *, plant, tool_frame, q_start, time_step: float = DIK_TIME_STEP, q_nominal=None,
+                 posture_gain: float = 0.0, velocity_limits=None, acceleration_limits=None):
         super().__init__()
         self._plant = plant
         self._tool_frame = tool_frame
@@ -108,10 +115,15 @@ class DifferentialIK(LeafSystem):
         self.time_step = float(time_step)
         self._parameters = DifferentialInverseKinematicsParameters(self._nq, plant.num_velocities())
         self._parameters.set_time_step(self.time_step)
-        self._parameters.set_nominal_joint_position(q_start)
+        self._parameters.set_nominal_joint_position(q_start if q_nominal is None else np.asarray(q_nominal, dtype=float))
+        if posture_gain > 0.0:
+            self._parameters.set_joint_centering_gain(float(posture_gain) * np.eye(plant.num_velocities()))
         self._parameters.set_joint_position_limits((plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()))
-        velocity_limits = plant.GetVelocityUpperLimits()
+        velocity_limits = plant.GetVelocityUpperLimits() if velocity_limits is None else np.asarray(velocity_limits, float)
         self._parameters.set_joint_velocity_limits((-velocity_limits, velocity_limits))
+        if acceleration_limits is not None:
+            acceleration_limits = np.asarray(acceleration_limits, dtype=float)
+            self._parameters.set_joint_acceleration_limits((-acceleration_limits, acceleration_limits))
         self._pose_port = self.DeclareAbstractInputPort("X_AE_desired", AbstractValue.Make(RigidTransform()))
         self._positions = self.DeclareDiscreteState(q_start)
         self._velocities = self.DeclareDiscreteState(np.zeros(self._nq))

@@ -1,4 +1,4 @@
-"""``fml-drake experiment N|all|pour``: the paper's five 3-D UR3 experiments (section 4.2), in simulation,
+"""``fml-drake experiment N|all|pour``: the paper's five 3-D experiments (section 4.2, a UR3 in the paper), in simulation,
 and the tool-orientation experiment ``pour`` (:mod:`fml_drake.systems.pour`; ``all`` runs the paper's five).
 
 Every experiment is a shipped scenario (``fml_drake/models/scenarios/<name>.scenario.yaml``:
@@ -201,7 +201,7 @@ def teaching_key(scenario) -> str:
     from fml_drake.systems.scene import scene_directives
 
     task = scenario.task
-    taught = Scenario(directives=scene_directives(scenario, ()).directives,
+    taught = Scenario(robot=scenario.robot, directives=scene_directives(scenario, ()).directives,
                       task=Task(demonstrations=task.demonstrations, teach_from=task.teach_from,
                                 teaching_time_step=task.teaching_time_step, goal=np.zeros(3)))
     return yaml_dump_typed(taught)

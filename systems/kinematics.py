@@ -43,7 +43,7 @@ class Reach:
     """How the arm reaches a goal.
 
     Attributes:
-        q_goal: (6,) a joint configuration putting the tool at the goal (collisions not checked).
+        q_goal: (nq,) a joint configuration putting the tool at the goal (collisions not checked).
         tilt: rad between its tool orientation and the one held (0: the held one reaches).
         R_WE_goal: that orientation when the held one does not reach the goal, else None.
         distance: m from the shoulder to the goal.
@@ -88,7 +88,7 @@ def check_reach(controller, q_start, goal, *, R_WE=None, tilts=REACH_TILTS, gues
 
     Args:
         controller: the arm-only :class:`~fml_drake.systems.scene.Scene` (see ``make_controller_plant``).
-        q_start: (6,) the configuration the motion starts from (its tool orientation is held).
+        q_start: (nq,) the configuration the motion starts from (its tool orientation is held).
         goal: (3,) tool goal in W, m.
         R_WE: the orientation wanted at the goal (RotationMatrix; default the one held at ``q_start``).
 
@@ -123,7 +123,7 @@ def tool_position_configurations(diagram, scene, p_W, *, R_WE=None, q_guess=None
                                  min_distance: float = 0.01, attempts: int = 16, seed: int = 0):
     """Collision-free joint configurations putting the tool tip at ``p_W``, best first (a generator).
 
-    Yields ``(q (6,), tolerance)``: configurations whose tool orientation is within
+    Yields ``(q (nq,), tolerance)``: configurations whose tool orientation is within
     ``tolerance`` (rad) of ``R_WE`` (default: the home pose's, tool pointing down), all those
     found at the smallest tolerance first, each distinct from the ones before (another arm
     branch; joint angles compared modulo 2 pi), each kept near ``q_guess`` (default home).
@@ -145,7 +145,7 @@ def tool_position_configurations(diagram, scene, p_W, *, R_WE=None, q_guess=None
     q_nominal = scene.q_home if q_guess is None else np.asarray(q_guess, dtype=float)
     p_W = np.asarray(p_W, dtype=float)
     rng = np.random.default_rng(seed)
-    guesses = [q_nominal, scene.q_home] + [q_nominal + rng.uniform(-np.pi, np.pi, 6) for _ in range(attempts)]
+    guesses = [q_nominal, scene.q_home] + [q_nominal + rng.uniform(-np.pi, np.pi, len(q_nominal)) for _ in range(attempts)]
 
     def solve(tolerance, guess, avoid_collisions):
         ik = InverseKinematics(plant, plant_context)
@@ -154,7 +154,7 @@ def tool_position_configurations(diagram, scene, p_W, *, R_WE=None, q_guess=None
         if avoid_collisions:
             ik.AddMinimumDistanceLowerBoundConstraint(min_distance)
         program = ik.get_mutable_prog()
-        program.AddQuadraticErrorCost(np.eye(6), q_nominal, ik.q())
+        program.AddQuadraticErrorCost(np.eye(len(q_nominal)), q_nominal, ik.q())
         program.SetInitialGuess(ik.q(), guess)
         result = Solve(program)
         return np.asarray(result.GetSolution(ik.q())) if result.is_success() else None
@@ -186,7 +186,7 @@ def _branch_distance(q, other) -> float:
 
 
 def solve_tool_position_ik(diagram, scene, p_W, **options):
-    """The first of :func:`tool_position_configurations`: ``(q (6,), tolerance)``.
+    """The first of :func:`tool_position_configurations`: ``(q (nq,), tolerance)``.
 
     Raises:
         ValueError: no configuration within the largest tolerance (``p_W`` out of reach).

@@ -182,7 +182,7 @@ class ExecutionResult:
     """What the simulated arm did (logged at every 1 ms plant step).
 
     Attributes:
-        times: (K,) s. q: (K, 6) executed joints. q_desired: (K, 6) commanded (differential IK).
+        times: (K,) s. q: (K, nq) executed joints. q_desired: (K, nq) commanded (differential IK).
         tool_W: (K, 3) executed tool positions. tool_desired_W: (K, 3) forward kinematics of q_desired.
         tracking_error_max, tracking_error_mean: |tool_W - tool_desired_W|, m.
         final_error: |tool at the end - the last commanded tool position|, m.
@@ -229,7 +229,7 @@ class MotionRun:
 
     Attributes:
         status: how it ended. text: why, in a sentence.
-        q_start: (6,) where the arm started. goal: (3,) the final goal.
+        q_start: (nq,) where the arm started. goal: (3,) the final goal.
         report: the planner's PlannerReport (every motion made, every replan), None if the
             station never ran (the start collided).
         checks: every CheckStatus of the whole-arm check, in order.
@@ -295,8 +295,10 @@ def simulation_diagram(station, goal, goal_changes=()):
     source.set_name("goal_schedule")
     builder.Connect(source.GetOutputPort("goal"), station.diagram.GetInputPort("goal"))
     logs = {}
-    for name, size, period in (("robot_state", 12, 0.001), ("desired_state", 12, 0.001),
-                               ("joint_positions_commanded", 6, station.dik.time_step)):
+    nq = station.scene.plant.num_positions(station.scene.robot)
+    nx = nq + station.scene.plant.num_velocities(station.scene.robot)
+    for name, size, period in (("robot_state", nx, 0.001), ("desired_state", nx, 0.001),
+                               ("joint_positions_commanded", nq, station.dik.time_step)):
         logs[name] = builder.AddSystem(VectorLogSink(size, period))
         logs[name].set_name(f"{name}_log")
         builder.Connect(station.diagram.GetOutputPort(name), logs[name].get_input_port())
@@ -429,10 +431,11 @@ def _learned_end_orientations(workcell, learner, start):
 # -- measures ---------------------------------------------------------------------------------------------
 def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
     """Tracking, goal error, collisions at every logged step and clearances of a station run."""
-    state = logs["robot_state"].FindLog(context)
-    times, q = state.sample_times(), state.data().T[:, :6]
-    q_desired = logs["desired_state"].FindLog(context).data().T[:, :6]
     scene = workcell.scene
+    nq = scene.plant.num_positions(scene.robot)
+    state = logs["robot_state"].FindLog(context)
+    times, q = state.sample_times(), state.data().T[:, :nq]
+    q_desired = logs["desired_state"].FindLog(context).data().T[:, :nq]
     poses, poses_desired = scene.tool_poses(q), scene.tool_poses(q_desired)
     tool = np.array([X.translation() for X in poses])
     tool_desired = np.array([X.translation() for X in poses_desired])

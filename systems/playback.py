@@ -48,7 +48,7 @@ FRAME_LENGTH = 0.025  # m, length of a drawn tool axis
 # m, radii of the tubes drawn for the paths (meshcat draws lines 1 pixel wide whatever their width)
 TUBE_RADII = {"demonstrations": 0.0035, "planned": 0.007, "rejected": 0.0045, "stopped": 0.0045}
 MARKER_RADIUS = 0.022  # m, start and goal spheres
-ARM_PAD = 0.07  # m, the UR3's links reach about this far from the chain of its joint origins
+ARM_PAD = 0.07  # m, how far an arm's links reach from the chain of its joint origins (a small arm's)
 CAMERA_FOV_DEG = 40.0  # vertical field of view of the playback camera
 CAMERA_ASPECT = 1.4  # the narrowest width / height the framing is made for (1400 x 900 is 1.56)
 LINK_RADIUS = 0.08  # m round the chain of joint origins the arm's links may hide a marker (their offsets, their size)
@@ -315,7 +315,7 @@ class Playback:
         grid: the planner's Grid. velocity_map: F (``grid.shape``). obstacles: bool ``grid.shape``.
         demonstrations_W: list of (N_i, 3). planned_path_W: (M, 3) the plan that reached the goal.
         rejected_paths_W, stopped_paths_W: plans the check rejected, plans stopped while running.
-        times: (K,) s. tool_W: (K, 3) executed tool. q, q_desired: (K, 6) joints.
+        times: (K,) s. tool_W: (K, 3) executed tool. q, q_desired: (K, nq) joints.
         goal_W: (3,). start_W: (3,) where the tool started (None: the executed path's first point).
         arm_times, arm_points_W: (F,), (F, n, 3) the arm as a chain.
         arm_meshes: the arm's visual meshes (:class:`ArmMesh`, body frames); arm_poses_W: (F, nb, 4, 4)

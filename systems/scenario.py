@@ -3,7 +3,8 @@
 A scenario file (``fml_drake/models/scenarios/<name>.scenario.yaml``, or any file of your own)
 has four top-level keys, each a dataclass below::
 
-    directives:        # Drake model directives: table, UR3, boxes (pydrake ModelDirective)
+    robot:             # the arm: a shipped description (models/robots/) or a file, where it stands
+    directives:        # Drake model directives: the table, boxes (pydrake ModelDirective)
     task:              # what is taught and asked: demonstrations, start, goal, late obstacles
     learner:           # FML parameters: grid resolution, sat, aoi, kappa threshold, Eq. 7 margin, anisotropy
     motion:            # tool speed and acceleration of the planned motions
@@ -23,8 +24,9 @@ import typing
 
 import numpy as np
 import yaml
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.multibody.parsing import ModelDirective
+from pydrake.multibody.parsing import AddModel, AddWeld, ModelDirective
 
 __all__ = [
     "DemonstrationTask",
@@ -38,13 +40,16 @@ __all__ = [
     "TOOL_ORIENTATIONS",
     "EQ7_MARGINS",
     "LATE_PREFIX",
-    "ROBOT_NAME",
+    "Robot",
+    "load_robot",
+    "robot_field_aliases",
     "load_scenario",
     "late_model_names",
 ]
 
-ROBOT_NAME = "ur3"
 LATE_PREFIX = "late_"
+# the arm description a scenario without a robot block uses (models/robots/default.robot.yaml)
+DEFAULT_ROBOT = "default"
 # Where each taught move starts: the arm's home pose (the hand path begins at the tool), or the
 # move's first via-point (the arm placed there by inverse kinematics, as in the paper's runs).
 TEACH_FROM = ("home", "first_via_point")
@@ -86,6 +91,117 @@ class DemonstrationTask:
         if self.via_rpy_deg is None:
             return None
         return [RotationMatrix(RollPitchYaw(np.radians(rpy))) for rpy in np.asarray(self.via_rpy_deg, dtype=float)]
+
+
+@dc.dataclass
+class Robot:
+    """The arm: one place for everything that is the arm (a scenario's ``robot:`` block).
+
+    A shipped description (``models/robots/<name>.robot.yaml``) or a file gives every field;
+    a scenario's block names one in ``description`` and sets what differs (where the arm
+    stands, its home). Fields left out (None) come from the description.
+
+    Args:
+        description: the shipped name or file of the description that fills the fields left out.
+        model: the arm's model file (a ``package://`` URL or a path).
+        name: its model instance name.
+        base_frame: the frame welded to ``parent`` (B).
+        parent: the frame the base is welded to (default ``world``).
+        X_PB: the base's pose in ``parent``.
+        tool_frame: the frame the planner moves (E), a frame of the model; with a non-zero
+            ``tool_offset`` (m, in that frame) E is a frame added that far from it.
+        home: joint name -> position (rad): the default configuration.
+        pd_stiffness, pd_damping: joint PD gains of the station, one per actuator (N m/rad, N m s/rad).
+        teaching_damping: joint damping of the compliant arm while it is taught, one per joint (N m s/rad).
+        max_joint_velocity, max_joint_acceleration: limits of differential IK, one per joint
+            (rad/s, rad/s^2); None: the model's velocity limits, no acceleration limit.
+        posture_gain: for an arm with more than six joints, how hard differential IK pulls the
+            spare joints towards ``home`` (1/s; None: 0).
+    """
+
+    description: str = ""
+    model: typing.Optional[str] = None
+    name: typing.Optional[str] = None
+    base_frame: typing.Optional[str] = None
+    parent: typing.Optional[str] = None
+    X_PB: typing.Optional[Transform] = None
+    tool_frame: typing.Optional[str] = None
+    tool_offset: typing.Optional[typing.List[float]] = None
+    home: typing.Optional[typing.Dict[str, float]] = None
+    pd_stiffness: typing.Optional[typing.List[float]] = None
+    pd_damping: typing.Optional[typing.List[float]] = None
+    teaching_damping: typing.Optional[typing.List[float]] = None
+    max_joint_velocity: typing.Optional[typing.List[float]] = None
+    max_joint_acceleration: typing.Optional[typing.List[float]] = None
+    posture_gain: typing.Optional[float] = None
+
+    REQUIRED = ("model", "name", "base_frame", "tool_frame", "home", "pd_stiffness", "pd_damping", "teaching_damping")
+
+    def directives(self) -> list:
+        """The model directives that add this arm and weld its base."""
+        add = ModelDirective(add_model=AddModel(name=self.name, file=self.model,
+                                                default_joint_positions={k: [float(v)] for k, v in self.home.items()}))
+        weld = ModelDirective(add_weld=AddWeld(parent=self.parent, child=f"{self.name}::{self.base_frame}",
+                                               X_PC=self.X_PB))
+        return [add, weld]
+
+    @property
+    def tool_offset_m(self) -> np.ndarray:
+        return np.zeros(3) if self.tool_offset is None else np.asarray(self.tool_offset, dtype=float)
+
+
+def load_robot(name_or_file, *, source: str = "") -> Robot:
+    """A complete arm description: a shipped name (``"default"``) or a file, with what it names in
+    its own ``description`` filled in (one level)."""
+    from fml_drake.models import robot_path
+
+    path = robot_path(name_or_file)
+    robot = _typed(Robot, path)
+    return _completed(robot, str(path) if not source else f"{source} (robot {name_or_file!r})", depth=1)
+
+
+def _completed(robot: Robot, source: str, depth: int) -> Robot:
+    if robot.description:
+        if depth > 3:
+            raise ValueError(f"{source}: robot descriptions name each other in a loop ({robot.description!r})")
+        from fml_drake.models import robot_path
+
+        base = _completed(_typed(Robot, robot_path(robot.description)), str(robot_path(robot.description)), depth + 1)
+        robot = dc.replace(base, **{f.name: getattr(robot, f.name) for f in dc.fields(Robot)
+                                    if f.name != "description" and getattr(robot, f.name) is not None})
+    if robot.parent is None:
+        robot.parent = "world"
+    if robot.X_PB is None:
+        robot.X_PB = Transform()
+    missing = [name for name in Robot.REQUIRED if getattr(robot, name) is None]
+    if missing and depth == 1:
+        raise ValueError(f"{source}: the robot description has no {', '.join(missing)}")
+    return robot
+
+
+def robot_field_aliases(module: str, names: dict):
+    """A module ``__getattr__`` for 0.1.0's arm constants that now are fields of the arm's
+    description (old name -> field): they warn and give the shipped default arm's values."""
+    from fml_drake._deprecation import warn_deprecated
+
+    def __getattr__(name: str):
+        if name not in names:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        field = names[name]
+        warn_deprecated(f"{module}.{name}", f"the robot description's {field} "
+                        f"(fml_drake.systems.scenario.load_robot('default').{field})", since="0.2.0", removed_in="0.3.0")
+        return tuple(getattr(load_robot(DEFAULT_ROBOT), field))
+
+    return __getattr__
+
+
+def _typed(schema, path):
+    try:
+        return yaml_load_typed(schema=schema, filename=str(path))
+    except RuntimeError as error:  # unknown keys, wrong types: Drake's message names the key
+        raise ValueError(f"{path}: {error}") from None
+    except yaml.YAMLError as error:  # not YAML at all: the parser's message says where
+        raise ValueError(f"{path} is not valid YAML: {' '.join(str(error).split())}") from None
 
 
 @dc.dataclass
@@ -184,13 +300,17 @@ class Scenario:
     """A scene and its task, as one typed YAML file describes them (see the module docstring).
 
     Args:
-        directives: Drake model directives; one model instance must be named ``ur3``.
+        robot: the arm (a :class:`Robot` block; none: the shipped ``default`` description). Its
+            directives come first in ``directives`` once loaded, unless the file's directives
+            already add a model of the arm's name (then they place it).
+        directives: Drake model directives of the rest of the scene.
         task: what is taught and asked.
         learner: FML parameters.
         motion: speed of the planned motions.
         name: the scenario's name (set by :func:`load_scenario` from the file name).
     """
 
+    robot: Robot = dc.field(default_factory=Robot)
     directives: typing.List[ModelDirective] = dc.field(default_factory=list)
     task: Task = dc.field(default_factory=Task)
     learner: LearnerConfig = dc.field(default_factory=LearnerConfig)
@@ -209,17 +329,26 @@ def load_scenario(name_or_file) -> Scenario:
     from fml_drake.models import scenario_path
 
     if isinstance(name_or_file, Scenario):
-        return name_or_file
+        return _with_arm(name_or_file, f"scenario {name_or_file.name!r}")
     path = scenario_path(name_or_file)
-    try:
-        scenario = yaml_load_typed(schema=Scenario, filename=str(path))
-    except RuntimeError as error:  # unknown keys, wrong types: Drake's message names the key
-        raise ValueError(f"{path}: {error}") from None
-    except yaml.YAMLError as error:  # not YAML at all: the parser's message says where
-        raise ValueError(f"{path} is not valid YAML: {' '.join(str(error).split())}") from None
+    scenario = _typed(Scenario, path)
     if not scenario.name:
         scenario.name = path.name.split(".")[0]
+    _with_arm(scenario, str(path))
     _validate(scenario, str(path))
+    return scenario
+
+
+def _with_arm(scenario: Scenario, source: str) -> Scenario:
+    """Complete the scenario's robot block (once) and put the arm's directives first unless the
+    directives add it already."""
+    robot = scenario.robot
+    if not robot.description and all(getattr(robot, f.name) is None for f in dc.fields(Robot) if f.name != "description"):
+        robot.description = DEFAULT_ROBOT
+    scenario.robot = _completed(robot, source, depth=1)
+    scenario.robot.description = ""
+    if not any(d.add_model is not None and d.add_model.name == scenario.robot.name for d in scenario.directives):
+        scenario.directives = scenario.robot.directives() + list(scenario.directives)
     return scenario
 
 

@@ -1,7 +1,8 @@
 """Plants from model directives: the building blocks the station and the teaching rig share.
 
-Frames: the world W is the planner's grid frame (see :mod:`fml_drake.models`); the UR3 base
-B is ``ur3::base_link``; the tool E is ``ur3::tool_tip`` (E as in Drake's ``X_AE_desired``).
+Frames: the world W is the planner's grid frame (see :mod:`fml_drake.models`); the arm's base
+B and tool E (as in Drake's ``X_AE_desired``) are the frames its description names
+(:class:`~fml_drake.systems.scenario.Robot`).
 Every function here takes Drake ``ModelDirectives`` (a scenario's directives, with or without
 its ``late_*`` models, see :func:`scene_directives`), never a scenario name.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import os
 from dataclasses import dataclass, field
 
@@ -24,6 +26,7 @@ from pydrake.geometry import Sphere as DrakeSphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import ModelDirectives, Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.tree import FixedOffsetFrame
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.systems.framework import DiagramBuilder
 
@@ -32,20 +35,17 @@ from fml_drake._deprecation import warn_deprecated
 from fml_drake.orientation import consistent_signs
 from fml_drake.grid import Grid
 from fml_drake.models import register_package
-from fml_drake.systems.scenario import LATE_PREFIX, ROBOT_NAME, Scenario, late_model_names, load_scenario
+from fml_drake.systems.scenario import DEFAULT_ROBOT, LATE_PREFIX, Robot, Scenario, late_model_names, load_robot, load_scenario
 
-BASE_FRAME = "base_link"
-DEFAULT_ROBOT_FILE = "package://fml_drake_models/ur3.urdf"
-FLANGE_FRAME = "tool0"
-TOOL_FRAME = "tool_tip"
+# the tool frame E added at a robot's tool_offset from its tool_frame
+OFFSET_TOOL_FRAME = "fml_tool"
 
 # The paper's workspace: a 1.5 m cube at 1 cm (150^3 cells), corner at the world origin.
 WORKSPACE_LOWER = (0.0, 0.0, 0.0)
 WORKSPACE_UPPER = (1.5, 1.5, 1.5)
 
 __all__ = [
-    "ROBOT_NAME",
-    "TOOL_FRAME",
+    "OFFSET_TOOL_FRAME",
     "Scene",
     "add_scene",
     "build_scene",
@@ -55,6 +55,7 @@ __all__ = [
     "obstacle_shapes",
     "quaternions_of",
     "scene_directives",
+    "tool_frame_name",
     "with_robot_file",
     "workspace_grid",
 ]
@@ -120,32 +121,52 @@ def make_parser(plant: MultibodyPlant) -> Parser:
     return parser
 
 
-def _process(directives: ModelDirectives, parser: Parser):
+def _arm(robot: Robot | None) -> Robot:
+    return load_robot(DEFAULT_ROBOT) if robot is None else robot
+
+
+def _process(directives: ModelDirectives, parser: Parser, robot: Robot):
+    """Add the directives' models; check the arm is there and add its tool frame when offset."""
     infos = ProcessModelDirectives(directives, parser)
-    if not parser.plant().HasModelInstanceNamed(ROBOT_NAME):
-        raise ValueError(f"the scenario has no model instance named {ROBOT_NAME!r} (the UR3)")
+    plant = parser.plant()
+    if not plant.HasModelInstanceNamed(robot.name):
+        raise ValueError(f"the scenario has no model instance named {robot.name!r} (its robot block's name)")
+    instance = plant.GetModelInstanceByName(robot.name)
+    for frame in (robot.base_frame, robot.tool_frame):
+        if not plant.HasFrameNamed(frame, instance):
+            raise ValueError(f"the arm {robot.name!r} ({robot.model}) has no frame {frame!r}")
+    if np.any(robot.tool_offset_m != 0.0):
+        plant.AddFrame(FixedOffsetFrame(OFFSET_TOOL_FRAME, plant.GetFrameByName(robot.tool_frame, instance),
+                                        RigidTransform(robot.tool_offset_m)))
     return infos
 
 
-def with_robot_file(directives: ModelDirectives, file: str) -> ModelDirectives:
-    """A copy of ``directives`` whose arm is added from model ``file`` (a URL such as
-    ``package://fml_drake_models/ur3.urdf``); the other directives are shared."""
-    robot_model_file(directives)  # says so when there is no arm
+def tool_frame_name(robot: Robot) -> str:
+    """The name of the frame E the planner moves: the robot's tool frame, or the one added at its offset."""
+    return OFFSET_TOOL_FRAME if np.any(robot.tool_offset_m != 0.0) else robot.tool_frame
+
+
+def with_robot_file(directives: ModelDirectives, file: str, robot: Robot | None = None) -> ModelDirectives:
+    """A copy of ``directives`` whose arm is added from model ``file`` (a ``package://`` URL or a
+    path); the other directives are shared."""
+    name = _arm(robot).name
+    robot_model_file(directives, robot)  # says so when there is no arm
     replaced = []
     for directive in directives.directives:
-        if directive.add_model is not None and directive.add_model.name == ROBOT_NAME:
+        if directive.add_model is not None and directive.add_model.name == name:
             directive = copy.deepcopy(directive)
             directive.add_model.file = file
         replaced.append(directive)
     return ModelDirectives(directives=replaced)
 
 
-def robot_model_file(directives: ModelDirectives) -> str:
+def robot_model_file(directives: ModelDirectives, robot: Robot | None = None) -> str:
     """The model file (URL) the directives add the arm from."""
+    name = _arm(robot).name
     for directive in directives.directives:
-        if directive.add_model is not None and directive.add_model.name == ROBOT_NAME:
+        if directive.add_model is not None and directive.add_model.name == name:
             return directive.add_model.file
-    raise ValueError(f"the scenario has no model instance named {ROBOT_NAME!r} (the UR3)")
+    raise ValueError(f"the scenario has no model instance named {name!r} (its robot block's name)")
 
 
 @dataclass
@@ -154,12 +175,13 @@ class Scene:
 
     Attributes:
         plant, scene_graph: the MultibodyPlant and its SceneGraph (None for a bare plant).
-        robot: model instance of the UR3.
-        base_frame, tool_frame: UR3 base (B) and tool tip (E) frames.
+        robot: model instance of the arm.
+        base_frame, tool_frame: the arm's base (B) and tool (E) frames.
         X_WB: pose of the base in the world (= grid) frame.
-        q_home: the directives' default joint positions, shape (6,).
+        q_home: the directives' default joint positions, shape (nq,).
         obstacle_models: names of the non-robot model instances.
-        robot_file: the model file (URL) the arm was added from.
+        description: the arm's :class:`~fml_drake.systems.scenario.Robot` description (its
+            model file as the directives added it).
     """
 
     plant: MultibodyPlant
@@ -170,16 +192,21 @@ class Scene:
     X_WB: RigidTransform
     q_home: np.ndarray
     obstacle_models: list = field(default_factory=list)
-    robot_file: str = DEFAULT_ROBOT_FILE
+    description: Robot | None = None
+
+    @property
+    def robot_file(self) -> str:
+        """The model file (URL) the arm was added from."""
+        return self.description.model
 
     def X_WE(self, q) -> RigidTransform:
-        """Tool pose in W at joint positions ``q`` (6,) (forward kinematics on a scratch context)."""
+        """Tool pose in W at joint positions ``q`` (nq,) (forward kinematics on a scratch context)."""
         context = self.plant.CreateDefaultContext()
         self.plant.SetPositions(context, self.robot, np.asarray(q, dtype=float))
         return self.tool_frame.CalcPoseInWorld(context)
 
     def tool_poses(self, qs) -> list:
-        """The tool poses X_WE (RigidTransform each) at each row of ``qs`` (K, 6)."""
+        """The tool poses X_WE (RigidTransform each) at each row of ``qs`` (K, nq)."""
         context = self.plant.CreateDefaultContext()
         poses = []
         for q in qs:
@@ -188,11 +215,11 @@ class Scene:
         return poses
 
     def tool_positions(self, qs) -> np.ndarray:
-        """(K, 3) tool positions in W at each row of ``qs`` (K, 6)."""
+        """(K, 3) tool positions in W at each row of ``qs`` (K, nq)."""
         return np.array([X.translation() for X in self.tool_poses(qs)]).reshape(-1, 3)
 
     def tool_orientations(self, qs) -> np.ndarray:
-        """(K, 4) tool orientations R_WE at each row of ``qs`` (K, 6), unit quaternions (w, x, y, z)
+        """(K, 4) tool orientations R_WE at each row of ``qs`` (K, nq), unit quaternions (w, x, y, z)
         consistent in sign."""
         return quaternions_of([X.rotation() for X in self.tool_poses(qs)])
 
@@ -202,97 +229,112 @@ def quaternions_of(rotations) -> np.ndarray:
     return consistent_signs(np.array([R.ToQuaternion().wxyz() for R in rotations]).reshape(-1, 4))
 
 
-def _scene_handles(plant, scene_graph, infos, robot_file: str = None) -> Scene:
-    robot = plant.GetModelInstanceByName(ROBOT_NAME)
+def _scene_handles(plant, scene_graph, infos, description: Robot) -> Scene:
+    robot = plant.GetModelInstanceByName(description.name)
     context = plant.CreateDefaultContext()
-    base_frame = plant.GetFrameByName(BASE_FRAME, robot)
+    base_frame = plant.GetFrameByName(description.base_frame, robot)
     return Scene(
         plant=plant,
         scene_graph=scene_graph,
         robot=robot,
         base_frame=base_frame,
-        tool_frame=plant.GetFrameByName(TOOL_FRAME, robot),
+        tool_frame=plant.GetFrameByName(tool_frame_name(description), robot),
         X_WB=base_frame.CalcPoseInWorld(context),
         q_home=plant.GetPositions(context, robot).copy(),
-        obstacle_models=[info.model_name for info in infos if info.model_name != ROBOT_NAME],
-        robot_file=DEFAULT_ROBOT_FILE if robot_file is None else robot_file,
+        obstacle_models=[info.model_name for info in infos if info.model_name != description.name],
+        description=description,
     )
 
 
-def add_scene(builder: DiagramBuilder, directives: ModelDirectives, *, time_step: float = 0.001,
-              before_finalize=None, include_late: bool | None = None) -> Scene:
+def add_scene(builder: DiagramBuilder, directives: ModelDirectives, *, robot: Robot | None = None,
+              time_step: float = 0.001, before_finalize=None, include_late: bool | None = None) -> Scene:
     """Add plant + SceneGraph for ``directives`` to ``builder`` and finalize the plant.
 
     Args:
         builder: the DiagramBuilder to add to.
         directives: the models to add (see :func:`scene_directives`). Deprecated since 0.2.0: a
             scenario (name, file or ``Scenario``) in its place, as in 0.1.0 (it warns).
+        robot: the arm's description (the scenario's ``robot``; None: the shipped default arm).
         time_step: plant time step in seconds (0 for a continuous plant).
         before_finalize: optional callable ``f(plant, robot)`` run before ``Finalize()``
             (e.g. to set joint damping).
         include_late: deprecated, with a scenario only: False leaves its ``late_*`` models out.
     """
-    directives = _directives(directives, "add_scene", include_late)
+    directives, robot = _directives(directives, "add_scene", include_late, robot)
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=time_step)
-    infos = _process(directives, make_parser(plant))
+    infos = _process(directives, make_parser(plant), robot)
     if before_finalize is not None:
-        before_finalize(plant, plant.GetModelInstanceByName(ROBOT_NAME))
+        before_finalize(plant, plant.GetModelInstanceByName(robot.name))
     plant.Finalize()
-    return _scene_handles(plant, scene_graph, infos, robot_model_file(directives))
+    return _scene_handles(plant, scene_graph, infos, _as_added(robot, directives))
 
 
-def build_scene(directives: ModelDirectives, *, include_late: bool | None = None):
+def build_scene(directives: ModelDirectives, *, robot: Robot | None = None, include_late: bool | None = None):
     """A standalone diagram (continuous plant + SceneGraph) for queries; returns ``(diagram, scene)``.
 
-    ``directives`` as in :func:`add_scene` (a scenario is deprecated, and warns)."""
-    directives = _directives(directives, "build_scene", include_late)
+    ``directives`` and ``robot`` as in :func:`add_scene` (a scenario is deprecated, and warns)."""
+    directives, robot = _directives(directives, "build_scene", include_late, robot)
     builder = DiagramBuilder()
-    scene = add_scene(builder, directives, time_step=0.0)
+    scene = add_scene(builder, directives, robot=robot, time_step=0.0)
     return builder.Build(), scene
 
 
 def make_controller_plant(scene: Scene, q_default=None):
-    """A plant holding only the UR3, welded where ``scene`` has it (for IK and control).
+    """A plant holding only the arm, welded where ``scene`` has it (for IK and control).
 
     Args:
         scene: the full scene the arm stands in. Deprecated since 0.2.0: a scenario (name, file
             or ``Scenario``) in its place, as in 0.1.0 (it warns).
-        q_default: the plant's default joint positions (6,); default ``scene.q_home``.
+        q_default: the plant's default joint positions (nq,); default ``scene.q_home``.
 
     Returns:
         ``(plant, controller_scene)``; ``controller_scene.obstacle_models`` is empty.
     """
     if not isinstance(scene, Scene):
-        scene = build_scene(_directives(scene, "make_controller_plant", None, stacklevel=4))[1]
+        directives, robot = _directives(scene, "make_controller_plant", None, None, stacklevel=4)
+        scene = build_scene(directives, robot=robot)[1]
+    description = scene.description
     plant = MultibodyPlant(0.0)
-    make_parser(plant).AddModels(url=scene.robot_file)
-    robot = plant.GetModelInstanceByName(ROBOT_NAME)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASE_FRAME, robot), scene.X_WB)
+    (instance,) = make_parser(plant).AddModels(url=description.model)
+    plant.RenameModelInstance(instance, description.name)
+    if np.any(description.tool_offset_m != 0.0):
+        plant.AddFrame(FixedOffsetFrame(OFFSET_TOOL_FRAME, plant.GetFrameByName(description.tool_frame, instance),
+                                        RigidTransform(description.tool_offset_m)))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(description.base_frame, instance), scene.X_WB)
     plant.Finalize()
-    plant.SetDefaultPositions(robot, scene.q_home if q_default is None else np.asarray(q_default, dtype=float))
-    return plant, _scene_handles(plant, None, [], scene.robot_file)
+    plant.SetDefaultPositions(instance, scene.q_home if q_default is None else np.asarray(q_default, dtype=float))
+    return plant, _scene_handles(plant, None, [], description)
 
 
-def _directives(value, caller: str, include_late: bool | None, *, stacklevel: int = 4) -> ModelDirectives:
-    """``value`` if it is ModelDirectives; a scenario (0.1.0's form) warns and gives its directives."""
+def _directives(value, caller: str, include_late: bool | None, robot: Robot | None, *, stacklevel: int = 4):
+    """``(directives, robot)``: ``value`` if it is ModelDirectives; a scenario (0.1.0's form) warns and
+    gives its directives and its arm."""
     if isinstance(value, ModelDirectives):
         if include_late is not None:
             raise TypeError(f"{caller}: include_late goes with a scenario only; pass scene_directives(scenario, ...)")
-        return value
+        return value, _arm(robot)
     if isinstance(value, (str, os.PathLike, Scenario)):
         new = "scene_directives(load_scenario(name), late_present=())" if include_late is False else \
             "scene_directives(load_scenario(name))"
         warn_deprecated(f"{caller}() with a scenario name", f"{caller}() with {new}", since="0.2.0",
                         removed_in="0.3.0", stacklevel=stacklevel)
-        return scene_directives(load_scenario(value), None if include_late in (None, True) else ())
+        scenario = load_scenario(value)
+        return scene_directives(scenario, None if include_late in (None, True) else ()), scenario.robot
     raise TypeError(f"{caller}: expected ModelDirectives (see scene_directives), got {type(value).__name__}")
 
 
-def make_collision_checker(directives: ModelDirectives, *, edge_step_size: float = 0.02,
+def _as_added(robot: Robot, directives: ModelDirectives) -> Robot:
+    """The description with the model file the directives actually add the arm from."""
+    file = robot_model_file(directives, robot)
+    return robot if file == robot.model else dataclasses.replace(robot, model=file)
+
+
+def make_collision_checker(directives: ModelDirectives, *, robot: Robot | None = None, edge_step_size: float = 0.02,
                            env_collision_padding: float = 0.0):
-    """A whole-arm ``SceneGraphCollisionChecker`` for the UR3 among ``directives``' models.
+    """A whole-arm ``SceneGraphCollisionChecker`` for the arm among ``directives``' models.
 
     Args:
+        robot: the arm's description (None: the shipped default arm).
         edge_step_size: joint-space step (rad) at which edges between configurations are checked.
         env_collision_padding: distance (m) added around the robot for robot-environment checks.
 
@@ -303,10 +345,11 @@ def make_collision_checker(directives: ModelDirectives, *, edge_step_size: float
         robot_builder = RobotDiagramBuilder(time_step=0.0)
     parser = robot_builder.parser()
     _offline(parser.package_map())
-    infos = _process(directives, parser)
+    robot = _arm(robot)
+    infos = _process(directives, parser, robot)
     plant = robot_builder.plant()
     plant.Finalize()
-    scene = _scene_handles(plant, robot_builder.scene_graph(), infos, robot_model_file(directives))
+    scene = _scene_handles(plant, robot_builder.scene_graph(), infos, _as_added(robot, directives))
     checker = SceneGraphCollisionChecker(
         model=robot_builder.Build(),
         robot_model_instances=[scene.robot],

@@ -9,7 +9,7 @@ time) at 1400 x 900; :func:`measure` reads the PNG back and reports, with the pa
 - ``fill_fraction``: the share of the frame's pixels that are not background;
 - ``marks``: for each mark of :data:`fml_drake.style.COLOURS` looked for, how many pixels have
   its hue (and enough saturation): the start, goal, planned path and demonstrations on screen;
-- ``arm_fraction``: the share of the frame's pixels drawn in the UR3's colours as lit (its grey
+- ``arm_fraction``: the share of the frame's pixels drawn in the default arm's colours as lit (its grey
   body and its steel-blue joint caps), and ``arm_caps``: how many pixels have the caps' colour.
 
 ``python -m fml_drake.systems.screenshot FILE.html ...`` prints these for each file and writes
@@ -44,7 +44,7 @@ BACKGROUND_LEVEL = 245  # a pixel with every channel at or above this is backgro
 # hue half-width (degrees) and least saturation a pixel needs to count as a mark's colour
 MARK_TOLERANCE = {"start": (8.0, 0.8), "goal": (12.0, 0.6), "planned": (12.0, 0.35),
                   "demonstrations": (12.0, 0.25), "executed": (8.0, 0.5), "rejected": (8.0, 0.6)}
-# the UR3's colours as lit in the page: a grey body (saturation below ARM_GREY_SATURATION, value
+# the default arm's colours as lit in the page: a grey body (saturation below ARM_GREY_SATURATION, value
 # within ARM_GREY_VALUES) and steel-blue caps (hue within 15 deg of ARM_CAP_HUE, saturation
 # within ARM_CAP_SATURATION)
 ARM_GREY_SATURATION, ARM_GREY_VALUES = 0.08, (0.12, 0.88)

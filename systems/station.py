@@ -1,4 +1,4 @@
-"""The station: a scenario's UR3 cell as one Drake Diagram, planner and whole-arm check inside.
+"""The station: a scenario's robot cell as one Drake Diagram, planner and whole-arm check inside.
 
 Like manipulation's ``MakeHardwareStation(scenario)``, :func:`MakeStation` builds the whole
 simulated cell from a typed :class:`~fml_drake.systems.scenario.Scenario`, as a flat list of
@@ -9,7 +9,7 @@ simulated cell from a typed :class:`~fml_drake.systems.scenario.Scenario`, as a 
                │  ▼                         ▼                                 │  │ gravity
           check_status ◀── WholeArmCheck ◀──┘                     robot_state ┘  compensation
 
-Exported ports: input ``goal`` (3, W, m); outputs ``robot_state`` (the UR3's positions then
+Exported ports: input ``goal`` (3, W, m); outputs ``robot_state`` (the arm's positions then
 velocities), ``X_WE`` (the tool pose, ``RigidTransform``), ``X_WE_desired``,
 ``joint_positions_commanded``, ``desired_state``, ``plan`` (the current
 :class:`~fml_drake.systems.planner.Motion`), ``plan_history``
@@ -41,7 +41,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from fml_drake.grid import Grid
 from fml_drake.obstacles import occupancy
 from fml_drake.systems.check import CheckStage, WholeArmCheck
-from fml_drake.systems.control import PD_DAMPING, PD_STIFFNESS, DifferentialIK, add_first_order_hold
+from fml_drake.systems.control import DifferentialIK, add_first_order_hold
 from fml_drake.systems.planner import FmlPlanner, ReplanPolicy
 from fml_drake.systems.scenario import Scenario, late_model_names, load_scenario
 from fml_drake.systems.scene import (
@@ -55,7 +55,7 @@ from fml_drake.systems.scene import (
     workspace_grid,
 )
 
-__all__ = ["MakeStation", "Station", "ToolPose", "Workcell", "make_workcell", "PLANT_TIME_STEP"]
+__all__ = ["MakeStation", "Station", "ToolPose", "Workcell", "make_workcell", "set_pd_gains", "PLANT_TIME_STEP"]
 
 PLANT_TIME_STEP = 0.001  # s, the simulated arm's discrete step
 
@@ -113,7 +113,7 @@ def make_workcell(scenario, *, resolution: float | None = None) -> Workcell:
         resolution: grid cell size, m (default: the scenario's ``learner.resolution``).
     """
     scenario = load_scenario(scenario)
-    diagram, scene = build_scene(scene_directives(scenario))
+    diagram, scene = build_scene(scene_directives(scenario), robot=scenario.robot)
     _, controller = make_controller_plant(scene)
     grid = workspace_grid(scenario.learner.resolution if resolution is None else resolution)
     late = late_model_names(scenario)
@@ -123,7 +123,7 @@ def make_workcell(scenario, *, resolution: float | None = None) -> Workcell:
 
     def stage(start, models):
         if models not in checkers:
-            checkers[models] = make_collision_checker(scene_directives(scenario, models))
+            checkers[models] = make_collision_checker(scene_directives(scenario, models), robot=scenario.robot)
         checker, checker_scene = checkers[models]
         return CheckStage(start=start, checker=checker, late_models=models, scene=checker_scene)
 
@@ -178,7 +178,7 @@ class Station:
         scene: handles on the station's own (discrete) plant.
         planner, check, dik: the FmlPlanner, WholeArmCheck and DifferentialIK systems.
         controller_plant: the arm-only plant differential IK and gravity compensation use.
-        q_start: (6,) the arm's configuration in the default context.
+        q_start: (nq,) the arm's configuration in the default context.
         visualizer: the MeshcatVisualizer (None without meshcat).
     """
 
@@ -207,7 +207,7 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     Args:
         workcell: a :class:`Workcell`, or a Scenario / shipped name / file to build one from.
         learner: the FastMarchingLearner the planner plans with (never modified).
-        q_start: (6,) the arm's configuration in the default context (default: home).
+        q_start: (nq,) the arm's configuration in the default context (default: home).
         R_WE_goal: tool orientation at the goal (RotationMatrix; None holds the start's, or with the
             task's learned orientations ends at the demonstrations' final one).
         policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
@@ -235,12 +235,22 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
 
 
 def _ApplyPlant(builder, workcell: Workcell, q_start, time_step) -> Scene:
-    scene = add_scene(builder, scene_directives(workcell.scenario), time_step=time_step)
+    scene = add_scene(builder, scene_directives(workcell.scenario), robot=workcell.scenario.robot, time_step=time_step)
     scene.plant.SetDefaultPositions(scene.robot, q_start)
-    # gains can only be set once the actuators exist, i.e. after Finalize()
-    for actuator_index, kp, kd in zip(scene.plant.GetJointActuatorIndices(scene.robot), PD_STIFFNESS, PD_DAMPING):
-        scene.plant.get_joint_actuator(actuator_index).set_controller_gains(PdControllerGains(p=kp, d=kd))
+    set_pd_gains(scene)
     return scene
+
+
+def set_pd_gains(scene: Scene) -> None:
+    """The joint PD gains of the arm's description on the plant's actuators (after ``Finalize()``:
+    only then do the actuators exist)."""
+    robot = scene.description
+    actuators = scene.plant.GetJointActuatorIndices(scene.robot)
+    if not len(robot.pd_stiffness) == len(robot.pd_damping) == len(actuators):
+        raise ValueError(f"the robot {robot.name!r} has {len(actuators)} actuators but {len(robot.pd_stiffness)} "
+                         f"pd_stiffness and {len(robot.pd_damping)} pd_damping values")
+    for actuator_index, kp, kd in zip(actuators, robot.pd_stiffness, robot.pd_damping):
+        scene.plant.get_joint_actuator(actuator_index).set_controller_gains(PdControllerGains(p=kp, d=kd))
 
 
 def _ApplyGravityCompensation(builder, scene: Scene, controller_plant) -> None:
@@ -251,7 +261,11 @@ def _ApplyGravityCompensation(builder, scene: Scene, controller_plant) -> None:
 
 
 def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Scene, q_start, time_step):
-    dik = builder.AddSystem(DifferentialIK(plant=controller_plant, tool_frame=controller.tool_frame, q_start=q_start))
+    robot = scene.description
+    dik = builder.AddSystem(DifferentialIK(
+        plant=controller_plant, tool_frame=controller.tool_frame, q_start=q_start, q_nominal=scene.q_home,
+        posture_gain=robot.posture_gain or 0.0, velocity_limits=robot.max_joint_velocity,
+        acceleration_limits=robot.max_joint_acceleration))
     dik.set_name("differential_ik")
     commanded = add_first_order_hold(builder, dik, time_step)
     builder.Connect(commanded.get_output_port(), scene.plant.get_desired_state_input_port(scene.robot))

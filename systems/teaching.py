@@ -37,7 +37,11 @@ from fml_drake.orientation import consistent_signs
 from fml_drake.systems.check import min_clearance
 from fml_drake.systems.demonstrations import Demonstrations
 from fml_drake.systems.kinematics import solve_tool_position_ik
+from fml_drake.systems.scenario import robot_field_aliases
 from fml_drake.systems.scene import add_scene, scene_directives
+
+# 0.1.0's teaching damping: the arm's description holds it now (models/robots/<name>.robot.yaml)
+__getattr__ = robot_field_aliases(__name__, {"TEACHING_JOINT_DAMPING": "teaching_damping"})
 
 __all__ = [
     "HandPath",
@@ -47,14 +51,10 @@ __all__ = [
     "TeachingResult",
     "teach",
     "teach_task",
-    "TEACHING_JOINT_DAMPING",
     "STUCK_END_GAP",
     "TURNING_GRIP",
 ]
 
-# Viscous damping (N m s / rad) felt when moving the compensated arm by hand; larger on the
-# heavy proximal joints.
-TEACHING_JOINT_DAMPING = (3.0, 3.0, 1.5, 0.3, 0.3, 0.1)
 # m: a taught move whose recording ends further than this from its last via-point got stuck
 # (the arm caught on the scene or on itself); the compliant arm's lag at the end of a free
 # move is under 1.5 cm.
@@ -322,7 +322,7 @@ class TeachingResult:
         tool_trace_W: the tool's simulated position at every plant step, (M, 3), in W.
         hand_W: the hand (grip) position at those steps, (M, 3).
         X_WB: base pose (RigidTransform).
-        q_final: joint positions at the end, (6,).
+        q_final: joint positions at the end, (nq,).
         q_trace: joint positions at every plant step, (M, 6).
         end_gap: distance (m) from the last recorded point to the last via-point.
         stuck: the virtual hand got stuck: ``end_gap`` exceeds the ``stuck_gap`` the move
@@ -342,18 +342,27 @@ class TeachingResult:
     orientations_B: np.ndarray | None = None
 
 
-def _compliant(plant, robot):
-    """The arm as a person feels it with gravity compensated: viscous joint damping only."""
-    for joint_index, damping in zip(plant.GetJointIndices(robot), TEACHING_JOINT_DAMPING):
-        joint = plant.get_joint(joint_index)
-        if joint.num_velocities() == 1:
-            joint.set_default_damping_vector([damping])
+def _compliant(damping: list):
+    """The arm as a person feels it with gravity compensated: viscous joint damping only (one
+    value per joint of the arm, N m s/rad)."""
+
+    def apply(plant, robot):
+        joints = [plant.get_joint(index) for index in plant.GetJointIndices(robot)
+                  if plant.get_joint(index).num_velocities() == 1]
+        if len(joints) != len(damping):
+            raise ValueError(f"the robot's teaching_damping has {len(damping)} values for {len(joints)} joints")
+        for joint, value in zip(joints, damping):
+            joint.set_default_damping_vector([float(value)])
+
+    return apply
 
 
 def _teaching_diagram(workcell, hand_path: HandPath, q0, *, time_step: float, period: float, repeat_tolerance: float):
     """Plant (scene as taught, compliant arm) + virtual hand + recorder + gravity compensation."""
     builder = DiagramBuilder()
-    scene = add_scene(builder, scene_directives(workcell.scenario, ()), time_step=time_step, before_finalize=_compliant)
+    robot = workcell.scenario.robot
+    scene = add_scene(builder, scene_directives(workcell.scenario, ()), robot=robot, time_step=time_step,
+                      before_finalize=_compliant(robot.teaching_damping))
     plant = scene.plant
     X_WE0 = scene.X_WE(q0)
     grip = {}
@@ -409,7 +418,7 @@ def teach(
         period: recorder sampling period T, s.
         tremor: hand tremor amplitude, m.
         seed: tremor seed.
-        q_start: initial joint positions (6,), default the scenario's home.
+        q_start: initial joint positions (nq,), default the scenario's home.
         time_step: plant time step, s.
         repeat_tolerance: recorder's repeated-point distance, m.
         settle_time: seconds simulated after the hand stops.
@@ -456,7 +465,7 @@ class Taught:
     Attributes:
         results: one TeachingResult per demonstration.
         demonstrations: the recordings, base frame, with ``X_WB``.
-        start_configurations: (6,) where the arm was when each move began.
+        start_configurations: (nq,) where the arm was when each move began.
         seconds: wall time of the teaching.
         min_clearance: smallest arm-environment distance (m) while teaching, every 20th step.
     """

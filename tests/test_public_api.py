@@ -58,12 +58,21 @@ def test_names_moved_out_of_the_execution_module_still_import_and_warn():
     with _warns_moved("fml_drake.systems.execution.GravityFeedForward", "fml_drake.systems.control.GravityFeedForward"):
         from fml_drake.systems.execution import GravityFeedForward
     assert GravityFeedForward is control.GravityFeedForward
-    for name, module in (("PD_STIFFNESS", control), ("PD_DAMPING", control), ("min_clearance", check),
-                         ("ExecutionResult", pipeline)):
+    for name, module in (("min_clearance", check), ("ExecutionResult", pipeline)):
         with _warns_moved(f"execution.{name}", f"{module.__name__}.{name}"):
             from fml_drake.systems import execution
 
             assert getattr(execution, name) is getattr(module, name)
+    from fml_drake.systems import execution
+    from fml_drake.systems.scenario import load_robot
+
+    for old, field in (("PD_STIFFNESS", "pd_stiffness"), ("PD_DAMPING", "pd_damping")):
+        with pytest.warns(DeprecationWarning, match=f"control.{old} is deprecated.*{field}"):
+            with pytest.warns(DeprecationWarning, match=f"execution.{old} is deprecated.*control.{old}"):
+                assert getattr(execution, old) == tuple(getattr(load_robot("default"), field))
+    with pytest.warns(DeprecationWarning, match="TEACHING_JOINT_DAMPING is deprecated.*teaching_damping"):
+        from fml_drake.systems.teaching import TEACHING_JOINT_DAMPING
+    assert TEACHING_JOINT_DAMPING == tuple(load_robot("default").teaching_damping)
     with pytest.raises(ImportError, match="execute_joint_path was removed in fml_drake 0.2.0: .*plan_checked_motion"):
         from fml_drake.systems.execution import execute_joint_path  # noqa: F401
     with pytest.raises(ImportError):

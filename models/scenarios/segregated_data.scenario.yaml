@@ -5,6 +5,11 @@
 # tilted by the smallest angle that reaches it.
 # World frame W = the planner's grid frame (the paper's 1.5 m cube spans [0, 1.5]^3 m); table top at
 # z = 0.80 m. Positions in metres, times in seconds (see fml_drake.systems.scenario for the schema).
+robot:
+  description: ur3
+  X_PB:
+    translation: [1.36, 0.43, 0.80]
+    rotation: !Rpy { deg: [0.0, 0.0, 39.0] }
 directives:
 - add_model:
     name: pedestal
@@ -14,22 +19,6 @@ directives:
     child: pedestal::pedestal_link
     X_PC:
       translation: [1.36, 0.43, 0.80]
-- add_model:
-    name: ur3
-    file: package://fml_drake_models/ur3.urdf
-    default_joint_positions:
-      shoulder_pan_joint: [0.0]
-      shoulder_lift_joint: [-1.5707963]
-      elbow_joint: [1.5707963]
-      wrist_1_joint: [-1.5707963]
-      wrist_2_joint: [-1.5707963]
-      wrist_3_joint: [0.0]
-- add_weld:
-    parent: world
-    child: ur3::base_link
-    X_PC:
-      translation: [1.36, 0.43, 0.80]
-      rotation: !Rpy { deg: [0.0, 0.0, 39.0] }
 task:
   teach_from: first_via_point
   teaching_time_step: 0.004

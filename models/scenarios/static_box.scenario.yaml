@@ -5,6 +5,10 @@
 # arm keeps 2 cm from it (at 14 cm, the shoulder housing went 3.8 cm into it at P0).
 # World frame W = the planner's grid frame (the paper's 1.5 m cube spans [0, 1.5]^3 m); table top at
 # z = 0.80 m. Positions in metres, times in seconds (see fml_drake.systems.scenario for the schema).
+robot:
+  description: ur3
+  X_PB:
+    translation: [0.55, 1.05, 0.8]
 directives:
 - add_model:
     name: table
@@ -14,21 +18,6 @@ directives:
     child: table::table_link
     X_PC:
       translation: [0.50, 1.00, 0.80]
-- add_model:
-    name: ur3
-    file: package://fml_drake_models/ur3.urdf
-    default_joint_positions:
-      shoulder_pan_joint: [0.0]
-      shoulder_lift_joint: [-1.5707963]
-      elbow_joint: [1.5707963]
-      wrist_1_joint: [-1.5707963]
-      wrist_2_joint: [-1.5707963]
-      wrist_3_joint: [0.0]
-- add_weld:
-    parent: world
-    child: ur3::base_link
-    X_PC:
-      translation: [0.55, 1.05, 0.8]
 - add_model:
     name: box
     file: package://fml_drake_models/box_12x08x14.sdf

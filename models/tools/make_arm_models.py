@@ -1,7 +1,10 @@
-"""Regenerate ``models/ur3.urdf`` and ``models/meshes/ur3/`` from the manufacturer's UR3 meshes.
+"""Regenerate the shipped arms' models from the manufacturers' meshes: ``ur3``, ``ur5``, ``panda``.
 
-The source is ros-industrial's ``ur_description`` as PyPI's ``example-robot-data`` 6.0.0 ships
-it (``cmeel.prefix/share/example-robot-data/robots/ur_description``). The kinematics, joint
+The source is PyPI's ``example-robot-data`` 6.0.0 (``cmeel.prefix/share/example-robot-data/
+robots/``): ros-industrial's ``ur_description`` and Franka's ``panda_description``. Each arm is
+written to ``models/<arm>.urdf`` with its meshes under ``models/meshes/<arm>/``.
+
+**ur3** keeps the kinematics of ``models/ur3_cylinders.urdf`` (the UR3 DH table). The joint
 limits, tool frames and transmissions stay those of ``models/ur3_cylinders.urdf`` (the UR3 DH table, the
 UR3's own torque and speed limits); only the links' geometry and inertia come from the meshes:
 
@@ -16,10 +19,16 @@ UR3's own torque and speed limits); only the links' geometry and inertia come fr
 - inertia: Universal Robots' published masses and centres of mass (DH frame i), with rotational
   inertia from the collision pieces at uniform density scaled to the mass.
 
-Run from the repository root, in an environment with the converter's tools
-(``pip install example-robot-data==6.0.0 trimesh pycollada coacd``)::
+**ur5** and **panda** keep the upstream URDF's kinematics, limits and inertias (the UR5's are its
+own: 150/150/150/28/28/28 N m; the Panda's are Franka's); their meshes are converted the same way
+in the upstream link frames. The Panda's fingers are welded shut (a 7-joint arm; the hand's
+geometry stays) and every arm joint gets a transmission (Drake makes its actuators from them). A
+4 cm tool pointer like the UR3's is added on the UR5's flange (``tool0``).
 
-    python3 models/tools/make_ur3_meshes.py
+Run from the repository root, in an environment with the converter's tools
+(``pip install example-robot-data==6.0.0 trimesh pycollada coacd fast-simplification``)::
+
+    python3 models/tools/make_arm_models.py all        # or: ur3, ur5, panda
 
 The output is deterministic for the same inputs and tool versions.
 """
@@ -30,6 +39,7 @@ import argparse
 import importlib.metadata
 import pathlib
 import sys
+import textwrap
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -182,56 +192,65 @@ def _vec(values) -> str:
     return " ".join(f"{v:.9g}" for v in values)
 
 
-def _source() -> pathlib.Path:
+def _robots_root() -> pathlib.Path:
+    """example-robot-data's ``robots`` folder."""
     try:
         files = importlib.metadata.distribution("example-robot-data").files or []
     except importlib.metadata.PackageNotFoundError:
         raise SystemExit("example-robot-data is not installed: pip install example-robot-data==6.0.0") from None
     for file in files:
         if str(file).endswith("ur_description/urdf/ur3_robot.urdf"):
-            return pathlib.Path(file.locate()).resolve().parents[1]
+            return pathlib.Path(file.locate()).resolve().parents[2]
     raise SystemExit("example-robot-data has no ur_description/urdf/ur3_robot.urdf")
 
 
-SOURCE_NOTE = """# The UR3's meshes
+SOURCE_NOTE = """# The {arm} meshes
 
-`visual/*.obj` and `collision/*.obj` are made by `models/tools/make_ur3_meshes.py` from the UR3
-meshes of ros-industrial's `ur_description` (upstream: the `universal_robot` repository of
-ros-industrial, licence BSD), as redistributed by PyPI's `example-robot-data` {version}
-(`robots/ur_description/meshes/ur3/`; its licence: `LICENSE.example-robot-data` beside this file).
-The visual files are the COLLADA meshes, split by colour, moved into the DH link frames of
-`ur3_cylinders.urdf` and decimated to at most {faces} faces per colour; the collision files are convex
-hulls and convex decompositions (CoACD) of the STL meshes, in the same frames.
+`visual/*.obj` and `collision/*.obj` are made by `models/tools/make_arm_models.py` from the meshes
+of {upstream}, as redistributed by PyPI's `example-robot-data` {version} (`robots/{folder}/`; its
+licence: `LICENSE.example-robot-data` beside this file). The visual files are the COLLADA meshes,
+split by colour (the files' linear colours in sRGB), in {frames} and decimated to at most {faces}
+faces per colour; the collision files are convex hulls and convex decompositions (CoACD) of the
+STL meshes, in the same frames.
 """
 
 
-def _write_source_note(out: pathlib.Path) -> None:
+def _write_source_note(out: pathlib.Path, **fields) -> None:
     distribution = importlib.metadata.distribution("example-robot-data")
     licence = next((f for f in distribution.files or [] if f.name.upper().startswith("LICENSE")), None)
     if licence is not None:
         (out / "LICENSE.example-robot-data").write_text(pathlib.Path(licence.locate()).read_text(encoding="utf-8"),
                                                         encoding="utf-8")
-    (out / "SOURCE.md").write_text(SOURCE_NOTE.format(version=distribution.version, faces=SIMPLIFY_FACES),
+    (out / "SOURCE.md").write_text(SOURCE_NOTE.format(version=distribution.version, faces=SIMPLIFY_FACES, **fields),
                                    encoding="utf-8")
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--source", type=pathlib.Path, help="ur_description folder (default: example-robot-data's)")
-    parser.add_argument("--seed", type=int, default=0, help="CoACD's seed")
-    parser.add_argument("--reuse-collision", action="store_true",
-                        help="keep the collision pieces already in meshes/ur3/collision (skips CoACD, minutes)")
-    args = parser.parse_args(argv)
-    source = args.source or _source()
+def _fresh(out: pathlib.Path, reuse_collision: bool) -> None:
+    for sub in ("visual", "collision"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+        if sub == "visual" or not reuse_collision:
+            for old in (out / sub).glob("*.obj"):
+                old.unlink()
+
+
+def _write_urdf(robot: ET.Element, path: pathlib.Path, what: str) -> None:
+    robot.set("xmlns:drake", "http://drake.mit.edu")
+    tree = ET.ElementTree(robot)
+    ET.indent(tree, space="  ")
+    note = textwrap.fill(f"{what}: GENERATED by models/tools/make_arm_models.py; see meshes/{path.stem}/SOURCE.md.",
+                         width=96, initial_indent="  ", subsequent_indent="  ")
+    header = f"<?xml version=\"1.0\"?>\n<!--\n{note}\n-->\n"
+    path.write_text(header + ET.tostring(robot, encoding="unicode") + "\n", encoding="utf-8")
+    print(f"wrote {path}")
+
+
+def make_ur3(args, robots: pathlib.Path) -> None:
+    source = robots / "ur_description"
     ours = ET.parse(MODELS / "ur3_cylinders.urdf")
     ros = ET.parse(source / "urdf" / "ur3_robot.urdf").getroot()
     offsets = frame_offsets(ours.getroot(), ros)
     out = MODELS / "meshes" / "ur3"
-    for sub in ("visual", "collision"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
-        if sub == "visual" or not args.reuse_collision:
-            for old in (out / sub).glob("*.obj"):
-                old.unlink()
+    _fresh(out, args.reuse_collision)
     robot = ours.getroot()
     # the next joint's origin is DH frame i in our link frame i (for wrist 3: the flange)
     next_joint = {j.find("parent").get("link"): j for j in robot.findall("joint")
@@ -277,15 +296,113 @@ def main(argv=None) -> int:
             _sub(mesh, "drake:declare_convex")
         print(f"{link_name}: {faces} visual faces, collision {how}, {mass:g} kg at {np.round(com, 4).tolist()} m")
     robot.set("name", "ur3")
-    robot.set("xmlns:drake", "http://drake.mit.edu")
-    ET.indent(ours, space="  ")
-    header = ("<?xml version=\"1.0\"?>\n<!--\n  The UR3 with the manufacturer's meshes: GENERATED by models/tools/make_ur3_meshes.py\n"
-              "  from ros-industrial's ur_description (BSD; see meshes/ur3/SOURCE.md). Kinematics, limits, tool\n"
-              "  frames and transmissions are those of ur3_cylinders.urdf (the UR3 DH table); edit that and\n  regenerate.\n-->\n")
-    body = ET.tostring(robot, encoding="unicode")
-    (MODELS / "ur3.urdf").write_text(header + body + "\n", encoding="utf-8")
-    _write_source_note(out)
-    print(f"wrote {MODELS / 'ur3.urdf'} and {out}")
+    _write_urdf(robot, MODELS / "ur3.urdf", "The UR3 with the manufacturer's meshes on the kinematics, limits, tool frames "
+                "and transmissions of ur3_cylinders.urdf (the UR3 DH table: edit that, then regenerate)")
+    _write_source_note(out, arm="UR3's", upstream="ros-industrial's `ur_description` (the `universal_robot` "
+                       "repository, licence BSD)", folder="ur_description/meshes/ur3",
+                       frames="the DH link frames of `ur3_cylinders.urdf`")
+
+
+UPSTREAM = {
+    "ur5": dict(urdf="ur_description/urdf/ur5_robot.urdf", name="ur5", folder="ur_description/meshes/ur5",
+                upstream="ros-industrial's `ur_description` (the `universal_robot` repository, licence BSD)",
+                weld=(), pointer="tool0", what="The UR5 with the manufacturer's meshes (ros-industrial's URDF)"),
+    "panda": dict(urdf="panda_description/urdf/panda.urdf", name="panda", folder="panda_description/meshes",
+                  upstream="Franka Emika's `franka_description` (licence Apache-2.0)",
+                  weld=("panda_finger_joint1", "panda_finger_joint2"), pointer=None,
+                  what="The Franka Panda with the manufacturer's meshes, fingers welded shut (Franka's URDF)"),
+}
+
+
+def _local(robots: pathlib.Path, url: str) -> pathlib.Path:
+    return robots / url.split("/robots/", 1)[1]
+
+
+def make_upstream(arm: str, args, robots: pathlib.Path) -> None:
+    spec = UPSTREAM[arm]
+    robot = ET.parse(robots / spec["urdf"]).getroot()
+    for gazebo in robot.findall("gazebo"):
+        robot.remove(gazebo)
+    for joint in robot.findall("joint"):  # the scenario welds the base where the arm stands
+        if joint.find("parent").get("link") == "world":
+            robot.remove(joint)
+    for link in robot.findall("link"):
+        if link.get("name") == "world":
+            robot.remove(link)
+    out = MODELS / "meshes" / arm
+    _fresh(out, args.reuse_collision)
+    url = f"package://fml_drake_models/meshes/{arm}"
+    for index, link in enumerate(robot.findall("link")):
+        name = link.get("name")
+        for k, visual in enumerate(link.findall("visual")):
+            mesh = visual.find("geometry/mesh")
+            if mesh is None:
+                continue
+            X = _origin(visual)
+            link.remove(visual)
+            for c, (rgba, part) in enumerate(_visual_groups(_local(robots, mesh.get("filename")), X)):
+                file = out / "visual" / f"{name}_{k}_{c}.obj"
+                part.export(str(file), file_type="obj", include_normals=True, include_color=False, include_texture=False)
+                element = _sub(link, "visual", name=f"{name}_visual_{k}_{c}")
+                _sub(_sub(element, "geometry"), "mesh", filename=f"{url}/visual/{file.name}")
+                _sub(_sub(element, "material"), "color", rgba=_vec(np.r_[_srgb(np.array(rgba[:3]) / 255.0), rgba[3] / 255.0]))
+        for k, collision in enumerate(link.findall("collision")):
+            mesh = collision.find("geometry/mesh")
+            if mesh is None:
+                continue
+            X = _origin(collision)
+            link.remove(collision)
+            stem = f"{name}_{k}"
+            if args.reuse_collision:
+                pieces, how = _kept_pieces(out / "collision", stem)
+            else:
+                pieces, how = _convex_pieces(_local(robots, mesh.get("filename")), X, args.seed + index)
+            for p, piece in enumerate(pieces):
+                file = out / "collision" / f"{stem}_{p}.obj"
+                if not args.reuse_collision:
+                    piece.export(str(file), file_type="obj", include_normals=False)
+                element = _sub(link, "collision", name=f"{name}_collision_{k}_{p}")
+                _sub(_sub(_sub(element, "geometry"), "mesh", filename=f"{url}/collision/{file.name}"),
+                     "drake:declare_convex")
+            print(f"{name}: collision {how}")
+        if name == spec["pointer"]:  # a 4 cm tool pointer on the flange, as the UR3 has
+            for role in ("visual", "collision"):
+                element = _sub(link, role, name=f"tool_pointer_{role}")
+                _sub(element, "origin", xyz="0 0 0.018", rpy="0 0 0")
+                _sub(_sub(element, "geometry"), "cylinder", radius="0.012", length="0.036")
+                if role == "visual":
+                    _sub(_sub(element, "material"), "color", rgba="0.95 0.55 0.15 1")
+    for joint in robot.findall("joint"):
+        for unsupported in joint.findall("safety_controller"):  # Drake ignores it, and says so
+            joint.remove(unsupported)
+        if joint.get("name") in spec["weld"]:
+            joint.set("type", "fixed")
+            for tag in ("axis", "limit", "dynamics", "mimic"):
+                for child in joint.findall(tag):
+                    joint.remove(child)
+    driven = {t.find("joint").get("name") for t in robot.findall("transmission") if t.find("joint") is not None}
+    for joint in robot.findall("joint"):
+        if joint.get("type") in ("revolute", "continuous") and joint.get("name") not in driven:
+            transmission = _sub(robot, "transmission", name=f"{joint.get('name')}_transmission")
+            _sub(transmission, "type").text = "transmission_interface/SimpleTransmission"
+            _sub(transmission, "joint", name=joint.get("name"))
+            _sub(_sub(transmission, "actuator", name=f"{joint.get('name')}_motor"), "mechanicalReduction").text = "1"
+    robot.set("name", spec["name"])
+    _write_urdf(robot, MODELS / f"{arm}.urdf", spec["what"])
+    _write_source_note(out, arm=f"{spec['name']}'s", upstream=spec["upstream"], folder=spec["folder"],
+                       frames="the upstream URDF's link frames")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("arm", choices=("ur3", "ur5", "panda", "all"), help="which arm to regenerate")
+    parser.add_argument("--seed", type=int, default=0, help="CoACD's seed")
+    parser.add_argument("--reuse-collision", action="store_true",
+                        help="keep the collision pieces already in meshes/<arm>/collision (skips CoACD, minutes)")
+    args = parser.parse_args(argv)
+    robots = _robots_root()
+    for arm in (("ur3", "ur5", "panda") if args.arm == "all" else (args.arm,)):
+        make_ur3(args, robots) if arm == "ur3" else make_upstream(arm, args, robots)
     return 0
 
 

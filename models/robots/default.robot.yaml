@@ -1,0 +1,2 @@
+# The arm of a scenario that names none.
+description: ur3
