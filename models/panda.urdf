@@ -10,7 +10,7 @@
       <mass value="0.629769" />
       <inertia ixx="0.00315" ixy="8.2904e-07" ixz="0.00015" iyy="0.00388" iyz="8.2299e-06" izz="0.004285" />
     </inertial>
-    <visual name="panda_link0_visual_0_0">
+    <visual name="panda_link0_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link0_0_0.obj" />
       </geometry>
@@ -18,7 +18,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_link0_visual_0_1">
+    <visual name="panda_link0_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link0_0_1.obj" />
       </geometry>
@@ -26,7 +26,7 @@
         <color rgba="0.955603154 0.964699783 0.968306804 1" />
       </material>
     </visual>
-    <visual name="panda_link0_visual_0_2">
+    <visual name="panda_link0_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link0_0_2.obj" />
       </geometry>
@@ -34,7 +34,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_link0_collision_0_0">
+    <collision name="panda_link0_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_link0_0_0.obj">
           <drake:declare_convex />
@@ -48,7 +48,7 @@
       <mass value="4.970684" />
       <inertia ixx="0.70337" ixy="-0.000139" ixz="0.006772" iyy="0.70661" iyz="0.019169" izz="0.009117" />
     </inertial>
-    <visual name="panda_link1_visual_0_0">
+    <visual name="panda_link1_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link1_0_0.obj" />
       </geometry>
@@ -56,7 +56,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_link1_collision_0_0">
+    <collision name="panda_link1_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_link1_0_0.obj">
           <drake:declare_convex />
@@ -78,7 +78,7 @@
       <mass value="0.646926" />
       <inertia ixx="0.007962" ixy="-0.003925" ixz="0.010254" iyy="0.02811" iyz="0.000704" izz="0.025995" />
     </inertial>
-    <visual name="panda_link2_visual_0_0">
+    <visual name="panda_link2_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link2_0_0.obj" />
       </geometry>
@@ -86,7 +86,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_link2_collision_0_0">
+    <collision name="panda_link2_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_link2_0_0.obj">
           <drake:declare_convex />
@@ -108,7 +108,7 @@
       <mass value="3.228604" />
       <inertia ixx="0.037242" ixy="-0.004761" ixz="-0.011396" iyy="0.036155" iyz="-0.012805" izz="0.01083" />
     </inertial>
-    <visual name="panda_link3_visual_0_0">
+    <visual name="panda_link3_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link3_0_0.obj" />
       </geometry>
@@ -116,7 +116,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_link3_visual_0_1">
+    <visual name="panda_link3_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link3_0_1.obj" />
       </geometry>
@@ -124,7 +124,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_link3_collision_0_0">
+    <collision name="panda_link3_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_link3_0_0.obj">
           <drake:declare_convex />
@@ -146,7 +146,7 @@
       <mass value="3.587895" />
       <inertia ixx="0.025853" ixy="0.007796" ixz="-0.001332" iyy="0.019552" iyz="0.008641" izz="0.028323" />
     </inertial>
-    <visual name="panda_link4_visual_0_0">
+    <visual name="panda_link4_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link4_0_0.obj" />
       </geometry>
@@ -154,7 +154,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_link4_visual_0_1">
+    <visual name="panda_link4_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link4_0_1.obj" />
       </geometry>
@@ -162,7 +162,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_link4_collision_0_0">
+    <collision name="panda_link4_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_link4_0_0.obj">
           <drake:declare_convex />
@@ -184,7 +184,7 @@
       <mass value="1.225946" />
       <inertia ixx="0.035549" ixy="-0.002117" ixz="-0.004037" iyy="0.029474" iyz="0.000229" izz="0.008627" />
     </inertial>
-    <visual name="panda_link5_visual_0_0">
+    <visual name="panda_link5_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link5_0_0.obj" />
       </geometry>
@@ -192,7 +192,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_link5_visual_0_1">
+    <visual name="panda_link5_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link5_0_1.obj" />
       </geometry>
@@ -200,7 +200,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_link5_collision_0_0">
+    <collision name="panda_link5_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_link5_0_0.obj">
           <drake:declare_convex />
@@ -222,7 +222,7 @@
       <mass value="1.666555" />
       <inertia ixx="0.001964" ixy="0.000109" ixz="-0.001158" iyy="0.004354" iyz="0.000341" izz="0.005433" />
     </inertial>
-    <visual name="panda_link6_visual_0_0">
+    <visual name="panda_link6_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link6_0_0.obj" />
       </geometry>
@@ -230,7 +230,7 @@
         <color rgba="0 1 0 1" />
       </material>
     </visual>
-    <visual name="panda_link6_visual_0_1">
+    <visual name="panda_link6_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link6_0_1.obj" />
       </geometry>
@@ -238,7 +238,7 @@
         <color rgba="0.218649117 0.761852552 0.896443126 1" />
       </material>
     </visual>
-    <visual name="panda_link6_visual_0_2">
+    <visual name="panda_link6_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link6_0_2.obj" />
       </geometry>
@@ -246,7 +246,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_link6_visual_0_3">
+    <visual name="panda_link6_0_visual_3">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link6_0_3.obj" />
       </geometry>
@@ -254,7 +254,7 @@
         <color rgba="0.955603154 0.964699783 0.968306804 1" />
       </material>
     </visual>
-    <visual name="panda_link6_visual_0_4">
+    <visual name="panda_link6_0_visual_4">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link6_0_4.obj" />
       </geometry>
@@ -262,7 +262,7 @@
         <color rgba="1 0 0 1" />
       </material>
     </visual>
-    <visual name="panda_link6_visual_0_5">
+    <visual name="panda_link6_0_visual_5">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link6_0_5.obj" />
       </geometry>
@@ -270,7 +270,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_link6_collision_0_0">
+    <collision name="panda_link6_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_link6_0_0.obj">
           <drake:declare_convex />
@@ -292,7 +292,7 @@
       <mass value="0.735522" />
       <inertia ixx="0.012516" ixy="-0.000428" ixz="-0.001196" iyy="0.010027" iyz="-0.000741" izz="0.004815" />
     </inertial>
-    <visual name="panda_link7_visual_0_0">
+    <visual name="panda_link7_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link7_0_0.obj" />
       </geometry>
@@ -300,7 +300,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_link7_visual_0_1">
+    <visual name="panda_link7_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link7_0_1.obj" />
       </geometry>
@@ -308,7 +308,7 @@
         <color rgba="0.953770025 0.962889556 0.968306804 1" />
       </material>
     </visual>
-    <visual name="panda_link7_visual_0_2">
+    <visual name="panda_link7_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_link7_0_2.obj" />
       </geometry>
@@ -316,7 +316,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_link7_collision_0_0">
+    <collision name="panda_link7_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_link7_0_0.obj">
           <drake:declare_convex />
@@ -355,7 +355,7 @@
       <mass value="0.73" />
       <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.0025" iyz="0" izz="0.0017" />
     </inertial>
-    <visual name="panda_hand_visual_0_0">
+    <visual name="panda_hand_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_hand_0_0.obj" />
       </geometry>
@@ -363,7 +363,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_hand_visual_0_1">
+    <visual name="panda_hand_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_hand_0_1.obj" />
       </geometry>
@@ -371,7 +371,7 @@
         <color rgba="0.955603154 0.964699783 0.968306804 1" />
       </material>
     </visual>
-    <visual name="panda_hand_visual_0_2">
+    <visual name="panda_hand_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_hand_0_2.obj" />
       </geometry>
@@ -379,7 +379,7 @@
         <color rgba="1 1 1 1" />
       </material>
     </visual>
-    <collision name="panda_hand_collision_0_0">
+    <collision name="panda_hand_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/collision/panda_hand_0_0.obj">
           <drake:declare_convex />
@@ -429,7 +429,7 @@
       <mass value="0.015" />
       <inertia ixx="2.3749999999999997e-06" ixy="0" ixz="0" iyy="2.3749999999999997e-06" iyz="0" izz="7.5e-07" />
     </inertial>
-    <visual name="panda_leftfinger_visual_0_0">
+    <visual name="panda_leftfinger_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_leftfinger_0_0.obj" />
       </geometry>
@@ -437,7 +437,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_leftfinger_visual_0_1">
+    <visual name="panda_leftfinger_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_leftfinger_0_1.obj" />
       </geometry>
@@ -476,7 +476,7 @@
       <mass value="0.015" />
       <inertia ixx="2.3749999999999997e-06" ixy="0" ixz="0" iyy="2.3749999999999997e-06" iyz="0" izz="7.5e-07" />
     </inertial>
-    <visual name="panda_rightfinger_visual_0_0">
+    <visual name="panda_rightfinger_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_rightfinger_0_0.obj" />
       </geometry>
@@ -484,7 +484,7 @@
         <color rgba="0.538065108 0.538065108 0.538065108 1" />
       </material>
     </visual>
-    <visual name="panda_rightfinger_visual_0_1">
+    <visual name="panda_rightfinger_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/panda/visual/panda_rightfinger_0_1.obj" />
       </geometry>

@@ -10,7 +10,7 @@
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
       <inertia ixx="0.00443333156" ixy="0.0" ixz="0.0" iyy="0.00443333156" iyz="0.0" izz="0.0072" />
     </inertial>
-    <visual name="base_link_visual_0_0">
+    <visual name="base_link_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/base_link_0_0.obj" />
       </geometry>
@@ -18,7 +18,7 @@
         <color rgba="0.277846538 0.277846538 0.277846538 1" />
       </material>
     </visual>
-    <visual name="base_link_visual_0_1">
+    <visual name="base_link_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/base_link_0_1.obj" />
       </geometry>
@@ -26,7 +26,7 @@
         <color rgba="0.75190248 0.75190248 0.75190248 1" />
       </material>
     </visual>
-    <collision name="base_link_collision_0_0">
+    <collision name="base_link_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/base_link_0_0.obj">
           <drake:declare_convex />
@@ -48,7 +48,7 @@
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
       <inertia ixx="0.010267495893" ixy="0.0" ixz="0.0" iyy="0.010267495893" iyz="0.0" izz="0.00666" />
     </inertial>
-    <visual name="shoulder_link_visual_0_0">
+    <visual name="shoulder_link_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/shoulder_link_0_0.obj" />
       </geometry>
@@ -56,7 +56,7 @@
         <color rgba="0.277846538 0.277846538 0.277846538 1" />
       </material>
     </visual>
-    <visual name="shoulder_link_visual_0_1">
+    <visual name="shoulder_link_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/shoulder_link_0_1.obj" />
       </geometry>
@@ -64,7 +64,7 @@
         <color rgba="0.457113155 0.457113155 0.457113155 1" />
       </material>
     </visual>
-    <visual name="shoulder_link_visual_0_2">
+    <visual name="shoulder_link_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/shoulder_link_0_2.obj" />
       </geometry>
@@ -72,7 +72,7 @@
         <color rgba="0.595850954 0.691011105 0.744325665 1" />
       </material>
     </visual>
-    <collision name="shoulder_link_collision_0_0">
+    <collision name="shoulder_link_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/shoulder_link_0_0.obj">
           <drake:declare_convex />
@@ -94,7 +94,7 @@
       <origin rpy="0 0 0" xyz="0.0 0.0 0.28" />
       <inertia ixx="0.22689067591" ixy="0.0" ixz="0.0" iyy="0.22689067591" iyz="0.0" izz="0.0151074" />
     </inertial>
-    <visual name="upper_arm_link_visual_0_0">
+    <visual name="upper_arm_link_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/upper_arm_link_0_0.obj" />
       </geometry>
@@ -102,7 +102,7 @@
         <color rgba="0.250260385 0.250260385 0.250260385 1" />
       </material>
     </visual>
-    <visual name="upper_arm_link_visual_0_1">
+    <visual name="upper_arm_link_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/upper_arm_link_0_1.obj" />
       </geometry>
@@ -110,7 +110,7 @@
         <color rgba="0.411645154 0.411645154 0.411645154 1" />
       </material>
     </visual>
-    <visual name="upper_arm_link_visual_0_2">
+    <visual name="upper_arm_link_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/upper_arm_link_0_2.obj" />
       </geometry>
@@ -118,7 +118,7 @@
         <color rgba="0.538065108 0.625413968 0.671035644 1" />
       </material>
     </visual>
-    <visual name="upper_arm_link_visual_0_3">
+    <visual name="upper_arm_link_0_visual_3">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/upper_arm_link_0_3.obj" />
       </geometry>
@@ -126,28 +126,28 @@
         <color rgba="0.679689712 0.679689712 0.679689712 1" />
       </material>
     </visual>
-    <collision name="upper_arm_link_collision_0_0">
+    <collision name="upper_arm_link_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/upper_arm_link_0_0.obj">
           <drake:declare_convex />
         </mesh>
       </geometry>
     </collision>
-    <collision name="upper_arm_link_collision_0_1">
+    <collision name="upper_arm_link_0_collision_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/upper_arm_link_0_1.obj">
           <drake:declare_convex />
         </mesh>
       </geometry>
     </collision>
-    <collision name="upper_arm_link_collision_0_2">
+    <collision name="upper_arm_link_0_collision_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/upper_arm_link_0_2.obj">
           <drake:declare_convex />
         </mesh>
       </geometry>
     </collision>
-    <collision name="upper_arm_link_collision_0_3">
+    <collision name="upper_arm_link_0_collision_3">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/upper_arm_link_0_3.obj">
           <drake:declare_convex />
@@ -169,7 +169,7 @@
       <origin rpy="0 0 0" xyz="0.0 0.0 0.25" />
       <inertia ixx="0.049443313556" ixy="0.0" ixz="0.0" iyy="0.049443313556" iyz="0.0" izz="0.004095" />
     </inertial>
-    <visual name="forearm_link_visual_0_0">
+    <visual name="forearm_link_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/forearm_link_0_0.obj" />
       </geometry>
@@ -177,7 +177,7 @@
         <color rgba="0.411645154 0.411645154 0.411645154 1" />
       </material>
     </visual>
-    <visual name="forearm_link_visual_0_1">
+    <visual name="forearm_link_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/forearm_link_0_1.obj" />
       </geometry>
@@ -185,7 +185,7 @@
         <color rgba="0.538065108 0.625413968 0.671035644 1" />
       </material>
     </visual>
-    <visual name="forearm_link_visual_0_2">
+    <visual name="forearm_link_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/forearm_link_0_2.obj" />
       </geometry>
@@ -193,35 +193,35 @@
         <color rgba="0.679689712 0.679689712 0.679689712 1" />
       </material>
     </visual>
-    <collision name="forearm_link_collision_0_0">
+    <collision name="forearm_link_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/forearm_link_0_0.obj">
           <drake:declare_convex />
         </mesh>
       </geometry>
     </collision>
-    <collision name="forearm_link_collision_0_1">
+    <collision name="forearm_link_0_collision_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/forearm_link_0_1.obj">
           <drake:declare_convex />
         </mesh>
       </geometry>
     </collision>
-    <collision name="forearm_link_collision_0_2">
+    <collision name="forearm_link_0_collision_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/forearm_link_0_2.obj">
           <drake:declare_convex />
         </mesh>
       </geometry>
     </collision>
-    <collision name="forearm_link_collision_0_3">
+    <collision name="forearm_link_0_collision_3">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/forearm_link_0_3.obj">
           <drake:declare_convex />
         </mesh>
       </geometry>
     </collision>
-    <collision name="forearm_link_collision_0_4">
+    <collision name="forearm_link_0_collision_4">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/forearm_link_0_4.obj">
           <drake:declare_convex />
@@ -243,7 +243,7 @@
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
       <inertia ixx="0.111172755531" ixy="0.0" ixz="0.0" iyy="0.111172755531" iyz="0.0" izz="0.21942" />
     </inertial>
-    <visual name="wrist_1_link_visual_0_0">
+    <visual name="wrist_1_link_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/wrist_1_link_0_0.obj" />
       </geometry>
@@ -251,7 +251,7 @@
         <color rgba="0.250260385 0.250260385 0.250260385 1" />
       </material>
     </visual>
-    <visual name="wrist_1_link_visual_0_1">
+    <visual name="wrist_1_link_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/wrist_1_link_0_1.obj" />
       </geometry>
@@ -259,7 +259,7 @@
         <color rgba="0.411645154 0.411645154 0.411645154 1" />
       </material>
     </visual>
-    <visual name="wrist_1_link_visual_0_2">
+    <visual name="wrist_1_link_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/wrist_1_link_0_2.obj" />
       </geometry>
@@ -267,7 +267,7 @@
         <color rgba="0.538065108 0.625413968 0.671035644 1" />
       </material>
     </visual>
-    <collision name="wrist_1_link_collision_0_0">
+    <collision name="wrist_1_link_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/wrist_1_link_0_0.obj">
           <drake:declare_convex />
@@ -289,7 +289,7 @@
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
       <inertia ixx="0.111172755531" ixy="0.0" ixz="0.0" iyy="0.111172755531" iyz="0.0" izz="0.21942" />
     </inertial>
-    <visual name="wrist_2_link_visual_0_0">
+    <visual name="wrist_2_link_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/wrist_2_link_0_0.obj" />
       </geometry>
@@ -297,7 +297,7 @@
         <color rgba="0.250260385 0.250260385 0.250260385 1" />
       </material>
     </visual>
-    <visual name="wrist_2_link_visual_0_1">
+    <visual name="wrist_2_link_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/wrist_2_link_0_1.obj" />
       </geometry>
@@ -305,7 +305,7 @@
         <color rgba="0.411645154 0.411645154 0.411645154 1" />
       </material>
     </visual>
-    <visual name="wrist_2_link_visual_0_2">
+    <visual name="wrist_2_link_0_visual_2">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/wrist_2_link_0_2.obj" />
       </geometry>
@@ -313,7 +313,7 @@
         <color rgba="0.538065108 0.625413968 0.671035644 1" />
       </material>
     </visual>
-    <collision name="wrist_2_link_collision_0_0">
+    <collision name="wrist_2_link_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/wrist_2_link_0_0.obj">
           <drake:declare_convex />
@@ -335,7 +335,7 @@
       <origin rpy="0 0 0" xyz="0.0 0.0 0.0" />
       <inertia ixx="0.0171364731454" ixy="0.0" ixz="0.0" iyy="0.0171364731454" iyz="0.0" izz="0.033822" />
     </inertial>
-    <visual name="wrist_3_link_visual_0_0">
+    <visual name="wrist_3_link_0_visual_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/wrist_3_link_0_0.obj" />
       </geometry>
@@ -343,7 +343,7 @@
         <color rgba="0.345868922 0.352473728 0.365252105 1" />
       </material>
     </visual>
-    <visual name="wrist_3_link_visual_0_1">
+    <visual name="wrist_3_link_0_visual_1">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/visual/wrist_3_link_0_1.obj" />
       </geometry>
@@ -351,7 +351,7 @@
         <color rgba="0.501773434 0.501773434 0.501773434 1" />
       </material>
     </visual>
-    <collision name="wrist_3_link_collision_0_0">
+    <collision name="wrist_3_link_0_collision_0">
       <geometry>
         <mesh filename="package://fml_drake_models/meshes/ur5/collision/wrist_3_link_0_0.obj">
           <drake:declare_convex />

@@ -198,6 +198,13 @@ def _playback(out, run, learned, learner, demonstrations, meshcat, rrd: bool) ->
                           title=f"fml-drake loop: scenario '{run.station.workcell.scenario.name}'")
 
 
+def _robot(workcell) -> dict:
+    """The arm the run used: its instance name, model file, tool frame and joint count."""
+    robot, scene = workcell.scenario.robot, workcell.scene
+    return {"name": robot.name, "model": robot.model, "tool_frame": scene.tool_frame.name(),
+            "joints": int(scene.plant.num_positions(scene.robot))}
+
+
 def _late_obstacles(workcell) -> list:
     return [{"model": name, "appears_at_s": at} for name, at in workcell.appearances.items()]
 
@@ -208,6 +215,7 @@ def _summary(scenario, workcell, demonstrations, taught, run, learned, timings, 
     demos_W = demonstrations.in_world()
     summary = {
         "scenario": scenario.name,
+        "robot": _robot(workcell),
         "grid": {"shape": list(workcell.grid.shape), "resolution_m": workcell.grid.resolution},
         "demonstrations": {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
                            "ends": [d[-1].tolist() for d in demos_W],
@@ -225,7 +233,8 @@ def _summary(scenario, workcell, demonstrations, taught, run, learned, timings, 
 def _rejected_summary(scenario, workcell, goal, error, timings) -> dict:
     from fml_drake.systems.planner import MotionStatus
 
-    return {"scenario": scenario.name, "status": MotionStatus.GOAL_OUT_OF_REACH.value, "reached": False,
+    return {"scenario": scenario.name, "robot": _robot(workcell), "status": MotionStatus.GOAL_OUT_OF_REACH.value,
+            "reached": False,
             "reason": str(error), "goal": np.asarray(goal).tolist(), "late_obstacles": _late_obstacles(workcell),
             "plans": [], "replans": [], "wall_time_s": dict(timings)}
 

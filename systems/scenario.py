@@ -114,7 +114,7 @@ class Robot:
         pd_stiffness, pd_damping: joint PD gains of the station, one per actuator (N m/rad, N m s/rad).
         teaching_damping: joint damping of the compliant arm while it is taught, one per joint (N m s/rad).
         max_joint_velocity, max_joint_acceleration: limits of differential IK, one per joint
-            (rad/s, rad/s^2); None: the model's velocity limits, no acceleration limit.
+            (rad/s, rad/s^2); left out: the model's velocity limits, no acceleration limit.
         posture_gain: for an arm with more than six joints, how hard differential IK pulls the
             spare joints towards ``home`` (1/s; None: 0).
     """
@@ -126,13 +126,15 @@ class Robot:
     parent: typing.Optional[str] = None
     X_PB: typing.Optional[Transform] = None
     tool_frame: typing.Optional[str] = None
-    tool_offset: typing.Optional[typing.List[float]] = None
-    home: typing.Optional[typing.Dict[str, float]] = None
-    pd_stiffness: typing.Optional[typing.List[float]] = None
-    pd_damping: typing.Optional[typing.List[float]] = None
-    teaching_damping: typing.Optional[typing.List[float]] = None
-    max_joint_velocity: typing.Optional[typing.List[float]] = None
-    max_joint_acceleration: typing.Optional[typing.List[float]] = None
+    # plain Lists and Dicts (empty: not set): Drake 1.51's yaml_load_typed cannot make an
+    # Optional[List] or Optional[Dict]
+    tool_offset: typing.List[float] = dc.field(default_factory=list)
+    home: typing.Dict[str, float] = dc.field(default_factory=dict)
+    pd_stiffness: typing.List[float] = dc.field(default_factory=list)
+    pd_damping: typing.List[float] = dc.field(default_factory=list)
+    teaching_damping: typing.List[float] = dc.field(default_factory=list)
+    max_joint_velocity: typing.List[float] = dc.field(default_factory=list)
+    max_joint_acceleration: typing.List[float] = dc.field(default_factory=list)
     posture_gain: typing.Optional[float] = None
 
     REQUIRED = ("model", "name", "base_frame", "tool_frame", "home", "pd_stiffness", "pd_damping", "teaching_damping")
@@ -147,7 +149,7 @@ class Robot:
 
     @property
     def tool_offset_m(self) -> np.ndarray:
-        return np.zeros(3) if self.tool_offset is None else np.asarray(self.tool_offset, dtype=float)
+        return np.zeros(3) if _unset(self.tool_offset) else np.asarray(self.tool_offset, dtype=float)
 
 
 def load_robot(name_or_file, *, source: str = "") -> Robot:
@@ -168,12 +170,12 @@ def _completed(robot: Robot, source: str, depth: int) -> Robot:
 
         base = _completed(_typed(Robot, robot_path(robot.description)), str(robot_path(robot.description)), depth + 1)
         robot = dc.replace(base, **{f.name: getattr(robot, f.name) for f in dc.fields(Robot)
-                                    if f.name != "description" and getattr(robot, f.name) is not None})
+                                    if f.name != "description" and not _unset(getattr(robot, f.name))})
     if robot.parent is None:
         robot.parent = "world"
     if robot.X_PB is None:
         robot.X_PB = Transform()
-    missing = [name for name in Robot.REQUIRED if getattr(robot, name) is None]
+    missing = [name for name in Robot.REQUIRED if _unset(getattr(robot, name))]
     if missing and depth == 1:
         raise ValueError(f"{source}: the robot description has no {', '.join(missing)}")
     return robot
@@ -193,6 +195,10 @@ def robot_field_aliases(module: str, names: dict):
         return tuple(getattr(load_robot(DEFAULT_ROBOT), field))
 
     return __getattr__
+
+
+def _unset(value) -> bool:
+    return value is None or (isinstance(value, (dict, list)) and not value)
 
 
 def _typed(schema, path):
@@ -343,7 +349,7 @@ def _with_arm(scenario: Scenario, source: str) -> Scenario:
     """Complete the scenario's robot block (once) and put the arm's directives first unless the
     directives add it already."""
     robot = scenario.robot
-    if not robot.description and all(getattr(robot, f.name) is None for f in dc.fields(Robot) if f.name != "description"):
+    if not robot.description and all(_unset(getattr(robot, f.name)) for f in dc.fields(Robot) if f.name != "description"):
         robot.description = DEFAULT_ROBOT
     scenario.robot = _completed(robot, source, depth=1)
     scenario.robot.description = ""

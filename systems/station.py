@@ -264,8 +264,8 @@ def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Sc
     robot = scene.description
     dik = builder.AddSystem(DifferentialIK(
         plant=controller_plant, tool_frame=controller.tool_frame, q_start=q_start, q_nominal=scene.q_home,
-        posture_gain=robot.posture_gain or 0.0, velocity_limits=robot.max_joint_velocity,
-        acceleration_limits=robot.max_joint_acceleration))
+        posture_gain=robot.posture_gain or 0.0, velocity_limits=robot.max_joint_velocity or None,
+        acceleration_limits=robot.max_joint_acceleration or None))
     dik.set_name("differential_ik")
     commanded = add_first_order_hold(builder, dik, time_step)
     builder.Connect(commanded.get_output_port(), scene.plant.get_desired_state_input_port(scene.robot))

@@ -73,3 +73,58 @@ def test_each_arms_loop_reaches_collision_free_at_every_step(loops):
         assert execution["collision_free_every_step"] and execution["steps_checked"] > 5000, arm
         assert execution["goal_error_mm"] < 0.1 and execution["tracking_error_max_mm"] < 2.0, arm
         np.testing.assert_allclose(summary["goal"], [0.24, 1.30, 0.88])
+
+
+OLD_STYLE = """\
+# a scenario as 0.1.0 wrote it: the arm added by the directives themselves, no robot block
+directives:
+- add_model:
+    name: table
+    file: package://fml_drake_models/table.sdf
+- add_weld: {parent: world, child: table::table_link, X_PC: {translation: [0.50, 1.00, 0.80]}}
+- add_model:
+    name: ur3
+    file: package://fml_drake_models/ur3.urdf
+    default_joint_positions:
+      shoulder_pan_joint: [0.3]
+      shoulder_lift_joint: [-1.5707963]
+      elbow_joint: [1.5707963]
+      wrist_1_joint: [-1.5707963]
+      wrist_2_joint: [-1.5707963]
+      wrist_3_joint: [0.0]
+- add_weld: {parent: world, child: ur3::base_link, X_PC: {translation: [0.55, 1.05, 0.8]}}
+task:
+  demonstrations:
+  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06]]
+  goal: [0.25, 1.22, 1.06]
+"""
+
+
+def test_a_scenario_whose_directives_add_the_arm_still_loads_with_the_default_description(tmp_path):
+    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.station import make_workcell
+
+    path = tmp_path / "old.scenario.yaml"
+    path.write_text(OLD_STYLE)
+    scenario = load_scenario(path)
+    assert scenario.robot.name == load_robot("default").name
+    arms = [d for d in scenario.directives if d.add_model is not None and d.add_model.name == scenario.robot.name]
+    assert len(arms) == 1  # not added twice
+    workcell = make_workcell(scenario, resolution=0.05)
+    np.testing.assert_allclose(workcell.scene.q_home[0], 0.3)  # the directives' placement and home
+    np.testing.assert_allclose(workcell.scene.X_WB.translation(), [0.55, 1.05, 0.8])
+
+
+def test_a_robot_block_that_misses_fields_or_names_nothing_is_refused_by_name(tmp_path):
+    from fml_drake.systems.scenario import load_scenario
+
+    path = tmp_path / "bad.scenario.yaml"
+    path.write_text(OLD_STYLE.split("directives:")[0] + "robot:\n  description: no_such_arm\n" + "directives:" +
+                    OLD_STYLE.split("directives:")[1])
+    with pytest.raises(FileNotFoundError, match="no_such_arm.*shipped robot descriptions: .*ur3"):
+        load_scenario(path)
+    own = tmp_path / "own.robot.yaml"
+    own.write_text("model: package://fml_drake_models/ur3.urdf\nname: mine\n")
+    path.write_text(f"robot:\n  description: {own}\n" + "task:" + OLD_STYLE.split("task:")[1])
+    with pytest.raises(ValueError, match="bad.scenario.yaml: the robot description has no base_frame, tool_frame, home"):
+        load_scenario(path)

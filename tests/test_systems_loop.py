@@ -102,13 +102,18 @@ def test_rrd_passes_rerun_verify(default_loop, tmp_path):
     assert result.returncode == 0, result.stdout + result.stderr
 
 
+def _rrd_printed(path, config_home) -> str:
+    """What ``rerun rrd print`` says of a recording (analytics off, in a private config)."""
+    environment = dict(os.environ, XDG_CONFIG_HOME=str(config_home))
+    subprocess.run(["rerun", "analytics", "disable"], env=environment, check=True, capture_output=True)
+    return subprocess.run(["rerun", "rrd", "print", str(path)], env=environment, capture_output=True, text=True,
+                          check=True).stdout
+
+
 @pytest.mark.skipif(shutil.which("rerun") is None, reason="the rerun command line is not installed")
 def test_rrd_opens_on_a_blueprint_framed_on_the_scene_beside_the_joints(default_loop, tmp_path):
     out, result = default_loop
-    environment = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path))
-    subprocess.run(["rerun", "analytics", "disable"], env=environment, check=True, capture_output=True)
-    printed = subprocess.run(["rerun", "rrd", "print", str(out / "loop.rrd")], env=environment, capture_output=True,
-                             text=True, check=True).stdout
+    printed = _rrd_printed(out / "loop.rrd", tmp_path)
     assert "EyeControls3D:position" in printed and "EyeControls3D:look_target" in printed
     assert printed.count("ViewBlueprint:space_origin") == 3  # the scene, the joints, the velocity slice
     assert "ViewportBlueprint:root_container" in printed
@@ -122,10 +127,7 @@ def test_rrd_draws_the_arms_own_meshes_moving_with_it(default_loop, tmp_path):
     from fml_drake.models import find_resource
 
     out, _ = default_loop
-    environment = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path))
-    subprocess.run(["rerun", "analytics", "disable"], env=environment, check=True, capture_output=True)
-    printed = subprocess.run(["rerun", "rrd", "print", str(out / "loop.rrd")], env=environment, capture_output=True,
-                             text=True, check=True).stdout
+    printed = _rrd_printed(out / "loop.rrd", tmp_path)
     visuals = [m.get("filename") for m in ET.parse(find_resource("ur3.urdf")).getroot().iter("mesh")
                if "/visual/" in m.get("filename")]
     meshes = re.findall(r"/world/arm_meshes/body_(\d+)/mesh_\d+ - data columns: \[.*Mesh3D:vertex_positions", printed)

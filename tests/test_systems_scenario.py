@@ -9,7 +9,7 @@ from fml_drake.models import scenario_names, scenario_path
 from fml_drake.systems import scenario as mut
 
 SHIPPED = ("default", "box_appears_mid_motion", "empty", "static_box", "box_added_later", "segregated_data",
-           "incorrect_data", "pour")
+           "incorrect_data", "pour", "default_ur5", "default_panda")
 
 
 def test_every_shipped_scenario_loads_with_its_task_inside_the_workspace():
@@ -20,7 +20,9 @@ def test_every_shipped_scenario_loads_with_its_task_inside_the_workspace():
     for name in SHIPPED:
         dut = mut.load_scenario(name)
         assert dut.name == name
-        assert any(d.add_model is not None and d.add_model.name == "ur3" for d in dut.directives)
+        # the robot block's arm comes first in the directives, added once
+        assert [d.add_model.name for d in dut.directives if d.add_model is not None].count(dut.robot.name) == 1
+        assert dut.directives[0].add_model is not None and dut.directives[0].add_model.name == dut.robot.name
         assert grid.contains(dut.task.goal)[0], name
         for demo in dut.task.demonstrations:
             assert demo.via_points.shape[1] == 3 and np.all(grid.contains(demo.via_points)), name

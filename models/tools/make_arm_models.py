@@ -225,6 +225,40 @@ def _write_source_note(out: pathlib.Path, **fields) -> None:
                                    encoding="utf-8")
 
 
+def _add_visuals(link: ET.Element, groups, out: pathlib.Path, stem: str, arm: str) -> int:
+    """Write each colour's mesh as ``visual/<stem>_<k>.obj`` and add it to ``link``; the faces written."""
+    faces = 0
+    for k, (rgba, mesh) in enumerate(groups):
+        file = out / "visual" / f"{stem}_{k}.obj"
+        mesh.export(str(file), file_type="obj", include_normals=True, include_color=False, include_texture=False)
+        visual = _sub(link, "visual", name=f"{stem}_visual_{k}")
+        _sub(_sub(visual, "geometry"), "mesh", filename=f"package://fml_drake_models/meshes/{arm}/visual/{file.name}")
+        _sub(_sub(visual, "material"), "color", rgba=_vec(np.r_[_srgb(np.array(rgba[:3]) / 255.0), rgba[3] / 255.0]))
+        faces += len(mesh.faces)
+    return faces
+
+
+def _add_collisions(link: ET.Element, pieces, out: pathlib.Path, stem: str, arm: str, *, write: bool) -> None:
+    """Write the convex pieces as ``collision/<stem>_<k>.obj`` (unless kept) and add them to ``link``."""
+    for k, piece in enumerate(pieces):
+        file = out / "collision" / f"{stem}_{k}.obj"
+        if write:
+            piece.export(str(file), file_type="obj", include_normals=False)
+        collision = _sub(link, "collision", name=f"{stem}_collision_{k}")
+        mesh = _sub(_sub(collision, "geometry"), "mesh",
+                    filename=f"package://fml_drake_models/meshes/{arm}/collision/{file.name}")
+        _sub(mesh, "drake:declare_convex")
+
+
+def _take_meshes(link: ET.Element, tag: str):
+    """Remove ``link``'s ``tag`` elements (visual, collision) that hold a mesh: ``(k, filename, X)`` each."""
+    for k, element in enumerate(link.findall(tag)):
+        mesh = element.find("geometry/mesh")
+        if mesh is not None:
+            link.remove(element)
+            yield k, mesh.get("filename"), _origin(element)
+
+
 def _fresh(out: pathlib.Path, reuse_collision: bool) -> None:
     for sub in ("visual", "collision"):
         (out / sub).mkdir(parents=True, exist_ok=True)
@@ -277,23 +311,9 @@ def make_ur3(args, robots: pathlib.Path) -> None:
         _sub(inertial, "mass", value=f"{mass:g}")
         _sub(inertial, "inertia", ixx=f"{I[0, 0]:.9g}", ixy=f"{I[0, 1]:.9g}", ixz=f"{I[0, 2]:.9g}",
              iyy=f"{I[1, 1]:.9g}", iyz=f"{I[1, 2]:.9g}", izz=f"{I[2, 2]:.9g}")
-        faces = 0
-        for k, (rgba, mesh) in enumerate(_visual_groups(source / "meshes" / "ur3" / "visual" / f"{name}.dae",
-                                                         offsets[link_name])):
-            file = out / "visual" / f"{name}_{k}.obj"
-            mesh.export(str(file), file_type="obj", include_normals=True, include_color=False, include_texture=False)
-            visual = _sub(link, "visual", name=f"{name}_visual_{k}")
-            _sub(_sub(visual, "geometry"), "mesh", filename=f"package://fml_drake_models/meshes/ur3/visual/{file.name}")
-            _sub(_sub(visual, "material"), "color", rgba=_vec(np.r_[_srgb(np.array(rgba[:3]) / 255.0), rgba[3] / 255.0]))
-            faces += len(mesh.faces)
-        for k, piece in enumerate(pieces):
-            file = out / "collision" / f"{name}_{k}.obj"
-            if not args.reuse_collision:
-                piece.export(str(file), file_type="obj", include_normals=False)
-            collision = _sub(link, "collision", name=f"{name}_collision_{k}")
-            mesh = _sub(_sub(collision, "geometry"), "mesh",
-                        filename=f"package://fml_drake_models/meshes/ur3/collision/{file.name}")
-            _sub(mesh, "drake:declare_convex")
+        groups = _visual_groups(source / "meshes" / "ur3" / "visual" / f"{name}.dae", offsets[link_name])
+        faces = _add_visuals(link, groups, out, name, "ur3")
+        _add_collisions(link, pieces, out, name, "ur3", write=not args.reuse_collision)
         print(f"{link_name}: {faces} visual faces, collision {how}, {mass:g} kg at {np.round(com, 4).tolist()} m")
     robot.set("name", "ur3")
     _write_urdf(robot, MODELS / "ur3.urdf", "The UR3 with the manufacturer's meshes on the kinematics, limits, tool frames "
@@ -331,39 +351,17 @@ def make_upstream(arm: str, args, robots: pathlib.Path) -> None:
             robot.remove(link)
     out = MODELS / "meshes" / arm
     _fresh(out, args.reuse_collision)
-    url = f"package://fml_drake_models/meshes/{arm}"
     for index, link in enumerate(robot.findall("link")):
         name = link.get("name")
-        for k, visual in enumerate(link.findall("visual")):
-            mesh = visual.find("geometry/mesh")
-            if mesh is None:
-                continue
-            X = _origin(visual)
-            link.remove(visual)
-            for c, (rgba, part) in enumerate(_visual_groups(_local(robots, mesh.get("filename")), X)):
-                file = out / "visual" / f"{name}_{k}_{c}.obj"
-                part.export(str(file), file_type="obj", include_normals=True, include_color=False, include_texture=False)
-                element = _sub(link, "visual", name=f"{name}_visual_{k}_{c}")
-                _sub(_sub(element, "geometry"), "mesh", filename=f"{url}/visual/{file.name}")
-                _sub(_sub(element, "material"), "color", rgba=_vec(np.r_[_srgb(np.array(rgba[:3]) / 255.0), rgba[3] / 255.0]))
-        for k, collision in enumerate(link.findall("collision")):
-            mesh = collision.find("geometry/mesh")
-            if mesh is None:
-                continue
-            X = _origin(collision)
-            link.remove(collision)
+        for k, filename, X in list(_take_meshes(link, "visual")):
+            _add_visuals(link, _visual_groups(_local(robots, filename), X), out, f"{name}_{k}", arm)
+        for k, filename, X in list(_take_meshes(link, "collision")):
             stem = f"{name}_{k}"
             if args.reuse_collision:
                 pieces, how = _kept_pieces(out / "collision", stem)
             else:
-                pieces, how = _convex_pieces(_local(robots, mesh.get("filename")), X, args.seed + index)
-            for p, piece in enumerate(pieces):
-                file = out / "collision" / f"{stem}_{p}.obj"
-                if not args.reuse_collision:
-                    piece.export(str(file), file_type="obj", include_normals=False)
-                element = _sub(link, "collision", name=f"{name}_collision_{k}_{p}")
-                _sub(_sub(_sub(element, "geometry"), "mesh", filename=f"{url}/collision/{file.name}"),
-                     "drake:declare_convex")
+                pieces, how = _convex_pieces(_local(robots, filename), X, args.seed + index)
+            _add_collisions(link, pieces, out, stem, arm, write=not args.reuse_collision)
             print(f"{name}: collision {how}")
         if name == spec["pointer"]:  # a 4 cm tool pointer on the flange, as the UR3 has
             for role in ("visual", "collision"):
