@@ -208,10 +208,11 @@ SOURCE_NOTE = """# The {arm} meshes
 
 `visual/*.obj` and `collision/*.obj` are made by `models/tools/make_arm_models.py` from the meshes
 of {upstream}, as redistributed by PyPI's `example-robot-data` {version} (`robots/{folder}/`; its
-licence: `LICENSE.example-robot-data` beside this file). The visual files are the COLLADA meshes,
-split by colour (the files' linear colours in sRGB), in {frames} and decimated to at most {faces}
-faces per colour; the collision files are convex hulls and convex decompositions (CoACD) of the
-STL meshes, in the same frames.
+licence: `LICENSE.example-robot-data` beside this file).
+
+The visual files are the COLLADA meshes, split by colour (the files' linear colours in sRGB), in
+{frames} and decimated to at most {faces} faces per colour; the collision files are convex hulls
+and convex decompositions (CoACD) of the STL meshes, in the same frames.
 """
 
 
@@ -324,11 +325,12 @@ def make_ur3(args, robots: pathlib.Path) -> None:
 
 
 UPSTREAM = {
-    "ur5": dict(urdf="ur_description/urdf/ur5_robot.urdf", name="ur5", folder="ur_description/meshes/ur5",
+    "ur5": dict(urdf="ur_description/urdf/ur5_robot.urdf", name="ur5", title="UR5", folder="ur_description/meshes/ur5",
                 upstream="ros-industrial's `ur_description` (the `universal_robot` repository, licence BSD)",
                 weld=(), pointer="tool0", what="The UR5 with the manufacturer's meshes (ros-industrial's URDF)"),
-    "panda": dict(urdf="panda_description/urdf/panda.urdf", name="panda", folder="panda_description/meshes",
-                  upstream="Franka Emika's `franka_description` (licence Apache-2.0)",
+    "panda": dict(urdf="panda_description/urdf/panda.urdf", name="panda", title="Panda", folder="panda_description/meshes",
+                  upstream="Franka Emika's `franka_description` (licence Apache-2.0: `LICENSE` beside this file)",
+                  licence="panda_description/LICENSE",
                   weld=("panda_finger_joint1", "panda_finger_joint2"), pointer=None,
                   what="The Franka Panda with the manufacturer's meshes, fingers welded shut (Franka's URDF)"),
 }
@@ -387,8 +389,10 @@ def make_upstream(arm: str, args, robots: pathlib.Path) -> None:
             _sub(_sub(transmission, "actuator", name=f"{joint.get('name')}_motor"), "mechanicalReduction").text = "1"
     robot.set("name", spec["name"])
     _write_urdf(robot, MODELS / f"{arm}.urdf", spec["what"])
-    _write_source_note(out, arm=f"{spec['name']}'s", upstream=spec["upstream"], folder=spec["folder"],
+    _write_source_note(out, arm=f"{spec['title']}'s", upstream=spec["upstream"], folder=spec["folder"],
                        frames="the upstream URDF's link frames")
+    if "licence" in spec:  # the upstream's own licence travels with its meshes
+        (out / "LICENSE").write_text((robots / spec["licence"]).read_text(encoding="utf-8"), encoding="utf-8")
 
 
 def main(argv=None) -> int:
