@@ -3,8 +3,9 @@
 :func:`write_atomically` writes next to the destination and renames into place, so an
 interrupted save leaves the previous file whole. While it works it holds an exclusive
 lock on the directory (``flock``, where the platform has it), so every temporary file
-it finds there belongs to an earlier save that was killed, and it removes them; after
-the rename it flushes the directory, so the new name survives a power cut.
+it finds there belongs to an earlier save that was killed, and it removes them (a load
+does too, when no save holds the directory); after the rename it flushes the directory,
+so the new name survives a power cut.
 
 :class:`ArchiveReader` reads a numpy ``.npz`` archive member by member, checks each
 array's header (kind and size, against a cap the caller gives) before allocating it,
@@ -31,8 +32,9 @@ TEMPORARY_SUFFIX = ".npz.tmp"
 
 
 @contextlib.contextmanager
-def _directory_lock(directory: str):
-    """An exclusive lock on ``directory``; yields its descriptor, or None where locks are unavailable."""
+def _directory_lock(directory: str, *, wait: bool = True):
+    """An exclusive lock on ``directory``; yields its descriptor, or None where locks are unavailable
+    (or, with ``wait=False``, when another process holds it)."""
     if fcntl is None:
         yield None
         return
@@ -42,7 +44,11 @@ def _directory_lock(directory: str):
         yield None
         return
     try:
-        fcntl.flock(descriptor, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield None
+            return
         yield descriptor
     finally:
         os.close(descriptor)  # closing releases the lock
@@ -58,6 +64,14 @@ def _remove_stale_temporaries(directory: str) -> list[str]:
                     os.unlink(entry.path)
                     removed.append(entry.name)
     return removed
+
+
+def remove_stale_temporaries_beside(file: str) -> list[str]:
+    """Delete the temporary files that killed saves left beside ``file`` (as a load does), unless a
+    save holds the directory right now; the names removed. Never raises."""
+    directory = os.path.dirname(os.path.abspath(file))
+    with _directory_lock(directory, wait=False) as descriptor:
+        return _remove_stale_temporaries(directory) if descriptor is not None else []
 
 
 def write_atomically(file: str, write) -> None:

@@ -83,6 +83,11 @@ class Grid:
             raise ValueError(f"resolution must be a positive number, got {resolution}")
         if np.any(upper <= lower):
             raise ValueError(f"upper {upper.tolist()} must exceed lower {lower.tolist()} on every axis")
+        narrow = np.flatnonzero(upper - lower < resolution * (1.0 - 1e-9))
+        if narrow.size:
+            axis = int(narrow[0])
+            raise ValueError(f"the grid's box spans {upper[axis] - lower[axis]:g} along axis {axis}, less than one cell "
+                             f"of {resolution:g}: it would be widened to a whole cell (use a finer resolution)")
         with np.errstate(over="ignore"):
             exact = np.maximum(np.round((upper - lower) / resolution), 1.0)
             cells = float(np.prod(exact)) if np.all(np.isfinite(exact)) else np.inf

@@ -60,7 +60,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fml_drake._files import ArchiveReader, write_atomically
+from fml_drake._files import ArchiveReader, remove_stale_temporaries_beside, write_atomically
 from fml_drake.config import FmlConfig, option_names
 from fml_drake.grid import MAX_GRID_CELLS, Grid, as_points
 from fml_drake.orientation import (check_orientations, experienced_orientations, mean_orientation, orientations_along,
@@ -627,6 +627,7 @@ class FastMarchingLearner:
         """
         file = _path(file)
         with ArchiveReader(file, "fml_drake experience file") as archive:
+            remove_stale_temporaries_beside(file)  # what a killed save left: the file itself is whole
             if not archive.has("format") or archive.text("format") != FILE_FORMAT:
                 raise archive.error(f"is not an fml_drake experience file (no '{FILE_FORMAT}' header)")
             version = archive.integer("version")

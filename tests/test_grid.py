@@ -31,6 +31,12 @@ def test_bounds_and_bad_input_are_named():
         Grid((0, 0), (1, 1), 0.0)
     with pytest.raises(ValueError, match="must exceed"):
         Grid((0, 0), (1, -1), 0.1)
+    # a box narrower than one cell is refused, naming the axis (it was widened to a whole cell)
+    with pytest.raises(ValueError, match="spans 0.001 along axis 0, less than one cell of 1"):
+        Grid((0,), (0.001,), 1.0)
+    with pytest.raises(ValueError, match="along axis 1, less than one cell"):
+        Grid((0, 0, 0), (1, 0.05, 1), 0.1)
+    assert Grid((0, 0), (0.1, 1), 0.1).shape == (1, 10)  # exactly one cell is a grid
 
 
 def _segment_hits_cell(a, b, cell):

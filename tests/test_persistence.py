@@ -276,6 +276,23 @@ def test_save_removes_the_temporary_files_of_interrupted_saves_and_flushes_the_d
     assert stat.S_IMODE(os.stat(tmp_path / "e.npz").st_mode) == 0o644
 
 
+def test_load_removes_what_a_killed_save_left_unless_a_save_holds_the_directory(tmp_path):
+    import fcntl
+
+    _learner().save(tmp_path / "e.npz")
+    stale = tmp_path / ".fml_drake-k1ll3d.npz.tmp"
+    stale.write_bytes(b"PK\x03\x04 half a zip")
+    descriptor = os.open(tmp_path, os.O_RDONLY)
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX)  # as a save in another process holds it
+        FastMarchingLearner.load(tmp_path / "e.npz")
+        assert stale.exists(), "a load removed a temporary file a running save may own"
+    finally:
+        os.close(descriptor)
+    FastMarchingLearner.load(tmp_path / "e.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.npz"]
+
+
 def test_concurrent_saves_each_leave_a_whole_file(tmp_path):
     dut = _learner()
     file = tmp_path / "e.npz"
