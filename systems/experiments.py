@@ -547,7 +547,8 @@ def run(args) -> int:
 
     try:
         results = run_all(args.out, numbers=numbers, html=not args.no_html, rrd=not args.no_rrd,
-                          figure=not args.no_figure, meshcat_host=args.meshcat_host, progress=report, eq7_margin=args.eq7_margin, say=_say)
+                          figure=not args.no_figure, meshcat_host=args.meshcat_host, progress=report,
+                          eq7_margin=args.eq7_margin, say=_say)
     except (FileNotFoundError, ValueError) as error:
         print(f"fml-drake experiment: {error}", file=sys.stderr)
         return 2

@@ -99,7 +99,7 @@ class Robot:
 
     A shipped description (``models/robots/<name>.robot.yaml``) or a file gives every field;
     a scenario's block names one in ``description`` and sets what differs (where the arm
-    stands, its home). Fields left out (None) come from the description.
+    stands, its home). Fields left out (None, or an empty list or mapping) come from the description.
 
     Args:
         description: the shipped name or file of the description that fills the fields left out.
@@ -151,15 +151,19 @@ class Robot:
     def tool_offset_m(self) -> np.ndarray:
         return np.zeros(3) if _unset(self.tool_offset) else np.asarray(self.tool_offset, dtype=float)
 
+    @property
+    def has_tool_offset(self) -> bool:
+        """Whether the tool E is a frame added at ``tool_offset`` from ``tool_frame``."""
+        return bool(np.any(self.tool_offset_m != 0.0))
 
-def load_robot(name_or_file, *, source: str = "") -> Robot:
+
+def load_robot(name_or_file) -> Robot:
     """A complete arm description: a shipped name (``"default"``) or a file, with what it names in
-    its own ``description`` filled in (one level)."""
+    its own ``description`` filled in."""
     from fml_drake.models import robot_path
 
     path = robot_path(name_or_file)
-    robot = _typed(Robot, path)
-    return _completed(robot, str(path) if not source else f"{source} (robot {name_or_file!r})", depth=1)
+    return _completed(_typed(Robot, path), str(path), depth=1)
 
 
 def _completed(robot: Robot, source: str, depth: int) -> Robot:

@@ -131,25 +131,30 @@ def _process(directives: ModelDirectives, parser: Parser, robot: Robot):
     plant = parser.plant()
     if not plant.HasModelInstanceNamed(robot.name):
         raise ValueError(f"the scenario has no model instance named {robot.name!r} (its robot block's name)")
-    instance = plant.GetModelInstanceByName(robot.name)
+    _add_tool_frame(plant, plant.GetModelInstanceByName(robot.name), robot)
+    return infos
+
+
+def _add_tool_frame(plant: MultibodyPlant, instance, robot: Robot) -> None:
+    """Check the arm has its base and tool frames; add the offset tool frame E when it has one."""
     for frame in (robot.base_frame, robot.tool_frame):
         if not plant.HasFrameNamed(frame, instance):
             raise ValueError(f"the arm {robot.name!r} ({robot.model}) has no frame {frame!r}")
-    if np.any(robot.tool_offset_m != 0.0):
+    if robot.has_tool_offset:
         plant.AddFrame(FixedOffsetFrame(OFFSET_TOOL_FRAME, plant.GetFrameByName(robot.tool_frame, instance),
                                         RigidTransform(robot.tool_offset_m)))
-    return infos
 
 
 def tool_frame_name(robot: Robot) -> str:
     """The name of the frame E the planner moves: the robot's tool frame, or the one added at its offset."""
-    return OFFSET_TOOL_FRAME if np.any(robot.tool_offset_m != 0.0) else robot.tool_frame
+    return OFFSET_TOOL_FRAME if robot.has_tool_offset else robot.tool_frame
 
 
 def with_robot_file(directives: ModelDirectives, file: str, robot: Robot | None = None) -> ModelDirectives:
     """A copy of ``directives`` whose arm is added from model ``file`` (a ``package://`` URL or a
     path); the other directives are shared."""
-    name = _arm(robot).name
+    robot = _arm(robot)
+    name = robot.name
     robot_model_file(directives, robot)  # says so when there is no arm
     replaced = []
     for directive in directives.directives:
@@ -297,9 +302,7 @@ def make_controller_plant(scene: Scene, q_default=None):
     plant = MultibodyPlant(0.0)
     (instance,) = make_parser(plant).AddModels(url=description.model)
     plant.RenameModelInstance(instance, description.name)
-    if np.any(description.tool_offset_m != 0.0):
-        plant.AddFrame(FixedOffsetFrame(OFFSET_TOOL_FRAME, plant.GetFrameByName(description.tool_frame, instance),
-                                        RigidTransform(description.tool_offset_m)))
+    _add_tool_frame(plant, instance, description)
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(description.base_frame, instance), scene.X_WB)
     plant.Finalize()
     plant.SetDefaultPositions(instance, scene.q_home if q_default is None else np.asarray(q_default, dtype=float))

@@ -323,7 +323,7 @@ class TeachingResult:
         hand_W: the hand (grip) position at those steps, (M, 3).
         X_WB: base pose (RigidTransform).
         q_final: joint positions at the end, (nq,).
-        q_trace: joint positions at every plant step, (M, 6).
+        q_trace: joint positions at every plant step, (M, nq).
         end_gap: distance (m) from the last recorded point to the last via-point.
         stuck: the virtual hand got stuck: ``end_gap`` exceeds the ``stuck_gap`` the move
             was taught with (the arm did not follow the hand to the end of its path).

@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 __all__ = ["Immutable", "NO_PLAN", "NO_VERDICT", "Nothing", "frozen_array", "optional_value", "present"]
 
 
@@ -64,4 +65,3 @@ def present(value):
 def optional_value(value, empty: Nothing):
     """``value`` to put on such a port: ``empty`` in place of None."""
     return empty if value is None else value
-
