@@ -21,8 +21,8 @@ MODELS = {"cylinders (ur3_cylinders.urdf)": "package://fml_drake_models/ur3_cyli
 
 
 def checker_with(robot_file: str):
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import make_collision_checker, scene_directives, with_robot_file
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import make_collision_checker, scene_directives, with_robot_file
 
     return make_collision_checker(with_robot_file(scene_directives(load_scenario("default")), robot_file))
 
@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     parser.add_argument("--plan-samples", type=int, default=1100, help="configurations in the plan's joint path")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
-    from fml_drake.systems.check import check_joint_path
+    from fml_drake.systems.check.whole_arm import check_joint_path
 
     rows = []
     for label, file in MODELS.items():

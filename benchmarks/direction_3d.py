@@ -133,10 +133,10 @@ def lasa_3d(names, anisotropy, sat, aoi):
 
 def experiments(anisotropy):
     """Rows of the five experiments' taught moves (teaching in Drake)."""
-    from fml_drake.systems.experiments import EXPERIMENTS, teaching_key
-    from fml_drake.systems.pipeline import obstacle_aoi_for
-    from fml_drake.systems.station import make_workcell
-    from fml_drake.systems.teaching import teach_task
+    from fml_drake.systems.runs.experiments import EXPERIMENTS, teaching_key
+    from fml_drake.systems.runs.pipeline import obstacle_aoi_for
+    from fml_drake.systems.station.diagram import make_workcell
+    from fml_drake.systems.teaching.kinesthetic import teach_task
 
     rows, taught_by_key = [], {}
     for number in sorted(EXPERIMENTS):

@@ -38,11 +38,11 @@ def build(goal_W, demonstrations_file=DATA, resolution: float = 0.03):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from fml_drake.systems.control import DifferentialIK, GravityFeedForward, add_first_order_hold
-    from fml_drake.systems.demonstrations import load_demonstrations
-    from fml_drake.systems.pipeline import learn
+    from fml_drake.systems.station.control import DifferentialIK, GravityFeedForward, add_first_order_hold
+    from fml_drake.systems.teaching.demonstrations import load_demonstrations
+    from fml_drake.systems.runs.pipeline import learn
     from fml_drake.systems.planner import FmlPlanner
-    from fml_drake.systems.scene import add_scene, make_controller_plant, scene_directives
+    from fml_drake.systems.scenario.scene import add_scene, make_controller_plant, scene_directives
     from fml_drake.systems.station import make_workcell, set_pd_gains
 
     # the scene and the learner: the default scenario's table and box, the recorded demonstrations

@@ -22,7 +22,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 def main(argv=None) -> int:
-    from fml_drake.systems.loop import format_summary, run_loop
+    from fml_drake.systems.runs.loop import format_summary, run_loop
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", nargs="?", default="out/loop")

@@ -21,7 +21,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 def main(argv=None) -> int:
-    from fml_drake.systems.experiments import format_table, run_all
+    from fml_drake.systems.runs.experiments import format_table, run_all
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("which", nargs="?", default="all", help="1..5 or 'all' (default)")

@@ -1,6 +1,6 @@
 """Teach from a recorded CSV and plan: the demonstrations an arm logged, learned with FML, a new motion planned.
 
-The CSV is in the project's recording format (:mod:`fml_drake.systems.demonstrations`: one row per
+The CSV is in the project's recording format (:mod:`fml_drake.systems.teaching.demonstrations`: one row per
 sample, ``demo,t,x,y,z,qw,qx,qy,qz``, tool poses in the robot's base frame B, with ``X_WB`` in
 its header). Convert your arm's log to it (the tool pose over time, in metres and a unit
 quaternion); ``examples/data/recorded_demonstrations.csv``, the default here, was sampled by the
@@ -43,7 +43,7 @@ def translation(centre) -> np.ndarray:
 def main(argv=None) -> int:
     from fml_drake import FastMarchingLearner, Grid
     from fml_drake.obstacles import Box, occupancy
-    from fml_drake.systems.demonstrations import load_demonstrations
+    from fml_drake.systems.teaching.demonstrations import load_demonstrations
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)

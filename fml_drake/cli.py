@@ -24,8 +24,8 @@ from fml_drake import __version__
 # subcommand -> (module, one-line help)
 SUBCOMMANDS = {
     "lasa": ("fml_drake.bench.cli", "LASA handwriting benchmark: FML against its peers"),
-    "loop": ("fml_drake.systems.loop", "record -> plan -> check -> execute a robot arm in Drake"),
-    "experiment": ("fml_drake.systems.experiments", "the paper's five 3-D experiments on a robot arm"),
+    "loop": ("fml_drake.systems.runs.loop", "record -> plan -> check -> execute a robot arm in Drake"),
+    "experiment": ("fml_drake.systems.runs.experiments", "the paper's five 3-D experiments on a robot arm"),
     "compile": ("fml_drake._warm", "compile the fast-marching kernels ahead of a first run"),
 }
 

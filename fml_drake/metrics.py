@@ -58,12 +58,14 @@ import numpy as np
 
 from fml_drake._checks import real_array
 from fml_drake._jit import njit
+from fml_drake.orientation import slerp_at
 
 __all__ = [
     "TimedPath",
     "arc_length",
     "path_length",
     "resample_evenly",
+    "resample_by_arc_length",
     "resample_for_sea",
     "quadrilateral_areas",
     "swept_error_area",
@@ -192,6 +194,27 @@ def resample_evenly(points, n_points: int) -> np.ndarray:
     out = np.stack([np.interp(targets, s, points[:, a]) for a in range(points.shape[1])], axis=1)
     out[0], out[-1] = points[0], points[-1]
     return out
+
+
+def resample_by_arc_length(path, spacing: float, orientations=None):
+    """Points (k, 3) every ``spacing`` metres of arc length along ``path`` (m, 3), ends included.
+
+    By spacing; :func:`resample_evenly` gives a number of points instead.
+
+    With ``orientations`` ((m, 4) unit quaternions w, x, y, z at the path's points), returns
+    ``(points, orientations (k, 4))``, the orientations slerped at the same arc lengths."""
+    path = np.asarray(path, dtype=float)
+    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    moving = np.concatenate([[True], steps > 1e-12])
+    path = path[moving]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    samples = np.zeros(1)
+    if s[-1] > 0:
+        samples = np.linspace(0.0, s[-1], max(int(np.floor(s[-1] / spacing)) + 1, 2))
+    points = np.stack([np.interp(samples, s, path[:, a]) for a in range(path.shape[1])], axis=1) if s[-1] > 0 else path[:1]
+    if orientations is None:
+        return points
+    return points, slerp_at(s, np.asarray(orientations, dtype=float)[moving], samples)
 
 
 def resample_for_sea(demonstration, reproduction) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,7 @@ Frames used by every scenario:
 
 Scenario files live in ``scenarios/<name>.scenario.yaml``: Drake model directives and the
 task (the teaching via-points, the start, the goal, when ``late_*`` obstacles appear) in one
-typed file (schema: :mod:`fml_drake.systems.scenario`). Model instances whose name starts
+typed file (schema: :mod:`fml_drake.systems.scenario.schema`). Model instances whose name starts
 with ``late_`` are obstacles absent while teaching (the paper's "box added later" experiment).
 
 Use :func:`find_resource` for a file path and :func:`register_package` to make

@@ -8,14 +8,14 @@ import numpy as np
 @functools.cache
 def default_taught():
     """The default scenario's task, taught once (the teaching does not depend on the grid)."""
-    from fml_drake.systems.station import make_workcell
-    from fml_drake.systems.teaching import teach_task
+    from fml_drake.systems.station.diagram import make_workcell
+    from fml_drake.systems.teaching.kinesthetic import teach_task
 
     return teach_task(make_workcell("default", resolution=0.03))
 
 
 def save_default_demonstrations(path):
-    from fml_drake.systems.demonstrations import save_demonstrations
+    from fml_drake.systems.teaching.demonstrations import save_demonstrations
 
     return save_demonstrations(path, default_taught().demonstrations)
 
@@ -56,7 +56,7 @@ def with_box(scenario, name, centre, *, box="box_05x05x05", half_height=0.025):
     from pydrake.common.schema import Transform
     from pydrake.multibody.parsing import AddModel, AddWeld, ModelDirective
 
-    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scenario.schema import load_scenario
 
     scenario = load_scenario(scenario)
     bottom = np.asarray(centre, dtype=float) - [0.0, 0.0, half_height]
@@ -71,7 +71,7 @@ def brisk(scenario):
     for tests of what the station decides, where a shorter simulation tells the same."""
     import dataclasses
 
-    from fml_drake.systems.scenario import MotionConfig, load_scenario
+    from fml_drake.systems.scenario.schema import MotionConfig, load_scenario
 
     return dataclasses.replace(load_scenario(scenario),
                                motion=MotionConfig(max_tool_speed=0.25, max_tool_acceleration=0.5, settle_time=0.2))
@@ -96,7 +96,7 @@ def check_screenshot(html, *, least_bbox: float = 0.40, least_mark_pixels: int =
 
     import pytest
 
-    from fml_drake.systems import screenshot as shot
+    from fml_drake.systems.playback import screenshot as shot
 
     if shot.chromium() is None:
         if os.environ.get("CI"):

@@ -11,7 +11,7 @@ import pytest
 pytest.importorskip("pydrake")
 
 from fml_drake.models import robot_names, scenario_names  # noqa: E402
-from fml_drake.systems.scenario import load_robot  # noqa: E402
+from fml_drake.systems.scenario.schema import load_robot  # noqa: E402
 
 ARMS = [name for name in robot_names() if name != "default"]
 
@@ -31,7 +31,7 @@ def test_every_moving_link_of_each_arm_has_collision_geometry(arm):
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from fml_drake.systems.scene import make_parser
+    from fml_drake.systems.scenario.scene import make_parser
 
     robot = load_robot(arm)
     plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
@@ -54,7 +54,7 @@ def test_every_moving_link_of_each_arm_has_collision_geometry(arm):
 
 @pytest.fixture(scope="module")
 def loops(tmp_path_factory):
-    from fml_drake.systems.loop import run_loop
+    from fml_drake.systems.runs.loop import run_loop
 
     runs = {}
     for arm in ARMS:
@@ -101,8 +101,8 @@ task:
 
 
 def test_a_scenario_whose_directives_add_the_arm_still_loads_with_the_default_description(tmp_path):
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.station.diagram import make_workcell
 
     path = tmp_path / "old.scenario.yaml"
     path.write_text(OLD_STYLE)
@@ -116,7 +116,7 @@ def test_a_scenario_whose_directives_add_the_arm_still_loads_with_the_default_de
 
 
 def test_a_robot_block_that_misses_fields_or_names_nothing_is_refused_by_name(tmp_path):
-    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scenario.schema import load_scenario
 
     path = tmp_path / "bad.scenario.yaml"
     path.write_text(OLD_STYLE.split("directives:")[0] + "robot:\n  description: no_such_arm\n" + "directives:" +

@@ -72,7 +72,7 @@ def test_loop_help_names_every_shipped_scenario():
 
 
 def test_experiment_help_states_the_core_margin_the_code_uses():
-    from fml_drake.systems.pipeline import obstacle_aoi_for
+    from fml_drake.systems.runs.pipeline import obstacle_aoi_for
 
     text = re.sub(r"\s+", " ", _subparser("experiment").format_help())
     assert "sat*aoi" not in text and "'core' (the learner's default: within aoi cells, obstacle_aoi = aoi)" in text

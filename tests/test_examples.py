@@ -22,7 +22,7 @@ def _run(script, *arguments, timeout=900):
 
 
 def test_teaching_from_a_recorded_csv_plans_and_writes_a_timed_motion(tmp_path):
-    from fml_drake.systems.demonstrations import load_demonstrations
+    from fml_drake.systems.teaching.demonstrations import load_demonstrations
 
     result = _run("plan_from_recorded_csv.py", "--out", str(tmp_path))
     assert result.returncode == 0, result.stdout + result.stderr

@@ -10,13 +10,15 @@ import os
 import numpy as np
 import pytest
 
+from fml_drake.metrics import resample_by_arc_length
+
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
 os.environ.setdefault("RERUN_ANALYTICS", "false")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 pytest.importorskip("pydrake")
 
-from fml_drake.systems import experiments as mut  # noqa: E402
+from fml_drake.systems.runs import experiments as mut  # noqa: E402
 
 ONE_CELL = 0.01  # m, the paper's grid resolution
 
@@ -40,7 +42,7 @@ def test_turning_angle_of_a_right_angle_corner_is_ninety_at_one_sample():
 
 def test_resample_keeps_the_ends_and_the_spacing():
     path = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.05, 0.05, 0.0]])
-    points = mut.resample_by_arc_length(path, 0.01)
+    points = resample_by_arc_length(path, 0.01)
     np.testing.assert_allclose(points[0], path[0])
     np.testing.assert_allclose(points[-1], path[-1])
     np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=0), axis=1)[:5], 0.01)
@@ -84,8 +86,8 @@ def test_experiment_runs_headless_and_writes_its_files(runs, number):
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
 def test_experiment_motion_is_collision_free_for_the_whole_arm_at_every_step(runs, number):
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import make_collision_checker, scene_directives
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import make_collision_checker, scene_directives
 
     _, results, full = runs
     r = results[number]
@@ -112,7 +114,7 @@ def test_every_taught_move_reached_its_last_via_point(runs, number):
     _, results, _ = runs
     # a move the arm got stuck on would end far from where the hand went (2 cm: the
     # compliant arm's lag at the end of a move is under 1.5 cm)
-    from fml_drake.systems.teaching import STUCK_END_GAP
+    from fml_drake.systems.teaching.kinesthetic import STUCK_END_GAP
 
     assert max(results[number]["demonstrations"]["end_gap_m"]) < STUCK_END_GAP
     # the teaching system's own flag says the same
@@ -198,8 +200,8 @@ def _tool_down_ik(scene, diagram, p_W):
 
 
 def test_static_box_leaves_the_arm_room_at_p0_and_pf_and_hides_pf():
-    from fml_drake.systems.figures import TABLE_TOP_Z
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.playback.figures import TABLE_TOP_Z
+    from fml_drake.systems.station.diagram import make_workcell
 
     workcell = make_workcell(mut.EXPERIMENTS[2].scenario)
     task, grid = workcell.scenario.task, workcell.grid
@@ -217,12 +219,12 @@ def test_static_box_leaves_the_arm_room_at_p0_and_pf_and_hides_pf():
 def test_experiment_3_box_lies_across_the_taught_via_point_polylines():
     """Without running anything: the scenario's late box cuts each of experiment 1's three
     moves from behind the arm, and P0 and Pf are outside it."""
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.station.diagram import make_workcell
 
     workcell = make_workcell("box_added_later")
     grid, task, late = workcell.grid, workcell.scenario.task, workcell.late_occupancy["late_box"]
     for demo in task.demonstrations[:3]:
-        polyline = mut.resample_by_arc_length(demo.via_points, 0.005)
+        polyline = resample_by_arc_length(demo.via_points, 0.005)
         assert np.count_nonzero(late[tuple(grid.cell_of(polyline).T)]) >= 10
     for point in (task.start, task.goal):
         assert not late[tuple(grid.cell_of(point)[0])]
@@ -252,8 +254,8 @@ def test_the_experiments_run_direction_aware_fml_which_follows_the_taught_moves_
     reproduced from its start to its end, a = 4 stays closer to them than isotropic FML."""
     from fml_drake import FastMarchingLearner
     from fml_drake.metrics import dtw_distance, resample_for_sea
-    from fml_drake.systems.pipeline import obstacle_aoi_for
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.runs.pipeline import obstacle_aoi_for
+    from fml_drake.systems.station.diagram import make_workcell
 
     _, results, by_number = runs
     assert [results[n]["parameters"]["anisotropy"] for n in (1, 2, 3, 4, 5)] == [4.0, 4.0, 4.0, 4.0, 1.0]
@@ -316,8 +318,8 @@ def test_experiment_3_reuses_experiment_1s_teaching(runs):
 
 def test_an_experiment_whose_goal_is_out_of_reach_says_so(tmp_path, monkeypatch):
     """Fails before teaching, with the reason in results.json (and a ValueError for the caller)."""
-    from fml_drake.systems import station
-    from fml_drake.systems.kinematics import GoalOutOfReach
+    from fml_drake.systems.station import diagram as station
+    from fml_drake.systems.station.kinematics import GoalOutOfReach
 
     real = station.load_scenario
 

@@ -9,7 +9,7 @@ from fml_drake.grid import Grid
 def _figure(monkeypatch, tmp_path, late: bool):
     import matplotlib.pyplot as plt
 
-    from fml_drake.systems.figures import FigureData, experiment_figure
+    from fml_drake.systems.playback.figures import FigureData, experiment_figure
 
     grid = Grid((0.0, 0.0, 0.0), (1.5, 1.5, 1.5), 0.03)
     obstacles = np.zeros(grid.shape, dtype=bool)

@@ -53,7 +53,7 @@ UR3_MODELS = ("ur3.urdf", "ur3_cylinders.urdf")  # the manufacturer's meshes, th
 def ur3_plant(request):
     from pydrake.multibody.plant import MultibodyPlant
 
-    from fml_drake.systems.scene import make_parser
+    from fml_drake.systems.scenario.scene import make_parser
 
     plant = MultibodyPlant(0.0)
     make_parser(plant).AddModels(url=f"package://fml_drake_models/{request.param}")
@@ -103,8 +103,8 @@ def test_masses_limits_and_inertias(ur3_plant):
 
 @pytest.mark.parametrize("scenario", sorted(SHIPPED))
 def test_home_pose_of_every_scenario_is_collision_free(scenario):
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import make_collision_checker, scene_directives
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import make_collision_checker, scene_directives
 
     # every model present, late ones included
     checker, scene = make_collision_checker(scene_directives(load_scenario(scenario)))
@@ -117,8 +117,8 @@ def test_home_pose_of_every_scenario_is_collision_free(scenario):
 def forearm_box_scenario():
     """The default scene plus a box around the forearm's middle at the home pose."""
     from _systems_support import with_box
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import build_scene, scene_directives
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import build_scene, scene_directives
 
     _, scene = build_scene(scene_directives(load_scenario("default")))
     context = scene.plant.CreateDefaultContext()
@@ -128,9 +128,9 @@ def forearm_box_scenario():
 
 
 def test_forearm_inside_a_box_is_reported_in_collision():
-    from fml_drake.systems.check import describe_collision
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import make_collision_checker, scene_directives
+    from fml_drake.systems.check.whole_arm import describe_collision
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import make_collision_checker, scene_directives
 
     checker, scene = make_collision_checker(scene_directives(forearm_box_scenario()))
     assert not checker.CheckConfigCollisionFree(scene.q_home)
@@ -158,7 +158,7 @@ def test_the_manufacturers_ur3_has_convex_collision_pieces_and_meshes_on_every_l
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from fml_drake.systems.scene import make_parser
+    from fml_drake.systems.scenario.scene import make_parser
 
     plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
     make_parser(plant).AddModels(url="package://fml_drake_models/ur3.urdf")

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from fml_drake import style
-from fml_drake.systems import playback as mut
-from fml_drake.systems.playback import frame_view, legend_html, tube_mesh
+from fml_drake.systems.playback import replay as mut
+from fml_drake.systems.playback.replay import frame_view, legend_html, tube_mesh
 
 
 def _project(points, eye, target):

@@ -53,9 +53,11 @@ def _warns_moved(old: str, new: str):
 
 def test_names_moved_out_of_the_execution_module_still_import_and_warn():
     pytest.importorskip("pydrake")
-    from fml_drake.systems import check, control, pipeline
+    from fml_drake.systems.check import whole_arm as check
+    from fml_drake.systems.runs import pipeline
+    from fml_drake.systems.station import control
 
-    with _warns_moved("fml_drake.systems.execution.GravityFeedForward", "fml_drake.systems.control.GravityFeedForward"):
+    with _warns_moved("fml_drake.systems.execution.GravityFeedForward", "fml_drake.systems.station.control.GravityFeedForward"):
         from fml_drake.systems.execution import GravityFeedForward
     assert GravityFeedForward is control.GravityFeedForward
     for name, module in (("min_clearance", check), ("ExecutionResult", pipeline)):
@@ -64,7 +66,7 @@ def test_names_moved_out_of_the_execution_module_still_import_and_warn():
 
             assert getattr(execution, name) is getattr(module, name)
     from fml_drake.systems import execution
-    from fml_drake.systems.scenario import load_robot
+    from fml_drake.systems.scenario.schema import load_robot
 
     for old, field in (("PD_STIFFNESS", "pd_stiffness"), ("PD_DAMPING", "pd_damping")):
         with pytest.warns(DeprecationWarning, match=f"control.{old} is deprecated.*{field}"):
@@ -83,8 +85,8 @@ def test_scene_builders_still_take_a_scenario_name_and_warn():
     pytest.importorskip("pydrake")
     from pydrake.systems.framework import DiagramBuilder
 
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import add_scene, build_scene, make_controller_plant, scene_directives
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import add_scene, build_scene, make_controller_plant, scene_directives
 
     directives = scene_directives(load_scenario("empty"))
     expected = add_scene(DiagramBuilder(), directives)
@@ -113,11 +115,25 @@ def test_the_current_forms_do_not_warn():
     pytest.importorskip("pydrake")
     from pydrake.systems.framework import DiagramBuilder
 
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import add_scene, make_controller_plant, scene_directives
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import add_scene, make_controller_plant, scene_directives
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", DeprecationWarning)
         scene = add_scene(DiagramBuilder(), scene_directives(load_scenario("empty")))
         make_controller_plant(scene)
-        from fml_drake.systems.control import GravityFeedForward  # noqa: F401
+        from fml_drake.systems.station.control import GravityFeedForward  # noqa: F401
+
+
+@pytest.mark.parametrize("old, new", [("scene", "scenario.scene"), ("control", "station.control"),
+                                      ("pipeline", "runs.pipeline"), ("viewer", "playback.viewer")])
+def test_a_flat_module_of_0_2_0_imports_at_its_old_name_warns_and_is_the_moved_module(old, new):
+    pytest.importorskip("pydrake")
+    import importlib
+    import sys
+
+    sys.modules.pop(f"fml_drake.systems.{old}", None)
+    with _warns_moved(f"module fml_drake.systems.{old}", f"fml_drake.systems.{new}"):
+        module = importlib.import_module(f"fml_drake.systems.{old}")
+    assert module is importlib.import_module(f"fml_drake.systems.{new}")
+    assert module.__name__ == f"fml_drake.systems.{new}"

@@ -10,8 +10,8 @@ import pytest
 
 pytest.importorskip("pydrake")
 
-from fml_drake.systems.scenario import load_scenario  # noqa: E402
-from fml_drake.systems.scene import make_collision_checker, scene_directives, with_robot_file  # noqa: E402
+from fml_drake.systems.scenario.schema import load_scenario  # noqa: E402
+from fml_drake.systems.scenario.scene import make_collision_checker, scene_directives, with_robot_file  # noqa: E402
 
 CYLINDERS = "package://fml_drake_models/ur3_cylinders.urdf"
 MESHES = "package://fml_drake_models/ur3.urdf"

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from _systems_support import brisk, default_taught, with_box
-from fml_drake.systems import check as mut
-from fml_drake.systems.planner import ReplanReason
-from fml_drake.systems.scenario import load_scenario
-from fml_drake.systems.scene import build_scene, make_collision_checker, scene_directives, workspace_grid
+from fml_drake.systems.check import whole_arm as mut
+from fml_drake.systems.planner.system import ReplanReason
+from fml_drake.systems.scenario.schema import load_scenario
+from fml_drake.systems.scenario.scene import build_scene, make_collision_checker, scene_directives, workspace_grid
 
 HOME_FOREARM_POINT = [-0.10, 0.0, 0.0273]  # in the forearm's body frame: the middle of its cylinder
 
@@ -76,8 +76,8 @@ def test_distance_to_polyline():
 # -- the station with a box only the whole-arm check can see ---------------------------------------
 def _run(scenario):
     """The default task in ``scenario``, learned at 2 cm from the default scene's taught moves."""
-    from fml_drake.systems.pipeline import learn, plan_checked_motion
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.runs.pipeline import learn, plan_checked_motion
+    from fml_drake.systems.station.diagram import make_workcell
 
     workcell = make_workcell(brisk(scenario), resolution=0.02)
     return workcell, plan_checked_motion(workcell, learn(workcell, default_taught().demonstrations))
@@ -118,9 +118,9 @@ def test_a_path_the_wrist_collides_on_is_replanned_round_the_colliding_region():
 
 
 def test_a_colliding_start_is_reported_before_anything_is_planned():
-    from fml_drake.systems.pipeline import run_checked_motion
-    from fml_drake.systems.planner import MotionStatus
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.runs.pipeline import run_checked_motion
+    from fml_drake.systems.planner.system import MotionStatus
+    from fml_drake.systems.station.diagram import make_workcell
 
     scene, p_W = _forearm_point_at_home()
     # the box appears after teaching (late_ prefix), right where the forearm rests at home

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from _systems_support import brisk, brisk_file, check_screenshot, save_default_demonstrations
-from fml_drake.systems import loop as mut
+from fml_drake.systems.runs import loop as mut
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def test_default_loop_reaches_a_goal_no_demonstration_ends_at(default_loop):
 
 
 def test_recorded_demonstrations_load_back(default_loop):
-    from fml_drake.systems.demonstrations import load_demonstrations
+    from fml_drake.systems.teaching.demonstrations import load_demonstrations
 
     out, result = default_loop
     loaded = load_demonstrations(out / "demonstrations.csv")
@@ -140,9 +140,9 @@ def test_rrd_draws_the_arms_own_meshes_moving_with_it(default_loop, tmp_path):
 def test_arm_meshes_sit_on_their_bodies():
     from pydrake.systems.framework import DiagramBuilder
 
-    from fml_drake.systems.playback import arm_meshes
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import add_scene, scene_directives
+    from fml_drake.systems.playback.replay import arm_meshes
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import add_scene, scene_directives
 
     scene = add_scene(DiagramBuilder(), scene_directives(load_scenario("default")))
     meshes = arm_meshes(scene)
@@ -203,8 +203,8 @@ def test_an_unreachable_goal_fails_before_teaching_and_says_why(tmp_path, capsys
 
 
 def test_a_goal_within_reach_but_at_the_edge_is_tried_with_a_tilted_tool():
-    from fml_drake.systems.kinematics import GoalOutOfReach, arm_reach, check_reach
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.station.kinematics import GoalOutOfReach, arm_reach, check_reach
+    from fml_drake.systems.station.diagram import make_workcell
 
     workcell = make_workcell("default", resolution=0.05)
     shoulder, radius = arm_reach(workcell.controller)
@@ -216,7 +216,7 @@ def test_a_goal_within_reach_but_at_the_edge_is_tried_with_a_tilted_tool():
 
 
 def test_loop_uses_demonstrations_recorded_elsewhere_and_runs_without_meshcat(tmp_path, monkeypatch, recorded):
-    from fml_drake.systems.demonstrations import Demonstrations, load_demonstrations, save_demonstrations
+    from fml_drake.systems.teaching.demonstrations import Demonstrations, load_demonstrations, save_demonstrations
 
     loaded = load_demonstrations(recorded)
     # as a real arm's log would come: base frame, no base pose, no times
@@ -252,8 +252,8 @@ def _stuck_after_half(rollout):
 
 @pytest.mark.parametrize("stuck_calls", [1, 99])
 def test_a_joint_path_that_strays_from_the_planned_path_is_not_released(tmp_path, monkeypatch, stuck_calls, recorded):
-    from fml_drake.systems.check import WholeArmCheck
-    from fml_drake.systems.planner import ReplanPolicy
+    from fml_drake.systems.check.whole_arm import WholeArmCheck
+    from fml_drake.systems.planner.system import ReplanPolicy
 
     real, calls = WholeArmCheck.rollout, []
 
@@ -284,7 +284,7 @@ def test_command_line_defaults_are_the_functions_own():
     import argparse
     import inspect
 
-    from fml_drake.systems.planner import ReplanPolicy
+    from fml_drake.systems.planner.system import ReplanPolicy
 
     parser = argparse.ArgumentParser()
     mut.add_arguments(parser)
@@ -299,9 +299,9 @@ def test_command_line_defaults_are_the_functions_own():
 
 
 def test_arm_chain_runs_from_the_base_to_the_tool_tip():
-    from fml_drake.systems.playback import arm_chain
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import build_scene, scene_directives
+    from fml_drake.systems.playback.replay import arm_chain
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import build_scene, scene_directives
 
     _, scene = build_scene(scene_directives(load_scenario("default")))
     times = np.arange(0.0, 1.0, 0.01)

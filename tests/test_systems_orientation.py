@@ -14,7 +14,7 @@ from pydrake.common.eigen_geometry import Quaternion  # noqa: E402
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix  # noqa: E402
 
 from _systems_support import HAND_DRAWN, default_taught, densify  # noqa: E402
-from fml_drake.systems import planner as mut  # noqa: E402
+from fml_drake.systems.planner import system as mut  # noqa: E402
 
 DATA = pathlib.Path(__file__).parent / "data"
 
@@ -79,7 +79,7 @@ def test_the_planned_pose_is_the_released_motions_at_each_instant():
 def _turning_learner():
     """The default scene's hand-drawn moves, the tool turning 40 degrees about world x along each."""
     from fml_drake import FastMarchingLearner
-    from fml_drake.systems.scene import workspace_grid
+    from fml_drake.systems.scenario.scene import workspace_grid
 
     down = RotationMatrix(RollPitchYaw(np.radians([180, 0, 90])))
     demos, orientations = [], []
@@ -125,7 +125,7 @@ def test_the_planner_outputs_the_learned_full_pose():
 
 def test_learned_orientations_need_a_learner_that_carries_them():
     from _systems_support import hand_drawn_learner
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.station.diagram import make_workcell
 
     learner = hand_drawn_learner(make_workcell("default", resolution=0.05))
     with pytest.raises(ValueError, match="needs a learner whose experience carries orientations"):
@@ -137,9 +137,9 @@ def test_learned_orientations_need_a_learner_that_carries_them():
 # -- old files -------------------------------------------------------------------------------------
 def test_a_positions_only_file_written_by_the_old_code_loads_and_teaches_as_before():
     from fml_drake import FastMarchingLearner
-    from fml_drake.systems.demonstrations import load_demonstrations
-    from fml_drake.systems.pipeline import learn
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.teaching.demonstrations import load_demonstrations
+    from fml_drake.systems.runs.pipeline import learn
+    from fml_drake.systems.station.diagram import make_workcell
 
     # written by the code at commit b1b45e6 (tests/data/write_demonstrations_format1.py)
     dut = load_demonstrations(DATA / "demonstrations_format1.csv")
@@ -163,9 +163,9 @@ def test_a_positions_only_file_written_by_the_old_code_loads_and_teaches_as_befo
 
 
 def test_a_held_task_learns_positions_only_from_demonstrations_that_carry_orientations():
-    from fml_drake.systems.demonstrations import Demonstrations
-    from fml_drake.systems.pipeline import learn
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.teaching.demonstrations import Demonstrations
+    from fml_drake.systems.runs.pipeline import learn
+    from fml_drake.systems.station.diagram import make_workcell
 
     taught = default_taught().demonstrations
     assert taught.carry_orientations  # the recorder samples the full pose
@@ -184,7 +184,7 @@ def test_a_held_task_learns_positions_only_from_demonstrations_that_carry_orient
 @pytest.fixture(scope="module")
 def pour(tmp_path_factory):
     """The pouring experiment on a 2 cm grid, from the first demonstration's start and the first new start."""
-    from fml_drake.systems.pour import run_pour
+    from fml_drake.systems.runs.pour import run_pour
 
     out = tmp_path_factory.mktemp("pour")
     return out, run_pour(out, html=False, rrd=True, figure=True, resolution=0.02, starts=(0, 3))
@@ -226,7 +226,7 @@ def test_pour_orientation_error_from_a_demonstrations_start_meets_the_targets(po
 
 
 def test_the_whole_arm_check_checks_the_turned_tool(pour):
-    from fml_drake.systems.check import check_joint_path
+    from fml_drake.systems.check.whole_arm import check_joint_path
 
     _, result = pour
     run = result.reproductions[0].run
@@ -275,7 +275,7 @@ def test_pour_from_the_command_line_meets_the_targets(tmp_path):
 @pytest.mark.slow
 def test_pour_playback_screenshot_shows_the_box_the_tool_and_the_paths(tmp_path):
     from _systems_support import check_screenshot
-    from fml_drake.systems.pour import run_pour
+    from fml_drake.systems.runs.pour import run_pour
 
     run_pour(tmp_path, html=True, rrd=False, figure=False, resolution=0.02, starts=(0,))
     check_screenshot(tmp_path / "pour" / "playback_1.html")

@@ -9,8 +9,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from _systems_support import HAND_DRAWN, densify
 from fml_drake import FastMarchingLearner
-from fml_drake.systems import planner as mut
-from fml_drake.systems.scene import workspace_grid
+from fml_drake.systems.planner import system as mut
+from fml_drake.systems.scenario.scene import workspace_grid
 
 START, GOAL, OTHER_GOAL = np.array([0.25, 0.94, 1.07]), np.array([0.24, 1.30, 0.90]), np.array([0.30, 1.22, 0.95])
 
@@ -129,7 +129,7 @@ def test_a_stop_brakes_along_the_path_at_the_deceleration_asked():
     assert stop.arc_offset == pytest.approx(s)
     assert stop.duration == pytest.approx(v / 0.25, rel=1e-6)
     np.testing.assert_allclose(stop.waypoints[0], motion.pose_at(tau).translation(), atol=1e-12)
-    from fml_drake.systems.check import distance_to_polyline
+    from fml_drake.systems.check.whole_arm import distance_to_polyline
 
     assert distance_to_polyline(stop.waypoints, motion.waypoints).max() < 1e-12
     # the speed falls from the motion's to rest
@@ -178,8 +178,8 @@ def test_policy_and_planner_reject_bad_settings():
         mut.ReplanPolicy(region_radius=-0.01)
     with pytest.raises(ValueError, match="max_replans >= 0"):
         mut.ReplanPolicy(max_replans=-1)
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.scene import build_scene, scene_directives
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.scenario.scene import build_scene, scene_directives
 
     _, scene = build_scene(scene_directives(load_scenario("default")))
     with pytest.raises(ValueError, match="needs plant, robot and tool_frame"):

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from fml_drake.models import scenario_names, scenario_path
-from fml_drake.systems import scenario as mut
+from fml_drake.systems.scenario import schema as mut
 
 SHIPPED = ("default", "box_appears_mid_motion", "empty", "static_box", "box_added_later", "segregated_data",
            "incorrect_data", "pour", "default_ur5", "default_panda")
 
 
 def test_every_shipped_scenario_loads_with_its_task_inside_the_workspace():
-    from fml_drake.systems.scene import workspace_grid
+    from fml_drake.systems.scenario.scene import workspace_grid
 
     assert set(scenario_names()) == set(SHIPPED)
     grid = workspace_grid()
@@ -34,7 +34,7 @@ def test_every_shipped_scenario_loads_with_its_task_inside_the_workspace():
 
 
 def test_the_experiments_tasks_are_the_papers_points():
-    from fml_drake.systems.experiments import EXPERIMENTS, PAPER_POINTS_CM
+    from fml_drake.systems.runs.experiments import EXPERIMENTS, PAPER_POINTS_CM
 
     for number, experiment in EXPERIMENTS.items():
         task = mut.load_scenario(experiment.scenario).task
@@ -50,7 +50,7 @@ def test_the_experiments_tasks_are_the_papers_points():
 
 
 def test_experiment_3_is_taught_experiment_1s_moves_in_the_same_scene():
-    from fml_drake.systems.experiments import teaching_key
+    from fml_drake.systems.runs.experiments import teaching_key
 
     empty, later = mut.load_scenario("empty"), mut.load_scenario("box_added_later")
     for a, b in zip(empty.task.demonstrations, later.task.demonstrations, strict=True):

@@ -5,9 +5,9 @@ import os
 import numpy as np
 import pytest
 
-from fml_drake.systems import scene as mut
-from fml_drake.systems.scenario import load_scenario
-from fml_drake.systems.station import make_workcell
+from fml_drake.systems.scenario import scene as mut
+from fml_drake.systems.scenario.schema import load_scenario
+from fml_drake.systems.station.diagram import make_workcell
 
 
 def test_workspace_is_the_papers_150_cube():

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from _systems_support import brisk, hand_drawn_learner
-from fml_drake.systems import station as mut
-from fml_drake.systems.check import CheckCode, distance_to_polyline
-from fml_drake.systems.pipeline import run_checked_motion, simulate, simulation_diagram
-from fml_drake.systems.planner import MotionKind, ReplanReason
+from fml_drake.systems.station import diagram as mut
+from fml_drake.systems.check.whole_arm import CheckCode, distance_to_polyline
+from fml_drake.systems.runs.pipeline import run_checked_motion, simulate, simulation_diagram
+from fml_drake.systems.planner.system import MotionKind, ReplanReason
 from fml_drake.systems.values import NO_PLAN
 
 GOAL = np.array([0.24, 1.30, 0.90])  # behind the default scene's box, off every demonstration's end
@@ -118,8 +118,8 @@ def test_two_simulations_from_the_default_context_are_bit_identical(brisk_cell):
 @pytest.fixture(scope="module")
 def box_run():
     """``box_appears_mid_motion`` through the whole pipeline: taught, learned at 1 cm, executed."""
-    from fml_drake.systems.pipeline import learn, plan_checked_motion
-    from fml_drake.systems.teaching import teach_task
+    from fml_drake.systems.runs.pipeline import learn, plan_checked_motion
+    from fml_drake.systems.teaching.kinesthetic import teach_task
 
     workcell = mut.make_workcell("box_appears_mid_motion")
     learner = learn(workcell, teach_task(workcell).demonstrations)
@@ -161,7 +161,7 @@ def test_the_station_stops_before_the_post_and_replans_online(box_run):
 
 
 def test_no_logged_step_of_the_executed_motion_collides(box_run):
-    from fml_drake.systems.scene import make_collision_checker, scene_directives
+    from fml_drake.systems.scenario.scene import make_collision_checker, scene_directives
 
     workcell, run = box_run
     execution = run.execution

@@ -9,9 +9,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from fml_drake.systems import teaching as mut
-from fml_drake.systems.demonstrations import Demonstrations, load_demonstrations, save_demonstrations
-from fml_drake.systems.station import make_workcell
+from fml_drake.systems.teaching import kinesthetic as mut
+from fml_drake.systems.teaching.demonstrations import Demonstrations, load_demonstrations, save_demonstrations
+from fml_drake.systems.station.diagram import make_workcell
 
 HOME_TOOL_W = np.array([0.2514, 0.93765, 1.07365])  # tool tip at the default scene's home pose
 
@@ -111,7 +111,7 @@ def test_a_hand_pulling_the_tool_into_a_box_is_reported_stuck(workcell):
 
 
 def test_slower_teaching_records_more_and_more_precise_points(workcell):
-    from fml_drake.systems.check import distance_to_polyline
+    from fml_drake.systems.check.whole_arm import distance_to_polyline
 
     slow, fast = (mut.teach(workcell, VIA, speed=v, period=0.02, time_step=0.004) for v in (0.06, 0.18))
     # the same path at a third of the speed takes about three times as long to draw (paper, Fig. 10)
@@ -241,14 +241,14 @@ def test_bad_orientation_columns_name_the_file_and_the_problem(tmp_path, rows, m
 def test_a_pose_that_is_not_a_rigid_transform_is_refused():
     with pytest.raises(TypeError, match="X_WB must be a RigidTransform"):
         Demonstrations(paths=[np.zeros((2, 3)) + [[0, 0, 0], [0, 0, 1]]], frame="base", X_WB=np.eye(4))
-    from fml_drake.systems.demonstrations import pose_from_xyz_quaternion
+    from fml_drake.systems.teaching.demonstrations import pose_from_xyz_quaternion
 
     with pytest.raises(ValueError, match="quaternion must be finite and non-zero"):
         pose_from_xyz_quaternion([0, 0, 0, 0, 0, 0, 0])
 
 
 def test_the_task_is_taught_from_home_or_from_each_first_via_point():
-    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scenario.schema import load_scenario
 
     # experiment 4's five vertical moves start at their first via-point, the arm placed there by IK
     workcell = make_workcell("segregated_data", resolution=0.03)

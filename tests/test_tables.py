@@ -1,6 +1,6 @@
 """The fixed-width text tables of the summary files."""
 
-from fml_drake.systems.tables import Column, text_table
+from fml_drake.systems.runs.tables import Column, text_table
 
 COLUMNS = (Column("exp", 3), Column("scenario", 10, left=True, gap=2), Column("kappa", 7, spec=".3f"),
            Column("err", 6, "mm", ".1f"))

@@ -21,8 +21,8 @@ ADDRESS = "10.77.0.1"  # lives only inside the test's own network namespace
 
 PROBE = textwrap.dedent(f"""
     import json, socket
-    from fml_drake.systems import experiments, loop
-    from fml_drake.systems.viewer import start_meshcat
+    from fml_drake.systems.runs import experiments, loop
+    from fml_drake.systems.playback.viewer import start_meshcat
 
     def connects(address, port):
         try:
@@ -72,7 +72,7 @@ def test_a_runs_meshcat_refuses_connections_on_a_non_loopback_address():
 
 
 def test_start_meshcat_refuses_a_host_that_is_not_a_name():
-    from fml_drake.systems.viewer import start_meshcat
+    from fml_drake.systems.playback.viewer import start_meshcat
 
     for bad in ("", None, 7000):
         with pytest.raises(ValueError, match="meshcat host"):

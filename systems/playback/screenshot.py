@@ -12,7 +12,7 @@ time) at 1400 x 900; :func:`measure` reads the PNG back and reports, with the pa
 - ``arm_fraction``: the share of the frame's pixels drawn in the default arm's colours as lit (its grey
   body and its steel-blue joint caps), and ``arm_caps``: how many pixels have the caps' colour.
 
-``python -m fml_drake.systems.screenshot FILE.html ...`` prints these for each file and writes
+``python -m fml_drake.systems.playback.screenshot FILE.html ...`` prints these for each file and writes
 ``FILE.png`` beside it.
 """
 
@@ -134,7 +134,7 @@ def measure(png, marks=("start", "goal", "planned", "demonstrations")) -> dict:
 def main(argv=None) -> int:
     pages = list(sys.argv[1:] if argv is None else argv)
     if not pages:
-        print("usage: python -m fml_drake.systems.screenshot FILE.html [FILE.html ...]", file=sys.stderr)
+        print("usage: python -m fml_drake.systems.playback.screenshot FILE.html [FILE.html ...]", file=sys.stderr)
         return 2
     status = 0
     for page in pages:

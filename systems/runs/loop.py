@@ -1,6 +1,6 @@
 """``fml-drake loop``: record -> learn -> plan -> check -> execute -> playback, headless.
 
-The stages of :mod:`fml_drake.systems.pipeline`, in order:
+The stages of :mod:`fml_drake.systems.runs.pipeline`, in order:
 
 1. **Scene**: the scenario (``models/scenarios/<name>.scenario.yaml``, or a file of your own)
    becomes a workcell: plants, whole-arm checkers, occupancy grids. The goal is checked to lie in
@@ -10,7 +10,7 @@ The stages of :mod:`fml_drake.systems.pipeline`, in order:
    ``demonstrations.csv``.
 3. **Learn** them with FML on the paper's 150^3 workspace at 1 cm; obstacles present while
    teaching are known to the learner, ``late_*`` obstacles enter the map when they appear (Eq. 7).
-4. **Plan, check, execute** in one station simulation (:mod:`fml_drake.systems.station`): the
+4. **Plan, check, execute** in one station simulation (:mod:`fml_drake.systems.station.diagram`): the
    planner plans from the arm's start, the whole-arm check rolls differential IK out and checks
    every link along the joint path before the motion is released; a colliding plan is replanned
    with the colliding region added to the map, a colliding goal configuration with a tilted tool.
@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fml_drake.systems.viewer import LOCAL_HOST, add_meshcat_host_argument, start_meshcat
+from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument, start_meshcat
 
 __all__ = ["LoopResult", "add_arguments", "format_summary", "run", "run_loop"]
 
@@ -49,7 +49,7 @@ class LoopResult:
         summary: the JSON record written to ``summary.json``.
         workcell: the scenario's workcell. taught: the teaching (None for recorded demonstrations).
         demonstrations: the Demonstrations used. learner: the learner as taught.
-        run: the :class:`~fml_drake.systems.pipeline.MotionRun`. learned: its auto-learning (or None).
+        run: the :class:`~fml_drake.systems.runs.pipeline.MotionRun`. learned: its auto-learning (or None).
         files: output files by kind.
     """
 
@@ -85,11 +85,11 @@ def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: f
         goal: (3,) tool goal in W, metres (default: the task's goal).
         out_dir: output directory.
         resolution: grid cell size, m (default: the scenario's).
-        policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
+        policy: the :class:`~fml_drake.systems.planner.system.ReplanPolicy` (default constants).
         html, rrd: write ``loop.html`` / ``loop.rrd``.
         meshcat: a Meshcat for the HTML recording (default: start one listening on ``meshcat_host``).
-        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.viewer.start_meshcat`).
-        demonstrations_file: a demonstrations CSV (see :mod:`fml_drake.systems.demonstrations`)
+        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.playback.viewer.start_meshcat`).
+        demonstrations_file: a demonstrations CSV (see :mod:`fml_drake.systems.teaching.demonstrations`)
             used instead of simulated teaching; base-frame data without ``X_WB`` are placed at
             this scenario's base.
         say: called with a line of text as each long stage starts and ends (None: quiet).
@@ -98,10 +98,10 @@ def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: f
         FileNotFoundError, ValueError: a bad scenario, demonstrations file or goal (nothing written).
         GoalOutOfReach: the arm cannot reach the goal (``summary.json`` says so).
     """
-    from fml_drake.systems.kinematics import GoalOutOfReach, check_reach
-    from fml_drake.systems.pipeline import auto_learn, check_goal, learn, plan_checked_motion
-    from fml_drake.systems.scenario import load_scenario
-    from fml_drake.systems.station import make_workcell
+    from fml_drake.systems.station.kinematics import GoalOutOfReach, check_reach
+    from fml_drake.systems.runs.pipeline import auto_learn, check_goal, learn, plan_checked_motion
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.station.diagram import make_workcell
 
     timings = _Stopwatch()
     total = time.perf_counter()
@@ -152,7 +152,7 @@ def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: f
 
 
 def _recorded_demonstrations(path, workcell):
-    from fml_drake.systems.demonstrations import load_demonstrations
+    from fml_drake.systems.teaching.demonstrations import load_demonstrations
 
     demonstrations = load_demonstrations(path)
     if demonstrations.frame == "base" and demonstrations.X_WB is None:
@@ -161,7 +161,7 @@ def _recorded_demonstrations(path, workcell):
 
 
 def _teach(workcell, recorded, timings):
-    from fml_drake.systems.teaching import teach_task
+    from fml_drake.systems.teaching.kinesthetic import teach_task
 
     if recorded is not None:
         return None, recorded
@@ -171,7 +171,7 @@ def _teach(workcell, recorded, timings):
 
 
 def _save_demonstrations(out, demonstrations):
-    from fml_drake.systems.demonstrations import save_demonstrations
+    from fml_drake.systems.teaching.demonstrations import save_demonstrations
 
     return save_demonstrations(out / "demonstrations.csv", demonstrations)
 
@@ -189,7 +189,7 @@ def _meshcat(meshcat, html: bool, host: str = LOCAL_HOST):
 
 
 def _playback(out, run, learned, learner, demonstrations, meshcat, rrd: bool) -> dict:
-    from fml_drake.systems.playback import playback_of, write_playback
+    from fml_drake.systems.playback.replay import playback_of, write_playback
 
     if run.execution is None or run.final_plan is None:
         return {}
@@ -210,7 +210,7 @@ def _late_obstacles(workcell) -> list:
 
 
 def _summary(scenario, workcell, demonstrations, taught, run, learned, timings, files, html_note) -> dict:
-    from fml_drake.systems.pipeline import run_summary
+    from fml_drake.systems.runs.pipeline import run_summary
 
     demos_W = demonstrations.in_world()
     summary = {
@@ -231,7 +231,7 @@ def _summary(scenario, workcell, demonstrations, taught, run, learned, timings, 
 
 
 def _rejected_summary(scenario, workcell, goal, error, timings) -> dict:
-    from fml_drake.systems.planner import MotionStatus
+    from fml_drake.systems.planner.system import MotionStatus
 
     return {"scenario": scenario.name, "robot": _robot(workcell), "status": MotionStatus.GOAL_OUT_OF_REACH.value,
             "reached": False,
@@ -255,7 +255,7 @@ def _defaults(function) -> dict:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from fml_drake.models import scenario_names
-    from fml_drake.systems.planner import ReplanPolicy
+    from fml_drake.systems.planner.system import ReplanPolicy
 
     loop, policy = _defaults(run_loop), ReplanPolicy()
     parser.add_argument("--scenario", default=loop["scenario"],
@@ -287,7 +287,7 @@ def run(args) -> int:
 
     import pydrake.common  # noqa: F401  (links Python's "drake" logger to Drake's C++ log)
 
-    from fml_drake.systems.planner import ReplanPolicy
+    from fml_drake.systems.planner.system import ReplanPolicy
 
     # Drake's informational lines (e.g. about context parallelism) would bury the summary
     logging.getLogger("drake").setLevel(logging.WARNING)

@@ -1,9 +1,9 @@
 """``fml-drake experiment N|all|pour``: the paper's five 3-D experiments (section 4.2, a UR3 in the paper), in simulation,
-and the tool-orientation experiment ``pour`` (:mod:`fml_drake.systems.pour`; ``all`` runs the paper's five).
+and the tool-orientation experiment ``pour`` (:mod:`fml_drake.systems.runs.pour`; ``all`` runs the paper's five).
 
 Every experiment is a shipped scenario (``fml_drake/models/scenarios/<name>.scenario.yaml``:
 the scene, the taught via-points, the paper's P0 and Pf, when a late obstacle appears) run
-through the same stages as ``fml-drake loop`` (:mod:`fml_drake.systems.pipeline`):
+through the same stages as ``fml-drake loop`` (:mod:`fml_drake.systems.runs.pipeline`):
 
 1. **Teach** its demonstrations by simulated kinesthetic teaching: the virtual hand grips the
    tool at each move's first via-point (the arm placed there by inverse kinematics, tool
@@ -39,8 +39,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fml_drake.systems.tables import Column, text_table
-from fml_drake.systems.viewer import LOCAL_HOST, add_meshcat_host_argument, start_meshcat
+from fml_drake.metrics import resample_by_arc_length
+from fml_drake.systems.runs.tables import Column, text_table
+from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument, start_meshcat
 
 __all__ = [
     "EXPERIMENTS",
@@ -50,7 +51,6 @@ __all__ = [
     "PAPER_RESULTS",
     "add_arguments",
     "format_table",
-    "resample_by_arc_length",
     "run",
     "run_all",
     "run_experiment",
@@ -109,29 +109,6 @@ PAPER_RESULTS = {
 
 
 # -- measures -------------------------------------------------------------------------------
-def resample_by_arc_length(path, spacing: float, orientations=None):
-    """Points (k, 3) every ``spacing`` metres of arc length along ``path`` (m, 3), ends included.
-
-    By spacing; :func:`fml_drake.metrics.resample_evenly` gives a number of points instead.
-
-    With ``orientations`` ((m, 4) unit quaternions w, x, y, z at the path's points), returns
-    ``(points, orientations (k, 4))``, the orientations slerped at the same arc lengths."""
-    from fml_drake.orientation import slerp_at
-
-    path = np.asarray(path, dtype=float)
-    steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    moving = np.concatenate([[True], steps > 1e-12])
-    path = path[moving]
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    samples = np.zeros(1)
-    if s[-1] > 0:
-        samples = np.linspace(0.0, s[-1], max(int(np.floor(s[-1] / spacing)) + 1, 2))
-    points = np.stack([np.interp(samples, s, path[:, a]) for a in range(path.shape[1])], axis=1) if s[-1] > 0 else path[:1]
-    if orientations is None:
-        return points
-    return points, slerp_at(s, np.asarray(orientations, dtype=float)[moving], samples)
-
-
 def turning_angles_per_cm(path) -> np.ndarray:
     """Smoothness measure: the path resampled every 1 cm of arc length, the angle (degrees)
     between each pair of consecutive 1 cm chords. A straight path gives 0; a sharp corner
@@ -176,7 +153,7 @@ class ExperimentResult:
     Attributes:
         number: the experiment. results: the record written to ``results.json``.
         taught: its teaching (reusable by another experiment taught the same, see :func:`teaching_key`).
-        run: the :class:`~fml_drake.systems.pipeline.MotionRun` (None if rejected before it).
+        run: the :class:`~fml_drake.systems.runs.pipeline.MotionRun` (None if rejected before it).
         learned: the auto-learning (None if nothing reached the goal). files: output files.
     """
 
@@ -197,8 +174,8 @@ def teaching_key(scenario) -> str:
     moves), so one teaching serves both (experiment 3 is taught with experiment 1's moves)."""
     from pydrake.common.yaml import yaml_dump_typed
 
-    from fml_drake.systems.scenario import Scenario, Task
-    from fml_drake.systems.scene import scene_directives
+    from fml_drake.systems.scenario.schema import Scenario, Task
+    from fml_drake.systems.scenario.scene import scene_directives
 
     task = scenario.task
     taught = Scenario(robot=scenario.robot, directives=scene_directives(scenario, ()).directives,
@@ -217,20 +194,20 @@ def run_experiment(number: int, out_dir="out/experiment", *, html: bool = True, 
         out_dir: parent output directory (created once the experiment is accepted).
         html, rrd, figure: write ``playback.html`` / ``playback.rrd`` / ``figure.png``.
         meshcat: a Meshcat for the HTML recording (default: start one listening on ``meshcat_host``).
-        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.viewer.start_meshcat`).
+        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.playback.viewer.start_meshcat`).
         taught: demonstrations already taught for this experiment's scene and moves.
         eq7_margin: ``"paper"`` or ``"core"`` (default: the scenario's, ``paper``).
-        policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
+        policy: the :class:`~fml_drake.systems.planner.system.ReplanPolicy` (default constants).
         say: called with a line of text as each long stage starts and ends (None: quiet).
 
     Raises:
         ValueError: an unknown experiment, or a goal out of the workspace or the arm's reach
             (then ``results.json`` says so).
     """
-    from fml_drake.systems.kinematics import GoalOutOfReach, check_reach
-    from fml_drake.systems.pipeline import auto_learn, check_goal, learn, plan_checked_motion
-    from fml_drake.systems.station import make_workcell
-    from fml_drake.systems.teaching import teach_task
+    from fml_drake.systems.station.kinematics import GoalOutOfReach, check_reach
+    from fml_drake.systems.runs.pipeline import auto_learn, check_goal, learn, plan_checked_motion
+    from fml_drake.systems.station.diagram import make_workcell
+    from fml_drake.systems.teaching.kinesthetic import teach_task
 
     if number not in EXPERIMENTS:
         raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {number}")
@@ -363,7 +340,7 @@ def _added_obstacle_measures(workcell, taught, run, kappa_before) -> dict:
 
 
 def _results(experiment, workcell, taught, learner, run, learned, kappa_before) -> dict:
-    from fml_drake.systems.pipeline import run_summary
+    from fml_drake.systems.runs.pipeline import run_summary
 
     paper = PAPER_RESULTS[experiment.number]
     results = dict(_identity(experiment, workcell), parameters=_parameters(workcell, learner),
@@ -393,8 +370,8 @@ def _results(experiment, workcell, taught, learner, run, learned, kappa_before) 
 
 def _write_files(out, experiment, workcell, taught, learner, run, learned, results, *, meshcat, rrd, figure,
                  timings) -> dict:
-    from fml_drake.systems.demonstrations import save_demonstrations
-    from fml_drake.systems.playback import playback_of, write_playback
+    from fml_drake.systems.teaching.demonstrations import save_demonstrations
+    from fml_drake.systems.playback.replay import playback_of, write_playback
 
     files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", taught.demonstrations))}
     if not run.reached:
@@ -413,7 +390,7 @@ def _write_files(out, experiment, workcell, taught, learner, run, learned, resul
 
 
 def _figure(out, experiment, workcell, learner, run, learned, results, demos_W):
-    from fml_drake.systems.figures import FigureData, experiment_figure
+    from fml_drake.systems.playback.figures import FigureData, experiment_figure
 
     task = workcell.scenario.task
     late = (np.logical_or.reduce(list(workcell.late_occupancy.values())) & ~workcell.taught_occupancy
@@ -443,7 +420,7 @@ def run_all(out_dir="out/experiment", *, numbers=(1, 2, 3, 4, 5), html: bool = T
     ``say`` with a line of text as each long stage starts and ends.
     Writes ``summary.json`` and ``summary.txt`` (the table) and returns the results.
     """
-    from fml_drake.systems.scenario import load_scenario
+    from fml_drake.systems.scenario.schema import load_scenario
 
     if html and meshcat is None:
         meshcat = start_meshcat(meshcat_host)
@@ -506,7 +483,7 @@ def _table_row(r: dict) -> tuple:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     import inspect
 
-    from fml_drake.systems.scenario import EQ7_MARGINS
+    from fml_drake.systems.scenario.schema import EQ7_MARGINS
 
     defaults = {name: p.default for name, p in inspect.signature(run_all).parameters.items()}
     parser.add_argument("which", help="experiment number 1..5, 'all' (the paper's five), or 'pour' (teaching and "
@@ -563,7 +540,7 @@ def _say(text: str) -> None:
 
 
 def _run_pour(args) -> int:
-    from fml_drake.systems.pour import format_pour_table, run_pour
+    from fml_drake.systems.runs.pour import format_pour_table, run_pour
 
     started = time.perf_counter()
     try:

@@ -4,7 +4,7 @@ The paper's FML learns positions; here the demonstrations carry the tool's full 
 planned motions reproduce its orientation from the experience near the path
 (:mod:`fml_drake.orientation`). The task (scenario ``pour``): the tool carries a cup from in
 front of the arm over a box, turns it 70-80 degrees mid-way to pour, and turns it back before
-it goes on. It runs through the stages of ``fml-drake loop`` (:mod:`fml_drake.systems.pipeline`):
+it goes on. It runs through the stages of ``fml-drake loop`` (:mod:`fml_drake.systems.runs.pipeline`):
 
 1. **Teach** the three moves (via-points with orientations; small variations of path, turn,
    speed and tremor); the recorder samples the full tool pose.
@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fml_drake.systems.tables import Column, text_table
-from fml_drake.systems.viewer import LOCAL_HOST, start_meshcat
+from fml_drake.systems.runs.tables import Column, text_table
+from fml_drake.systems.playback.viewer import LOCAL_HOST, start_meshcat
 
 __all__ = ["CartesianDmpPeer", "NEW_STARTS_W", "PourResult", "format_pour_table", "pose_measures", "run_pour"]
 
@@ -114,8 +114,8 @@ def pose_measures(positions, orientations, demonstrations_W, demonstration_orien
 
     from fml_drake.metrics import frechet_distance
     from fml_drake.orientation import angles_between
-    from fml_drake.systems.check import distance_to_polyline
-    from fml_drake.systems.experiments import resample_by_arc_length
+    from fml_drake.systems.check.whole_arm import distance_to_polyline
+    from fml_drake.metrics import resample_by_arc_length
 
     points, quaternions = resample_by_arc_length(positions, MEASURE_SPACING, orientations)
     samples, sample_orientations = np.concatenate(demonstrations_W), np.concatenate(demonstration_orientations_W)
@@ -154,7 +154,7 @@ class Reproduction:
 
     Attributes:
         label: e.g. ``"demonstration 1's start"``. kind: ``"demonstration start"`` or ``"new start"``.
-        start_W: (3,). run: the :class:`~fml_drake.systems.pipeline.MotionRun`.
+        start_W: (3,). run: the :class:`~fml_drake.systems.runs.pipeline.MotionRun`.
         dmp: ``(times, positions, orientations)`` of the DMP.
         measures: the record written to ``results.json``.
     """
@@ -187,7 +187,7 @@ def _starts(demonstrations_W) -> list:
 def _reproduce(workcell, learner, peer, label, kind, start, demos_W, demos_q, meshcat, policy) -> Reproduction:
     from scipy.spatial import cKDTree
 
-    from fml_drake.systems.pipeline import plan_checked_motion, run_summary
+    from fml_drake.systems.runs.pipeline import plan_checked_motion, run_summary
 
     goal = workcell.scenario.task.goal
     if meshcat is not None:
@@ -266,17 +266,17 @@ def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, f
     Args:
         out_dir: parent output directory. html, rrd, figure: which files to write.
         meshcat: a Meshcat for the HTML recordings (default: start one listening on ``meshcat_host``).
-        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.viewer.start_meshcat`).
-        policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
+        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.playback.viewer.start_meshcat`).
+        policy: the :class:`~fml_drake.systems.planner.system.ReplanPolicy` (default constants).
         resolution: grid cell size, m (default: the scenario's, 1 cm).
         starts: indices of the reproductions to run, in the order of the three demonstrations'
             starts then :data:`NEW_STARTS_W` (default: all five).
         say: called with a line of text as each long stage starts and ends (None: quiet).
     """
-    from fml_drake.systems.demonstrations import save_demonstrations
-    from fml_drake.systems.pipeline import learn
-    from fml_drake.systems.station import make_workcell
-    from fml_drake.systems.teaching import teach_task
+    from fml_drake.systems.teaching.demonstrations import save_demonstrations
+    from fml_drake.systems.runs.pipeline import learn
+    from fml_drake.systems.station.diagram import make_workcell
+    from fml_drake.systems.teaching.kinesthetic import teach_task
 
     timings, total = {}, time.perf_counter()
     started = time.perf_counter()
@@ -353,7 +353,7 @@ def _results(workcell, learner, peer, taught, reproductions, demos_W, demos_q) -
 
 def _playback_files(out, number: int, reproduction, learner, demos_W, meshcat, rrd: bool) -> dict:
     """``playback_<number>.html`` (the run's meshcat recording) and ``.rrd`` of a reproduction that reached the goal."""
-    from fml_drake.systems.playback import playback_of, write_playback
+    from fml_drake.systems.playback.replay import playback_of, write_playback
 
     if not reproduction.run.reached:
         return {}
@@ -366,7 +366,7 @@ def _playback_files(out, number: int, reproduction, learner, demos_W, meshcat, r
 
 
 def _figure(out, workcell, reproductions, demos_W, demos_q, summary):
-    from fml_drake.systems.figures import PourFigureData, pour_figure
+    from fml_drake.systems.playback.figures import PourFigureData, pour_figure
 
     reached = [r for r in reproductions if r.run.reached]
     return pour_figure(out / "figure.png", PourFigureData(
@@ -389,7 +389,7 @@ def _figure_title(summary) -> str:
                          f"mean / {part['fml_executed']['orientation_error_max_deg']:.1f}° max, "
                          f"DMP {part['dmp']['orientation_error_mean_deg']:.1f}° / "
                          f"{part['dmp']['orientation_error_max_deg']:.1f}°")
-    from fml_drake.systems.figures import POUR_FRAME_SPACING
+    from fml_drake.systems.playback.figures import POUR_FRAME_SPACING
 
     return (f"Pouring over a box, taught 3 times (tool frames every {POUR_FRAME_SPACING * 100:.0f} cm: x red, y green, "
             "z blue)\n" + "; ".join(parts))

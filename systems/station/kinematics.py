@@ -87,7 +87,7 @@ def check_reach(controller, q_start, goal, *, R_WE=None, tilts=REACH_TILTS, gues
     few seeded guesses.
 
     Args:
-        controller: the arm-only :class:`~fml_drake.systems.scene.Scene` (see ``make_controller_plant``).
+        controller: the arm-only :class:`~fml_drake.systems.scenario.scene.Scene` (see ``make_controller_plant``).
         q_start: (nq,) the configuration the motion starts from (its tool orientation is held).
         goal: (3,) tool goal in W, m.
         R_WE: the orientation wanted at the goal (RotationMatrix; default the one held at ``q_start``).

@@ -26,11 +26,11 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
 from fml_drake.orientation import angles_between
-from fml_drake.systems.check import distance_to_polyline, min_clearance
-from fml_drake.systems.kinematics import check_reach, solve_tool_position_ik, tool_position_configurations
-from fml_drake.systems.planner import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy, planned_pose
-from fml_drake.systems.scene import quaternions_of
-from fml_drake.systems.station import MakeStation
+from fml_drake.systems.check.whole_arm import distance_to_polyline, min_clearance
+from fml_drake.systems.station.kinematics import check_reach, solve_tool_position_ik, tool_position_configurations
+from fml_drake.systems.planner.system import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy, planned_pose
+from fml_drake.systems.scenario.scene import quaternions_of
+from fml_drake.systems.station.diagram import MakeStation
 
 __all__ = [
     "AutoLearning",
@@ -340,7 +340,7 @@ def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, tim
 
 def _hide_until_appearance(station) -> None:
     """In the meshcat recording, each late obstacle shows from its appearance time on (its body is
-    in the simulated plant from the start, see :mod:`fml_drake.systems.station`)."""
+    in the simulated plant from the start, see :mod:`fml_drake.systems.station.diagram`)."""
     recording = station.visualizer.get_mutable_recording()
     for name, appears_at in station.workcell.appearances.items():
         if appears_at > 0:
@@ -355,7 +355,7 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     q_start = np.asarray(q_start, dtype=float)
     checker = workcell.stages[0].checker
     if not checker.CheckConfigCollisionFree(q_start):
-        from fml_drake.systems.check import describe_collision
+        from fml_drake.systems.check.whole_arm import describe_collision
 
         return MotionRun(status=MotionStatus.START_COLLIDES, q_start=q_start, goal=np.asarray(goal),
                          text=f"the start configuration collides ({describe_collision(checker, q_start)})")
@@ -525,7 +525,7 @@ def auto_learn(run: MotionRun) -> AutoLearning | None:
     """The map after the run: the executed plan's path learned if the learner's rule took it.
 
     Every plan was made with ``auto_learn=True`` on a copy of the map (see
-    :class:`~fml_drake.systems.planner.FmlPlanner`); the copy's decision is carried over to the
+    :class:`~fml_drake.systems.planner.system.FmlPlanner`); the copy's decision is carried over to the
     map rebuilt here only for the plan the check released and the arm completed. None if
     nothing reached the goal.
     """

@@ -59,7 +59,7 @@ TEACH_FROM = ("home", "first_via_point")
 TOOL_ORIENTATIONS = ("held", "learned")
 # How far Eq. 7 slows F round the obstacles: "core", the learner's default (obstacle_aoi = aoi
 # cells); "paper", the paper's FM² saturation (obstacle_aoi = sat² · the grid's largest obstacle
-# distance), see fml_drake.systems.pipeline.obstacle_aoi_for.
+# distance), see fml_drake.systems.runs.pipeline.obstacle_aoi_for.
 EQ7_MARGINS = ("core", "paper")
 
 
@@ -195,7 +195,7 @@ def robot_field_aliases(module: str, names: dict):
             raise AttributeError(f"module {module!r} has no attribute {name!r}")
         field = names[name]
         warn_deprecated(f"{module}.{name}", f"the robot description's {field} "
-                        f"(fml_drake.systems.scenario.load_robot('default').{field})", since="0.2.0", removed_in="0.3.0")
+                        f"(fml_drake.systems.scenario.schema.load_robot('default').{field})", since="0.2.0", removed_in="0.4.0")
         return tuple(getattr(load_robot(DEFAULT_ROBOT), field))
 
     return __getattr__

@@ -10,7 +10,7 @@ the same plans bit for bit. Each plan is asked for with the learner's own auto-l
 on (``plan(..., auto_learn=True)``): its ``PlanResult.auto_learned`` says whether the learner
 took the path into its experience; the copy is discarded, and only a plan the check released
 and the arm completed is carried over to the map kept afterwards
-(:func:`fml_drake.systems.pipeline.auto_learn`).
+(:func:`fml_drake.systems.runs.pipeline.auto_learn`).
 
 Tool orientation, ``orientation="held"`` (the default): a motion carries the tool along the
 planned path with the orientation it had when the motion started, or turns it (slerp, by arc
@@ -42,8 +42,8 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.trajectories import PiecewiseQuaternionSlerp
 
 from fml_drake.paths import interpolate, time_parametrize
-from fml_drake.systems.scenario import TOOL_ORIENTATIONS
-from fml_drake.systems.scene import quaternions_of
+from fml_drake.systems.scenario.schema import TOOL_ORIENTATIONS
+from fml_drake.systems.scenario.scene import quaternions_of
 from fml_drake.systems.values import NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
 
 __all__ = [
@@ -351,7 +351,7 @@ class FmlPlanner(LeafSystem):
         - plan_history
 
     Plans with a FastMarchingLearner whenever the goal changes and releases each plan once the
-    whole-arm check has passed it (see :class:`~fml_drake.systems.check.WholeArmCheck`).
+    whole-arm check has passed it (see :class:`~fml_drake.systems.check.whole_arm.WholeArmCheck`).
 
     Every ``policy.check_period`` seconds (and at initialization) the planner compares the
     ``goal_position`` input (W, m) with its goal. A new goal is planned for from the current
@@ -486,7 +486,7 @@ class FmlPlanner(LeafSystem):
         return self._plan(context, s, t, ReplanReason.GOAL_MOVED, text)
 
     def _on_verdict(self, context, s: PlannerState, verdict, t) -> PlannerState:
-        from fml_drake.systems.check import CheckCode
+        from fml_drake.systems.check.whole_arm import CheckCode
 
         if verdict is None or verdict.plan_id != s.motion.id:
             return s
@@ -515,7 +515,7 @@ class FmlPlanner(LeafSystem):
         return self._replan(context, s, t, reason, verdict.text, status)
 
     def _on_moving(self, context, s: PlannerState, verdict, t) -> PlannerState:
-        from fml_drake.systems.check import CheckCode
+        from fml_drake.systems.check.whole_arm import CheckCode
 
         motion = s.motion
         if verdict is not None and verdict.plan_id == motion.id and verdict.code is CheckCode.REMAINING_COLLIDES:
@@ -580,7 +580,7 @@ class FmlPlanner(LeafSystem):
         return dataclasses.replace(s, phase=PlannerPhase.FAILED, status=status, status_text=text)
 
     def _region(self, start, goal, positions) -> np.ndarray:
-        from fml_drake.systems.check import colliding_region
+        from fml_drake.systems.check.whole_arm import colliding_region
 
         region = colliding_region(self.learner.grid, positions, self.policy.region_radius,
                                   keep_free=np.vstack([start, goal]), keep_free_radius=self.policy.keep_free_radius)

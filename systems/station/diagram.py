@@ -1,7 +1,7 @@
 """The station: a scenario's robot cell as one Drake Diagram, planner and whole-arm check inside.
 
 Like manipulation's ``MakeHardwareStation(scenario)``, :func:`MakeStation` builds the whole
-simulated cell from a typed :class:`~fml_drake.systems.scenario.Scenario`, as a flat list of
+simulated cell from a typed :class:`~fml_drake.systems.scenario.schema.Scenario`, as a flat list of
 ``_Apply…`` steps::
 
     goal ──▶ FmlPlanner ──X_WE_desired──▶ DifferentialIK ──desired_state──▶ plant (joint PD)
@@ -12,9 +12,9 @@ simulated cell from a typed :class:`~fml_drake.systems.scenario.Scenario`, as a 
 Exported ports: input ``goal`` (3, W, m); outputs ``robot_state`` (the arm's positions then
 velocities), ``X_WE`` (the tool pose, ``RigidTransform``), ``X_WE_desired``,
 ``joint_positions_commanded``, ``desired_state``, ``plan`` (the current
-:class:`~fml_drake.systems.planner.Motion`), ``plan_history``
-(:class:`~fml_drake.systems.planner.PlannerReport`), ``check_status`` and ``check_history``
-(:class:`~fml_drake.systems.check.CheckStatus`).
+:class:`~fml_drake.systems.planner.system.Motion`), ``plan_history``
+(:class:`~fml_drake.systems.planner.system.PlannerReport`), ``check_status`` and ``check_history``
+(:class:`~fml_drake.systems.check.whole_arm.CheckStatus`).
 
 A :class:`Workcell` is what a scenario gives once, before anything is taught: the plants, the
 collision checkers of the scene as it is at each stage of the motion (``late_*`` obstacles
@@ -40,11 +40,11 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from fml_drake.grid import Grid
 from fml_drake.obstacles import occupancy
-from fml_drake.systems.check import CheckStage, WholeArmCheck
-from fml_drake.systems.control import DifferentialIK, add_first_order_hold
-from fml_drake.systems.planner import FmlPlanner, ReplanPolicy
-from fml_drake.systems.scenario import Scenario, late_model_names, load_scenario
-from fml_drake.systems.scene import (
+from fml_drake.systems.check.whole_arm import CheckStage, WholeArmCheck
+from fml_drake.systems.station.control import DifferentialIK, add_first_order_hold
+from fml_drake.systems.planner.system import FmlPlanner, ReplanPolicy
+from fml_drake.systems.scenario.schema import Scenario, late_model_names, load_scenario
+from fml_drake.systems.scenario.scene import (
     Scene,
     add_scene,
     build_scene,
@@ -193,7 +193,7 @@ class Station:
     visualizer: object = None
 
     def report(self, root_context):
-        """The planner's :class:`~fml_drake.systems.planner.PlannerReport` in a root context."""
+        """The planner's :class:`~fml_drake.systems.planner.system.PlannerReport` in a root context."""
         return self.planner.GetOutputPort("plan_history").Eval(self.planner.GetMyContextFromRoot(root_context))
 
     def check_history(self, root_context) -> tuple:
@@ -210,7 +210,7 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
         q_start: (nq,) the arm's configuration in the default context (default: home).
         R_WE_goal: tool orientation at the goal (RotationMatrix; None holds the start's, or with the
             task's learned orientations ends at the demonstrations' final one).
-        policy: the :class:`~fml_drake.systems.planner.ReplanPolicy` (default constants).
+        policy: the :class:`~fml_drake.systems.planner.system.ReplanPolicy` (default constants).
         meshcat: a Meshcat to draw in (None: no visualizer).
         time_step: the plant's step, s.
         on_plan: passed to the FmlPlanner (wall time of each plan, for diagnostics).

@@ -19,7 +19,7 @@ from pydrake.multibody.inverse_kinematics import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from fml_drake.systems.scenario import robot_field_aliases
+from fml_drake.systems.scenario.schema import robot_field_aliases
 
 # 0.1.0's joint PD gains: the arm's description holds them now (models/robots/<name>.robot.yaml)
 __getattr__ = robot_field_aliases(__name__, {"PD_STIFFNESS": "pd_stiffness", "PD_DAMPING": "pd_damping"})

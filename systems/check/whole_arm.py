@@ -387,7 +387,7 @@ class WholeArmCheck(LeafSystem):
     running motion whenever the scene changes.
 
     Every ``policy.check_period`` seconds: a plan waiting for release (``plan`` input, a
-    :class:`~fml_drake.systems.planner.Motion` without ``released_at``) is rolled out with the
+    :class:`~fml_drake.systems.planner.system.Motion` without ``released_at``) is rolled out with the
     station's differential IK from ``joint_positions_commanded``, the pose held until the
     planner's next update (``X_WE_desired``) and the plan's poses after it; the joint path is
     then checked for the tool straying from the plan (more than ``policy.max_ik_deviation``),
@@ -401,8 +401,8 @@ class WholeArmCheck(LeafSystem):
 
     Args:
         stages: :class:`CheckStage` s, in time order, the first starting at 0.
-        dik: the station's :class:`~fml_drake.systems.control.DifferentialIK` (its ``step`` is reused).
-        policy: the :class:`~fml_drake.systems.planner.ReplanPolicy`.
+        dik: the station's :class:`~fml_drake.systems.station.control.DifferentialIK` (its ``step`` is reused).
+        policy: the :class:`~fml_drake.systems.planner.system.ReplanPolicy`.
     """
 
     def __init__(self, *, stages, dik, policy):

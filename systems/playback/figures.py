@@ -242,7 +242,7 @@ AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 def _tool_frames(axes, positions, orientations, spacing: float = POUR_FRAME_SPACING, length: float = 0.04):
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-    from fml_drake.systems.playback import tool_axes
+    from fml_drake.systems.playback.replay import tool_axes
 
     origins, vectors = tool_axes(positions, orientations, spacing=spacing, length=length)
     for vector, colour in zip(vectors, AXIS_COLOURS):

@@ -67,7 +67,7 @@ def tool_axes(positions, orientations, *, spacing: float = FRAME_SPACING, length
     """
     from scipy.spatial.transform import Rotation
 
-    from fml_drake.systems.experiments import resample_by_arc_length
+    from fml_drake.metrics import resample_by_arc_length
 
     origins, quaternions = resample_by_arc_length(positions, spacing, np.asarray(orientations))
     matrices = Rotation.from_quat(quaternions, scalar_first=True).as_matrix()  # (k, 3, 3), columns the axes
@@ -226,7 +226,7 @@ def arm_chain(scene, times, q, period: float = 0.05):
     the tool tip, in W, for every ``period`` seconds of a joint path.
 
     Args:
-        scene: the :class:`~fml_drake.systems.scene.Scene` of the plant the joints belong to.
+        scene: the :class:`~fml_drake.systems.scenario.scene.Scene` of the plant the joints belong to.
         times: (K,) sample times, s.
         q: (K, nq) joint positions of ``scene.robot``.
         period: seconds between drawn frames (at least one sample apart).
@@ -346,9 +346,9 @@ class Playback:
 
 
 def playback_of(run, learner, demonstrations_W) -> Playback:
-    """The :class:`Playback` of a :class:`~fml_drake.systems.pipeline.MotionRun` (its last plan, the
+    """The :class:`Playback` of a :class:`~fml_drake.systems.runs.pipeline.MotionRun` (its last plan, the
     check's rejections, the stopped plans, the logged motion every 10 ms)."""
-    from fml_drake.systems.check import CheckCode
+    from fml_drake.systems.check.whole_arm import CheckCode
 
     execution = run.execution
     stride = slice(None, None, 10)

@@ -34,14 +34,10 @@ from pydrake.systems.primitives import VectorLogSink
 from pydrake.trajectories import PiecewiseQuaternionSlerp
 
 from fml_drake.orientation import consistent_signs
-from fml_drake.systems.check import min_clearance
-from fml_drake.systems.demonstrations import Demonstrations
-from fml_drake.systems.kinematics import solve_tool_position_ik
-from fml_drake.systems.scenario import robot_field_aliases
-from fml_drake.systems.scene import add_scene, scene_directives
-
-# 0.1.0's teaching damping: the arm's description holds it now (models/robots/<name>.robot.yaml)
-__getattr__ = robot_field_aliases(__name__, {"TEACHING_JOINT_DAMPING": "teaching_damping"})
+from fml_drake.systems.check.whole_arm import min_clearance
+from fml_drake.systems.teaching.demonstrations import Demonstrations
+from fml_drake.systems.station.kinematics import solve_tool_position_ik
+from fml_drake.systems.scenario.scene import add_scene, scene_directives
 
 __all__ = [
     "HandPath",
@@ -412,7 +408,7 @@ def teach(
     runs until the hand has rested ``settle_time`` s at the end.
 
     Args:
-        workcell: the scenario's :class:`~fml_drake.systems.station.Workcell`.
+        workcell: the scenario's :class:`~fml_drake.systems.station.diagram.Workcell`.
         via_points_W: (n, 3) via-points in W, metres; the hand's path starts at the tool.
         speed: teaching speed, m/s (slower teaching gives more samples, paper Fig. 10).
         period: recorder sampling period T, s.

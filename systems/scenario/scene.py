@@ -2,7 +2,7 @@
 
 Frames: the world W is the planner's grid frame (see :mod:`fml_drake.models`); the arm's base
 B and tool E (as in Drake's ``X_AE_desired``) are the frames its description names
-(:class:`~fml_drake.systems.scenario.Robot`).
+(:class:`~fml_drake.systems.scenario.schema.Robot`).
 Every function here takes Drake ``ModelDirectives`` (a scenario's directives, with or without
 its ``late_*`` models, see :func:`scene_directives`), never a scenario name.
 """
@@ -35,7 +35,7 @@ from fml_drake._deprecation import warn_deprecated
 from fml_drake.orientation import consistent_signs
 from fml_drake.grid import Grid
 from fml_drake.models import register_package
-from fml_drake.systems.scenario import DEFAULT_ROBOT, LATE_PREFIX, Robot, Scenario, late_model_names, load_robot, load_scenario
+from fml_drake.systems.scenario.schema import DEFAULT_ROBOT, LATE_PREFIX, Robot, Scenario, late_model_names, load_robot, load_scenario
 
 # the tool frame E added at a robot's tool_offset from its tool_frame
 OFFSET_TOOL_FRAME = "fml_tool"
@@ -81,7 +81,7 @@ def scene_directives(scenario, late_present=None) -> ModelDirectives:
     """The scenario's directives with only the ``late_*`` models in ``late_present``.
 
     Args:
-        scenario: a :class:`~fml_drake.systems.scenario.Scenario`.
+        scenario: a :class:`~fml_drake.systems.scenario.schema.Scenario`.
         late_present: names of the late models to keep; None keeps them all, ``()`` none
             (the scene as taught).
     """
@@ -185,7 +185,7 @@ class Scene:
         X_WB: pose of the base in the world (= grid) frame.
         q_home: the directives' default joint positions, shape (nq,).
         obstacle_models: names of the non-robot model instances.
-        description: the arm's :class:`~fml_drake.systems.scenario.Robot` description (its
+        description: the arm's :class:`~fml_drake.systems.scenario.schema.Robot` description (its
             model file as the directives added it).
     """
 
@@ -320,7 +320,7 @@ def _directives(value, caller: str, include_late: bool | None, robot: Robot | No
         new = "scene_directives(load_scenario(name), late_present=())" if include_late is False else \
             "scene_directives(load_scenario(name))"
         warn_deprecated(f"{caller}() with a scenario name", f"{caller}() with {new}", since="0.2.0",
-                        removed_in="0.3.0", stacklevel=stacklevel)
+                        removed_in="0.4.0", stacklevel=stacklevel)
         scenario = load_scenario(value)
         return scene_directives(scenario, None if include_late in (None, True) else ()), scenario.robot
     raise TypeError(f"{caller}: expected ModelDirectives (see scene_directives), got {type(value).__name__}")
