@@ -38,6 +38,8 @@ of the scenes tried: about 100 updates per cell at these limits, 190-360 just ab
 10,000 at a = 100 on the 8-neighbour stencil). A wider stencil serves stronger anisotropy."""
 
 DEPTH_SCALES = ("tube", "max")
+PLANNERS = ("auto", "bounded", "semi-lagrangian")
+"""The values of ``planner``: each but ``"auto"`` names a :class:`fml_drake.planners.Planner`."""
 
 MAX_EXACT_BUDGET = 10**8
 """Largest ``exact_budget`` (the most cells a grid of the core may have)."""
@@ -134,6 +136,7 @@ class FmlConfig:
     exact_budget: int = 300_000
     coarsening: int | None = None
     region_budget: int = 600_000
+    planner: str = "auto"
 
     def __post_init__(self):
         values = {}
@@ -172,6 +175,8 @@ class FmlConfig:
         if self.coarsening is not None:
             values["coarsening"] = _within(_whole(self.coarsening, "coarsening"), "coarsening", 1, MAX_COARSENING,
                                            unit="cells")
+        if not isinstance(self.planner, str) or self.planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {', '.join(map(repr, PLANNERS))}, got {self.planner!r}")
         for name, value in values.items():
             object.__setattr__(self, name, value)
 
@@ -188,7 +193,18 @@ class FmlConfig:
             raise ValueError(f"in 3-D the stencil is the 26 neighbours (stencil_radius=1), got {self.stencil_radius}")
         if self.anisotropy > 1.0 and ndim not in (2, 3):
             raise ValueError(f"direction-aware FML (anisotropy > 1) works in 2-D and 3-D, not {ndim}-D")
+        if self.planner == "bounded" and self.anisotropy > 1.0 and ndim != 3:
+            raise ValueError(f"the bounded planner serves direction-aware FML in 3-D only (the Selling scheme); in "
+                             f"{ndim}-D use planner='semi-lagrangian' or 'auto'")
         return self
+
+    def planner_for(self, ndim: int) -> str:
+        """The planner ``"auto"`` resolves to on a grid of ``ndim`` dimensions (others are themselves)."""
+        if self.planner != "auto":
+            return self.planner
+        if self.anisotropy <= 1.0 or (ndim == 3 and self.aoi >= 2.0):
+            return "bounded"
+        return "semi-lagrangian"
 
     def to_dict(self) -> dict:
         """Every field, as JSON-compatible values."""
