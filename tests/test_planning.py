@@ -210,6 +210,55 @@ def test_a_plan_does_not_depend_on_earlier_queries_or_on_the_planner_instance(an
     assert {p.mode for p in alone} >= {"exact", "corridor"}
 
 
+def _rough_maze(rng, shape):
+    """Random speeds from 0.05 to 1 (so a cell's neighbours can arrive much later than it does),
+    10-40 % of the cells blocked."""
+    speed = rng.uniform(0.05, 1.0, shape)
+    speed[rng.random(shape) < rng.uniform(0.1, 0.4)] = 0.0
+    return speed
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_a_plan_reads_no_cell_beyond_its_bound_that_earlier_queries_marched(ndim):
+    """Earlier queries leave the goal's exact wave marched past a later query's bound theta: cells
+    known with T > theta that a fresh planner has not marched. On rough random mazes the descent
+    from many starts would read some of them (its central differences round the start's block);
+    every plan after other queries (all of them in reverse order, or the whole grid marched)
+    is the fresh planner's plan, bit for bit."""
+    from fml_drake.paths import descend
+
+    rng = np.random.default_rng(61 + ndim)
+    compared = reads_beyond = 0
+    for _ in range(20):
+        shape = tuple(int(n) for n in (rng.integers(6, 14, 3) if ndim == 3 else rng.integers(12, 40, 2)))
+        speed = _rough_maze(rng, shape)
+        goal = _free_point(rng, speed)
+        starts = [s for s in (_free_point(rng, speed) for _ in range(10)) if _connected(speed, s, goal)]
+
+        def fresh():
+            return _planner(speed, goal, {}, h=1.0, budget=10**9)
+
+        alone = [fresh().plan(s) for s in starts]
+        in_reverse = fresh()
+        after_others = [in_reverse.plan(s) for s in reversed(starts)][::-1]
+        marched = fresh()
+        marched.arrival_time()  # the exact wave over the whole grid
+        wave = marched._exact_wave
+        for start, a, b in zip(starts, alone, after_others):
+            c = marched.plan(start)
+            assert a.mode == b.mode == c.mode == "exact"
+            np.testing.assert_array_equal(b.path, a.path)
+            np.testing.assert_array_equal(c.path, a.path)
+            compared += 1
+            # the scenes exercise the bound: a descent on the marched wave that may read every
+            # known cell (theta = inf) leaves this start on another path (measured: 9 of 186
+            # starts in 2-D, 6 of 199 in 3-D)
+            unbounded, _ = descend(marched.space.cells, wave.time, wave.state, np.inf, wave.seeds(), start, goal,
+                                   marched.step, marched.space.fastest)
+            reads_beyond += not (unbounded.shape == a.path.shape and np.array_equal(unbounded, a.path))
+    assert compared >= 100 and reads_beyond >= 5, (compared, reads_beyond)
+
+
 @pytest.mark.parametrize("anisotropy", [1.0, 4.0])
 def test_within_the_budget_the_path_is_the_full_march_path(anisotropy):
     rng = np.random.default_rng(12)
