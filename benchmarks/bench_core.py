@@ -166,12 +166,12 @@ def learner_part(part, repeats, anisotropy, naive_median):
 
     def diagnosis(learner, start, goal_point):
         """Which branch served the query and how many fine cells it marched (after the timing)."""
-        if learner.direction_aware_scheme() == "semi-lagrangian":
+        if learner.config.planner_for(grid.ndim) == "semi-lagrangian":
             return "[semi-Lagrangian, whole grid]"
-        plan = learner._planner(goal_point).plan(grid.to_index(start)[0])
+        plan = learner._current_planner()._goal_planner(goal_point).plan(grid.to_index(start)[0])
         return f"[{plan.mode}, {plan.cells / 1e3:.0f} k cells]" if plan.cells else f"[{plan.mode}, kept wave]"
 
-    kind = "isotropic" if a == 1.0 else f"direction-aware (a = {a:g}, {fresh().direction_aware_scheme()})"
+    kind = "isotropic" if a == 1.0 else f"direction-aware (a = {a:g}, {fresh()._direction_aware_scheme()})"
     print(f"\n== {'3-D' if grid.ndim == 3 else '2-D'}, {kind}: grid {'x'.join(map(str, grid.shape))} "
           f"({grid.size / 1e6:.1f} M cells), {len(demos)} demonstrations, sat {sat:g}, aoi {aoi:g}"
           f"{', table top and box' if obstacles.any() else ''}", flush=True)

@@ -124,7 +124,7 @@ def _input_calls(rng, learner, demo):
         ("plan(v)", lambda: learner.plan(v)),
         ("plan(start, v)", lambda: learner.plan(free, v)),
         ("plan([v, x])", lambda: learner.plan([v, free[1]])),
-        ("plan(auto_learn=v)", lambda: learner.plan(free, auto_learn=v)),
+        ("auto_learn(v)", lambda: learner.auto_learn(v)),
         ("kappa(v)", lambda: learner.kappa(v)),
         ("trajectory(v, 1)", lambda: learner.trajectory(v, 1.0)),
         ("trajectory(demo, v)", lambda: learner.trajectory(demo, v)),
@@ -214,7 +214,7 @@ def _file_case(rng):
             return CRASH, "load left a file open"
         if loaded is not None:
             try:
-                loaded.plan([0.1, 0.9], goal=[0.9, 0.1], auto_learn=False)
+                loaded.plan([0.1, 0.9], goal=[0.9, 0.1])
             except NoPathError:
                 pass
             except Exception as error:

@@ -78,8 +78,9 @@ def run_demo(out_dir: str, resolution: float = 0.005, show_progress: bool = True
     record("exploit: far start, no auto-learning", learner.plan([0.3, 0.05]))
     snapshot("(a) learned map, no auto-learning", list(plans))
     learner.auto_learning = True
-    record("explore: start off the demonstrations, auto-learning", learner.plan([0.72, 0.06]))
-    record("replan: same query", learner.plan([0.72, 0.06]))
+    # plans are queries; auto-learning is the caller's step (the κ rule: slow paths join the experience)
+    record("explore: start off the demonstrations, auto-learning", learner.auto_learn(learner.plan([0.72, 0.06])))
+    record("replan: same query", learner.auto_learn(learner.plan([0.72, 0.06])))
     snapshot("(b) after auto-learning", ["explore: start off the demonstrations, auto-learning", "replan: same query"])
     learner.add_obstacles(box)
     record("dynamic obstacle across the demonstrations", learner.plan([0.12, 0.35]))

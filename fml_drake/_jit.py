@@ -62,6 +62,7 @@ def _install_locator() -> None:
     """Put a cache locator for the package's modules first in numba's list, used only when
     ``NUMBA_CACHE_DIR`` is unset and the package folder is not writable."""
     try:
+        # lazy: numba's cache internals, only when the package folder cannot be written
         from numba.core import caching
 
         base = (caching._SourceFileBackedLocatorMixin, caching._CacheLocator)

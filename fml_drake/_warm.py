@@ -35,6 +35,7 @@ def _arc(lower, upper, n: int, bend: float) -> np.ndarray:
 
 
 def _exercise(ndim: int, anisotropy: float) -> None:
+    # lazy: the command line imports this module to build its parser; the kernels load only when they run
     from fml_drake.grid import Grid
     from fml_drake.learning import FastMarchingLearner
 
@@ -51,17 +52,18 @@ def _exercise(ndim: int, anisotropy: float) -> None:
         learner = FastMarchingLearner(grid, sat=0.25, aoi=3, anisotropy=anisotropy, obstacles=obstacles,
                                       exact_budget=exact_budget)
         learner.learn(demos, times=[np.linspace(0.0, 2.0, len(d)) for d in demos])
-        learner.plan(start, goal, auto_learn=False)
-        result = learner.plan(off_start, goal, auto_learn=True)
+        learner.plan(start, goal)
+        result = learner.auto_learn(learner.plan(off_start, goal))
         learner.kappa(result.path)
         learner.trajectory(result.path, max_speed=0.2)
         wall = np.zeros(grid.shape, dtype=bool)
         wall[(slice(20, 22),) + (slice(0, 8),) * (ndim - 1)] = True
         learner.add_obstacles(wall)
-        learner.plan(off_start, goal, auto_learn=False)
+        learner.plan(off_start, goal)
 
 
 def _exercise_maps() -> None:
+    # lazy: the command line imports this module to build its parser; the kernels load only when they run
     from fml_drake.fm2 import fm2_velocity_map
     from fml_drake.metrics import dtw_distance, frechet_distance
 
@@ -77,6 +79,7 @@ def _exercise_maps() -> None:
 
 def compile_kernels(out=sys.stderr) -> float:
     """Compile (or load) every kernel, a line on ``out`` per stage; returns the seconds it took."""
+    # lazy: the command line imports this module to build its parser; the kernels load only when they run
     from fml_drake._jit import cache_location
 
     stages = [(f"{ndim}-D {'isotropic' if anisotropy == 1.0 else 'direction-aware'} learning and planning",
@@ -96,6 +99,7 @@ def compile_kernels(out=sys.stderr) -> float:
 
 def add_arguments(parser) -> None:
     """``fml-drake compile``: no options; ``NUMBA_CACHE_DIR`` chooses another cache folder."""
+    # lazy: the command line imports this module to build its parser; the kernels load only when they run
     from fml_drake._jit import cache_location
 
     parser.epilog = (f"Compiles every kernel once (about a minute) and writes it to {cache_location()} "

@@ -84,9 +84,10 @@ def quiet_drake(*, load: bool = True) -> None:
     pydrake ties its C++ log level to the Python ``drake`` logger only once it is imported, so with
     ``load`` pydrake is imported first (when installed) and the level set after."""
     if load:
-        import importlib.util
+        import importlib.util  # lazy: probes whether the optional Drake layer is installed
 
         if importlib.util.find_spec("pydrake") is not None:
+            # lazy: probes whether the optional Drake layer is installed
             import pydrake.common  # noqa: F401
     logging.getLogger("drake").setLevel(logging.WARNING)
 

@@ -29,10 +29,11 @@ travel along the demonstrations is ``a`` times cheaper than across them, through
 Riemannian metric ``M = (t t^T / a^2 + I - t t^T) / F^2`` (``t`` the local direction of
 the demonstrations); T solves the anisotropic eikonal equation and the path follows the
 geodesic direction ``-M^-1 grad T``. κ, auto-learning and obstacles work as in the
-isotropic learner; ``a = 1`` is the paper's method. Two solvers serve it, chosen by
-:meth:`FastMarchingLearner.direction_aware_scheme`:
+isotropic learner; ``a = 1`` is the paper's method. Two planners of
+:mod:`fml_drake.planners` serve it, chosen by the configuration's ``planner`` (``"auto"``:
+:meth:`fml_drake.config.FmlConfig.planner_for`):
 
-- ``"selling"`` — in 3-D with tubes at least two cells in radius (``aoi >= 2``): the
+- ``"bounded"`` — in 3-D with tubes at least two cells in radius (``aoi >= 2``): the
   causal Selling scheme of :mod:`fml_drake.eikonal` on the tube's cells only (the rest
   of the grid is isotropic, so no dense tensor field), planned by the same bounded
   planner as isotropic FML;
@@ -41,6 +42,12 @@ isotropic learner; ``a = 1`` is the paper's method. Two solvers serve it, chosen
   (LASA's) a Selling stencil's offsets, up to about ``a`` cells long, leave the curved
   tube and its traced paths cycle (SEA 400-1000 mm² against 114 on five LASA shapes).
 
+Planning is a query: :meth:`FastMarchingLearner.plan` returns a :class:`PlanResult` and
+changes nothing; auto-learning (Eq. 6) is the caller's explicit step,
+:meth:`FastMarchingLearner.auto_learn`. One learner serves several threads: plans and
+updates take its lock one at a time, so planning from two threads gives what planning one
+after the other gives, and the map after concurrent updates is the map of a relearn.
+
 The maps live in a :class:`fml_drake.speed_map.SpeedMap`: every distance transform runs
 over the box where it can matter only, adding one path (auto-learning) recomputes the
 tube and ``D`` only in the box the new tube can influence, adding obstacles recomputes
@@ -48,36 +55,35 @@ Eq. 7 only within ``obstacle_aoi`` of the new cells, and either gives the same m
 for bit, as learning everything again.
 
 The parameters live in one :class:`fml_drake.config.FmlConfig`, shared by the
-constructor, :meth:`FastMarchingLearner.save` and :meth:`FastMarchingLearner.load`. A
-call that raises changes nothing: every update is computed first and committed last.
+constructor, :meth:`FastMarchingLearner.save` and :meth:`FastMarchingLearner.load` (the file
+format: :mod:`fml_drake.persistence`). A call that raises changes nothing: every update is
+computed first and committed last.
 """
 
 from __future__ import annotations
 
-import json
-import os
+import dataclasses
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from fml_drake._files import ArchiveReader, remove_stale_temporaries_beside, write_atomically
+from fml_drake import persistence
+from fml_drake._deprecation import warn_deprecated
 from fml_drake.config import FmlConfig, option_names
-from fml_drake.grid import MAX_GRID_CELLS, Grid, as_points
+from fml_drake.grid import Grid, as_points
 from fml_drake.orientation import (check_orientations, experienced_orientations, mean_orientation, orientations_along,
                                    sample_set)
-from fml_drake.paths import NoPathError, interpolate, time_parametrize
-from fml_drake.planning import BoundedPlanner, NoPath, PlanningMap
+from fml_drake.paths import interpolate, time_parametrize
+from fml_drake.planners import Planner, make_planner
 from fml_drake.speed_map import SpeedMap
 
-FILE_FORMAT = "fml_drake.experience"
-FILE_VERSION = 2
-ORIENTATIONS_FILE_VERSION = 3
-"""Version of a file whose experience carries orientations (one without is still version 2)."""
-READABLE_VERSIONS = (1, 2, 3)
-MAX_PATHS = 1_000_000
-"""Most paths an experience file may hold."""
-MAX_PATH_POINTS = 10_000_000
-"""Most points one path of an experience file may hold."""
+# the file format's names, where 0.2.0 had them
+from fml_drake.persistence import FILE_FORMAT, FILE_VERSION, ORIENTATIONS_FILE_VERSION  # noqa: F401,E402
+from fml_drake.persistence import MAX_PATH_POINTS, MAX_PATHS, READABLE_VERSIONS  # noqa: F401,E402
+
+_CONFIG_FIELDS = ("sat", "aoi", "step", "depth_scale", "anisotropy", "tangent_neighbours", "stencil_radius")
 
 
 @dataclass
@@ -110,14 +116,16 @@ class Experience:
         return [p for p, auto in zip(self.paths, self.auto_learned) if not auto]
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlanResult:
     """The outcome of :meth:`FastMarchingLearner.plan`.
 
     Attributes:
         path: (m, d) world points from the start to the goal.
-        kappa: mean speed F along the path before any auto-learning (Eq. 6).
-        auto_learned: whether the path was added to the experience.
+        kappa: mean speed F along the path on the map it was planned on (Eq. 6).
+        auto_learned: whether the path was added to the experience: False from
+            :meth:`~FastMarchingLearner.plan`; the result :meth:`~FastMarchingLearner.auto_learn`
+            returns says what it did.
         start, goal: (d,) world points.
         arrival_time: T at the start (world length / speed).
         length: arc length of the path, world units.
@@ -148,9 +156,10 @@ class FastMarchingLearner:
         ValueError: an option is out of range (the message names the limit), or the
             grid cannot serve it (``stencil_radius`` 2 or 3 in 3-D).
 
-    The parameters are read through attributes of the same names (``learner.sat``,
-    ...); ``auto_learning`` and ``kappa_threshold`` may be set, since they only change
-    what :meth:`plan` does with a path.
+    The parameters are read from :attr:`config` (``learner.config.sat``, ...);
+    ``auto_learning`` and ``kappa_threshold`` may be set, since they only change what
+    :meth:`auto_learn` does with a result. Plans and updates from several threads take the
+    learner's lock one at a time.
     """
 
     def __init__(self, grid: Grid, config: FmlConfig | None = None, *, obstacles=None, **options):
@@ -174,9 +183,10 @@ class FastMarchingLearner:
             teaching = self._check_mask(obstacles, "obstacles").copy()
         self._teaching_obstacles = teaching
         self.experience = Experience()
-        self._map = SpeedMap(grid.shape, sat=self.sat, aoi=self.aoi, depth_scale=self.depth_scale,
-                             obstacle_aoi=self.obstacle_aoi, obstacles=teaching.copy())
-        self._clear_caches()
+        self._map = SpeedMap(grid.shape, sat=config.sat, aoi=config.aoi, depth_scale=config.depth_scale,
+                             obstacle_aoi=config.effective_obstacle_aoi, obstacles=teaching.copy())
+        self._lock = threading.RLock()
+        self._planner = None
 
     # -- parameters ---------------------------------------------------------------------
     @property
@@ -184,20 +194,9 @@ class FastMarchingLearner:
         """The parameters (frozen)."""
         return self._config
 
-    sat = property(lambda self: self._config.sat, doc="Speed of cells without experience.")
-    aoi = property(lambda self: self._config.aoi, doc="Tube radius in cells.")
-    step = property(lambda self: self._config.step, doc="Descent step in cells.")
-    depth_scale = property(lambda self: self._config.depth_scale, doc="'tube' or 'max'.")
-    anisotropy = property(lambda self: self._config.anisotropy, doc="Along/across speed ratio.")
-    tangent_neighbours = property(lambda self: self._config.tangent_neighbours,
-                                  doc="Samples averaged into each tube cell's direction.")
-    stencil_radius = property(lambda self: self._config.stencil_radius, doc="Direction-aware stencil.")
-    obstacle_aoi = property(lambda self: self._config.effective_obstacle_aoi,
-                            doc="Obstacles' area of influence in cells (resolved, see FmlConfig).")
-
     @property
     def kappa_threshold(self) -> float:
-        """A planned path with κ below it is auto-learned."""
+        """A result with κ below it is auto-learned by :meth:`auto_learn`."""
         return self._config.kappa_threshold
 
     @kappa_threshold.setter
@@ -206,12 +205,34 @@ class FastMarchingLearner:
 
     @property
     def auto_learning(self) -> bool:
-        """Whether :meth:`plan` auto-learns by default."""
+        """Whether :meth:`auto_learn` learns (its κ rule applies) or leaves the experience as it is."""
         return self._config.auto_learning
 
     @auto_learning.setter
     def auto_learning(self, value) -> None:
         self._config = self._config.replace(auto_learning=value)
+
+    def __getattr__(self, name: str):
+        # 0.2.0 read the parameters as attributes of the learner, and chose the solver by
+        # direction_aware_scheme(); both moved to the configuration (removed in 0.4.0)
+        if name in _CONFIG_FIELDS or name == "obstacle_aoi":
+            new = "effective_obstacle_aoi" if name == "obstacle_aoi" else name
+            warn_deprecated(f"FastMarchingLearner.{name}", f"FastMarchingLearner.config.{new}", since="0.3.0",
+                            removed_in="0.4.0")
+            if "_config" not in self.__dict__:
+                raise AttributeError(name)
+            return getattr(self.__dict__["_config"], new)
+        if name == "direction_aware_scheme":
+            warn_deprecated("FastMarchingLearner.direction_aware_scheme()",
+                            "FastMarchingLearner.config.planner_for(grid.ndim) (the planner's name)",
+                            since="0.3.0", removed_in="0.4.0")
+            return self._direction_aware_scheme
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def _direction_aware_scheme(self) -> str | None:
+        if self._config.anisotropy <= 1.0:
+            return None
+        return "selling" if self._config.planner_for(self.grid.ndim) == "bounded" else "semi-lagrangian"
 
     # -- public state -------------------------------------------------------------------
     @property
@@ -229,11 +250,13 @@ class FastMarchingLearner:
         """The direction-aware metric tensors, ``grid.shape + (d, d)``, or None for isotropic FML.
 
         Built on demand from F, the tube and the experience's directions (a dense field:
-        at 150³ that is 245 MB; the ``"selling"`` scheme plans without it).
+        at 150³ that is 245 MB; the ``"bounded"`` planner plans without it).
         """
-        if self.anisotropy <= 1.0:
+        with self._lock:
+            metric = self._current_planner().dense_metric()
+        if metric is None:
             return None
-        view = self._direction_metric().view()
+        view = metric.view()
         view.flags.writeable = False
         return view
 
@@ -275,8 +298,9 @@ class FastMarchingLearner:
             raise ValueError("learn needs at least one demonstration (to forget everything, make a new learner)")
         times = self._check_times(times, demos)
         orientations = check_orientations(orientations, demos)
-        self._commit_experience(Experience(list(demos), [False] * len(demos), list(times), orientations),
-                                self._map.obstacles)
+        with self._lock:
+            self._commit_experience(Experience(list(demos), [False] * len(demos), list(times), orientations),
+                                    self._map.obstacles)
         return self
 
     def add_path(self, path, auto_learned: bool = False, times=None, orientations=None) -> None:
@@ -295,16 +319,17 @@ class FastMarchingLearner:
         (times,) = self._check_times(None if times is None else [times], [path])
         (orientations,) = check_orientations(None if orientations is None else [orientations], [path])
         auto_learned = _flag(auto_learned, "auto_learned")
-        update = self._map.path_update(self.grid.segment_cells(path))
-        # commit: nothing below can fail
-        self.experience.paths.append(path)
-        self.experience.auto_learned.append(auto_learned)
-        self.experience.times.append(times)
-        self.experience.orientations.append(orientations)
-        self._map.apply(update)
-        if update is not None or self.anisotropy > 1.0:
-            # F changed, or the new path's directions enter the metric where the tube did not grow
-            self._clear_caches()
+        with self._lock:
+            update = self._map.path_update(self.grid.segment_cells(path))
+            # commit: nothing below can fail
+            self.experience.paths.append(path)
+            self.experience.auto_learned.append(auto_learned)
+            self.experience.times.append(times)
+            self.experience.orientations.append(orientations)
+            self._map.apply(update)
+            if update is not None or self._config.anisotropy > 1.0:
+                # F changed, or the new path's directions enter the metric where the tube did not grow
+                self._planner = None
 
     def add_obstacles(self, mask) -> None:
         """Add obstacles after teaching (Eq. 7): later plans avoid them.
@@ -319,144 +344,91 @@ class FastMarchingLearner:
             ValueError: the mask has another shape or non-boolean values; nothing changes.
         """
         mask = self._check_mask(mask, "obstacle mask")
-        update = self._map.obstacle_update(mask)
-        if update is not None:
-            self._map.apply(update)
-            self._clear_caches()
+        with self._lock:
+            update = self._map.obstacle_update(mask)
+            if update is not None:
+                self._map.apply(update)
+                self._planner = None
 
     # -- planning -------------------------------------------------------------------------
-    def plan(self, start, goal=None, auto_learn: bool | None = None) -> PlanResult:
+    def plan(self, start, goal=None, auto_learn=None) -> PlanResult:
         """Plan a path from ``start`` to ``goal`` by descent on the arrival time.
 
-        The path is a function of the experience, the obstacles and the query alone:
-        what was planned before does not change it.
+        A query: the learner is not changed (auto-learning is :meth:`auto_learn`). The path
+        is a function of the experience, the obstacles and the query alone: what was planned
+        before does not change it.
 
         Args:
             start: (d,) world point.
             goal: (d,) world point; default :attr:`default_goal`.
-            auto_learn: override :attr:`auto_learning` for this call.
+            auto_learn: deprecated (0.2.0 auto-learned inside ``plan``): True passes the result
+                to :meth:`auto_learn` and returns what it returns.
 
         Returns:
-            a :class:`PlanResult`.
+            a :class:`PlanResult` (``auto_learned`` False).
 
         Raises:
             ValueError: a point is not finite, outside the grid, or inside an obstacle.
             NoPathError: the goal cannot be reached from the start.
         """
-        learn = self.auto_learning if auto_learn is None else _flag(auto_learn, "auto_learn")
-        start = self._check_free_point(start, "start")
-        goal = self.default_goal if goal is None else goal
-        goal = self._check_free_point(goal, "goal")
-        if self.direction_aware_scheme() == "semi-lagrangian":
-            path, arrival = self._plan_geodesic(start, goal)
-        else:
-            path, arrival = self._plan_bounded(start, goal)
-        kappa = self.kappa(path)
-        # a path that does not move (start on the goal) has nothing to teach
-        added = learn and kappa < self.kappa_threshold and bool(np.any(path != path[0]))
-        if added:
-            # where the experience carries orientations, the learned path carries the ones it gives
-            orientations = self.orientations_along(path) if self.carries_orientations else None
-            self.add_path(path, auto_learned=True, orientations=orientations)
-        return PlanResult(
-            path=path,
-            kappa=kappa,
-            auto_learned=added,
-            start=start,
-            goal=goal,
-            arrival_time=arrival,
-            length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))),
-        )
+        if auto_learn is not None:
+            learn = _flag(auto_learn, "auto_learn")
+            warn_deprecated("FastMarchingLearner.plan(..., auto_learn=)", "learner.auto_learn(learner.plan(...))",
+                            since="0.3.0", removed_in="0.4.0")
+            if learn:
+                with self._lock:
+                    return self.auto_learn(self.plan(start, goal))
+        with self._lock:
+            start = self._check_free_point(start, "start")
+            goal = self._check_free_point(self.default_goal if goal is None else goal, "goal")
+            path, arrival = self._current_planner().plan(start, goal)
+            return PlanResult(path=path, kappa=self.kappa(path), auto_learned=False, start=start, goal=goal,
+                              arrival_time=arrival,
+                              length=float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))))
 
-    def direction_aware_scheme(self) -> str | None:
-        """Which solver plans: None for isotropic FML (``anisotropy`` 1); for direction-aware
-        FML ``"selling"`` in 3-D with ``aoi >= 2``, ``"semi-lagrangian"`` otherwise (see
-        the module docstring for why)."""
-        if self.anisotropy <= 1.0:
-            return None
-        return "selling" if self.grid.ndim == 3 and self.aoi >= 2.0 else "semi-lagrangian"
+    def auto_learn(self, result: PlanResult, orientations="learned") -> PlanResult:
+        """Auto-learning (Eq. 6): add a planned path to the experience when the map does not know it.
 
-    def _plan_bounded(self, start: np.ndarray, goal: np.ndarray):
-        planner = self._planner(goal)
-        try:
-            plan = planner.plan(self.grid.to_index(start)[0])
-        except NoPath:
-            raise self._unreachable(start, goal) from None
-        path = self.grid.to_world(plan.path)
-        path[0], path[-1] = start, goal
-        return path, plan.arrival_time
+        The rule, with :attr:`auto_learning` on: the path joins the experience when its κ on
+        the map as it is now is below :attr:`kappa_threshold` (on the map the result was planned
+        on that is ``result.kappa``; a path learned since, by another thread, may have raised
+        it) and the path moves.
 
-    def _planner(self, goal: np.ndarray) -> BoundedPlanner:
-        """The planner of a goal, on the map's planning structures (both cached; one goal at a time)."""
-        key = tuple(np.asarray(goal, dtype=float).tolist())
-        planner = self._planners.get(key)
-        if planner is None:
-            if self._space is None:
-                self._space = self._planning_map()
-            planner = BoundedPlanner(self._space, self.grid.to_index(goal)[0], budget=self._config.exact_budget,
-                                     step=self.step, region_budget=self._config.region_budget)
-            self._planners = {key: planner}  # one goal at a time keeps memory bounded
-        return planner
+        Args:
+            result: a :class:`PlanResult` of this learner's :meth:`plan` (or of a copy of it).
+            orientations: the tool orientations the path is learned with: ``"learned"`` (the
+                default) the ones :meth:`orientations_along` gives where the experience carries
+                orientations (none where it does not); None none; or (m, 4) unit quaternions
+                (w, x, y, z), one per point of the path (e.g. what the arm was commanded).
 
-    def _planning_map(self) -> PlanningMap:
-        """The fine and coarse cell maps of F; direction-aware tube cells carry their dual metric."""
-        from fml_drake import anisotropic
-        from fml_drake.eikonal import direction_metric_dual
+        Returns:
+            ``result`` with ``auto_learned`` saying whether the path was added.
 
-        coarsening = self._config.coarsening
-        if self.direction_aware_scheme() != "selling" or not len(self.experience):
-            return PlanningMap(self._map.speed, self.grid.resolution, coarsening=coarsening,
-                               experience=self._map.tube)
-        cells = np.flatnonzero((self._map.tube & (self._map.speed > 0)).reshape(-1))
-        index = np.stack(np.unravel_index(cells, self.grid.shape), axis=1)
-        tangents = anisotropic.tangents_at(self.grid, self.experience.paths, index, k=self.tangent_neighbours)
-        dual = direction_metric_dual(self._map.speed.reshape(-1)[cells], tangents, self.anisotropy)
-        return PlanningMap(self._map.speed, self.grid.resolution, aniso_cells=cells, aniso_dual=dual,
-                           coarsening=coarsening, experience=self._map.tube)
+        Raises:
+            TypeError: ``result`` is not a PlanResult.
+            ValueError: its path leaves the grid.
+        """
+        if not isinstance(result, PlanResult):
+            raise TypeError(f"auto_learn takes the PlanResult of plan(), got {type(result).__name__}")
+        with self._lock:
+            path = result.path
+            added = (self.auto_learning and self.kappa(path) < self.kappa_threshold
+                     and bool(np.any(path != path[0])))  # a path that does not move has nothing to teach
+            if added:
+                if isinstance(orientations, str):
+                    if orientations != "learned":
+                        raise ValueError(f"orientations must be 'learned', None or (m, 4) quaternions, "
+                                         f"got {orientations!r}")
+                    orientations = self.orientations_along(path) if self.carries_orientations else None
+                self.add_path(path, auto_learned=True, orientations=orientations)
+        return dataclasses.replace(result, auto_learned=added)
 
-    def _plan_geodesic(self, start: np.ndarray, goal: np.ndarray):
-        time, tracer = self._geodesic_solution(goal)
-        arrival = float(interpolate(np.where(np.isfinite(time), time, 1e300), self.grid.to_index(start))[0])
-        if not np.isfinite(time[tuple(self.grid.cell_of(start)[0])]):
-            raise self._unreachable(start, goal)
-        path = tracer.path(start, step=self.step * self.grid.resolution)
-        path[0] = start
-        return path, arrival
-
-    def _geodesic_solution(self, goal: np.ndarray):
-        """T under the direction-aware metric and its geodesic tracer, cached per goal."""
-        from fml_drake import anisotropic
-
-        key = tuple(np.asarray(goal, dtype=float).tolist())
-        cached = self._geodesics.get(key)
-        if cached is not None:
-            return cached
-        metric = self._direction_metric()
-        blocked = self._map.speed <= 0
-        radius = self.stencil_radius
-        time = anisotropic.riemannian_travel_time(metric, self.grid, goal, blocked=blocked, stencil_radius=radius)
-        tracer = anisotropic.GeodesicTracer(time, metric, self.grid, goal, stencil_radius=radius, blocked=blocked)
-        self._geodesics = {key: (time, tracer)}
-        return time, tracer
-
-    def _direction_metric(self) -> np.ndarray:
-        from fml_drake import anisotropic
-
-        if self._metric is None:
-            if len(self.experience):
-                tangents = anisotropic.tangent_field(self.grid, self.experience.paths, self._map.tube,
-                                                     k=self.tangent_neighbours)
-            else:
-                tangents = np.zeros(self.grid.shape + (self.grid.ndim,))
-            self._metric = anisotropic.riemannian_metric(self._map.speed, tangents, self.anisotropy, self._map.tube)
-        return self._metric
-
-    @staticmethod
-    def _unreachable(start, goal) -> NoPathError:
-        return NoPathError(
-            f"the goal {np.asarray(goal).tolist()} cannot be reached from the start {np.asarray(start).tolist()}: "
-            "obstacles enclose one of them"
-        )
+    def _current_planner(self) -> Planner:
+        """The planner of the maps as they are (made when they changed; the caller holds the lock)."""
+        if self._planner is None:
+            self._planner = make_planner(self.grid, self._config, self._map.speed, self._map.tube,
+                                         self.experience.paths)
+        return self._planner
 
     def kappa(self, path) -> float:
         """κ of a path: the mean of F at its points (Eq. 6), F interpolated multilinearly.
@@ -470,9 +442,8 @@ class FastMarchingLearner:
     def arrival_time_field(self, goal=None) -> np.ndarray:
         """T over the whole grid for a goal (default :attr:`default_goal`); inf where unreachable."""
         goal = self._check_free_point(self.default_goal if goal is None else goal, "goal")
-        if self.direction_aware_scheme() == "semi-lagrangian":
-            return self._geodesic_solution(goal)[0].copy()
-        return self._planner(goal).arrival_time()
+        with self._lock:
+            return self._current_planner().arrival_time_field(goal)
 
     def trajectory(self, path, max_speed: float, follow: str = "velocity_map") -> np.ndarray:
         """Times along a path, turning it into a trajectory.
@@ -524,11 +495,11 @@ class FastMarchingLearner:
         points = self._check_path_points(points, "points")
         samples, quaternions = sample_set(self.experience.paths, self.experience.orientations)
         return experienced_orientations(points, samples, quaternions, radius=self._cells(radius_cells),
-                                        neighbours=self.tangent_neighbours if neighbours is None else neighbours)[0]
+                                        neighbours=self._config.tangent_neighbours if neighbours is None else neighbours)[0]
 
     def _cells(self, cells: float | None) -> float:
         """World length of ``cells`` cells (default ``aoi + 1``, a tube's reach)."""
-        return (self.aoi + 1.0 if cells is None else cells) * self.grid.resolution
+        return (self._config.aoi + 1.0 if cells is None else cells) * self.grid.resolution
 
     def orientations_along(self, path, start=None, goal=None, *, neighbours: int | None = None,
                            radius_cells: float | None = None, smoothing_cells: float = 1.0,
@@ -562,7 +533,7 @@ class FastMarchingLearner:
         samples, quaternions = sample_set(self.experience.paths, self.experience.orientations)
         if goal is None and self._demonstration_end_orientations():
             goal = self.default_goal_orientation
-        neighbours = self.tangent_neighbours if neighbours is None else neighbours
+        neighbours = self._config.tangent_neighbours if neighbours is None else neighbours
         return orientations_along(path, samples, quaternions, radius=self._cells(radius_cells), neighbours=neighbours,
                                   smoothing=self._cells(smoothing_cells), blend=self._cells(blend_cells), start=start,
                                   goal=goal)
@@ -571,46 +542,16 @@ class FastMarchingLearner:
     def save(self, file) -> None:
         """Save the experience, configuration, grid and obstacles to ``file`` (``.npz``).
 
-        The file is written next to its destination and moved into place in one step,
-        so an interrupted save leaves any previous file intact; temporary files left by
-        earlier interrupted saves in that directory are removed, and the directory is
-        flushed after the rename.
-
-        Format (numpy ``.npz``), version 2: ``format`` = "fml_drake.experience",
-        ``version`` = 2, ``params`` (JSON: ``{"grid": {lower, upper, resolution},
-        "config": every field of FmlConfig}``), ``auto_learned`` (bool, one per path),
-        ``path_<i>`` ((n_i, d) float, world units), ``times_<i>`` ((n_i,) seconds, only
-        where known), ``teaching_obstacles`` and ``obstacles`` (bool, grid shape).
-        Version 1 (read too) kept the configuration's fields flat beside ``grid``.
-        Version 3 is version 2 with ``orientations_<i>`` ((n_i, 4) unit quaternions w, x, y, z,
-        only where recorded); a learner without orientations still writes version 2.
+        The file is written next to its destination and moved into place in one step, so an
+        interrupted save leaves any previous file intact (the format and its guarantees:
+        :mod:`fml_drake.persistence`).
 
         Raises:
             TypeError: ``file`` is not a path.
             FileNotFoundError: its directory does not exist.
         """
-        file = _path(file)
-        params = {
-            "grid": {"lower": self.grid.lower.tolist(), "upper": self.grid.upper.tolist(),
-                     "resolution": self.grid.resolution},
-            "config": self._config.to_dict(),
-        }
-        arrays = {
-            "format": np.array(FILE_FORMAT),
-            "version": np.array(ORIENTATIONS_FILE_VERSION if self.carries_orientations else FILE_VERSION),
-            "params": np.array(json.dumps(params)),
-            "auto_learned": np.array(self.experience.auto_learned, dtype=bool),
-            "teaching_obstacles": self._teaching_obstacles,
-            "obstacles": self._map.obstacles,
-        }
-        for i, (path, times) in enumerate(zip(self.experience.paths, self.experience.times)):
-            arrays[f"path_{i}"] = path
-            if times is not None:
-                arrays[f"times_{i}"] = times
-        for i, orientations in enumerate(self.experience.orientations):
-            if orientations is not None:
-                arrays[f"orientations_{i}"] = orientations
-        write_atomically(file, lambda stream: np.savez_compressed(stream, **arrays))
+        with self._lock:
+            persistence.save_learner(self, file)
 
     @classmethod
     def load(cls, file) -> "FastMarchingLearner":
@@ -625,47 +566,18 @@ class FastMarchingLearner:
                 experience file, of an unknown version, or holds an invalid experience;
                 the message names the file and the problem.
         """
-        file = _path(file)
-        with ArchiveReader(file, "fml_drake experience file") as archive:
-            remove_stale_temporaries_beside(file)  # what a killed save left: the file itself is whole
-            if not archive.has("format") or archive.text("format") != FILE_FORMAT:
-                raise archive.error(f"is not an fml_drake experience file (no '{FILE_FORMAT}' header)")
-            version = archive.integer("version")
-            if version not in READABLE_VERSIONS:
-                raise archive.error(f"has format version {version}; this build reads versions "
-                                    f"{', '.join(map(str, READABLE_VERSIONS))}")
-            try:
-                params = json.loads(archive.text("params"))
-                grid, config = _parse_params(params, version)
-            except ValueError as error:
-                if str(error).startswith(file):
-                    raise
-                raise archive.error(f"holds invalid parameters ({error})") from error
-            except (TypeError, KeyError, AttributeError) as error:
-                raise archive.error(f"holds invalid parameters ({type(error).__name__}: {error})") from error
-            flags = archive.array("auto_learned", MAX_PATHS, "b")
-            if flags.ndim != 1:
-                raise archive.error(f"entry 'auto_learned' must be one flag per path, got shape {flags.shape}")
-            points = MAX_PATH_POINTS * grid.ndim
-            paths = [archive.array(f"path_{i}", points, "fiu") for i in range(len(flags))]
-            times = [archive.array(f"times_{i}", MAX_PATH_POINTS, "fiu") if archive.has(f"times_{i}") else None
-                     for i in range(len(flags))]
-            orientations = [archive.array(f"orientations_{i}", 4 * MAX_PATH_POINTS, "fiu")
-                            if archive.has(f"orientations_{i}") else None for i in range(len(flags))]
-            teaching = archive.array("teaching_obstacles", grid.size, "b")
-            obstacles = archive.array("obstacles", grid.size, "b")
-            try:
-                learner = cls(grid, config, obstacles=teaching)
-                paths = learner._check_paths(paths, "path")
-                times = learner._check_times(times, paths)
-                orientations = check_orientations(orientations, paths)
-                obstacles = learner._check_mask(obstacles, "obstacles")
-                learner._commit_experience(Experience(paths, flags.tolist(), times, orientations), obstacles)
-            except (ValueError, TypeError) as error:
-                raise archive.error(f"holds an invalid experience ({error})") from error
-        return learner
+        return persistence.load_learner(cls, file)
 
     # -- internals ---------------------------------------------------------------------------
+    def _restore(self, paths, auto_learned, times, orientations, obstacles) -> None:
+        """Take a saved experience and obstacle mask (checked like new ones; all or nothing)."""
+        paths = self._check_paths(paths, "path")
+        times = self._check_times(times, paths)
+        orientations = check_orientations(orientations, paths)
+        obstacles = self._check_mask(obstacles, "obstacles")
+        with self._lock:
+            self._commit_experience(Experience(paths, list(auto_learned), times, orientations), obstacles)
+
     def _commit_experience(self, experience: Experience, obstacles: np.ndarray) -> None:
         """Replace experience and obstacles, the maps recomputed from scratch (all or nothing)."""
         painted = np.zeros(self.grid.shape, dtype=bool)
@@ -674,24 +586,19 @@ class FastMarchingLearner:
         new_map = self._map.relearned(painted, np.asarray(obstacles, dtype=bool))
         self.experience = experience
         self._map = new_map
-        self._clear_caches()
-
-    def _clear_caches(self) -> None:
-        """Forget what was derived from F, the tube and the paths (planners, metric, waves)."""
-        self._space = None  # the PlanningMap of F
-        self._planners: dict = {}  # goal -> BoundedPlanner
-        self._geodesics: dict = {}  # goal -> (T, GeodesicTracer), semi-Lagrangian scheme
-        self._metric = None  # the dense direction-aware metric
+        self._planner = None
 
     def __getstate__(self) -> dict:
-        # copies and pickles carry the learned state, not the caches derived from it
-        state = dict(self.__dict__)
-        state.update(_space=None, _planners={}, _geodesics={}, _metric=None)
+        # copies and pickles carry the learned state, not the planner derived from it nor the lock
+        with self._lock:
+            state = dict(self.__dict__)
+        state.update(_planner=None, _lock=None)
         return state
 
-    def _demonstration_speed(self, path: np.ndarray) -> np.ndarray:
-        from scipy.spatial import cKDTree
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state, _lock=threading.RLock())
 
+    def _demonstration_speed(self, path: np.ndarray) -> np.ndarray:
         samples, speeds = [], []
         for demo, times in zip(self.experience.paths, self.experience.times):
             if times is None:
@@ -790,28 +697,6 @@ class FastMarchingLearner:
         if self._map.speed[cell] <= 0:
             raise ValueError(f"{name} {point.tolist()} lies inside an obstacle (cell {list(cell)})")
         return point
-
-
-def _parse_params(params, version: int) -> tuple[Grid, FmlConfig]:
-    if not isinstance(params, dict) or not isinstance(params.get("grid"), dict):
-        raise ValueError("the parameters must be a JSON object with a 'grid' entry")
-    grid_values = params["grid"]
-    unknown = sorted(set(grid_values) - {"lower", "upper", "resolution"})
-    if unknown:
-        raise ValueError(f"unknown grid entries {unknown}")
-    grid = Grid(**grid_values)
-    if version == 1:
-        values = {key: value for key, value in params.items() if key != "grid"}
-    else:
-        values = params.get("config")
-    return grid, FmlConfig.from_dict(values)
-
-
-def _path(file) -> str:
-    try:
-        return os.fsdecode(os.fspath(file))
-    except TypeError:
-        raise TypeError(f"file must be a path (str, bytes or os.PathLike), got {type(file).__name__}") from None
 
 
 def _flag(value, name: str) -> bool:

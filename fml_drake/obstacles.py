@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import fcl
 import numpy as np
 
 from fml_drake.grid import Grid
@@ -261,7 +262,6 @@ def _mark_sphere(grid: Grid, sphere: Sphere, half: float, out: np.ndarray) -> No
 
 
 def _fcl_object(shape):
-    import fcl
 
     if isinstance(shape, Cylinder):
         geometry = fcl.Cylinder(shape.radius, shape.length)
@@ -277,7 +277,6 @@ def _fcl_object(shape):
 
 
 def _mark_with_fcl(grid: Grid, shape, half: float, out: np.ndarray) -> None:
-    import fcl
 
     if isinstance(shape, Mesh):
         vertices = shape.world_vertices()

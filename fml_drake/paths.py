@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.ndimage import map_coordinates
 
 from fml_drake._jit import njit
 from fml_drake._cells import block_corner, block_of
@@ -120,7 +121,6 @@ def time_parametrize(path: np.ndarray, speeds: np.ndarray) -> np.ndarray:
 
 def interpolate(values: np.ndarray, index: np.ndarray) -> np.ndarray:
     """Multilinear interpolation of a cell array at continuous indices (m, d), clamped to the grid."""
-    from scipy.ndimage import map_coordinates
 
     index = np.atleast_2d(np.asarray(index, dtype=float))
     return map_coordinates(np.asarray(values, dtype=float), index.T, order=1, mode="nearest")

@@ -54,6 +54,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from fml_drake._jit import njit
 from fml_drake import eikonal
@@ -524,7 +525,6 @@ class BoundedPlanner:
 def _dilated(blocks: np.ndarray, margin: int) -> np.ndarray:
     """``blocks`` (bool) dilated by ``margin`` steps of the full 3^d neighbourhood; the
     dilation runs over the blocks' bounding box widened by ``margin`` only (the same result)."""
-    from scipy import ndimage
 
     if margin <= 0 or not blocks.any():
         return blocks

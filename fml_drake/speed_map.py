@@ -49,6 +49,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from fml_drake._cells import last_axis_inner, shape3_of
 from fml_drake._jit import njit
@@ -405,7 +406,6 @@ class SpeedMap:
     def _field(self, obstacles: np.ndarray) -> ObstacleField:
         """The field of an obstacle array: a piece per cluster of blocks holding obstacles, or per
         part of a cluster (:func:`_split_blocks`: a table top and a box standing on it are two)."""
-        from scipy import ndimage
 
         bounds = _bounds(obstacles)
         if bounds is None:

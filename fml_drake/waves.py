@@ -14,7 +14,11 @@ from __future__ import annotations
 
 import os
 
+import edt
 import numpy as np
+import skfmm
+from scipy import ndimage
+from scipy.ndimage import map_coordinates
 
 
 # -- distance wave -------------------------------------------------------------------
@@ -38,19 +42,13 @@ def distance_from(cells: np.ndarray, resolution: float = 1.0, method: str = "edt
     if not cells.any():
         return np.full(cells.shape, np.inf)
     if method == "edt" and cells.ndim <= 3:
-        import edt
-
         # edt measures non-zero voxels to the nearest zero voxel; its threads split
         # independent lines, so the result does not depend on their number.
         threads = min(os.cpu_count() or 1, 4)
         return edt.edt(np.ascontiguousarray(~cells), black_border=False, parallel=threads).astype(float) * resolution
     if method in ("edt", "scipy"):
-        from scipy import ndimage
-
         return ndimage.distance_transform_edt(~cells) * resolution
     if method == "fmm":
-        import skfmm
-
         if cells.all():
             return np.zeros(cells.shape)
         phi = np.where(cells, -1.0, 1.0)
@@ -82,7 +80,7 @@ def travel_time(
     """
     speed = np.asarray(speed, dtype=float)
     if method == "fmm":
-        from fml_drake import eikonal
+        from fml_drake import eikonal  # lazy: the compiled march's kernels load only for method='fmm'
 
         if speed.ndim > 3:
             raise ValueError(f"the compiled march handles 1-D to 3-D grids, got {speed.ndim}-D; use method='skfmm'")
@@ -95,7 +93,6 @@ def travel_time(
 
 
 def _skfmm_travel_time(speed, resolution, seed_index, order):
-    import skfmm
 
     # A level set whose zero contour is a small sphere around the seed: scikit-fmm
     # initialises the cells next to it from the exact distance, so the seed keeps its
@@ -115,6 +112,5 @@ def _skfmm_travel_time(speed, resolution, seed_index, order):
 
 def _interpolate(values: np.ndarray, index: np.ndarray) -> float:
     """Multilinear interpolation of a cell array at one continuous index (clamped)."""
-    from scipy.ndimage import map_coordinates
 
     return float(map_coordinates(values, np.asarray(index, dtype=float).reshape(-1, 1), order=1, mode="nearest")[0])

@@ -225,7 +225,7 @@ def same_state(a: tuple, b: tuple) -> bool:
 
 def _plan(learner, start, goal):
     try:
-        return learner.plan(start, goal, auto_learn=False).path
+        return learner.plan(start, goal).path
     except NoPathError:
         return None
 
@@ -272,7 +272,7 @@ def check_scene(scene: Scene, planner: str, history: bool = True, auto_learning:
         learner = scene.learner(planner, kappa_threshold=1.01)  # every path is learned
         for start, goal in scene.queries:
             try:
-                learner.plan(start, goal, auto_learn=True)
+                learner.auto_learn(learner.plan(start, goal))
             except NoPathError:
                 pass
         relearned = scene.learner(planner)

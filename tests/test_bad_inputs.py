@@ -158,11 +158,12 @@ def test_a_failed_auto_learning_update_leaves_the_experience_as_it_was(monkeypat
         raise MemoryError("no room for the tube update")
 
     monkeypatch.setattr(speed_map, "_capped_distance", out_of_memory)
+    result = dut.plan([0.1, 0.9], goal=[0.9, 0.2])
     with pytest.raises(MemoryError):
-        dut.plan([0.1, 0.9], goal=[0.9, 0.2])
+        dut.auto_learn(result)
     assert same_state(before, learner_state(dut))
     monkeypatch.setattr(speed_map, "_capped_distance", real)
-    assert dut.plan([0.1, 0.9], goal=[0.9, 0.2]).auto_learned  # and the learner still works
+    assert dut.auto_learn(dut.plan([0.1, 0.9], goal=[0.9, 0.2])).auto_learned  # and the learner still works
 
 
 def test_extreme_but_valid_parameters_plan_with_bounded_work():
@@ -170,14 +171,14 @@ def test_extreme_but_valid_parameters_plan_with_bounded_work():
     # inside the auto-learning update
     for options in (dict(sat=1e-9), dict(aoi=1e6), dict(sat=1e-9, anisotropy=30.0)):
         dut = _learner(kappa_threshold=1.01, **options)
-        result = dut.plan([0.1, 0.9], goal=[0.9, 0.2])
+        result = dut.auto_learn(dut.plan([0.1, 0.9], goal=[0.9, 0.2]))
         np.testing.assert_array_equal(result.path[-1], [0.9, 0.2])
         assert result.auto_learned and len(dut.experience) == 2
 
 
 def test_planning_from_the_goal_returns_the_goal_and_learns_nothing():
     dut = _learner(kappa_threshold=1.01)
-    result = dut.plan([0.2, 0.8], goal=[0.2, 0.8])
+    result = dut.auto_learn(dut.plan([0.2, 0.8], goal=[0.2, 0.8]))
     np.testing.assert_array_equal(result.path, [[0.2, 0.8], [0.2, 0.8]])
     assert not result.auto_learned and len(dut.experience) == 1
 

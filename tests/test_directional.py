@@ -42,10 +42,10 @@ def test_direction_aware_auto_learning_avoids_obstacles_and_is_deterministic():
     paths = []
     for _ in range(2):
         dut = FastMarchingLearner(GRID, sat=0.1, aoi=2, anisotropy=8, obstacles=obstacles).learn([demo])
-        first = dut.plan([0.8, 0.05])
+        first = dut.auto_learn(dut.plan([0.8, 0.05]))
         assert first.auto_learned and first.kappa < 0.6
         assert not obstacles[tuple(GRID.cell_of(first.path).T)].any()
-        again = dut.plan([0.8, 0.05])
+        again = dut.auto_learn(dut.plan([0.8, 0.05]))
         assert again.kappa >= 0.6 and not again.auto_learned
         paths.append(first.path)
     np.testing.assert_array_equal(paths[0], paths[1])
@@ -56,12 +56,12 @@ def test_direction_aware_learner_saves_and_loads(tmp_path):
     dut = FastMarchingLearner(GRID, sat=0.1, aoi=2, anisotropy=6, tangent_neighbours=4).learn([demo])
     dut.save(tmp_path / "e.npz")
     loaded = FastMarchingLearner.load(tmp_path / "e.npz")
-    assert (loaded.anisotropy, loaded.tangent_neighbours) == (6.0, 4)
+    assert (loaded.config.anisotropy, loaded.config.tangent_neighbours) == (6.0, 4)
     np.testing.assert_array_equal(loaded.metric, dut.metric)
     assert loaded.metric.shape == GRID.shape + (2, 2)
     assert FastMarchingLearner(GRID).metric is None
-    np.testing.assert_array_equal(loaded.plan([0.3, 0.3], auto_learn=False).path,
-                                  dut.plan([0.3, 0.3], auto_learn=False).path)
+    np.testing.assert_array_equal(loaded.plan([0.3, 0.3]).path,
+                                  dut.plan([0.3, 0.3]).path)
 
 
 def test_anisotropy_below_one_is_refused():

@@ -112,6 +112,18 @@ def test_the_cycle_finder_finds_a_cycle_through_a_function_local_import():
     assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
+def _said_lazy(lines: list[str], i: int) -> bool:
+    """Whether line ``i`` (an import) or the block of imports and comments right above it says ``# lazy:``."""
+    while i >= 0:
+        line = lines[i].strip()
+        if "# lazy:" in line:
+            return True
+        if not line.startswith(("import ", "from ", "#")) or (i < len(lines) and not line):
+            return False
+        i -= 1
+    return False
+
+
 def _local_imports_without_a_reason():
     missing = []
     for name, file in MODULES.items():
@@ -121,10 +133,8 @@ def _local_imports_without_a_reason():
             if not isinstance(function, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 continue
             for node in ast.walk(function):
-                if isinstance(node, (ast.Import, ast.ImportFrom)):
-                    said = lines[node.lineno - 1] + (lines[node.lineno - 2] if node.lineno > 1 else "")
-                    if "# lazy:" not in said:
-                        missing.append(f"{file.relative_to(ROOT)}:{node.lineno}: {lines[node.lineno - 1].strip()}")
+                if isinstance(node, (ast.Import, ast.ImportFrom)) and not _said_lazy(lines, node.lineno - 1):
+                    missing.append(f"{file.relative_to(ROOT)}:{node.lineno}: {lines[node.lineno - 1].strip()}")
     return sorted(set(missing))
 
 

@@ -88,10 +88,10 @@ def test_auto_learning_adds_a_path_and_the_update_equals_a_full_relearn():
     demo = _arc((0.1, 0.5), (0.9, 0.5), 0.3)
     dut = FastMarchingLearner(GRID, sat=0.1, aoi=5, kappa_threshold=0.6).learn([demo])
     start = np.array([0.5, 0.08])
-    first = dut.plan(start)
+    first = dut.auto_learn(dut.plan(start))
     assert first.kappa < 0.6 and first.auto_learned
     assert dut.experience.auto_learned == [False, True]
-    again = dut.plan(start)
+    again = dut.auto_learn(dut.plan(start))
     assert again.kappa >= 0.6 and not again.auto_learned
     full = FastMarchingLearner(GRID, sat=0.1, aoi=5).learn(dut.experience.paths)
     np.testing.assert_array_equal(full.velocity_map, dut.velocity_map)
@@ -112,7 +112,7 @@ def test_incremental_update_equals_full_relearn_for_random_paths(seed, depth_sca
     before = held.copy()
     for path in paths[1:]:
         dut.add_path(path, auto_learned=True)
-    full = FastMarchingLearner(grid, sat=0.25, aoi=dut.aoi, depth_scale=depth_scale,
+    full = FastMarchingLearner(grid, sat=0.25, aoi=dut.config.aoi, depth_scale=depth_scale,
                                obstacles=obstacles).learn(paths)
     np.testing.assert_array_equal(full.velocity_map, dut.velocity_map)
     np.testing.assert_array_equal(held, before)  # a map handed out earlier is not changed under the caller
@@ -191,12 +191,12 @@ def test_obstacles_known_at_teaching_are_avoided_and_slow_the_map():
 def test_a_dynamic_obstacle_across_a_demonstration_is_avoided_and_learned_around():
     demo = _arc((0.1, 0.5), (0.9, 0.5), 0.0)
     dut = FastMarchingLearner(GRID, sat=0.1, aoi=5, kappa_threshold=0.6).learn([demo])
-    before = dut.plan(demo[0], auto_learn=False)
+    before = dut.plan(demo[0])
     box = np.zeros(GRID.shape, dtype=bool)
     box[30:70, 40:60] = True
     assert box[tuple(GRID.cell_of(before.path).T)].any(), "the demonstration must cross the box"
     dut.add_obstacles(box)
-    after = dut.plan(demo[0])
+    after = dut.auto_learn(dut.plan(demo[0]))
     assert not box[tuple(GRID.cell_of(after.path).T)].any()
     assert after.auto_learned and after.kappa < 0.6
     assert dut.plan(demo[0]).kappa >= 0.6

@@ -123,7 +123,7 @@ def test_smoothing_averages_a_jump_over_its_window():
 
 def test_an_auto_learned_path_stores_the_orientations_it_was_given():
     dut = FastMarchingLearner(GRID, sat=0.25, aoi=3, kappa_threshold=0.99).learn([DEMO], orientations=[TURNING])
-    result = dut.plan(STARTS[2], auto_learn=True)
+    result = dut.auto_learn(dut.plan(STARTS[2]))
     assert result.auto_learned and dut.experience.auto_learned == [False, True]
     stored = dut.experience.orientations[1]
     assert stored.shape == (len(result.path), 4)
@@ -135,7 +135,7 @@ def test_an_auto_learned_path_stores_the_orientations_it_was_given():
 def test_a_learner_without_orientations_is_as_before():
     dut = FastMarchingLearner(GRID, sat=0.25, aoi=3, kappa_threshold=0.99).learn([DEMO])
     assert not dut.carries_orientations and dut.experience.orientations == [None]
-    dut.plan(STARTS[2], auto_learn=True)
+    dut.auto_learn(dut.plan(STARTS[2]))
     assert dut.experience.orientations == [None, None]
     with pytest.raises(ValueError, match="no learned path carries orientations"):
         dut.orientations_along(DEMO)
@@ -144,7 +144,7 @@ def test_a_learner_without_orientations_is_as_before():
 def test_orientations_survive_save_and_load_in_format_version_3(tmp_path):
     dut = FastMarchingLearner(GRID, sat=0.25, aoi=3, kappa_threshold=0.99).learn([DEMO, DEMO + [0, 0.05, 0]],
                                                                                    orientations=[TURNING, None])
-    dut.plan(STARTS[2], auto_learn=True)
+    dut.auto_learn(dut.plan(STARTS[2]))
     file = tmp_path / "experience.npz"
     dut.save(file)
     assert int(np.load(file)["version"]) == 3
@@ -152,7 +152,7 @@ def test_orientations_survive_save_and_load_in_format_version_3(tmp_path):
     assert loaded.experience.orientations[1] is None
     for a, b in ((0, 0), (2, 2)):
         np.testing.assert_array_equal(loaded.experience.orientations[a], dut.experience.orientations[b])
-    path = dut.plan(STARTS[1], auto_learn=False).path
+    path = dut.plan(STARTS[1]).path
     np.testing.assert_array_equal(loaded.orientations_along(path), dut.orientations_along(path))
     # without orientations a file is still version 2, without orientation entries
     FastMarchingLearner(GRID, sat=0.25, aoi=3).learn([DEMO]).save(file)

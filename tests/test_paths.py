@@ -58,7 +58,7 @@ def test_mazes_a_path_exists_exactly_when_the_cells_are_face_connected(ndim, sha
             cells = grid.cell_of(result.path)
             assert not obstacles[tuple(cells.T)].any(), "a path point lies in an obstacle cell"
             steps = np.linalg.norm(np.diff(result.path, axis=0), axis=1)
-            assert steps.max() <= dut.step * grid.resolution * (1 + 1e-9), "a path jumps"
+            assert steps.max() <= dut.config.step * grid.resolution * (1 + 1e-9), "a path jumps"
             np.testing.assert_array_equal(result.path[-1], goal)
             np.testing.assert_array_equal(result.path[0], start)
         else:
@@ -86,7 +86,7 @@ def test_two_hundred_random_starts_all_converge_to_the_goal():
         result = dut.plan(start, goal)
         assert np.linalg.norm(result.path[-1] - goal) < 1e-12
         # the last step is no longer than a step: no jump onto the goal
-        assert np.linalg.norm(result.path[-2] - goal) <= dut.step * grid.resolution * (1 + 1e-9)
+        assert np.linalg.norm(result.path[-2] - goal) <= dut.config.step * grid.resolution * (1 + 1e-9)
         assert not obstacles[tuple(grid.cell_of(result.path).T)].any()
 
 
@@ -131,7 +131,7 @@ def test_directions_held_through_a_block_are_the_ones_computed_afresh(anisotropy
         np.sin(np.pi * t) * np.array([0.0, 0.0, 0.06])
     learner = FastMarchingLearner(grid, sat=0.25, aoi=3, anisotropy=anisotropy, obstacles=obstacles,
                                   auto_learning=False).learn([demo])
-    cells = learner._planning_map().cells
+    cells = learner._current_planner()._planning_map().cells
     wave = Wave(cells, grid.to_index(demo[-1])[0])
     wave.march(budget=int(0.6 * grid.size))  # a part-marched wave: some corners unusable
     theta = float(np.max(wave.known_time()[np.isfinite(wave.known_time())]))

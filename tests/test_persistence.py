@@ -14,7 +14,7 @@ def _learner():
     demo = (1 - t) * np.array([0.05, 0.15, 0.1]) + t * np.array([0.35, 0.15, 0.1]) + np.array([0, 0, 0.15]) * np.sin(np.pi * t)
     learner = FastMarchingLearner(grid, sat=0.25, aoi=3, obstacles=obstacles)
     learner.learn([demo], times=[np.linspace(0, 3, 60)])
-    assert learner.plan([0.38, 0.28, 0.02]).auto_learned  # auto-learned: the experience now holds two kinds of path
+    assert learner.auto_learn(learner.plan([0.38, 0.28, 0.02])).auto_learned  # auto-learned: the experience now holds two kinds of path
     dynamic = np.zeros(grid.shape, dtype=bool)
     dynamic[30:33, 0:10, 0:10] = True
     learner.add_obstacles(dynamic)
@@ -31,7 +31,7 @@ def test_save_then_load_plans_bit_identical_paths(tmp_path):
     np.testing.assert_array_equal(loaded.velocity_map, dut.velocity_map)
     np.testing.assert_array_equal(loaded.obstacles, dut.obstacles)
     for start in ([0.05, 0.15, 0.1], [0.2, 0.28, 0.28]):
-        np.testing.assert_array_equal(loaded.plan(start, auto_learn=False).path, dut.plan(start, auto_learn=False).path)
+        np.testing.assert_array_equal(loaded.plan(start).path, dut.plan(start).path)
     np.testing.assert_array_equal(loaded.experience.times[0], dut.experience.times[0])
     assert loaded.experience.times[1] is None
 
@@ -100,7 +100,7 @@ def test_save_then_load_round_trips_every_configuration_field(tmp_path):
     grid = Grid((0, 0), (0.4, 0.3), 0.01)
     config = FmlConfig(sat=0.15, aoi=3.0, kappa_threshold=0.55, auto_learning=False, obstacle_aoi=2.5, step=0.3,
                        depth_scale="max", anisotropy=4.0, tangent_neighbours=5, stencil_radius=2)
-    config = config.replace(exact_budget=1234, coarsening=3, region_budget=4321)
+    config = config.replace(exact_budget=1234, coarsening=3, region_budget=4321, planner="semi-lagrangian")
     default = FmlConfig()
     for f in dataclasses.fields(FmlConfig):
         assert getattr(config, f.name) != getattr(default, f.name), f"{f.name} must differ from its default"
@@ -127,7 +127,7 @@ def test_a_file_of_format_version_1_still_loads():
         np.testing.assert_array_equal(dut.velocity_map, expected["velocity_map"])
         np.testing.assert_array_equal(dut.tube, expected["tube"])
         np.testing.assert_array_equal(dut.obstacles, expected["obstacles"])
-    result = dut.plan([0.03, 0.18], auto_learn=False)
+    result = dut.plan([0.03, 0.18])
     np.testing.assert_array_equal(result.path[-1], dut.default_goal)
 
 

@@ -31,7 +31,7 @@ def test_a_path_near_the_goal_does_not_cut_through_an_obstacle_in_its_seed_block
     dut = FastMarchingLearner(grid, obstacles=obstacles, aoi=1, **PLANNERS[planner])
     dut.learn([np.array([[1.0, 1.0], [9.0, 9.0]])])
     start, goal = np.array([6.4, 4.8]), np.array([5.5, 5.05])
-    path = dut.plan(start, goal=goal, auto_learn=False).path
+    path = dut.plan(start, goal=goal).path
     _assert_clean(path, start, goal, grid, obstacles)
 
 
@@ -43,7 +43,7 @@ def test_a_path_near_the_goal_does_not_cut_through_an_obstacle_in_its_seed_block
     dut = FastMarchingLearner(grid, obstacles=obstacles, aoi=1, **PLANNERS[planner])
     dut.learn([np.array([[1.0, 1.0, 1.0], [7.0, 7.0, 7.0]])])
     start, goal = np.array([6.4, 4.8, 4.6]), np.array([5.5, 5.05, 4.9])
-    path = dut.plan(start, goal=goal, auto_learn=False).path
+    path = dut.plan(start, goal=goal).path
     _assert_clean(path, start, goal, grid, obstacles)
 
 
@@ -61,9 +61,9 @@ def test_a_goal_walled_in_on_every_face_cannot_be_reached(planner, ndim):
     dut = FastMarchingLearner(grid, obstacles=obstacles, aoi=1, **PLANNERS[planner])
     dut.learn([np.array([np.full(ndim, 1.0), np.full(ndim, 8.0)])])
     with pytest.raises(NoPathError, match="cannot be reached"):
-        dut.plan(np.full(ndim, 1.5), goal=np.full(ndim, 5.5), auto_learn=False)
+        dut.plan(np.full(ndim, 1.5), goal=np.full(ndim, 5.5))
     with pytest.raises(NoPathError, match="cannot be reached"):
-        dut.plan(np.full(ndim, 6.5), goal=np.full(ndim, 5.5), auto_learn=False)  # a diagonal neighbour
+        dut.plan(np.full(ndim, 6.5), goal=np.full(ndim, 5.5))  # a diagonal neighbour
 
 
 # -- regressions: direction-aware descent ---------------------------------------------------
@@ -85,7 +85,7 @@ def test_direction_aware_steps_do_not_clip_an_obstacle_between_samples(radius):
     dut.learn(demos)
     # the path passes the corner of obstacle (2, 1); its samples every h/8 all missed the cell
     start, goal = np.array([1.5764849694589331, 4.2]), np.array([2.248732891520543, 2.1278293331270373])
-    _assert_clean(dut.plan(start, goal, auto_learn=False).path, start, goal, grid, obstacles)
+    _assert_clean(dut.plan(start, goal).path, start, goal, grid, obstacles)
 
 
 @pytest.mark.parametrize("radius", [1, 2])
@@ -99,7 +99,7 @@ def test_direction_aware_descent_does_not_get_stuck_beside_obstacles(radius):
     dut = FastMarchingLearner(grid, obstacles=obstacles, anisotropy=6.0, stencil_radius=radius, **options)
     dut.learn(demos)
     start, goal = np.array([1.0039201641328506, -1.73]), np.array([0.9389147889024684, -1.728339425191184])
-    _assert_clean(dut.plan(start, goal, auto_learn=False).path, start, goal, grid, obstacles)
+    _assert_clean(dut.plan(start, goal).path, start, goal, grid, obstacles)
 
 
 def test_the_isotropic_descent_does_not_cycle_beside_an_obstacle_corner():
@@ -114,7 +114,7 @@ def test_the_isotropic_descent_does_not_cycle_beside_an_obstacle_corner():
         dict(sat=0.1, aoi=1.0))
     dut = FastMarchingLearner(grid, obstacles=obstacles, **options).learn(demos)
     start, goal = np.array([2.750821966882496, 1.92]), np.array([-0.4748407445565819, 3.7447429287191776])
-    _assert_clean(dut.plan(start, goal, auto_learn=False).path, start, goal, grid, obstacles)
+    _assert_clean(dut.plan(start, goal).path, start, goal, grid, obstacles)
 
 
 # -- regressions: history independence ------------------------------------------------------
@@ -125,18 +125,18 @@ def test_a_plan_does_not_depend_on_the_queries_before_it_nor_on_save_and_load(tm
         return FastMarchingLearner(grid, sat=0.25, aoi=1).learn([np.array([[2.0, 4.0], [0.7, 1.7]])])
 
     goal, a, b = (4.1, 4.5), (2.0, 4.2), (0.3, 3.8)
-    alone = learner().plan(b, goal, auto_learn=False).path
+    alone = learner().plan(b, goal).path
     dut = learner()
-    dut.plan(a, goal, auto_learn=False)
-    after = dut.plan(b, goal, auto_learn=False).path
+    dut.plan(a, goal)
+    after = dut.plan(b, goal).path
     np.testing.assert_array_equal(after, alone)
     dut.save(tmp_path / "e.npz")
-    np.testing.assert_array_equal(FastMarchingLearner.load(tmp_path / "e.npz").plan(b, goal, auto_learn=False).path,
+    np.testing.assert_array_equal(FastMarchingLearner.load(tmp_path / "e.npz").plan(b, goal).path,
                                   alone)
     # and the path is the one the fully marched wave gives
     full = learner()
     full.arrival_time_field(goal)
-    np.testing.assert_array_equal(full.plan(b, goal, auto_learn=False).path, alone)
+    np.testing.assert_array_equal(full.plan(b, goal).path, alone)
 
 
 # -- properties on random mazes (hypothesis) ------------------------------------------------

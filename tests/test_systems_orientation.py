@@ -176,8 +176,8 @@ def test_a_held_task_learns_positions_only_from_demonstrations_that_carry_orient
     assert not with_orientations.carries_orientations
     np.testing.assert_array_equal(with_orientations.velocity_map, without.velocity_map)
     start = taught.in_world()[0][0]
-    np.testing.assert_array_equal(with_orientations.plan(start, auto_learn=False).path,
-                                  without.plan(start, auto_learn=False).path)
+    np.testing.assert_array_equal(with_orientations.plan(start).path,
+                                  without.plan(start).path)
 
 
 # -- the pouring experiment, reduced -----------------------------------------------------------------

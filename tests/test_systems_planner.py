@@ -39,7 +39,7 @@ def test_planner_outputs_equal_the_cores_plan_and_leave_the_learner_untouched():
     simulator = Simulator(diagram)
     simulator.Initialize()
     context = dut.GetMyContextFromRoot(simulator.get_context())
-    expected = make_learner().plan(START, GOAL, auto_learn=False)
+    expected = make_learner().plan(START, GOAL)
     motion = dut.GetOutputPort("plan").Eval(context)
     np.testing.assert_array_equal(motion.waypoints, expected.path)
     assert motion.plan.kappa == expected.kappa and motion.released_at == 0.0  # no check: released at once
@@ -111,7 +111,7 @@ def test_scheduled_obstacles_enter_the_map_when_they_appear():
 
 def _motion(R_WE_goal=None):
     learner = make_learner()
-    path = learner.plan(START, GOAL, auto_learn=False).path
+    path = learner.plan(START, GOAL).path
     times = mut.path_times(learner, path, max_speed=0.1, max_acceleration=0.3)
     R = RotationMatrix(RollPitchYaw(np.pi, 0.0, 0.0))
     return mut.Motion(id=0, kind=mut.MotionKind.PLAN, reason=mut.ReplanReason.FIRST_PLAN, waypoints=path, times=times,

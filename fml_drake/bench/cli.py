@@ -60,9 +60,9 @@ def _report_failures(failures) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
+    import numpy as np  # lazy: `fml-drake --help` does not load numpy
 
-    from fml_drake.bench import data, protocol
+    from fml_drake.bench import data, protocol  # lazy: `fml-drake --help` does not load the benchmark
 
     shapes = _shape_list(args.shapes)
     if args.workers is not None and args.workers < 1:

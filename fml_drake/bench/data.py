@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.io import loadmat
 
 from fml_drake import metrics as _metrics
 
@@ -149,7 +150,6 @@ def load_shape(name: str, data_dir: str | os.PathLike | None = None) -> Shape:
             with ``pos`` (2, n), ``t`` (1, n), ``vel`` (2, n) fields.
         FileNotFoundError: the file is missing.
     """
-    from scipy.io import loadmat
 
     check_shape_names([name])
     folder = Path(data_dir) if data_dir is not None else dataset_dir()

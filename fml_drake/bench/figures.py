@@ -12,21 +12,18 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .data import Shape
+from .methods import MethodOutcome
 from .report import per_shape_means
-
-if TYPE_CHECKING:
-    from .protocol import MethodOutcome
 
 
 def _new_figure(width: float, height: float, layout: str | None = None):
     """A matplotlib figure on the Agg canvas (no pyplot, no display needed)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # lazy: matplotlib loads only when a figure is drawn
+    from matplotlib.figure import Figure  # lazy: matplotlib loads only when a figure is drawn
 
     figure = Figure(figsize=(width, height), dpi=100, layout=layout)
     FigureCanvasAgg(figure)
@@ -49,8 +46,8 @@ def _draw_demonstrations(axes, demonstrations, color="tab:red", size=1.5):
 
 def _speed_colours():
     """Greys from white (F = 0) to mid-grey (F = 1), so that the marks stay visible on fast cells."""
-    from matplotlib import colormaps
-    from matplotlib.colors import ListedColormap
+    from matplotlib import colormaps  # lazy: matplotlib loads only when a figure is drawn
+    from matplotlib.colors import ListedColormap  # lazy: matplotlib loads only when a figure is drawn
 
     return ListedColormap(colormaps["Greys"](np.linspace(0.0, 0.5, 256)), name="speed")
 
@@ -84,7 +81,7 @@ def render_shape_figure(path, shape: Shape, outcomes: Sequence[MethodOutcome], r
     """One panel per method: demonstrations (red points), reproductions (blue),
     starts (black dots), goal (black star); FML panels show the velocity map F
     (colour bar) and the descent direction ``-∇T`` as unit arrows. Axes in mm."""
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # lazy: matplotlib loads only when a figure is drawn
 
     means = per_shape_means(rows, "sea")
     n = len(outcomes)
@@ -183,7 +180,7 @@ def render_sweep(path: Path, sats: Sequence[float], aois_mm: Sequence[float], ta
             light = not math.isnan(value) and (math.log10(value) - low) < 0.5 * (high - low)
             axes.text(j, i, "–" if math.isnan(value) else f"{value:.0f}", ha="center", va="center", fontsize=8,
                       color="black" if light else "white")  # fmt: skip
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import Rectangle  # lazy: matplotlib loads only when a figure is drawn
 
     for (i, j), name in (marks or {}).items():
         axes.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, edgecolor="red", lw=2))

@@ -94,7 +94,7 @@ def run_jobs(
         ValueError: ``labels`` and ``jobs`` differ in length, or ``workers < 1``.
         OSError: the scheduler cannot be reached.
     """
-    from tqdm import tqdm
+    from tqdm import tqdm  # lazy: the bench extra, loaded only when the benchmark's jobs run
 
     if len(labels) != len(jobs):
         raise ValueError(f"{len(jobs)} jobs but {len(labels)} labels")
@@ -116,7 +116,7 @@ def _run_here(function, jobs, labels, values, failures, bar, on_result) -> None:
     """The jobs one after the other in this process, with BLAS and OpenMP held to one thread
     as in the workers: a multi-threaded product sums in another order, and the peers' values
     then differ from a cluster run's in the tenth digit."""
-    from threadpoolctl import threadpool_limits
+    from threadpoolctl import threadpool_limits  # lazy: the bench extra, loaded only when the benchmark's jobs run
 
     with threadpool_limits(limits=1):
         for index, job in enumerate(jobs):
@@ -131,6 +131,7 @@ def _run_here(function, jobs, labels, values, failures, bar, on_result) -> None:
 
 
 def _run_on_cluster(function, jobs, labels, workers, scheduler, values, failures, bar, on_result) -> None:
+    # lazy: the bench extra, loaded only when the benchmark's jobs run
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None

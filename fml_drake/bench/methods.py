@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -327,7 +327,8 @@ class _LearnerPlanner:
         self.goal = np.asarray(goal, dtype=float)
 
     def plan(self, start):
-        return self.learner.plan(start, self.goal)
+        # the '-auto' variants learn as they go (the κ rule; the others' configuration turns it off)
+        return self.learner.auto_learn(self.learner.plan(start, self.goal))
 
     def field(self):
         """(T, Riemannian metric or None) after planning, for the descent directions."""
@@ -347,11 +348,13 @@ class DmpMethod(Method):
     name = "dmp"
 
     def __init__(self, n_weights_per_dim: int = 50):
+        # lazy: an optional peer of the benchmark (the bench extra), loaded when it runs
         from movement_primitives.dmp import DMP  # noqa: F401  (fail early if missing)
 
         self.n_weights_per_dim = int(n_weights_per_dim)
 
     def reproduce(self, shape: Shape) -> list[Reproduction]:
+        # lazy: an optional peer of the benchmark (the bench extra), loaded when it runs
         from movement_primitives.dmp import DMP
 
         n_dims = shape.demonstrations[0].positions.shape[1]
@@ -387,12 +390,14 @@ class PrompMethod(Method):
     name = "promp"
 
     def __init__(self, n_weights_per_dim: int = 30, subsample: int = 10):
+        # lazy: an optional peer of the benchmark (the bench extra), loaded when it runs
         from movement_primitives.promp import ProMP  # noqa: F401
 
         self.n_weights_per_dim = int(n_weights_per_dim)
         self.subsample = int(subsample)
 
     def reproduce(self, shape: Shape) -> list[Reproduction]:
+        # lazy: an optional peer of the benchmark (the bench extra), loaded when it runs
         from movement_primitives.promp import ProMP
 
         phases = np.array([d.times[:: self.subsample] / d.duration for d in shape.demonstrations])
@@ -460,6 +465,7 @@ class GmrDsMethod(Method):
 
     def __init__(self, n_components: int = 10, subsample: int = 10, seed: int = 0,
                  goal_tolerance: float = 0.5, time_factor: float = 2.0):  # fmt: skip
+        # lazy: an optional peer of the benchmark (the bench extra), loaded when it runs
         import gmr  # noqa: F401
 
         self.n_components = int(n_components)
@@ -469,7 +475,7 @@ class GmrDsMethod(Method):
         self.time_factor = float(time_factor)
 
     def fit(self, shape: Shape) -> GaussianMixtureRegression:
-        import gmr
+        import gmr  # lazy: an optional peer of the benchmark (the bench extra), loaded when it runs
 
         samples = np.concatenate(
             [
@@ -542,3 +548,20 @@ def build_method(name: str, sat=None, aoi_mm=None) -> Method:
     raise ValueError(f"unknown method {name!r}; known: {', '.join(list(variants) + list(PEER_FACTORIES))}")
 
 
+@dataclass
+class MethodOutcome:
+    """What one method produced on one shape.
+
+    Attributes:
+        name: method name.
+        reproductions: one per demonstration (empty if the method failed).
+        seconds: wall time of learning and reproducing.
+        error: why the method could not run, or None.
+        field: (grid, F, -∇T unit directions) for FML figures, or None.
+    """
+
+    name: str
+    reproductions: list[Reproduction] = field(default_factory=list)
+    seconds: float = 0.0
+    error: str | None = None
+    field: tuple | None = None

@@ -29,28 +29,9 @@ from .figures import render_overview, render_shape_figure, render_sweep
 from .jobs import JobFailure, default_workers, run_jobs
 from .methods import (
     GRID_MARGIN_MM, GRID_RESOLUTION_MM, IMPROVED_VARIANTS, FmlMethod, FmlVariant, Reproduction,
-    build_method, fml_variants, is_auto, method_names,
+    MethodOutcome, build_method, fml_variants, is_auto, method_names,
 )  # fmt: skip
 from .report import per_shape_means, save_reproductions, summarize, write_metrics_csv
-
-
-@dataclass
-class MethodOutcome:
-    """What one method produced on one shape.
-
-    Attributes:
-        name: method name.
-        reproductions: one per demonstration (empty if the method failed).
-        seconds: wall time of learning and reproducing.
-        error: why the method could not run, or None.
-        field: (grid, F, -∇T unit directions) for FML figures, or None.
-    """
-
-    name: str
-    reproductions: list[Reproduction] = field(default_factory=list)
-    seconds: float = 0.0
-    error: str | None = None
-    field: tuple | None = None
 
 
 @dataclass

@@ -14,17 +14,14 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fml_drake import metrics as _metrics
 
 from .data import MULTI_PATTERN_SHAPES, Shape
-from .methods import is_auto
+from .methods import MethodOutcome, is_auto
 
-if TYPE_CHECKING:
-    from .protocol import MethodOutcome
 
 ROW_KEYS = ("shape", "method", "demo") + _metrics.METRIC_NAMES + ("auto_learned", "status")
 """Columns of ``metrics.csv``."""

@@ -3,13 +3,13 @@
 Every quantity the planner decides with lives in its Context (one abstract state, a frozen
 :class:`PlannerState`): the current motion, the pose held between motions, the colliding
 regions added to the map (Eq. 7), the history of plans and replans. The learner given at
-construction is never changed: each plan is made on a fresh copy of it with the obstacles
-known at that time (the ``late_*`` obstacles that have appeared, and the colliding regions),
-so a plan is a function of the context alone and two simulations from the same context give
-the same plans bit for bit. Each plan is asked for with the learner's own auto-learning rule
-on (``plan(..., auto_learn=True)``): its ``PlanResult.auto_learned`` says whether the learner
-took the path into its experience; the copy is discarded, and only a plan the check released
-and the arm completed is carried over to the map kept afterwards
+construction is never changed: a plan is a query (``learner.plan`` changes nothing) on the map
+of the obstacles known at that time — the learner itself while there are none, else one copy of
+it with the ``late_*`` obstacles that have appeared and the colliding regions added (Eq. 7),
+made once per set of obstacles and kept while that set holds — so a plan is a function of the
+context alone and two simulations from the same context give the same plans bit for bit.
+Auto-learning is not the planner's: only a plan the check released and the arm completed is
+offered to the learner's rule, on the map it was made on
 (:func:`fml_drake.systems.runs.pipeline.auto_learn`).
 
 Tool orientation, ``orientation="held"`` (the default): a motion carries the tool along the
@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
 import enum
 import functools
 import time
@@ -167,11 +168,13 @@ def _arc_length(path) -> np.ndarray:
 
 
 def learner_with_obstacles(learner, masks):
-    """A copy of ``learner`` with the obstacle ``masks`` added (Eq. 7); ``learner`` itself is untouched."""
-    working = copy.deepcopy(learner)
+    """``learner`` itself when ``masks`` add nothing, else a copy of it with them added (Eq. 7);
+    ``learner`` is never changed (a caller that will change the result copies it first)."""
     masks = [m for m in masks if m is not None and np.any(m)]
-    if masks:
-        working.add_obstacles(np.logical_or.reduce(masks))
+    if not masks:
+        return learner
+    working = copy.deepcopy(learner)
+    working.add_obstacles(np.logical_or.reduce(masks))
     return working
 
 
@@ -399,6 +402,7 @@ class FmlPlanner(LeafSystem):
         self.orientation = orientation
         self._on_plan = on_plan
         self.learner = learner
+        self._maps: dict = {}  # digest of the added obstacle cells -> the learner with them (working_learner)
         self.policy = ReplanPolicy() if policy is None else policy
         self._max_speed, self._max_acceleration = float(max_speed), float(max_acceleration)
         self._schedule = tuple(sorted(obstacle_schedule, key=lambda item: item[0]))
@@ -433,9 +437,22 @@ class FmlPlanner(LeafSystem):
 
     def working_learner(self, time: float, regions=()):
         """The map a plan made at ``time`` with colliding ``regions`` uses: the learner plus the
-        scheduled obstacles that have appeared by then, plus the regions (Eq. 7)."""
+        scheduled obstacles that have appeared by then, plus the regions (Eq. 7).
+
+        The learner itself while nothing is added; otherwise one learner per set of obstacle
+        cells, kept for the plans that follow on the same set (plans do not change it, and
+        what a plan leaves cached does not change the next one's path). Do not change it:
+        copy it first."""
         appeared = [mask for appears_at, _, mask in self._schedule if appears_at <= time]
-        return learner_with_obstacles(self.learner, appeared + list(regions))
+        masks = [m for m in appeared + list(regions) if m is not None and np.any(m)]
+        if not masks:
+            return self.learner
+        key = hashlib.blake2b(np.packbits(np.logical_or.reduce(masks)).tobytes(), digest_size=16).digest()
+        working = self._maps.get(key)
+        if working is None:
+            working = learner_with_obstacles(self.learner, masks)
+            self._maps = {key: working}  # one set at a time: the obstacles only grow within a run
+        return working
 
     def _tool_pose(self, context) -> RigidTransform:
         """The measured tool pose (orientation: the identity when only a tool position is read)."""
@@ -543,7 +560,7 @@ class FmlPlanner(LeafSystem):
         working = self.working_learner(t, s.regions)
         started = time.perf_counter()
         try:
-            result = working.plan(start, s.goal, auto_learn=True)
+            result = working.plan(start, s.goal)
             seconds = time.perf_counter() - started
             times = path_times(self.learner, result.path, max_speed=self._max_speed,
                                max_acceleration=self._max_acceleration)
@@ -564,8 +581,8 @@ class FmlPlanner(LeafSystem):
     def _orientations(self, path, s: PlannerState) -> np.ndarray | None:
         """The learned orientations along ``path`` from the held one to the goal's (None when held).
 
-        The learner given at construction answers, not the plan's working copy: an auto-learned
-        path must not take part in giving itself its own orientations."""
+        The learner given at construction answers, not the map with the obstacles added (the
+        same experience, so the same orientations)."""
         if self.orientation == "held":
             return None
         goal = None if s.R_WE_goal is None else s.R_WE_goal.ToQuaternion().wxyz()

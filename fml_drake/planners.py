@@ -1,0 +1,192 @@
+"""The planners of a learner's map: one interface, one class per way of solving for T.
+
+A :class:`Planner` answers queries on one state of a learner's maps (F, the tube, the
+experience's paths, the configuration): :meth:`Planner.plan` gives the path from a start to a
+goal and its arrival time, :meth:`Planner.arrival_time_field` the goal's whole T. It keeps what
+it derives (waves, planning structures, the direction-aware metric) for the next query; the
+learner makes a new one whenever its maps change, so a planner never sees a map change under it.
+
+The configuration's ``planner`` field chooses the class (:func:`make_planner`):
+
+- :class:`BoundedPlanner` (``"bounded"``) — the bounded fast-marching planner of
+  :mod:`fml_drake.planning`: isotropic FML and, in 3-D with tubes two cells or more in
+  radius, direction-aware FML through the causal Selling scheme on the tube's cells;
+- :class:`SemiLagrangianPlanner` (``"semi-lagrangian"``) — direction-aware FML by the
+  semi-Lagrangian solver and geodesic tracer of :mod:`fml_drake.anisotropic` over the whole
+  grid (2-D, thin tubes).
+
+A new variant is a subclass with a ``name``, registered in :data:`PLANNERS`, and that name
+among :data:`fml_drake.config.PLANNERS`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+import numpy as np
+
+from fml_drake import anisotropic
+from fml_drake import planning
+from fml_drake.config import FmlConfig
+from fml_drake.eikonal import direction_metric_dual
+from fml_drake.grid import Grid
+from fml_drake.paths import NoPathError, interpolate
+
+__all__ = ["Planner", "BoundedPlanner", "SemiLagrangianPlanner", "PLANNERS", "make_planner", "unreachable"]
+
+
+def unreachable(start, goal) -> NoPathError:
+    """The error of a goal the start cannot reach."""
+    return NoPathError(
+        f"the goal {np.asarray(goal).tolist()} cannot be reached from the start {np.asarray(start).tolist()}: "
+        "obstacles enclose one of them"
+    )
+
+
+class Planner(ABC):
+    """Plans on one state of a learner's maps.
+
+    Args:
+        grid: the learner's grid.
+        config: its configuration.
+        speed: F, float array of ``grid.shape`` (not copied: the learner replaces the planner
+            before it changes F).
+        tube: bool array of ``grid.shape``, the cells within ``aoi`` of a learned path.
+        paths: the experience's paths ((n_i, d) world points), for the directions of
+            direction-aware FML.
+    """
+
+    name: ClassVar[str]
+
+    def __init__(self, grid: Grid, config: FmlConfig, speed: np.ndarray, tube: np.ndarray, paths: list):
+        self.grid, self.config = grid, config
+        self._speed, self._tube, self._paths = speed, tube, list(paths)
+        self._metric = None
+
+    @abstractmethod
+    def plan(self, start: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, float]:
+        """The path ((m, d) world points, ``start`` first, ``goal`` last) and T at the start.
+
+        Raises:
+            NoPathError: the goal cannot be reached from the start.
+        """
+
+    @abstractmethod
+    def arrival_time_field(self, goal: np.ndarray) -> np.ndarray:
+        """T over the whole grid for ``goal`` (a new array; inf where unreachable)."""
+
+    def dense_metric(self) -> np.ndarray | None:
+        """The direction-aware metric tensors, ``grid.shape + (d, d)``, or None for isotropic FML."""
+        if self.config.anisotropy <= 1.0:
+            return None
+        return self._metric_field()
+
+    def _metric_field(self) -> np.ndarray:
+        """The metric tensors of F and the experience's directions (``I / F²`` with anisotropy 1), kept."""
+        if self._metric is None:
+            if self._paths:
+                tangents = anisotropic.tangent_field(self.grid, self._paths, self._tube,
+                                                     k=self.config.tangent_neighbours)
+            else:
+                tangents = np.zeros(self.grid.shape + (self.grid.ndim,))
+            self._metric = anisotropic.riemannian_metric(self._speed, tangents, self.config.anisotropy, self._tube)
+        return self._metric
+
+
+class BoundedPlanner(Planner):
+    """The bounded fast-marching planner (:class:`fml_drake.planning.BoundedPlanner`) of each goal.
+
+    Direction-aware (``anisotropy > 1``): the tube's cells carry their dual metric and the
+    march there uses the causal Selling scheme; the rest of the grid is isotropic.
+    """
+
+    name = "bounded"
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self._space = None
+        self._goals: dict = {}
+
+    def plan(self, start, goal):
+        try:
+            plan = self._goal_planner(goal).plan(self.grid.to_index(start)[0])
+        except planning.NoPath:
+            raise unreachable(start, goal) from None
+        path = self.grid.to_world(plan.path)
+        path[0], path[-1] = start, goal
+        return path, plan.arrival_time
+
+    def arrival_time_field(self, goal):
+        return self._goal_planner(goal).arrival_time()
+
+    def _goal_planner(self, goal: np.ndarray) -> planning.BoundedPlanner:
+        key = tuple(np.asarray(goal, dtype=float).tolist())
+        planner = self._goals.get(key)
+        if planner is None:
+            if self._space is None:
+                self._space = self._planning_map()
+            planner = planning.BoundedPlanner(self._space, self.grid.to_index(goal)[0],
+                                              budget=self.config.exact_budget, step=self.config.step,
+                                              region_budget=self.config.region_budget)
+            self._goals = {key: planner}  # one goal at a time keeps memory bounded
+        return planner
+
+    def _planning_map(self) -> planning.PlanningMap:
+        """The fine and coarse cell maps of F; direction-aware tube cells carry their dual metric."""
+        coarsening, resolution = self.config.coarsening, self.grid.resolution
+        if self.config.anisotropy <= 1.0 or not self._paths:
+            return planning.PlanningMap(self._speed, resolution, coarsening=coarsening, experience=self._tube)
+        cells = np.flatnonzero((self._tube & (self._speed > 0)).reshape(-1))
+        index = np.stack(np.unravel_index(cells, self.grid.shape), axis=1)
+        tangents = anisotropic.tangents_at(self.grid, self._paths, index, k=self.config.tangent_neighbours)
+        dual = direction_metric_dual(self._speed.reshape(-1)[cells], tangents, self.config.anisotropy)
+        return planning.PlanningMap(self._speed, resolution, aniso_cells=cells, aniso_dual=dual,
+                                    coarsening=coarsening, experience=self._tube)
+
+
+class SemiLagrangianPlanner(Planner):
+    """Direction-aware FML over the whole grid: T by the semi-Lagrangian solver, the path by the
+    geodesic tracer (:mod:`fml_drake.anisotropic`), the goal's solution kept for its next queries."""
+
+    name = "semi-lagrangian"
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self._solutions: dict = {}
+
+    def plan(self, start, goal):
+        time, tracer = self._solution(goal)
+        arrival = float(interpolate(np.where(np.isfinite(time), time, 1e300), self.grid.to_index(start))[0])
+        if not np.isfinite(time[tuple(self.grid.cell_of(start)[0])]):
+            raise unreachable(start, goal)
+        path = tracer.path(start, step=self.config.step * self.grid.resolution)
+        path[0] = start
+        return path, arrival
+
+    def arrival_time_field(self, goal):
+        return self._solution(goal)[0].copy()
+
+    def _solution(self, goal: np.ndarray):
+        key = tuple(np.asarray(goal, dtype=float).tolist())
+        cached = self._solutions.get(key)
+        if cached is None:
+            metric = self._metric_field()
+            blocked = self._speed <= 0
+            radius = self.config.stencil_radius
+            time = anisotropic.riemannian_travel_time(metric, self.grid, goal, blocked=blocked,
+                                                      stencil_radius=radius)
+            tracer = anisotropic.GeodesicTracer(time, metric, self.grid, goal, stencil_radius=radius,
+                                                blocked=blocked)
+            cached = self._solutions = {key: (time, tracer)}
+            cached = cached[key]
+        return cached
+
+
+PLANNERS: dict[str, type[Planner]] = {cls.name: cls for cls in (BoundedPlanner, SemiLagrangianPlanner)}
+"""Planner classes by the name the configuration's ``planner`` field gives them."""
+
+
+def make_planner(grid: Grid, config: FmlConfig, speed: np.ndarray, tube: np.ndarray, paths: list) -> Planner:
+    """The planner ``config.planner`` names (``"auto"`` resolved for the grid's dimension)."""
+    return PLANNERS[config.planner_for(grid.ndim)](grid, config, speed, tube, paths)
