@@ -354,9 +354,8 @@ def _csr(lists: list) -> tuple[np.ndarray, np.ndarray]:
     return pointer, flat
 
 
-@functools.lru_cache(maxsize=None)
-def _stencil(ndim: int, radius: int) -> dict:
-    """Offsets, pieces (segments, triangles), their obstacle footprints and incidences."""
+def _stencil_pieces(ndim: int, radius: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stencil's offsets, in 2-D sorted by angle, its edges and (3-D) its triangles."""
     if ndim == 2:
         r = radius
         offsets = [
@@ -369,8 +368,8 @@ def _stencil(ndim: int, radius: int) -> dict:
         offsets = np.asarray(offsets, dtype=np.int64)
         n = len(offsets)
         edges = np.asarray([(q, (q + 1) % n) for q in range(n)], dtype=np.int64)
-        triangles = np.zeros((0, 3), dtype=np.int64)
-    elif ndim == 3:
+        return offsets, edges, np.zeros((0, 3), dtype=np.int64)
+    if ndim == 3:
         if radius != 1:
             raise ValueError("in 3-D the stencil is the 26 neighbours (stencil_radius=1)")
         offsets = np.asarray(
@@ -399,10 +398,15 @@ def _stencil(ndim: int, radius: int) -> dict:
         for tri in triangles:
             for a, b in ((0, 1), (1, 2), (0, 2)):
                 edge_set.add(tuple(sorted((tri[a], tri[b]))))
-        edges = np.asarray(sorted(edge_set), dtype=np.int64)
-        n = len(offsets)
-    else:
-        raise ValueError(f"the solver works in 2-D and 3-D, not {ndim}-D")
+        return offsets, np.asarray(sorted(edge_set), dtype=np.int64), triangles
+    raise ValueError(f"the solver works in 2-D and 3-D, not {ndim}-D")
+
+
+@functools.lru_cache(maxsize=None)
+def _stencil(ndim: int, radius: int) -> dict:
+    """Offsets, pieces (segments, triangles), their obstacle footprints and incidences."""
+    offsets, edges, triangles = _stencil_pieces(ndim, radius)
+    n = len(offsets)
 
     subdivisions = 24
     vertex_cells = [_cells_touching(offsets[[q]], subdivisions) for q in range(n)]
@@ -853,6 +857,38 @@ def _seed_cells(grid: Grid, index: np.ndarray, blocked_cells: np.ndarray) -> np.
     return np.asarray(seeds, dtype=np.int64)
 
 
+def _checked_wave_inputs(metric, grid: Grid, seed, stencil_radius):
+    """The metric as floats, the seed point and the stencil radius, checked for ``grid``."""
+    d = grid.ndim
+    if d not in (2, 3):
+        raise ValueError(f"riemannian_travel_time works in 2-D and 3-D, not {d}-D")
+    metric = np.asarray(metric, dtype=float)
+    if metric.shape != grid.shape + (d, d):
+        raise ValueError(f"metric must have shape {grid.shape + (d, d)}, got {metric.shape}")
+    return metric, grid.check_inside(seed, "seed")[0], _check_stencil_radius(stencil_radius, d)
+
+
+def _near_blocked(blocked_grid: np.ndarray, reach: int) -> np.ndarray:
+    """Flat mask of the cells within the stencil's reach of a blocked cell: only they need the
+    footprint checks."""
+    if not np.any(blocked_grid):
+        return np.zeros(blocked_grid.size, dtype=bool)
+    size = 2 * reach + 1
+    return ndimage.maximum_filter(blocked_grid, size=size, mode="constant", cval=False).reshape(-1)
+
+
+def _seeded(T: np.ndarray, metric: np.ndarray, grid: Grid, seed_point: np.ndarray, blocked_cells) -> np.ndarray:
+    """Give the cells round the seed their exact local distance in ``T`` (flat); returns them."""
+    d = grid.ndim
+    index = grid.to_index(seed_point)[0]
+    seeds = _seed_cells(grid, index, blocked_cells)
+    for flat in seeds:
+        delta = np.asarray(np.unravel_index(int(flat), grid.shape), dtype=float) - index
+        m = metric.reshape(-1, d, d)[flat]
+        T[flat] = grid.resolution * np.sqrt(max(float(delta @ (0.5 * (m + m.T)) @ delta), 0.0))
+    return seeds
+
+
 def riemannian_travel_time(
     metric: np.ndarray,
     grid: Grid,
@@ -904,13 +940,7 @@ def riemannian_travel_time(
         Only with ``return_pops``.
     """
     d = grid.ndim
-    if d not in (2, 3):
-        raise ValueError(f"riemannian_travel_time works in 2-D and 3-D, not {d}-D")
-    metric = np.asarray(metric, dtype=float)
-    if metric.shape != grid.shape + (d, d):
-        raise ValueError(f"metric must have shape {grid.shape + (d, d)}, got {metric.shape}")
-    stencil_radius = _check_stencil_radius(stencil_radius, d)
-    seed_point = grid.check_inside(seed, "seed")[0]
+    metric, seed_point, stencil_radius = _checked_wave_inputs(metric, grid, seed, stencil_radius)
     packed, dual, blocked_cells = _packed_metric(metric, d)
     if blocked is not None:
         blocked_cells |= grid.check_shape(blocked, "blocked").astype(bool).reshape(-1)
@@ -921,20 +951,9 @@ def riemannian_travel_time(
     seed_cell = tuple(int(c) for c in grid.cell_of(seed_point)[0])
     if blocked_grid[seed_cell]:
         raise ValueError(f"seed {seed_point.tolist()} lies in a blocked cell {seed_cell}")
-    if np.any(blocked_grid):
-        # Only cells within the stencil's reach of an obstacle need the footprint checks.
-        size = 2 * stencil["reach"] + 1
-        near = ndimage.maximum_filter(blocked_grid, size=size, mode="constant", cval=False).reshape(-1)
-    else:
-        near = np.zeros(blocked_cells.shape, dtype=bool)
-
+    near = _near_blocked(blocked_grid, stencil["reach"])
     T = np.full(grid.size, np.inf)
-    index = grid.to_index(seed_point)[0]
-    seeds = _seed_cells(grid, index, blocked_cells)
-    for flat in seeds:
-        delta = np.asarray(np.unravel_index(int(flat), grid.shape), dtype=float) - index
-        m = metric.reshape(-1, d, d)[flat]
-        T[flat] = grid.resolution * np.sqrt(max(float(delta @ (0.5 * (m + m.T)) @ delta), 0.0))
+    seeds = _seeded(T, metric, grid, seed_point, blocked_cells)
     bound = _distance_bound(dual, blocked_cells, d, grid.resolution * stencil["inner_radius"])
     acute = _acute_cells(packed, stencil["offsets"], stencil["edges"], d)
     pops = _march(

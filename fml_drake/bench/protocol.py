@@ -198,15 +198,7 @@ def run_benchmark(
 
     results = run_jobs(shape_job, jobs, [f"shape={name}" for name in shapes], workers=workers, scheduler=scheduler,
                        progress=progress, description="LASA shapes", on_result=write_files)  # fmt: skip
-    rows, seconds, failures = [], {m: 0.0 for m in methods}, {}
-    for report in results.values:  # in shape order, whatever order the jobs finished in
-        if report is None:
-            continue
-        rows.extend(report.rows)
-        for method, value in report.seconds.items():
-            seconds[method] += value
-        for method, reason in report.errors.items():
-            failures.setdefault(method, {})[report.shape] = reason
+    rows, seconds, failures = _gathered(results.values, methods)
     write_metrics_csv(out_dir / "metrics.csv", rows)
     elapsed = time.perf_counter() - start
     paper = fml_variants(sat, aoi_mm)["fml-paper"]
@@ -224,17 +216,36 @@ def run_benchmark(
     (out_dir / "summary.md").write_text(summary + "\n")
     ran = [name for name, value in zip(shapes, results.values) if value is not None]
     if figures and ran:
-        sea = per_shape_means(rows, "sea")
-        fml = [m for m in methods if m.startswith("fml") and not is_auto(m)]
-
-        def mean_sea(method):
-            values = [sea.get((s, method), math.nan) for s in ran]
-            return np.nanmean(values) if not all(math.isnan(v) for v in values) else math.inf
-
-        highlight = min(fml, key=mean_sea) if fml else methods[0]
-        second = "dmp" if "dmp" in methods and highlight != "dmp" else None
-        render_overview(out_dir / "figures" / "overview.png", out_dir / "reproductions", ran, highlight, second)
+        _render_overview(out_dir, rows, methods, ran)
     return BenchmarkResult(out_dir, rows, methods, time.perf_counter() - start, summary, results.failures)
+
+
+def _gathered(reports, methods) -> tuple[list, dict, dict]:
+    """Every shape's rows, each method's summed seconds and its failures by shape, in shape order."""
+    rows, seconds, failures = [], {m: 0.0 for m in methods}, {}
+    for report in reports:  # in shape order, whatever order the jobs finished in
+        if report is None:
+            continue
+        rows.extend(report.rows)
+        for method, value in report.seconds.items():
+            seconds[method] += value
+        for method, reason in report.errors.items():
+            failures.setdefault(method, {})[report.shape] = reason
+    return rows, seconds, failures
+
+
+def _render_overview(out_dir: Path, rows, methods, ran) -> None:
+    """The overview sheet, the best FML variant (lowest mean SEA) highlighted beside the DMP."""
+    sea = per_shape_means(rows, "sea")
+    fml = [m for m in methods if m.startswith("fml") and not is_auto(m)]
+
+    def mean_sea(method):
+        values = [sea.get((s, method), math.nan) for s in ran]
+        return np.nanmean(values) if not all(math.isnan(v) for v in values) else math.inf
+
+    highlight = min(fml, key=mean_sea) if fml else methods[0]
+    second = "dmp" if "dmp" in methods and highlight != "dmp" else None
+    render_overview(out_dir / "figures" / "overview.png", out_dir / "reproductions", ran, highlight, second)
 
 
 SWEEP_SHAPES = ("Angle", "CShape", "GShape", "Sine", "WShape")

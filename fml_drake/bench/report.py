@@ -206,11 +206,6 @@ def summarize(
     sea_win = winners(rows, "sea", compared)
     dtw_win = winners(rows, "dtw", compared)
 
-    def over(shape_list, table, method):
-        values = [table.get((s, method), math.nan) for s in shape_list]
-        values = [v for v in values if not math.isnan(v)]
-        return (float(np.mean(values)) if values else math.nan), len(values)
-
     lines = ["# LASA benchmark summary", ""]
     if settings:
         lines += [settings, ""]
@@ -227,25 +222,8 @@ def summarize(
         "| duration | SEA wins | DTW wins |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for method in methods:
-        sea_all, n_ran = over(shapes, means["sea"], method)
-        final_values = [r["final_distance"] for r in rows if r["method"] == method and r["status"] == "ok"]
-        final_max = max(final_values) if final_values else math.nan
-        auto = is_auto(method)
-        lines.append(
-            f"| {method} | {n_ran}/{len(shapes)} | {_fmt(sea_all)} | {_fmt(over(single, means['sea'], method)[0])} "
-            f"| {_fmt(over(common, means['sea'], method)[0])} "
-            f"| {_fmt(over(shapes, means['sea_recorded'], method)[0])} "
-            f"| {_fmt(over(single, means['sea_recorded'], method)[0])} "
-            f"| {_fmt(over(shapes, means['vrmse'], method)[0], 2)} "
-            f"| {_fmt(over(shapes, means['vrmse_field'], method)[0], 2)} "
-            f"| {_fmt(over(shapes, means['dtw'], method)[0])} | {_fmt(over(common, means['dtw'], method)[0])} "
-            f"| {_fmt(over(shapes, means['frechet'], method)[0], 2)} "
-            f"| {_fmt(over(shapes, means['final_distance'], method)[0], 3)} ({_fmt(final_max, 3)}) "
-            f"| {_fmt(over(shapes, ratio, method)[0], 3)} | {_fmt(over(shapes, means['duration'], method)[0], 2)} "
-            f"| {'–' if auto else sum(w == method for w in sea_win.values())} "
-            f"| {'–' if auto else sum(w == method for w in dtw_win.values())} |"
-        )
+    groups = {"all": shapes, "single": single, "common": common}
+    lines += [_method_line(method, rows, groups, means, ratio, sea_win, dtw_win) for method in methods]
     lines += [
         "",
         "Means are over the shapes where the method ran (`shapes`); `common` means are over the shapes "
@@ -254,47 +232,97 @@ def summarize(
         "shape where a method failed is not a win for it.",
         "",
     ]
+    lines += _fml_section(rows, methods, shapes, means["sea"])
+    lines += _per_shape_section(methods, shapes, means["sea"], sea_win, dtw_win)
+    lines += _failures_section(failures or {})
+    lines += _seconds_section(methods, seconds or {})
+    return "\n".join(lines)
+
+
+def _over(shape_list, table, method):
+    """The mean of ``table``'s per-shape values of ``method`` over ``shape_list`` (where it ran), and their count."""
+    values = [table.get((s, method), math.nan) for s in shape_list]
+    values = [v for v in values if not math.isnan(v)]
+    return (float(np.mean(values)) if values else math.nan), len(values)
+
+
+def _method_line(method, rows, groups, means, ratio, sea_win, dtw_win) -> str:
+    """One method's row of the summary table."""
+    over, shapes, single, common = _over, groups["all"], groups["single"], groups["common"]
+    sea_all, n_ran = over(shapes, means["sea"], method)
+    final_values = [r["final_distance"] for r in rows if r["method"] == method and r["status"] == "ok"]
+    final_max = max(final_values) if final_values else math.nan
+    auto = is_auto(method)
+    return (
+        f"| {method} | {n_ran}/{len(shapes)} | {_fmt(sea_all)} | {_fmt(over(single, means['sea'], method)[0])} "
+        f"| {_fmt(over(common, means['sea'], method)[0])} "
+        f"| {_fmt(over(shapes, means['sea_recorded'], method)[0])} "
+        f"| {_fmt(over(single, means['sea_recorded'], method)[0])} "
+        f"| {_fmt(over(shapes, means['vrmse'], method)[0], 2)} "
+        f"| {_fmt(over(shapes, means['vrmse_field'], method)[0], 2)} "
+        f"| {_fmt(over(shapes, means['dtw'], method)[0])} | {_fmt(over(common, means['dtw'], method)[0])} "
+        f"| {_fmt(over(shapes, means['frechet'], method)[0], 2)} "
+        f"| {_fmt(over(shapes, means['final_distance'], method)[0], 3)} ({_fmt(final_max, 3)}) "
+        f"| {_fmt(over(shapes, ratio, method)[0], 3)} | {_fmt(over(shapes, means['duration'], method)[0], 2)} "
+        f"| {'–' if auto else sum(w == method for w in sea_win.values())} "
+        f"| {'–' if auto else sum(w == method for w in dtw_win.values())} |"
+    )
+
+
+def _fml_section(rows, methods, shapes, sea) -> list[str]:
+    """κ, auto-learning and the shapes each FML variant wins against every peer."""
     fml = [m for m in methods if m.startswith("fml")]
     peers = [m for m in methods if not m.startswith("fml")]
-    if fml:
-        lines += ["## FML: κ, auto-learning, and shapes won against every peer", ""]
-        lines += ["| method | mean κ | min κ | paths auto-learned | SEA better than every peer on |", "|---|---|---|---|---|"]
-        for method in fml:
-            kappas = [r["kappa"] for r in rows if r["method"] == method and not math.isnan(r["kappa"])]
-            learned = sum(r["auto_learned"] for r in rows if r["method"] == method)
-            total = sum(1 for r in rows if r["method"] == method)
-            beats = 0
-            for shape in shapes:
-                mine = means["sea"].get((shape, method), math.nan)
-                theirs = [means["sea"].get((shape, p), math.nan) for p in peers]
-                theirs = [v for v in theirs if not math.isnan(v)]
-                beats += int(not math.isnan(mine) and bool(theirs) and mine < min(theirs))
-            lines.append(
-                f"| {method} | {_fmt(float(np.mean(kappas)) if kappas else math.nan, 3)} "
-                f"| {_fmt(min(kappas) if kappas else math.nan, 3)} | {learned}/{total} | {beats}/{len(shapes)} shapes |"
-            )
-        lines.append("")
-    lines += ["## Per shape: mean SEA (mm²) per method", ""]
+    if not fml:
+        return []
+    lines = ["## FML: κ, auto-learning, and shapes won against every peer", ""]
+    lines += ["| method | mean κ | min κ | paths auto-learned | SEA better than every peer on |", "|---|---|---|---|---|"]
+    for method in fml:
+        kappas = [r["kappa"] for r in rows if r["method"] == method and not math.isnan(r["kappa"])]
+        learned = sum(r["auto_learned"] for r in rows if r["method"] == method)
+        total = sum(1 for r in rows if r["method"] == method)
+        beats = 0
+        for shape in shapes:
+            mine = sea.get((shape, method), math.nan)
+            theirs = [sea.get((shape, p), math.nan) for p in peers]
+            theirs = [v for v in theirs if not math.isnan(v)]
+            beats += int(not math.isnan(mine) and bool(theirs) and mine < min(theirs))
+        lines.append(
+            f"| {method} | {_fmt(float(np.mean(kappas)) if kappas else math.nan, 3)} "
+            f"| {_fmt(min(kappas) if kappas else math.nan, 3)} | {learned}/{total} | {beats}/{len(shapes)} shapes |"
+        )
+    return lines + [""]
+
+
+def _per_shape_section(methods, shapes, sea, sea_win, dtw_win) -> list[str]:
+    lines = ["## Per shape: mean SEA (mm²) per method", ""]
     lines += ["| shape | " + " | ".join(methods) + " | SEA winner | DTW winner |"]
     lines += ["|---|" + "---|" * (len(methods) + 2)]
     for shape in shapes:
-        cells = [_fmt(means["sea"].get((shape, m), math.nan)) for m in methods]
+        cells = [_fmt(sea.get((shape, m), math.nan)) for m in methods]
         lines.append(f"| {shape} | " + " | ".join(cells) + f" | {sea_win[shape] or '–'} | {dtw_win[shape] or '–'} |")
-    lines.append("")
-    if failures:
-        lines += ["## Methods that could not run", ""]
-        for method, by_shape in failures.items():
-            reasons: dict[str, list[str]] = {}
-            for shape, reason in by_shape.items():
-                reasons.setdefault(reason, []).append(shape)
-            for reason, where in reasons.items():
-                lines.append(f"- **{method}** on {len(where)} shape(s) ({', '.join(where)}): {reason}")
-        lines.append("")
-    if seconds:
-        lines += ["## Wall time (learning and reproducing, summed over shapes)", ""]
-        lines += ["| method | seconds |", "|---|---|"]
-        lines += [f"| {m} | {seconds.get(m, 0.0):.2f} |" for m in methods]
-        lines.append("")
-    return "\n".join(lines)
+    return lines + [""]
+
+
+def _failures_section(failures) -> list[str]:
+    if not failures:
+        return []
+    lines = ["## Methods that could not run", ""]
+    for method, by_shape in failures.items():
+        reasons: dict[str, list[str]] = {}
+        for shape, reason in by_shape.items():
+            reasons.setdefault(reason, []).append(shape)
+        for reason, where in reasons.items():
+            lines.append(f"- **{method}** on {len(where)} shape(s) ({', '.join(where)}): {reason}")
+    return lines + [""]
+
+
+def _seconds_section(methods, seconds) -> list[str]:
+    if not seconds:
+        return []
+    lines = ["## Wall time (learning and reproducing, summed over shapes)", ""]
+    lines += ["| method | seconds |", "|---|---|"]
+    lines += [f"| {m} | {seconds.get(m, 0.0):.2f} |" for m in methods]
+    return lines + [""]
 
 
