@@ -12,18 +12,12 @@ from fml_drake import FastMarchingLearner, FmlConfig, Grid
 from fml_drake import config as config_module
 from fml_drake import planners
 from planning_properties import learner_state, same_state
+from test_learning import _arc
 
 GRID = Grid((0.0, 0.0), (1.0, 1.0), 0.01)
 
 
-def _arc(start, end, bulge, n=120):
-    t = np.linspace(0.0, 1.0, n)[:, None]
-    start, end = np.asarray(start, float), np.asarray(end, float)
-    normal = np.array([-(end - start)[1], (end - start)[0]])
-    return (1 - t) * start + t * end + bulge * np.sin(np.pi * t) * normal
-
-
-DEMOS = [_arc((0.1, 0.5), (0.9, 0.5), 0.3), _arc((0.1, 0.4), (0.9, 0.5), 0.2)]
+DEMOS = [_arc((0.1, 0.5), (0.9, 0.5), 0.3, n=120), _arc((0.1, 0.4), (0.9, 0.5), 0.2, n=120)]
 # starts off the demonstrations (κ below 0.6: the rule takes their paths) and near them
 STARTS = [np.array(p) for p in ([0.5, 0.08], [0.2, 0.9], [0.85, 0.15], [0.12, 0.45], [0.6, 0.95], [0.3, 0.2])]
 
