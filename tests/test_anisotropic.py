@@ -8,6 +8,7 @@ from scipy import ndimage
 
 from fml_drake import anisotropic as mut
 from fml_drake.grid import Grid
+from _path_checks import assert_segments_clear
 
 # the 2-D stencil these tests were measured with (16 neighbours); the default is 1
 R2 = 2
@@ -234,8 +235,7 @@ def test_3d_wall_with_a_hole_is_passed_through_the_hole_only():
     for start in ([0.9, 0.1, 0.1], [0.8, 0.5, 0.9], [0.9, 0.9, 0.2]):
         path = tracer.path(start)
         np.testing.assert_array_equal(path[-1], goal)
-        dense = (path[:-1, None, :] + np.linspace(0, 1, 3)[None, :, None] * np.diff(path, axis=0)[:, None, :]).reshape(-1, 3)
-        assert not np.any(blocked[tuple(grid.cell_of(dense).T)])
+        assert_segments_clear(path, grid, blocked, f"the path from {start}")
         crossing = np.flatnonzero(np.diff(np.sign(path[:, 0] - 0.5)))
         assert len(crossing) >= 1
         for c in crossing:  # where the path crosses the wall's plane it is in the hole
@@ -415,9 +415,8 @@ def test_every_start_reaches_the_goal_and_never_enters_an_obstacle():
         np.testing.assert_array_equal(path[-1], goal)
         lengths = np.linalg.norm(np.diff(path, axis=0), axis=1)
         assert np.all(lengths[:-1] <= step * (1 + 1e-9))  # fixed steps, the last one shorter
-        # every point, and every segment sampled at h/20, stays out of the obstacle
-        dense = (path[:-1, None, :] + np.linspace(0, 1, 3)[None, :, None] * np.diff(path, axis=0)[:, None, :]).reshape(-1, 2)
-        assert not np.any(blocked[tuple(grid.cell_of(dense).T)])
+        # every segment, not only every point, stays out of the obstacle
+        assert_segments_clear(path, grid, blocked, f"the path from {start.tolist()}")
 
 
 def test_no_path_from_a_walled_off_start():

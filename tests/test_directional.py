@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from fml_drake import FastMarchingLearner, Grid
+from _path_checks import assert_segments_clear
 
 GRID = Grid((0.0, 0.0), (1.0, 0.6), 0.01)
 
@@ -39,13 +40,14 @@ def test_direction_aware_auto_learning_avoids_obstacles_and_is_deterministic():
     demo = _half_circle()
     obstacles = np.zeros(GRID.shape, dtype=bool)
     obstacles[70:76, 5:25] = True
+    start = [0.65, 0.1]  # the obstacle lies between it and the goal (the straight line crosses it)
     paths = []
     for _ in range(2):
         dut = FastMarchingLearner(GRID, sat=0.1, aoi=2, anisotropy=8, obstacles=obstacles).learn([demo])
-        first = dut.auto_learn(dut.plan([0.8, 0.05]))
+        first = dut.auto_learn(dut.plan(start))
         assert first.auto_learned and first.kappa < 0.6
-        assert not obstacles[tuple(GRID.cell_of(first.path).T)].any()
-        again = dut.auto_learn(dut.plan([0.8, 0.05]))
+        assert_segments_clear(first.path, GRID, obstacles)
+        again = dut.auto_learn(dut.plan(start))
         assert again.kappa >= 0.6 and not again.auto_learned
         paths.append(first.path)
     np.testing.assert_array_equal(paths[0], paths[1])

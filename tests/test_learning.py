@@ -5,6 +5,7 @@ import pytest
 
 from fml_drake import FastMarchingLearner, Grid, NoPathError
 from fml_drake.fm2 import fm2_velocity_map
+from _path_checks import assert_segments_clear
 
 GRID = Grid((0.0, 0.0), (1.0, 1.0), 0.01)
 
@@ -185,7 +186,7 @@ def test_obstacles_known_at_teaching_are_avoided_and_slow_the_map():
     np.testing.assert_allclose(dut.velocity_map[near], 0.1 * expected_near[near])
     assert np.all(dut.velocity_map[near] < 0.1)
     result = dut.plan([0.2, 0.45])
-    assert not obstacles[tuple(GRID.cell_of(result.path).T)].any()
+    assert_segments_clear(result.path, GRID, obstacles)
 
 
 def test_a_dynamic_obstacle_across_a_demonstration_is_avoided_and_learned_around():

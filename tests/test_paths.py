@@ -7,6 +7,7 @@ from scipy import ndimage
 
 from fml_drake import FastMarchingLearner, Grid, NoPathError
 from fml_drake.paths import time_parametrize
+from _path_checks import assert_segments_clear
 
 
 def _maze(rng, shape, door_probability):
@@ -55,8 +56,7 @@ def test_mazes_a_path_exists_exactly_when_the_cells_are_face_connected(ndim, sha
         if _face_connected(~obstacles, grid.cell_of(start)[0], grid.cell_of(goal)[0]):
             result = dut.plan(start, goal)
             found += 1
-            cells = grid.cell_of(result.path)
-            assert not obstacles[tuple(cells.T)].any(), "a path point lies in an obstacle cell"
+            assert_segments_clear(result.path, grid, obstacles)
             steps = np.linalg.norm(np.diff(result.path, axis=0), axis=1)
             assert steps.max() <= dut.config.step * grid.resolution * (1 + 1e-9), "a path jumps"
             np.testing.assert_array_equal(result.path[-1], goal)
@@ -87,7 +87,38 @@ def test_two_hundred_random_starts_all_converge_to_the_goal():
         assert np.linalg.norm(result.path[-1] - goal) < 1e-12
         # the last step is no longer than a step: no jump onto the goal
         assert np.linalg.norm(result.path[-2] - goal) <= dut.config.step * grid.resolution * (1 + 1e-9)
-        assert not obstacles[tuple(grid.cell_of(result.path).T)].any()
+        assert_segments_clear(result.path, grid, obstacles, f"the path from {start.tolist()}")
+
+
+@pytest.mark.parametrize("ndim, options", [(2, {}), (3, {}), (2, {"anisotropy": 6.0})],
+                         ids=["2d", "3d", "2d-direction-aware"])
+def test_no_step_of_a_path_cuts_the_corner_of_a_scattered_obstacle(ndim, options):
+    """Single obstacle cells scattered at random leave diagonal gaps that paths pass at a slant,
+    where one step between two free points can cut an obstacle's corner (the points alone stay
+    free; a descent that checked only where a step lands crossed obstacles on 4 of the 119 paths
+    in 2-D, 9 of 120 in 3-D, 5 of 119 direction-aware). No segment of any path meets an obstacle
+    cell, by the planner's exact test."""
+    rng = np.random.default_rng(31)
+    shape = (30, 30) if ndim == 2 else (12, 12, 12)
+    grid = Grid(np.zeros(ndim), np.asarray(shape, float), 1.0)
+    planned = 0
+    for trial in range(12):
+        obstacles = rng.random(shape) < 0.2
+        labels, _ = ndimage.label(~obstacles)  # face connectivity, as the waves use
+        free = np.argwhere(~obstacles)
+        demo = grid.to_world(free[rng.choice(len(free), 2, replace=False)])
+        dut = FastMarchingLearner(grid, sat=0.25, aoi=(0.0, 3.0)[trial % 2], obstacles=obstacles,
+                                  auto_learning=False, **options).learn([demo])
+        for _ in range(10):
+            a, b = free[rng.choice(len(free), 2, replace=False)]
+            if labels[tuple(a)] != labels[tuple(b)]:
+                continue
+            start = grid.to_world(a + rng.uniform(-0.45, 0.45, ndim))[0]
+            goal = grid.to_world(b + rng.uniform(-0.45, 0.45, ndim))[0]
+            result = dut.plan(start, goal)
+            assert_segments_clear(result.path, grid, obstacles, f"the path {start.tolist()} -> {goal.tolist()}")
+            planned += 1
+    assert planned >= 100
 
 
 def test_time_parametrisation_integrates_the_speed():
