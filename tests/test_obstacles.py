@@ -124,11 +124,11 @@ def test_bad_shapes_are_rejected_with_clear_errors():
         mut.occupancy(GRID, [], padding=-1)
 
 
-def test_workspace_box_is_fast():
-    import time
-
+def test_a_workspace_box_marks_exactly_the_cells_it_covers():
+    # the table top of the Drake scenes on the 150^3 grid at 1 cm (its time is bench_core's
+    # business, not a test's): x 0.03-0.97, y 0.55-1.45, z 0.76-0.80 m, on cell faces
     grid = Grid((0, 0, 0), (1.5, 1.5, 1.5), 0.01)
-    started = time.perf_counter()
     occupied = mut.occupancy(grid, [mut.Box((0.94, 0.9, 0.04), pose((0.5, 1.0, 0.78)))])
-    assert time.perf_counter() - started < 0.5
-    assert occupied.sum() == 94 * 90 * 4
+    expected = np.zeros(grid.shape, dtype=bool)
+    expected[3:97, 55:145, 76:80] = True
+    np.testing.assert_array_equal(occupied, expected)  # a cell that only touches a face is free
