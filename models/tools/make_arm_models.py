@@ -121,7 +121,7 @@ def frame_offsets(ours: ET.Element, ros: ET.Element, *, seed: int = 0, trials: i
 
 def _visual_groups(path: pathlib.Path, X: np.ndarray):
     """(rgba, mesh) per colour of a COLLADA file, moved by X."""
-    import trimesh
+    import trimesh  # lazy: trimesh is this tool's own dependency (not the package's); --help runs without it
 
     scene = trimesh.load(str(path))
     groups: dict = {}
@@ -146,7 +146,7 @@ def _srgb(linear) -> np.ndarray:
 
 
 def _kept_pieces(folder: pathlib.Path, name: str):
-    import trimesh
+    import trimesh  # lazy: trimesh is this tool's own dependency (not the package's); --help runs without it
 
     files = sorted(folder.glob(f"{name}_*.obj"), key=lambda f: int(f.stem.rsplit("_", 1)[1]))
     if not files:
@@ -155,7 +155,7 @@ def _kept_pieces(folder: pathlib.Path, name: str):
 
 
 def _convex_pieces(path: pathlib.Path, X: np.ndarray, seed: int):
-    import trimesh
+    import trimesh  # lazy: trimesh is this tool's own dependency (not the package's); --help runs without it
 
     mesh = trimesh.load(str(path), force="mesh")
     mesh.apply_transform(X)
@@ -163,7 +163,7 @@ def _convex_pieces(path: pathlib.Path, X: np.ndarray, seed: int):
     solid = abs(mesh.volume)  # a signed volume: close enough for the nearly closed meshes here
     if hull.volume <= HULL_RATIO * solid:
         return [hull], "hull"
-    import coacd
+    import coacd  # lazy: CoACD is this tool's own dependency, needed only for a mesh its hull does not fit
 
     coacd.set_log_level("error")
     parts = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=0.04, max_convex_hull=8, seed=seed)

@@ -17,8 +17,11 @@ import pathlib
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import binary_erosion
 
+from fml_drake.orientation import angles_between
 from fml_drake.style import hex_colour
+from fml_drake.systems.playback.replay import tool_axes
 
 __all__ = ["FigureData", "PourFigureData", "experiment_figure", "pour_figure"]
 
@@ -82,8 +85,6 @@ def _decorate_3d(axes, lower, upper, label, *, elev: float, azim: float, zoom: f
 
 def _surface(mask) -> np.ndarray:
     """The cells of ``mask`` with a neighbour outside it (what is drawn of a solid)."""
-    from scipy.ndimage import binary_erosion
-
     return mask & ~binary_erosion(mask)
 
 
@@ -175,10 +176,10 @@ def _legend(axes) -> None:
 
 def experiment_figure(path, data: FigureData, *, high_speed: float = 0.8) -> pathlib.Path:
     """Draw the figure described in the module docstring to ``path`` (PNG)."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib is heavy; only a run that draws a figure loads it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: as matplotlib, after the headless backend is chosen
 
     drawing = _Figure(data, high_speed)
     figure = plt.figure(figsize=(17, 5.6))
@@ -240,9 +241,7 @@ AXIS_COLOURS = ("tab:red", "tab:green", "tab:blue")
 
 
 def _tool_frames(axes, positions, orientations, spacing: float = POUR_FRAME_SPACING, length: float = 0.04):
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection
-
-    from fml_drake.systems.playback.replay import tool_axes
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection  # lazy: matplotlib's, loaded with the figure
 
     origins, vectors = tool_axes(positions, orientations, spacing=spacing, length=length)
     for vector, colour in zip(vectors, AXIS_COLOURS):
@@ -251,8 +250,6 @@ def _tool_frames(axes, positions, orientations, spacing: float = POUR_FRAME_SPAC
 
 
 def _turn_deg(orientations, reference) -> np.ndarray:
-    from fml_drake.orientation import angles_between
-
     return np.degrees(angles_between(orientations, reference))
 
 
@@ -261,9 +258,10 @@ def pour_figure(path, data: PourFigureData) -> pathlib.Path:
     frames every 5 cm (x red, y green, z blue: the pointer), seen from the side (+x); (d) the tool's
     turn from pointing down along y, the direction the tool travels. Axes in cm, W frame; the box
     as its surface cells."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib is heavy; only a run that draws a figure loads it
 
     matplotlib.use("Agg")
+    # lazy: as matplotlib, after the headless backend is chosen
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 

@@ -38,6 +38,14 @@ import pathlib
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.geometry import Mesh, Meshcat, ReadObjToTriangleSurfaceMesh, Rgba, Role, Sphere
+from pydrake.math import RigidTransform
+from scipy.spatial.transform import Rotation
+
+from fml_drake.metrics import resample_by_arc_length
+from fml_drake.style import COLOURS, LABELS, VIEW_AZIMUTH_DEG, VIEW_ELEVATION_DEG, hex_colour, rgb01
+from fml_drake.style import view_direction as view_direction_at
+from fml_drake.systems.check.whole_arm import CheckCode
 
 __all__ = ["ArmMesh", "Playback", "arm_chain", "arm_meshes", "arm_poses", "best_view", "frame_view", "legend_html", "playback_of", "save_meshcat_html", "scene_points",
            "tool_axes", "tube_mesh", "velocity_slice_rgb", "write_playback", "write_rerun_recording"]
@@ -65,10 +73,6 @@ def tool_axes(positions, orientations, *, spacing: float = FRAME_SPACING, length
         ``(origins (k, 3), axes (3, k, 3))``: the frames' origins and, for x, y and z, the axis
         vectors (scaled to ``length``) in W.
     """
-    from scipy.spatial.transform import Rotation
-
-    from fml_drake.metrics import resample_by_arc_length
-
     origins, quaternions = resample_by_arc_length(positions, spacing, np.asarray(orientations))
     matrices = Rotation.from_quat(quaternions, scalar_first=True).as_matrix()  # (k, 3, 3), columns the axes
     return origins, length * np.transpose(matrices, (2, 0, 1))
@@ -97,8 +101,6 @@ def _escape(text: str) -> str:
 def legend_html(title: str, entries) -> str:
     """A small fixed box over the page's top-left corner: ``title`` and one line per ``(style key,
     "line" | "dot")`` entry of :data:`fml_drake.style.COLOURS`, named by :data:`fml_drake.style.LABELS`."""
-    from fml_drake.style import LABELS, hex_colour
-
     rows = []
     for key, kind in entries:
         swatch = ("width:18px;height:5px;border-radius:2px" if kind == "line"
@@ -273,8 +275,6 @@ def arm_meshes(scene) -> list:
 
     Primitive shapes (the light model's cylinders, the tool pointer) are left out: the recording
     draws the arm as a chain as well."""
-    from pydrake.geometry import Mesh, ReadObjToTriangleSurfaceMesh, Role
-
     if scene.scene_graph is None:
         return []
     plant, inspector = scene.plant, scene.scene_graph.model_inspector()
@@ -301,7 +301,7 @@ def arm_meshes(scene) -> list:
 
 def velocity_slice_rgb(values: np.ndarray) -> np.ndarray:
     """Colour a (n, m) array in [0, 1] with matplotlib's viridis; returns uint8 (n, m, 3)."""
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # lazy: matplotlib is heavy; only the rerun recording's map slice needs it
 
     rgba = colormaps["viridis"](np.clip(values, 0.0, 1.0))
     return (255 * rgba[..., :3]).astype(np.uint8)
@@ -348,8 +348,6 @@ class Playback:
 def playback_of(run, learner, demonstrations_W) -> Playback:
     """The :class:`Playback` of a :class:`~fml_drake.systems.runs.pipeline.MotionRun` (its last plan, the
     check's rejections, the stopped plans, the logged motion every 10 ms)."""
-    from fml_drake.systems.check.whole_arm import CheckCode
-
     execution = run.execution
     stride = slice(None, None, 10)
     rejected = [m.waypoints for m in run.plans
@@ -407,11 +405,6 @@ def draw_paths(meshcat, playback: Playback) -> None:
     (the planned one thickest, drawn last), start and goal spheres, and the planned tool frames.
     The executed tool path is the animated arm's own (it keeps within a millimetre of the plan);
     the rerun recording draws it as a line."""
-    from pydrake.geometry import Rgba, Sphere
-    from pydrake.math import RigidTransform
-
-    from fml_drake.style import rgb01
-
     for key, name, path in _groups(playback):
         mesh = tube_mesh(path, TUBE_RADII[key])
         if mesh is not None:
@@ -454,8 +447,6 @@ def best_view(points, *, elevations=(25.0, 40.0), azimuth_step: float = 30.0, fo
     ``chain`` (its joint origins at the end of the motion, (n, 3)) hides one of ``markers``
     (the start, the goal) are left out while any view sees them all. Returns
     ``(eye, target)``."""
-    from fml_drake.style import VIEW_AZIMUTH_DEG, VIEW_ELEVATION_DEG, view_direction
-
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     half_height = np.tan(np.radians(fov_deg) / 2)
 
@@ -472,7 +463,8 @@ def best_view(points, *, elevations=(25.0, 40.0), azimuth_step: float = 30.0, fo
     def allowed(direction):
         return towards is None or float(np.dot(direction[:2], np.asarray(towards, dtype=float)[:2])) > 0.0
 
-    candidates = [view_direction(e, a) for e in elevations for a in VIEW_AZIMUTH_DEG + np.arange(0.0, 360.0, azimuth_step)]
+    candidates = [view_direction_at(e, a) for e in elevations
+                  for a in VIEW_AZIMUTH_DEG + np.arange(0.0, 360.0, azimuth_step)]
     candidates = [d for d in candidates if allowed(d)] or candidates
     chain = np.zeros((0, 3)) if chain is None else np.asarray(chain, dtype=float).reshape(-1, 3)
 
@@ -480,7 +472,8 @@ def best_view(points, *, elevations=(25.0, 40.0), azimuth_step: float = 30.0, fo
         return not any(_sight_blocked(view[0], m, chain) for m in markers)
 
     views = [frame_view(points, d, fov_deg=fov_deg, aspect=aspect) for d in candidates]
-    default = frame_view(points, view_direction(), fov_deg=fov_deg, aspect=aspect) if allowed(view_direction()) else None
+    default = (frame_view(points, view_direction_at(), fov_deg=fov_deg, aspect=aspect)
+               if allowed(view_direction_at()) else None)
     unblocked = [v for v in views if sees_markers(v)]
     if unblocked:
         views = unblocked
@@ -517,8 +510,6 @@ def set_view(meshcat, playback: Playback, direction=None) -> tuple:
     """The playback's camera framed on the scene (:func:`frame_view` of :func:`scene_points`,
     looking along ``-direction``, default the :func:`best_view`), on a plain white background
     without meshcat's grid and axes; returns ``(eye, target)``."""
-    from pydrake.geometry import Meshcat
-
     eye, target = _view(playback, direction)
     meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=CAMERA_FOV_DEG, aspect=CAMERA_ASPECT, near=0.01, far=100.0))
     meshcat.SetCameraPose(eye, target)
@@ -552,7 +543,7 @@ def write_playback(out, stem: str, playback: Playback, *, meshcat=None, rrd: boo
 def rerun_blueprint(playback: Playback, view_direction=None):
     """The recording's layout: the 3-D view of ``world`` framed on the scene (the eye as in the
     HTML playback), beside the joint curves over time (``joints``) above the velocity map's slice."""
-    import rerun.blueprint as rrb
+    import rerun.blueprint as rrb  # lazy: rerun loads pyarrow; only writing a recording needs it
 
     eye, target = _view(playback, view_direction)
     scene = rrb.Spatial3DView(origin="world", name="scene (m)",
@@ -567,7 +558,7 @@ def write_rerun_recording(path, playback: Playback, *, application_id: str = "fm
                           view_direction=None) -> pathlib.Path:
     """Write a :class:`Playback` to a rerun ``.rrd`` file (see the module docstring for its layout),
     with :func:`rerun_blueprint` as its default layout."""
-    import rerun as rr
+    import rerun as rr  # lazy: rerun loads pyarrow; only writing a recording needs it
 
     path = pathlib.Path(path)
     recording = rr.RecordingStream(application_id, recording_id=f"{application_id}-{path.stem}")
@@ -584,8 +575,6 @@ def write_rerun_recording(path, playback: Playback, *, application_id: str = "fm
 
 
 def _log_paths(rr, recording, playback: Playback) -> None:
-    from fml_drake.style import COLOURS
-
     for i, demo in enumerate(playback.demonstrations_W):
         recording.log(f"world/demonstrations/{i}", rr.LineStrips3D([np.asarray(demo)], colors=[COLOURS["demonstrations"]],
                                                                    radii=0.002), static=True)
@@ -658,8 +647,6 @@ def _log_arm_meshes(rr, recording, playback: Playback) -> None:
     """The arm's meshes under ``world/arm_meshes/body_<k>``, each body moved at ``arm_times``."""
     if not playback.arm_meshes or playback.arm_poses_W is None:
         return
-    from scipy.spatial.transform import Rotation
-
     poses = np.asarray(playback.arm_poses_W)
     times = np.asarray(playback.arm_times, dtype=float)
     for i, mesh in enumerate(playback.arm_meshes):

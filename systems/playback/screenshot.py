@@ -28,6 +28,8 @@ import tempfile
 
 import numpy as np
 
+from fml_drake.style import COLOURS
+
 __all__ = ["CHROMIUM_FLAGS", "WINDOW", "chromium", "measure", "screenshot"]
 
 WINDOW = (1400, 900)
@@ -103,9 +105,7 @@ def _hues(rgb: np.ndarray):
 
 def measure(png, marks=("start", "goal", "planned", "demonstrations")) -> dict:
     """What a screenshot shows (see the module docstring); fractions in [0, 1], marks in pixels."""
-    from matplotlib import image
-
-    from fml_drake.style import COLOURS
+    from matplotlib import image  # lazy: matplotlib is heavy; only measuring a screenshot needs its PNG reader
 
     picture = image.imread(str(png))
     rgb = np.asarray(picture[..., :3] * 255 if picture.dtype != np.uint8 else picture[..., :3]).round().astype(np.uint8)

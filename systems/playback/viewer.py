@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import sys
 
+from pydrake.geometry import Meshcat, MeshcatParams
+
 __all__ = ["LOCAL_HOST", "REMOTE_HOST", "add_meshcat_host_argument", "start_meshcat"]
 
 LOCAL_HOST = "localhost"
@@ -31,8 +33,6 @@ def start_meshcat(host: str = LOCAL_HOST, *, port: int | None = None, say=None):
     Raises:
         RuntimeError: Meshcat cannot start (e.g. ``DRAKE_ALLOW_NETWORK`` forbids it).
     """
-    from pydrake.geometry import Meshcat, MeshcatParams
-
     if not isinstance(host, str) or not host:
         raise ValueError(f"the meshcat host must be a non-empty string such as 'localhost' or '*', got {host!r}")
     params = MeshcatParams()

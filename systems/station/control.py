@@ -18,6 +18,7 @@ from pydrake.multibody.inverse_kinematics import (
     DoDifferentialInverseKinematics,
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.primitives import AffineSystem
 
 from fml_drake.systems.scenario.schema import robot_field_aliases
 
@@ -174,8 +175,6 @@ def add_first_order_hold(builder, dik: DifferentialIK, time_step: float):
     the straight joint-space edges the whole-arm check has checked (the runs report how close:
     ``MotionRun.commanded_deviation``). Returns the system (its output port is the state).
     """
-    from pydrake.systems.primitives import AffineSystem
-
     nq, h = dik.num_positions, float(time_step)
     identity, zero = np.eye(nq), np.zeros((nq, nq))
     A = np.block([[identity, h * identity], [zero, identity]])

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.controllers import InverseDynamics
@@ -306,8 +307,6 @@ def _ApplyToolPose(builder, scene: Scene) -> ToolPose:
 def _ApplyVisualizer(builder, scene: Scene, meshcat):
     if meshcat is None:
         return None
-    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
-
     return MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, meshcat, MeshcatVisualizerParams())
 
 
