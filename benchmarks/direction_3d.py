@@ -149,9 +149,9 @@ def experiments(anisotropy):
         taught = taught_by_key[key]
         paths = taught.demonstrations.in_world()
         times = taught.demonstrations.times
-        config = workcell.scenario.learner
+        config, margin = workcell.scenario.learner, workcell.scenario.workspace.eq7_margin
         options = dict(sat=config.sat, aoi=config.aoi,
-                       obstacle_aoi=obstacle_aoi_for(workcell.all_obstacles, config.sat, config.eq7_margin))
+                       obstacle_aoi=obstacle_aoi_for(workcell.all_obstacles, config.sat, margin))
         task = workcell.scenario.task
         task_goal = np.asarray(task.goal, dtype=float)
         # each taught move is reproduced from its start to its own end (the moves end apart)

@@ -79,9 +79,9 @@ def brisk(scenario):
 
 def brisk_file(path, scenario="default"):
     """:func:`brisk` written as a scenario file (for the command line)."""
-    from pydrake.common.yaml import yaml_dump_typed
+    from fml_drake.systems.scenario.schema import dump_scenario
 
-    path.write_text(yaml_dump_typed(brisk(scenario)))
+    path.write_text(dump_scenario(brisk(scenario)))
     return path
 
 

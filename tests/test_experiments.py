@@ -79,9 +79,12 @@ def test_experiment_runs_headless_and_writes_its_files(runs, number):
     assert written["kappa"] == pytest.approx(r["kappa"])
     executed = [p for p in written["plans"] if p["released_at_s"] is not None]
     assert executed[-1]["kappa"] == pytest.approx(r["kappa"]) and executed[-1]["check"]["code"] == "free"
-    assert written["parameters"]["grid_shape"] == [150, 150, 150]
-    assert (written["parameters"]["aoi_voxels"], written["parameters"]["sat"],
-            written["parameters"]["kappa_threshold"]) == (5, 0.25, 0.6)
+    parameters = written["parameters"]
+    assert parameters["workspace"]["grid_shape"] == [150, 150, 150] and parameters["workspace"]["eq7_margin"] == "paper"
+    learner = parameters["learner"]
+    assert (learner["aoi"], learner["sat"], learner["kappa_threshold"]) == (5, 0.25, 0.6)
+    # the paper's margin sets the learner's obstacle_aoi from the scene: the config records it as used
+    assert learner["obstacle_aoi"] == parameters["workspace"]["obstacle_aoi_cells"] > 5
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
@@ -125,7 +128,7 @@ def test_every_taught_move_reached_its_last_via_point(runs, number):
 def test_auto_learning_follows_the_threshold(runs, number):
     _, results, _ = runs
     r = results[number]
-    assert r["auto_learned"] == (r["kappa"] < r["parameters"]["kappa_threshold"])
+    assert r["auto_learned"] == (r["kappa"] < r["parameters"]["learner"]["kappa_threshold"])
     assert ("replanned_same_query" in r) == r["auto_learned"]
     # the learner's own rule decided: the executed plan's PlanResult says it took the path
     assert r["plans"][-1]["auto_learned"] == r["auto_learned"]
@@ -258,12 +261,12 @@ def test_the_experiments_run_direction_aware_fml_which_follows_the_taught_moves_
     from fml_drake.systems.station.diagram import make_workcell
 
     _, results, by_number = runs
-    assert [results[n]["parameters"]["anisotropy"] for n in (1, 2, 3, 4, 5)] == [4.0, 4.0, 4.0, 4.0, 1.0]
+    assert [results[n]["parameters"]["learner"]["anisotropy"] for n in (1, 2, 3, 4, 5)] == [4.0, 4.0, 4.0, 4.0, 1.0]
     workcell = make_workcell(mut.EXPERIMENTS[2].scenario)
-    config = workcell.scenario.learner
+    config, margin = workcell.scenario.learner, workcell.scenario.workspace.eq7_margin
     paths = by_number[2].taught.demonstrations.in_world()
     options = dict(sat=config.sat, aoi=config.aoi, auto_learning=False,
-                   obstacle_aoi=obstacle_aoi_for(workcell.all_obstacles, config.sat, config.eq7_margin))
+                   obstacle_aoi=obstacle_aoi_for(workcell.all_obstacles, config.sat, margin))
     mean_dtw = {}
     for a in (1.0, config.anisotropy):
         learner = FastMarchingLearner(workcell.grid, obstacles=workcell.taught_occupancy, anisotropy=a, **options)
@@ -335,6 +338,21 @@ def test_an_experiment_whose_goal_is_out_of_reach_says_so(tmp_path, monkeypatch)
     assert written["status"] == "goal_out_of_reach" and not written["executed"]
     assert "out of the arm's reach" in written["reason"]
     assert not (tmp_path / "experiment_1" / "demonstrations.csv").exists()
+
+
+def test_the_eq7_margin_given_on_the_command_line_is_the_one_learned_with_and_recorded(tmp_path):
+    """`--eq7-margin core` on a scenario that says `paper`: results.json records the configuration
+    the learner was built with (obstacle_aoi unset: Eq. 7 within aoi cells), not the scenario's."""
+    from fml_drake.cli import main
+    from fml_drake.systems.scenario.schema import load_scenario
+
+    scenario = load_scenario(mut.EXPERIMENTS[5].scenario)
+    assert scenario.workspace.eq7_margin == "paper"
+    assert main(["experiment", "5", "--eq7-margin", "core", "--out", str(tmp_path), "--no-html", "--no-rrd",
+                 "--no-figure"]) == 0
+    parameters = json.loads((tmp_path / "experiment_5" / "results.json").read_text())["parameters"]
+    assert parameters["workspace"]["eq7_margin"] == "core" and parameters["workspace"]["obstacle_aoi_cells"] == 5.0
+    assert parameters["learner"] == scenario.learner.to_dict() and parameters["learner"]["obstacle_aoi"] is None
 
 
 @pytest.mark.slow

@@ -29,7 +29,12 @@ def test_default_loop_reaches_a_goal_no_demonstration_ends_at(default_loop):
     assert summary["demonstrations"]["count"] == 3
     assert np.min(np.linalg.norm(ends - goal, axis=1)) > 0.03
     assert summary["demonstrations"]["min_clearance_while_teaching_m"] > 0.005  # the taught arm touched nothing
-    assert summary["grid"]["shape"] == [150, 150, 150]
+    # the configuration the run used: the scenario's learner block as an FmlConfig, the workspace
+    from fml_drake.systems.scenario.schema import load_scenario
+
+    assert summary["parameters"]["learner"] == load_scenario("default").learner.to_dict()
+    assert summary["parameters"]["workspace"] == {"grid_shape": [150, 150, 150], "resolution_m": 0.01,
+                                                  "eq7_margin": "core", "obstacle_aoi_cells": 5.0}
     execution = summary["execution"]
     # targets of the loop: tool tracking within 2 mm, the goal within 1 mm, every step collision-free
     assert execution["tracking_error_max_mm"] <= 2.0

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from fml_drake import FmlConfig
 from fml_drake.models import scenario_names, scenario_path
 from fml_drake.systems.scenario import schema as mut
 
@@ -43,10 +44,11 @@ def test_the_experiments_tasks_are_the_papers_points():
         np.testing.assert_allclose(task.start, np.asarray(start_cm) / 100.0, atol=1e-12)
         np.testing.assert_allclose(task.goal, np.asarray(goal_cm) / 100.0, atol=1e-12)
         assert task.teach_from == "first_via_point"
-        learner = dataclasses.astuple(mut.load_scenario(experiment.scenario).learner)
-        assert learner[:5] == (0.01, 0.25, 5.0, 0.6, "paper")  # the paper's parameters
-        # direction-aware FML (a = 4), except experiment 5, whose point is ignoring the data's turns
-        assert learner[5] == (1.0 if number == 5 else 4.0)
+        scenario = mut.load_scenario(experiment.scenario)
+        # the paper's parameters; direction-aware FML (a = 4), except experiment 5, whose point is
+        # ignoring the data's turns
+        assert scenario.learner == FmlConfig(sat=0.25, aoi=5, kappa_threshold=0.6, anisotropy=1 if number == 5 else 4)
+        assert scenario.workspace == mut.WorkspaceConfig(resolution=0.01, eq7_margin="paper")
 
 
 def test_experiment_3_is_taught_experiment_1s_moves_in_the_same_scene():
@@ -90,7 +92,9 @@ def test_a_file_of_ones_own_loads_by_path(tmp_path):
         "  demonstrations:\n  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06]]\n  goal: [0.24, 1.30, 0.88]\n")))
     assert dut.name == "mine"
     assert dut.task.teach_from == "home" and dut.task.start is None
-    assert dut.motion == mut.MotionConfig() and dut.learner == mut.LearnerConfig()
+    assert dut.motion == mut.MotionConfig() and dut.workspace == mut.WorkspaceConfig()
+    # without a learner block, the learner's own defaults: one schema for the learner
+    assert dut.learner == FmlConfig()
 
 
 @pytest.mark.parametrize("task, message", [
@@ -129,16 +133,61 @@ def test_via_point_orientations_are_roll_pitch_yaw_in_degrees(tmp_path):
     assert mut.load_scenario("default").task.demonstrations[0].via_orientations() is None
 
 
-def test_the_learner_is_direction_aware_by_default_and_a_file_may_ask_for_isotropic_fml(tmp_path):
-    assert mut.load_scenario("default").learner.anisotropy == 4.0  # direction-aware by default
+TASK = "  demonstrations:\n  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06]]\n  goal: [0.24, 1.30, 0.88]\n"
+
+
+def test_the_shipped_scenarios_ask_for_direction_aware_fml_but_one(tmp_path):
+    assert mut.load_scenario("default").learner.anisotropy == 4.0
     assert mut.load_scenario("incorrect_data").learner.anisotropy == 1.0  # its point is ignoring the data
-    task = "  demonstrations:\n  - via_points: [[0.25, 1.05, 1.14], [0.25, 1.22, 1.06]]\n  goal: [0.24, 1.30, 0.88]\n"
-    text = _with_task(task) + "learner:\n  anisotropy: 25\n"
-    assert mut.load_scenario(_write(tmp_path, text)).learner.anisotropy == 25.0
-    path = _write(tmp_path, text.replace("anisotropy: 25", "anisotropy: 0.5"))
-    with pytest.raises(ValueError, match="learner.anisotropy must be a number >= 1") as error:
+    assert mut.load_scenario(_write(tmp_path, _with_task(TASK) + "learner:\n  anisotropy: 25\n")).learner.anisotropy == 25
+
+
+def test_the_learner_block_is_an_fml_config_of_the_same_fields(tmp_path):
+    """Every field of FmlConfig, and only those, loads from the block into the config itself."""
+    block = {"sat": 0.3, "aoi": 4, "kappa_threshold": 0.55, "auto_learning": False, "obstacle_aoi": 3.5, "step": 0.5,
+             "depth_scale": "max", "anisotropy": 6, "tangent_neighbours": 5, "stencil_radius": 1, "exact_budget": 1000,
+             "coarsening": 4, "region_budget": 2000, "planner": "bounded"}
+    assert set(block) == {f.name for f in dataclasses.fields(FmlConfig)}
+    lines = "".join(f"  {name}: {str(value).lower() if isinstance(value, bool) else value}\n"
+                    for name, value in block.items())
+    dut = mut.load_scenario(_write(tmp_path, _with_task(TASK) + "learner:\n" + lines))
+    assert isinstance(dut.learner, FmlConfig) and dut.learner == FmlConfig(**block)
+
+
+@pytest.mark.parametrize("learner, message", [
+    ("  sat: 1.5\n", r"learner\.sat must lie in \[1e-09, 1\), got 1.5"),
+    ("  anisotropy: 0.5\n", r"learner\.anisotropy must be a number >= 1, got 0.5"),
+    ("  depth_scale: deep\n", r"learner\.depth_scale must be 'tube' or 'max'"),
+    ("  stencil_radius: 2\n", r"learner: in 3-D the stencil is the 26 neighbours"),
+    ("  sat: fast\n", r"could not convert string to float: 'fast'"),
+    ("  speed: 3\n", r"speed"),
+    ("  resolution: 0.02\n", r"resolution and eq7_margin belong to the workspace block"),
+])
+def test_a_bad_learner_value_is_refused_naming_the_file_and_the_field(tmp_path, learner, message):
+    path = _write(tmp_path, _with_task(TASK) + "learner:\n" + learner)
+    with pytest.raises(ValueError, match=message) as error:
         mut.load_scenario(path)
-    assert str(path) in str(error.value)
+    assert str(error.value).startswith(f"{path}: ") or str(path) in str(error.value)
+
+
+@pytest.mark.parametrize("workspace, message", [
+    ("workspace:\n  eq7_margin: wide\n", r"workspace\.eq7_margin must be one of \('core', 'paper'\), got 'wide'"),
+    ("workspace:\n  resolution: 0\n", r"workspace\.resolution must be a cell size > 0 m"),
+    ("learner:\n  obstacle_aoi: 4\nworkspace:\n  eq7_margin: paper\n", r"learner\.obstacle_aoi and workspace\.eq7_margin"),
+])
+def test_a_bad_workspace_is_refused_naming_the_file_and_the_field(tmp_path, workspace, message):
+    path = _write(tmp_path, _with_task(TASK) + workspace)
+    with pytest.raises(ValueError, match=message) as error:
+        mut.load_scenario(path)
+    assert str(error.value).startswith(f"{path}: ")
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_a_scenario_written_out_loads_back_the_same(tmp_path, name):
+    dut = mut.load_scenario(name)
+    again = mut.load_scenario(_write(tmp_path, mut.dump_scenario(dut)))
+    assert again.learner == dut.learner and again.workspace == dut.workspace and again.motion == dut.motion
+    assert mut.dump_scenario(again) == mut.dump_scenario(dut)
 
 
 def test_unknown_names_list_the_shipped_scenarios():

@@ -49,11 +49,13 @@ task:
   late_obstacles:
   - model: late_box
     appears_at: 0.0
-learner:
-  resolution: 0.01
+learner:             # the learner's parameters: fields of fml_drake.FmlConfig
   sat: 0.25
   aoi: 5
   kappa_threshold: 0.6
+  anisotropy: 4       # direction-aware FML (FmlConfig's default, 1, is the paper's isotropic FML)
+workspace:
+  resolution: 0.01
   eq7_margin: paper
 motion:
   max_tool_speed: 0.25

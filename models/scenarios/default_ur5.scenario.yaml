@@ -35,11 +35,13 @@ task:
   - via_points: [[0.21, 1.07, 1.13], [0.20, 1.23, 1.04], [0.19, 1.29, 0.94]]
     speed: 0.16
   goal: [0.24, 1.30, 0.88]
-learner:
-  resolution: 0.01
+learner:             # the learner's parameters: fields of fml_drake.FmlConfig
   sat: 0.25
   aoi: 5
   kappa_threshold: 0.6
+  anisotropy: 4       # direction-aware FML (FmlConfig's default, 1, is the paper's isotropic FML)
+workspace:
+  resolution: 0.01
   eq7_margin: core
 motion:
   max_tool_speed: 0.12

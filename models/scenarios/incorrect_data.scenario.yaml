@@ -36,16 +36,17 @@ task:
     tremor: 0.002
   start: [0.40, 0.87, 0.90]
   goal: [0.40, 0.78, 0.87]
-learner:
-  resolution: 0.01
+learner:             # the learner's parameters: fields of fml_drake.FmlConfig
   sat: 0.25
   aoi: 5
   kappa_threshold: 0.6
-  eq7_margin: paper
   # isotropic FML: the point of this experiment is a smooth path that ignores the bad data, and
-  # direction-aware FML (the default a = 4) follows the demonstrations' turns (61.8 deg/cm against
-  # 15.4 deg/cm isotropic, docs/experiments.md)
+  # direction-aware FML (a = 4, as in the other scenarios) follows the demonstrations' turns
+  # (61.8 deg/cm against 15.4 deg/cm isotropic, docs/experiments.md)
   anisotropy: 1
+workspace:
+  resolution: 0.01
+  eq7_margin: paper
 motion:
   max_tool_speed: 0.25
   max_tool_acceleration: 0.5

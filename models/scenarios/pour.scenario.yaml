@@ -45,6 +45,14 @@ task:
     speed: 0.12
   start: [0.28, 0.86, 1.10]
   goal: [0.28, 1.27, 1.08]
+learner:             # the learner's parameters: fields of fml_drake.FmlConfig
+  sat: 0.25
+  aoi: 5
+  kappa_threshold: 0.6
+  anisotropy: 4       # direction-aware FML (FmlConfig's default, 1, is the paper's isotropic FML)
+workspace:
+  resolution: 0.01
+  eq7_margin: core
 motion:
   max_tool_speed: 0.12
   max_tool_acceleration: 0.25

@@ -36,11 +36,13 @@ task:
     speed: 0.12
   start: [1.40, 0.05, 1.20]
   goal: [1.00, 0.55, 0.70]
-learner:
-  resolution: 0.01
+learner:             # the learner's parameters: fields of fml_drake.FmlConfig
   sat: 0.25
   aoi: 5
   kappa_threshold: 0.6
+  anisotropy: 4       # direction-aware FML (FmlConfig's default, 1, is the paper's isotropic FML)
+workspace:
+  resolution: 0.01
   eq7_margin: paper
 motion:
   max_tool_speed: 0.25

@@ -44,11 +44,13 @@ task:
     speed: 0.15
   start: [0.30, 1.30, 1.10]
   goal: [0.40, 0.78, 0.87]
-learner:
-  resolution: 0.01
+learner:             # the learner's parameters: fields of fml_drake.FmlConfig
   sat: 0.25
   aoi: 5
   kappa_threshold: 0.6
+  anisotropy: 4       # direction-aware FML (FmlConfig's default, 1, is the paper's isotropic FML)
+workspace:
+  resolution: 0.01
   eq7_margin: paper
 motion:
   max_tool_speed: 0.25

@@ -3,7 +3,7 @@ and the tool-orientation experiment ``pour`` (:mod:`fml_drake.systems.runs.pour`
 
 Every experiment is a shipped scenario (``fml_drake/models/scenarios/<name>.scenario.yaml``:
 the scene, the taught via-points, the paper's P0 and Pf, when a late obstacle appears) run
-through the same stages as ``fml-drake loop`` (:mod:`fml_drake.systems.runs.pipeline`):
+through the same steps as ``fml-drake loop`` (:mod:`fml_drake.systems.runs.skeleton`):
 
 1. **Teach** its demonstrations by simulated kinesthetic teaching: the virtual hand grips the
    tool at each move's first via-point (the arm placed there by inverse kinematics, tool
@@ -30,8 +30,8 @@ metres (:data:`PAPER_POINTS_CM` holds the paper's, the scenarios the same in met
 from __future__ import annotations
 
 import argparse
-import copy
-import json
+import inspect
+import logging
 import pathlib
 import sys
 import time
@@ -39,9 +39,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fml_drake.metrics import resample_by_arc_length
+from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument
+from fml_drake.systems.runs.measures import (added_obstacle_measures, demonstration_measures, late_cells,
+                                             path_measures, turning_angles_per_cm)
+from fml_drake.systems.runs.pipeline import run_summary
+from fml_drake.systems.runs.pour import format_pour_table, run_pour
+from fml_drake.systems.runs.skeleton import Query, RunOptions, RunSkeleton, meshcat_for, say_on_stderr, write_json
 from fml_drake.systems.runs.tables import Column, text_table
-from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument, start_meshcat
+from fml_drake.systems.scenario.schema import EQ7_MARGINS, Scenario, Task, dump_scenario, load_scenario
+from fml_drake.systems.scenario.scene import scene_directives
 
 __all__ = [
     "EXPERIMENTS",
@@ -108,43 +114,6 @@ PAPER_RESULTS = {
 }
 
 
-# -- measures -------------------------------------------------------------------------------
-def turning_angles_per_cm(path) -> np.ndarray:
-    """Smoothness measure: the path resampled every 1 cm of arc length, the angle (degrees)
-    between each pair of consecutive 1 cm chords. A straight path gives 0; a sharp corner
-    gives up to 180. Returns (k,) angles (empty for paths shorter than 2 cm)."""
-    chords = np.diff(resample_by_arc_length(path, 0.01), axis=0)
-    if len(chords) < 2:
-        return np.zeros(0)
-    a, b = chords[:-1], chords[1:]
-    cosine = np.sum(a * b, axis=1) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-15)
-    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
-
-
-def _horizontal_extent(path) -> float:
-    """Largest horizontal (x, y) distance of a path's points from its first point, m."""
-    path = np.asarray(path)
-    return float(np.max(np.linalg.norm(path[:, :2] - path[0, :2], axis=1)))
-
-
-def _distance_to_cells(grid, cells_mask, points) -> float:
-    """Smallest distance (m) from points (n, 3) to the nearest occupied cell's box; 0 inside."""
-    cells = np.argwhere(cells_mask)
-    if len(cells) == 0:
-        return float("inf")
-    lower = grid.lower + cells * grid.resolution
-    upper = lower + grid.resolution
-    best = np.inf
-    for p in np.asarray(points):
-        gap = np.maximum(np.maximum(lower - p, p - upper), 0.0)
-        best = min(best, float(np.min(np.linalg.norm(gap, axis=1))))
-    return best
-
-
-def _tilt(R_a, R_b) -> float:
-    return float((R_a.inverse() @ R_b).ToAngleAxis().angle())
-
-
 # -- one experiment ---------------------------------------------------------------------------
 @dataclass
 class ExperimentResult:
@@ -172,16 +141,11 @@ class ExperimentResult:
 def teaching_key(scenario) -> str:
     """Two scenarios with the same key teach the same demonstrations (same scene as taught, same
     moves), so one teaching serves both (experiment 3 is taught with experiment 1's moves)."""
-    from pydrake.common.yaml import yaml_dump_typed
-
-    from fml_drake.systems.scenario.schema import Scenario, Task
-    from fml_drake.systems.scenario.scene import scene_directives
-
     task = scenario.task
     taught = Scenario(robot=scenario.robot, directives=scene_directives(scenario, ()).directives,
                       task=Task(demonstrations=task.demonstrations, teach_from=task.teach_from,
                                 teaching_time_step=task.teaching_time_step, goal=np.zeros(3)))
-    return yaml_dump_typed(taught)
+    return dump_scenario(taught)
 
 
 def run_experiment(number: int, out_dir="out/experiment", *, html: bool = True, rrd: bool = True,
@@ -204,66 +168,63 @@ def run_experiment(number: int, out_dir="out/experiment", *, html: bool = True, 
         ValueError: an unknown experiment, or a goal out of the workspace or the arm's reach
             (then ``results.json`` says so).
     """
-    from fml_drake.systems.station.kinematics import GoalOutOfReach, check_reach
-    from fml_drake.systems.runs.pipeline import auto_learn, check_goal, learn, plan_checked_motion
-    from fml_drake.systems.station.diagram import make_workcell
-    from fml_drake.systems.teaching.kinesthetic import teach_task
-
     if number not in EXPERIMENTS:
         raise ValueError(f"experiment must be one of {sorted(EXPERIMENTS)}, got {number}")
     experiment = EXPERIMENTS[number]
-    timings, total = {}, time.perf_counter()
-    workcell = make_workcell(experiment.scenario)
-    task = workcell.scenario.task
-    out = pathlib.Path(out_dir) / f"experiment_{number}"
-    try:
-        check_reach(workcell.controller, workcell.scene.q_home, check_goal(workcell, task.goal))
-    except GoalOutOfReach as error:
-        results = dict(_identity(experiment, workcell), executed=False, status="goal_out_of_reach", reason=str(error))
-        _write_json(out, results)
-        raise
-    out.mkdir(parents=True, exist_ok=True)
-    say = say or (lambda text: None)
-    reused = taught is not None
-    if not reused:
-        say(f"experiment {number}: teaching {len(task.demonstrations)} demonstrations ...")
-    taught = taught if reused else teach_task(workcell)
-    timings["teach"] = 0.0 if reused else taught.seconds
-    points = ", ".join(str(len(d)) for d in taught.demonstrations.in_world())
-    say(f"  {'reused the teaching of an earlier experiment:' if reused else 'taught'} demonstrations ({points} points)"
-        + ("" if reused else f" in {timings['teach']:.1f} s"))
-    say(f"experiment {number}: learning on the {'x'.join(map(str, workcell.grid.shape))} grid ...")
-    started = time.perf_counter()
-    learner = learn(workcell, taught.demonstrations, eq7_margin=eq7_margin)
-    timings["learn"] = time.perf_counter() - started
-    say(f"  learned in {timings['learn']:.1f} s")
-    kappa_before = _kappa_on_the_map_as_taught(workcell, learner)
-    meshcat = _meshcat(meshcat, html, meshcat_host)
-    say(f"experiment {number}: planning, checking the whole arm and executing ...")
-    started = time.perf_counter()
-    run = plan_checked_motion(workcell, learner, policy=policy, meshcat=meshcat, seed=number)
-    timings["plan_check_execute"] = time.perf_counter() - started
-    motion = f", a {run.execution.duration:.2f} s motion" if run.execution is not None else ""
-    say(f"  {run.status.value}: {len(run.plans)} plan(s){motion}, in {timings['plan_check_execute']:.1f} s")
-    learned = auto_learn(run)
-    results = _results(experiment, workcell, taught, learner, run, learned, kappa_before)
-    results["demonstrations"]["reused_from_previous_run"] = reused
-    files = _write_files(out, experiment, workcell, taught, learner, run, learned, results, meshcat=meshcat, rrd=rrd,
-                         figure=figure, timings=timings)
-    timings["total"] = time.perf_counter() - total
-    results.update(wall_time_s=timings, files=files)
-    files["results"] = str(_write_json(out, results))
-    return ExperimentResult(number=number, results=results, taught=taught, run=run, learned=learned, files=files)
+    options = RunOptions(out=pathlib.Path(out_dir) / f"experiment_{number}", record="results.json",
+                         label=f"experiment {number}: ", eq7_margin=eq7_margin, taught=taught, html=html, rrd=rrd,
+                         figure=figure, meshcat=meshcat, meshcat_host=meshcat_host, policy=policy, say=say)
+    done = _ExperimentRun(experiment, options).run()
+    (motion,) = done.motions
+    return ExperimentResult(number=number, results=done.record, taught=done.taught, run=motion.run,
+                            learned=motion.learned, files=done.files)
 
 
-def _meshcat(meshcat, html: bool, host: str = LOCAL_HOST):
-    """The Meshcat to record into, emptied (None without HTML)."""
-    if not html:
-        return None
-    if meshcat is None:
-        return start_meshcat(host)
-    meshcat.Delete()
-    return meshcat
+class _ExperimentRun(RunSkeleton):
+    """One of the paper's experiments: its scenario's motion (from P0), the paper's measures, a figure."""
+
+    def __init__(self, experiment: Experiment, options: RunOptions):
+        super().__init__(experiment.scenario, options)
+        self.experiment, self.kappa_before = experiment, None
+
+    def after_learning(self) -> None:
+        self.kappa_before = _kappa_on_the_map_as_taught(self.workcell, self.learner)
+
+    def queries(self) -> list:
+        number, title = self.experiment.number, self.experiment.title
+        return [Query(seed=number, application_id=f"fml_drake_experiment_{number}",
+                      title=f"Experiment {number}: {title}")]
+
+    def results(self) -> dict:
+        (motion,) = self.motions
+        workcell, run, learned = self.workcell, motion.run, motion.learned
+        results = dict(_identity(self.experiment, workcell), parameters=self.parameters(),
+                       demonstrations=demonstration_measures(workcell, self.taught), **run_summary(run, learned))
+        results["demonstrations"]["reused_from_previous_run"] = self.options.taught is not None
+        results["executed"] = run.execution is not None and run.final_plan is not None
+        if run.reached:
+            results.update(_reached_measures(self.experiment, workcell, self.learner, run))
+            if workcell.late_occupancy:
+                results["added_obstacle"] = added_obstacle_measures(workcell, self.taught, run, self.kappa_before)
+            if learned.plan.auto_learned:
+                task = workcell.scenario.task
+                started = time.perf_counter()
+                again = learned.learner.plan(task.start, task.goal)
+                results["replanned_same_query"] = {"kappa": float(again.kappa),
+                                                   "planning_time_s": time.perf_counter() - started,
+                                                   "path_length_m": float(again.length)}
+        return results
+
+    def rejected(self, error) -> dict:
+        return dict(_identity(self.experiment, self.workcell), executed=False, status="goal_out_of_reach",
+                    reason=str(error))
+
+    def figure(self):
+        (motion,) = self.motions
+        if not motion.run.reached:
+            return None
+        return _figure(self.options.out, self.experiment, self.workcell, self.learner, motion.run, motion.learned,
+                       self.record, self.demonstrations.in_world())
 
 
 def _kappa_on_the_map_as_taught(workcell, learner) -> float | None:
@@ -271,7 +232,7 @@ def _kappa_on_the_map_as_taught(workcell, learner) -> float | None:
     if not workcell.late_occupancy:
         return None
     task = workcell.scenario.task
-    return float(copy.deepcopy(learner).plan(task.start, task.goal, auto_learn=False).kappa)
+    return float(learner.plan(task.start, task.goal).kappa)
 
 
 def _identity(experiment, workcell) -> dict:
@@ -282,119 +243,26 @@ def _identity(experiment, workcell) -> dict:
             "paper": PAPER_RESULTS[experiment.number]}
 
 
-def _parameters(workcell, learner) -> dict:
-    config, motion = workcell.scenario.learner, workcell.scenario.motion
-    return {"grid_shape": list(workcell.grid.shape), "resolution_m": workcell.grid.resolution, "aoi_voxels": config.aoi,
-            "sat": config.sat, "anisotropy": config.anisotropy, "kappa_threshold": config.kappa_threshold,
-            "max_tool_speed_m_s": motion.max_tool_speed,
-            "eq7_margin": config.eq7_margin, "obstacle_aoi_voxels": learner.obstacle_aoi}
-
-
-def _demonstration_measures(workcell, taught) -> dict:
-    demos_W = taught.demonstrations.in_world()
-    return {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
-            "via_points_W_m": [np.asarray(d.via_points).tolist() for d in workcell.scenario.task.demonstrations],
-            "max_turning_angle_deg_per_cm": [float(np.max(turning_angles_per_cm(d), initial=0.0)) for d in demos_W],
-            "horizontal_extent_m": [_horizontal_extent(d) for d in demos_W],
-            "end_gap_m": [float(g) for g in taught.end_gaps],
-            # the virtual hand got stuck (TeachingResult.stuck): the move did not reach its end
-            "stuck": [bool(r.stuck) for r in taught.results],
-            "min_clearance_while_teaching_m": taught.min_clearance}
-
-
-def _path_measures(workcell, learner, run) -> dict:
-    from fml_drake.paths import interpolate
-
-    task, grid, final = workcell.scenario.task, workcell.grid, run.final_plan
-    path, plan = final.waypoints, final.plan
-    angles = turning_angles_per_cm(path)
-    R_home = workcell.scene.X_WE(workcell.scene.q_home).rotation()
-    return {
-        "kappa": float(plan.kappa),
-        "path_length_m": float(plan.length),
-        "straight_line_m": float(np.linalg.norm(task.goal - task.start)),
-        "planned_goal_error_m": float(np.linalg.norm(path[-1] - task.goal)),
-        "path_max_turning_angle_deg_per_cm": float(np.max(angles, initial=0.0)),
-        "path_p95_turning_angle_deg_per_cm": float(np.percentile(angles, 95)) if len(angles) else 0.0,
-        "path_horizontal_extent_m": _horizontal_extent(path),
-        # before any auto-learning: how much of the path runs inside the demonstrations' tubes
-        "path_fraction_in_tube": float(np.mean(np.asarray(learner.tube)[tuple(grid.cell_of(path).T)])),
-        "path_fraction_F_above_threshold": float(np.mean(interpolate(np.asarray(learner.velocity_map),
-                                                                     grid.to_index(path)) >= learner.kappa_threshold)),
-        # the tool's angle from the home pose's (pointing down) at the start and at the goal
-        "start_tool_tilt_rad": _tilt(R_home, final.R_WE),
-        "goal_tool_tilt_rad": _tilt(R_home, final.end_orientation),
-    }
-
-
-def _added_obstacle_measures(workcell, taught, run, kappa_before) -> dict:
-    grid, task = workcell.grid, workcell.scenario.task
-    late = np.logical_or.reduce(list(workcell.late_occupancy.values())) & ~workcell.taught_occupancy
-    inside_each = [int(np.count_nonzero(late[tuple(grid.cell_of(d).T)])) for d in taught.demonstrations.in_world()]
-    return {"cells": int(late.sum()), "demonstration_points_inside": int(sum(inside_each)),
-            # recorded points of each demonstration inside the added obstacle's cells
-            "demonstration_points_inside_each": inside_each,
-            "start_goal_inside": [bool(late[tuple(grid.cell_of(p)[0])]) for p in (task.start, task.goal)],
-            "path_min_distance_m": _distance_to_cells(grid, late, run.final_plan.waypoints),
-            "kappa_same_query_before_it": kappa_before}
-
-
-def _results(experiment, workcell, taught, learner, run, learned, kappa_before) -> dict:
-    from fml_drake.systems.runs.pipeline import run_summary
-
-    paper = PAPER_RESULTS[experiment.number]
-    results = dict(_identity(experiment, workcell), parameters=_parameters(workcell, learner),
-                   demonstrations=_demonstration_measures(workcell, taught), **run_summary(run, learned))
-    results["executed"] = run.execution is not None and run.final_plan is not None
-    if not run.reached:
-        return results
-    results.update(_path_measures(workcell, learner, run))
-    results["kappa_side_matches_paper"] = (None if paper["kappa"] is None else
-                                           bool((results["kappa"] < 0.6) == (paper["kappa"] < 0.6)))
-    results["planning_time_s"] = run.plan_seconds.get(run.plans[0].id, float("nan"))  # the query's first plan
-    execution = run.execution
-    results.update(goal_error_m=execution.goal_error, goal_error_cells=execution.goal_error / workcell.grid.resolution,
-                   min_clearance_m=execution.min_clearance, tracking_error_max_m=execution.tracking_error_max,
-                   tracking_error_mean_m=execution.tracking_error_mean, motion_duration_s=execution.duration,
-                   ik_error_mm=run.verdict(run.final_plan.id).ik_error * 1000)
-    if workcell.late_occupancy:
-        results["added_obstacle"] = _added_obstacle_measures(workcell, taught, run, kappa_before)
-    if learned.plan.auto_learned:
-        task = workcell.scenario.task
-        started = time.perf_counter()
-        again = learned.learner.plan(task.start, task.goal, auto_learn=False)
-        results["replanned_same_query"] = {"kappa": float(again.kappa), "planning_time_s": time.perf_counter() - started,
-                                           "path_length_m": float(again.length)}
-    return results
-
-
-def _write_files(out, experiment, workcell, taught, learner, run, learned, results, *, meshcat, rrd, figure,
-                 timings) -> dict:
-    from fml_drake.systems.teaching.demonstrations import save_demonstrations
-    from fml_drake.systems.playback.replay import playback_of, write_playback
-
-    files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", taught.demonstrations))}
-    if not run.reached:
-        return files
-    demos_W = taught.demonstrations.in_world()
-    started = time.perf_counter()
-    files.update(write_playback(out, "playback", playback_of(run, learned.learner, demos_W), meshcat=meshcat, rrd=rrd,
-                                application_id=f"fml_drake_experiment_{experiment.number}",
-                                title=f"Experiment {experiment.number}: {experiment.title}"))
-    timings["playback"] = time.perf_counter() - started
-    if figure:
-        started = time.perf_counter()
-        files["figure"] = str(_figure(out, experiment, workcell, learner, run, learned, results, demos_W))
-        timings["figure"] = time.perf_counter() - started
-    return files
+def _reached_measures(experiment, workcell, learner, run) -> dict:
+    """The measures of a run that reached the goal: the executed plan's, the paper's κ side, the execution's."""
+    paper, execution = PAPER_RESULTS[experiment.number], run.execution
+    measures = path_measures(workcell, learner, run)
+    measures["kappa_side_matches_paper"] = (None if paper["kappa"] is None else
+                                            bool((measures["kappa"] < 0.6) == (paper["kappa"] < 0.6)))
+    measures["planning_time_s"] = run.plan_seconds.get(run.plans[0].id, float("nan"))  # the query's first plan
+    measures.update(goal_error_m=execution.goal_error, goal_error_cells=execution.goal_error / workcell.grid.resolution,
+                    min_clearance_m=execution.min_clearance, tracking_error_max_m=execution.tracking_error_max,
+                    tracking_error_mean_m=execution.tracking_error_mean, motion_duration_s=execution.duration,
+                    ik_error_mm=run.verdict(run.final_plan.id).ik_error * 1000)
+    return measures
 
 
 def _figure(out, experiment, workcell, learner, run, learned, results, demos_W):
+    # lazy: the figures module pulls matplotlib
     from fml_drake.systems.playback.figures import FigureData, experiment_figure
 
     task = workcell.scenario.task
-    late = (np.logical_or.reduce(list(workcell.late_occupancy.values())) & ~workcell.taught_occupancy
-            if workcell.late_occupancy else None)
+    late = late_cells(workcell)
     title = (f"Experiment {experiment.number}: {experiment.title} (κ = {results['kappa']:.3f}, auto-learned: "
              f"{'yes' if results['auto_learned'] else 'no'})")
     return experiment_figure(out / "figure.png", FigureData(
@@ -402,13 +270,6 @@ def _figure(out, experiment, workcell, learner, run, learned, results, demos_W):
         start_W=task.start, goal_W=task.goal, velocity_map=np.asarray(learned.learner.velocity_map),
         obstacles=np.asarray(learned.learner.obstacles), late_obstacles=late,
         velocity_map_before=np.asarray(learner.velocity_map) if late is not None else None))
-
-
-def _write_json(out: pathlib.Path, results: dict) -> pathlib.Path:
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "results.json"
-    path.write_text(json.dumps(results, indent=2), encoding="utf-8")
-    return path
 
 
 def run_all(out_dir="out/experiment", *, numbers=(1, 2, 3, 4, 5), html: bool = True, rrd: bool = True,
@@ -420,10 +281,7 @@ def run_all(out_dir="out/experiment", *, numbers=(1, 2, 3, 4, 5), html: bool = T
     ``say`` with a line of text as each long stage starts and ends.
     Writes ``summary.json`` and ``summary.txt`` (the table) and returns the results.
     """
-    from fml_drake.systems.scenario.schema import load_scenario
-
-    if html and meshcat is None:
-        meshcat = start_meshcat(meshcat_host)
+    meshcat, _ = meshcat_for(meshcat, html, meshcat_host)  # one server for all (a run that cannot start one says why)
     taught, everything = {}, []
     for number in numbers:
         key = teaching_key(load_scenario(EXPERIMENTS[number].scenario))
@@ -434,7 +292,7 @@ def run_all(out_dir="out/experiment", *, numbers=(1, 2, 3, 4, 5), html: bool = T
         if progress is not None:
             progress(result)
     out = pathlib.Path(out_dir)
-    (out / "summary.json").write_text(json.dumps([r.results for r in everything], indent=2), encoding="utf-8")
+    write_json(out / "summary.json", [r.results for r in everything])
     (out / "summary.txt").write_text(format_table([r.results for r in everything]) + "\n", encoding="utf-8")
     return everything
 
@@ -481,10 +339,6 @@ def _table_row(r: dict) -> tuple:
 
 # -- command line -------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    import inspect
-
-    from fml_drake.systems.scenario.schema import EQ7_MARGINS
-
     defaults = {name: p.default for name, p in inspect.signature(run_all).parameters.items()}
     parser.add_argument("which", help="experiment number 1..5, 'all' (the paper's five), or 'pour' (teaching and "
                                       "reproducing the tool's orientation, against a Cartesian DMP)")
@@ -501,8 +355,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    import logging
-
     logging.getLogger("drake").setLevel(logging.WARNING)
     which = str(args.which).strip().lower()
     if which == "pour":
@@ -525,7 +377,7 @@ def run(args) -> int:
     try:
         results = run_all(args.out, numbers=numbers, html=not args.no_html, rrd=not args.no_rrd,
                           figure=not args.no_figure, meshcat_host=args.meshcat_host, progress=report,
-                          eq7_margin=args.eq7_margin, say=_say)
+                          eq7_margin=args.eq7_margin, say=say_on_stderr)
     except (FileNotFoundError, ValueError) as error:
         print(f"fml-drake experiment: {error}", file=sys.stderr)
         return 2
@@ -534,18 +386,11 @@ def run(args) -> int:
     return 0 if all(r.results.get("reached") for r in results) else 1
 
 
-def _say(text: str) -> None:
-    """Progress of the command line's long stages, on stderr (stdout carries the results)."""
-    print(text, file=sys.stderr, flush=True)
-
-
 def _run_pour(args) -> int:
-    from fml_drake.systems.runs.pour import format_pour_table, run_pour
-
     started = time.perf_counter()
     try:
         result = run_pour(args.out, html=not args.no_html, rrd=not args.no_rrd, figure=not args.no_figure,
-                          meshcat_host=args.meshcat_host, say=_say)
+                          meshcat_host=args.meshcat_host, say=say_on_stderr)
     except (FileNotFoundError, ValueError) as error:
         print(f"fml-drake experiment: {error}", file=sys.stderr)
         return 2

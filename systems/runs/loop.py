@@ -26,17 +26,20 @@ The stages of :mod:`fml_drake.systems.runs.pipeline`, in order:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import inspect
-import json
+import logging
 import pathlib
 import sys
-import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument, start_meshcat
+from fml_drake.models import scenario_names
+from fml_drake.systems.planner.system import MotionStatus, ReplanPolicy
+from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument
+from fml_drake.systems.runs.pipeline import run_summary
+from fml_drake.systems.runs.skeleton import Query, RunOptions, RunSkeleton, say_on_stderr
 
 __all__ = ["LoopResult", "add_arguments", "format_summary", "run", "run_loop"]
 
@@ -63,18 +66,6 @@ class LoopResult:
     files: dict = field(default_factory=dict)
 
 
-class _Stopwatch(dict):
-    """Wall time (s) per stage name."""
-
-    @contextmanager
-    def __call__(self, name: str):
-        started = time.perf_counter()
-        try:
-            yield
-        finally:
-            self[name] = self.get(name, 0.0) + time.perf_counter() - started
-
-
 def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: float | None = None, policy=None,
              html: bool = True, rrd: bool = True, meshcat=None, meshcat_host: str = LOCAL_HOST, demonstrations_file=None,
              say=None) -> LoopResult:
@@ -98,104 +89,41 @@ def run_loop(scenario="default", goal=None, out_dir="out/loop", *, resolution: f
         FileNotFoundError, ValueError: a bad scenario, demonstrations file or goal (nothing written).
         GoalOutOfReach: the arm cannot reach the goal (``summary.json`` says so).
     """
-    from fml_drake.systems.station.kinematics import GoalOutOfReach, check_reach
-    from fml_drake.systems.runs.pipeline import auto_learn, check_goal, learn, plan_checked_motion
-    from fml_drake.systems.scenario.schema import load_scenario
-    from fml_drake.systems.station.diagram import make_workcell
-
-    timings = _Stopwatch()
-    total = time.perf_counter()
-    with timings("scene"):
-        scenario = load_scenario(scenario)
-        workcell = make_workcell(scenario, resolution=resolution)
-        goal = check_goal(workcell, scenario.task.goal if goal is None else goal)
-        recorded = None if demonstrations_file is None else _recorded_demonstrations(demonstrations_file, workcell)
-    out = pathlib.Path(out_dir)
-    try:
-        with timings("reach"):
-            check_reach(workcell.controller, workcell.scene.q_home, goal)
-    except GoalOutOfReach as error:
-        _write_summary(out, _rejected_summary(scenario, workcell, goal, error, timings))
-        raise
-    out.mkdir(parents=True, exist_ok=True)
-    say = say or (lambda text: None)
-    if recorded is None:
-        say(f"teaching the task's {len(scenario.task.demonstrations)} demonstrations by simulated kinesthetic teaching ...")
-    taught, demonstrations = _teach(workcell, recorded, timings)
-    points = [len(d) for d in demonstrations.in_world()]
-    say(f"  {'taught' if recorded is None else 'read'} {len(points)} demonstrations ({', '.join(map(str, points))} "
-        f"points)" + (f" in {timings['teach']:.1f} s" if "teach" in timings else ""))
-    files = {"demonstrations": str(_save_demonstrations(out, demonstrations))}
-    shape = "x".join(map(str, workcell.grid.shape))
-    say(f"learning them with FML on the {shape} grid ({workcell.grid.resolution * 100:g} cm cells) ...")
-    with timings("learn"):
-        learner = learn(workcell, demonstrations)
-    say(f"  learned in {timings['learn']:.1f} s")
-    meshcat, html_note = _meshcat(meshcat, html, meshcat_host)
-    say("planning, checking the whole arm and executing in the station ...")
-    with timings("plan_check_execute"):
-        run = plan_checked_motion(workcell, learner, goal=goal, policy=policy, meshcat=meshcat)
-    motion = f", a {run.execution.duration:.2f} s motion" if run.execution is not None else ""
-    say(f"  {run.status.value}: {len(run.plans)} plan(s){motion}, in {timings['plan_check_execute']:.1f} s")
-    with timings("auto_learn"):
-        learned = auto_learn(run)
-    with timings("playback"):
-        files.update(_playback(out, run, learned, learner, demonstrations, meshcat, rrd))
-    if "html" in files or "rrd" in files:
-        say(f"  playback written in {timings['playback']:.1f} s")
-    timings["total"] = time.perf_counter() - total
-    files["summary"] = str(out / "summary.json")
-    summary = _summary(scenario, workcell, demonstrations, taught, run, learned, timings, files, html_note)
-    _write_summary(out, summary)
-    return LoopResult(summary=summary, workcell=workcell, taught=taught, demonstrations=demonstrations, learner=learner,
-                      run=run, learned=learned, files=files)
+    options = RunOptions(out=pathlib.Path(out_dir), record="summary.json", goal=goal, resolution=resolution,
+                         demonstrations_file=demonstrations_file, figure=False, html=html, rrd=rrd, meshcat=meshcat,
+                         meshcat_host=meshcat_host, policy=policy, say=say)
+    loop = _LoopRun(scenario, options).run()
+    (motion,) = loop.motions
+    return LoopResult(summary=loop.record, workcell=loop.workcell, taught=loop.taught,
+                      demonstrations=loop.demonstrations, learner=loop.learner, run=motion.run, learned=motion.learned,
+                      files=loop.files)
 
 
-def _recorded_demonstrations(path, workcell):
-    from fml_drake.systems.teaching.demonstrations import load_demonstrations
+class _LoopRun(RunSkeleton):
+    """The loop: the task's one motion, a playback named ``loop``, ``summary.json``."""
 
-    demonstrations = load_demonstrations(path)
-    if demonstrations.frame == "base" and demonstrations.X_WB is None:
-        demonstrations.X_WB = workcell.scene.X_WB
-    return demonstrations
+    def queries(self) -> list:
+        return [Query(playback="loop", title=f"fml-drake loop: scenario '{self.scenario.name}'")]
 
+    def results(self) -> dict:
+        (motion,) = self.motions
+        demos_W, taught = self.demonstrations.in_world(), self.taught
+        return {
+            "scenario": self.scenario.name,
+            "robot": _robot(self.workcell),
+            "parameters": self.parameters(),
+            "demonstrations": {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
+                               "ends": [d[-1].tolist() for d in demos_W],
+                               "min_clearance_while_teaching_m": None if taught is None else taught.min_clearance},
+            "late_obstacles": _late_obstacles(self.workcell),
+            **run_summary(motion.run, motion.learned),
+        }
 
-def _teach(workcell, recorded, timings):
-    from fml_drake.systems.teaching.kinesthetic import teach_task
-
-    if recorded is not None:
-        return None, recorded
-    with timings("teach"):
-        taught = teach_task(workcell)
-    return taught, taught.demonstrations
-
-
-def _save_demonstrations(out, demonstrations):
-    from fml_drake.systems.teaching.demonstrations import save_demonstrations
-
-    return save_demonstrations(out / "demonstrations.csv", demonstrations)
-
-
-def _meshcat(meshcat, html: bool, host: str = LOCAL_HOST):
-    """The Meshcat to record into (None without HTML), and why HTML was skipped if it was."""
-    if not html:
-        return None, None
-    if meshcat is not None:
-        return meshcat, None
-    try:
-        return start_meshcat(host), None  # no browser is opened
-    except RuntimeError as error:  # e.g. DRAKE_ALLOW_NETWORK=none switches Meshcat off
-        return None, str(error)
-
-
-def _playback(out, run, learned, learner, demonstrations, meshcat, rrd: bool) -> dict:
-    from fml_drake.systems.playback.replay import playback_of, write_playback
-
-    if run.execution is None or run.final_plan is None:
-        return {}
-    shown = learned.learner if learned is not None else learner
-    return write_playback(out, "loop", playback_of(run, shown, demonstrations.in_world()), meshcat=meshcat, rrd=rrd,
-                          title=f"fml-drake loop: scenario '{run.station.workcell.scenario.name}'")
+    def rejected(self, error) -> dict:
+        return {"scenario": self.scenario.name, "robot": _robot(self.workcell),
+                "status": MotionStatus.GOAL_OUT_OF_REACH.value, "reached": False, "reason": str(error),
+                "goal": np.asarray(self.goal).tolist(), "late_obstacles": _late_obstacles(self.workcell),
+                "plans": [], "replans": [], "wall_time_s": dict(self.timings)}
 
 
 def _robot(workcell) -> dict:
@@ -209,43 +137,6 @@ def _late_obstacles(workcell) -> list:
     return [{"model": name, "appears_at_s": at} for name, at in workcell.appearances.items()]
 
 
-def _summary(scenario, workcell, demonstrations, taught, run, learned, timings, files, html_note) -> dict:
-    from fml_drake.systems.runs.pipeline import run_summary
-
-    demos_W = demonstrations.in_world()
-    summary = {
-        "scenario": scenario.name,
-        "robot": _robot(workcell),
-        "grid": {"shape": list(workcell.grid.shape), "resolution_m": workcell.grid.resolution},
-        "demonstrations": {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
-                           "ends": [d[-1].tolist() for d in demos_W],
-                           "min_clearance_while_teaching_m": None if taught is None else taught.min_clearance},
-        "late_obstacles": _late_obstacles(workcell),
-        **run_summary(run, learned),
-        "wall_time_s": dict(timings),
-        "files": files,
-    }
-    if html_note:
-        summary["html_skipped"] = html_note
-    return summary
-
-
-def _rejected_summary(scenario, workcell, goal, error, timings) -> dict:
-    from fml_drake.systems.planner.system import MotionStatus
-
-    return {"scenario": scenario.name, "robot": _robot(workcell), "status": MotionStatus.GOAL_OUT_OF_REACH.value,
-            "reached": False,
-            "reason": str(error), "goal": np.asarray(goal).tolist(), "late_obstacles": _late_obstacles(workcell),
-            "plans": [], "replans": [], "wall_time_s": dict(timings)}
-
-
-def _write_summary(out: pathlib.Path, summary: dict) -> pathlib.Path:
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "summary.json"
-    path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
-    return path
-
-
 # -- command line -------------------------------------------------------------------------------
 def _defaults(function) -> dict:
     """A function's keyword defaults, so the command line and the function cannot drift apart."""
@@ -254,9 +145,6 @@ def _defaults(function) -> dict:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from fml_drake.models import scenario_names
-    from fml_drake.systems.planner.system import ReplanPolicy
-
     loop, policy = _defaults(run_loop), ReplanPolicy()
     parser.add_argument("--scenario", default=loop["scenario"],
                         help=f"shipped scenario name ({', '.join(scenario_names())}) or a *.scenario.yaml "
@@ -282,13 +170,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    import dataclasses
-    import logging
-
-    import pydrake.common  # noqa: F401  (links Python's "drake" logger to Drake's C++ log)
-
-    from fml_drake.systems.planner.system import ReplanPolicy
-
     # Drake's informational lines (e.g. about context parallelism) would bury the summary
     logging.getLogger("drake").setLevel(logging.WARNING)
     try:
@@ -296,17 +177,12 @@ def run(args) -> int:
                                      max_ik_deviation=args.max_ik_deviation)
         result = run_loop(scenario=args.scenario, goal=args.goal, out_dir=args.out, resolution=args.resolution,
                           policy=policy, demonstrations_file=args.demonstrations, html=not args.no_html,
-                          rrd=not args.no_rrd, meshcat_host=args.meshcat_host, say=_say)
+                          rrd=not args.no_rrd, meshcat_host=args.meshcat_host, say=say_on_stderr)
     except (FileNotFoundError, ValueError) as error:  # GoalOutOfReach is a ValueError
         print(f"fml-drake loop: {error}", file=sys.stderr)
         return 2
     print(format_summary(result.summary))
     return 0 if result.summary["reached"] else 1
-
-
-def _say(text: str) -> None:
-    """Progress of the command line's long stages, on stderr (stdout carries the summary)."""
-    print(text, file=sys.stderr, flush=True)
 
 
 def format_summary(summary: dict) -> str:

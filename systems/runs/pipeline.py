@@ -21,15 +21,19 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
-from fml_drake.orientation import angles_between
-from fml_drake.systems.check.whole_arm import distance_to_polyline, min_clearance
+from fml_drake import FastMarchingLearner
+from fml_drake.config import FmlConfig
+from fml_drake.waves import distance_from
+from fml_drake.systems.check.whole_arm import describe_collision
+from fml_drake.systems.runs.measures import ExecutionResult, execution_summary, measure_execution, rollout_errors
 from fml_drake.systems.station.kinematics import check_reach, solve_tool_position_ik, tool_position_configurations
-from fml_drake.systems.planner.system import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy, planned_pose
-from fml_drake.systems.scenario.scene import quaternions_of
+from fml_drake.systems.planner.system import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy
 from fml_drake.systems.station.diagram import MakeStation
 
 __all__ = [
@@ -39,7 +43,9 @@ __all__ = [
     "MotionRun",
     "auto_learn",
     "check_goal",
+    "eq7_margin_of",
     "learn",
+    "learner_config",
     "obstacle_aoi_for",
     "plan_checked_motion",
     "run_checked_motion",
@@ -64,8 +70,6 @@ def obstacle_aoi_for(obstacles, sat: float, eq7_margin: str = "core") -> float |
     obstacle distance d_max, so Eq. 7 acts within ``sat² d_max`` (about 5.6 cm at 1 cm, sat
     0.25) and F there falls below sat.
     """
-    from fml_drake.waves import distance_from
-
     if eq7_margin == "core" or not np.any(obstacles):
         return None
     if eq7_margin != "paper":
@@ -73,18 +77,27 @@ def obstacle_aoi_for(obstacles, sat: float, eq7_margin: str = "core") -> float |
     return float(sat ** 2 * distance_from(obstacles).max())
 
 
-def learn(workcell, demonstrations, *, eq7_margin: str | None = None):
-    """A FastMarchingLearner on the workcell's grid, with the obstacles present while teaching
-    (``late_*`` ones enter the planner's map when they appear), learned from ``demonstrations``
-    (and their tool orientations, when the task's motions reproduce them: ``task.orientation``)."""
-    from fml_drake import FastMarchingLearner
+def eq7_margin_of(workcell, eq7_margin: str | None = None) -> str:
+    """The Eq. 7 margin a run uses: ``eq7_margin`` if given (e.g. from the command line), else
+    the scenario's ``workspace.eq7_margin``."""
+    return workcell.scenario.workspace.eq7_margin if eq7_margin is None else eq7_margin
 
+
+def learner_config(workcell, eq7_margin: str | None = None) -> FmlConfig:
+    """The learner's configuration on the workcell: the scenario's learner block, with the
+    ``obstacle_aoi`` the Eq. 7 margin (:func:`eq7_margin_of`) works out from the scene's
+    obstacles when it is ``"paper"`` (``"core"`` keeps the block's)."""
     config = workcell.scenario.learner
-    margin = config.eq7_margin if eq7_margin is None else eq7_margin
-    learner = FastMarchingLearner(workcell.grid, sat=config.sat, aoi=config.aoi, kappa_threshold=config.kappa_threshold,
-                                  anisotropy=config.anisotropy,
-                                  obstacles=workcell.taught_occupancy,
-                                  obstacle_aoi=obstacle_aoi_for(workcell.all_obstacles, config.sat, margin))
+    obstacle_aoi = obstacle_aoi_for(workcell.all_obstacles, config.sat, eq7_margin_of(workcell, eq7_margin))
+    return config if obstacle_aoi is None else config.replace(obstacle_aoi=obstacle_aoi)
+
+
+def learn(workcell, demonstrations, *, eq7_margin: str | None = None):
+    """A FastMarchingLearner on the workcell's grid (configured by :func:`learner_config`), with
+    the obstacles present while teaching (``late_*`` ones enter the planner's map when they
+    appear), learned from ``demonstrations`` (and their tool orientations, when the task's motions
+    reproduce them: ``task.orientation``)."""
+    learner = FastMarchingLearner(workcell.grid, learner_config(workcell, eq7_margin), obstacles=workcell.taught_occupancy)
     demos_W = demonstrations.in_world()
     for i, demo in enumerate(demos_W):
         workcell.grid.check_inside(demo, f"demonstration {i}")
@@ -175,52 +188,6 @@ class GoalSchedule(LeafSystem):
     def _calc(self, context, output):
         index = max(i for i, at in enumerate(self._times) if at <= context.get_time())
         output.SetFromVector(self._goals[index])
-
-
-@dataclass
-class ExecutionResult:
-    """What the simulated arm did (logged at every 1 ms plant step).
-
-    Attributes:
-        times: (K,) s. q: (K, nq) executed joints. q_desired: (K, nq) commanded (differential IK).
-        tool_W: (K, 3) executed tool positions. tool_desired_W: (K, 3) forward kinematics of q_desired.
-        tracking_error_max, tracking_error_mean: |tool_W - tool_desired_W|, m.
-        final_error: |tool at the end - the last commanded tool position|, m.
-        goal_error: |tool at the end - the final goal|, m.
-        collision_free: no logged step collides with the full scene (late obstacles included).
-        colliding_steps: how many logged steps do.
-        min_clearance: smallest arm-environment signed distance, every 20 ms, full scene, m.
-        min_clearance_after: ``late_*`` name -> smallest clearance after it appeared, m.
-        path_deviation_max: executed tool's largest distance from the released paths, m.
-        duration: s from the first release to the arrival (or the end of the run).
-        orientation_tracking_error_max, orientation_tracking_error_mean: rad between the executed
-            tool orientation and the commanded one (forward kinematics of q_desired).
-        orientation_error_to_plan_max, orientation_error_to_plan_mean: rad between the executed
-            tool orientation and the planned one at the same instant (the planner's
-            ``X_WE_desired``; includes differential IK's and the joint PD's lag).
-        tool_orientations_W: (K, 4) executed tool orientations R_WE, unit quaternions (w, x, y, z).
-    """
-
-    times: np.ndarray
-    q: np.ndarray
-    q_desired: np.ndarray
-    tool_W: np.ndarray
-    tool_desired_W: np.ndarray
-    tracking_error_max: float
-    tracking_error_mean: float
-    final_error: float
-    goal_error: float
-    collision_free: bool
-    colliding_steps: int
-    min_clearance: float
-    min_clearance_after: dict
-    path_deviation_max: float
-    duration: float
-    orientation_tracking_error_max: float = float("nan")
-    orientation_tracking_error_mean: float = float("nan")
-    orientation_error_to_plan_max: float = float("nan")
-    orientation_error_to_plan_mean: float = float("nan")
-    tool_orientations_W: np.ndarray | None = None
 
 
 @dataclass
@@ -355,8 +322,6 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     q_start = np.asarray(q_start, dtype=float)
     checker = workcell.stages[0].checker
     if not checker.CheckConfigCollisionFree(q_start):
-        from fml_drake.systems.check.whole_arm import describe_collision
-
         return MotionRun(status=MotionStatus.START_COLLIDES, q_start=q_start, goal=np.asarray(goal),
                          text=f"the start configuration collides ({describe_collision(checker, q_start)})")
     plan_seconds = {}
@@ -371,7 +336,7 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     status, text = report.status or MotionStatus.TIMED_OUT, report.status_text or "the run did not end in time"
     started = time.perf_counter()
     execution = measure_execution(workcell, logs, context, report, final_goal)
-    rollout_error, deviation = _rollout_errors(station, logs, context, execution)
+    rollout_error, deviation = rollout_errors(station, logs, context, execution)
     return MotionRun(status=status, text=text, q_start=q_start, goal=final_goal, report=report, checks=checks,
                      execution=execution, station=station, rollout_error=rollout_error, commanded_deviation=deviation,
                      plan_seconds=plan_seconds, wall_time={"station": simulated, "measure": time.perf_counter() - started})
@@ -419,90 +384,10 @@ def plan_checked_motion(workcell, learner, *, goal=None, start=None, policy: Rep
 def _learned_end_orientations(workcell, learner, start):
     """(R_start, R_goal): with learned orientations, the experience's at ``start`` (None without a
     start) and the demonstrations' final one; (None, None) when the tool is held."""
-    from pydrake.common.eigen_geometry import Quaternion
-    from pydrake.math import RotationMatrix
-
     if workcell.scenario.task.orientation != "learned":
         return None, None
     R_start = None if start is None else RotationMatrix(Quaternion(learner.orientation_at(start)[0]))
     return R_start, RotationMatrix(Quaternion(learner.default_goal_orientation))
-
-
-# -- measures ---------------------------------------------------------------------------------------------
-def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
-    """Tracking, goal error, collisions at every logged step and clearances of a station run."""
-    scene = workcell.scene
-    nq = scene.plant.num_positions(scene.robot)
-    state = logs["robot_state"].FindLog(context)
-    times, q = state.sample_times(), state.data().T[:, :nq]
-    q_desired = logs["desired_state"].FindLog(context).data().T[:, :nq]
-    poses, poses_desired = scene.tool_poses(q), scene.tool_poses(q_desired)
-    tool = np.array([X.translation() for X in poses])
-    tool_desired = np.array([X.translation() for X in poses_desired])
-    error = np.linalg.norm(tool - tool_desired, axis=1)
-    executed_R = quaternions_of([X.rotation() for X in poses])
-    turn_error = angles_between(executed_R, quaternions_of([X.rotation() for X in poses_desired]))
-    released = report.released
-    plan_error = np.full(len(times), np.nan)
-    if released:
-        plan_error = angles_between(executed_R, quaternions_of([planned_pose(released, t).rotation() for t in times]))
-    checker = workcell.full_checker
-    free = np.asarray(checker.CheckConfigsCollisionFree(list(q)), dtype=bool)
-    sampled = np.arange(0, len(times), 20)  # every 20 ms
-    clearances = np.array([min_clearance(checker, [q[i]]) for i in sampled])
-    after = {name: float(clearances[times[sampled] >= at].min(initial=np.inf))
-             for name, at in workcell.appearances.items()}
-    paths = [m.waypoints for m in released]
-    deviation = float(np.min([distance_to_polyline(tool[sampled], p) for p in paths], axis=0).max()) if paths else np.nan
-    start = released[0].released_at if released else 0.0
-    end = report.arrived_at if report.arrived_at is not None else float(times[-1])
-    return ExecutionResult(
-        times=times, q=q, q_desired=q_desired, tool_W=tool, tool_desired_W=tool_desired,
-        tracking_error_max=float(error.max()), tracking_error_mean=float(error.mean()),
-        final_error=float(error[-1]), goal_error=float(np.linalg.norm(tool[-1] - goal)),
-        collision_free=bool(free.all()), colliding_steps=int(np.count_nonzero(~free)),
-        min_clearance=float(clearances.min()), min_clearance_after=after, path_deviation_max=deviation,
-        duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
-        orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
-        orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R,
-    )
-
-
-def _rollout_errors(station, logs, context, execution) -> tuple[float, float]:
-    """(rad, rad): the check's predicted joints of the last released plan against differential
-    IK's states, and the commanded joint positions' distance from that predicted joint path."""
-    rollout = _last_plan_rollout(station, context)
-    if rollout is None:
-        return float("nan"), float("nan")
-    log = logs["joint_positions_commanded"].FindLog(context)
-    times, q = log.sample_times(), log.data().T
-    # a publish at t logs the state before differential IK's update at t, i.e. the one after t - h
-    shifted = rollout.times + station.dik.time_step
-    inside = (times >= shifted[0] - 1e-9) & (times <= shifted[-1] + 1e-9)
-    predicted = np.stack([np.interp(times[inside], shifted, rollout.q[:, j]) for j in range(q.shape[1])], axis=1)
-    error = float(np.abs(predicted - q[inside]).max()) if inside.any() else float("nan")
-    during = (execution.times >= rollout.times[0]) & (execution.times <= rollout.times[-1])
-    deviation = distance_to_polyline(execution.q_desired[during], rollout.q)
-    return error, float(deviation.max()) if len(deviation) else float("nan")
-
-
-def _last_plan_rollout(station, context):
-    """The rollout of the last released plan, up to where it ran (a stop along it retimes the rest)."""
-    import dataclasses
-
-    state = station.check.state(station.check.GetMyContextFromRoot(context))
-    report = station.report(context)
-    plans = [m for m in report.released if m.kind is MotionKind.PLAN]
-    if state.rollout is None or not plans or state.rollout.plan_id != plans[-1].id:
-        return None
-    rollout = state.rollout
-    stops = [m for m in report.released if m.kind is MotionKind.STOP and m.root == plans[-1].id]
-    if stops:
-        keep = rollout.times <= stops[0].released_at - station.dik.time_step
-        rollout = dataclasses.replace(rollout, times=rollout.times[keep], q=rollout.q[keep],
-                                      tool_W=rollout.tool_W[keep], desired_W=rollout.desired_W[keep],
-                                      arc=rollout.arc[keep])
-    return rollout
 
 
 # -- auto-learning ---------------------------------------------------------------------------------------
@@ -555,26 +440,6 @@ def _plan_record(run: MotionRun, motion) -> dict:
                            "ik_error_mm": verdict.ik_error * 1000, "configurations": verdict.configurations,
                            "colliding_samples": int(len(verdict.colliding_positions))}
     return record
-
-
-def execution_summary(execution: ExecutionResult) -> dict:
-    return {
-        "tracking_error_max_mm": execution.tracking_error_max * 1000,
-        "tracking_error_mean_mm": execution.tracking_error_mean * 1000,
-        "final_error_mm": execution.final_error * 1000,
-        "goal_error_mm": execution.goal_error * 1000,
-        "collision_free_every_step": execution.collision_free,
-        "colliding_steps": execution.colliding_steps,
-        "steps_checked": int(len(execution.times)),
-        "min_clearance_m": execution.min_clearance,
-        "min_clearance_after_appearance_m": execution.min_clearance_after,
-        "path_deviation_max_mm": execution.path_deviation_max * 1000,
-        "duration_s": execution.duration,
-        "orientation_tracking_error_max_deg": float(np.degrees(execution.orientation_tracking_error_max)),
-        "orientation_tracking_error_mean_deg": float(np.degrees(execution.orientation_tracking_error_mean)),
-        "orientation_error_to_plan_max_deg": float(np.degrees(execution.orientation_error_to_plan_max)),
-        "orientation_error_to_plan_mean_deg": float(np.degrees(execution.orientation_error_to_plan_mean)),
-    }
 
 
 def run_summary(run: MotionRun, learned: AutoLearning | None) -> dict:

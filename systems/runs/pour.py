@@ -4,7 +4,7 @@ The paper's FML learns positions; here the demonstrations carry the tool's full 
 planned motions reproduce its orientation from the experience near the path
 (:mod:`fml_drake.orientation`). The task (scenario ``pour``): the tool carries a cup from in
 front of the arm over a box, turns it 70-80 degrees mid-way to pour, and turns it back before
-it goes on. It runs through the stages of ``fml-drake loop`` (:mod:`fml_drake.systems.runs.pipeline`):
+it goes on. It runs through the steps of every run (:mod:`fml_drake.systems.runs.skeleton`):
 
 1. **Teach** the three moves (via-points with orientations; small variations of path, turn,
    speed and tremor); the recorder samples the full tool pose.
@@ -15,7 +15,7 @@ it goes on. It runs through the stages of ``fml-drake loop`` (:mod:`fml_drake.sy
 4. **Peer**: ``movement_primitives``' Cartesian DMP (:class:`CartesianDmpPeer`) learns the same
    demonstrations in the same run and reproduces from the same starts, with the same start and
    goal orientations.
-5. **Measure** (:func:`pose_measures`): every path resampled every 5 mm of arc length; at each
+5. **Measure** (:func:`~fml_drake.systems.runs.measures.pose_measures`): every path resampled every 5 mm of arc length; at each
    sample the angle between its orientation and the orientation of the nearest demonstration
    sample (nearest in position, over all three demonstrations), mean and max in degrees;
    position fidelity as the distance to the nearest demonstration (mean, max) and the discrete
@@ -28,23 +28,27 @@ it goes on. It runs through the stages of ``fml-drake loop`` (:mod:`fml_drake.sy
 
 from __future__ import annotations
 
-import json
+import inspect
 import pathlib
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from fml_drake.orientation import angles_between
+from fml_drake.systems.playback.viewer import LOCAL_HOST
+from fml_drake.systems.runs.measures import POSE_SPACING, demonstration_spread, pose_measures
+from fml_drake.systems.runs.pipeline import run_summary
+from fml_drake.systems.runs.skeleton import Query, RunOptions, RunSkeleton
 from fml_drake.systems.runs.tables import Column, text_table
-from fml_drake.systems.playback.viewer import LOCAL_HOST, start_meshcat
 
 __all__ = ["CartesianDmpPeer", "NEW_STARTS_W", "PourResult", "format_pour_table", "pose_measures", "run_pour"]
 
 SCENARIO = "pour"
 # m, W: two starts off the demonstrations (beside the first one's start, and above and behind it)
 NEW_STARTS_W = ((0.35, 0.85, 1.13), (0.21, 0.90, 1.18))
-# m: arc length between the samples every path is measured at
-MEASURE_SPACING = 0.005
+# m: arc length between the samples every path is measured at (pose_measures)
+MEASURE_SPACING = POSE_SPACING
 # m, W: the playback's camera looks from this side (its distance is fitted to the scene)
 CAMERA_W = (-0.25, 0.70, 1.35)
 # targets of the issue (degrees): from the demonstrations' starts
@@ -68,14 +72,15 @@ class CartesianDmpPeer:
     """
 
     def __init__(self, n_weights_per_dim: int = 50, dt: float = 0.01):
-        from movement_primitives.dmp import CartesianDMP  # noqa: F401  (fail early if missing)
+        # lazy: movement_primitives is optional (the bench extra); imported here to fail early if missing
+        from movement_primitives.dmp import CartesianDMP  # noqa: F401
 
         self.n_weights_per_dim, self.dt = int(n_weights_per_dim), float(dt)
         self.weights_, self.duration_ = None, None
 
     def imitate(self, positions, orientations, times) -> "CartesianDmpPeer":
         """Learn from demonstrations: lists of (N_i, 3) positions, (N_i, 4) quaternions, (N_i,) times (s)."""
-        from movement_primitives.dmp import CartesianDMP
+        from movement_primitives.dmp import CartesianDMP  # lazy: movement_primitives is optional (the bench extra)
 
         weights, durations = [], []
         for p, q, t in zip(positions, orientations, times):
@@ -89,7 +94,7 @@ class CartesianDmpPeer:
 
     def reproduce(self, start, start_orientation, goal, goal_orientation):
         """``(times (K,), positions (K, 3), orientations (K, 4))`` from the start pose to the goal pose."""
-        from movement_primitives.dmp import CartesianDMP
+        from movement_primitives.dmp import CartesianDMP  # lazy: movement_primitives is optional (the bench extra)
 
         dmp = CartesianDMP(execution_time=self.duration_, dt=self.dt, n_weights_per_dim=self.n_weights_per_dim)
         dmp.set_weights(self.weights_)
@@ -99,52 +104,6 @@ class CartesianDmpPeer:
         dmp.configure(start_y=np.hstack([start, q0]), goal_y=np.hstack([goal, qg]))
         times, Y = dmp.open_loop()
         return np.asarray(times), np.asarray(Y[:, :3]), np.asarray(Y[:, 3:])
-
-
-# -- measures ------------------------------------------------------------------------------------------
-def pose_measures(positions, orientations, demonstrations_W, demonstration_orientations_W, goal) -> dict:
-    """How close a reproduced pose path stays to the demonstrations (see the module docstring).
-
-    Args:
-        positions: (m, 3) tool positions in W, m. orientations: (m, 4) R_WE, unit quaternions (w, x, y, z).
-        demonstrations_W, demonstration_orientations_W: lists of (N_i, 3) and (N_i, 4).
-        goal: (3,) the goal, m.
-    """
-    from scipy.spatial import cKDTree
-
-    from fml_drake.metrics import frechet_distance
-    from fml_drake.orientation import angles_between
-    from fml_drake.systems.check.whole_arm import distance_to_polyline
-    from fml_drake.metrics import resample_by_arc_length
-
-    points, quaternions = resample_by_arc_length(positions, MEASURE_SPACING, orientations)
-    samples, sample_orientations = np.concatenate(demonstrations_W), np.concatenate(demonstration_orientations_W)
-    _, nearest = cKDTree(samples).query(points)
-    error = np.degrees(angles_between(quaternions, sample_orientations[nearest]))
-    distance = np.min([distance_to_polyline(points, d) for d in demonstrations_W], axis=0)
-    resampled = [resample_by_arc_length(d, MEASURE_SPACING) for d in demonstrations_W]
-    turn = np.degrees(angles_between(quaternions, quaternions[0]))
-    return {
-        "orientation_error_mean_deg": float(error.mean()), "orientation_error_max_deg": float(error.max()),
-        "distance_to_demonstrations_mean_mm": float(distance.mean() * 1000),
-        "distance_to_demonstrations_max_mm": float(distance.max() * 1000),
-        "frechet_to_closest_demonstration_mm": float(min(frechet_distance(points, d) for d in resampled) * 1000),
-        "goal_error_mm": float(np.linalg.norm(points[-1] - np.asarray(goal)) * 1000),
-        "path_length_m": float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))),
-        "largest_turn_from_start_deg": float(turn.max()),
-    }
-
-
-def _demonstration_spread(demonstrations_W, orientations_W) -> list:
-    """Each demonstration measured against the other two (the floor any reproduction meets)."""
-    spread = []
-    for i, (points, quaternions) in enumerate(zip(demonstrations_W, orientations_W)):
-        others = [j for j in range(len(demonstrations_W)) if j != i]
-        measures = pose_measures(points, quaternions, [demonstrations_W[j] for j in others],
-                                 [orientations_W[j] for j in others], points[-1])
-        spread.append({k: measures[k] for k in ("orientation_error_mean_deg", "orientation_error_max_deg",
-                                                "distance_to_demonstrations_mean_mm")})
-    return spread
 
 
 # -- the experiment ------------------------------------------------------------------------------------
@@ -179,22 +138,105 @@ class PourResult:
     files: dict = field(default_factory=dict)
 
 
-def _starts(demonstrations_W) -> list:
-    starts = [(f"demonstration {i + 1}'s start", "demonstration start", d[0]) for i, d in enumerate(demonstrations_W)]
-    return starts + [(f"new start {i + 1}", "new start", np.asarray(s, dtype=float)) for i, s in enumerate(NEW_STARTS_W)]
+def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, figure: bool = True, meshcat=None,
+             meshcat_host: str = LOCAL_HOST, policy=None, resolution: float | None = None, starts=None, say=None) -> PourResult:
+    """Run the pouring experiment and write ``out_dir/pour`` (see the module docstring).
+
+    Args:
+        out_dir: parent output directory. html, rrd, figure: which files to write.
+        meshcat: a Meshcat for the HTML recordings (default: start one listening on ``meshcat_host``).
+        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.playback.viewer.start_meshcat`).
+        policy: the :class:`~fml_drake.systems.planner.system.ReplanPolicy` (default constants).
+        resolution: grid cell size, m (default: the scenario's, 1 cm).
+        starts: indices of the reproductions to run, in the order of the three demonstrations'
+            starts then :data:`NEW_STARTS_W` (default: all five).
+        say: called with a line of text as each long stage starts and ends (None: quiet).
+    """
+    options = RunOptions(out=pathlib.Path(out_dir) / SCENARIO, record="results.json", label="pour: ",
+                         resolution=resolution, check_reach=False, auto_learn=False, html=html, rrd=rrd, figure=figure,
+                         meshcat=meshcat, meshcat_host=meshcat_host, policy=policy, say=say)
+    pour = _PourRun(SCENARIO, options, starts).run()
+    return PourResult(results=pour.record, taught=pour.taught, learner=pour.learner,
+                      reproductions=pour.reproductions, files=pour.files)
 
 
-def _reproduce(workcell, learner, peer, label, kind, start, demos_W, demos_q, meshcat, policy) -> Reproduction:
-    from scipy.spatial import cKDTree
+class _PourRun(RunSkeleton):
+    """The pour: a Cartesian DMP learns beside FML, a motion from each start, the pose measures."""
 
-    from fml_drake.systems.runs.pipeline import plan_checked_motion, run_summary
+    def __init__(self, scenario, options: RunOptions, starts=None):
+        super().__init__(scenario, options)
+        self.chosen, self.starts, self.reproductions, self.peer = starts, [], [], None
 
-    goal = workcell.scenario.task.goal
-    if meshcat is not None:
-        meshcat.Delete()
-    run = plan_checked_motion(workcell, learner, start=start, policy=policy, meshcat=meshcat)
-    q_start, q_goal = learner.orientation_at(start)[0], learner.default_goal_orientation
-    dmp = peer.reproduce(start, q_start, goal, q_goal)
+    def after_learning(self) -> None:
+        self.demos_W, self.demos_q = self.demonstrations.in_world(), self.demonstrations.orientations_in_world()
+        self.peer = CartesianDmpPeer().imitate(self.demos_W, self.demos_q, self.demonstrations.times)
+
+    def queries(self) -> list:
+        starts = [(f"demonstration {i + 1}'s start", "demonstration start", d[0]) for i, d in enumerate(self.demos_W)]
+        starts += [(f"new start {i + 1}", "new start", np.asarray(s, dtype=float)) for i, s in enumerate(NEW_STARTS_W)]
+        self.starts = starts if self.chosen is None else [starts[i] for i in self.chosen]
+        # the playback looks from the side of the box away from the arm: the tool frames turning over it
+        direction = np.asarray(CAMERA_W) - (self.goal + [0.0, -0.2, 0.0])
+        return [Query(start=start, label=f" from {label} ({i} of {len(self.starts)})", playback=f"playback_{i}",
+                      suffix=f"_{i}", application_id=f"fml_drake_pour_{i}", view_direction=direction,
+                      title=f"Pouring over a box: FML from {label}")
+                for i, (label, _, start) in enumerate(self.starts, start=1)]
+
+    def after_motion(self, motion) -> None:
+        label, kind, start = self.starts[len(self.reproductions)]  # the motions come in the order of the starts
+        self.reproductions.append(_reproduction(self, label, kind, start, motion.run))
+
+    def results(self) -> dict:
+        down = self.workcell.scene.X_WE(self.workcell.scene.q_home).rotation().ToQuaternion().wxyz()
+        summary = {"demonstration_starts": _aggregate(self.reproductions, "demonstration start"),
+                   "new_starts": _aggregate(self.reproductions, "new start")}
+        summary["targets"] = _targets(summary)
+        demos_W, demos_q = self.demos_W, self.demos_q
+        return {
+            "experiment": SCENARIO, "scenario": SCENARIO, "goal_W_m": self.scenario.task.goal.tolist(),
+            "parameters": self._parameters(),
+            "demonstrations": {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
+                               "largest_turn_from_pointing_down_deg": [float(np.degrees(angles_between(q, down)).max())
+                                                                       for q in demos_q],
+                               "stuck": [bool(r.stuck) for r in self.taught.results],
+                               "min_clearance_while_teaching_m": self.taught.min_clearance,
+                               "each_against_the_others": demonstration_spread(demos_W, demos_q)},
+            "reproductions": [r.measures for r in self.reproductions],
+            "summary": summary,
+        }
+
+    def _parameters(self) -> dict:
+        config, h, peer = self.learner.config, self.workcell.grid.resolution, self.peer
+        smoothing = inspect.signature(self.learner.orientations_along).parameters["smoothing_cells"].default
+        return {**self.parameters(),
+                "orientation": {"neighbours": config.tangent_neighbours, "radius_m": (config.aoi + 1) * h,
+                                "smoothing_m": smoothing * h, "blend_m": (config.aoi + 1) * h},
+                "dmp": {"n_weights_per_dim": peer.n_weights_per_dim, "dt_s": peer.dt, "duration_s": peer.duration_},
+                "measure_spacing_m": MEASURE_SPACING, "new_starts_W_m": [list(s) for s in NEW_STARTS_W]}
+
+    def figure(self):
+        # lazy: the figures module pulls matplotlib
+        from fml_drake.systems.playback.figures import PourFigureData, pour_figure
+
+        reached = [r for r in self.reproductions if r.run.reached]
+        return pour_figure(self.options.out / "figure.png", PourFigureData(
+            grid=self.workcell.grid, obstacles=self.workcell.taught_occupancy, goal_W=self.scenario.task.goal,
+            demonstrations_W=self.demos_W, demonstration_orientations_W=self.demos_q,
+            fml_W=[r.run.final_plan.waypoints for r in reached],
+            fml_orientations_W=[r.run.final_plan.orientations for r in reached],
+            dmp_W=[r.dmp[1] for r in self.reproductions], dmp_orientations_W=[r.dmp[2] for r in self.reproductions],
+            starts_W=[r.start_W for r in self.reproductions], start_kinds=[r.kind for r in self.reproductions],
+            R_reference=self.workcell.scene.X_WE(self.workcell.scene.q_home).rotation().ToQuaternion().wxyz(),
+            title=_figure_title(self.record["summary"])))
+
+    def write_more(self) -> None:
+        (self.options.out / "summary.txt").write_text(format_pour_table(self.record) + "\n", encoding="utf-8")
+
+
+def _reproduction(pour: _PourRun, label: str, kind: str, start, run) -> Reproduction:
+    """The measures of one start: the station's run, and the DMP from the same start pose to the goal's."""
+    goal, demos_W, demos_q, learner = pour.scenario.task.goal, pour.demos_W, pour.demos_q, pour.learner
+    dmp = pour.peer.reproduce(start, learner.orientation_at(start)[0], goal, learner.default_goal_orientation)
     distance, _ = cKDTree(np.concatenate(demos_W)).query(start)
     measures = {"label": label, "kind": kind, "start_W_m": np.asarray(start).tolist(),
                 "start_distance_to_demonstrations_m": float(distance), "status": run.status.value}
@@ -244,142 +286,6 @@ def _targets(summary: dict) -> dict:
             "below_dmp_mean": behind < 0, "fml_minus_dmp_mean_deg": float(behind)}
 
 
-def _parameters(workcell, learner, peer) -> dict:
-    import inspect
-
-    config = workcell.scenario.learner
-    h = workcell.grid.resolution
-    smoothing = inspect.signature(learner.orientations_along).parameters["smoothing_cells"].default
-    return {"grid_shape": list(workcell.grid.shape), "resolution_m": h, "aoi_voxels": config.aoi, "sat": config.sat,
-            "anisotropy": config.anisotropy, "kappa_threshold": config.kappa_threshold,
-            "max_tool_speed_m_s": workcell.scenario.motion.max_tool_speed,
-            "orientation": {"neighbours": learner.tangent_neighbours, "radius_m": (learner.aoi + 1) * h,
-                            "smoothing_m": smoothing * h, "blend_m": (learner.aoi + 1) * h},
-            "dmp": {"n_weights_per_dim": peer.n_weights_per_dim, "dt_s": peer.dt, "duration_s": peer.duration_},
-            "measure_spacing_m": MEASURE_SPACING, "new_starts_W_m": [list(s) for s in NEW_STARTS_W]}
-
-
-def run_pour(out_dir="out/experiment", *, html: bool = True, rrd: bool = True, figure: bool = True, meshcat=None,
-             meshcat_host: str = LOCAL_HOST, policy=None, resolution: float | None = None, starts=None, say=None) -> PourResult:
-    """Run the pouring experiment and write ``out_dir/pour`` (see the module docstring).
-
-    Args:
-        out_dir: parent output directory. html, rrd, figure: which files to write.
-        meshcat: a Meshcat for the HTML recordings (default: start one listening on ``meshcat_host``).
-        meshcat_host: where a Meshcat started here listens (see :func:`~fml_drake.systems.playback.viewer.start_meshcat`).
-        policy: the :class:`~fml_drake.systems.planner.system.ReplanPolicy` (default constants).
-        resolution: grid cell size, m (default: the scenario's, 1 cm).
-        starts: indices of the reproductions to run, in the order of the three demonstrations'
-            starts then :data:`NEW_STARTS_W` (default: all five).
-        say: called with a line of text as each long stage starts and ends (None: quiet).
-    """
-    from fml_drake.systems.teaching.demonstrations import save_demonstrations
-    from fml_drake.systems.runs.pipeline import learn
-    from fml_drake.systems.station.diagram import make_workcell
-    from fml_drake.systems.teaching.kinesthetic import teach_task
-
-    timings, total = {}, time.perf_counter()
-    started = time.perf_counter()
-    workcell = make_workcell(SCENARIO, resolution=resolution)
-    timings["scene"] = time.perf_counter() - started
-    out = pathlib.Path(out_dir) / SCENARIO
-    out.mkdir(parents=True, exist_ok=True)
-    say = say or (lambda text: None)
-    say(f"pour: teaching {len(workcell.scenario.task.demonstrations)} demonstrations with the tool's orientation ...")
-    started = time.perf_counter()
-    taught = teach_task(workcell)
-    timings["teach"] = time.perf_counter() - started
-    say(f"  taught demonstrations ({', '.join(str(len(p)) for p in taught.demonstrations.paths)} points) "
-        f"in {timings['teach']:.1f} s")
-    say(f"pour: learning on the {'x'.join(map(str, workcell.grid.shape))} grid, and the Cartesian DMP ...")
-    started = time.perf_counter()
-    learner = learn(workcell, taught.demonstrations)
-    demos_W, demos_q = taught.demonstrations.in_world(), taught.demonstrations.orientations_in_world()
-    peer = CartesianDmpPeer().imitate(demos_W, demos_q, taught.demonstrations.times)
-    timings["learn"] = time.perf_counter() - started
-    say(f"  learned in {timings['learn']:.1f} s")
-    if html and meshcat is None:
-        meshcat = start_meshcat(meshcat_host)
-    files = {"demonstrations": str(save_demonstrations(out / "demonstrations.csv", taught.demonstrations))}
-    timings["reproduce"], timings["playback"], reproductions = 0.0, 0.0, []
-    chosen = _starts(demos_W)
-    chosen = chosen if starts is None else [chosen[i] for i in starts]
-    for i, (label, kind, start) in enumerate(chosen, start=1):
-        say(f"pour: reproducing from {label} ({i} of {len(chosen)}): plan, check, execute ...")
-        started = time.perf_counter()
-        reproductions.append(_reproduce(workcell, learner, peer, label, kind, start, demos_W, demos_q,
-                                        meshcat if html else None, policy))
-        timings["reproduce"] += time.perf_counter() - started
-        say(f"  {reproductions[-1].run.status.value} in {time.perf_counter() - started:.1f} s")
-        started = time.perf_counter()
-        # now, before the next run replaces this one's meshcat recording
-        files.update(_playback_files(out, i, reproductions[-1], learner, demos_W, meshcat if html else None, rrd))
-        timings["playback"] += time.perf_counter() - started
-    results = _results(workcell, learner, peer, taught, reproductions, demos_W, demos_q)
-    summary = results["summary"]
-    if figure:
-        started = time.perf_counter()
-        files["figure"] = str(_figure(out, workcell, reproductions, demos_W, demos_q, summary))
-        timings["figure"] = time.perf_counter() - started
-    timings["total"] = time.perf_counter() - total
-    results.update(wall_time_s=timings, files=files)
-    (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
-    (out / "summary.txt").write_text(format_pour_table(results) + "\n", encoding="utf-8")
-    files["results"] = str(out / "results.json")
-    return PourResult(results=results, taught=taught, learner=learner, reproductions=reproductions, files=files)
-
-
-def _results(workcell, learner, peer, taught, reproductions, demos_W, demos_q) -> dict:
-    """The run's ``results.json`` content, without the wall times and files."""
-    from fml_drake.orientation import angles_between
-
-    down = workcell.scene.X_WE(workcell.scene.q_home).rotation().ToQuaternion().wxyz()
-    summary = {"demonstration_starts": _aggregate(reproductions, "demonstration start"),
-               "new_starts": _aggregate(reproductions, "new start")}
-    summary["targets"] = _targets(summary)
-    return {
-        "experiment": SCENARIO, "scenario": SCENARIO, "goal_W_m": workcell.scenario.task.goal.tolist(),
-        "parameters": _parameters(workcell, learner, peer),
-        "demonstrations": {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
-                           "largest_turn_from_pointing_down_deg": [float(np.degrees(angles_between(q, down)).max())
-                                                                   for q in demos_q],
-                           "stuck": [bool(r.stuck) for r in taught.results],
-                           "min_clearance_while_teaching_m": taught.min_clearance,
-                           "each_against_the_others": _demonstration_spread(demos_W, demos_q)},
-        "reproductions": [r.measures for r in reproductions],
-        "summary": summary,
-    }
-
-
-def _playback_files(out, number: int, reproduction, learner, demos_W, meshcat, rrd: bool) -> dict:
-    """``playback_<number>.html`` (the run's meshcat recording) and ``.rrd`` of a reproduction that reached the goal."""
-    from fml_drake.systems.playback.replay import playback_of, write_playback
-
-    if not reproduction.run.reached:
-        return {}
-    # from the side of the box away from the arm: the tool frames turning over it
-    direction = np.asarray(CAMERA_W) - (np.asarray(reproduction.run.goal) + [0.0, -0.2, 0.0])
-    written = write_playback(out, f"playback_{number}", playback_of(reproduction.run, learner, demos_W),
-                             meshcat=meshcat, rrd=rrd, application_id=f"fml_drake_pour_{number}",
-                             title=f"Pouring over a box: FML from {reproduction.label}", view_direction=direction)
-    return {f"{kind}_{number}": path for kind, path in written.items()}
-
-
-def _figure(out, workcell, reproductions, demos_W, demos_q, summary):
-    from fml_drake.systems.playback.figures import PourFigureData, pour_figure
-
-    reached = [r for r in reproductions if r.run.reached]
-    return pour_figure(out / "figure.png", PourFigureData(
-        grid=workcell.grid, obstacles=workcell.taught_occupancy, goal_W=workcell.scenario.task.goal,
-        demonstrations_W=demos_W, demonstration_orientations_W=demos_q,
-        fml_W=[r.run.final_plan.waypoints for r in reached], fml_orientations_W=[r.run.final_plan.orientations
-                                                                                for r in reached],
-        dmp_W=[r.dmp[1] for r in reproductions], dmp_orientations_W=[r.dmp[2] for r in reproductions],
-        starts_W=[r.start_W for r in reproductions], start_kinds=[r.kind for r in reproductions],
-        R_reference=workcell.scene.X_WE(workcell.scene.q_home).rotation().ToQuaternion().wxyz(),
-        title=_figure_title(summary)))
-
-
 def _figure_title(summary) -> str:
     demos, new = summary["demonstration_starts"], summary["new_starts"]
     parts = []
@@ -389,7 +295,7 @@ def _figure_title(summary) -> str:
                          f"mean / {part['fml_executed']['orientation_error_max_deg']:.1f}° max, "
                          f"DMP {part['dmp']['orientation_error_mean_deg']:.1f}° / "
                          f"{part['dmp']['orientation_error_max_deg']:.1f}°")
-    from fml_drake.systems.playback.figures import POUR_FRAME_SPACING
+    from fml_drake.systems.playback.figures import POUR_FRAME_SPACING  # lazy: the figures module pulls matplotlib
 
     return (f"Pouring over a box, taught 3 times (tool frames every {POUR_FRAME_SPACING * 100:.0f} cm: x red, y green, "
             "z blue)\n" + "; ".join(parts))

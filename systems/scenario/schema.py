@@ -1,12 +1,13 @@
 """Scenarios: one typed YAML file holds the scene *and* the task, loaded with ``yaml_load_typed``.
 
 A scenario file (``fml_drake/models/scenarios/<name>.scenario.yaml``, or any file of your own)
-has four top-level keys, each a dataclass below::
+has these top-level keys, each a dataclass below::
 
     robot:             # the arm: a shipped description (models/robots/) or a file, where it stands
     directives:        # Drake model directives: the table, boxes (pydrake ModelDirective)
     task:              # what is taught and asked: demonstrations, start, goal, late obstacles
-    learner:           # FML parameters: grid resolution, sat, aoi, kappa threshold, Eq. 7 margin, anisotropy
+    learner:           # the learner's parameters: the fields of fml_drake.FmlConfig, its defaults
+    workspace:         # how the Drake layer sets the learner on the scene: grid resolution, Eq. 7 margin
     motion:            # tool speed and acceleration of the planned motions
 
 Everything is in the world frame W, which is also the planner's grid frame (see
@@ -15,8 +16,9 @@ Everything is in the world frame W, which is also the planner's grid frame (see
 in seconds after the motion starts (0: before the first plan; a later time: while the arm
 moves). A ``late_`` model the task does not list appears at 0.
 
-Loading validates what the schema cannot (shapes, names, enum-like strings) and names the file
-in every error, so a typo fails at load time, not half-way through a simulation.
+Loading validates what the schema cannot (shapes, names, enum-like strings, the learner's
+ranges: :class:`~fml_drake.FmlConfig` checks its own) and names the file and the field in every
+error, so a typo fails at load time, not half-way through a simulation.
 """
 
 import dataclasses as dc
@@ -25,17 +27,22 @@ import typing
 import numpy as np
 import yaml
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import AddModel, AddWeld, ModelDirective
+
+from fml_drake._deprecation import warn_deprecated
+from fml_drake.config import FmlConfig
+from fml_drake.models import robot_path, scenario_path
 
 __all__ = [
     "DemonstrationTask",
     "GoalChange",
     "LateObstacle",
-    "LearnerConfig",
     "MotionConfig",
     "Scenario",
     "Task",
+    "WorkspaceConfig",
     "TEACH_FROM",
     "TOOL_ORIENTATIONS",
     "EQ7_MARGINS",
@@ -44,6 +51,7 @@ __all__ = [
     "load_robot",
     "robot_field_aliases",
     "load_scenario",
+    "dump_scenario",
     "late_model_names",
 ]
 
@@ -61,6 +69,8 @@ TOOL_ORIENTATIONS = ("held", "learned")
 # cells); "paper", the paper's FM² saturation (obstacle_aoi = sat² · the grid's largest obstacle
 # distance), see fml_drake.systems.runs.pipeline.obstacle_aoi_for.
 EQ7_MARGINS = ("core", "paper")
+# 0.2.0's learner block held these two settings of the Drake layer; 0.3.0 moved them to workspace:
+_MOVED_TO_WORKSPACE = ("resolution", "eq7_margin")
 
 
 @dc.dataclass
@@ -86,8 +96,6 @@ class DemonstrationTask:
 
     def via_orientations(self) -> list | None:
         """The via-points' tool orientations (RotationMatrix each), or None."""
-        from pydrake.math import RollPitchYaw, RotationMatrix
-
         if self.via_rpy_deg is None:
             return None
         return [RotationMatrix(RollPitchYaw(np.radians(rpy))) for rpy in np.asarray(self.via_rpy_deg, dtype=float)]
@@ -160,8 +168,6 @@ class Robot:
 def load_robot(name_or_file) -> Robot:
     """A complete arm description: a shipped name (``"default"``) or a file, with what it names in
     its own ``description`` filled in."""
-    from fml_drake.models import robot_path
-
     path = robot_path(name_or_file)
     return _completed(_typed(Robot, path), str(path), depth=1)
 
@@ -170,8 +176,6 @@ def _completed(robot: Robot, source: str, depth: int) -> Robot:
     if robot.description:
         if depth > 3:
             raise ValueError(f"{source}: robot descriptions name each other in a loop ({robot.description!r})")
-        from fml_drake.models import robot_path
-
         base = _completed(_typed(Robot, robot_path(robot.description)), str(robot_path(robot.description)), depth + 1)
         robot = dc.replace(base, **{f.name: getattr(robot, f.name) for f in dc.fields(Robot)
                                     if f.name != "description" and not _unset(getattr(robot, f.name))})
@@ -188,8 +192,6 @@ def _completed(robot: Robot, source: str, depth: int) -> Robot:
 def robot_field_aliases(module: str, names: dict):
     """A module ``__getattr__`` for 0.1.0's arm constants that now are fields of the arm's
     description (old name -> field): they warn and give the shipped default arm's values."""
-    from fml_drake._deprecation import warn_deprecated
-
     def __getattr__(name: str):
         if name not in names:
             raise AttributeError(f"module {module!r} has no attribute {name!r}")
@@ -209,6 +211,8 @@ def _typed(schema, path):
     try:
         return yaml_load_typed(schema=schema, filename=str(path))
     except RuntimeError as error:  # unknown keys, wrong types: Drake's message names the key
+        raise ValueError(f"{path}: {error}") from None
+    except ValueError as error:  # a number that is not one ('fast'): Python's message names the value
         raise ValueError(f"{path}: {error}") from None
     except yaml.YAMLError as error:  # not YAML at all: the parser's message says where
         raise ValueError(f"{path} is not valid YAML: {' '.join(str(error).split())}") from None
@@ -266,28 +270,32 @@ class Task:
 
 
 @dc.dataclass
-class LearnerConfig:
-    """FML parameters (the paper's 3-D values by default).
+class WorkspaceConfig:
+    """How the Drake layer sets the learner on the scene: the settings of a run that are not the
+    learner's parameters (those are the ``learner:`` block, an :class:`~fml_drake.FmlConfig`).
 
     Args:
-        resolution: grid cell size, m (the grid is the paper's 1.5 m cube).
-        sat: speed of cells without experience.
-        aoi: tube radius round each path, cells.
-        kappa_threshold: a checked plan with κ below it is auto-learned.
-        eq7_margin: ``"core"`` or ``"paper"`` (see ``EQ7_MARGINS``).
-        anisotropy: direction-aware FML's along/across speed ratio ``a`` (1: the paper's
-            isotropic FML). The default, 4, reproduces the experiments' taught moves at 9.0 mm
-            DTW per point against isotropic FML's 20.1 and keeps every experiment's κ on the
-            paper's side of 0.6; a = 25 reproduces no closer (13.1 mm) and after auto-learning
-            experiment 3's same query stays below the threshold (docs/fast_planning.md).
+        resolution: cell size of the planner's grid, m (the grid is the paper's 1.5 m cube).
+        eq7_margin: how far Eq. 7 slows F round the scene's obstacles (see ``EQ7_MARGINS``):
+            ``"core"``, the learner's own ``obstacle_aoi`` (None: ``aoi`` cells); ``"paper"``, the
+            paper's FM² saturation, an ``obstacle_aoi`` each run works out from the scene's
+            obstacles (then the learner block leaves ``obstacle_aoi`` out).
     """
 
     resolution: float = 0.01
-    sat: float = 0.25
-    aoi: float = 5.0
-    kappa_threshold: float = 0.6
     eq7_margin: str = "core"
-    anisotropy: float = 4.0
+
+
+def _yaml_schema_of(config_class, name: str):
+    """A plain dataclass with ``config_class``'s fields, types and defaults: what
+    ``yaml_load_typed`` reads a block of that class into (:class:`~fml_drake.FmlConfig` is frozen
+    and its annotations are strings, which the loader cannot fill)."""
+    hints = typing.get_type_hints(config_class)
+    return dc.make_dataclass(name, [(f.name, hints[f.name], dc.field(default=f.default))
+                                    for f in dc.fields(config_class)])
+
+
+_LearnerBlock = _yaml_schema_of(FmlConfig, "LearnerBlock")
 
 
 @dc.dataclass
@@ -315,7 +323,9 @@ class Scenario:
             already add a model of the arm's name (then they place it).
         directives: Drake model directives of the rest of the scene.
         task: what is taught and asked.
-        learner: FML parameters.
+        learner: the learner's parameters, an :class:`~fml_drake.FmlConfig` (the file's block
+            has its fields and its defaults).
+        workspace: the grid's resolution and the Eq. 7 margin (:class:`WorkspaceConfig`).
         motion: speed of the planned motions.
         name: the scenario's name (set by :func:`load_scenario` from the file name).
     """
@@ -323,9 +333,18 @@ class Scenario:
     robot: Robot = dc.field(default_factory=Robot)
     directives: typing.List[ModelDirective] = dc.field(default_factory=list)
     task: Task = dc.field(default_factory=Task)
-    learner: LearnerConfig = dc.field(default_factory=LearnerConfig)
+    learner: FmlConfig = dc.field(default_factory=FmlConfig)
+    workspace: WorkspaceConfig = dc.field(default_factory=WorkspaceConfig)
     motion: MotionConfig = dc.field(default_factory=MotionConfig)
     name: str = ""
+
+
+# A scenario as its file holds it: Scenario's fields, the learner block read into _LearnerBlock
+_ScenarioFile = dc.make_dataclass("ScenarioFile", [
+    (f.name, _LearnerBlock if f.name == "learner" else f.type,
+     dc.field(default_factory=_LearnerBlock if f.name == "learner" else f.default_factory)
+     if f.default is dc.MISSING else dc.field(default=f.default))
+    for f in dc.fields(Scenario)])
 
 
 def load_scenario(name_or_file) -> Scenario:
@@ -336,17 +355,40 @@ def load_scenario(name_or_file) -> Scenario:
         ValueError: the file does not fit the schema or its values are invalid; the message
             names the file.
     """
-    from fml_drake.models import scenario_path
-
     if isinstance(name_or_file, Scenario):
         return _with_arm(name_or_file, f"scenario {name_or_file.name!r}")
     path = scenario_path(name_or_file)
-    scenario = _typed(Scenario, path)
+    try:
+        written = _typed(_ScenarioFile, path)
+    except ValueError as error:
+        if any(f"'{key}'" in str(error) for key in _MOVED_TO_WORKSPACE):
+            raise ValueError(f"{error} (since 0.3.0 the learner block holds FmlConfig's fields; resolution and "
+                             f"eq7_margin belong to the workspace block)") from None
+        raise
+    fields = {f.name: getattr(written, f.name) for f in dc.fields(Scenario)}
+    scenario = Scenario(**{**fields, "learner": _learner_config(dc.asdict(written.learner), str(path))})
     if not scenario.name:
         scenario.name = path.name.split(".")[0]
     _with_arm(scenario, str(path))
     _validate(scenario, str(path))
     return scenario
+
+
+def _learner_config(block: dict, source: str) -> FmlConfig:
+    """The learner block as an :class:`~fml_drake.FmlConfig` for the scenario's 3-D grid; its
+    errors name the file and the field."""
+    try:
+        return FmlConfig(**block).check_for(3)
+    except (TypeError, ValueError) as error:
+        field = str(error).split(" ", 1)[0]
+        raise ValueError(f"{source}: learner{'.' if field in block else ': '}{error}") from None
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The scenario as the text of a scenario file (:func:`load_scenario` reads it back; Drake's
+    ``yaml_dump_typed`` cannot write a Scenario itself, its learner being a frozen FmlConfig)."""
+    fields = {f.name: getattr(scenario, f.name) for f in dc.fields(Scenario)}
+    return yaml_dump_typed(_ScenarioFile(**{**fields, "learner": _LearnerBlock(**scenario.learner.to_dict())}))
 
 
 def _with_arm(scenario: Scenario, source: str) -> Scenario:
@@ -412,11 +454,18 @@ def _validate(scenario: Scenario, source: str) -> None:
                              f"'{LATE_PREFIX}' model (they add {late})")
         if not (np.isfinite(obstacle.appears_at) and obstacle.appears_at >= 0):
             raise ValueError(f"{source}: {obstacle.model} must appear at a time >= 0 s, got {obstacle.appears_at}")
-    anisotropy = scenario.learner.anisotropy
-    if not (np.isfinite(anisotropy) and anisotropy >= 1.0):
-        raise ValueError(f"{source}: learner.anisotropy must be a number >= 1 (1: isotropic FML), got {anisotropy}")
-    if scenario.learner.eq7_margin not in EQ7_MARGINS:
-        raise ValueError(f"{source}: learner.eq7_margin must be one of {EQ7_MARGINS}, got {scenario.learner.eq7_margin!r}")
+    _validate_workspace(scenario, source)
     motion = scenario.motion
     if not (motion.max_tool_speed > 0 and motion.max_tool_acceleration > 0 and motion.settle_time >= 0):
         raise ValueError(f"{source}: motion needs max_tool_speed > 0, max_tool_acceleration > 0, settle_time >= 0")
+
+
+def _validate_workspace(scenario: Scenario, source: str) -> None:
+    workspace = scenario.workspace
+    if not (np.isfinite(workspace.resolution) and workspace.resolution > 0):
+        raise ValueError(f"{source}: workspace.resolution must be a cell size > 0 m, got {workspace.resolution}")
+    if workspace.eq7_margin not in EQ7_MARGINS:
+        raise ValueError(f"{source}: workspace.eq7_margin must be one of {EQ7_MARGINS}, got {workspace.eq7_margin!r}")
+    if workspace.eq7_margin == "paper" and scenario.learner.obstacle_aoi is not None:
+        raise ValueError(f"{source}: learner.obstacle_aoi and workspace.eq7_margin 'paper' both say how far Eq. 7 "
+                         "slows F round obstacles; keep one")

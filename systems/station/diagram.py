@@ -67,7 +67,7 @@ class Workcell:
 
     Attributes:
         scenario: the typed scenario.
-        grid: the planner's grid (the paper's 1.5 m cube at ``scenario.learner.resolution``).
+        grid: the planner's grid (the paper's 1.5 m cube at ``scenario.workspace.resolution``).
         diagram, scene: a continuous plant with every model (forward kinematics, shapes).
         controller: the arm alone, welded where the scene has it (inverse kinematics).
         appearances: ``late_*`` model name -> seconds after the motion starts when it appears.
@@ -111,12 +111,12 @@ def make_workcell(scenario, *, resolution: float | None = None) -> Workcell:
 
     Args:
         scenario: a Scenario, a shipped name or a scenario file.
-        resolution: grid cell size, m (default: the scenario's ``learner.resolution``).
+        resolution: grid cell size, m (default: the scenario's ``workspace.resolution``).
     """
     scenario = load_scenario(scenario)
     diagram, scene = build_scene(scene_directives(scenario), robot=scenario.robot)
     _, controller = make_controller_plant(scene)
-    grid = workspace_grid(scenario.learner.resolution if resolution is None else resolution)
+    grid = workspace_grid(scenario.workspace.resolution if resolution is None else resolution)
     late = late_model_names(scenario)
     listed = {obstacle.model: float(obstacle.appears_at) for obstacle in scenario.task.late_obstacles}
     appearances = {name: listed.get(name, 0.0) for name in late}

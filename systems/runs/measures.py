@@ -1,0 +1,334 @@
+"""The measures the runs report: numbers from a station's logs, paths, demonstrations and poses.
+
+- The executed motion: :func:`measure_execution` (tracking, goal error, collisions at every
+  logged step, clearances; an :class:`ExecutionResult`), :func:`rollout_errors` (the check's
+  predicted joints against the commanded ones), :func:`execution_summary` (its JSON record).
+- Paths: :func:`turning_angles_per_cm` (smoothness), :func:`horizontal_extent`,
+  :func:`distance_to_cells` (clearance from grid cells), :func:`tilt` (between two orientations).
+- The experiments' records: :func:`demonstration_measures`, :func:`path_measures`,
+  :func:`added_obstacle_measures`.
+- The pour's: :func:`pose_measures` (a pose path against the demonstrations),
+  :func:`demonstration_spread` (each demonstration against the others).
+
+Units: metres and degrees as each name says (``_m``, ``_mm``, ``_deg``); paths are (n, 3) in W.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from fml_drake.metrics import frechet_distance, resample_by_arc_length
+from fml_drake.orientation import angles_between
+from fml_drake.paths import interpolate
+from fml_drake.systems.check.whole_arm import distance_to_polyline, min_clearance
+from fml_drake.systems.planner.system import MotionKind, planned_pose
+from fml_drake.systems.scenario.scene import quaternions_of
+
+__all__ = [
+    "ExecutionResult",
+    "POSE_SPACING",
+    "added_obstacle_measures",
+    "demonstration_measures",
+    "demonstration_spread",
+    "distance_to_cells",
+    "execution_summary",
+    "horizontal_extent",
+    "late_cells",
+    "measure_execution",
+    "path_measures",
+    "pose_measures",
+    "rollout_errors",
+    "tilt",
+    "turning_angles_per_cm",
+]
+
+# m: arc length between the samples a pose path is measured at (pose_measures)
+POSE_SPACING = 0.005
+
+
+# -- paths ----------------------------------------------------------------------------------------
+def turning_angles_per_cm(path) -> np.ndarray:
+    """Smoothness measure: the path resampled every 1 cm of arc length, the angle (degrees)
+    between each pair of consecutive 1 cm chords. A straight path gives 0; a sharp corner
+    gives up to 180. Returns (k,) angles (empty for paths shorter than 2 cm)."""
+    chords = np.diff(resample_by_arc_length(path, 0.01), axis=0)
+    if len(chords) < 2:
+        return np.zeros(0)
+    a, b = chords[:-1], chords[1:]
+    cosine = np.sum(a * b, axis=1) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-15)
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+def horizontal_extent(path) -> float:
+    """Largest horizontal (x, y) distance of a path's points from its first point, m."""
+    path = np.asarray(path)
+    return float(np.max(np.linalg.norm(path[:, :2] - path[0, :2], axis=1)))
+
+
+def distance_to_cells(grid, cells_mask, points) -> float:
+    """Smallest distance (m) from points (n, 3) to the nearest occupied cell's box; 0 inside."""
+    cells = np.argwhere(cells_mask)
+    if len(cells) == 0:
+        return float("inf")
+    lower = grid.lower + cells * grid.resolution
+    upper = lower + grid.resolution
+    best = np.inf
+    for p in np.asarray(points):
+        gap = np.maximum(np.maximum(lower - p, p - upper), 0.0)
+        best = min(best, float(np.min(np.linalg.norm(gap, axis=1))))
+    return best
+
+
+def tilt(R_a, R_b) -> float:
+    """The angle (rad) between two orientations (``RotationMatrix``)."""
+    return float((R_a.inverse() @ R_b).ToAngleAxis().angle())
+
+
+# -- the executed motion ---------------------------------------------------------------------------
+@dataclass
+class ExecutionResult:
+    """What the simulated arm did (logged at every 1 ms plant step).
+
+    Attributes:
+        times: (K,) s. q: (K, nq) executed joints. q_desired: (K, nq) commanded (differential IK).
+        tool_W: (K, 3) executed tool positions. tool_desired_W: (K, 3) forward kinematics of q_desired.
+        tracking_error_max, tracking_error_mean: |tool_W - tool_desired_W|, m.
+        final_error: |tool at the end - the last commanded tool position|, m.
+        goal_error: |tool at the end - the final goal|, m.
+        collision_free: no logged step collides with the full scene (late obstacles included).
+        colliding_steps: how many logged steps do.
+        min_clearance: smallest arm-environment signed distance, every 20 ms, full scene, m.
+        min_clearance_after: ``late_*`` name -> smallest clearance after it appeared, m.
+        path_deviation_max: executed tool's largest distance from the released paths, m.
+        duration: s from the first release to the arrival (or the end of the run).
+        orientation_tracking_error_max, orientation_tracking_error_mean: rad between the executed
+            tool orientation and the commanded one (forward kinematics of q_desired).
+        orientation_error_to_plan_max, orientation_error_to_plan_mean: rad between the executed
+            tool orientation and the planned one at the same instant (the planner's
+            ``X_WE_desired``; includes differential IK's and the joint PD's lag).
+        tool_orientations_W: (K, 4) executed tool orientations R_WE, unit quaternions (w, x, y, z).
+    """
+
+    times: np.ndarray
+    q: np.ndarray
+    q_desired: np.ndarray
+    tool_W: np.ndarray
+    tool_desired_W: np.ndarray
+    tracking_error_max: float
+    tracking_error_mean: float
+    final_error: float
+    goal_error: float
+    collision_free: bool
+    colliding_steps: int
+    min_clearance: float
+    min_clearance_after: dict
+    path_deviation_max: float
+    duration: float
+    orientation_tracking_error_max: float = float("nan")
+    orientation_tracking_error_mean: float = float("nan")
+    orientation_error_to_plan_max: float = float("nan")
+    orientation_error_to_plan_mean: float = float("nan")
+    tool_orientations_W: np.ndarray | None = None
+
+
+def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
+    """Tracking, goal error, collisions at every logged step and clearances of a station run."""
+    scene = workcell.scene
+    nq = scene.plant.num_positions(scene.robot)
+    state = logs["robot_state"].FindLog(context)
+    times, q = state.sample_times(), state.data().T[:, :nq]
+    q_desired = logs["desired_state"].FindLog(context).data().T[:, :nq]
+    poses, poses_desired = scene.tool_poses(q), scene.tool_poses(q_desired)
+    tool = np.array([X.translation() for X in poses])
+    tool_desired = np.array([X.translation() for X in poses_desired])
+    error = np.linalg.norm(tool - tool_desired, axis=1)
+    executed_R = quaternions_of([X.rotation() for X in poses])
+    turn_error = angles_between(executed_R, quaternions_of([X.rotation() for X in poses_desired]))
+    released = report.released
+    plan_error = np.full(len(times), np.nan)
+    if released:
+        plan_error = angles_between(executed_R, quaternions_of([planned_pose(released, t).rotation() for t in times]))
+    checker = workcell.full_checker
+    free = np.asarray(checker.CheckConfigsCollisionFree(list(q)), dtype=bool)
+    sampled = np.arange(0, len(times), 20)  # every 20 ms
+    clearances = np.array([min_clearance(checker, [q[i]]) for i in sampled])
+    after = {name: float(clearances[times[sampled] >= at].min(initial=np.inf))
+             for name, at in workcell.appearances.items()}
+    paths = [m.waypoints for m in released]
+    deviation = float(np.min([distance_to_polyline(tool[sampled], p) for p in paths], axis=0).max()) if paths else np.nan
+    start = released[0].released_at if released else 0.0
+    end = report.arrived_at if report.arrived_at is not None else float(times[-1])
+    return ExecutionResult(
+        times=times, q=q, q_desired=q_desired, tool_W=tool, tool_desired_W=tool_desired,
+        tracking_error_max=float(error.max()), tracking_error_mean=float(error.mean()),
+        final_error=float(error[-1]), goal_error=float(np.linalg.norm(tool[-1] - goal)),
+        collision_free=bool(free.all()), colliding_steps=int(np.count_nonzero(~free)),
+        min_clearance=float(clearances.min()), min_clearance_after=after, path_deviation_max=deviation,
+        duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
+        orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
+        orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R,
+    )
+
+
+def rollout_errors(station, logs, context, execution) -> tuple[float, float]:
+    """(rad, rad): the check's predicted joints of the last released plan against differential
+    IK's states, and the commanded joint positions' distance from that predicted joint path."""
+    rollout = _last_plan_rollout(station, context)
+    if rollout is None:
+        return float("nan"), float("nan")
+    log = logs["joint_positions_commanded"].FindLog(context)
+    times, q = log.sample_times(), log.data().T
+    # a publish at t logs the state before differential IK's update at t, i.e. the one after t - h
+    shifted = rollout.times + station.dik.time_step
+    inside = (times >= shifted[0] - 1e-9) & (times <= shifted[-1] + 1e-9)
+    predicted = np.stack([np.interp(times[inside], shifted, rollout.q[:, j]) for j in range(q.shape[1])], axis=1)
+    error = float(np.abs(predicted - q[inside]).max()) if inside.any() else float("nan")
+    during = (execution.times >= rollout.times[0]) & (execution.times <= rollout.times[-1])
+    deviation = distance_to_polyline(execution.q_desired[during], rollout.q)
+    return error, float(deviation.max()) if len(deviation) else float("nan")
+
+
+def _last_plan_rollout(station, context):
+    """The rollout of the last released plan, up to where it ran (a stop along it retimes the rest)."""
+    state = station.check.state(station.check.GetMyContextFromRoot(context))
+    report = station.report(context)
+    plans = [m for m in report.released if m.kind is MotionKind.PLAN]
+    if state.rollout is None or not plans or state.rollout.plan_id != plans[-1].id:
+        return None
+    rollout = state.rollout
+    stops = [m for m in report.released if m.kind is MotionKind.STOP and m.root == plans[-1].id]
+    if stops:
+        keep = rollout.times <= stops[0].released_at - station.dik.time_step
+        rollout = dataclasses.replace(rollout, times=rollout.times[keep], q=rollout.q[keep],
+                                      tool_W=rollout.tool_W[keep], desired_W=rollout.desired_W[keep],
+                                      arc=rollout.arc[keep])
+    return rollout
+
+
+def execution_summary(execution: ExecutionResult) -> dict:
+    return {
+        "tracking_error_max_mm": execution.tracking_error_max * 1000,
+        "tracking_error_mean_mm": execution.tracking_error_mean * 1000,
+        "final_error_mm": execution.final_error * 1000,
+        "goal_error_mm": execution.goal_error * 1000,
+        "collision_free_every_step": execution.collision_free,
+        "colliding_steps": execution.colliding_steps,
+        "steps_checked": int(len(execution.times)),
+        "min_clearance_m": execution.min_clearance,
+        "min_clearance_after_appearance_m": execution.min_clearance_after,
+        "path_deviation_max_mm": execution.path_deviation_max * 1000,
+        "duration_s": execution.duration,
+        "orientation_tracking_error_max_deg": float(np.degrees(execution.orientation_tracking_error_max)),
+        "orientation_tracking_error_mean_deg": float(np.degrees(execution.orientation_tracking_error_mean)),
+        "orientation_error_to_plan_max_deg": float(np.degrees(execution.orientation_error_to_plan_max)),
+        "orientation_error_to_plan_mean_deg": float(np.degrees(execution.orientation_error_to_plan_mean)),
+    }
+
+
+
+# -- the experiments ------------------------------------------------------------------------------
+def demonstration_measures(workcell, taught) -> dict:
+    """The taught demonstrations: count, points, via-points, turning, extent, end gaps, clearance."""
+    demos_W = taught.demonstrations.in_world()
+    return {"count": len(demos_W), "points": [int(len(d)) for d in demos_W],
+            "via_points_W_m": [np.asarray(d.via_points).tolist() for d in workcell.scenario.task.demonstrations],
+            "max_turning_angle_deg_per_cm": [float(np.max(turning_angles_per_cm(d), initial=0.0)) for d in demos_W],
+            "horizontal_extent_m": [horizontal_extent(d) for d in demos_W],
+            "end_gap_m": [float(g) for g in taught.end_gaps],
+            # the virtual hand got stuck (TeachingResult.stuck): the move did not reach its end
+            "stuck": [bool(r.stuck) for r in taught.results],
+            "min_clearance_while_teaching_m": taught.min_clearance}
+
+
+def path_measures(workcell, learner, run) -> dict:
+    """The executed plan of a run that reached the task's goal: κ, length, turning, how much of it
+    the experience covers, the tool's tilt at its ends."""
+    task, grid, final = workcell.scenario.task, workcell.grid, run.final_plan
+    path, plan = final.waypoints, final.plan
+    angles = turning_angles_per_cm(path)
+    R_home = workcell.scene.X_WE(workcell.scene.q_home).rotation()
+    return {
+        "kappa": float(plan.kappa),
+        "path_length_m": float(plan.length),
+        "straight_line_m": float(np.linalg.norm(task.goal - task.start)),
+        "planned_goal_error_m": float(np.linalg.norm(path[-1] - task.goal)),
+        "path_max_turning_angle_deg_per_cm": float(np.max(angles, initial=0.0)),
+        "path_p95_turning_angle_deg_per_cm": float(np.percentile(angles, 95)) if len(angles) else 0.0,
+        "path_horizontal_extent_m": horizontal_extent(path),
+        # before any auto-learning: how much of the path runs inside the demonstrations' tubes
+        "path_fraction_in_tube": float(np.mean(np.asarray(learner.tube)[tuple(grid.cell_of(path).T)])),
+        "path_fraction_F_above_threshold": float(np.mean(interpolate(np.asarray(learner.velocity_map),
+                                                                     grid.to_index(path)) >= learner.kappa_threshold)),
+        # the tool's angle from the home pose's (pointing down) at the start and at the goal
+        "start_tool_tilt_rad": tilt(R_home, final.R_WE),
+        "goal_tool_tilt_rad": tilt(R_home, final.end_orientation),
+    }
+
+
+def late_cells(workcell) -> np.ndarray | None:
+    """The cells of the ``late_*`` obstacles that the scene as taught does not occupy (None without any)."""
+    if not workcell.late_occupancy:
+        return None
+    return np.logical_or.reduce(list(workcell.late_occupancy.values())) & ~workcell.taught_occupancy
+
+
+def added_obstacle_measures(workcell, taught, run, kappa_before) -> dict:
+    """The obstacles added after teaching: their cells, the demonstration points inside them, the
+    executed plan's distance from them, κ of the same query before they entered the map."""
+    grid, task = workcell.grid, workcell.scenario.task
+    late = late_cells(workcell)
+    inside_each = [int(np.count_nonzero(late[tuple(grid.cell_of(d).T)])) for d in taught.demonstrations.in_world()]
+    return {"cells": int(late.sum()), "demonstration_points_inside": int(sum(inside_each)),
+            # recorded points of each demonstration inside the added obstacle's cells
+            "demonstration_points_inside_each": inside_each,
+            "start_goal_inside": [bool(late[tuple(grid.cell_of(p)[0])]) for p in (task.start, task.goal)],
+            "path_min_distance_m": distance_to_cells(grid, late, run.final_plan.waypoints),
+            "kappa_same_query_before_it": kappa_before}
+
+
+# -- poses (the pour) -----------------------------------------------------------------------------
+def pose_measures(positions, orientations, demonstrations_W, demonstration_orientations_W, goal) -> dict:
+    """How close a reproduced pose path stays to the demonstrations.
+
+    The path is resampled every :data:`POSE_SPACING` of arc length; at each sample, the angle
+    between its orientation and the orientation of the nearest demonstration sample (nearest in
+    position, over all demonstrations), mean and max in degrees; position fidelity as the distance
+    to the nearest demonstration (mean, max) and the discrete Fréchet distance to the closest one.
+
+    Args:
+        positions: (m, 3) tool positions in W, m. orientations: (m, 4) R_WE, unit quaternions (w, x, y, z).
+        demonstrations_W, demonstration_orientations_W: lists of (N_i, 3) and (N_i, 4).
+        goal: (3,) the goal, m.
+    """
+    points, quaternions = resample_by_arc_length(positions, POSE_SPACING, orientations)
+    samples, sample_orientations = np.concatenate(demonstrations_W), np.concatenate(demonstration_orientations_W)
+    _, nearest = cKDTree(samples).query(points)
+    error = np.degrees(angles_between(quaternions, sample_orientations[nearest]))
+    distance = np.min([distance_to_polyline(points, d) for d in demonstrations_W], axis=0)
+    resampled = [resample_by_arc_length(d, POSE_SPACING) for d in demonstrations_W]
+    turn = np.degrees(angles_between(quaternions, quaternions[0]))
+    return {
+        "orientation_error_mean_deg": float(error.mean()), "orientation_error_max_deg": float(error.max()),
+        "distance_to_demonstrations_mean_mm": float(distance.mean() * 1000),
+        "distance_to_demonstrations_max_mm": float(distance.max() * 1000),
+        "frechet_to_closest_demonstration_mm": float(min(frechet_distance(points, d) for d in resampled) * 1000),
+        "goal_error_mm": float(np.linalg.norm(points[-1] - np.asarray(goal)) * 1000),
+        "path_length_m": float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1))),
+        "largest_turn_from_start_deg": float(turn.max()),
+    }
+
+
+def demonstration_spread(demonstrations_W, orientations_W) -> list:
+    """Each demonstration measured against the others (the floor any reproduction meets)."""
+    spread = []
+    for i, (points, quaternions) in enumerate(zip(demonstrations_W, orientations_W)):
+        others = [j for j in range(len(demonstrations_W)) if j != i]
+        measures = pose_measures(points, quaternions, [demonstrations_W[j] for j in others],
+                                 [orientations_W[j] for j in others], points[-1])
+        spread.append({k: measures[k] for k in ("orientation_error_mean_deg", "orientation_error_max_deg",
+                                                "distance_to_demonstrations_mean_mm")})
+    return spread
