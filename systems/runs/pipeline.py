@@ -16,6 +16,7 @@ are exceptions, raised before anything slow runs).
 
 from __future__ import annotations
 
+import copy
 import itertools
 import time
 from dataclasses import dataclass, field
@@ -407,30 +408,31 @@ class AutoLearning:
 
 
 def auto_learn(run: MotionRun) -> AutoLearning | None:
-    """The map after the run: the executed plan's path learned if the learner's rule took it.
+    """The map after the run: the executed plan's path learned if the learner's rule takes it.
 
-    Every plan was made with ``auto_learn=True`` on a copy of the map (see
-    :class:`~fml_drake.systems.planner.system.FmlPlanner`); the copy's decision is carried over to the
-    map rebuilt here only for the plan the check released and the arm completed. None if
-    nothing reached the goal.
+    The planner's plans are queries (see :class:`~fml_drake.systems.planner.system.FmlPlanner`):
+    the plan the check released and the arm completed is offered to the learner's rule
+    (:meth:`~fml_drake.learning.FastMarchingLearner.auto_learn`) here, on a copy of the map it
+    was made on, with the orientations the arm was commanded along it (None when the tool was
+    held). None if nothing reached the goal.
     """
     final = run.final_plan
     if not run.reached or final is None:
         return None
-    working = run.station.planner.working_learner(final.created_at, run.report.regions[: final.regions])
-    if final.plan.auto_learned:
-        # the orientations the arm was commanded along it (None when the tool was held)
-        working.add_path(final.plan.path, auto_learned=True, orientations=final.orientations)
-    return AutoLearning(learner=working, plan=final.plan)
+    # a copy: the planner's map is the learner itself while no obstacle was added, and it is not changed
+    working = copy.deepcopy(run.station.planner.working_learner(final.created_at, run.report.regions[: final.regions]))
+    return AutoLearning(learner=working, plan=working.auto_learn(final.plan, orientations=final.orientations))
 
 
 # -- reports ---------------------------------------------------------------------------------------------
-def _plan_record(run: MotionRun, motion) -> dict:
+def _plan_record(run: MotionRun, motion, learned: AutoLearning | None) -> dict:
     verdict = run.verdict(motion.id)
+    # plans are queries: only the executed one is offered to the learner's rule (auto_learn)
+    taken = learned is not None and motion is run.final_plan and bool(learned.plan.auto_learned)
     record = {
         "id": motion.id, "reason": motion.reason.value, "text": motion.text, "created_at_s": motion.created_at,
         "released_at_s": motion.released_at, "kappa": float(motion.plan.kappa),
-        "auto_learned": bool(motion.plan.auto_learned), "path_points": int(len(motion.waypoints)),
+        "auto_learned": taken, "path_points": int(len(motion.waypoints)),
         "path_length_m": float(motion.plan.length),
         "tool_tilt_at_goal_rad": 0.0 if motion.R_WE_goal is None and motion.orientations is None else
         float((motion.R_WE.inverse() @ motion.end_orientation).ToAngleAxis().angle()),
@@ -455,7 +457,7 @@ def run_summary(run: MotionRun, learned: AutoLearning | None) -> dict:
         "goal": np.asarray(run.goal).tolist(),
         "start_configuration": np.asarray(run.q_start).tolist(),
         "start_configurations_tried": run.start_configurations_tried,
-        "plans": [_plan_record(run, m) for m in run.plans],
+        "plans": [_plan_record(run, m, learned) for m in run.plans],
         "stops": [{"id": m.id, "time_s": m.released_at, "stops_plan": m.root, "text": m.text,
                    "braking_distance_m": m.length, "braking_time_s": m.duration} for m in stops],
         "replans": [{"time_s": r.time, "code": r.reason.value, "text": r.text, "plan": r.motion_id} for r in run.replans],
