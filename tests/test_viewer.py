@@ -1,9 +1,10 @@
 """The live meshcat server of a run listens on this machine only, unless asked otherwise.
 
 The check is made as a client on the network would see it: in a network namespace of the
-test's own (``unshare -n``, a veth pair with a private address, no route out), the meshcat of a
-loop, of the experiments and of an explicit remote request are started, and a TCP connection is
-tried on the loopback address and on the namespace's non-loopback address.
+test's own (``unshare -n``, a veth pair with a private address, no route out), the meshcat a
+run starts (the loop's, the experiments' and the pour's: one skeleton) and one of an explicit
+remote request are started, and a TCP connection is tried on the loopback address and on the
+namespace's non-loopback address.
 """
 
 import json
@@ -21,7 +22,7 @@ ADDRESS = "10.77.0.1"  # lives only inside the test's own network namespace
 
 PROBE = textwrap.dedent(f"""
     import json, socket
-    from fml_drake.systems.runs import experiments, loop
+    from fml_drake.systems.runs.skeleton import meshcat_for
     from fml_drake.systems.playback.viewer import start_meshcat
 
     def connects(address, port):
@@ -32,8 +33,7 @@ PROBE = textwrap.dedent(f"""
             return False
 
     warnings = []
-    servers = {{"loop": loop._meshcat(None, True)[0], "experiment": experiments._meshcat(None, True),
-               "remote": start_meshcat("*", say=warnings.append)}}
+    servers = {{"run": meshcat_for(None, True)[0], "remote": start_meshcat("*", say=warnings.append)}}
     print(json.dumps({{name: {{"port": m.port(), "loopback": connects("127.0.0.1", m.port()),
                               "network": connects("{ADDRESS}", m.port())}} for name, m in servers.items()}}
                      | {{"warnings": warnings}}))
@@ -63,9 +63,8 @@ def test_a_runs_meshcat_refuses_connections_on_a_non_loopback_address():
     done = _in_own_network([sys.executable, "-c", PROBE])
     assert done.returncode == 0, done.stderr
     seen = json.loads(done.stdout.strip().splitlines()[-1])
-    for name in ("loop", "experiment"):
-        assert seen[name]["loopback"], f"{name}: meshcat does not answer on 127.0.0.1 ({seen})"
-        assert not seen[name]["network"], f"{name}: meshcat accepts connections on {ADDRESS} ({seen})"
+    assert seen["run"]["loopback"], f"a run's meshcat does not answer on 127.0.0.1 ({seen})"
+    assert not seen["run"]["network"], f"a run's meshcat accepts connections on {ADDRESS} ({seen})"
     # asked for remote viewing, the same probe connects from the network: the probe can see it
     assert seen["remote"]["network"] and seen["remote"]["loopback"], seen
     assert len(seen["warnings"]) == 1 and "anyone who can reach this machine" in seen["warnings"][0]
