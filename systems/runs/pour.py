@@ -166,6 +166,7 @@ class _PourRun(RunSkeleton):
     def __init__(self, scenario, options: RunOptions, starts=None):
         super().__init__(scenario, options)
         self.chosen, self.starts, self.reproductions, self.peer = starts, [], [], None
+        self.demos_W = self.demos_q = None  # the demonstrations' poses in W, once learned
 
     def after_learning(self) -> None:
         self.demos_W, self.demos_q = self.demonstrations.in_world(), self.demonstrations.orientations_in_world()
