@@ -70,9 +70,27 @@ def test_the_colours_of_the_marks_are_distinct_and_clear_of_the_scene():
             assert abs((hues[a] - hues[b] + 180) % 360 - 180) >= 9, (a, b)
 
 
-@pytest.mark.parametrize("name", sorted(style.COLOURS))
-def test_hex_and_float_colours_agree(name):
-    assert style.hex_colour(name) == "#" + "".join(f"{round(c * 255):02x}" for c in style.rgb01(name))
+# the palette docs/playback.md documents (matplotlib's tab10 for the paths, gold and magenta for the ends)
+DOCUMENTED_HEX = {"demonstrations": "#9467bd", "planned": "#2ca02c", "executed": "#17becf", "rejected": "#d62728",
+                  "stopped": "#bcbd22", "start": "#ffc800", "goal": "#ff00ff"}
+
+
+@pytest.mark.parametrize("name", sorted(DOCUMENTED_HEX))
+def test_hex_and_float_colours_are_the_documented_palette(name):
+    import pathlib
+
+    from matplotlib.colors import to_hex
+
+    assert style.hex_colour(name) == DOCUMENTED_HEX[name]
+    # the floats, converted by matplotlib (not by the module's own arithmetic), give the same colour
+    assert to_hex(style.rgb01(name)) == DOCUMENTED_HEX[name]
+    assert all(0.0 <= c <= 1.0 for c in style.rgb01(name))
+    docs = (pathlib.Path(__file__).parents[1] / "docs" / "playback.md").read_text()
+    assert f"`{DOCUMENTED_HEX[name]}`" in docs
+
+
+def test_every_mark_has_a_documented_colour():
+    assert set(style.COLOURS) == set(DOCUMENTED_HEX) == set(style.LABELS)
 
 
 def test_the_view_leaves_out_eyes_from_which_the_arm_hides_a_marker():

@@ -1,5 +1,7 @@
 """The whole-arm check, and what the station does with a plan the arm cannot follow collision-free."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -98,6 +100,19 @@ def test_a_plan_whose_goal_configuration_collides_is_replanned_with_a_tilted_too
     assert run.reached and last.reason is ReplanReason.GOAL_CONFIGURATION_COLLIDES
     assert last.R_WE_goal is not None and run.verdict(last.id).code is mut.CheckCode.FREE
     assert run.execution.collision_free and run.execution.goal_error < 1e-3
+    # the tilt: the one the verdict names is the angle from the held orientation to the replan's
+    # goal orientation, and the arm, at rest at the goal (its logged joints, forward kinematics
+    # here), holds the tool that much tilted
+    tilt = float(re.search(r"tool tilted ([0-9.]+) rad", verdict.text).group(1))
+    assert tilt > 0.0
+    assert _angle(first.R_WE, last.R_WE_goal) == pytest.approx(tilt, abs=0.005)  # the text rounds to 0.01
+    R_end = workcell.controller.X_WE(run.execution.q[-1]).rotation()
+    assert _angle(R_end, last.R_WE_goal) < 1e-3
+    assert _angle(first.R_WE, R_end) == pytest.approx(tilt, abs=0.005)
+
+
+def _angle(a, b) -> float:
+    return float(a.InvertAndCompose(b).ToAngleAxis().angle())
 
 
 def test_a_path_the_wrist_collides_on_is_replanned_round_the_colliding_region():

@@ -208,16 +208,31 @@ def test_an_unreachable_goal_fails_before_teaching_and_says_why(tmp_path, capsys
 
 
 def test_a_goal_within_reach_but_at_the_edge_is_tried_with_a_tilted_tool():
-    from fml_drake.systems.station.kinematics import GoalOutOfReach, arm_reach, check_reach
+    from fml_drake.systems.station.kinematics import REACH_TILTS, GoalOutOfReach, arm_reach, check_reach
     from fml_drake.systems.station.diagram import make_workcell
 
     workcell = make_workcell("default", resolution=0.05)
-    shoulder, radius = arm_reach(workcell.controller)
+    controller, q_home = workcell.controller, workcell.scene.q_home
+    shoulder, radius = arm_reach(controller)
     assert 0.5 < radius < 0.8  # the UR3: 0.24 + 0.21 m of links, the wrist and the 4 cm tool
-    reach = check_reach(workcell.controller, workcell.scene.q_home, workcell.scenario.task.goal)
+    reach = check_reach(controller, q_home, workcell.scenario.task.goal)
     assert reach.tilt == 0.0 and reach.R_WE_goal is None  # the default goal: tool pointing down
     with pytest.raises(GoalOutOfReach, match="0.70 m from the shoulder"):
-        check_reach(workcell.controller, workcell.scene.q_home, shoulder + [0.0, 0.0, 0.70])
+        check_reach(controller, q_home, shoulder + [0.0, 0.0, 0.70])
+    # 57 cm from the shoulder, level with it: the tool pointing down does not get there, a tilted one does
+    edge = shoulder + 0.57 * np.array([-1.0, 1.0, 0.0]) / np.sqrt(2.0)
+    reach = check_reach(controller, q_home, edge)
+    assert reach.tilt > 0.0 and reach.R_WE_goal is not None
+    smaller = [t for t in REACH_TILTS if t < reach.tilt]
+    with pytest.raises(GoalOutOfReach, match="no joint configuration found"):
+        check_reach(controller, q_home, edge, tilts=smaller)
+    # the configuration found puts the tool at the goal turned by that tilt from the held
+    # orientation, in the orientation it reports (forward kinematics here)
+    X_WE = controller.X_WE(reach.q_goal)
+    np.testing.assert_allclose(X_WE.translation(), edge, atol=2e-4)
+    held = controller.X_WE(q_home).rotation()
+    assert held.InvertAndCompose(X_WE.rotation()).ToAngleAxis().angle() == pytest.approx(reach.tilt, abs=1e-4)
+    assert X_WE.rotation().InvertAndCompose(reach.R_WE_goal).ToAngleAxis().angle() < 1e-9
 
 
 def test_loop_uses_demonstrations_recorded_elsewhere_and_runs_without_meshcat(tmp_path, monkeypatch, recorded):

@@ -182,12 +182,26 @@ def test_a_held_task_learns_positions_only_from_demonstrations_that_carry_orient
 
 # -- the pouring experiment, reduced -----------------------------------------------------------------
 @pytest.fixture(scope="module")
-def pour(tmp_path_factory):
-    """The pouring experiment on a 2 cm grid, from the first demonstration's start and the first new start."""
+def pour_run(tmp_path_factory):
+    """The pouring experiment on a 2 cm grid, from the first demonstration's start and the first new
+    start; and the matplotlib figures it drew (kept open: ``plt.close`` is held off while it runs)."""
+    import matplotlib.pyplot as plt
+
     from fml_drake.systems.runs.pour import run_pour
 
     out = tmp_path_factory.mktemp("pour")
-    return out, run_pour(out, html=False, rrd=True, figure=True, resolution=0.02, starts=(0, 3))
+    figures = []
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(plt, "close", lambda figure=None: figures.append(figure))
+        result = run_pour(out, html=False, rrd=True, figure=True, resolution=0.02, starts=(0, 3))
+    yield out, result, figures
+    for figure in figures:
+        plt.close(figure)
+
+
+@pytest.fixture(scope="module")
+def pour(pour_run):
+    return pour_run[:2]
 
 
 def test_pour_writes_its_files(pour):
@@ -251,12 +265,30 @@ def test_the_whole_arm_check_checks_the_turned_tool(pour):
     assert np.max(np.abs(held.q - rollout.q)) > 0.5
 
 
-def test_pour_figure_shows_four_panels(pour):
-    import matplotlib.image
+def test_pour_figure_shows_four_panels(pour_run):
+    from matplotlib.colors import same_color
 
-    out, _ = pour
-    image = matplotlib.image.imread(out / "pour" / "figure.png")
-    assert image.shape[0] > 900 and image.shape[1] > 1500
+    from fml_drake.systems.playback.figures import POUR_COLOURS
+
+    out, result, figures = pour_run
+    assert (out / "pour" / "figure.png").stat().st_size > 10_000
+    (figure,) = [f for f in figures if f is not None]
+    panels = figure.axes
+    assert [axes.get_title()[:3] for axes in panels] == ["(a)", "(b)", "(c)", "(d)"]
+    assert [axes.name for axes in panels] == ["3d", "3d", "3d", "rectilinear"]
+    demonstrations = len(result.results["demonstrations"]["largest_turn_from_pointing_down_deg"])
+    runs = len(result.reproductions)
+
+    def lines(axes, colour):
+        return sum(same_color(line.get_color(), colour) for line in axes.lines)
+
+    # (a)-(c): the demonstrations, FML's and the DMP's motions, one line each
+    assert lines(panels[0], POUR_COLOURS["demonstrations"]) == demonstrations
+    assert lines(panels[1], POUR_COLOURS["fml"]) == runs
+    assert lines(panels[2], POUR_COLOURS["dmp"]) == runs
+    # (d): the turn along y of every one of them, in degrees
+    assert [lines(panels[3], POUR_COLOURS[k]) for k in ("demonstrations", "fml", "dmp")] == [demonstrations, runs, runs]
+    assert "(deg)" in panels[3].get_ylabel() and "y (cm)" in panels[3].get_xlabel()
 
 
 @pytest.mark.slow

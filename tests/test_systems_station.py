@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from _execution_checks import recompute_execution, sampled_clearances
 from _systems_support import brisk, hand_drawn_learner
 from fml_drake.systems.station import diagram as mut
 from fml_drake.systems.check.whole_arm import CheckCode, distance_to_polyline
@@ -60,10 +61,18 @@ def test_station_reaches_the_goal_releasing_only_a_checked_plan(cell):
     assert run.rollout_error < 1e-9
     assert run.commanded_deviation < 1e-4
     execution = run.execution
-    assert execution.tracking_error_max <= 2e-3  # target: tool tracking within 2 mm
-    assert execution.goal_error <= 1e-3
-    assert execution.collision_free and execution.min_clearance > 0.005
     np.testing.assert_allclose(np.diff(execution.times), 1e-3, atol=1e-9)  # every plant step is logged
+    # the targets, on the errors and clearances recomputed here from the logged joints ...
+    recomputed = recompute_execution(workcell, execution, GOAL)
+    assert recomputed.tracking_error_max <= 2e-3  # target: tool tracking within 2 mm
+    assert recomputed.goal_error <= 1e-3
+    _, clearances = sampled_clearances(workcell.scenario, execution)
+    assert execution.collision_free and clearances.min() > 0.005
+    # ... and the run reports those values
+    np.testing.assert_allclose(execution.tool_W, recomputed.tool_W, rtol=0, atol=1e-12)
+    for name in ("tracking_error_max", "tracking_error_mean", "final_error", "goal_error"):
+        assert getattr(execution, name) == pytest.approx(getattr(recomputed, name), rel=0, abs=1e-12), name
+    assert execution.min_clearance == pytest.approx(clearances.min(), rel=0, abs=1e-9)
 
 
 def test_a_goal_changed_mid_motion_is_reached_from_where_the_arm_was(brisk_cell):
@@ -71,8 +80,9 @@ def test_a_goal_changed_mid_motion_is_reached_from_where_the_arm_was(brisk_cell)
     run = run_checked_motion(workcell, learner, q_start=workcell.scene.q_home, goal=GOAL,
                              goal_changes=((1.0, OTHER_GOAL),))
     assert run.reached, run.text
-    assert run.execution.goal_error <= 1e-3
     np.testing.assert_array_equal(run.goal, OTHER_GOAL)
+    goal_error = recompute_execution(workcell, run.execution, OTHER_GOAL).goal_error
+    assert goal_error <= 1e-3 and run.execution.goal_error == pytest.approx(goal_error, rel=0, abs=1e-12)
     (replan,) = run.replans
     assert replan.reason is ReplanReason.GOAL_MOVED and replan.time >= 1.0
     released = run.report.released
@@ -156,8 +166,10 @@ def test_the_station_stops_before_the_post_and_replans_online(box_run):
     replanned = run.final_plan
     assert replanned.reason is ReplanReason.OBSTACLE_APPEARED
     assert run.verdict(replanned.id).code is CheckCode.FREE
-    assert run.execution.goal_error <= 1e-3
-    assert run.execution.tracking_error_max <= 2e-3
+    recomputed = recompute_execution(workcell, run.execution, run.goal)
+    assert recomputed.goal_error <= 1e-3 and recomputed.tracking_error_max <= 2e-3
+    assert run.execution.goal_error == pytest.approx(recomputed.goal_error, rel=0, abs=1e-12)
+    assert run.execution.tracking_error_max == pytest.approx(recomputed.tracking_error_max, rel=0, abs=1e-12)
 
 
 def test_no_logged_step_of_the_executed_motion_collides(box_run):
@@ -170,4 +182,11 @@ def test_no_logged_step_of_the_executed_motion_collides(box_run):
     checker, _ = make_collision_checker(scene_directives(workcell.scenario))
     free = np.asarray(checker.CheckConfigsCollisionFree(list(execution.q)), dtype=bool)
     assert free.all(), f"{np.count_nonzero(~free)} colliding steps"
-    assert execution.collision_free and execution.min_clearance_after["late_post"] > 0.0
+    assert execution.collision_free and execution.colliding_steps == 0
+    # the clearances, recomputed from the logged joints against the full scene: the arm keeps off
+    # the post once it is there, and the run reports the same smallest clearances
+    times, clearances = sampled_clearances(workcell.scenario, execution)
+    after = clearances[times >= workcell.appearances["late_post"]]
+    assert after.min() > 0.0
+    assert execution.min_clearance_after["late_post"] == pytest.approx(after.min(), rel=0, abs=1e-9)
+    assert execution.min_clearance == pytest.approx(clearances.min(), rel=0, abs=1e-9)
