@@ -41,8 +41,7 @@ import numpy as np
 
 from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument
 from fml_drake.systems.runs.measures import (added_obstacle_measures, demonstration_measures, late_cells,
-                                             path_measures, turning_angles_per_cm)
-from fml_drake.systems.runs.pipeline import run_summary
+                                             path_measures, run_summary, turning_angles_per_cm)
 from fml_drake.systems.runs.pour import format_pour_table, run_pour
 from fml_drake.systems.runs.skeleton import Query, RunOptions, RunSkeleton, meshcat_for, say_on_stderr, write_json
 from fml_drake.systems.runs.tables import Column, text_table

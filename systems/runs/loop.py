@@ -38,7 +38,7 @@ import numpy as np
 from fml_drake.models import scenario_names
 from fml_drake.systems.planner.system import MotionStatus, ReplanPolicy
 from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument
-from fml_drake.systems.runs.pipeline import run_summary
+from fml_drake.systems.runs.measures import run_summary
 from fml_drake.systems.runs.skeleton import Query, RunOptions, RunSkeleton, say_on_stderr
 
 __all__ = ["LoopResult", "add_arguments", "format_summary", "run", "run_loop"]

@@ -2,7 +2,8 @@
 
 - The executed motion: :func:`measure_execution` (tracking, goal error, collisions at every
   logged step, clearances; an :class:`ExecutionResult`), :func:`rollout_errors` (the check's
-  predicted joints against the commanded ones), :func:`execution_summary` (its JSON record).
+  predicted joints against the commanded ones), :func:`execution_summary` (its JSON record),
+  :func:`run_summary` (a run's record: its plans with the check's verdicts, stops, replans).
 - Paths: :func:`turning_angles_per_cm` (smoothness), :func:`horizontal_extent`,
   :func:`distance_to_cells` (clearance from grid cells), :func:`tilt` (between two orientations).
 - The experiments' records: :func:`demonstration_measures`, :func:`path_measures`,
@@ -42,6 +43,7 @@ __all__ = [
     "path_measures",
     "pose_measures",
     "rollout_errors",
+    "run_summary",
     "tilt",
     "turning_angles_per_cm",
 ]
@@ -228,6 +230,58 @@ def execution_summary(execution: ExecutionResult) -> dict:
         "orientation_error_to_plan_mean_deg": float(np.degrees(execution.orientation_error_to_plan_mean)),
     }
 
+
+
+# -- a run's record -------------------------------------------------------------------------------
+def _plan_record(run, motion, learned) -> dict:
+    verdict = run.verdict(motion.id)
+    # plans are queries: only the executed one is offered to the learner's rule (auto_learn)
+    taken = learned is not None and motion is run.final_plan and bool(learned.plan.auto_learned)
+    record = {
+        "id": motion.id, "reason": motion.reason.value, "text": motion.text, "created_at_s": motion.created_at,
+        "released_at_s": motion.released_at, "kappa": float(motion.plan.kappa),
+        "auto_learned": taken, "path_points": int(len(motion.waypoints)),
+        "path_length_m": float(motion.plan.length),
+        "tool_tilt_at_goal_rad": 0.0 if motion.R_WE_goal is None and motion.orientations is None else
+        float((motion.R_WE.inverse() @ motion.end_orientation).ToAngleAxis().angle()),
+    }
+    if verdict is not None:
+        record["check"] = {"code": verdict.code.value, "text": verdict.text, "time_s": verdict.time,
+                           "ik_error_mm": verdict.ik_error * 1000, "configurations": verdict.configurations,
+                           "colliding_samples": int(len(verdict.colliding_positions))}
+    return record
+
+
+def run_summary(run, learned) -> dict:
+    """The JSON-ready record of a :class:`~fml_drake.systems.runs.pipeline.MotionRun`: status,
+    every plan with the check's verdict, every stop and replan (time, code, sentence), the
+    executed motion's measures, and auto-learning (``learned``: the run's
+    :class:`~fml_drake.systems.runs.pipeline.AutoLearning`, or None)."""
+    report = run.report
+    stops = [] if report is None else [m for m in report.plans if m.kind is MotionKind.STOP]
+    final = run.final_plan
+    summary = {
+        "status": run.status.value,
+        "reached": run.reached,
+        "reason": "" if run.reached else run.text,
+        "goal": np.asarray(run.goal).tolist(),
+        "start_configuration": np.asarray(run.q_start).tolist(),
+        "start_configurations_tried": run.start_configurations_tried,
+        "plans": [_plan_record(run, m, learned) for m in run.plans],
+        "stops": [{"id": m.id, "time_s": m.released_at, "stops_plan": m.root, "text": m.text,
+                   "braking_distance_m": m.length, "braking_time_s": m.duration} for m in stops],
+        "replans": [{"time_s": r.time, "code": r.reason.value, "text": r.text, "plan": r.motion_id} for r in run.replans],
+        "kappa": None if final is None else float(final.plan.kappa),
+        # the learner's rule on the executed plan (carried over to the map kept after the run)
+        "auto_learned": bool(learned is not None and learned.plan.auto_learned),
+        "plan_wall_time_s": {str(k): v for k, v in run.plan_seconds.items()},
+        "rollout_error_rad": run.rollout_error,
+        "commanded_deviation_from_checked_path_rad": run.commanded_deviation,
+    }
+    if run.execution is not None:
+        summary["execution"] = execution_summary(run.execution)
+        summary["collision_free"] = run.execution.collision_free
+    return summary
 
 
 # -- the experiments ------------------------------------------------------------------------------

@@ -32,7 +32,7 @@ from fml_drake import FastMarchingLearner
 from fml_drake.config import FmlConfig
 from fml_drake.waves import distance_from
 from fml_drake.systems.check.whole_arm import describe_collision
-from fml_drake.systems.runs.measures import ExecutionResult, execution_summary, measure_execution, rollout_errors
+from fml_drake.systems.runs.measures import ExecutionResult, measure_execution, rollout_errors
 from fml_drake.systems.station.kinematics import check_reach, solve_tool_position_ik, tool_position_configurations
 from fml_drake.systems.planner.system import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy
 from fml_drake.systems.station.diagram import MakeStation
@@ -422,53 +422,3 @@ def auto_learn(run: MotionRun) -> AutoLearning | None:
     # a copy: the planner's map is the learner itself while no obstacle was added, and it is not changed
     working = copy.deepcopy(run.station.planner.working_learner(final.created_at, run.report.regions[: final.regions]))
     return AutoLearning(learner=working, plan=working.auto_learn(final.plan, orientations=final.orientations))
-
-
-# -- reports ---------------------------------------------------------------------------------------------
-def _plan_record(run: MotionRun, motion, learned: AutoLearning | None) -> dict:
-    verdict = run.verdict(motion.id)
-    # plans are queries: only the executed one is offered to the learner's rule (auto_learn)
-    taken = learned is not None and motion is run.final_plan and bool(learned.plan.auto_learned)
-    record = {
-        "id": motion.id, "reason": motion.reason.value, "text": motion.text, "created_at_s": motion.created_at,
-        "released_at_s": motion.released_at, "kappa": float(motion.plan.kappa),
-        "auto_learned": taken, "path_points": int(len(motion.waypoints)),
-        "path_length_m": float(motion.plan.length),
-        "tool_tilt_at_goal_rad": 0.0 if motion.R_WE_goal is None and motion.orientations is None else
-        float((motion.R_WE.inverse() @ motion.end_orientation).ToAngleAxis().angle()),
-    }
-    if verdict is not None:
-        record["check"] = {"code": verdict.code.value, "text": verdict.text, "time_s": verdict.time,
-                           "ik_error_mm": verdict.ik_error * 1000, "configurations": verdict.configurations,
-                           "colliding_samples": int(len(verdict.colliding_positions))}
-    return record
-
-
-def run_summary(run: MotionRun, learned: AutoLearning | None) -> dict:
-    """The JSON-ready record of a run: status, every plan with the check's verdict, every stop and
-    replan (time, code, sentence), the executed motion's measures, auto-learning."""
-    report = run.report
-    stops = [] if report is None else [m for m in report.plans if m.kind is MotionKind.STOP]
-    final = run.final_plan
-    summary = {
-        "status": run.status.value,
-        "reached": run.reached,
-        "reason": "" if run.reached else run.text,
-        "goal": np.asarray(run.goal).tolist(),
-        "start_configuration": np.asarray(run.q_start).tolist(),
-        "start_configurations_tried": run.start_configurations_tried,
-        "plans": [_plan_record(run, m, learned) for m in run.plans],
-        "stops": [{"id": m.id, "time_s": m.released_at, "stops_plan": m.root, "text": m.text,
-                   "braking_distance_m": m.length, "braking_time_s": m.duration} for m in stops],
-        "replans": [{"time_s": r.time, "code": r.reason.value, "text": r.text, "plan": r.motion_id} for r in run.replans],
-        "kappa": None if final is None else float(final.plan.kappa),
-        # the learner's rule on the executed plan (carried over to the map kept after the run)
-        "auto_learned": bool(learned is not None and learned.plan.auto_learned),
-        "plan_wall_time_s": {str(k): v for k, v in run.plan_seconds.items()},
-        "rollout_error_rad": run.rollout_error,
-        "commanded_deviation_from_checked_path_rad": run.commanded_deviation,
-    }
-    if run.execution is not None:
-        summary["execution"] = execution_summary(run.execution)
-        summary["collision_free"] = run.execution.collision_free
-    return summary

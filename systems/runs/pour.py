@@ -37,8 +37,7 @@ from scipy.spatial import cKDTree
 
 from fml_drake.orientation import angles_between
 from fml_drake.systems.playback.viewer import LOCAL_HOST
-from fml_drake.systems.runs.measures import POSE_SPACING, demonstration_spread, pose_measures
-from fml_drake.systems.runs.pipeline import run_summary
+from fml_drake.systems.runs.measures import POSE_SPACING, demonstration_spread, pose_measures, run_summary
 from fml_drake.systems.runs.skeleton import Query, RunOptions, RunSkeleton
 from fml_drake.systems.runs.tables import Column, text_table
 
