@@ -28,9 +28,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
 import enum
 import functools
+import hashlib
 import time
 from dataclasses import dataclass
 
@@ -42,7 +42,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.trajectories import PiecewiseQuaternionSlerp
 
-from fml_drake.paths import interpolate, time_parametrize
+from fml_drake.paths import NoPathError, interpolate, time_parametrize
+from fml_drake.systems.check.whole_arm import CheckCode, colliding_region
 from fml_drake.systems.scenario.schema import TOOL_ORIENTATIONS
 from fml_drake.systems.scenario.scene import quaternions_of
 from fml_drake.systems.values import NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
@@ -503,8 +504,6 @@ class FmlPlanner(LeafSystem):
         return self._plan(context, s, t, ReplanReason.GOAL_MOVED, text)
 
     def _on_verdict(self, context, s: PlannerState, verdict, t) -> PlannerState:
-        from fml_drake.systems.check.whole_arm import CheckCode
-
         if verdict is None or verdict.plan_id != s.motion.id:
             return s
         if verdict.code is CheckCode.FREE:
@@ -532,8 +531,6 @@ class FmlPlanner(LeafSystem):
         return self._replan(context, s, t, reason, verdict.text, status)
 
     def _on_moving(self, context, s: PlannerState, verdict, t) -> PlannerState:
-        from fml_drake.systems.check.whole_arm import CheckCode
-
         motion = s.motion
         if verdict is not None and verdict.plan_id == motion.id and verdict.code is CheckCode.REMAINING_COLLIDES:
             if s.phase is PlannerPhase.STOPPING:
@@ -554,8 +551,6 @@ class FmlPlanner(LeafSystem):
 
     # -- actions ------------------------------------------------------------------------------
     def _plan(self, context, s: PlannerState, t, reason: ReplanReason, text: str) -> PlannerState:
-        from fml_drake import NoPathError
-
         start = self._tool_position(context)
         working = self.working_learner(t, s.regions)
         started = time.perf_counter()
@@ -597,8 +592,6 @@ class FmlPlanner(LeafSystem):
         return dataclasses.replace(s, phase=PlannerPhase.FAILED, status=status, status_text=text)
 
     def _region(self, start, goal, positions) -> np.ndarray:
-        from fml_drake.systems.check.whole_arm import colliding_region
-
         region = colliding_region(self.learner.grid, positions, self.policy.region_radius,
                                   keep_free=np.vstack([start, goal]), keep_free_radius=self.policy.keep_free_radius)
         region.flags.writeable = False
