@@ -10,6 +10,7 @@ import os
 import numpy as np
 import pytest
 
+from _execution_checks import distance_to_cells, environment_clearances, recompute_execution, tool_positions
 from fml_drake.metrics import resample_by_arc_length
 
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
@@ -98,18 +99,27 @@ def test_experiment_motion_is_collision_free_for_the_whole_arm_at_every_step(run
     checker, _ = make_collision_checker(scene_directives(load_scenario(r["scenario"])))
     executed = full[number].run.execution.q
     assert np.all(checker.CheckConfigsCollisionFree(list(executed)))
-    assert r["execution"]["collision_free_every_step"] and r["min_clearance_m"] > 0
+    assert r["execution"]["collision_free_every_step"]
+    # the clearance every 20 ms, recomputed with that checker, is positive and is the one reported
+    clearances = environment_clearances(checker, executed[::20])
+    assert clearances.min() > 0 and r["min_clearance_m"] == pytest.approx(clearances.min(), rel=0, abs=1e-9)
     assert r["rollout_error_rad"] < 1e-9  # the check saw the joints differential IK commanded
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
 def test_experiment_reaches_the_goal_within_one_cell(runs, number):
-    _, results, _ = runs
-    r = results[number]
-    assert r["planned_goal_error_m"] < 1e-9
-    assert r["goal_error_m"] < 1e-3  # the loop's target, a tenth of a cell
-    # the executed tool followed the commanded joints within the loop's 2 mm
-    assert r["tracking_error_max_m"] <= 2e-3
+    _, results, full = runs
+    r, run = results[number], full[number].run
+    workcell = run.station.workcell
+    planned = float(np.linalg.norm(run.final_plan.waypoints[-1] - workcell.scenario.task.goal))
+    assert planned < 1e-9 and r["planned_goal_error_m"] == pytest.approx(planned, rel=0, abs=1e-15)
+    # recomputed from the logged joints: the executed tool ends within the loop's target, a tenth
+    # of a cell, and followed the commanded joints within its 2 mm; the results say the same
+    recomputed = recompute_execution(workcell, run.execution, run.goal)
+    assert recomputed.goal_error < 1e-3
+    assert recomputed.tracking_error_max <= 2e-3
+    assert r["goal_error_m"] == pytest.approx(recomputed.goal_error, rel=0, abs=1e-12)
+    assert r["tracking_error_max_m"] == pytest.approx(recomputed.tracking_error_max, rel=0, abs=1e-12)
 
 
 @pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
@@ -143,12 +153,21 @@ def test_kappa_is_on_the_papers_side_of_the_threshold(runs, number):
 
 
 def test_experiment_3_path_avoids_the_box_placed_across_the_demonstrations(runs):
-    _, results, _ = runs
+    _, results, full = runs
     added = results[3]["added_obstacle"]
     # the box does lie across what was taught ...
     assert added["demonstration_points_inside"] > 0
-    # ... and the planned tool path keeps out of it (more than a cell from its surface)
-    assert added["path_min_distance_m"] > ONE_CELL
+    # ... and the planned tool path keeps out of it (more than a cell from its cells' boxes,
+    # measured here), as the results say
+    run = full[3].run
+    workcell = run.station.workcell
+    box = np.logical_or.reduce(list(workcell.late_occupancy.values())) & ~workcell.taught_occupancy
+    planned = distance_to_cells(workcell.grid, box, run.final_plan.waypoints)
+    assert planned > ONE_CELL
+    assert added["path_min_distance_m"] == pytest.approx(planned, rel=0, abs=1e-12)
+    # so does the executed tool (forward kinematics of the logged joints, every 20 ms)
+    executed = distance_to_cells(workcell.grid, box, tool_positions(workcell, run.execution.q[::20]))
+    assert executed > ONE_CELL
     # the box pushed the path off the learned data: the same query scored higher before it
     assert results[3]["kappa"] < added["kappa_same_query_before_it"] - 0.1
 
