@@ -5,6 +5,7 @@ import re
 import numpy as np
 import pytest
 
+from _execution_checks import full_scene_checker, recompute_execution
 from _systems_support import brisk, default_taught, with_box
 from fml_drake.systems.check import whole_arm as mut
 from fml_drake.systems.planner.system import ReplanReason
@@ -99,7 +100,7 @@ def test_a_plan_whose_goal_configuration_collides_is_replanned_with_a_tilted_too
     # the replan turns the tool at the goal; that joint path is free and is the one executed
     assert run.reached and last.reason is ReplanReason.GOAL_CONFIGURATION_COLLIDES
     assert last.R_WE_goal is not None and run.verdict(last.id).code is mut.CheckCode.FREE
-    assert run.execution.collision_free and run.execution.goal_error < 1e-3
+    _assert_collision_free_at_the_goal(workcell, run)
     # the tilt: the one the verdict names is the angle from the held orientation to the replan's
     # goal orientation, and the arm, at rest at the goal (its logged joints, forward kinematics
     # here), holds the tool that much tilted
@@ -129,7 +130,16 @@ def test_a_path_the_wrist_collides_on_is_replanned_round_the_colliding_region():
     # the replanned path differs, is collision-free, and is what ran
     assert run.reached and last is not first and last.reason is ReplanReason.PATH_COLLIDES
     assert run.verdict(last.id).code is mut.CheckCode.FREE
-    assert run.execution.collision_free and run.execution.goal_error < 1e-3
+    _assert_collision_free_at_the_goal(workcell, run)
+
+
+def _assert_collision_free_at_the_goal(workcell, run):
+    """Every logged step free of the full scene and the tool within 1 mm of the goal at the end, both
+    recomputed from the logged joints (and so reported)."""
+    free = full_scene_checker(workcell.scenario).CheckConfigsCollisionFree(list(run.execution.q))
+    assert all(free) and run.execution.collision_free
+    goal_error = recompute_execution(workcell, run.execution, run.goal).goal_error
+    assert goal_error < 1e-3 and run.execution.goal_error == pytest.approx(goal_error, rel=0, abs=1e-12)
 
 
 def test_a_colliding_start_is_reported_before_anything_is_planned():

@@ -10,6 +10,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from _execution_checks import recompute_execution, sampled_clearances
 from _systems_support import brisk, brisk_file, check_screenshot, save_default_demonstrations
 from fml_drake.systems.runs import loop as mut
 
@@ -36,11 +37,18 @@ def test_default_loop_reaches_a_goal_no_demonstration_ends_at(default_loop):
     assert summary["parameters"]["workspace"] == {"grid_shape": [150, 150, 150], "resolution_m": 0.01,
                                                   "eq7_margin": "core", "obstacle_aoi_cells": 5.0}
     execution = summary["execution"]
-    # targets of the loop: tool tracking within 2 mm, the goal within 1 mm, every step collision-free
-    assert execution["tracking_error_max_mm"] <= 2.0
-    assert execution["goal_error_mm"] <= 1.0 and execution["final_error_mm"] <= 1.0
+    # targets of the loop: tool tracking within 2 mm, the goal within 1 mm, every step collision-free;
+    # on the errors and clearances recomputed here from the run's logged joints, which the summary reports
+    recomputed = recompute_execution(result.workcell, result.run.execution, goal)
+    assert recomputed.tracking_error_max <= 2e-3
+    assert recomputed.goal_error <= 1e-3 and recomputed.final_error <= 1e-3
+    _, clearances = sampled_clearances(result.workcell.scenario, result.run.execution)
+    assert clearances.min() > 0.0
+    for key, value in (("tracking_error_max_mm", recomputed.tracking_error_max), ("goal_error_mm", recomputed.goal_error),
+                       ("final_error_mm", recomputed.final_error)):
+        assert execution[key] == pytest.approx(value * 1000, rel=0, abs=1e-9), key
+    assert execution["min_clearance_m"] == pytest.approx(clearances.min(), rel=0, abs=1e-9)
     assert execution["collision_free_every_step"] and execution["steps_checked"] > 5000
-    assert execution["min_clearance_m"] > 0.0
     (plan,) = summary["plans"]
     assert plan["check"]["code"] == "free" and plan["released_at_s"] > plan["check"]["time_s"]
     assert summary["replans"] == [] and summary["late_obstacles"] == []
