@@ -65,7 +65,7 @@ def robot_scene(seed: int = 0):
         m = via + rng.normal(0, 0.02, 3)
         demos.append((1 - t) ** 2 * s + 2 * t * (1 - t) * m + t ** 2 * g)
     scene = dict(sat=0.25, aoi=5.0, off=np.array([0.0, 0.30, 0.0]), new_goal_shift=np.array([-0.30, 0.0, 0.40]),
-                 extra_path=np.array([[0.9, 0.3, 0.6], [1.2, 1.05, 0.18]]))
+                 extra_path=np.array([[0.9, 0.3, 0.6], [1.2, 1.05, 0.18]]), shapes=[table, box])
     return grid, obstacles, demos, scene
 
 
@@ -177,6 +177,11 @@ def learner_part(part, repeats, anisotropy, naive_median):
           f"{', table top and box' if obstacles.any() else ''}", flush=True)
     print(f"  naive pipeline (two scikit-fmm passes, measured before in its own process): "
           f"median {naive_median:.2f} s", flush=True)
+    if scene.get("shapes"):
+        from fml_drake.obstacles import occupancy  # lazy: only the 3-D part has shapes
+
+        t_min, t_med, _ = _timed(lambda: occupancy(grid, scene["shapes"]), repeats)
+        _row("obstacle cells from the table and box shapes (occupancy)", t_min, t_med)
     t_min, t_med, _ = _timed(lambda: fresh().learn(demos), repeats)
     _row("learn alone (constructor + learn)", t_min, t_med)
     rows = [("start on the demonstrations", on_demo, goal), ("start 30 cm off them", off_demo, goal),
