@@ -43,7 +43,8 @@ AWAY = 0.03  # m, an invented cell farther than this from every true cell is cou
 def perception_diagram(scenario, width: int, height: int, known, robot: str | None = None):
     """The scene with every late obstacle, seen by the default cameras; ``robot`` names another
     arm description to render (e.g. ``ur3_cylinders``: the render's cost without the meshes)."""
-    from fml_drake.systems.perception import OccupancyParams, default_camera_configs, make_perception_diagram
+    from fml_drake.systems.perception import OccupancyParams, default_camera_configs
+    from fml_drake.systems.perception.diagram import make_perception_diagram
     from fml_drake.systems.scenario.schema import load_robot
     from fml_drake.systems.scenario.scene import scene_directives, with_robot_file
 

@@ -51,3 +51,27 @@ motion:
   max_tool_speed: 0.25
   max_tool_acceleration: 0.5
   settle_time: 0.5
+
+# Two RGB-D cameras over opposite corners of the table, 1.05 m from its centre and 42 degrees
+# above it, looking at (0.50, 1.00, 0.80): Drake CameraConfig blocks, rendered headless.
+cameras:
+- name: camera_front_left
+  width: 640
+  height: 480
+  focal: !FovDegrees {y: 60.0}
+  z_near: 0.1
+  z_far: 3.0
+  fps: 15.0
+  X_PB:
+    translation: [-0.05, 0.45, 1.50]
+    rotation: !Rpy {deg: [-131.9857590221241, 0.0, -45.0]}
+- name: camera_back_right
+  width: 640
+  height: 480
+  focal: !FovDegrees {y: 60.0}
+  z_near: 0.1
+  z_far: 3.0
+  fps: 15.0
+  X_PB:
+    translation: [1.05, 1.55, 1.50]
+    rotation: !Rpy {deg: [-131.9857590221241, 0.0, 135.0]}

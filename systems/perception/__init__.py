@@ -7,7 +7,8 @@
   mask (point cloud, self and known-scene filter by render label, voxels, support fill,
   dilation), as functions and as the ``PerceivedOccupancy`` system.
 - :mod:`~fml_drake.systems.perception.diagram` — a scene, its cameras and the perceived
-  occupancy in one Diagram (what the tests and the benchmark look through).
+  occupancy in one Diagram (what the tests and the benchmark look through; not imported here:
+  it builds scenes, and the scenario's schema imports the cameras).
 
 Not wired into the station yet (docs/perception.md says what comes next). Its names are exported
 here.
@@ -19,10 +20,9 @@ from fml_drake.systems.perception.occupancy import (NO_OCCUPANCY, OccupancyError
     PerceivedMap, PerceivedOccupancy, add_perceived_occupancy, ball_offsets, cells_mask, cloud_points,
     compare_occupancy, depth_image_to_points, dilate_cells, fill_down, occupancy_from_views, scene_labels,
     select_points, voxel_cells)
-from fml_drake.systems.perception.diagram import PerceptionDiagram, make_perception_diagram
 
 __all__ = ['DEFAULT_CAMERA_TARGET', 'CameraRig', 'add_cameras', 'add_render_engine', 'check_camera_config',
     'default_camera_configs', 'look_at', 'NO_OCCUPANCY', 'OccupancyErrors', 'OccupancyParams', 'PerceivedMap',
     'PerceivedOccupancy', 'add_perceived_occupancy', 'ball_offsets', 'cells_mask', 'cloud_points',
     'compare_occupancy', 'depth_image_to_points', 'dilate_cells', 'fill_down', 'occupancy_from_views',
-    'scene_labels', 'select_points', 'voxel_cells', 'PerceptionDiagram', 'make_perception_diagram']
+    'scene_labels', 'select_points', 'voxel_cells']

@@ -9,6 +9,7 @@ has these top-level keys, each a dataclass below::
     learner:           # the learner's parameters: the fields of fml_drake.FmlConfig, its defaults
     workspace:         # how the Drake layer sets the learner on the scene: grid resolution, Eq. 7 margin
     motion:            # tool speed and acceleration of the planned motions
+    cameras:           # RGB-D cameras in the cell (Drake CameraConfig each; the shipped scenes have two)
 
 Everything is in the world frame W, which is also the planner's grid frame (see
 :mod:`fml_drake.models`), in metres and seconds. Model instances whose names start with
@@ -30,10 +31,12 @@ from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import AddModel, AddWeld, ModelDirective
+from pydrake.systems.sensors import CameraConfig
 
 from fml_drake._deprecation import warn_deprecated
 from fml_drake.config import FmlConfig
 from fml_drake.models import robot_path, scenario_path
+from fml_drake.systems.perception.cameras import check_camera_config
 
 __all__ = [
     "DemonstrationTask",
@@ -327,6 +330,10 @@ class Scenario:
             has its fields and its defaults).
         workspace: the grid's resolution and the Eq. 7 margin (:class:`WorkspaceConfig`).
         motion: speed of the planned motions.
+        cameras: the cell's RGB-D cameras, Drake ``CameraConfig`` s (``name``, ``X_PB``, image
+            size, ``focal``, depth range ``z_near``/``z_far``, ``fps``), as manipulation's
+            scenarios have them; the station renders them headless
+            (:mod:`fml_drake.systems.perception`).
         name: the scenario's name (set by :func:`load_scenario` from the file name).
     """
 
@@ -336,6 +343,7 @@ class Scenario:
     learner: FmlConfig = dc.field(default_factory=FmlConfig)
     workspace: WorkspaceConfig = dc.field(default_factory=WorkspaceConfig)
     motion: MotionConfig = dc.field(default_factory=MotionConfig)
+    cameras: typing.List[CameraConfig] = dc.field(default_factory=list)
     name: str = ""
 
 
@@ -455,9 +463,22 @@ def _validate(scenario: Scenario, source: str) -> None:
         if not (np.isfinite(obstacle.appears_at) and obstacle.appears_at >= 0):
             raise ValueError(f"{source}: {obstacle.model} must appear at a time >= 0 s, got {obstacle.appears_at}")
     _validate_workspace(scenario, source)
+    _validate_cameras(scenario, source)
     motion = scenario.motion
     if not (motion.max_tool_speed > 0 and motion.max_tool_acceleration > 0 and motion.settle_time >= 0):
         raise ValueError(f"{source}: motion needs max_tool_speed > 0, max_tool_acceleration > 0, settle_time >= 0")
+
+
+def _validate_cameras(scenario: Scenario, source: str) -> None:
+    names = [camera.name for camera in scenario.cameras]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ValueError(f"{source}: cameras: names must be distinct, repeated: {repeated}")
+    for camera in scenario.cameras:
+        try:
+            check_camera_config(camera)
+        except ValueError as error:
+            raise ValueError(f"{source}: cameras: {error}") from None
 
 
 def _validate_workspace(scenario: Scenario, source: str) -> None:

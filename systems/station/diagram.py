@@ -14,7 +14,11 @@ velocities), ``X_WE`` (the tool pose, ``RigidTransform``), ``X_WE_desired``,
 ``joint_positions_commanded``, ``desired_state``, ``plan`` (the current
 :class:`~fml_drake.systems.planner.system.Motion`), ``plan_history``
 (:class:`~fml_drake.systems.planner.system.PlannerReport`), ``check_status`` and ``check_history``
-(:class:`~fml_drake.systems.check.whole_arm.CheckStatus`).
+(:class:`~fml_drake.systems.check.whole_arm.CheckStatus`); per scenario camera
+``<camera>_color_image``, ``<camera>_depth_image``, ``<camera>_label_image`` and
+``<camera>_X_WD`` (RgbdSensors rendering with VTK on EGL, headless; they render only when a port
+is evaluated, and nothing in the station reads them yet: late obstacles are still announced by
+the scenario).
 
 A :class:`Workcell` is what a scenario gives once, before anything is taught: the plants, the
 collision checkers of the scene as it is at each stage of the motion (``late_*`` obstacles
@@ -42,6 +46,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from fml_drake.grid import Grid
 from fml_drake.obstacles import occupancy
 from fml_drake.systems.check.whole_arm import CheckStage, WholeArmCheck
+from fml_drake.systems.perception.cameras import add_cameras
 from fml_drake.systems.station.control import DifferentialIK, add_first_order_hold
 from fml_drake.systems.planner.system import FmlPlanner, ReplanPolicy
 from fml_drake.systems.scenario.schema import Scenario, late_model_names, load_scenario
@@ -181,6 +186,8 @@ class Station:
         controller_plant: the arm-only plant differential IK and gravity compensation use.
         q_start: (nq,) the arm's configuration in the default context.
         visualizer: the MeshcatVisualizer (None without meshcat).
+        cameras: the scenario's cameras, one :class:`~fml_drake.systems.perception.cameras.CameraRig`
+            each (its ``RgbdSensor`` renders only when one of its ports is evaluated).
     """
 
     diagram: object
@@ -192,6 +199,7 @@ class Station:
     controller_plant: object
     q_start: np.ndarray
     visualizer: object = None
+    cameras: tuple = ()
 
     def report(self, root_context):
         """The planner's :class:`~fml_drake.systems.planner.system.PlannerReport` in a root context."""
@@ -221,6 +229,7 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     q_start = workcell.scene.q_home.copy() if q_start is None else np.asarray(q_start, dtype=float).copy()
     builder = DiagramBuilder()
     scene = _ApplyPlant(builder, workcell, q_start, time_step)
+    cameras = tuple(add_cameras(builder, scene.plant, scene.scene_graph, workcell.scenario.cameras))
     controller_plant, controller = make_controller_plant(scene, q_default=q_start)
     _ApplyGravityCompensation(builder, scene, controller_plant)
     dik, commanded = _ApplyDifferentialIK(builder, scene, controller_plant, controller, q_start, time_step)
@@ -229,10 +238,11 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     tool = _ApplyToolPose(builder, scene)
     visualizer = _ApplyVisualizer(builder, scene, meshcat)
     _ExportPorts(builder, scene, planner, check, dik, commanded, tool)
+    _ExportCameraPorts(builder, cameras)
     diagram = builder.Build()
     diagram.set_name("station")
     return Station(diagram=diagram, workcell=workcell, scene=scene, planner=planner, check=check, dik=dik,
-                   controller_plant=controller_plant, q_start=q_start, visualizer=visualizer)
+                   controller_plant=controller_plant, q_start=q_start, visualizer=visualizer, cameras=cameras)
 
 
 def _ApplyPlant(builder, workcell: Workcell, q_start, time_step) -> Scene:
@@ -321,3 +331,14 @@ def _ExportPorts(builder, scene: Scene, planner, check, dik, commanded, tool) ->
         builder.ExportOutput(planner.GetOutputPort(name), name)
     for name in ("check_status", "check_history"):
         builder.ExportOutput(check.GetOutputPort(name), name)
+
+
+def _ExportCameraPorts(builder, cameras) -> None:
+    """Each camera's images and pose as ``<camera>_color_image``, ``<camera>_depth_image``,
+    ``<camera>_label_image`` and ``<camera>_X_WD``."""
+    for rig in cameras:
+        sensor = rig.sensor
+        builder.ExportOutput(sensor.color_image_output_port(), f"{rig.name}_color_image")
+        builder.ExportOutput(sensor.depth_image_32F_output_port(), f"{rig.name}_depth_image")
+        builder.ExportOutput(sensor.label_image_output_port(), f"{rig.name}_label_image")
+        builder.ExportOutput(sensor.body_pose_in_world_output_port(), f"{rig.name}_X_WD")
