@@ -217,10 +217,10 @@ class FastMarchingLearner:
         # direction_aware_scheme(); both moved to the configuration (removed in 0.4.0)
         if name in _CONFIG_FIELDS or name == "obstacle_aoi":
             new = "effective_obstacle_aoi" if name == "obstacle_aoi" else name
+            if "_config" not in self.__dict__:  # an object being unpickled or copied
+                raise AttributeError(name)
             warn_deprecated(f"FastMarchingLearner.{name}", f"FastMarchingLearner.config.{new}", since="0.3.0",
                             removed_in="0.4.0")
-            if "_config" not in self.__dict__:
-                raise AttributeError(name)
             return getattr(self.__dict__["_config"], new)
         if name == "direction_aware_scheme":
             warn_deprecated("FastMarchingLearner.direction_aware_scheme()",
@@ -410,15 +410,15 @@ class FastMarchingLearner:
         """
         if not isinstance(result, PlanResult):
             raise TypeError(f"auto_learn takes the PlanResult of plan(), got {type(result).__name__}")
+        learned = isinstance(orientations, str)
+        if learned and orientations != "learned":  # refused whether or not the rule takes the path
+            raise ValueError(f"orientations must be 'learned', None or (m, 4) quaternions, got {orientations!r}")
         with self._lock:
             path = result.path
             added = (self.auto_learning and self.kappa(path) < self.kappa_threshold
                      and bool(np.any(path != path[0])))  # a path that does not move has nothing to teach
             if added:
-                if isinstance(orientations, str):
-                    if orientations != "learned":
-                        raise ValueError(f"orientations must be 'learned', None or (m, 4) quaternions, "
-                                         f"got {orientations!r}")
+                if learned:
                     orientations = self.orientations_along(path) if self.carries_orientations else None
                 self.add_path(path, auto_learned=True, orientations=orientations)
         return dataclasses.replace(result, auto_learned=added)

@@ -178,8 +178,8 @@ class SemiLagrangianPlanner(Planner):
                                                       stencil_radius=radius)
             tracer = anisotropic.GeodesicTracer(time, metric, self.grid, goal, stencil_radius=radius,
                                                 blocked=blocked)
-            cached = self._solutions = {key: (time, tracer)}
-            cached = cached[key]
+            cached = (time, tracer)
+            self._solutions = {key: cached}  # one goal at a time keeps memory bounded
         return cached
 
 

@@ -448,10 +448,11 @@ class FmlPlanner(LeafSystem):
         masks = [m for m in appeared + list(regions) if m is not None and np.any(m)]
         if not masks:
             return self.learner
-        key = hashlib.blake2b(np.packbits(np.logical_or.reduce(masks)).tobytes(), digest_size=16).digest()
+        added = np.logical_or.reduce(masks)
+        key = hashlib.blake2b(np.packbits(added).tobytes(), digest_size=16).digest()
         working = self._maps.get(key)
         if working is None:
-            working = learner_with_obstacles(self.learner, masks)
+            working = learner_with_obstacles(self.learner, [added])
             self._maps = {key: working}  # one set at a time: the obstacles only grow within a run
         return working
 
