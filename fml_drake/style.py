@@ -22,6 +22,7 @@ COLOURS = {
     "stopped": (188, 189, 34),  # olive
     "start": (255, 200, 0),  # gold
     "goal": (255, 0, 255),  # magenta
+    "perceived": (255, 127, 14),  # orange
 }
 
 LABELS = {
@@ -32,6 +33,7 @@ LABELS = {
     "stopped": "plan stopped while running",
     "start": "start",
     "goal": "goal",
+    "perceived": "cells the cameras saw",
 }
 
 # the 3-D view of figures and playback: matplotlib's (elevation, azimuth) convention, degrees

@@ -2,7 +2,7 @@
 
 - :class:`Immutable`: the mixin of the frozen dataclasses kept in abstract state (a copy may be
   the value itself).
-- :class:`Nothing`, :data:`NO_PLAN`, :data:`NO_VERDICT`: what an abstract port carries before it
+- :class:`Nothing`, :data:`NO_PLAN`, :data:`NO_VERDICT`, :data:`NO_OCCUPANCY`: what an abstract port carries before it
   has anything to say. Drake's ``Value[object]`` cannot hold ``None`` from Drake 1.52 on
   (``AbstractValue.Make(None)`` raises ``TypeError: object() takes no arguments``), so a port
   that may be empty carries one of these falsy markers instead, on every Drake version alike;
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Immutable", "NO_PLAN", "NO_VERDICT", "Nothing", "frozen_array", "optional_value", "present"]
+__all__ = ["Immutable", "NO_OCCUPANCY", "NO_PLAN", "NO_VERDICT", "Nothing", "frozen_array", "optional_value", "present"]
 
 
 class Immutable:
@@ -55,6 +55,9 @@ NO_PLAN = Nothing("no plan yet")
 
 NO_VERDICT = Nothing("no verdict yet")
 """What the check's ``check_status`` output carries before its first verdict."""
+
+NO_OCCUPANCY = Nothing("no perceived occupancy yet")
+"""What the perceived occupancy's ``occupancy`` output carries before its first frame."""
 
 
 def present(value):

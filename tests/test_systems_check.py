@@ -142,14 +142,41 @@ def _assert_collision_free_at_the_goal(workcell, run):
     assert goal_error < 1e-3 and run.execution.goal_error == pytest.approx(goal_error, rel=0, abs=1e-12)
 
 
-def test_a_colliding_start_is_reported_before_anything_is_planned():
-    from fml_drake.systems.runs.pipeline import run_checked_motion
-    from fml_drake.systems.planner.system import MotionStatus
+def _blocked_start(late_obstacles: str):
+    """The default scene with a late box at 0 s right where the forearm rests at home."""
+    import dataclasses
+
+    from fml_drake.systems.scenario.schema import PerceptionConfig, load_scenario
     from fml_drake.systems.station.diagram import make_workcell
 
     scene, p_W = _forearm_point_at_home()
-    # the box appears after teaching (late_ prefix), right where the forearm rests at home
-    workcell = make_workcell(with_box("default", "late_blocker", p_W), resolution=0.03)
+    scenario = with_box("default", "late_blocker", p_W)
+    perception = dataclasses.replace(load_scenario("default").perception, late_obstacles=late_obstacles)
+    return scene, make_workcell(dataclasses.replace(scenario, perception=perception), resolution=0.03)
+
+
+def test_a_colliding_start_is_reported_before_anything_is_planned():
+    """Announced: the station is told of the box at 0 s, so the start is refused before it is built."""
+    from fml_drake.systems.runs.pipeline import run_checked_motion
+    from fml_drake.systems.planner.system import MotionStatus
+
+    scene, workcell = _blocked_start("announced")
     run = run_checked_motion(workcell, None, q_start=scene.q_home, goal=workcell.scenario.task.goal)
     assert run.status is MotionStatus.START_COLLIDES and run.report is None and run.plans == []
     assert "start configuration collides (forearm_link - late_blocker::box_link" in run.text
+
+
+def test_a_start_among_perceived_cells_is_refused_by_the_check_and_nothing_moves():
+    """Perceived: the station knows of the box only from its cameras' first frame; the check then
+    finds the start configuration among the perceived cells and no motion is released."""
+    from _systems_support import hand_drawn_learner
+    from fml_drake.systems.runs.pipeline import run_checked_motion
+    from fml_drake.systems.planner.system import MotionStatus
+
+    scene, workcell = _blocked_start("perceived")
+    assert workcell.perceives and workcell.known is workcell.taught
+    run = run_checked_motion(workcell, hand_drawn_learner(workcell), q_start=scene.q_home,
+                             goal=workcell.scenario.task.goal)
+    assert run.status is MotionStatus.START_COLLIDES, run.text
+    assert run.report is not None and run.report.released == []
+    assert "start configuration collides (forearm_link - the perceived cells" in run.text

@@ -190,3 +190,49 @@ def test_no_logged_step_of_the_executed_motion_collides(box_run):
     assert after.min() > 0.0
     assert execution.min_clearance_after["late_post"] == pytest.approx(after.min(), rel=0, abs=1e-9)
     assert execution.min_clearance == pytest.approx(clearances.min(), rel=0, abs=1e-9)
+
+
+def test_the_station_sees_the_post_and_is_never_told_of_it(box_run):
+    """Perceived (the shipped scenario's setting): the planner has no obstacle schedule, the check
+    one stage (the scene as taught), and both learn of the post from the cameras alone."""
+    from fml_drake.systems.perception.occupancy import compare_occupancy
+
+    workcell, run = box_run
+    station = run.station
+    assert workcell.perceives and station.perceives
+    assert workcell.obstacle_schedule() == () and station.check.stages == (workcell.taught,)
+    perceived = run.perceived
+    # nothing seen before the post is placed; the post whole, at the first frame at or after 1.0 s
+    first_seen = perceived.changes[0][0]
+    assert 1.0 - 1e-9 <= first_seen < 1.0 + 1.0 / 15
+    errors = compare_occupancy(perceived.seen, workcell.late_occupancy["late_post"], workcell.grid)
+    assert errors.missed == 0 and errors.invented_away == 0, errors
+    # the check found the rest of the motion colliding with the perceived cells, and the arm was
+    # stopped, within 100 ms (simulated) of the post becoming visible
+    remaining = next(c for c in run.checks if c.code is CheckCode.REMAINING_COLLIDES)
+    assert "perceived" in remaining.text and remaining.stage >= 1
+    stop = next(m for m in run.report.released if m.kind is MotionKind.STOP)
+    assert stop.released_at - 1.0 <= 0.1
+    # the replan was checked against the perceived cells only
+    assert "perceived" in run.verdict(run.final_plan.id).text
+
+
+def test_announced_late_obstacles_are_handed_to_the_planner_and_the_check():
+    """For comparison, ``perception.late_obstacles: announced``: the scenario tells the station of
+    the post at its time (its model in the check's second stage, its cells in the planner's map)."""
+    import dataclasses
+
+    from _systems_support import brisk
+    from fml_drake.systems.runs.pipeline import learn, plan_checked_motion
+    from fml_drake.systems.scenario.schema import PerceptionConfig
+    from fml_drake.systems.teaching.kinesthetic import teach_task
+
+    scenario = brisk("box_appears_mid_motion")
+    scenario = dataclasses.replace(scenario, perception=PerceptionConfig(late_obstacles="announced"))
+    workcell = mut.make_workcell(scenario, resolution=0.02)
+    assert not workcell.perceives and len(workcell.obstacle_schedule()) == 1
+    run = plan_checked_motion(workcell, learn(workcell, teach_task(workcell).demonstrations))
+    assert not run.station.perceives and run.perceived is None and len(run.station.check.stages) == 2
+    assert run.reached and run.execution.collision_free, run.text
+    remaining = [c for c in run.checks if c.code is CheckCode.REMAINING_COLLIDES]
+    assert remaining and "late_post" in remaining[0].text

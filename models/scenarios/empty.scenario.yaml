@@ -68,3 +68,11 @@ cameras:
   X_PB:
     translation: [1.05, 1.55, 1.50]
     rotation: !Rpy {deg: [-131.9857590221241, 0.0, 135.0]}
+
+# How the station learns of the late_ obstacles: the cameras see them (announced: the scenario
+# tells the planner and the check, for comparison). Perceived cells grow by 1 cm and fill their
+# column down to the table top.
+perception:
+  late_obstacles: perceived
+  dilation: 0.01
+  support_height: 0.80

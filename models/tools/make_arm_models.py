@@ -29,6 +29,11 @@ Run from the repository root, in an environment with the converter's tools
 (``pip install example-robot-data==6.0.0 trimesh pycollada coacd fast-simplification``)::
 
     python3 models/tools/make_arm_models.py all        # or: ur3, ur5, panda
+    python3 models/tools/make_arm_models.py all --perception-only   # the cameras' meshes alone
+
+Each arm's ``meshes/<arm>/perception/`` holds the visual meshes decimated to a tenth of their
+faces: the station's cameras render those in place of the visual ones (the arm is drawn in a
+camera only to know what it hides; its own pixels are dropped by their labels).
 
 The output is deterministic for the same inputs and tool versions.
 """
@@ -55,6 +60,10 @@ UR_COMS_DH = ((0, -0.02, 0), (0.13, 0, 0.1157), (0.05, 0, 0.0238), (0, 0, 0.01),
 BASE_MASS = 2.0  # the base is welded: its mass only loads the mounting
 HULL_RATIO = 1.2  # a link whose convex hull is at most this much larger than the link is one convex piece
 SIMPLIFY_FACES = 8000  # visual meshes above this many faces per colour are decimated to it
+# the cameras' copies of the visual meshes (meshes/<arm>/perception/): this fraction of each file's
+# faces, at least PERCEPTION_MIN_FACES; the cameras draw the arm only to know what it hides
+PERCEPTION_RATIO = 0.1
+PERCEPTION_MIN_FACES = 100
 
 
 def _rpy(r, p, y) -> np.ndarray:
@@ -395,16 +404,40 @@ def make_upstream(arm: str, args, robots: pathlib.Path) -> None:
         (out / "LICENSE").write_text((robots / spec["licence"]).read_text(encoding="utf-8"), encoding="utf-8")
 
 
+def make_perception_meshes(arm: str) -> None:
+    """``meshes/<arm>/perception/<name>.obj``: each visual mesh decimated to
+    :data:`PERCEPTION_RATIO` of its faces (the station's cameras render these in its place)."""
+    import trimesh  # lazy: only the converter needs it
+
+    visual, out = MODELS / "meshes" / arm / "visual", MODELS / "meshes" / arm / "perception"
+    out.mkdir(exist_ok=True)
+    total = kept = 0
+    for path in sorted(visual.glob("*.obj")):
+        mesh = trimesh.load(path, force="mesh", process=False)
+        faces = max(PERCEPTION_MIN_FACES, int(len(mesh.faces) * PERCEPTION_RATIO))
+        if len(mesh.faces) > faces:
+            mesh = mesh.simplify_quadric_decimation(face_count=faces)
+        mesh.export(out / path.name, include_normals=True, include_texture=False)
+        total, kept = total + len(trimesh.load(path, force="mesh", process=False).faces), kept + len(mesh.faces)
+    print(f"{arm}: perception meshes {kept} faces (visual {total})")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("arm", choices=("ur3", "ur5", "panda", "all"), help="which arm to regenerate")
+    parser.add_argument("--perception-only", action="store_true",
+                        help="only remake meshes/<arm>/perception from the shipped visual meshes (needs trimesh "
+                             "and fast-simplification alone)")
     parser.add_argument("--seed", type=int, default=0, help="CoACD's seed")
     parser.add_argument("--reuse-collision", action="store_true",
                         help="keep the collision pieces already in meshes/<arm>/collision (skips CoACD, minutes)")
     args = parser.parse_args(argv)
-    robots = _robots_root()
-    for arm in (("ur3", "ur5", "panda") if args.arm == "all" else (args.arm,)):
-        make_ur3(args, robots) if arm == "ur3" else make_upstream(arm, args, robots)
+    arms = ("ur3", "ur5", "panda") if args.arm == "all" else (args.arm,)
+    robots = None if args.perception_only else _robots_root()
+    for arm in arms:
+        if not args.perception_only:
+            make_ur3(args, robots) if arm == "ur3" else make_upstream(arm, args, robots)
+        make_perception_meshes(arm)
     return 0
 
 

@@ -30,7 +30,7 @@ from pydrake.planning import RobotCollisionType
 from pydrake.solvers import Solve
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from fml_drake.systems.values import NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
+from fml_drake.systems.values import NO_OCCUPANCY, NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
 
 __all__ = [
     "CheckCode",
@@ -82,7 +82,10 @@ def describe_collision(checker, q) -> str:
     i = int(np.argmin(distances))
     robot_body = plant.get_body(clearance.robot_indices()[i])
     other_body = plant.get_body(clearance.other_indices()[i])
-    other = f"{plant.GetModelInstanceName(other_body.model_instance())}::{other_body.name()}"
+    if other_body.index() == plant.world_body().index() and checker.GetAllAddedCollisionShapes():
+        other = "the perceived cells"  # the only shapes on the world body: PerceivedWorld's boxes
+    else:
+        other = f"{plant.GetModelInstanceName(other_body.model_instance())}::{other_body.name()}"
     return f"{robot_body.name()} - {other} (signed distance {distances[i] * 1000:.1f} mm)"
 
 
@@ -362,6 +365,24 @@ class CheckStatus(Immutable):
 
 
 @dataclass(frozen=True)
+class CheckWorld:
+    """What one check tests against (:meth:`WholeArmCheck.world_at`).
+
+    Attributes:
+        index: the scene stage's index, or the perceived map's version (what a verdict's
+            ``stage`` holds: a running motion is checked again when it changes).
+        checker: the collision checker. label: how a verdict names it.
+        start: s, since when it holds. tool_frame: the tool frame of the checker's plant.
+    """
+
+    index: int
+    checker: object
+    label: str
+    start: float
+    tool_frame: object
+
+
+@dataclass(frozen=True)
 class CheckState(Immutable):
     """The check's abstract state: the latest verdict, the running plan's rollout, every verdict."""
 
@@ -399,24 +420,40 @@ class WholeArmCheck(LeafSystem):
     ``check_status`` is the latest :class:`CheckStatus` (None before the first);
     ``check_history`` the tuple of all of them.
 
+    Perceived obstacles (``perceived`` given): the scene checked against is the first stage's
+    plus the cells the cameras have seen so far (the ``perceived_occupancy`` input's ``seen``, as
+    boxes in the stage's checker: :class:`~fml_drake.systems.check.perceived.PerceivedWorld`);
+    a verdict's ``stage`` is then the perceived map's ``version``, and a running motion is
+    checked again whenever it grows.
+
     Args:
         stages: :class:`CheckStage` s, in time order, the first starting at 0.
         dik: the station's :class:`~fml_drake.systems.station.control.DifferentialIK` (its ``step`` is reused).
         policy: the :class:`~fml_drake.systems.planner.system.ReplanPolicy`.
+        perceived: a :class:`~fml_drake.systems.check.perceived.PerceivedWorld` on a checker of
+            the first stage's scene (then ``stages`` must be that one stage), or None.
     """
 
-    def __init__(self, *, stages, dik, policy):
+    def __init__(self, *, stages, dik, policy, perceived=None):
         super().__init__()
         self._stages = tuple(sorted(stages, key=lambda stage: stage.start))
         if not self._stages or self._stages[0].start > 0:
             raise ValueError("the first check stage must start at 0 s")
+        if perceived is not None and len(self._stages) != 1:
+            raise ValueError("a check of perceived obstacles takes one stage (the scene without them), "
+                             f"got {len(self._stages)}")
         self._dik = dik
         self._policy = policy
+        self._perceived = perceived
         self._tool_frames = [stage.scene.tool_frame for stage in self._stages]
         nq = dik.num_positions
         self._plan_port = self.DeclareAbstractInputPort("plan", AbstractValue.Make(NO_PLAN))
         self._pose_port = self.DeclareAbstractInputPort("X_WE_desired", AbstractValue.Make(RigidTransform()))
         self._q_port = self.DeclareVectorInputPort("joint_positions_commanded", BasicVector(nq))
+        self._perceived_port = None
+        if perceived is not None:
+            self._perceived_port = self.DeclareAbstractInputPort("perceived_occupancy",
+                                                                 AbstractValue.Make(NO_OCCUPANCY))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(CheckState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(policy.check_period, 0.0, self._update)
         ticket = {self.abstract_state_ticket(self._state_index)}
@@ -436,26 +473,48 @@ class WholeArmCheck(LeafSystem):
     def stages(self) -> tuple:
         return self._stages
 
+    @property
+    def perceives(self) -> bool:
+        return self._perceived is not None
+
+    def world_at(self, context) -> "CheckWorld":
+        """What a check in ``context`` tests against: the scene stage of its time, or the scene as
+        taught plus what the cameras have seen."""
+        if self._perceived is None:
+            stage = self.stage_at(context.get_time())
+            info = self._stages[stage]
+            return CheckWorld(index=stage, checker=info.checker, label=info.label, start=info.start,
+                              tool_frame=self._tool_frames[stage])
+        perceived = present(self._perceived_port.Eval(context)) if self._perceived_port.HasValue(context) else None
+        checker = self._perceived.checker_for(perceived)
+        if not perceived or perceived.version == 0:
+            return CheckWorld(index=0, checker=checker, label=self._stages[0].label, start=0.0,
+                              tool_frame=self._tool_frames[0])
+        last = perceived.changes[-1][0]
+        return CheckWorld(index=perceived.version, checker=checker, start=last, tool_frame=self._tool_frames[0],
+                          label=f"the scene with the {int(perceived.seen.sum())} cells perceived by {last:.2f} s")
+
     def _update(self, context, state):
         motion = present(self._plan_port.Eval(context))
         current = self.state(context)
         if motion is None:
             return EventStatus.DidNothing()
         t = context.get_time()
-        stage = self.stage_at(t)
+        world = self.world_at(context)
+        stage = world.index
         status = current.status
         if motion.released_at is None:
             if status is not None and status.plan_id == motion.id:
                 return EventStatus.DidNothing()
             q0 = np.asarray(self._q_port.Eval(context), dtype=float).copy()
             rollout = self.rollout(motion, q0, t, self._pose_port.Eval(context))
-            new = CheckState(status=self._check_plan(motion, rollout, t, stage), rollout=rollout,
+            new = CheckState(status=self._check_plan(motion, rollout, t, world), rollout=rollout,
                              history=current.history)
         elif status is None or status.plan_id != motion.id or status.stage != stage:
             if current.rollout is None or current.rollout.plan_id != motion.root:
                 return EventStatus.DidNothing()
-            new = CheckState(status=self._check_remaining(motion, current.rollout, t, stage), rollout=current.rollout,
-                             history=current.history)
+            new = CheckState(status=self._check_remaining(motion, current.rollout, t, world),
+                             rollout=current.rollout, history=current.history)
         else:
             return EventStatus.DidNothing()
         new = CheckState(status=new.status, rollout=new.rollout, history=new.history + (new.status,))
@@ -484,9 +543,10 @@ class WholeArmCheck(LeafSystem):
         return Rollout(plan_id=motion.root, times=np.asarray(times), q=qs, tool_W=tool, desired_W=np.asarray(desired),
                        arc=np.asarray(arcs))
 
-    def _check_plan(self, motion, rollout: Rollout, t, stage: int) -> CheckStatus:
-        checker = self._stages[stage].checker
-        base = dict(plan_id=motion.id, time=t, stage=stage, ik_error=rollout.ik_error, configurations=len(rollout.q))
+    def _check_plan(self, motion, rollout: Rollout, t, world: "CheckWorld") -> CheckStatus:
+        checker = world.checker
+        base = dict(plan_id=motion.id, time=t, stage=world.index, ik_error=rollout.ik_error,
+                    configurations=len(rollout.q))
         if not checker.CheckConfigCollisionFree(rollout.q[0]):
             return CheckStatus(code=CheckCode.START_COLLIDES, text=f"the start configuration collides "
                                f"({describe_collision(checker, rollout.q[0])})", **base)
@@ -500,20 +560,20 @@ class WholeArmCheck(LeafSystem):
         result = check_joint_path(checker, rollout.q)
         if result.collision_free:
             return CheckStatus(code=CheckCode.FREE, text=f"free: {len(rollout.q)} configurations and their edges "
-                               f"checked against {self._stages[stage].label}", **base)
+                               f"checked against {world.label}", **base)
         first = int(result.colliding_indices[0])
         collision = dict(colliding_positions=rollout.tool_W[result.colliding_indices],
                          first_collision_arc=float(rollout.arc[first]), first_collision_time=float(rollout.times[first]))
         if result.goal_collides:
-            return self._goal_verdict(motion, rollout, checker, stage, base, collision)
+            return self._goal_verdict(motion, rollout, checker, world.tool_frame, base, collision)
         return CheckStatus(code=CheckCode.PATH_COLLIDES, text=f"whole-arm collision on the way "
                            f"({result.first_collision})", **base, **collision)
 
-    def _goal_verdict(self, motion, rollout, checker, stage, base, collision) -> CheckStatus:
+    def _goal_verdict(self, motion, rollout, checker, tool_frame, base, collision) -> CheckStatus:
         q_goal = rollout.q[-1]
         # a held tool tilts from the orientation it holds, a turning one from the one it ends with
         R_from = motion.R_WE if motion.orientations is None else motion.end_orientation
-        repair = repair_goal_orientation(checker, self._tool_frames[stage], q_goal, motion.goal, R_from)
+        repair = repair_goal_orientation(checker, tool_frame, q_goal, motion.goal, R_from)
         text = f"the arm collides at the goal configuration ({describe_collision(checker, q_goal)})"
         if repair is None:
             text += ("; no tilted tool orientation up to 1 rad frees it, and a tool path alone cannot change the "
@@ -523,26 +583,26 @@ class WholeArmCheck(LeafSystem):
         return CheckStatus(code=CheckCode.GOAL_CONFIGURATION_COLLIDES, text=text,
                            R_WE_goal=None if repair is None else repair.R_WE_goal, **base, **collision)
 
-    def _check_remaining(self, motion, rollout: Rollout, t, stage: int) -> CheckStatus:
+    def _check_remaining(self, motion, rollout: Rollout, t, world: "CheckWorld") -> CheckStatus:
         """Check the rolled-out joints from the motion's current arc to its end."""
-        stage_info = self._stages[stage]
         now = motion.arc_offset + motion.arc_at(t - motion.released_at)
         end = motion.arc_offset + motion.length
         # the samples still ahead (a plan's include the arm settling at its goal)
         indices = np.flatnonzero((rollout.arc >= now - 1e-9) & (rollout.arc <= end + 1e-9))
-        base = dict(plan_id=motion.id, time=t, stage=stage, ik_error=rollout.ik_error, configurations=len(indices))
+        base = dict(plan_id=motion.id, time=t, stage=world.index, ik_error=rollout.ik_error,
+                    configurations=len(indices))
         if len(indices) == 0:
             return CheckStatus(code=CheckCode.FREE, text="nothing left to check", **base)
-        result = check_joint_path(stage_info.checker, rollout.q[indices])
+        result = check_joint_path(world.checker, rollout.q[indices])
         if result.collision_free:
             return CheckStatus(code=CheckCode.FREE, text=f"the rest of the motion ({len(indices)} configurations) stays "
-                               f"free in {stage_info.label}", **base)
+                               f"free in {world.label}", **base)
         colliding = indices[result.colliding_indices]
         first = int(colliding[0])
         return CheckStatus(
             code=CheckCode.REMAINING_COLLIDES, colliding_positions=rollout.tool_W[colliding],
             first_collision_arc=float(rollout.arc[first]), first_collision_time=float(rollout.times[first]),
-            text=(f"{stage_info.label} from {stage_info.start:.2f} s on: the rest of the motion would collide "
+            text=(f"{world.label} from {world.start:.2f} s on: the rest of the motion would collide "
                   f"({result.first_collision}) {rollout.arc[first] - now:.3f} m further along the path"), **base)
 
     def _calc_status(self, context, output):

@@ -23,6 +23,7 @@ Camera frames follow Drake: +z along the optical axis, +x to the image's right, 
 from __future__ import annotations
 
 import math
+import pathlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,9 +31,13 @@ from pydrake.common.schema import Transform
 from pydrake.geometry import (
     ColorRenderCamera,
     DepthRenderCamera,
+    GeometryInstance,
     MakeRenderEngineVtk,
+    Mesh,
+    PerceptionProperties,
     RenderCameraCore,
     RenderEngineVtkParams,
+    Role,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import GetScopedFrameByNameMaybe
@@ -46,6 +51,8 @@ __all__ = [
     "check_camera_config",
     "default_camera_configs",
     "look_at",
+    "perception_mesh_of",
+    "use_perception_meshes",
 ]
 
 DEFAULT_CAMERA_TARGET = (0.50, 1.00, 0.80)
@@ -220,7 +227,7 @@ def _cameras_at_D(config: CameraConfig):
             DepthRenderCamera(at_body(depth.core()), depth.depth_range()))
 
 
-def add_cameras(builder, plant, scene_graph, configs, *, plant_context=None) -> list:
+def add_cameras(builder, plant, scene_graph, configs, *, plant_context=None, light_meshes: bool = True) -> list:
     """Add one RgbdSensor per camera config to ``builder``, rendering ``scene_graph``'s scene.
 
     Each renderer a config names (``renderer_name``) is added once, a VTK engine on EGL
@@ -236,6 +243,8 @@ def add_cameras(builder, plant, scene_graph, configs, *, plant_context=None) -> 
         scene_graph: its SceneGraph (renderers are added to it).
         configs: iterable of :class:`~pydrake.systems.sensors.CameraConfig`, distinct names.
         plant_context: context for the cameras' :attr:`CameraRig.X_WD` (default: the plant's default).
+        light_meshes: render the light copies of meshes that have one
+            (:func:`use_perception_meshes`).
 
     Returns:
         list of :class:`CameraRig`, in the order of ``configs``.
@@ -252,6 +261,8 @@ def add_cameras(builder, plant, scene_graph, configs, *, plant_context=None) -> 
     for config in configs:
         check_camera_config(config)
     frames = [_base_frame(plant, config) for config in configs]
+    if configs and light_meshes:
+        use_perception_meshes(plant, scene_graph)
     context = plant.CreateDefaultContext() if plant_context is None else plant_context
     rigs = []
     for config, frame in zip(configs, frames):
@@ -266,3 +277,44 @@ def add_cameras(builder, plant, scene_graph, configs, *, plant_context=None) -> 
         rigs.append(CameraRig(name=config.name, sensor=sensor, config=config,
                               X_WD=frame.body().EvalPoseInWorld(context) @ X_BodyD))
     return rigs
+
+
+def perception_mesh_of(filename: str) -> str | None:
+    """The cameras' light copy of a visual mesh file, ``.../<arm>/perception/<name>.obj`` beside
+    ``.../<arm>/visual/<name>.obj`` (None when there is none)."""
+    path = pathlib.Path(filename)
+    if path.parent.name != "visual":
+        return None
+    light = path.parent.parent / "perception" / path.name
+    return str(light) if light.is_file() else None
+
+
+def use_perception_meshes(plant, scene_graph) -> int:
+    """Let the cameras draw each visual mesh that has a light copy (:func:`perception_mesh_of`) as
+    that copy: the copy is registered on the same frame, at the same pose, with the original's
+    perception properties (its label and colour), and the original loses its perception role
+    (meshcat, which draws the illustration role, still shows it). The shipped arms' meshes have
+    copies with a tenth of their faces (``models/tools/make_arm_models.py``): the cameras draw the
+    arm to know what it hides, and its pixels are then dropped by their labels.
+
+    Call before the diagram is built. Returns how many meshes were swapped.
+    """
+    inspector = scene_graph.model_inspector()
+    source = plant.get_source_id()
+    swapped = 0
+    for geometry in inspector.GetAllGeometryIds(Role.kPerception):
+        shape = inspector.GetShape(geometry)
+        if not isinstance(shape, Mesh) or inspector.GetPerceptionProperties(geometry) is None:
+            continue
+        source_file = shape.source()
+        light = perception_mesh_of(str(source_file.path())) if source_file.is_path() else None
+        if light is None:
+            continue
+        properties = PerceptionProperties(inspector.GetPerceptionProperties(geometry))
+        instance = GeometryInstance(inspector.GetPoseInFrame(geometry), Mesh(light, np.asarray(shape.scale3())),
+                                    inspector.GetName(geometry) + "_perception")
+        copy = scene_graph.RegisterGeometry(source, inspector.GetFrameId(geometry), instance)
+        scene_graph.AssignRole(source, copy, properties)
+        scene_graph.RemoveRole(source, geometry, Role.kPerception)
+        swapped += 1
+    return swapped

@@ -47,7 +47,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I
 
 from fml_drake.grid import Grid
 from fml_drake.waves import distance_from
-from fml_drake.systems.values import Immutable, Nothing, frozen_array
+from fml_drake.systems.values import NO_OCCUPANCY, Immutable, frozen_array
 
 __all__ = [
     "NO_OCCUPANCY",
@@ -69,8 +69,6 @@ __all__ = [
     "voxel_cells",
 ]
 
-NO_OCCUPANCY = Nothing("no perceived occupancy yet")
-"""What :class:`PerceivedOccupancy`'s ``occupancy`` output carries before its first update."""
 
 _LABEL_VALUES = 1 << 16  # a label image holds int16: a lookup table over every value
 
@@ -102,19 +100,49 @@ class PerceivedMap(Immutable):
     """What :class:`PerceivedOccupancy` outputs: the occupancy the cameras saw at one time.
 
     Attributes:
-        mask: bool ``grid.shape`` (read-only), True on occupied cells.
+        mask: bool ``grid.shape`` (read-only), True on the cells occupied in this frame.
         time: s, the simulated time the images were taken.
         cameras: the cameras' names, in input order.
-        points: per camera, the points kept (finite, not ignored, inside the grid).
+        points: per camera, the number of points kept (finite, not ignored, inside the grid).
+        seen: bool ``grid.shape`` (read-only), every cell occupied in a frame so far: what a
+            camera saw once stays, so a part the arm hides later is still known.
+        changes: ``(time, cells)`` each time ``seen`` grew, in time order; ``cells`` the flat
+            (C-order) indices of the cells it gained then (read-only int64).
     """
 
     mask: np.ndarray
     time: float
     cameras: tuple = ()
     points: tuple = ()
+    seen: np.ndarray | None = None
+    changes: tuple = ()
 
     def __post_init__(self):
         object.__setattr__(self, "mask", frozen_array(self.mask, dtype=bool))
+        object.__setattr__(self, "seen", self.mask if self.seen is None else frozen_array(self.seen, dtype=bool))
+        object.__setattr__(self, "changes", tuple((float(t), frozen_array(c, dtype=np.int64))
+                                                  for t, c in self.changes))
+
+    @property
+    def version(self) -> int:
+        """How often ``seen`` grew (0: nothing seen yet): equal versions of one run, equal ``seen``."""
+        return len(self.changes)
+
+    def seen_at(self, time: float) -> np.ndarray:
+        """Flat indices of the cells seen by ``time`` (s), in the order they were first seen."""
+        parts = [cells for t, cells in self.changes if t <= time + 1e-9]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+    def followed_by(self, frame: "PerceivedMap") -> "PerceivedMap":
+        """This map's memory with a new frame's ``mask``: the frame, with ``seen`` and ``changes``
+        grown by the cells it occupies that were not seen before."""
+        new = frame.mask & ~self.seen
+        if not new.any():
+            return PerceivedMap(mask=frame.mask, time=frame.time, cameras=frame.cameras, points=frame.points,
+                                seen=self.seen, changes=self.changes)
+        return PerceivedMap(mask=frame.mask, time=frame.time, cameras=frame.cameras, points=frame.points,
+                            seen=self.seen | frame.mask,
+                            changes=self.changes + ((frame.time, np.flatnonzero(new.reshape(-1))),))
 
     @property
     def cells(self) -> int:
@@ -386,7 +414,8 @@ class PerceivedOccupancy(LeafSystem):
     point cloud in W (a ``PointCloud`` in pixel order, as ``DepthImageToPointCloud`` gives it
     with the camera's pose on its ``camera_pose`` input) and the label image (``ImageLabel16I``)
     of the same camera, and keeps in its Context (one abstract state) a :class:`PerceivedMap`:
-    the mask of :func:`occupancy_from_views` over every camera and the time it was made. The
+    the mask of :func:`occupancy_from_views` over every camera and the time it was made, with
+    the memory of every earlier frame (``seen``, ``changes``: a cell seen once stays). The
     update evaluates the inputs, so the sensors render only then: a simulation renders once per
     period, and the same context gives the same map.
 
@@ -442,7 +471,10 @@ class PerceivedOccupancy(LeafSystem):
             points.append(kept)
             counts.append(len(kept))
         mask = _mask_of(np.vstack(points), self.grid, self.params, self._offsets)
-        return PerceivedMap(mask=mask, time=context.get_time(), cameras=self.cameras, points=tuple(counts))
+        frame = PerceivedMap(mask=mask, time=context.get_time(), cameras=self.cameras, points=tuple(counts),
+                             seen=np.zeros(self.grid.shape, dtype=bool))
+        before = self.state(context)
+        return frame.followed_by(frame) if not before else before.followed_by(frame)
 
     def state(self, context):
         """The :class:`PerceivedMap` in ``context`` (:data:`NO_OCCUPANCY` before the first update)."""

@@ -5,8 +5,10 @@ Every quantity the planner decides with lives in its Context (one abstract state
 regions added to the map (Eq. 7), the history of plans and replans. The learner given at
 construction is never changed: a plan is a query (``learner.plan`` changes nothing) on the map
 of the obstacles known at that time — the learner itself while there are none, else one copy of
-it with the ``late_*`` obstacles that have appeared and the colliding regions added (Eq. 7),
-made once per set of obstacles and kept while that set holds — so a plan is a function of the
+it with the obstacles known then and the colliding regions added (Eq. 7), made once per set of
+obstacle cells and kept while that set holds; the obstacles known are the cells the station's
+cameras have seen so far when it perceives (the ``perceived_occupancy`` input), or the
+announced ``late_*`` obstacles that have appeared (``obstacle_schedule``) — so a plan is a function of the
 context alone and two simulations from the same context give the same plans bit for bit.
 Auto-learning is not the planner's: only a plan the check released and the arm completed is
 offered to the learner's rule, on the map it was made on
@@ -46,7 +48,7 @@ from fml_drake.paths import NoPathError, interpolate, time_parametrize
 from fml_drake.systems.check.whole_arm import CheckCode, colliding_region
 from fml_drake.systems.scenario.schema import TOOL_ORIENTATIONS
 from fml_drake.systems.scenario.scene import quaternions_of
-from fml_drake.systems.values import NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
+from fml_drake.systems.values import NO_OCCUPANCY, NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
 
 __all__ = [
     "FmlPlanner",
@@ -84,6 +86,9 @@ class ReplanPolicy:
         check_period: s between the planner's and the check's updates.
         rollout_settle: s of differential IK rolled out after a motion's end (the check covers
             the arm coming to rest at the goal).
+        plan_while_stopping: when a running motion is stopped for an obstacle that appeared, plan
+            at once from where the stop ends (the check takes that plan when the arm is at rest,
+            unless the map changed meanwhile); False plans once the arm is at rest.
     """
 
     max_replans: int = 3
@@ -95,6 +100,7 @@ class ReplanPolicy:
     start_branches: int = 5
     check_period: float = 0.01
     rollout_settle: float = 0.1
+    plan_while_stopping: bool = True
 
     def __post_init__(self):
         for name in ("region_radius", "keep_free_radius", "max_ik_deviation", "stop_margin",
@@ -320,6 +326,8 @@ class PlannerState(Immutable):
     status: MotionStatus | None = None
     status_text: str = ""
     arrived_at: float | None = None
+    prepared: Motion | None = None  # the replan made while stopping, from where the stop ends
+    prepared_key: tuple = ()  # what that replan's map was made of (see FmlPlanner._map_key)
 
 
 @dataclass(frozen=True)
@@ -385,6 +393,11 @@ class FmlPlanner(LeafSystem):
         obstacle_schedule: ``(appears_at, name, mask)`` triples: obstacle cells (bool arrays of
             the learner's grid) that enter the map from ``appears_at`` s on.
         goal_tolerance: metres the goal must move to count as a new goal.
+        perceives: declare the ``perceived_occupancy`` input (a
+            :class:`~fml_drake.systems.perception.occupancy.PerceivedMap`): every plan's map then
+            holds the cells seen so far (``seen``, Eq. 7), and the first plan waits for the first
+            frame. The colliding regions and the perceived cells within
+            ``policy.keep_free_radius`` of a plan's start and goal are left out of its map.
         plant, robot, tool_frame: optional; read the start from ``robot_state``.
         on_plan: optional callable ``f(motion, seconds)`` told the wall time of every plan
             (diagnostics only: nothing the planner decides depends on it).
@@ -393,7 +406,7 @@ class FmlPlanner(LeafSystem):
     def __init__(self, *, learner, initial_pose: RigidTransform | None = None, R_WE_goal=None,
                  max_speed: float = 0.12, max_acceleration: float = 0.25, policy: ReplanPolicy | None = None,
                  obstacle_schedule=(), goal_tolerance: float = 1e-6, plant=None, robot=None, tool_frame=None,
-                 on_plan=None, orientation: str = "held"):
+                 on_plan=None, orientation: str = "held", perceives: bool = False):
         super().__init__()
         if orientation not in TOOL_ORIENTATIONS:
             raise ValueError(f"orientation must be one of {TOOL_ORIENTATIONS}, got {orientation!r}")
@@ -420,6 +433,10 @@ class FmlPlanner(LeafSystem):
         else:
             self._tool_port = self.DeclareVectorInputPort("tool_position", BasicVector(3))
         self._check_port = self.DeclareAbstractInputPort("check_status", AbstractValue.Make(NO_VERDICT))
+        self._perceived_port = None
+        if perceives:
+            self._perceived_port = self.DeclareAbstractInputPort("perceived_occupancy",
+                                                                 AbstractValue.Make(NO_OCCUPANCY))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(PlannerState(hold=initial_pose)))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.policy.check_period, 0.0, self._update)
@@ -436,16 +453,21 @@ class FmlPlanner(LeafSystem):
         """The planner's state in ``context`` (its own context)."""
         return context.get_abstract_state(self._state_index).get_value()
 
-    def working_learner(self, time: float, regions=()):
+    def working_learner(self, time: float, regions=(), perceived=None, keep_free=()):
         """The map a plan made at ``time`` with colliding ``regions`` uses: the learner plus the
-        scheduled obstacles that have appeared by then, plus the regions (Eq. 7).
+        scheduled obstacles that have appeared by then, plus the regions and the ``perceived``
+        cells (a bool mask) bar those within ``policy.keep_free_radius`` of the points
+        ``keep_free`` (the plan's start and goal) (Eq. 7).
 
         The learner itself while nothing is added; otherwise one learner per set of obstacle
         cells, kept for the plans that follow on the same set (plans do not change it, and
         what a plan leaves cached does not change the next one's path). Do not change it:
         copy it first."""
         appeared = [mask for appears_at, _, mask in self._schedule if appears_at <= time]
-        masks = [m for m in appeared + list(regions) if m is not None and np.any(m)]
+        sensed = [m for m in list(regions) + [perceived] if m is not None and np.any(m)]
+        if sensed and len(keep_free):
+            sensed = [self._cleared(np.logical_or.reduce(sensed), keep_free)]
+        masks = [m for m in appeared + sensed if np.any(m)]
         if not masks:
             return self.learner
         added = np.logical_or.reduce(masks)
@@ -471,6 +493,31 @@ class FmlPlanner(LeafSystem):
     def _verdict(self, context):
         return present(self._check_port.Eval(context)) if self._check_port.HasValue(context) else None
 
+    def _perceived(self, context):
+        """The :class:`~fml_drake.systems.perception.occupancy.PerceivedMap` on the input (None: none
+        connected or no frame yet)."""
+        if self._perceived_port is None or not self._perceived_port.HasValue(context):
+            return None
+        return present(self._perceived_port.Eval(context))
+
+    def _waits_for_a_frame(self, context) -> bool:
+        return self._perceived_port is not None and self._perceived(context) is None
+
+    def _cleared(self, mask, points):
+        """``mask`` without its cells within ``policy.keep_free_radius`` of ``points`` (the plan's
+        ends stay free in the map; the check guards the arm against everything known)."""
+        grid = self.learner.grid
+        cells = np.flatnonzero(mask.reshape(-1))
+        centres = grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float))
+        near = np.zeros(len(cells), dtype=bool)
+        for point in points:
+            near |= np.linalg.norm(centres - np.asarray(point, dtype=float), axis=1) <= self.policy.keep_free_radius
+        if not near.any():
+            return mask
+        mask = mask.copy()
+        mask.reshape(-1)[cells[near]] = False
+        return mask
+
     # -- the update ---------------------------------------------------------------------------
     def _update(self, context, state):
         current = self.state(context)
@@ -478,7 +525,9 @@ class FmlPlanner(LeafSystem):
         goal = frozen_array(self._goal_port.Eval(context))
         if current.hold is None:
             current = dataclasses.replace(current, hold=self._tool_pose(context))
-        if current.goal is None or np.linalg.norm(goal - current.goal) > self._goal_tolerance:
+        if current.goal is None and self._waits_for_a_frame(context):
+            new = current  # the first plan waits for the cameras' first frame
+        elif current.goal is None or np.linalg.norm(goal - current.goal) > self._goal_tolerance:
             new = self._on_new_goal(context, current, goal, t)
         elif current.phase is PlannerPhase.CHECKING:
             new = self._on_verdict(context, current, self._verdict(context), t)
@@ -541,19 +590,49 @@ class FmlPlanner(LeafSystem):
             region = self._region(here, s.goal, verdict.colliding_positions)
             s = dataclasses.replace(s, regions=s.regions + ((region,) if region.any() else ()))
             pending = Replan(t, ReplanReason.OBSTACLE_APPEARED, verdict.text, -1)
-            return self._stop(s, t, limit_arc=verdict.first_collision_arc, pending=pending)
+            return self._prepare(context, self._stop(s, t, limit_arc=verdict.first_collision_arc, pending=pending), t)
         if t - motion.released_at < motion.duration:
             return s
         if s.phase is PlannerPhase.STOPPING:
-            pending, s = s.pending, dataclasses.replace(s, pending=None, attempts=0, hold=motion.end_pose)
+            pending, prepared, key = s.pending, s.prepared, s.prepared_key
+            s = dataclasses.replace(s, pending=None, attempts=0, hold=motion.end_pose, prepared=None, prepared_key=())
+            if prepared is not None and key == self._map_key(context, s, t):
+                # the replan made when the stop began, from where it ended, on the same map
+                return dataclasses.replace(s, phase=PlannerPhase.CHECKING, motion=prepared, attempts=1)
             return self._plan(context, s, t, pending.reason, pending.text)
         return dataclasses.replace(s, phase=PlannerPhase.ARRIVED, hold=motion.end_pose, arrived_at=t,
                                    status=MotionStatus.REACHED, status_text="the goal was reached")
 
     # -- actions ------------------------------------------------------------------------------
-    def _plan(self, context, s: PlannerState, t, reason: ReplanReason, text: str) -> PlannerState:
-        start = self._tool_position(context)
-        working = self.working_learner(t, s.regions)
+    def _map_key(self, context, s: PlannerState, t) -> tuple:
+        """What a plan's map is made of besides the learner: the stop it starts at the end of, the
+        colliding regions, the perceived map's version and the announced obstacles that appeared."""
+        perceived = self._perceived(context)
+        appeared = sum(1 for appears_at, _, _ in self._schedule if appears_at <= t)
+        return (s.motion.id if s.motion is not None else -1, len(s.regions),
+                0 if perceived is None else perceived.version, appeared)
+
+    def _prepare(self, context, s: PlannerState, t) -> PlannerState:
+        """While the arm stops for what appeared, plan from where the stop will end
+        (``policy.plan_while_stopping``): the plan is ready when the arm is at rest, and the
+        check takes it then if the map has not changed meanwhile (else the planner plans again)."""
+        if not self.policy.plan_while_stopping or not self._check_port.HasValue(context) or s.phase is not \
+                PlannerPhase.STOPPING:
+            return s
+        stop = s.motion
+        key = self._map_key(context, s, t)
+        trial = self._plan(context, dataclasses.replace(s, hold=stop.end_pose, attempts=0), t, s.pending.reason,
+                           s.pending.text, start=np.asarray(stop.end_pose.translation()))
+        if trial.phase is PlannerPhase.FAILED:
+            return s  # planned again once the arm is at rest
+        return dataclasses.replace(s, plans=trial.plans, replans=trial.replans, prepared=trial.motion,
+                                   prepared_key=key)
+
+    def _plan(self, context, s: PlannerState, t, reason: ReplanReason, text: str, *, start=None) -> PlannerState:
+        start = self._tool_position(context) if start is None else start
+        perceived = self._perceived(context)
+        working = self.working_learner(t, s.regions, None if perceived is None else perceived.seen,
+                                       keep_free=(start, s.goal))
         started = time.perf_counter()
         try:
             result = working.plan(start, s.goal)

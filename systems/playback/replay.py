@@ -322,6 +322,8 @@ class Playback:
             the poses of the robot's bodies at ``arm_times``.
         planned_orientations_W: (M, 4) the plan's tool orientations (unit quaternions w, x, y,
             z), None when the tool was held. tool_orientations_W: (K, 4) the executed ones.
+        perceived_W: ``(time, centres)`` each time the station's cameras saw new cells: s, and
+            (n, 3) the centres of the cells first seen then (empty when it did not perceive).
     """
 
     grid: object
@@ -343,6 +345,7 @@ class Playback:
     start_W: np.ndarray | None = None
     arm_meshes: list = field(default_factory=list)
     arm_poses_W: np.ndarray | None = None
+    perceived_W: list = field(default_factory=list)
 
 
 def playback_of(run, learner, demonstrations_W) -> Playback:
@@ -367,8 +370,18 @@ def playback_of(run, learner, demonstrations_W) -> Playback:
         tool_orientations_W=None if final is None or final.orientations is None or execution.tool_orientations_W is None
         else execution.tool_orientations_W[stride],
         start_W=np.asarray(execution.tool_W[0], dtype=float),
-        arm_meshes=arm_meshes(scene), arm_poses_W=poses[:, :-1],
+        arm_meshes=arm_meshes(scene), arm_poses_W=poses[:, :-1], perceived_W=perceived_cells(run),
     )
+
+
+def perceived_cells(run) -> list:
+    """``(time, centres (n, 3))`` of each growth of what a run's cameras saw (see :class:`Playback`)."""
+    perceived = getattr(run, "perceived", None)
+    if perceived is None:
+        return []
+    grid = run.station.workcell.grid
+    return [(float(t), grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float)))
+            for t, cells in perceived.changes]
 
 
 def _start(playback: Playback) -> np.ndarray | None:
@@ -397,6 +410,8 @@ def legend_entries(playback: Playback) -> list:
             drawn.append((key, "line"))
     if _start(playback) is not None:
         drawn.append(("start", "dot"))
+    if playback.perceived_W:
+        drawn.append(("perceived", "dot"))
     return drawn + [("goal", "dot")]
 
 
@@ -566,6 +581,7 @@ def write_rerun_recording(path, playback: Playback, *, application_id: str = "fm
     recording.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     _log_paths(rr, recording, playback)
     _log_obstacles_and_map(rr, recording, playback)
+    _log_perceived(rr, recording, playback)
     _log_motion(rr, recording, playback)
     if playback.planned_orientations_W is not None:
         _log_tool_frames(rr, recording, playback)
@@ -613,6 +629,22 @@ def _log_obstacles_and_map(rr, recording, playback: Playback) -> None:
     points = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], axis=1)
     recording.log("world/velocity_map_slice", rr.Points3D(points, colors=rgb.reshape(-1, 3), radii=0.45 * grid.resolution),
                   static=True)
+
+
+def _log_perceived(rr, recording, playback: Playback) -> None:
+    """``world/perceived``: every cell the cameras have seen so far, from the time each was first seen."""
+    if not playback.perceived_W:
+        return
+    times = np.array([t for t, _ in playback.perceived_W])
+    seen, positions, lengths = np.zeros((0, 3)), [], []
+    for _, centres in playback.perceived_W:
+        seen = np.vstack([seen, centres])
+        positions.append(seen)
+        lengths.append(len(seen))
+    columns = rr.Points3D.columns(positions=np.vstack(positions)).partition(lengths)
+    recording.send_columns("world/perceived", indexes=[rr.TimeColumn("time", duration=times)], columns=columns)
+    recording.log("world/perceived", rr.Points3D.from_fields(colors=[COLOURS["perceived"]],
+                                                             radii=0.5 * playback.grid.resolution), static=True)
 
 
 def _log_tool_frames(rr, recording, playback: Playback) -> None:

@@ -23,13 +23,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
+from pydrake.geometry import Rgba
 from pydrake.math import RotationMatrix
+from pydrake.perception import PointCloud
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
 from fml_drake import FastMarchingLearner
 from fml_drake.config import FmlConfig
+from fml_drake.style import rgb01
 from fml_drake.waves import distance_from
 from fml_drake.systems.check.whole_arm import describe_collision
 from fml_drake.systems.runs.measures import ExecutionResult, measure_execution, rollout_errors
@@ -148,7 +151,7 @@ def start_configurations(workcell, goal, *, start=None, R_WE=None, branches: int
     if start is None:
         yield workcell.scene.q_home.copy()
         return
-    stage = workcell.stages[0]
+    stage = workcell.known
     diagram, scene = stage.checker.model(), stage.scene
     guesses = []
     try:
@@ -210,6 +213,9 @@ class MotionRun:
         start_configurations_tried: how many start configurations were simulated.
         plan_seconds: motion id -> wall time of its FML plan (diagnostics).
         wall_time: seconds per stage.
+        perceived: the station's last
+            :class:`~fml_drake.systems.perception.occupancy.PerceivedMap` (its ``changes``: what
+            the cameras saw, when), None when the station did not perceive.
     """
 
     status: MotionStatus
@@ -225,6 +231,7 @@ class MotionRun:
     start_configurations_tried: int = 1
     plan_seconds: dict = field(default_factory=dict)
     wall_time: dict = field(default_factory=dict)
+    perceived: object = None
 
     @property
     def reached(self) -> bool:
@@ -288,22 +295,51 @@ def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, tim
 
     The simulation advances ``chunk`` seconds at a time and stops at the first chunk's end where
     the planner has failed, or arrived at least ``settle_time`` earlier (and no goal change is
-    still to come).
+    still to come). A perceiving station's late obstacles are moved into place at their
+    appearance times (the simulation stops there too, :meth:`Station.place_late_obstacles`).
     """
     simulator = Simulator(diagram)
     last_change = max([at for at, _ in goal_changes], default=0.0)
     if station.visualizer is not None:
         station.visualizer.StartRecording()
     simulator.Initialize()
+    appearances = sorted({p.appears_at for p in station.workcell.placements if p.appears_at > 0}) \
+        if station.perceives else []
+    now = 0.0
     for step in range(1, int(np.ceil(time_limit / chunk)) + 1):
-        simulator.AdvanceTo(step * chunk)
+        end = step * chunk
+        for at in [a for a in appearances if now < a <= end]:
+            simulator.AdvanceTo(at)
+            station.place_late_obstacles(simulator.get_mutable_context(), now, at)
+            now = at
+        simulator.AdvanceTo(end)
+        now = end
         if _finished(station, simulator.get_context(), settle_time, last_change):
             break
     if station.visualizer is not None:
         station.visualizer.StopRecording()
         _hide_until_appearance(station)
+        _show_perceived(station, simulator.get_context())
         station.visualizer.PublishRecording()
     return simulator.get_context()
+
+
+def _show_perceived(station, root_context) -> None:
+    """In the meshcat recording, the cells the cameras saw (orange points, one per cell centre),
+    each from the time it was first seen."""
+    perceived = station.perceived(root_context)
+    if perceived is None or not perceived.changes:
+        return
+    meshcat, grid = station.meshcat, station.workcell.grid
+    recording = station.visualizer.get_mutable_recording()
+    for k, (seen_at, cells) in enumerate(perceived.changes):
+        centres = grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float))
+        cloud = PointCloud(len(centres))
+        cloud.mutable_xyzs()[:] = centres.T
+        path = f"perceived/{k}"
+        meshcat.SetObject(path, cloud, point_size=grid.resolution, rgba=Rgba(*rgb01("perceived"), 0.8))
+        recording.SetProperty(0, path, "visible", False)
+        recording.SetProperty(recording.frame(seen_at), path, "visible", True)
 
 
 def _hide_until_appearance(station) -> None:
@@ -321,7 +357,7 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     """One station simulation from ``q_start`` to ``goal``: plan, check, execute, replan online."""
     started = time.perf_counter()
     q_start = np.asarray(q_start, dtype=float)
-    checker = workcell.stages[0].checker
+    checker = workcell.known.checker
     if not checker.CheckConfigCollisionFree(q_start):
         return MotionRun(status=MotionStatus.START_COLLIDES, q_start=q_start, goal=np.asarray(goal),
                          text=f"the start configuration collides ({describe_collision(checker, q_start)})")
@@ -340,7 +376,8 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     rollout_error, deviation = rollout_errors(station, logs, context, execution)
     return MotionRun(status=status, text=text, q_start=q_start, goal=final_goal, report=report, checks=checks,
                      execution=execution, station=station, rollout_error=rollout_error, commanded_deviation=deviation,
-                     plan_seconds=plan_seconds, wall_time={"station": simulated, "measure": time.perf_counter() - started})
+                     plan_seconds=plan_seconds, wall_time={"station": simulated, "measure": time.perf_counter() - started},
+                     perceived=station.perceived(context))
 
 
 def plan_checked_motion(workcell, learner, *, goal=None, start=None, policy: ReplanPolicy | None = None,

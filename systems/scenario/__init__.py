@@ -9,9 +9,9 @@
 """
 
 from fml_drake.systems.scenario.schema import (DemonstrationTask, GoalChange, LateObstacle, MotionConfig,
-    Scenario, Task, WorkspaceConfig, TEACH_FROM, TOOL_ORIENTATIONS, EQ7_MARGINS, LATE_PREFIX, Robot, load_robot,
+    Scenario, Task, WorkspaceConfig, PerceptionConfig, LATE_OBSTACLE_MODES, TEACH_FROM, TOOL_ORIENTATIONS, EQ7_MARGINS, LATE_PREFIX, Robot, load_robot,
     robot_field_aliases, load_scenario, dump_scenario, late_model_names)
 
 __all__ = ['DemonstrationTask', 'GoalChange', 'LateObstacle', 'MotionConfig', 'Scenario', 'Task',
-    'WorkspaceConfig', 'TEACH_FROM', 'TOOL_ORIENTATIONS', 'EQ7_MARGINS', 'LATE_PREFIX', 'Robot', 'load_robot',
+    'WorkspaceConfig', 'PerceptionConfig', 'LATE_OBSTACLE_MODES', 'TEACH_FROM', 'TOOL_ORIENTATIONS', 'EQ7_MARGINS', 'LATE_PREFIX', 'Robot', 'load_robot',
     'robot_field_aliases', 'load_scenario', 'dump_scenario', 'late_model_names']

@@ -10,6 +10,7 @@ has these top-level keys, each a dataclass below::
     workspace:         # how the Drake layer sets the learner on the scene: grid resolution, Eq. 7 margin
     motion:            # tool speed and acceleration of the planned motions
     cameras:           # RGB-D cameras in the cell (Drake CameraConfig each; the shipped scenes have two)
+    perception:        # how the station learns of late obstacles: perceived by the cameras, or announced
 
 Everything is in the world frame W, which is also the planner's grid frame (see
 :mod:`fml_drake.models`), in metres and seconds. Model instances whose names start with
@@ -46,6 +47,8 @@ __all__ = [
     "Scenario",
     "Task",
     "WorkspaceConfig",
+    "PerceptionConfig",
+    "LATE_OBSTACLE_MODES",
     "TEACH_FROM",
     "TOOL_ORIENTATIONS",
     "EQ7_MARGINS",
@@ -59,6 +62,10 @@ __all__ = [
 ]
 
 LATE_PREFIX = "late_"
+# How the station learns of a late obstacle: from its cameras (the obstacle is a body of the
+# simulated plant moved into place at its time), or told by the scenario at its time (the model
+# handed to the planner and the check; for comparison).
+LATE_OBSTACLE_MODES = ("perceived", "announced")
 # the arm description a scenario without a robot block uses (models/robots/default.robot.yaml)
 DEFAULT_ROBOT = "default"
 # Where each taught move starts: the arm's home pose (the hand path begins at the tool), or the
@@ -289,6 +296,30 @@ class WorkspaceConfig:
     eq7_margin: str = "core"
 
 
+@dc.dataclass
+class PerceptionConfig:
+    """How the station learns of the ``late_*`` obstacles (see :mod:`fml_drake.systems.perception`).
+
+    Args:
+        late_obstacles: ``"perceived"`` (the cameras see them once they are moved into place:
+            the planner and the check know only what was seen) or ``"announced"`` (the scenario
+            hands their models to the planner and the check at their time); see
+            ``LATE_OBSTACLE_MODES``. Perceiving needs ``cameras``.
+        dilation: m, perceived cells grow by this radius (sensor noise, quantisation).
+        support_height: m (z in W), the surface objects stand on (the table top): a perceived
+            cell fills its column down to it (a camera sees an object's top and sides, not
+            its inside). None fills nothing.
+    """
+
+    late_obstacles: str = "perceived"
+    dilation: float = 0.01
+    support_height: typing.Optional[float] = None
+
+    @property
+    def perceives(self) -> bool:
+        return self.late_obstacles == "perceived"
+
+
 def _yaml_schema_of(config_class, name: str):
     """A plain dataclass with ``config_class``'s fields, types and defaults: what
     ``yaml_load_typed`` reads a block of that class into (:class:`~fml_drake.FmlConfig` is frozen
@@ -334,6 +365,7 @@ class Scenario:
             size, ``focal``, depth range ``z_near``/``z_far``, ``fps``), as manipulation's
             scenarios have them; the station renders them headless
             (:mod:`fml_drake.systems.perception`).
+        perception: how the station learns of the late obstacles (:class:`PerceptionConfig`).
         name: the scenario's name (set by :func:`load_scenario` from the file name).
     """
 
@@ -344,6 +376,7 @@ class Scenario:
     workspace: WorkspaceConfig = dc.field(default_factory=WorkspaceConfig)
     motion: MotionConfig = dc.field(default_factory=MotionConfig)
     cameras: typing.List[CameraConfig] = dc.field(default_factory=list)
+    perception: PerceptionConfig = dc.field(default_factory=PerceptionConfig)
     name: str = ""
 
 
@@ -464,6 +497,7 @@ def _validate(scenario: Scenario, source: str) -> None:
             raise ValueError(f"{source}: {obstacle.model} must appear at a time >= 0 s, got {obstacle.appears_at}")
     _validate_workspace(scenario, source)
     _validate_cameras(scenario, source)
+    _validate_perception(scenario, source)
     motion = scenario.motion
     if not (motion.max_tool_speed > 0 and motion.max_tool_acceleration > 0 and motion.settle_time >= 0):
         raise ValueError(f"{source}: motion needs max_tool_speed > 0, max_tool_acceleration > 0, settle_time >= 0")
@@ -479,6 +513,23 @@ def _validate_cameras(scenario: Scenario, source: str) -> None:
             check_camera_config(camera)
         except ValueError as error:
             raise ValueError(f"{source}: cameras: {error}") from None
+
+
+def _validate_perception(scenario: Scenario, source: str) -> None:
+    perception = scenario.perception
+    if perception.late_obstacles not in LATE_OBSTACLE_MODES:
+        raise ValueError(f"{source}: perception.late_obstacles must be one of {LATE_OBSTACLE_MODES}, "
+                         f"got {perception.late_obstacles!r}")
+    if not (np.isfinite(perception.dilation) and perception.dilation >= 0):
+        raise ValueError(f"{source}: perception.dilation must be a finite number >= 0 (m), got {perception.dilation}")
+    if perception.support_height is not None and not np.isfinite(perception.support_height):
+        raise ValueError(f"{source}: perception.support_height must be a finite height (m) or left out, "
+                         f"got {perception.support_height}")
+    late = late_model_names(scenario)
+    if late and perception.perceives and not scenario.cameras:
+        raise ValueError(f"{source}: the late obstacles {late} are to be perceived (perception.late_obstacles: "
+                         "perceived, the default) but the scenario has no cameras: add a cameras: block, or set "
+                         "perception.late_obstacles: announced")
 
 
 def _validate_workspace(scenario: Scenario, source: str) -> None:

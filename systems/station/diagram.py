@@ -17,18 +17,26 @@ velocities), ``X_WE`` (the tool pose, ``RigidTransform``), ``X_WE_desired``,
 (:class:`~fml_drake.systems.check.whole_arm.CheckStatus`); per scenario camera
 ``<camera>_color_image``, ``<camera>_depth_image``, ``<camera>_label_image`` and
 ``<camera>_X_WD`` (RgbdSensors rendering with VTK on EGL, headless; they render only when a port
-is evaluated, and nothing in the station reads them yet: late obstacles are still announced by
-the scenario).
+is evaluated), and, when the station perceives its late obstacles, ``perceived_occupancy`` (a
+:class:`~fml_drake.systems.perception.occupancy.PerceivedMap`, updated at the cameras' rate).
 
 A :class:`Workcell` is what a scenario gives once, before anything is taught: the plants, the
 collision checkers of the scene as it is at each stage of the motion (``late_*`` obstacles
 appearing), the occupancy grids the learner needs. Teaching, learning and the station all take
 it, so a scenario is parsed and its scene built once per run.
 
-Late obstacles: their bodies are in the simulated plant from the start (a welded body cannot
-be added to a running simulation); what changes at their appearance time is what the station
-knows: the check's scene and the planner's map. The tests check every executed step against the
-full scene, late obstacles included, so the arm touched none of them, before or after.
+Late obstacles, perceived (``perception.late_obstacles: perceived``, the shipped scenes): each
+``late_*`` model is a free body of the simulated plant, gravity off, parked 10 m below the table
+(out of every camera's range and the arm's reach) until its appearance time, when
+:func:`~fml_drake.systems.runs.pipeline.simulate` sets it where the scenario welds it
+(:meth:`Station.place_late_obstacles`). The station adds a
+:class:`~fml_drake.systems.perception.occupancy.PerceivedOccupancy` on its cameras (the arm's and
+the known scene's labels ignored); its ``occupancy`` feeds the planner's map (Eq. 7) and the
+check's world (:class:`~fml_drake.systems.check.perceived.PerceivedWorld`): neither is told of a
+late obstacle, they know what the cameras saw. Announced (for comparison): the bodies are welded
+in place from the start and what changes at their appearance time is what the station is told:
+the check's scene stage and the planner's map. Either way the runs score every executed step
+against the full true scene, late obstacles included, before and after they appear.
 """
 
 from __future__ import annotations
@@ -39,14 +47,19 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import PdControllerGains
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.parsing import ModelDirectives
+from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from fml_drake.grid import Grid
 from fml_drake.obstacles import occupancy
+from fml_drake.systems.check.perceived import PerceivedWorld
 from fml_drake.systems.check.whole_arm import CheckStage, WholeArmCheck
 from fml_drake.systems.perception.cameras import add_cameras
+from fml_drake.systems.perception.occupancy import OccupancyParams, add_perceived_occupancy, scene_labels
+from fml_drake.systems.values import present
 from fml_drake.systems.station.control import DifferentialIK, add_first_order_hold
 from fml_drake.systems.planner.system import FmlPlanner, ReplanPolicy
 from fml_drake.systems.scenario.schema import Scenario, late_model_names, load_scenario
@@ -61,7 +74,8 @@ from fml_drake.systems.scenario.scene import (
     workspace_grid,
 )
 
-__all__ = ["MakeStation", "Station", "ToolPose", "Workcell", "make_workcell", "set_pd_gains", "PLANT_TIME_STEP"]
+__all__ = ["LatePlacement", "MakeStation", "Station", "ToolPose", "Workcell", "make_workcell", "set_pd_gains",
+           "PLANT_TIME_STEP"]
 
 PLANT_TIME_STEP = 0.001  # s, the simulated arm's discrete step
 
@@ -80,6 +94,7 @@ class Workcell:
         stages: the check stages of the motion, in time order, the first at 0 s.
         taught_occupancy: bool ``grid.shape``, obstacles present while teaching.
         late_occupancy: ``late_*`` name -> bool ``grid.shape`` of its cells.
+        placements: a :class:`LatePlacement` per ``late_*`` model: where its body goes, when.
     """
 
     scenario: Scenario
@@ -92,6 +107,29 @@ class Workcell:
     stages: tuple
     taught_occupancy: np.ndarray
     late_occupancy: dict
+    placements: tuple = ()
+
+    @property
+    def perceives(self) -> bool:
+        """Whether the station learns of the late obstacles from its cameras (else it is told)."""
+        return bool(self.late_occupancy) and self.scenario.perception.perceives
+
+    @property
+    def known(self) -> CheckStage:
+        """The scene as the station knows it before its motion starts: as taught when it perceives
+        its late obstacles (a late obstacle at 0 s is seen by the cameras, not known), else the
+        first stage (the late obstacles at 0 s included)."""
+        return self.taught if self.perceives else self.stages[0]
+
+    def perceived_world(self) -> PerceivedWorld:
+        """A :class:`~fml_drake.systems.check.perceived.PerceivedWorld` on a checker of the scene as
+        taught (made on first use, then emptied for each station that asks)."""
+        if getattr(self, "_perceived_world", None) is None:
+            checker, _ = make_collision_checker(scene_directives(self.scenario, ()), robot=self.scenario.robot)
+            self._perceived_world = PerceivedWorld(checker, self.grid)
+        else:
+            self._perceived_world.checker_for(None)
+        return self._perceived_world
 
     @property
     def full_checker(self):
@@ -102,7 +140,10 @@ class Workcell:
         return [stage for stage in self.stages if stage.start <= t + 1e-9][-1]
 
     def obstacle_schedule(self) -> tuple:
-        """``(appears_at, name, mask)`` of every late obstacle, for the planner's map."""
+        """``(appears_at, name, mask)`` of every late obstacle, for the planner's map when they are
+        announced (none when the station perceives them)."""
+        if self.perceives:
+            return ()
         return tuple((self.appearances[name], name, mask) for name, mask in self.late_occupancy.items())
 
     @property
@@ -141,7 +182,36 @@ def make_workcell(scenario, *, resolution: float | None = None) -> Workcell:
         appearances=appearances, taught=stage(0.0, ()), stages=stages,
         taught_occupancy=occupancy(grid, obstacle_shapes(diagram, scene, models=non_late)),
         late_occupancy={name: occupancy(grid, obstacle_shapes(diagram, scene, models=[name])) for name in late},
+        placements=tuple(_placement(diagram, scene, scenario, name, appearances[name]) for name in late),
     )
+
+
+@dataclass(frozen=True)
+class LatePlacement:
+    """Where a ``late_*`` model's body goes in the simulated plant, and when.
+
+    Attributes:
+        model: the model instance's name. appears_at: s after the motion starts.
+        body: the name of its body the scenario welds (a free body in a perceiving station).
+        X_WB: the body's pose once placed (where the weld puts it).
+    """
+
+    model: str
+    appears_at: float
+    body: str
+    X_WB: RigidTransform
+
+
+def _placement(diagram, scene: Scene, scenario: Scenario, name: str, appears_at: float) -> LatePlacement:
+    welds = [d.add_weld for d in scenario.directives
+             if d.add_weld is not None and d.add_weld.child.split("::")[0] == name]
+    if len(welds) != 1:
+        raise ValueError(f"the late obstacle {name!r} must be welded by exactly one directive, found {len(welds)}")
+    plant = scene.plant
+    body = plant.GetFrameByName(welds[0].child.split("::", 1)[1], plant.GetModelInstanceByName(name)).body()
+    context = plant.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    return LatePlacement(model=name, appears_at=appears_at, body=body.name(),
+                         X_WB=plant.EvalBodyPoseInWorld(context, body))
 
 
 class ToolPose(LeafSystem):
@@ -188,6 +258,9 @@ class Station:
         visualizer: the MeshcatVisualizer (None without meshcat).
         cameras: the scenario's cameras, one :class:`~fml_drake.systems.perception.cameras.CameraRig`
             each (its ``RgbdSensor`` renders only when one of its ports is evaluated).
+        perception: the :class:`~fml_drake.systems.perception.occupancy.PerceivedOccupancy` when the
+            station perceives its late obstacles, else None.
+        meshcat: the Meshcat the visualizer draws in (None without meshcat).
     """
 
     diagram: object
@@ -200,6 +273,34 @@ class Station:
     q_start: np.ndarray
     visualizer: object = None
     cameras: tuple = ()
+    perception: object = None
+    meshcat: object = None
+
+    @property
+    def perceives(self) -> bool:
+        return self.perception is not None
+
+    def place_late_obstacles(self, root_context, after: float, until: float) -> None:
+        """Move the parked late obstacles that appear in (``after``, ``until``] s into place (a
+        perceiving station; :func:`~fml_drake.systems.runs.pipeline.simulate` calls it at each
+        appearance time, between two ``AdvanceTo``)."""
+        if not self.perceives:
+            return
+        plant = self.scene.plant
+        plant_context = plant.GetMyMutableContextFromRoot(root_context)
+        for placement in self.workcell.placements:
+            if after < placement.appears_at <= until + 1e-12:
+                body = plant.GetBodyByName(placement.body, plant.GetModelInstanceByName(placement.model))
+                plant.SetFreeBodyPose(plant_context, body, placement.X_WB)
+                plant.SetFreeBodySpatialVelocity(plant_context, body, SpatialVelocity.Zero())
+
+    def perceived(self, root_context):
+        """The station's :class:`~fml_drake.systems.perception.occupancy.PerceivedMap` in a root
+        context (None when it does not perceive, or before the first frame)."""
+        if not self.perceives:
+            return None
+        return present(self.perception.GetOutputPort("occupancy").Eval(
+            self.perception.GetMyContextFromRoot(root_context)))
 
     def report(self, root_context):
         """The planner's :class:`~fml_drake.systems.planner.system.PlannerReport` in a root context."""
@@ -230,26 +331,63 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     builder = DiagramBuilder()
     scene = _ApplyPlant(builder, workcell, q_start, time_step)
     cameras = tuple(add_cameras(builder, scene.plant, scene.scene_graph, workcell.scenario.cameras))
+    perception = _ApplyPerception(builder, workcell, scene, cameras)
     controller_plant, controller = make_controller_plant(scene, q_default=q_start)
     _ApplyGravityCompensation(builder, scene, controller_plant)
     dik, commanded = _ApplyDifferentialIK(builder, scene, controller_plant, controller, q_start, time_step)
-    planner = _ApplyPlanner(builder, workcell, scene, learner, q_start, R_WE_goal, policy, dik, on_plan)
-    check = _ApplyWholeArmCheck(builder, workcell, planner, dik, policy)
+    planner = _ApplyPlanner(builder, workcell, scene, learner, q_start, R_WE_goal, policy, dik, on_plan, perception)
+    check = _ApplyWholeArmCheck(builder, workcell, planner, dik, policy, perception)
     tool = _ApplyToolPose(builder, scene)
     visualizer = _ApplyVisualizer(builder, scene, meshcat)
     _ExportPorts(builder, scene, planner, check, dik, commanded, tool)
     _ExportCameraPorts(builder, cameras)
+    if perception is not None:
+        builder.ExportOutput(perception.GetOutputPort("occupancy"), "perceived_occupancy")
     diagram = builder.Build()
     diagram.set_name("station")
     return Station(diagram=diagram, workcell=workcell, scene=scene, planner=planner, check=check, dik=dik,
-                   controller_plant=controller_plant, q_start=q_start, visualizer=visualizer, cameras=cameras)
+                   controller_plant=controller_plant, q_start=q_start, visualizer=visualizer, cameras=cameras,
+                   perception=perception, meshcat=meshcat)
+
+
+# where a perceiving station parks its late obstacles' bodies until they appear: far below the
+# table, beyond every camera's depth range and the arm's reach, one body every 2 m
+PARKED_AT = np.array([0.5, 1.0, -10.0])
 
 
 def _ApplyPlant(builder, workcell: Workcell, q_start, time_step) -> Scene:
-    scene = add_scene(builder, scene_directives(workcell.scenario), robot=workcell.scenario.robot, time_step=time_step)
+    directives, park = scene_directives(workcell.scenario), None
+    if workcell.perceives:
+        late = {placement.model for placement in workcell.placements}
+        directives = ModelDirectives(directives=[
+            d for d in directives.directives if d.add_weld is None or d.add_weld.child.split("::")[0] not in late])
+
+        def park(plant, robot):
+            for i, placement in enumerate(workcell.placements):
+                instance = plant.GetModelInstanceByName(placement.model)
+                plant.set_gravity_enabled(instance, False)
+                X = placement.X_WB if placement.appears_at <= 0 else RigidTransform(PARKED_AT + [2.0 * i, 0, 0])
+                plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName(placement.body, instance), X)
+
+    scene = add_scene(builder, directives, robot=workcell.scenario.robot, time_step=time_step, before_finalize=park)
     scene.plant.SetDefaultPositions(scene.robot, q_start)
     set_pd_gains(scene)
     return scene
+
+
+def _ApplyPerception(builder, workcell: Workcell, scene: Scene, cameras):
+    """The cameras' occupancy on the learner's grid, when the station perceives its late obstacles
+    (None otherwise): every model's labels ignored but the late obstacles'."""
+    if not workcell.perceives:
+        return None
+    plant = scene.plant
+    late = {placement.model for placement in workcell.placements}
+    known = [plant.GetModelInstanceName(ModelInstanceIndex(i)) for i in range(plant.num_model_instances())]
+    ignore = scene_labels(plant, scene.scene_graph, [name for name in known if name not in late])
+    config = workcell.scenario.perception
+    params = OccupancyParams(dilation=config.dilation, support_height=config.support_height)
+    system, _ = add_perceived_occupancy(builder, cameras, grid=workcell.grid, ignore_labels=ignore, params=params)
+    return system
 
 
 def set_pd_gains(scene: Scene) -> None:
@@ -284,21 +422,29 @@ def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Sc
 
 
 def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R_WE_goal, policy, dik,
-                  on_plan) -> FmlPlanner:
+                  on_plan, perception) -> FmlPlanner:
     motion = workcell.scenario.motion
     planner = builder.AddSystem(FmlPlanner(
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
         plant=scene.plant, robot=scene.robot, tool_frame=scene.tool_frame, on_plan=on_plan,
-        orientation=workcell.scenario.task.orientation))
+        orientation=workcell.scenario.task.orientation, perceives=perception is not None))
     planner.set_name("fml_planner")
     builder.Connect(scene.plant.get_state_output_port(scene.robot), planner.GetInputPort("robot_state"))
+    if perception is not None:
+        builder.Connect(perception.GetOutputPort("occupancy"), planner.GetInputPort("perceived_occupancy"))
     builder.Connect(planner.GetOutputPort("X_WE_desired"), dik.GetInputPort("X_AE_desired"))
     return planner
 
 
-def _ApplyWholeArmCheck(builder, workcell: Workcell, planner: FmlPlanner, dik: DifferentialIK, policy) -> WholeArmCheck:
-    check = builder.AddSystem(WholeArmCheck(stages=workcell.stages, dik=dik, policy=policy))
+def _ApplyWholeArmCheck(builder, workcell: Workcell, planner: FmlPlanner, dik: DifferentialIK, policy,
+                        perception) -> WholeArmCheck:
+    if perception is None:
+        check = builder.AddSystem(WholeArmCheck(stages=workcell.stages, dik=dik, policy=policy))
+    else:
+        check = builder.AddSystem(WholeArmCheck(stages=(workcell.taught,), dik=dik, policy=policy,
+                                                perceived=workcell.perceived_world()))
+        builder.Connect(perception.GetOutputPort("occupancy"), check.GetInputPort("perceived_occupancy"))
     check.set_name("whole_arm_check")
     builder.Connect(planner.GetOutputPort("plan"), check.GetInputPort("plan"))
     builder.Connect(planner.GetOutputPort("X_WE_desired"), check.GetInputPort("X_WE_desired"))
