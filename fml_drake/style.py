@@ -22,7 +22,7 @@ COLOURS = {
     "stopped": (188, 189, 34),  # olive
     "start": (255, 200, 0),  # gold
     "goal": (255, 0, 255),  # magenta
-    "perceived": (255, 127, 14),  # orange
+    "perceived": (227, 119, 194),  # pink
 }
 
 LABELS = {

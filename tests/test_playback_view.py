@@ -70,9 +70,10 @@ def test_the_colours_of_the_marks_are_distinct_and_clear_of_the_scene():
             assert abs((hues[a] - hues[b] + 180) % 360 - 180) >= 9, (a, b)
 
 
-# the palette docs/playback.md documents (matplotlib's tab10 for the paths, gold and magenta for the ends)
+# the palette docs/playback.md documents (matplotlib's tab10 for the paths and the perceived cells, gold and
+# magenta for the ends)
 DOCUMENTED_HEX = {"demonstrations": "#9467bd", "planned": "#2ca02c", "executed": "#17becf", "rejected": "#d62728",
-                  "stopped": "#bcbd22", "start": "#ffc800", "goal": "#ff00ff"}
+                  "stopped": "#bcbd22", "start": "#ffc800", "goal": "#ff00ff", "perceived": "#e377c2"}
 
 
 @pytest.mark.parametrize("name", sorted(DOCUMENTED_HEX))

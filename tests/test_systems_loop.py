@@ -357,6 +357,9 @@ def test_command_line_box_appears_mid_motion(tmp_path, capsys):
     # the recording shows the post from its appearance on: a visibility track on its meshcat path
     commands = _meshcat_commands((tmp_path / "loop.html").read_text())
     assert b"/drake/visualizer/late_post" in commands and b".visible" in commands
+    # the cells the cameras saw, from the time they were first seen (perceived: the shipped setting)
+    assert b"/drake/perceived/0" in commands
+    assert summary["perceived"]["first_seen_s"] == pytest.approx(1.0)
 
 
 @pytest.mark.slow

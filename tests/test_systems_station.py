@@ -236,3 +236,29 @@ def test_announced_late_obstacles_are_handed_to_the_planner_and_the_check():
     assert run.reached and run.execution.collision_free, run.text
     remaining = [c for c in run.checks if c.code is CheckCode.REMAINING_COLLIDES]
     assert remaining and "late_post" in remaining[0].text
+
+
+def test_a_late_obstacle_is_parked_out_of_view_then_placed_and_stays_put():
+    """The perceiving station's late post: 10 m below the table until 1 s, then where the
+    scenario welds it, and still there (the table's contact does not move it) half a second on."""
+    from pydrake.systems.analysis import Simulator
+
+    workcell = mut.make_workcell("box_appears_mid_motion", resolution=0.02)
+    station = mut.MakeStation(workcell, learner=hand_drawn_learner(workcell))
+    diagram, _ = simulation_diagram(station, workcell.scenario.task.goal)
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    plant = station.scene.plant
+    [placement] = workcell.placements
+    post = plant.GetBodyByName(placement.body, plant.GetModelInstanceByName("late_post"))
+
+    def pose():
+        return plant.EvalBodyPoseInWorld(plant.GetMyContextFromRoot(simulator.get_context()), post).translation()
+
+    simulator.AdvanceTo(1.0)
+    assert pose()[2] < -9.0 and station.perceived(simulator.get_context()).version == 0
+    station.place_late_obstacles(simulator.get_mutable_context(), 0.5, 1.0)
+    simulator.AdvanceTo(1.5)
+    np.testing.assert_allclose(pose(), placement.X_WB.translation(), atol=1e-4)
+    seen = station.perceived(simulator.get_context())
+    assert seen.version >= 1 and seen.changes[0][0] == pytest.approx(1.0)

@@ -396,7 +396,7 @@ class FmlPlanner(LeafSystem):
         perceives: declare the ``perceived_occupancy`` input (a
             :class:`~fml_drake.systems.perception.occupancy.PerceivedMap`): every plan's map then
             holds the cells seen so far (``seen``, Eq. 7), and the first plan waits for the first
-            frame. The colliding regions and the perceived cells within
+            frame. The added cells (perceived or announced obstacles, colliding regions) within
             ``policy.keep_free_radius`` of a plan's start and goal are left out of its map.
         plant, robot, tool_frame: optional; read the start from ``robot_state``.
         on_plan: optional callable ``f(motion, seconds)`` told the wall time of every plan
@@ -455,8 +455,8 @@ class FmlPlanner(LeafSystem):
 
     def working_learner(self, time: float, regions=(), perceived=None, keep_free=()):
         """The map a plan made at ``time`` with colliding ``regions`` uses: the learner plus the
-        scheduled obstacles that have appeared by then, plus the regions and the ``perceived``
-        cells (a bool mask) bar those within ``policy.keep_free_radius`` of the points
+        scheduled obstacles that have appeared by then, the regions and the ``perceived`` cells
+        (a bool mask), bar the added cells within ``policy.keep_free_radius`` of the points
         ``keep_free`` (the plan's start and goal) (Eq. 7).
 
         The learner itself while nothing is added; otherwise one learner per set of obstacle
@@ -464,13 +464,12 @@ class FmlPlanner(LeafSystem):
         what a plan leaves cached does not change the next one's path). Do not change it:
         copy it first."""
         appeared = [mask for appears_at, _, mask in self._schedule if appears_at <= time]
-        sensed = [m for m in list(regions) + [perceived] if m is not None and np.any(m)]
-        if sensed and len(keep_free):
-            sensed = [self._cleared(np.logical_or.reduce(sensed), keep_free)]
-        masks = [m for m in appeared + sensed if np.any(m)]
+        masks = [m for m in appeared + list(regions) + [perceived] if m is not None and np.any(m)]
         if not masks:
             return self.learner
         added = np.logical_or.reduce(masks)
+        if len(keep_free):
+            added = self._cleared(added, keep_free)
         key = hashlib.blake2b(np.packbits(added).tobytes(), digest_size=16).digest()
         working = self._maps.get(key)
         if working is None:

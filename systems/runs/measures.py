@@ -281,6 +281,12 @@ def run_summary(run, learned) -> dict:
     if run.execution is not None:
         summary["execution"] = execution_summary(run.execution)
         summary["collision_free"] = run.execution.collision_free
+    perceived = getattr(run, "perceived", None)
+    if perceived is not None:
+        summary["perceived"] = {
+            "first_seen_s": perceived.changes[0][0] if perceived.changes else None,
+            "cells_seen": int(perceived.seen.sum()), "growths": perceived.version,
+            "last_frame_s": perceived.time, "cameras": list(perceived.cameras)}
     return summary
 
 

@@ -325,7 +325,7 @@ def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, tim
 
 
 def _show_perceived(station, root_context) -> None:
-    """In the meshcat recording, the cells the cameras saw (orange points, one per cell centre),
+    """In the meshcat recording, the cells the cameras saw (pink points, one per cell centre),
     each from the time it was first seen."""
     perceived = station.perceived(root_context)
     if perceived is None or not perceived.changes:
