@@ -76,6 +76,16 @@ class Planner(ABC):
     def arrival_time_field(self, goal: np.ndarray) -> np.ndarray:
         """T over the whole grid for ``goal`` (a new array; inf where unreachable)."""
 
+    def goals(self) -> list:
+        """The goals whose solutions this planner keeps ((d,) world points)."""
+        return []
+
+    def repaired(self, speed: np.ndarray) -> "Planner | None":
+        """A planner of the same maps with F changed to ``speed`` by obstacles (the tube and the
+        experience unchanged) that reuses this one's work, or None if this kind cannot (the
+        learner then makes a new one). This planner must not be used afterwards."""
+        return None
+
     def dense_metric(self) -> np.ndarray | None:
         """The direction-aware metric tensors, ``grid.shape + (d, d)``, or None for isotropic FML."""
         if self.config.anisotropy <= 1.0:
@@ -107,6 +117,20 @@ class BoundedPlanner(Planner):
         super().__init__(*args)
         self._space = None
         self._goals: dict = {}
+        self._tube_tangents = None  # the experience's tangents at every tube cell, made on first use
+        self._previous: dict = {}  # goal planners of the map before an obstacle change, to repair
+
+    def goals(self):
+        return [np.array(key) for key in list(self._goals) + list(self._previous)]
+
+    def repaired(self, speed):
+        """The planner of the changed F: a goal's kept waves are repaired by its next query
+        (:meth:`fml_drake.planning.BoundedPlanner.repaired`), so every plan is a new planner's, bit for bit."""
+        new = BoundedPlanner(self.grid, self.config, speed, self._tube, self._paths)
+        new._tube_tangents = self._tube_tangents
+        if self._space is not None:
+            new._previous = {key: (self._space, planner) for key, planner in self._goals.items()}
+        return new
 
     def plan(self, start, goal):
         try:
@@ -126,10 +150,15 @@ class BoundedPlanner(Planner):
         if planner is None:
             if self._space is None:
                 self._space = self._planning_map()
-            planner = planning.BoundedPlanner(self._space, self.grid.to_index(goal)[0],
-                                              budget=self.config.exact_budget, step=self.config.step,
-                                              region_budget=self.config.region_budget)
+            previous = self._previous.pop(key, None)
+            if previous is not None:
+                planner = previous[1].repaired(self._space)
+            else:
+                planner = planning.BoundedPlanner(self._space, self.grid.to_index(goal)[0],
+                                                  budget=self.config.exact_budget, step=self.config.step,
+                                                  region_budget=self.config.region_budget)
             self._goals = {key: planner}  # one goal at a time keeps memory bounded
+            self._previous = {}
         return planner
 
     def _planning_map(self) -> planning.PlanningMap:
@@ -138,8 +167,15 @@ class BoundedPlanner(Planner):
         if self.config.anisotropy <= 1.0 or not self._paths:
             return planning.PlanningMap(self._speed, resolution, coarsening=coarsening, experience=self._tube)
         cells = np.flatnonzero((self._tube & (self._speed > 0)).reshape(-1))
-        index = np.stack(np.unravel_index(cells, self.grid.shape), axis=1)
-        tangents = anisotropic.tangents_at(self.grid, self._paths, index, k=self.config.tangent_neighbours)
+        if self._tube_tangents is None:
+            # at every tube cell, blocked or not, so a planner repaired after an obstacle change
+            # takes its cells' rows (each cell's tangent depends on the cell alone)
+            tube_cells = np.flatnonzero(self._tube.reshape(-1))
+            index = np.stack(np.unravel_index(tube_cells, self.grid.shape), axis=1)
+            self._tube_tangents = (tube_cells, anisotropic.tangents_at(self.grid, self._paths, index,
+                                                                       k=self.config.tangent_neighbours))
+        tube_cells, tube_tangents = self._tube_tangents
+        tangents = tube_tangents[np.searchsorted(tube_cells, cells)]
         dual = direction_metric_dual(self._speed.reshape(-1)[cells], tangents, self.config.anisotropy)
         return planning.PlanningMap(self._speed, resolution, aniso_cells=cells, aniso_dual=dual,
                                     coarsening=coarsening, experience=self._tube)

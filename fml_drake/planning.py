@@ -63,6 +63,7 @@ from fml_drake.eikonal import _DIRECTION_AWARE, CLOSED, FAR, KNOWN, TRIAL, CellM
 from fml_drake.eikonal import cell_update, coords, holders_of
 from fml_drake._heap import push as _push
 from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable, lower_neighbour
+from fml_drake.repair import changed_cells, repair_wave
 
 __all__ = ["BoundedPlanner", "NoPath", "Plan", "PlanningMap", "coarse_speed_map", "default_coarsening"]
 
@@ -269,6 +270,48 @@ class BoundedPlanner:
         self._coarse_wave = None  # the coarse goal wave, made on first use
         self._opened_mask = None  # cells a continuation of the region wave opened (False between queries)
         self._coarse_sorted = None
+        self.last_repair: dict = {}  # the RepairStats of the waves repaired by :meth:`repaired`, by wave
+
+    def repaired(self, space: PlanningMap) -> "BoundedPlanner":
+        """This goal's planner on a changed map ``space`` (same grid), its kept waves repaired.
+
+        The exact wave and the experience region's wave are repaired where the change reaches
+        (:func:`fml_drake.repair.repair_wave`) instead of being marched again; the coarse wave
+        is made anew when a query needs it (it is small). Every plan of the repaired planner
+        is the plan of a new planner on ``space``, bit for bit. This planner's waves are taken
+        over (changed in place): use only the planner returned.
+
+        Raises:
+            ValueError: the goal lies in a blocked cell of ``space``.
+        """
+        if tuple(space.shape) != tuple(self.space.shape):
+            raise ValueError(f"the changed map must have the grid's shape {self.space.shape}, got {space.shape}")
+        new = BoundedPlanner(space, self.goal, budget=self.budget, epsilon=self.epsilon, margin=self.margin,
+                             sources_slack=self.sources_slack, step=self.step, region_budget=self.region_budget)
+        new._prune_slack = self._prune_slack
+        changed = None
+        if self._exact_wave is not None:
+            changed = changed_cells(self.space.cells, space.cells)
+            stats = repair_wave(self._exact_wave, space.cells, space.fresh_state(), changed)
+            if stats is not None:
+                new._exact_wave = self._exact_wave
+                new.last_repair["exact"] = stats
+        if self._region_wave is not None and new._region_serves():
+            if changed is None:
+                changed = changed_cells(self.space.cells, space.cells)
+            template = new._state_over(space.region, (self.goal,))
+            if not np.array_equal(self.space.region, space.region):
+                old_template = self._state_over(self.space.region, (self.goal,))
+                changed = np.union1d(changed, np.flatnonzero(old_template != template))
+            wave = self._region_wave
+            stats = repair_wave(wave, space.cells, template, changed)
+            if stats is not None:
+                wave.march()
+                wave.state[wave.state == FAR] = CLOSED
+                new._region_wave = wave
+                new.last_repair["region"] = stats
+        self._exact_wave = self._region_wave = None  # taken over
+        return new
 
     # -- queries ------------------------------------------------------------------------------
     def plan(self, start_index) -> Plan:
