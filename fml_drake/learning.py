@@ -300,7 +300,7 @@ class FastMarchingLearner:
         orientations = check_orientations(orientations, demos)
         with self._lock:
             self._commit_experience(Experience(list(demos), [False] * len(demos), list(times), orientations),
-                                    self._map.obstacles)
+                                    self._map.static_obstacles, self._map.dynamic)
         return self
 
     def add_path(self, path, auto_learned: bool = False, times=None, orientations=None) -> None:
@@ -349,6 +349,55 @@ class FastMarchingLearner:
             if update is not None:
                 self._map.apply(update)
                 self._planner = None
+
+    @property
+    def dynamic_obstacles(self) -> np.ndarray:
+        """The obstacle cells set after teaching by :meth:`set_dynamic_obstacles` (bool,
+        ``grid.shape``, read-only view; all False until it is called)."""
+        return self._map.view("dynamic")
+
+    def set_dynamic_obstacles(self, mask) -> None:
+        """State the obstacles that may move (Eq. 7): ``mask`` replaces the previous dynamic set.
+
+        A block added, moved or removed is one call with the cells it covers now (an all-False
+        mask removes every dynamic obstacle). The taught experience, the obstacles known at
+        teaching time and those of :meth:`add_obstacles` stay. F is recomputed only within
+        ``obstacle_aoi`` of the old and the new dynamic cells; the map equals the one of
+        learning with all these obstacles at once, bit for bit. The next plan to a goal
+        planned for before repairs that goal's kept waves where the change reaches instead of
+        marching them again (:mod:`fml_drake.repair`), and gives the path a new learner with
+        the same experience and obstacles gives, bit for bit.
+
+        Args:
+            mask: bool (or 0/1) array of ``grid.shape``, True on the dynamic obstacle cells now.
+
+        Raises:
+            TypeError: ``mask`` is not an array.
+            ValueError: it has another shape, values other than 0/1, or covers the default
+                goal or the goal last planned for; nothing changes.
+        """
+        mask = self._check_mask(mask, "dynamic obstacle mask")
+        with self._lock:
+            for name, goal in self._kept_goals():
+                cell = tuple(int(c) for c in self.grid.cell_of(goal)[0])
+                if mask[cell]:
+                    raise ValueError(f"the dynamic obstacle mask covers the {name} {np.asarray(goal).tolist()} "
+                                     f"(cell {list(cell)}); a goal must stay free")
+            update = self._map.dynamic_update(mask)
+            if update is None:
+                return
+            planner = self._planner
+            if planner is not None:
+                self._map.detach("speed")  # the planner repairs from the F it was made on
+            self._map.apply(update)
+            self._planner = None if planner is None else planner.repaired(self._map.speed)
+
+    def _kept_goals(self) -> list:
+        """(name, goal) pairs a dynamic obstacle must leave free: the default goal and the goals planned for."""
+        goals = [("default goal", self.default_goal)] if self.experience.demonstrations else []
+        if self._planner is not None:
+            goals += [("goal planned for", np.asarray(g)) for g in self._planner.goals()]
+        return goals
 
     # -- planning -------------------------------------------------------------------------
     def plan(self, start, goal=None, auto_learn=None) -> PlanResult:
@@ -578,12 +627,15 @@ class FastMarchingLearner:
         with self._lock:
             self._commit_experience(Experience(paths, list(auto_learned), times, orientations), obstacles)
 
-    def _commit_experience(self, experience: Experience, obstacles: np.ndarray) -> None:
-        """Replace experience and obstacles, the maps recomputed from scratch (all or nothing)."""
+    def _commit_experience(self, experience: Experience, obstacles: np.ndarray, dynamic=None) -> None:
+        """Replace experience and obstacles (static, and optionally the dynamic set), the maps
+        recomputed from scratch (all or nothing)."""
         painted = np.zeros(self.grid.shape, dtype=bool)
         for path in experience.paths:
             self.grid.rasterize(path, out=painted)
         new_map = self._map.relearned(painted, np.asarray(obstacles, dtype=bool))
+        if dynamic is not None:
+            new_map.apply(new_map.dynamic_update(dynamic))
         self.experience = experience
         self._map = new_map
         self._planner = None

@@ -139,6 +139,9 @@ class _Update:
     field: ObstacleField
     tube_count: int
     obstacles: np.ndarray | None = None  # a new obstacle array (replaces the old one)
+    static: tuple | None = None  # (static obstacle array, static field) after the update, if they change
+    dynamic: tuple | None = None  # (dynamic obstacle array, dynamic field) after the update, if they change
+    boxes: tuple = ()  # the boxes (lo, hi) where F may have changed (obstacle updates)
 
 
 class SpeedMap:
@@ -167,9 +170,16 @@ class SpeedMap:
         self.tube_count = 0
         self.obstacles = np.zeros(self.shape, dtype=bool) if obstacles is None else np.asarray(obstacles, bool)
         self.field = self._field(self.obstacles)
+        self._no_dynamic()
         self.scale = self._scale(0.0)
         self.speed = self._full_speed()
         self._shared: set = set()
+
+    def _no_dynamic(self) -> None:
+        """Every obstacle is static (taught or added): the dynamic set is empty."""
+        self.static_obstacles, self.static_field = self.obstacles, self.field
+        self.dynamic = np.zeros(self.shape, dtype=bool)
+        self.dynamic_field = ObstacleField()
 
     # -- views -------------------------------------------------------------------------------
     def view(self, name: str) -> np.ndarray:
@@ -211,6 +221,7 @@ class SpeedMap:
         new.obstacles = np.asarray(obstacles, dtype=bool)
         same = new.obstacles is self.obstacles or np.array_equal(new.obstacles, self.obstacles)
         new.field = self.field if same else self._field(new.obstacles)
+        new._no_dynamic()
         new.scale = new._scale(new.depth_max)
         new.speed = new._full_speed()
         return new
@@ -264,8 +275,9 @@ class SpeedMap:
         return update
 
     def obstacle_update(self, mask: np.ndarray) -> _Update | None:
-        """The update that adds the obstacle cells ``mask`` (bool, grid shape); None if none is new."""
-        new = mask & ~self.obstacles
+        """The update that adds the obstacle cells ``mask`` (bool, grid shape) to the static
+        obstacles; None if none is new (a cell of the dynamic set becomes static)."""
+        new = mask & ~self.static_obstacles
         if _bounds(new) is None:
             return None
         own = self._field(new)
@@ -274,7 +286,29 @@ class SpeedMap:
         for bounds, _ in own.pieces:
             writes.append(("speed", bounds, self._speed_over(bounds, self.depth[_box(*bounds)], field)))
         return _Update(writes, self.depth_max, self.scale, self.tube_bounds, field, self.tube_count,
-                       self.obstacles | mask)
+                       self.obstacles | mask, static=(self.static_obstacles | mask, self.static_field.added(own)),
+                       boxes=tuple(bounds for bounds, _ in own.pieces))
+
+    def dynamic_update(self, mask: np.ndarray) -> _Update | None:
+        """The update that makes ``mask`` (bool, grid shape) the dynamic obstacle set, replacing
+        the previous one (cells added, moved or removed); None if the set is the same.
+
+        The static obstacles stay. F is recomputed over the boxes of the old and the new
+        dynamic set's field pieces (F_o is 1 beyond them), from D and the static pieces with
+        the new dynamic ones: the map equals the one of learning with the static and the new
+        dynamic obstacles at once, bit for bit (Eq. 7 reads the smallest piece at each cell)."""
+        if np.array_equal(mask, self.dynamic):
+            return None
+        own = self._field(mask)
+        field = self.static_field.added(own)
+        boxes = tuple(bounds for bounds, _ in self.dynamic_field.pieces + own.pieces)
+        writes = [("speed", bounds, self._speed_over(bounds, self.depth[_box(*bounds)], field)) for bounds in boxes]
+        return _Update(writes, self.depth_max, self.scale, self.tube_bounds, field, self.tube_count,
+                       self.static_obstacles | mask, dynamic=(mask.copy(), own), boxes=boxes)
+
+    def detach(self, name: str) -> None:
+        """The next update copies ``name`` first, so an array handed out before keeps its values."""
+        self._shared.add(name)
 
     def apply(self, update: _Update | None) -> None:
         """Write an update into the arrays (copying any that were handed out as views first)."""
@@ -293,6 +327,10 @@ class SpeedMap:
         if update.obstacles is not None:
             self.obstacles = update.obstacles
             self._shared.discard("obstacles")
+        if update.static is not None:
+            self.static_obstacles, self.static_field = update.static
+        if update.dynamic is not None:
+            self.dynamic, self.dynamic_field = update.dynamic
 
     # -- the tube and D --------------------------------------------------------------------------
     def _reach(self) -> int:

@@ -1,0 +1,267 @@
+"""Repairing a goal's wave after obstacles change (fml_drake.repair): the repaired march is the
+fresh march on the changed map, bit for bit, and a learner whose dynamic obstacles are added,
+moved and removed plans what a new learner with the same obstacles plans."""
+
+import numpy as np
+import pytest
+
+from fml_drake import FastMarchingLearner, Grid, eikonal
+from fml_drake import repair as mut
+from fml_drake.eikonal import CLOSED, FAR, Wave, direction_metric_dual
+from fml_drake.planners import BoundedPlanner
+
+
+def _template(cells):
+    return np.where(cells.blocked, np.int8(CLOSED), np.int8(FAR))
+
+
+def _cell_map(speed, anisotropy, rng_tangents):
+    """The map of ``speed`` (h = 0.1), direction-aware on the free cells of a slab when a > 1."""
+    if anisotropy <= 1.0:
+        return eikonal.cell_map(speed, 0.1)
+    band = np.zeros(speed.shape, dtype=bool)
+    band[tuple(slice(n // 4, 3 * n // 4) for n in speed.shape)] = True
+    cells = np.flatnonzero((band & (speed > 0)).reshape(-1))
+    tangents = rng_tangents[cells]
+    dual = direction_metric_dual(speed.reshape(-1)[cells], tangents, anisotropy)
+    return eikonal.cell_map(speed, 0.1, cells, dual)
+
+
+def _random_block(rng, shape):
+    lo = np.array([rng.integers(2, n - 6) for n in shape])
+    size = np.array([rng.integers(2, 5) for _ in shape])
+    return tuple(slice(a, a + s) for a, s in zip(lo, size))
+
+
+CASES = [(2, 1.0), (2, 4.0), (3, 1.0), (3, 4.0)]
+
+
+@pytest.mark.parametrize("ndim,anisotropy", CASES)
+def test_a_repaired_wave_resumes_as_the_fresh_march_bit_for_bit(ndim, anisotropy):
+    rng = np.random.default_rng(26 + ndim + int(anisotropy))
+    shape = (40, 36) if ndim == 2 else (18, 16, 17)
+    base = rng.uniform(0.3, 1.0, shape)
+    tangents = rng.normal(size=(base.size, ndim))
+    seed = np.array([n * 0.15 + 0.37 for n in shape])
+    speed = base.copy()
+    cells = _cell_map(speed, anisotropy, tangents)
+    wave = Wave(cells, seed)
+    wave.march(budget=base.size // 3)  # stopped part of the way, as a budgeted exact wave is
+    blocks = []
+    repaired = 0
+    for step in range(8):
+        # add a block, move one, remove one, or slow a patch (Eq. 7 round a block)
+        action = rng.integers(4) if blocks else 0
+        if action == 0:
+            blocks.append(_random_block(rng, shape))
+        elif action == 1:
+            blocks[-1] = tuple(slice(s.start + 1, s.stop + 1) if s.stop + 1 < n else s
+                               for s, n in zip(blocks[-1], shape))
+        elif action == 2:
+            blocks.pop(int(rng.integers(len(blocks))))
+        speed = base.copy()
+        if action == 3:
+            patch = _random_block(rng, shape)
+            speed[patch] *= 0.5
+        for block in blocks:
+            speed[block] = 0.0
+        new = _cell_map(speed, anisotropy, tangents)
+        fresh = Wave(new, seed)
+        if fresh.n_seeded != wave.n_seeded or not np.array_equal(fresh.seeds(), wave.seeds()):
+            # the seeding changed: the repair must refuse, and leave the wave as it was
+            before = wave.known_time()
+            assert mut.repair_wave(wave, new, _template(new), mut.changed_cells(wave.cells, new)) is None
+            assert np.array_equal(wave.known_time(), before)
+            wave = fresh
+            continue
+        stats = mut.repair_wave(wave, new, _template(new), mut.changed_cells(wave.cells, new))
+        if stats is None:
+            wave = fresh
+            continue
+        repaired += 1
+        # the repaired wave is the fresh march part of the way: on from there, both stop alike
+        assert wave.accepted == stats.kept - wave.n_seeded
+        budget = wave.accepted + int(rng.integers(1, base.size // 2))
+        assert wave.march(budget=budget)[0] == fresh.march(budget=budget)[0]
+        assert wave.accepted == fresh.accepted
+        assert np.array_equal(wave.known_time(), fresh.known_time())
+        fresh.march()
+        wave.march()
+        assert np.array_equal(wave.known_time(), fresh.known_time())
+        assert np.array_equal(wave.state, fresh.state)
+        wave.march(budget=int(rng.integers(1, base.size)))  # the next change finds it wherever it is
+    assert repaired >= 4
+
+
+def test_a_change_beside_the_goal_is_refused_and_leaves_the_wave():
+    speed = np.ones((20, 20))
+    cells = eikonal.cell_map(speed, 0.1)
+    wave = Wave(cells, np.array([10.3, 10.6]))
+    wave.march()
+    before = wave.known_time().copy()
+    changed = speed.copy()
+    changed[11, 11] = 0.0
+    new = eikonal.cell_map(changed, 0.1)
+    assert mut.repair_wave(wave, new, _template(new), mut.changed_cells(cells, new)) is None
+    assert np.array_equal(wave.known_time(), before) and wave.cells is cells
+
+
+def test_nothing_changed_keeps_every_accepted_cell():
+    speed = np.random.default_rng(3).uniform(0.2, 1.0, (25, 25))
+    cells = eikonal.cell_map(speed, 0.1)
+    wave = Wave(cells, np.array([4.2, 5.5]))
+    wave.march()
+    before = wave.known_time().copy()
+    stats = mut.repair_wave(wave, cells, _template(cells), mut.changed_cells(cells, cells))
+    assert stats.cut == np.inf and stats.kept == np.isfinite(before).sum() and stats.front == 0
+    assert np.array_equal(wave.known_time(), before)
+
+
+def test_changed_cells_and_repair_refuse_other_grids():
+    a = eikonal.cell_map(np.ones((10, 10)), 0.1)
+    b = eikonal.cell_map(np.ones((10, 11)), 0.1)
+    with pytest.raises(ValueError, match="same grid"):
+        mut.changed_cells(a, b)
+    wave = Wave(a, np.array([2.0, 2.0]))
+    with pytest.raises(ValueError, match="template must be a flat state of 100 cells"):
+        mut.repair_wave(wave, a, np.zeros(7, np.int8), np.zeros(0, np.int64))
+
+
+# -- the learner ---------------------------------------------------------------------------------------
+def _demos(ndim, rng):
+    t = np.linspace(0.0, 1.0, 60)[:, None]
+    if ndim == 2:
+        s, g, m = np.array([0.1, 0.12]), np.array([0.85, 0.8]), np.array([0.45, 0.55])
+    else:
+        s, g, m = np.array([0.1, 0.1, 0.15]), np.array([0.5, 0.48, 0.2]), np.array([0.3, 0.32, 0.4])
+    return [(1 - t) ** 2 * (s + rng.normal(0, 0.01, ndim)) + 2 * t * (1 - t) * (m + rng.normal(0, 0.01, ndim))
+            + t ** 2 * g for _ in range(3)]
+
+
+def _scene(ndim):
+    if ndim == 2:
+        grid = Grid((0.0, 0.0), (1.0, 1.0), 0.01)  # 100²
+        static = np.zeros(grid.shape, dtype=bool)
+        static[70:74, 10:40] = True
+    else:
+        grid = Grid((0.0, 0.0, 0.0), (0.6, 0.6, 0.6), 0.015)  # 40³
+        static = np.zeros(grid.shape, dtype=bool)
+        static[:, :, :2] = True  # a table top
+    return grid, static
+
+
+def _learner(grid, demos, anisotropy, obstacles):
+    return FastMarchingLearner(grid, obstacles=obstacles, sat=0.25, aoi=3.0, anisotropy=anisotropy,
+                               auto_learning=False).learn(demos)
+
+
+def _block_cells(grid, centre, size):
+    mask = np.zeros(grid.shape, dtype=bool)
+    lo = np.maximum(np.floor((np.asarray(centre) - np.asarray(size) / 2 - grid.lower) / grid.resolution), 0)
+    hi = np.ceil((np.asarray(centre) + np.asarray(size) / 2 - grid.lower) / grid.resolution)
+    mask[tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))] = True
+    return mask
+
+
+# 2-D direction-aware FML plans by the semi-Lagrangian solver, made anew after a change (and slow
+# here); the repair's 2-D direction-aware march is the wave test's
+@pytest.mark.parametrize("ndim,anisotropy", [(2, 1.0), (3, 1.0), (3, 4.0)])
+def test_moving_blocks_replan_as_a_new_learner_bit_for_bit(ndim, anisotropy):
+    rng = np.random.default_rng(260 + 10 * ndim + int(anisotropy))
+    grid, static = _scene(ndim)
+    demos = _demos(ndim, rng)
+    dut = _learner(grid, demos, anisotropy, static)
+    goal = dut.default_goal
+    starts = [demos[0][0], demos[1][len(demos[1]) // 4]]
+    dut.plan(starts[0])
+    path = demos[0]
+    blocks = []  # (centre, size) of each dynamic block
+    repaired = 0
+    for step in range(7):
+        action = rng.integers(3) if blocks else 0
+        if action == 0 or len(blocks) == 0:  # a block across the demonstrations
+            centre = path[int(rng.integers(15, 40))] + rng.normal(0, 0.02, ndim)
+            blocks.append((centre, rng.uniform(0.04, 0.10, ndim)))
+        elif action == 1:  # moved by 1-2 cells
+            centre, size = blocks[-1]
+            blocks[-1] = (centre + rng.choice([-2, -1, 1, 2], ndim) * grid.resolution, size)
+        else:
+            blocks.pop(int(rng.integers(len(blocks))))
+        mask = np.zeros(grid.shape, dtype=bool)
+        for centre, size in blocks:
+            mask |= _block_cells(grid, centre, size)
+        mask &= ~static
+        for point in [goal] + starts:
+            mask[tuple(grid.cell_of(point)[0])] = False
+        dut.set_dynamic_obstacles(mask)
+        fresh = _learner(grid, demos, anisotropy, static | mask)
+        assert np.array_equal(dut.velocity_map, fresh.velocity_map)
+        assert np.array_equal(dut.obstacles, fresh.obstacles)
+        start = starts[step % 2]
+        if not (dut.velocity_map[tuple(grid.cell_of(start)[0])] > 0):
+            continue
+        mine, theirs = dut.plan(start), fresh.plan(start)
+        assert np.array_equal(mine.path, theirs.path), f"step {step}"
+        assert mine.arrival_time == theirs.arrival_time
+        planner = dut._current_planner()
+        assert isinstance(planner, BoundedPlanner)
+        repaired += bool(planner._goal_planner(goal).last_repair)
+    assert repaired >= 3
+    dut.set_dynamic_obstacles(np.zeros(grid.shape, dtype=bool))  # every block removed
+    fresh = _learner(grid, demos, anisotropy, static)
+    assert np.array_equal(dut.velocity_map, fresh.velocity_map)
+    assert np.array_equal(dut.plan(starts[0]).path, fresh.plan(starts[0]).path)
+
+
+def test_taught_and_added_obstacles_and_the_experience_stay():
+    rng = np.random.default_rng(7)
+    grid, static = _scene(2)
+    demos = _demos(2, rng)
+    dut = _learner(grid, demos, 1.0, static)
+    added = np.zeros(grid.shape, dtype=bool)
+    added[20:24, 60:80] = True
+    dut.add_obstacles(added)
+    block = _block_cells(grid, demos[0][30], (0.06, 0.06))
+    dut.set_dynamic_obstacles(block)
+    assert np.array_equal(dut.dynamic_obstacles, block)
+    assert np.array_equal(dut.obstacles, static | added | block)
+    dut.learn(demos)  # relearning keeps the dynamic set, and the others
+    assert np.array_equal(dut.dynamic_obstacles, block)
+    dut.set_dynamic_obstacles(np.zeros(grid.shape, dtype=bool))
+    assert np.array_equal(dut.obstacles, static | added) and not dut.dynamic_obstacles.any()
+    fresh = _learner(grid, demos, 1.0, static | added)
+    assert np.array_equal(dut.velocity_map, fresh.velocity_map)
+    assert len(dut.experience) == len(demos)
+
+
+def test_a_static_obstacle_over_a_dynamic_cell_stays_when_the_dynamic_set_moves():
+    grid, static = _scene(2)
+    dut = _learner(grid, _demos(2, np.random.default_rng(8)), 1.0, static)
+    block = np.zeros(grid.shape, dtype=bool)
+    block[40:45, 40:45] = True
+    dut.set_dynamic_obstacles(block)
+    dut.add_obstacles(block)
+    dut.set_dynamic_obstacles(np.zeros(grid.shape, dtype=bool))
+    assert dut.obstacles[40:45, 40:45].all()
+
+
+def test_bad_dynamic_masks_are_refused_and_change_nothing():
+    grid, static = _scene(2)
+    demos = _demos(2, np.random.default_rng(9))
+    dut = _learner(grid, demos, 1.0, static)
+    dut.plan(demos[0][0])
+    speed = np.array(dut.velocity_map)
+    with pytest.raises(ValueError, match=r"dynamic obstacle mask must have shape|shape"):
+        dut.set_dynamic_obstacles(np.zeros((10, 10), dtype=bool))
+    with pytest.raises(ValueError, match="boolean"):
+        dut.set_dynamic_obstacles(np.full(grid.shape, 0.5))
+    with pytest.raises(TypeError, match="bool array"):
+        dut.set_dynamic_obstacles(None)
+    over_goal = _block_cells(grid, dut.default_goal, (0.05, 0.05))
+    with pytest.raises(ValueError, match="covers the default goal"):
+        dut.set_dynamic_obstacles(over_goal)
+    other_goal = np.array([0.5, 0.9])
+    dut.plan(demos[0][0], goal=other_goal)
+    with pytest.raises(ValueError, match="covers the goal planned for"):
+        dut.set_dynamic_obstacles(_block_cells(grid, other_goal, (0.03, 0.03)))
+    assert np.array_equal(dut.velocity_map, speed) and not dut.dynamic_obstacles.any()
