@@ -60,6 +60,7 @@ __all__ = [
     "Wave",
     "direction_metric_dual",
     "selling_decomposition",
+    "stencil_reach",
 ]
 
 FAR, TRIAL, KNOWN, CLOSED = 0, 1, 2, 3
@@ -106,7 +107,8 @@ class _WaveArrays(NamedTuple):
     counter: np.ndarray  # (1,) int64, cells accepted over the wave's life
 
 
-def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=None) -> CellMap:
+def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=None,
+             previous: CellMap | None = None) -> CellMap:
     """The :class:`CellMap` of a speed map, optionally with direction-aware cells.
 
     Args:
@@ -115,6 +117,11 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
         aniso_cells: flat indices of the direction-aware cells (free cells).
         aniso_dual: their dual metrics ``D = M^-1``, shape (len(aniso_cells), d, d)
             (:func:`direction_metric_dual`).
+        previous: optionally the map of the same grid and metric before F changed (obstacles
+            added, moved or removed; the directions the same): a direction-aware cell whose
+            speed is the same and that has no changed blocked cell within its stencil's reach
+            takes its old stencil row instead of a new Selling decomposition (the same values:
+            each row depends on its cell's metric and the blocked cells its offsets cross only).
     """
     speed = np.ascontiguousarray(speed, dtype=np.float64)
     flat = speed.reshape(-1)
@@ -131,7 +138,18 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
     weights = np.zeros((len(cells), m))
     neighbours = np.zeros((len(cells), 2 * m), dtype=np.int64)
     dual = np.ascontiguousarray(aniso_dual, dtype=float)
-    _build_stencils(cells, dual, shape3, blocked, d, weights, neighbours)
+    fresh = _rows_to_build(previous, cells, flat, blocked, shape3) if previous is not None else None
+    if fresh is None:
+        _build_stencils(cells, dual, shape3, blocked, d, weights, neighbours)
+    else:
+        rows = previous.aniso_of[cells]
+        weights[:] = previous.weights[rows]
+        neighbours[:] = previous.neighbours[rows]
+        built_w = np.zeros((fresh.size, m))
+        built_nb = np.zeros((fresh.size, 2 * m), dtype=np.int64)
+        _build_stencils(cells[fresh], dual[fresh], shape3, blocked, d, built_w, built_nb)
+        weights[fresh] = built_w
+        neighbours[fresh] = built_nb
     aniso_of = np.full(n, -1, dtype=np.int32)
     aniso_of[cells] = np.arange(len(cells), dtype=np.int32)
     owner = np.repeat(cells, 2 * m)
@@ -141,7 +159,7 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
     order = np.argsort(flat_nb, kind="stable")
     rev = np.ascontiguousarray(owner[order], dtype=np.int32)
     rev_ptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(np.bincount(flat_nb, minlength=n), out=rev_ptr[1:])
+    rev_ptr[1:] = np.cumsum(np.bincount(flat_nb, minlength=n))  # summed in int64 (a cast per step is slow)
     kind = np.zeros(n, dtype=np.uint8)
     kind[cells] |= _DIRECTION_AWARE
     kind[flat_nb] |= _IN_A_STENCIL
@@ -149,6 +167,42 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
     inverse[:, :d, :d] = np.linalg.inv(dual)
     return CellMap(flat, blocked, shape3, float(resolution), True, kind, aniso_of, weights, neighbours,
                    inverse, rev_ptr, rev, m)
+
+
+def stencil_reach(cells: CellMap) -> int:
+    """The longest stencil offset of a map along any axis, in cells (0 without stencils)."""
+    if not cells.has_stencils or cells.neighbours.size == 0:
+        return 0
+    owner_cells = np.flatnonzero(cells.aniso_of >= 0)
+    row_cell = np.empty(cells.neighbours.shape[0], dtype=np.int64)
+    row_cell[cells.aniso_of[owner_cells]] = owner_cells
+    usable = cells.neighbours >= 0
+    if not usable.any():
+        return 0
+    shape = tuple(int(v) for v in cells.shape3)
+    own = np.stack(np.unravel_index(np.repeat(row_cell, cells.neighbours.shape[1])[usable.reshape(-1)], shape), axis=1)
+    other = np.stack(np.unravel_index(cells.neighbours[usable], shape), axis=1)
+    return int(np.abs(own - other).max())
+
+
+def _rows_to_build(previous: CellMap, cells: np.ndarray, speed: np.ndarray, blocked: np.ndarray, shape3):
+    """Which of ``cells`` (direction-aware on the new map) need a new stencil row, as indices into
+    ``cells``; None if the previous map cannot lend any (another grid, or no stencils)."""
+    if (not previous.has_stencils or previous.speed.size != speed.size
+            or not np.array_equal(previous.shape3, shape3)):
+        return None
+    rows = previous.aniso_of[cells]
+    build = rows < 0
+    build |= previous.speed[cells] != speed[cells]
+    moved = np.flatnonzero(previous.blocked != blocked)
+    if moved.size:
+        reach = stencil_reach(previous)  # a row's segments stay within its longest offset
+        shape = tuple(int(v) for v in shape3)
+        where = np.stack(np.unravel_index(moved, shape), axis=1)
+        lo, hi = where.min(axis=0) - reach - 1, where.max(axis=0) + reach + 1
+        at = np.stack(np.unravel_index(cells, shape), axis=1)
+        build |= np.all((at >= lo) & (at <= hi), axis=1)
+    return np.flatnonzero(build)
 
 
 # -- geometry helpers ------------------------------------------------------------------------

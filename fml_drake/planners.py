@@ -119,6 +119,7 @@ class BoundedPlanner(Planner):
         self._goals: dict = {}
         self._tube_tangents = None  # the experience's tangents at every tube cell, made on first use
         self._previous: dict = {}  # goal planners of the map before an obstacle change, to repair
+        self._previous_space = None  # that map's planning map, whose stencil rows the new one reuses
 
     def goals(self):
         return [np.array(key) for key in list(self._goals) + list(self._previous)]
@@ -130,6 +131,7 @@ class BoundedPlanner(Planner):
         new._tube_tangents = self._tube_tangents
         if self._space is not None:
             new._previous = {key: (self._space, planner) for key, planner in self._goals.items()}
+            new._previous_space = self._space
         return new
 
     def plan(self, start, goal):
@@ -177,8 +179,9 @@ class BoundedPlanner(Planner):
         tube_cells, tube_tangents = self._tube_tangents
         tangents = tube_tangents[np.searchsorted(tube_cells, cells)]
         dual = direction_metric_dual(self._speed.reshape(-1)[cells], tangents, self.config.anisotropy)
+        previous, self._previous_space = self._previous_space, None
         return planning.PlanningMap(self._speed, resolution, aniso_cells=cells, aniso_dual=dual,
-                                    coarsening=coarsening, experience=self._tube)
+                                    coarsening=coarsening, experience=self._tube, previous=previous)
 
 
 class SemiLagrangianPlanner(Planner):

@@ -157,17 +157,21 @@ class PlanningMap:
         experience: optional bool mask of the grid's shape, the experience's cells (the
             tube); with it the planner has an experience region (see the module docstring).
         region_margin: dilation of the experience's blocks into the region, in blocks.
+        previous: optionally the map of the same grid, metric directions and experience
+            before F changed by obstacles: its unchanged stencil rows are reused
+            (:func:`fml_drake.eikonal.cell_map`; the same map, less work).
     """
 
     def __init__(self, speed, resolution, *, aniso_cells=None, aniso_dual=None, coarsening: int | None = None,
-                 experience=None, region_margin: int = 2):
+                 experience=None, region_margin: int = 2, previous: "PlanningMap | None" = None):
         speed = np.ascontiguousarray(speed, dtype=np.float64)
         if speed.ndim not in (2, 3):
             raise ValueError(f"the planner works on 2-D and 3-D grids, got {speed.ndim}-D")
         self.shape = speed.shape
         self.ndim = speed.ndim
         self.h = float(resolution)
-        self.cells = eikonal.cell_map(speed, resolution, aniso_cells, aniso_dual)
+        self.cells = eikonal.cell_map(speed, resolution, aniso_cells, aniso_dual,
+                                      previous=None if previous is None else previous.cells)
         self.coarsening = default_coarsening(self.shape) if coarsening is None else int(coarsening)
         if self.coarsening < 1:
             raise ValueError(f"coarsening must be a positive whole number of cells, got {coarsening}")

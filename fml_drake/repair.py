@@ -37,6 +37,7 @@ import numpy as np
 from fml_drake._heap import push as _push
 from fml_drake._jit import njit
 from fml_drake.eikonal import _DIRECTION_AWARE, CLOSED, FAR, KNOWN, TRIAL, CellMap, Wave, cell_update, coords
+from fml_drake.eikonal import stencil_reach
 
 __all__ = ["changed_cells", "repair_wave", "RepairStats"]
 
@@ -125,7 +126,7 @@ def repair_wave(wave: Wave, cells: CellMap, template: np.ndarray, changed: np.nd
     arrays.counter[0] = kept - seeds.size
     front = 0
     if kept:
-        reach = max(_stencil_reach(cells), 1)  # face neighbours, or the longest stencil offset
+        reach = max(stencil_reach(cells), 1)  # face neighbours, or the longest stencil offset
         lo = np.maximum(lo - reach, 0)
         hi = np.minimum(hi + reach + 1, cells.shape3)
         front = _rebuild_front(*cells, *arrays, seeds, lo, hi)
@@ -142,22 +143,6 @@ def _near_seed(changed: np.ndarray, seed3: np.ndarray, shape3: np.ndarray) -> bo
     lo = np.where(shape3 > 1, base - 1, 0)
     hi = np.where(shape3 > 1, base + 2, 0)
     return bool(np.any(np.all((where >= lo) & (where <= hi), axis=1)))
-
-
-def _stencil_reach(cells: CellMap) -> int:
-    """The longest stencil offset along any axis, in cells (0 without stencils)."""
-    if not cells.has_stencils or cells.neighbours.size == 0:
-        return 0
-    owners = np.flatnonzero(cells.aniso_of >= 0)
-    rows = cells.aniso_of[owners]
-    nb = cells.neighbours[rows]
-    usable = nb >= 0
-    if not usable.any():
-        return 0
-    shape = tuple(int(n) for n in cells.shape3)
-    own = np.stack(np.unravel_index(np.repeat(owners, nb.shape[1])[usable.reshape(-1)], shape), axis=1)
-    other = np.stack(np.unravel_index(nb[usable], shape), axis=1)
-    return int(np.abs(own - other).max())
 
 
 @njit(cache=True)

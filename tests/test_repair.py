@@ -265,3 +265,25 @@ def test_bad_dynamic_masks_are_refused_and_change_nothing():
     with pytest.raises(ValueError, match="covers the goal planned for"):
         dut.set_dynamic_obstacles(_block_cells(grid, other_goal, (0.03, 0.03)))
     assert np.array_equal(dut.velocity_map, speed) and not dut.dynamic_obstacles.any()
+
+
+@pytest.mark.parametrize("ndim", [2, 3])
+def test_a_map_made_from_the_previous_one_equals_a_new_one(ndim):
+    rng = np.random.default_rng(40 + ndim)
+    shape = (40, 36) if ndim == 2 else (18, 16, 17)
+    speed = rng.uniform(0.3, 1.0, shape)
+    tangents = rng.normal(size=(speed.size, ndim))
+    old = _cell_map(speed, 4.0, tangents)
+    changed = speed.copy()
+    changed[_random_block(rng, shape)] = 0.0
+    changed[_random_block(rng, shape)] *= 0.7
+    band = np.zeros(shape, dtype=bool)
+    band[tuple(slice(n // 4, 3 * n // 4) for n in shape)] = True
+    cells = np.flatnonzero((band & (changed > 0)).reshape(-1))
+    dual = direction_metric_dual(changed.reshape(-1)[cells], tangents[cells], 4.0)
+    reused = eikonal.cell_map(changed, 0.1, cells, dual, previous=old)
+    new = eikonal.cell_map(changed, 0.1, cells, dual)
+    for name in new._fields:
+        assert np.array_equal(getattr(reused, name), getattr(new, name)), name
+    rebuilt = eikonal._rows_to_build(old, cells, changed.reshape(-1), changed.reshape(-1) <= 0, old.shape3)
+    assert 0 < rebuilt.size < cells.size
