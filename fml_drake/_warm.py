@@ -60,6 +60,8 @@ def _exercise(ndim: int, anisotropy: float) -> None:
         wall[(slice(20, 22),) + (slice(0, 8),) * (ndim - 1)] = True
         learner.add_obstacles(wall)
         learner.plan(off_start, goal)
+        learner.set_dynamic_obstacles(np.roll(wall, -3, axis=0))  # a block that moves: the repair's kernels
+        learner.plan(off_start, goal)
 
 
 def _exercise_maps() -> None:

@@ -159,7 +159,7 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
     order = np.argsort(flat_nb, kind="stable")
     rev = np.ascontiguousarray(owner[order], dtype=np.int32)
     rev_ptr = np.zeros(n + 1, dtype=np.int32)
-    rev_ptr[1:] = np.cumsum(np.bincount(flat_nb, minlength=n))  # summed in int64 (a cast per step is slow)
+    _count_and_sum(flat_nb, rev_ptr)
     kind = np.zeros(n, dtype=np.uint8)
     kind[cells] |= _DIRECTION_AWARE
     kind[flat_nb] |= _IN_A_STENCIL
@@ -167,6 +167,17 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
     inverse[:, :d, :d] = np.linalg.inv(dual)
     return CellMap(flat, blocked, shape3, float(resolution), True, kind, aniso_of, weights, neighbours,
                    inverse, rev_ptr, rev, m)
+
+
+@njit(cache=True)
+def _count_and_sum(entries, pointers):
+    """``pointers`` (n + 1, zeros) := the CSR offsets of ``entries`` grouped by value: pointers[y + 1]
+    - pointers[y] is how often y occurs (one compiled pass each; numpy's bincount and cumsum
+    took 40 ms at 150³)."""
+    for y in entries:
+        pointers[y + 1] += 1
+    for y in range(1, pointers.shape[0]):
+        pointers[y] += pointers[y - 1]
 
 
 def stencil_reach(cells: CellMap) -> int:

@@ -206,6 +206,9 @@ class SemiLagrangianPlanner(Planner):
     def arrival_time_field(self, goal):
         return self._solution(goal)[0].copy()
 
+    def goals(self):
+        return [np.array(key) for key in self._solutions]
+
     def _solution(self, goal: np.ndarray):
         key = tuple(np.asarray(goal, dtype=float).tolist())
         cached = self._solutions.get(key)
