@@ -132,6 +132,8 @@ class BoundedPlanner(Planner):
         if self._space is not None:
             new._previous = {key: (self._space, planner) for key, planner in self._goals.items()}
             new._previous_space = self._space
+        else:  # changed again before a plan: the kept waves are still on the map before the first change
+            new._previous, new._previous_space = self._previous, self._previous_space
         return new
 
     def plan(self, start, goal):

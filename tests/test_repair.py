@@ -287,3 +287,18 @@ def test_a_map_made_from_the_previous_one_equals_a_new_one(ndim):
         assert np.array_equal(getattr(reused, name), getattr(new, name)), name
     rebuilt = eikonal._rows_to_build(old, cells, changed.reshape(-1), changed.reshape(-1) <= 0, old.shape3)
     assert 0 < rebuilt.size < cells.size
+
+
+def test_several_changes_between_two_plans_are_repaired_at_once():
+    rng = np.random.default_rng(11)
+    grid, static = _scene(3)
+    demos = _demos(3, rng)
+    dut = _learner(grid, demos, 4.0, static)
+    start = demos[0][0]
+    dut.plan(start)
+    masks = [_block_cells(grid, demos[0][25 + 2 * i], (0.06, 0.06, 0.09)) & ~static for i in range(3)]
+    for mask in masks:  # the map changes three times before the next plan
+        dut.set_dynamic_obstacles(mask)
+    fresh = _learner(grid, demos, 4.0, static | masks[-1])
+    assert np.array_equal(dut.plan(start).path, fresh.plan(start).path)
+    assert dut._current_planner()._goal_planner(dut.default_goal).last_repair
