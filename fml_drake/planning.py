@@ -63,6 +63,7 @@ from fml_drake.eikonal import _DIRECTION_AWARE, CLOSED, FAR, KNOWN, TRIAL, CellM
 from fml_drake.eikonal import cell_update, coords, holders_of
 from fml_drake._heap import push as _push
 from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable, lower_neighbour
+from fml_drake.repair import changed_cells, repair_wave
 
 __all__ = ["BoundedPlanner", "NoPath", "Plan", "PlanningMap", "coarse_speed_map", "default_coarsening"]
 
@@ -156,17 +157,21 @@ class PlanningMap:
         experience: optional bool mask of the grid's shape, the experience's cells (the
             tube); with it the planner has an experience region (see the module docstring).
         region_margin: dilation of the experience's blocks into the region, in blocks.
+        previous: optionally the map of the same grid, metric directions and experience
+            before F changed by obstacles: its unchanged stencil rows are reused
+            (:func:`fml_drake.eikonal.cell_map`; the same map, less work).
     """
 
     def __init__(self, speed, resolution, *, aniso_cells=None, aniso_dual=None, coarsening: int | None = None,
-                 experience=None, region_margin: int = 2):
+                 experience=None, region_margin: int = 2, previous: "PlanningMap | None" = None):
         speed = np.ascontiguousarray(speed, dtype=np.float64)
         if speed.ndim not in (2, 3):
             raise ValueError(f"the planner works on 2-D and 3-D grids, got {speed.ndim}-D")
         self.shape = speed.shape
         self.ndim = speed.ndim
         self.h = float(resolution)
-        self.cells = eikonal.cell_map(speed, resolution, aniso_cells, aniso_dual)
+        self.cells = eikonal.cell_map(speed, resolution, aniso_cells, aniso_dual,
+                                      previous=None if previous is None else previous.cells)
         self.coarsening = default_coarsening(self.shape) if coarsening is None else int(coarsening)
         if self.coarsening < 1:
             raise ValueError(f"coarsening must be a positive whole number of cells, got {coarsening}")
@@ -269,6 +274,48 @@ class BoundedPlanner:
         self._coarse_wave = None  # the coarse goal wave, made on first use
         self._opened_mask = None  # cells a continuation of the region wave opened (False between queries)
         self._coarse_sorted = None
+        self.last_repair: dict = {}  # the RepairStats of the waves repaired by :meth:`repaired`, by wave
+
+    def repaired(self, space: PlanningMap) -> "BoundedPlanner":
+        """This goal's planner on a changed map ``space`` (same grid), its kept waves repaired.
+
+        The exact wave and the experience region's wave are repaired where the change reaches
+        (:func:`fml_drake.repair.repair_wave`) instead of being marched again; the coarse wave
+        is made anew when a query needs it (it is small). Every plan of the repaired planner
+        is the plan of a new planner on ``space``, bit for bit. This planner's waves are taken
+        over (changed in place): use only the planner returned.
+
+        Raises:
+            ValueError: the goal lies in a blocked cell of ``space``.
+        """
+        if tuple(space.shape) != tuple(self.space.shape):
+            raise ValueError(f"the changed map must have the grid's shape {self.space.shape}, got {space.shape}")
+        new = BoundedPlanner(space, self.goal, budget=self.budget, epsilon=self.epsilon, margin=self.margin,
+                             sources_slack=self.sources_slack, step=self.step, region_budget=self.region_budget)
+        new._prune_slack = self._prune_slack
+        changed = None
+        if self._exact_wave is not None:
+            changed = changed_cells(self.space.cells, space.cells)
+            stats = repair_wave(self._exact_wave, space.cells, space.fresh_state(), changed)
+            if stats is not None:
+                new._exact_wave = self._exact_wave
+                new.last_repair["exact"] = stats
+        if self._region_wave is not None and new._region_serves():
+            if changed is None:
+                changed = changed_cells(self.space.cells, space.cells)
+            template = new._state_over(space.region, (self.goal,))
+            if not np.array_equal(self.space.region, space.region):
+                old_template = self._state_over(self.space.region, (self.goal,))
+                changed = np.union1d(changed, np.flatnonzero(old_template != template))
+            wave = self._region_wave
+            stats = repair_wave(wave, space.cells, template, changed)
+            if stats is not None:
+                wave.march()
+                wave.state[wave.state == FAR] = CLOSED
+                new._region_wave = wave
+                new.last_repair["region"] = stats
+        self._exact_wave = self._region_wave = None  # taken over
+        return new
 
     # -- queries ------------------------------------------------------------------------------
     def plan(self, start_index) -> Plan:
