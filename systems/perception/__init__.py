@@ -10,19 +10,20 @@
   occupancy in one Diagram (what the tests and the benchmark look through; not imported here:
   it builds scenes, and the scenario's schema imports the cameras).
 
-Not wired into the station yet (docs/perception.md says what comes next). Its names are exported
-here.
+The station perceives its late obstacles with these (:mod:`fml_drake.systems.station.diagram`,
+docs/perception.md). Its names are exported here.
 """
 
 from fml_drake.systems.perception.cameras import (DEFAULT_CAMERA_TARGET, CameraRig, add_cameras,
-    add_render_engine, check_camera_config, default_camera_configs, look_at)
+    add_render_engine, check_camera_config, default_camera_configs, look_at, perception_mesh_of,
+    use_perception_meshes)
 from fml_drake.systems.perception.occupancy import (NO_OCCUPANCY, OccupancyErrors, OccupancyParams,
     PerceivedMap, PerceivedOccupancy, add_perceived_occupancy, ball_offsets, cells_mask, cloud_points,
     compare_occupancy, depth_image_to_points, dilate_cells, fill_down, occupancy_from_views, scene_labels,
     select_points, voxel_cells)
 
 __all__ = ['DEFAULT_CAMERA_TARGET', 'CameraRig', 'add_cameras', 'add_render_engine', 'check_camera_config',
-    'default_camera_configs', 'look_at', 'NO_OCCUPANCY', 'OccupancyErrors', 'OccupancyParams', 'PerceivedMap',
+    'default_camera_configs', 'look_at', 'perception_mesh_of', 'use_perception_meshes', 'NO_OCCUPANCY', 'OccupancyErrors', 'OccupancyParams', 'PerceivedMap',
     'PerceivedOccupancy', 'add_perceived_occupancy', 'ball_offsets', 'cells_mask', 'cloud_points',
     'compare_occupancy', 'depth_image_to_points', 'dilate_cells', 'fill_down', 'occupancy_from_views',
     'scene_labels', 'select_points', 'voxel_cells']

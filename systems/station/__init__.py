@@ -10,8 +10,8 @@
   the reach check.
 """
 
-from fml_drake.systems.station.diagram import (MakeStation, Station, ToolPose, Workcell, make_workcell,
-    set_pd_gains, PLANT_TIME_STEP)
+from fml_drake.systems.station.diagram import (LatePlacement, MakeStation, Station, ToolPose, Workcell,
+    make_workcell, set_pd_gains, PLANT_TIME_STEP)
 
-__all__ = ['MakeStation', 'Station', 'ToolPose', 'Workcell', 'make_workcell', 'set_pd_gains',
+__all__ = ['LatePlacement', 'MakeStation', 'Station', 'ToolPose', 'Workcell', 'make_workcell', 'set_pd_gains',
     'PLANT_TIME_STEP']
