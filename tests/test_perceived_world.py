@@ -88,3 +88,38 @@ def test_the_checker_holds_the_perceived_cells_of_the_map_it_is_asked_for(world)
     assert world.checker_for(None).CheckConfigCollisionFree(q) and world.boxes == 0
     other = dataclasses.replace(seen, changes=((0.7, seen.changes[0][1]),))
     assert not world.checker_for(other).CheckConfigCollisionFree(q) and world.boxes == 1
+
+
+def _scenario_file(tmp_path, text_from, edit):
+    from fml_drake.models import scenario_path
+
+    text = edit(scenario_path(text_from).read_text())
+    path = tmp_path / f"{text_from}_edited.scenario.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_late_obstacles_to_perceive_need_cameras(tmp_path):
+    from fml_drake.systems.scenario.schema import load_scenario
+
+    def no_cameras(text):
+        return text[:text.index("\ncameras:")] + text[text.index("\n# How the station learns"):]
+
+    path = _scenario_file(tmp_path, "box_appears_mid_motion", no_cameras)
+    with pytest.raises(ValueError, match=r"edited.scenario.yaml: the late obstacles \['late_post'\] are to be perceived"):
+        load_scenario(path)
+    announced = _scenario_file(tmp_path, "box_appears_mid_motion",
+                               lambda text: no_cameras(text).replace("late_obstacles: perceived", "late_obstacles: announced"))
+    assert not load_scenario(announced).perception.perceives
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace("late_obstacles: perceived", "late_obstacles: seen"), "perception.late_obstacles must be one of"),
+    (lambda t: t.replace("dilation: 0.01", "dilation: -0.01"), "perception.dilation must be a finite number >= 0"),
+    (lambda t: t.replace("support_height: 0.80", "support_height: .nan"), "perception.support_height must be a finite"),
+])
+def test_a_bad_perception_block_is_refused_naming_the_field(tmp_path, edit, message):
+    from fml_drake.systems.scenario.schema import load_scenario
+
+    with pytest.raises(ValueError, match=message):
+        load_scenario(_scenario_file(tmp_path, "default", edit))

@@ -49,8 +49,22 @@ def test_a_late_obstacle_with_an_appearance_time_adds_a_stage():
     workcell = make_workcell("box_appears_mid_motion", resolution=0.03)
     assert [(stage.start, stage.late_models) for stage in workcell.stages] == [(0.0, ()), (1.0, ("late_post",))]
     assert workcell.stage_at(0.99).late_models == () and workcell.stage_at(1.0).late_models == ("late_post",)
-    (schedule,) = workcell.obstacle_schedule()
+    # the stages are the ground truth; the station is told of the post only when it is announced
+    assert workcell.perceives and workcell.obstacle_schedule() == ()
+    [placement] = workcell.placements
+    assert (placement.model, placement.appears_at, placement.body) == ("late_post", 1.0, "box_link")
+    np.testing.assert_allclose(placement.X_WB.translation(), [0.215, 1.15, 0.80], atol=1e-12)
+    announced = make_workcell(_announced("box_appears_mid_motion"), resolution=0.03)
+    (schedule,) = announced.obstacle_schedule()
     assert schedule[:2] == (1.0, "late_post") and schedule[2].any()
+
+
+def _announced(name):
+    import dataclasses
+
+    from fml_drake.systems.scenario.schema import PerceptionConfig
+
+    return dataclasses.replace(load_scenario(name), perception=PerceptionConfig(late_obstacles="announced"))
 
 
 def test_parsing_never_downloads_even_with_networking_disabled(monkeypatch):

@@ -262,3 +262,36 @@ def test_a_late_obstacle_is_parked_out_of_view_then_placed_and_stays_put():
     np.testing.assert_allclose(pose(), placement.X_WB.translation(), atol=1e-4)
     seen = station.perceived(simulator.get_context())
     assert seen.version >= 1 and seen.changes[0][0] == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+def test_what_the_arm_hides_from_one_camera_is_seen_as_it_moves_and_checked_again():
+    """box_added_later from home with the front camera alone: at first the wrist hides a fifth of
+    the box from it; the cells come into view as the arm moves away, each growth is checked
+    against the rest of the motion, and the run is collision-free (with both cameras nothing is
+    missed from the first frame: test_perception's test_two_cameras_see_an_object_hidden_from_one)."""
+    import dataclasses
+
+    from fml_drake.systems.perception.occupancy import compare_occupancy
+    from fml_drake.systems.runs.pipeline import learn, plan_checked_motion
+    from fml_drake.systems.scenario.schema import load_scenario
+    from fml_drake.systems.teaching.kinesthetic import teach_task
+
+    scenario = load_scenario("box_added_later")
+    scenario = dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, start=None))
+    one = dataclasses.replace(scenario, cameras=[c for c in scenario.cameras if c.name == "camera_front_left"])
+    workcell = mut.make_workcell(one)
+    run = plan_checked_motion(workcell, learn(workcell, teach_task(workcell).demonstrations))
+    truth, grid = workcell.late_occupancy["late_box"], workcell.grid
+
+    def missed_by(time):
+        mask = np.zeros(grid.shape, dtype=bool)
+        mask.reshape(-1)[run.perceived.seen_at(time)] = True
+        return compare_occupancy(mask, truth, grid).missed
+
+    assert missed_by(0.0) > 0.1 * truth.sum()  # hidden by the arm at home
+    assert missed_by(run.perceived.time) == 0 and run.perceived.version > 2
+    # the running motion was checked again against the grown map, every verdict on a map that existed
+    assert any(c.stage >= 2 for c in run.checks), "the growing map was never checked against"
+    assert all(c.stage <= run.perceived.version for c in run.checks)
+    assert run.reached and run.execution.collision_free, run.text
