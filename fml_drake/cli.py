@@ -26,6 +26,7 @@ SUBCOMMANDS = {
     "lasa": ("fml_drake.bench.cli", "LASA handwriting benchmark: FML against its peers"),
     "loop": ("fml_drake.systems.runs.loop", "record -> plan -> check -> execute a robot arm in Drake"),
     "experiment": ("fml_drake.systems.runs.experiments", "the paper's five 3-D experiments on a robot arm"),
+    "campaign": ("fml_drake.systems.campaign.command", "FML against DMP, trajectory optimisation, ProMP on random scenes"),
     "compile": ("fml_drake._warm", "compile the fast-marching kernels ahead of a first run"),
 }
 
