@@ -142,3 +142,20 @@ def test_a_bad_campaign_is_refused_with_a_clear_error(tmp_path):
         run_campaign(scenes=1, methods=("rrt",), out_dir=tmp_path)
     with pytest.raises(ValueError, match="scenes >= 1"):
         run_campaign(scenes=0, out_dir=tmp_path)
+
+
+def test_per_point_dtw_and_frechet_of_a_shifted_demonstration_are_the_shift():
+    import numpy as np
+
+    from fml_drake.systems.campaign.evaluate import _per_point_measures
+
+    u = np.linspace(0.0, 1.0, 400)[:, None]
+    demo = np.hstack([0.3 * u, 0.1 * np.sin(np.pi * u), 0 * u]) + [0.2, 1.0, 1.0]
+    far = demo + [0.0, 0.0, 0.2]
+    # the executed path is sampled every 1 ms, slowly at its ends: resampling by arc length makes
+    # the measures independent of how densely each stretch was sampled
+    executed = np.vstack([np.repeat(demo[:5], 50, axis=0), demo[5:], demo + [0.0, 0.0, 0.01]][:2])
+    dtw, frechet = _per_point_measures(executed + [0.0, 0.0, 0.01], [far, demo])
+    assert dtw == pytest.approx(10.0, abs=1e-6)
+    assert frechet == pytest.approx(10.0, abs=1e-6)
+    assert _per_point_measures(demo, [demo]) == (0.0, 0.0)

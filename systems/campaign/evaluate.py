@@ -21,9 +21,9 @@ Measures per method (:data:`COLUMNS`; lengths in m, distances in mm, times in s)
   ``plan`` call); ``first_plan_time_s`` of the first; ``plans``, ``rejected_plans`` (plans the
   whole-arm check did not release), ``replans``.
 - ``dtw_mm``, ``frechet_mm``: the executed tool path against the nearest demonstration (the
-  smallest over the demonstrations), both resampled every :data:`MEASURE_SPACING` of arc
-  length; DTW per point (the accumulated DTW cost divided by the executed path's point count)
-  and the discrete Fréchet distance. Only for runs that reached the goal.
+  one with the smallest DTW), both resampled to :data:`MEASURE_POINTS` points evenly in arc
+  length; DTW per point (the accumulated DTW cost divided by :data:`MEASURE_POINTS`) and the
+  discrete Fréchet distance. Only for runs that reached the goal.
 - ``path_length_m`` (executed tool path), ``min_clearance_mm`` (the whole arm against the full
   scene, every 20 ms of the executed motion), ``duration_s`` (of the executed motion),
   ``goal_error_mm``, ``wall_s`` (the method's whole run, simulation and measures included).
@@ -39,9 +39,8 @@ import tempfile
 import time
 from dataclasses import dataclass
 
-import numpy as np
 
-from fml_drake.metrics import dtw_distance, frechet_distance, path_length, resample_by_arc_length
+from fml_drake.metrics import dtw_distance, frechet_distance, path_length, resample_evenly
 from fml_drake.systems.campaign.methods import METHODS, make_planner
 from fml_drake.systems.campaign.scenes import SceneSpec, _base_workcell, _write_obstacles, make_scene
 from fml_drake.systems.check.whole_arm import CheckCode
@@ -52,9 +51,9 @@ from fml_drake.systems.station.diagram import make_workcell
 from fml_drake.systems.station.kinematics import GoalOutOfReach
 from fml_drake.systems.teaching.kinesthetic import teach_task
 
-__all__ = ["COLUMNS", "MEASURE_SPACING", "SceneJob", "SceneOutcome", "method_row", "run_scene", "run_scene_job"]
+__all__ = ["COLUMNS", "MEASURE_POINTS", "SceneJob", "SceneOutcome", "method_row", "run_scene", "run_scene_job"]
 
-MEASURE_SPACING = 0.005  # m, the resampling of executed paths and demonstrations for DTW and Fréchet
+MEASURE_POINTS = 100  # points of the executed path and of each demonstration for DTW and Fréchet
 COLUMNS = ("scene", "method", "obstacles", "mid_motion_obstacle", "goal_distance_from_ends_m", "success",
            "executed_collision", "status", "reason", "plan_time_s", "first_plan_time_s", "plans", "rejected_plans",
            "replans", "dtw_mm", "frechet_mm", "path_length_m", "min_clearance_mm", "duration_s", "goal_error_mm",
@@ -90,11 +89,11 @@ def _taught(base: str):
 
 def _per_point_measures(path, demonstrations_W) -> tuple[float, float]:
     """(per-point DTW, Fréchet) in mm of ``path`` against the nearest demonstration."""
-    path = resample_by_arc_length(path, MEASURE_SPACING)
+    path = resample_evenly(path, MEASURE_POINTS)
     best = (math.inf, math.inf)
     for demo in demonstrations_W:
-        demo = resample_by_arc_length(demo, MEASURE_SPACING)
-        dtw = dtw_distance(path, demo) / len(path)
+        demo = resample_evenly(demo, MEASURE_POINTS)
+        dtw = dtw_distance(path, demo) / MEASURE_POINTS
         if dtw < best[0]:
             best = (dtw, frechet_distance(path, demo))
     return best[0] * 1000, best[1] * 1000
@@ -125,18 +124,9 @@ def method_row(spec: SceneSpec, method: str, run, wall_s: float, demonstrations_
         "wall_s": wall_s,
     }
     if reached and execution is not None:
-        moving = _moving_part(execution)
-        row["dtw_mm"], row["frechet_mm"] = _per_point_measures(moving, demonstrations_W)
-        row["path_length_m"] = path_length(moving)
+        row["dtw_mm"], row["frechet_mm"] = _per_point_measures(execution.tool_W, demonstrations_W)
+        row["path_length_m"] = path_length(execution.tool_W)
     return row
-
-
-def _moving_part(execution) -> np.ndarray:
-    """The executed tool path without the samples where the tool stood still (< 0.1 mm apart)."""
-    tool = execution.tool_W
-    keep = np.concatenate([[True], np.linalg.norm(np.diff(tool, axis=0), axis=1) > 1e-4])
-    moving = tool[keep]
-    return moving if len(moving) >= 2 else tool[[0, -1]]
 
 
 def run_scene(job: SceneJob, *, policy: ReplanPolicy | None = None) -> SceneOutcome:
