@@ -56,7 +56,7 @@ __all__ = ["DMP_DEFAULT", "DMP_TUNED", "METHODS", "DmpPlanner", "PathPlanner", "
 
 PATH_SPACING = 0.005  # m between the tool path's points of every peer
 DMP_DEFAULT = {"gamma": 1000.0, "beta": 20.0 / np.pi}  # movement_primitives' defaults
-DMP_TUNED = {"gamma": 30.0, "beta": 20.0 / np.pi}  # see docs/campaign.md for how it was chosen
+DMP_TUNED = {"gamma": 1000.0, "beta": 3.0}  # chosen by benchmarks/campaign_dmp_sweep.py (docs/campaign.md)
 TRAJOPT_SAMPLES = 25  # normalised times at which the distance and orientation constraints hold
 TRAJOPT_CONTROL_POINTS = 12
 TRAJOPT_MIN_DISTANCE = 0.01  # m, least signed distance between the arm and the scene
