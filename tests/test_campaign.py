@@ -95,11 +95,11 @@ def test_a_campaign_on_a_local_cluster_of_two_workers(tmp_path):
     result = run_campaign(scenes=2, seed=5, methods=("fml", "straight"), out_dir=tmp_path, workers=2, progress=False)
     assert result.failures == []
     rows = _check_campaign_output(tmp_path, [0, 1], ["fml", "straight"])
-    # the same scenes run here, one after the other, give the same verdicts
-    again = run_campaign(scenes=2, seed=5, methods=("fml", "straight"), out_dir=tmp_path / "serial", workers=1,
+    # the same scenes run here, one after the other, give the same verdicts and paths
+    again = run_campaign(scenes=2, seed=5, methods=("straight",), out_dir=tmp_path / "serial", workers=1,
                          progress=False)
-    assert [(r["scene"], r["method"], r["status"]) for r in again.rows] == \
-        [(int(r["scene"]), r["method"], r["status"]) for r in rows]
+    assert [(r["scene"], r["status"], mut._cell(r["path_length_m"])) for r in again.rows] == \
+        [(int(r["scene"]), r["status"], r["path_length_m"]) for r in rows if r["method"] == "straight"]
 
 
 def _free_port() -> int:

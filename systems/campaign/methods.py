@@ -272,7 +272,8 @@ class TrajectoryOptimizationPlanner(PathPlanner):
             for name, mask in self.workcell.late_occupancy.items():
                 if mask.any() and not np.any(mask & ~self.added):
                     known.add(name)
-        stages = [s for s in self.workcell.stages if set(s.late_models) <= known]
+        # the first stage holds the obstacles there before the first plan: the station knows them from the start
+        stages = [s for s in self.workcell.stages if set(s.late_models) <= known] or [self.workcell.stages[0]]
         return max(stages, key=lambda s: len(s.late_models))
 
     def _regions_added(self) -> bool:
