@@ -64,9 +64,9 @@ def test_a_copy_shares_the_method_and_keeps_its_own_added_cells():
     other = np.zeros(GRID.shape, dtype=bool)
     other[100:102, 100:102, 100:102] = True
     twin.add_obstacles(other)
-    centres = twin.obstacle_centres()
-    np.testing.assert_allclose(sorted(centres.tolist()), sorted([GRID.to_world(np.array([[11.5, 21.5, 31.5]]))[0].tolist(),
-                                                                 GRID.to_world(np.array([[100.5, 100.5, 100.5]]))[0].tolist()]))
+    centres = sorted(twin.obstacle_centres().tolist())
+    expected = sorted(GRID.to_world(np.array([[11.5, 21.5, 31.5], [100.5, 100.5, 100.5]])).tolist())
+    np.testing.assert_allclose(centres, expected)
     with pytest.raises(ValueError, match="obstacle mask"):
         twin.add_obstacles(np.zeros((3, 3, 3), dtype=bool))
 

@@ -147,7 +147,8 @@ def markdown_table(summary) -> list:
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for method, s in summary.items():
         lines.append(f"| {method} | {s['scenes']} | {s['successes']} ({s['success_rate']:.0%}) | "
-                     f"{s['executed_collisions']} | {_format(s['plan_time_median_s'])} | {_format(s['plan_time_p90_s'])} | "
+                     f"{s['executed_collisions']} | {_format(s['plan_time_median_s'])} | "
+                     f"{_format(s['plan_time_p90_s'])} | "
                      f"{_format(s['dtw_median_mm'])} | {_format(s['frechet_median_mm'])} | "
                      f"{_format(s['path_length_median_m'])} | {_format(s['min_clearance_median_mm'])} | "
                      f"{_format(s['rejected_plans_mean'])} | {_format(s['wall_median_s'])} |")
@@ -165,7 +166,8 @@ def write_report(out_dir, rows, specs, files: dict, methods, *, header: str = ""
     written = {"results": write_results_csv(out_dir / "results.csv", rows),
                "scenes": write_scenes_csv(out_dir / "scenes.csv", specs, files)}
     summary = summarize(rows, methods)
-    lines = ([header, ""] if header else []) + markdown_table(summary) + ["", "| target | measured | met |", "|---|---|---|"]
+    lines = ([header, ""] if header else []) + markdown_table(summary)
+    lines += ["", "| target | measured | met |", "|---|---|---|"]
     for target, measured, met in targets(rows, summary):
         lines.append(f"| {target} | {measured} | {'-' if met is None else ('yes' if met else 'no')} |")
     failures = _failures(rows, files)

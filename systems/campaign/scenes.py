@@ -273,7 +273,7 @@ def _valid(workcell, spec: SceneSpec) -> bool:
     except GoalOutOfReach:
         return False
     checker = _scene_checker(spec)
-    return bool(checker.CheckConfigCollisionFree(workcell.scene.q_home)) and bool(checker.CheckConfigCollisionFree(q_goal))
+    return all(bool(checker.CheckConfigCollisionFree(q)) for q in (workcell.scene.q_home, q_goal))
 
 
 def _scene_checker(spec: SceneSpec):
