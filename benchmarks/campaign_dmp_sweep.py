@@ -19,7 +19,7 @@ import numpy as np
 
 from fml_drake.systems.campaign import methods
 from fml_drake.systems.campaign.evaluate import _taught
-from fml_drake.systems.campaign.scenes import _base_workcell, make_scene
+from fml_drake.systems.campaign.scenes import base_workcell, make_scene
 
 GAMMAS = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)
 BETAS = (20.0 / np.pi, 3.0)
@@ -33,7 +33,7 @@ def main() -> None:
     from movement_primitives.dmp import DMP, CouplingTermObstacleAvoidance3D  # lazy: the bench extra
 
     demonstrations, _ = _taught("default")
-    workcell = _base_workcell("default")
+    workcell = base_workcell("default")
     start = workcell.scene.X_WE(workcell.scene.q_home).translation()
     specs = [make_scene(args.seed, i) for i in range(args.scenes)]
     dmp_planner = methods.DmpPlanner(workcell, demonstrations.in_world(), demonstrations.times)

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 from fml_drake.metrics import dtw_distance, frechet_distance, path_length, resample_evenly
 from fml_drake.systems.campaign.methods import METHODS, make_planner
-from fml_drake.systems.campaign.scenes import SceneSpec, _base_workcell, _write_obstacles, make_scene
+from fml_drake.systems.campaign.scenes import SceneSpec, base_workcell, write_obstacles, make_scene
 from fml_drake.systems.check.whole_arm import CheckCode
 from fml_drake.systems.planner.system import MotionStatus, ReplanPolicy
 from fml_drake.systems.runs.pipeline import learn, plan_checked_motion
@@ -82,7 +82,7 @@ class SceneOutcome:
 @functools.lru_cache(maxsize=2)
 def _taught(base: str):
     """The base scenario's demonstrations and the FML learner of them, once per process."""
-    workcell = _base_workcell(base)
+    workcell = base_workcell(base)
     demonstrations = teach_task(workcell).demonstrations
     return demonstrations, learn(workcell, demonstrations)
 
@@ -146,7 +146,7 @@ def run_scene(job: SceneJob, *, policy: ReplanPolicy | None = None) -> SceneOutc
     spec = make_scene(job.seed, job.index, job.base)
     demonstrations, learner = _taught(job.base)
     with tempfile.TemporaryDirectory() as folder:  # the obstacles' SDF files, parsed by every station built
-        scenario = load_scenario(spec.scenario(_write_obstacles(spec, pathlib.Path(folder))))
+        scenario = load_scenario(spec.scenario(write_obstacles(spec, pathlib.Path(folder))))
         workcell = make_workcell(scenario)
         rows = [_run_method(spec, method, workcell, learner, demonstrations, policy) for method in job.methods]
     return SceneOutcome(spec=spec, rows=rows, wall_s=time.perf_counter() - started)

@@ -41,8 +41,8 @@ from fml_drake.systems.scenario.scene import make_collision_checker, scene_direc
 from fml_drake.systems.station.diagram import make_workcell
 from fml_drake.systems.station.kinematics import GoalOutOfReach, check_reach
 
-__all__ = ["APPEARS_AT", "GOAL_CLEARANCE", "GOAL_SPREAD", "PLACEMENT_SPREAD", "SceneObstacle", "SceneSpec",
-           "generate_scenes", "make_scene", "scene_file_name", "write_scene"]
+__all__ = ["APPEARS_AT", "GOAL_CLEARANCE", "GOAL_SPREAD", "PLACEMENT_SPREAD", "SceneObstacle", "SceneSpec", "base_workcell",
+           "generate_scenes", "goal_configuration", "make_scene", "scene_file_name", "write_obstacles", "write_scene"]
 
 PLACEMENT_SPREAD = np.array([0.06, 0.06, 0.05])  # m, half-range of an obstacle's centre about its move's point
 GOAL_SPREAD = np.array([0.16, 0.16, 0.10])  # m, half-range of the goal about the moves' mean end
@@ -169,7 +169,7 @@ def _base_scenario(base) -> Scenario:
 
 
 @functools.lru_cache(maxsize=4)
-def _base_workcell(base: str):
+def base_workcell(base: str):
     """The base scenario's workcell (its late models removed): the arm, home, the checker of
     the scene as taught. Built once per process."""
     scenario = _base_scenario(base)
@@ -221,7 +221,7 @@ def make_scene(seed: int, index: int, base: str = "default") -> SceneSpec:
     if seed < 0 or index < 0:
         raise ValueError(f"the seed and the scene index must be >= 0, got seed {seed}, index {index}")
     rng = np.random.default_rng([seed, index])
-    workcell = _base_workcell(str(base))
+    workcell = base_workcell(str(base))
     polylines = _move_polylines(workcell)
     ends = np.array([p[-1] for p in polylines])
     start = workcell.scene.X_WE(workcell.scene.q_home).translation()
@@ -279,13 +279,14 @@ def _valid(workcell, spec: SceneSpec) -> bool:
 def _scene_checker(spec: SceneSpec):
     """The whole-arm checker of the full scene (every obstacle present), from temporary SDF files."""
     with tempfile.TemporaryDirectory() as folder:
-        files = _write_obstacles(spec, pathlib.Path(folder))
+        files = write_obstacles(spec, pathlib.Path(folder))
         scenario = load_scenario(spec.scenario(files))
         checker, _ = make_collision_checker(scene_directives(scenario), robot=scenario.robot)
     return checker
 
 
-def _write_obstacles(spec: SceneSpec, folder: pathlib.Path) -> dict:
+def write_obstacles(spec: SceneSpec, folder: pathlib.Path) -> dict:
+    """Each obstacle's SDF file in ``folder`` (made if need be); obstacle name -> path."""
     folder.mkdir(parents=True, exist_ok=True)
     files = {}
     for obstacle in spec.obstacles:
@@ -298,7 +299,7 @@ def _write_obstacles(spec: SceneSpec, folder: pathlib.Path) -> dict:
 def write_scene(spec: SceneSpec, out_dir) -> pathlib.Path:
     """Write the scene's scenario file (and its obstacles' SDF files under ``obstacles/``) in ``out_dir``."""
     out_dir = pathlib.Path(out_dir)
-    files = _write_obstacles(spec, out_dir / "obstacles")
+    files = write_obstacles(spec, out_dir / "obstacles")
     path = out_dir / scene_file_name(spec.index)
     header = (f"# Campaign scene {spec.index} of seed {spec.seed} (base scenario {spec.base!r}): "
               f"{len(spec.obstacles)} obstacle(s), goal {list(spec.goal)} m.\n"
