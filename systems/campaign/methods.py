@@ -30,6 +30,10 @@ it stands, with what is known then). No line of the station changes.
   :data:`PROMP_PRIOR_VARIANCE`), conditioned again from where the arm stopped on a replan: a reference.
 - ``straight``: the straight line from the start to the goal: a reference.
 
+Every peer's tool path is resampled every :data:`PATH_SPACING` and runs from the start to the
+goal exactly: a path that stops short of the goal (a DMP whose coupling terms pull its end away)
+is joined to it by a straight segment, which the whole-arm check sees like the rest.
+
 Units: metres and seconds in W. A method that cannot make a path raises
 :class:`~fml_drake.paths.NoPathError` with the reason; the station reports ``no_plan`` with it.
 """
