@@ -18,6 +18,8 @@ moves, and adds:
   the full scene.
 - In every odd-numbered scene one of the obstacles appears mid-motion (at
   :data:`APPEARS_AT` s after the motion starts); the others are there before the first plan.
+- The obstacles are announced (``perception.late_obstacles: announced``): every method is told
+  of each at its time, so the planners are compared on the same knowledge.
 
 A scene is written as ``scene_<index>.scenario.yaml`` (``dump_scenario``) with one SDF file per
 obstacle beside it in ``obstacles/``, named by absolute ``file://`` URLs, so
@@ -148,7 +150,11 @@ class SceneSpec:
         task = dataclasses.replace(scenario.task, goal=np.asarray(self.goal, dtype=float), goal_changes=[],
                                    late_obstacles=[LateObstacle(model=o.name, appears_at=o.appears_at)
                                                    for o in self.obstacles])
-        return dataclasses.replace(scenario, directives=directives, task=task, name=self.name)
+        # every method is told of each obstacle at its time (announced): the campaign compares the
+        # planners on the same knowledge; perceiving would hand trajectory optimisation voxels it
+        # has no geometry for (docs/campaign.md)
+        perception = dataclasses.replace(scenario.perception, late_obstacles="announced")
+        return dataclasses.replace(scenario, directives=directives, task=task, name=self.name, perception=perception)
 
 
 def scene_file_name(index: int) -> str:
