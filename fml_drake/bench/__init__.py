@@ -10,6 +10,8 @@ Modules
 - :mod:`~fml_drake.bench.protocol`: whole runs and sat x aoi sweeps;
 - :mod:`~fml_drake.bench.jobs`: their independent jobs, here or on a Dask cluster;
 - :mod:`~fml_drake.bench.report`: reproductions files, ``metrics.csv``, ``summary.md``;
+- :mod:`~fml_drake.bench.per_point`: the per-point figures of the CONDOR / PUMA evaluations
+  (``per_point.csv``, ``per_point.md``);
 - :mod:`~fml_drake.bench.figures`: per-shape figures, the overview sheet, the heat map;
 - :mod:`~fml_drake.bench.cli`: ``fml-drake lasa``.
 
@@ -89,6 +91,10 @@ Outputs of :func:`~fml_drake.bench.protocol.run_benchmark` (directory ``out``)
   ``auto_learned, status`` (``ok`` or the error text).
 - ``summary.md``: per-method means over shapes, per-shape SEA and DTW
   winners and their counts, κ, failures, runtimes.
+- ``per_point.csv`` and ``per_point.md``: per demonstration, DTW per point,
+  Fréchet and time-indexed RMSE (mm) as the CONDOR and PUMA evaluations compute
+  them (:mod:`~fml_drake.bench.per_point` states the formulas); means over all
+  shapes and over the single-pattern ones.
 - ``reproductions/<shape>.npz``: the data to recompute every metric (see
   :func:`~fml_drake.bench.report.save_reproductions`).
 - ``figures/<shape>.png`` and ``figures/overview.png``.

@@ -97,5 +97,6 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if not args.quiet:
         print(result.summary)
+        print(result.per_point_summary)
         print(f"\nwrote {result.out_dir} in {result.seconds:.1f} s")
     return _report_failures(result.failures)

@@ -31,16 +31,19 @@ from .methods import (
     GRID_MARGIN_MM, GRID_RESOLUTION_MM, IMPROVED_VARIANTS, FmlMethod, FmlVariant, Reproduction,
     MethodOutcome, build_method, fml_variants, is_auto, method_names,
 )  # fmt: skip
+from .per_point import per_point_rows, summarize_per_point, write_per_point_csv
 from .report import per_shape_means, save_reproductions, summarize, write_metrics_csv
 
 
 @dataclass
 class ShapeOutcome:
-    """Every method's result on one shape, plus its metric rows."""
+    """Every method's result on one shape, plus its metric rows (``metrics.csv``) and its per-point
+    rows (``per_point.csv``)."""
 
     shape: str
     methods: list[MethodOutcome]
     rows: list[dict]
+    per_point: list[dict] = field(default_factory=list)
 
 
 def metric_rows(shape: Shape, outcome: MethodOutcome) -> list[dict]:
@@ -90,6 +93,7 @@ class ShapeReport:
         seconds: method -> wall time of learning and reproducing.
         errors: method -> why it could not run (methods that ran are absent).
         files: path relative to the output folder -> bytes (reproductions, figure).
+        per_point: its ``per_point.csv`` rows.
     """
 
     shape: str
@@ -97,6 +101,7 @@ class ShapeReport:
     seconds: dict[str, float]
     errors: dict[str, str]
     files: dict[str, bytes]
+    per_point: list[dict] = field(default_factory=list)
 
 
 def evaluate_shape(shape: Shape, methods: Sequence[str], sat: float | None = None,
@@ -104,7 +109,8 @@ def evaluate_shape(shape: Shape, methods: Sequence[str], sat: float | None = Non
     """Run every method on one shape (failures of a method are caught and described)."""
     outcomes = [run_method(name, shape, sat, aoi_mm) for name in methods]
     rows = [row for outcome in outcomes for row in metric_rows(shape, outcome)]
-    return ShapeOutcome(shape.name, outcomes, rows)
+    per_point = [row for outcome in outcomes for row in per_point_rows(shape, outcome)]
+    return ShapeOutcome(shape.name, outcomes, rows, per_point)
 
 
 def shape_job(arguments: tuple) -> ShapeReport:
@@ -123,7 +129,7 @@ def shape_job(arguments: tuple) -> ShapeReport:
     # Fields and reproductions stay in the job: the caller needs rows, timings and files.
     return ShapeReport(
         shape_name, outcome.rows, {m.name: m.seconds for m in outcome.methods},
-        {m.name: m.error for m in outcome.methods if m.error is not None}, files,
+        {m.name: m.error for m in outcome.methods if m.error is not None}, files, outcome.per_point,
     )  # fmt: skip
 
 
@@ -138,6 +144,7 @@ class BenchmarkResult:
         seconds: wall time of the whole run.
         summary: the markdown summary text.
         failures: shape jobs that did not return (their shapes have no rows).
+        per_point_rows: every ``per_point.csv`` row. per_point_summary: the ``per_point.md`` text.
     """
 
     out_dir: Path
@@ -146,6 +153,8 @@ class BenchmarkResult:
     seconds: float
     summary: str
     failures: list[JobFailure] = field(default_factory=list)
+    per_point_rows: list[dict] = field(default_factory=list)
+    per_point_summary: str = ""
 
 
 
@@ -200,6 +209,10 @@ def run_benchmark(
                        progress=progress, description="LASA shapes", on_result=write_files)  # fmt: skip
     rows, seconds, failures = _gathered(results.values, methods)
     write_metrics_csv(out_dir / "metrics.csv", rows)
+    per_point = [row for report in results.values if report is not None for row in report.per_point]
+    write_per_point_csv(out_dir / "per_point.csv", per_point)
+    per_point_summary = summarize_per_point(per_point, methods)
+    (out_dir / "per_point.md").write_text(per_point_summary)
     elapsed = time.perf_counter() - start
     paper = fml_variants(sat, aoi_mm)["fml-paper"]
     where = f"scheduler {scheduler}" if scheduler else (
@@ -217,7 +230,8 @@ def run_benchmark(
     ran = [name for name, value in zip(shapes, results.values) if value is not None]
     if figures and ran:
         _render_overview(out_dir, rows, methods, ran)
-    return BenchmarkResult(out_dir, rows, methods, time.perf_counter() - start, summary, results.failures)
+    return BenchmarkResult(out_dir, rows, methods, time.perf_counter() - start, summary, results.failures,
+                           per_point, per_point_summary)
 
 
 def _gathered(reports, methods) -> tuple[list, dict, dict]:
