@@ -54,8 +54,17 @@ def test_figures_equal_similaritymeasures_on_the_sampled_pair():
     values = mut.per_point_metrics(demo, other)
     assert values["dtw_per_point_mm"] == similaritymeasures.dtw(sampled, demo.positions)[0] / 40
     assert values["frechet_mm"] == similaritymeasures.frechet_dist(sampled, demo.positions)
-    # the project's own kernels agree with the library on the same pair
-    assert values["dtw_per_point_mm"] * 40 == pytest.approx(metrics.dtw_distance(sampled, demo.positions), rel=1e-12)
+    # the compiled kernels give the library's values bit for bit (the rows after demonstration 0 use them)
+    assert mut.per_point_metrics(demo, other, library=False) == values
+
+
+def test_a_kernel_that_differs_from_the_library_is_caught(monkeypatch):
+    demo = _demo(30)
+    other = metrics.TimedPath(demo.times, demo.positions[::-1].copy())
+    monkeypatch.setattr(metrics, "dtw_distance", lambda a, b: 1.0)
+    with pytest.raises(RuntimeError, match="differ from similaritymeasures"):
+        mut.per_point_metrics(demo, other)
+    assert mut.per_point_metrics(demo, other, library=False)["dtw_per_point_mm"] == 1.0 / 30
 
 
 def test_dimensions_must_match():

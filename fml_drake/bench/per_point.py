@@ -16,6 +16,15 @@ i-th sample time ``t_i`` and ``d_i`` that sample, for i = 0..N-1 in a space of D
   points *and coordinates* of the squared difference (numpy's ``mean`` over the (N, D) array),
   which is the Euclidean RMS distance divided by ``sqrt(D)``.
 
+**similaritymeasures, and the compiled kernels.** ``similaritymeasures`` fills its cost matrices
+in Python loops, about 1.2 s for one pair of 1000-point sequences here, so 1680 reproductions
+would take over half an hour of CPU. The DTW and Fréchet of :mod:`fml_drake.metrics` compute the
+same recurrences in the same order, compiled; on LASA pairs they give the library's values bit for
+bit. So :func:`per_point_rows` computes demonstration 0 of every shape and method with
+``similaritymeasures`` itself and requires the kernels' values to be equal to them (a
+``RuntimeError`` names the pair otherwise), and the other six with the kernels
+(``library=False`` in :func:`per_point_metrics`).
+
 The numbers are per demonstration; :func:`summarize_per_point` averages them over all 30 shapes
 x 7 demonstrations (210 values per method) and over the 26 single-pattern shapes (182). These
 figures depend on timing, unlike :mod:`fml_drake.metrics`'s DTW and Fréchet, which pair the two
@@ -65,40 +74,58 @@ def on_demonstration_clock(demonstration: _metrics.TimedPath, reproduction: _met
     return _metrics._positions_at(reproduction, clock)
 
 
-def per_point_metrics(demonstration: _metrics.TimedPath, reproduction: _metrics.TimedPath) -> dict[str, float]:
+def per_point_metrics(demonstration: _metrics.TimedPath, reproduction: _metrics.TimedPath, *,
+                      library: bool = True) -> dict[str, float]:
     """The module's three figures of one reproduction against one demonstration.
 
     Args:
         demonstration: positions (N, D) in mm at its times (s).
         reproduction: the method's trajectory from the demonstration's start, mm and s.
+        library: DTW and Fréchet from ``similaritymeasures`` (and the compiled kernels required to
+            give the same values); False: from the kernels only (:mod:`fml_drake.metrics`).
 
     Returns:
         dict keyed by :data:`PER_POINT_METRICS`, mm.
-    """
-    # lazy: the bench extra's library, loaded only when the benchmark scores a reproduction
-    import similaritymeasures
 
+    Raises:
+        RuntimeError: with ``library``, the kernels' value differs from the library's.
+    """
     sampled = on_demonstration_clock(demonstration, reproduction)
     demo = demonstration.positions
     n = demo.shape[0]
-    dtw, _ = similaritymeasures.dtw(sampled, demo)
+    dtw, frechet = _metrics.dtw_distance(sampled, demo), _metrics.frechet_distance(sampled, demo)
+    if library:
+        # lazy: the bench extra's library, loaded only when the benchmark scores a reproduction
+        import similaritymeasures
+
+        dtw_library, _ = similaritymeasures.dtw(sampled, demo)
+        frechet_library = similaritymeasures.frechet_dist(sampled, demo)
+        if dtw != dtw_library or frechet != frechet_library:
+            raise RuntimeError(f"the compiled DTW / Fréchet ({dtw!r}, {frechet!r}) differ from similaritymeasures' "
+                               f"({dtw_library!r}, {frechet_library!r})")
+        dtw, frechet = dtw_library, frechet_library
     return {
         "dtw_per_point_mm": float(dtw) / n,
-        "frechet_mm": float(similaritymeasures.frechet_dist(sampled, demo)),
+        "frechet_mm": float(frechet),
         "rmse_time_indexed_mm": float(np.sqrt(np.mean((sampled - demo) ** 2))),
     }
 
 
 def per_point_rows(shape, outcome) -> list[dict]:
     """The ``per_point.csv`` rows of one method (a :class:`~fml_drake.bench.methods.MethodOutcome`)
-    on one shape (a :class:`~fml_drake.bench.data.Shape`); NaN rows with the reason if it failed."""
+    on one shape (a :class:`~fml_drake.bench.data.Shape`); NaN rows with the reason if it failed.
+
+    Raises:
+        RuntimeError: the compiled kernels differ from ``similaritymeasures`` on demonstration 0.
+    """
     rows = []
     for index, demo in enumerate(shape.demonstrations):
         row = {"shape": shape.name, "method": outcome.name, "demo": index, "points": int(len(demo.positions))}
         if outcome.error is None:
             reproduction = outcome.reproductions[index]
-            row.update(per_point_metrics(demo.timed, _metrics.TimedPath(reproduction.times, reproduction.positions)),
-                       status="ok")
+            # demonstration 0 with the library itself, which the kernels must match (module docstring)
+            row.update(per_point_metrics(demo.timed, _metrics.TimedPath(reproduction.times, reproduction.positions),
+                                         library=index == 0), status="ok")
         else:
             row.update({key: math.nan for key in PER_POINT_METRICS}, status=outcome.error)
         rows.append(row)
