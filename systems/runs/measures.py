@@ -113,6 +113,7 @@ class ExecutionResult:
             tool orientation and the planned one at the same instant (the planner's
             ``X_WE_desired``; includes differential IK's and the joint PD's lag).
         tool_orientations_W: (K, 4) executed tool orientations R_WE, unit quaternions (w, x, y, z).
+        v: (K, nv) executed joint velocities.
     """
 
     times: np.ndarray
@@ -135,6 +136,7 @@ class ExecutionResult:
     orientation_error_to_plan_max: float = float("nan")
     orientation_error_to_plan_mean: float = float("nan")
     tool_orientations_W: np.ndarray | None = None
+    v: np.ndarray | None = None
 
 
 def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
@@ -142,7 +144,7 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
     scene = workcell.scene
     nq = scene.plant.num_positions(scene.robot)
     state = logs["robot_state"].FindLog(context)
-    times, q = state.sample_times(), state.data().T[:, :nq]
+    times, q, v = state.sample_times(), state.data().T[:, :nq], state.data().T[:, nq:]
     q_desired = logs["desired_state"].FindLog(context).data().T[:, :nq]
     poses, poses_desired = scene.tool_poses(q), scene.tool_poses(q_desired)
     tool = np.array([X.translation() for X in poses])
@@ -172,7 +174,7 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
         min_clearance=float(clearances.min()), min_clearance_after=after, path_deviation_max=deviation,
         duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
         orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
-        orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R,
+        orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R, v=v,
     )
 
 

@@ -9,7 +9,8 @@
     motions   for each of the queries: plan -> check -> execute (plan_checked_motion), auto-learn,
               the after_motion hook, the playback (meshcat HTML, rerun)
     measure   the results hook: the record
-    write     the figure hook, demonstrations.csv, the record (with wall times and files), write_more
+    write     the figure hook, demonstrations.csv, each executed motion's joint trajectory
+              (trajectory.csv, see trajectory_file), the record (with wall times and files), write_more
 
 A command is a subclass: :class:`RunOptions` (data: the output folder, the record's name, what to
 write, the progress lines' prefix, the overrides of the scenario) and the hooks it overrides
@@ -34,6 +35,7 @@ import numpy as np
 from fml_drake.systems.playback.replay import playback_of, write_playback
 from fml_drake.systems.playback.viewer import LOCAL_HOST, start_meshcat
 from fml_drake.systems.runs.pipeline import (auto_learn, check_goal, eq7_margin_of, learn, plan_checked_motion)
+from fml_drake.systems.runs.trajectory_file import trajectory_of, write_trajectory
 from fml_drake.systems.scenario.schema import load_scenario
 from fml_drake.systems.station.diagram import make_workcell
 from fml_drake.systems.station.kinematics import GoalOutOfReach, check_reach
@@ -305,7 +307,18 @@ class RunSkeleton:
         motion = Motion(query=query, run=run, learned=learned)
         self.motions.append(motion)
         self.after_motion(motion)
+        self._trajectory(motion)
         self._playback(motion)
+
+    def _trajectory(self, motion: Motion) -> None:
+        """The executed joints at every plant step, ``trajectory<suffix>.csv`` (kind ``trajectory<suffix>``)."""
+        run = motion.run
+        if run.execution is None or run.station is None:
+            return
+        with self.timings("trajectory_file"):
+            path = write_trajectory(self.options.out / f"trajectory{motion.query.suffix}.csv",
+                                    trajectory_of(run.station.scene, run.execution))
+        self.files[f"trajectory{motion.query.suffix}"] = str(path)
 
     def _playback(self, motion: Motion) -> None:
         """The motion's playback files, now: the next motion replaces its meshcat recording."""
