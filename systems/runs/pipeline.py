@@ -31,7 +31,8 @@ from pydrake.systems.primitives import VectorLogSink
 from fml_drake import FastMarchingLearner
 from fml_drake.config import FmlConfig
 from fml_drake.waves import distance_from
-from fml_drake.systems.check.whole_arm import describe_collision
+from fml_drake.systems.check.goal_search import search_goal_configurations, starts_toward
+from fml_drake.systems.check.whole_arm import CheckCode, describe_collision
 from fml_drake.systems.runs.measures import ExecutionResult, measure_execution, rollout_errors
 from fml_drake.systems.station.kinematics import check_reach, solve_tool_position_ik, tool_position_configurations
 from fml_drake.systems.planner.system import MotionKind, MotionStatus, PlannerPhase, ReplanPolicy
@@ -210,6 +211,8 @@ class MotionRun:
         start_configurations_tried: how many start configurations were simulated.
         plan_seconds: motion id -> wall time of its FML plan (diagnostics).
         wall_time: seconds per stage.
+        goal_search: the :class:`~fml_drake.systems.check.goal_search.GoalSearch` made when a goal
+            configuration collided (None if none did).
     """
 
     status: MotionStatus
@@ -225,6 +228,7 @@ class MotionRun:
     start_configurations_tried: int = 1
     plan_seconds: dict = field(default_factory=dict)
     wall_time: dict = field(default_factory=dict)
+    goal_search: object = None
 
     @property
     def reached(self) -> bool:
@@ -364,22 +368,55 @@ def plan_checked_motion(workcell, learner, *, goal=None, start=None, policy: Rep
     start = task.start if start is None else check_goal(workcell, start)
     changes = tuple((change.at, check_goal(workcell, change.goal)) for change in task.goal_changes)
     R_start, R_goal = _learned_end_orientations(workcell, learner, start)
-    run, tried, reach_seconds = None, 0, 0.0
-    for q_start in start_configurations(workcell, goal, start=start, R_WE=R_start, branches=policy.start_branches,
-                                        seed=seed):
+    run, tried, reach_seconds, search, limit, steered_tried = None, 0, 0.0, None, policy.start_branches, 0
+    starts = ((q, None) for q in start_configurations(workcell, goal, start=start, R_WE=R_start,
+                                                       branches=policy.start_branches, seed=seed))
+    while tried < limit:
+        q_start, toward = next(starts, (None, None))
+        if q_start is None:
+            break
         started = time.perf_counter()
         reach = check_reach(workcell.controller, q_start, goal, R_WE=R_goal, seed=seed)
         reach_seconds += time.perf_counter() - started
         tried += 1
-        run = run_checked_motion(workcell, learner, q_start=q_start, goal=goal, R_WE_goal=reach.R_WE_goal,
-                                 policy=policy, meshcat=meshcat, goal_changes=changes)
-        if run.status not in _RETRY_FROM_ANOTHER_START or tried >= policy.start_branches:
+        # a start chosen on a free goal configuration's branch turns the tool to that configuration's orientation
+        run = run_checked_motion(workcell, learner, q_start=q_start, goal=goal, policy=policy, meshcat=meshcat,
+                                 R_WE_goal=reach.R_WE_goal if toward is None else toward.R_WE, goal_changes=changes)
+        if toward is not None:
+            steered_tried += 1
+        if run.status is MotionStatus.GOAL_CONFIGURATION_COLLIDES and search is None and not changes:
+            search, steered = _search_goal_configurations(workcell, run, goal, start, R_start, seed)
+            starts, limit = itertools.chain(steered, starts), limit + len(search.free)
+        if run.status not in _RETRY_FROM_ANOTHER_START:
             break
     if run is None:
         raise ValueError(f"no collision-free configuration puts the tool at the start {np.asarray(start).tolist()} m")
+    if search is not None and not run.reached:
+        run.text += f"; before refusing, the goal's arm configurations were {search.describe()}"
+        if search.found and start is None:
+            run.text += ", but the arm starts at its home configuration, on another branch"
+        elif search.found:
+            run.text += (f", and the {steered_tried} start(s) chosen on their branches did not reach them "
+                         f"collision-free (the last: {run.status.value})" if steered_tried else ", but differential IK run back from each to the start does not reach "
+                         "it: the arm cannot follow those branches from the start")
+    run.goal_search = search
     run.start_configurations_tried = tried
     run.wall_time["reach"] = reach_seconds
     return run
+
+
+def _search_goal_configurations(workcell, run, goal, start, R_start, seed):
+    """(GoalSearch, starts): the goal's other arm configurations (goal_search) after ``run`` ended
+    with its goal configuration colliding, and start configurations on their branches (none when
+    the arm starts at home: its start is not a choice)."""
+    verdict = next((c for c in reversed(run.checks) if c.code is CheckCode.GOAL_CONFIGURATION_COLLIDES), None)
+    stage = workcell.stages[0 if verdict is None else verdict.stage]
+    plans = run.plans
+    R_held = plans[-1].end_orientation if plans else workcell.controller.X_WE(run.q_start).rotation()
+    search = search_goal_configurations(stage.checker, stage.scene, goal, R_held, q_guesses=(run.q_start,), seed=seed)
+    if start is None or not search.found:
+        return search, iter(())
+    return search, starts_toward(workcell, start, search.free, R_WE=R_start, exclude=(run.q_start,))
 
 
 def _learned_end_orientations(workcell, learner, start):
