@@ -234,7 +234,7 @@ def starts_toward(workcell, start, goal_configurations, *, R_WE=None, exclude=()
         start: (3,) tool position in W, m. R_WE: the tool orientation wanted there (default: the
             home pose's, tool pointing down).
     """
-    controller, checker = workcell.controller, workcell.stages[0].checker
+    controller, checker = workcell.controller, workcell.known.checker
     robot = workcell.scene.description
     start = np.asarray(start, dtype=float)
     R_start = controller.X_WE(controller.q_home).rotation() if R_WE is None else RotationMatrix(R_WE)

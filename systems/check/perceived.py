@@ -98,11 +98,13 @@ class PerceivedWorld:
         checker: a whole-arm ``SceneGraphCollisionChecker`` of the scene without the obstacles
             to perceive (its added shapes of group :data:`PERCEIVED_GROUP` are this world's).
         grid: the grid the perceived cells lie on.
+        scene: handles on the checker's plant (for inverse kinematics against it), optional.
     """
 
-    def __init__(self, checker, grid: Grid):
+    def __init__(self, checker, grid: Grid, scene=None):
         self.checker = checker
         self.grid = grid
+        self.scene = scene
         self._loaded = ()  # the changes whose boxes the checker holds, in order
         checker.RemoveAllAddedCollisionShapes(PERCEIVED_GROUP)
 

@@ -447,10 +447,16 @@ def _search_goal_configurations(workcell, run, goal, start, R_start, seed):
     with its goal configuration colliding, and start configurations on their branches (none when
     the arm starts at home: its start is not a choice)."""
     verdict = next((c for c in reversed(run.checks) if c.code is CheckCode.GOAL_CONFIGURATION_COLLIDES), None)
-    stage = workcell.stages[0 if verdict is None else verdict.stage]
+    if workcell.perceives:
+        # what the station knew: the scene as taught and the cells its cameras had seen
+        world = workcell.perceived_world()
+        checker, scene = world.checker_for(run.perceived), world.scene
+    else:
+        stage = workcell.stages[0 if verdict is None else verdict.stage]
+        checker, scene = stage.checker, stage.scene
     plans = run.plans
     R_held = plans[-1].end_orientation if plans else workcell.controller.X_WE(run.q_start).rotation()
-    search = search_goal_configurations(stage.checker, stage.scene, goal, R_held, q_guesses=(run.q_start,), seed=seed)
+    search = search_goal_configurations(checker, scene, goal, R_held, q_guesses=(run.q_start,), seed=seed)
     if start is None or not search.found:
         return search, iter(())
     return search, starts_toward(workcell, start, search.free, R_WE=R_start, exclude=(run.q_start,))

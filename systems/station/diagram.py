@@ -125,8 +125,8 @@ class Workcell:
         """A :class:`~fml_drake.systems.check.perceived.PerceivedWorld` on a checker of the scene as
         taught (made on first use, then emptied for each station that asks)."""
         if getattr(self, "_perceived_world", None) is None:
-            checker, _ = make_collision_checker(scene_directives(self.scenario, ()), robot=self.scenario.robot)
-            self._perceived_world = PerceivedWorld(checker, self.grid)
+            checker, scene = make_collision_checker(scene_directives(self.scenario, ()), robot=self.scenario.robot)
+            self._perceived_world = PerceivedWorld(checker, self.grid, scene)
         else:
             self._perceived_world.checker_for(None)
         return self._perceived_world
