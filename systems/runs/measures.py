@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 from fml_drake.metrics import frechet_distance, resample_by_arc_length
 from fml_drake.orientation import angles_between
 from fml_drake.paths import interpolate
+from fml_drake.systems.check.moving import MovingBodiesTruth
 from fml_drake.systems.check.whole_arm import distance_to_polyline, min_clearance
 from fml_drake.systems.planner.system import MotionKind, planned_pose
 from fml_drake.systems.scenario.scene import quaternions_of
@@ -113,6 +114,9 @@ class ExecutionResult:
             tool orientation and the planned one at the same instant (the planner's
             ``X_WE_desired``; includes differential IK's and the joint PD's lag).
         tool_orientations_W: (K, 4) executed tool orientations R_WE, unit quaternions (w, x, y, z).
+        moving: with moving obstacles, the :class:`~fml_drake.systems.check.moving.MovingScore` of
+            every step against them at their logged true pose (``collision_free`` and
+            ``colliding_steps`` count those steps too), else None.
     """
 
     times: np.ndarray
@@ -135,6 +139,17 @@ class ExecutionResult:
     orientation_error_to_plan_max: float = float("nan")
     orientation_error_to_plan_mean: float = float("nan")
     tool_orientations_W: np.ndarray | None = None
+    moving: object = None
+
+    @property
+    def moving_collisions_while_moving(self) -> int:
+        """Steps the arm, moving, touches a moving obstacle (0 without any)."""
+        return 0 if self.moving is None else self.moving.while_moving
+
+    @property
+    def moving_collisions_while_stopped(self) -> int:
+        """Steps a moving obstacle touches the arm at rest: it moved into the stopped arm."""
+        return 0 if self.moving is None else self.moving.while_stopped
 
 
 def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
@@ -159,7 +174,12 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
     sampled = np.arange(0, len(times), 20)  # every 20 ms
     clearances = np.array([min_clearance(checker, [q[i]]) for i in sampled])
     after = {name: float(clearances[times[sampled] >= at].min(initial=np.inf))
-             for name, at in workcell.appearances.items()}
+             for name, at in workcell.appearances.items() if name not in workcell.moving_models}
+    moving = _moving_score(workcell, logs, context, times, q)
+    if moving is not None:
+        free &= ~moving.colliding
+        for name in workcell.moving_models:
+            after[name] = float(moving.clearance[times >= workcell.appearances[name]].min(initial=np.inf))
     paths = [m.waypoints for m in released]
     deviation = float(np.min([distance_to_polyline(tool[sampled], p) for p in paths], axis=0).max()) if paths else np.nan
     start = released[0].released_at if released else 0.0
@@ -172,8 +192,21 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
         min_clearance=float(clearances.min()), min_clearance_after=after, path_deviation_max=deviation,
         duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
         orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
-        orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R,
+        orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R, moving=moving,
     )
+
+
+def _moving_score(workcell, logs, context, times, q):
+    """The steps against the moving obstacles at their logged true pose (None without any)."""
+    names = [name for name in workcell.moving_models if f"{name}_state" in logs]
+    if not names:
+        return None
+    nq = q.shape[1]
+    states = {name: logs[f"{name}_state"].FindLog(context).data().T for name in names}
+    velocities = np.maximum(np.abs(logs["desired_state"].FindLog(context).data().T[:, nq:]),
+                            np.abs(logs["robot_state"].FindLog(context).data().T[:, nq:]))
+    truth = MovingBodiesTruth(workcell.scenario, names)
+    return truth.score(times, q, states, velocities, present_from={n: workcell.appearances[n] for n in names})
 
 
 def rollout_errors(station, logs, context, execution) -> tuple[float, float]:
@@ -212,7 +245,7 @@ def _last_plan_rollout(station, context):
 
 
 def execution_summary(execution: ExecutionResult) -> dict:
-    return {
+    summary = {
         "tracking_error_max_mm": execution.tracking_error_max * 1000,
         "tracking_error_mean_mm": execution.tracking_error_mean * 1000,
         "final_error_mm": execution.final_error * 1000,
@@ -229,7 +262,14 @@ def execution_summary(execution: ExecutionResult) -> dict:
         "orientation_error_to_plan_max_deg": float(np.degrees(execution.orientation_error_to_plan_max)),
         "orientation_error_to_plan_mean_deg": float(np.degrees(execution.orientation_error_to_plan_mean)),
     }
-
+    if execution.moving is not None:
+        summary["moving_obstacles"] = {
+            "colliding_steps_while_arm_moves": execution.moving_collisions_while_moving,
+            "colliding_steps_arm_at_rest": execution.moving_collisions_while_stopped,
+            "min_clearance_m": float(execution.moving.clearance.min(initial=np.inf)),
+            "scored_against": "the bodies' logged true pose at every step",
+        }
+    return summary
 
 
 # -- a run's record -------------------------------------------------------------------------------

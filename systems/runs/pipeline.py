@@ -277,6 +277,11 @@ def simulation_diagram(station, goal, goal_changes=()):
         logs[name] = builder.AddSystem(VectorLogSink(size, period))
         logs[name].set_name(f"{name}_log")
         builder.Connect(station.diagram.GetOutputPort(name), logs[name].get_input_port())
+    for timeline in station.workcell.timelines if station.perceives else ():
+        name = f"{timeline.model}_state"  # a moving obstacle's true pose, scored at every step
+        logs[name] = builder.AddSystem(VectorLogSink(13, 0.001))
+        logs[name].set_name(f"{name}_log")
+        builder.Connect(station.diagram.GetOutputPort(name), logs[name].get_input_port())
     return builder.Build(), logs
 
 
@@ -296,15 +301,17 @@ def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, tim
     The simulation advances ``chunk`` seconds at a time and stops at the first chunk's end where
     the planner has failed, or arrived at least ``settle_time`` earlier (and no goal change is
     still to come). A perceiving station's late obstacles are moved into place at their
-    appearance times (the simulation stops there too, :meth:`Station.place_late_obstacles`).
+    appearance times, and the moving ones set on each segment of their path at its start (the
+    simulation stops there too, :meth:`Station.place_late_obstacles`).
     """
     simulator = Simulator(diagram)
     last_change = max([at for at, _ in goal_changes], default=0.0)
     if station.visualizer is not None:
         station.visualizer.StartRecording()
+    # a moving obstacle that appears at 0 s starts moving at once
+    station.place_late_obstacles(simulator.get_mutable_context(), -1.0, 0.0)
     simulator.Initialize()
-    appearances = sorted({p.appears_at for p in station.workcell.placements if p.appears_at > 0}) \
-        if station.perceives else []
+    appearances = station.obstacle_event_times
     now = 0.0
     for step in range(1, int(np.ceil(time_limit / chunk)) + 1):
         end = step * chunk

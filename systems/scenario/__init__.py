@@ -8,10 +8,10 @@
   the planner's grid from model directives.
 """
 
-from fml_drake.systems.scenario.schema import (DemonstrationTask, GoalChange, LateObstacle, MotionConfig,
+from fml_drake.systems.scenario.schema import (DemonstrationTask, GoalChange, LateObstacle, MovingObstacle, MotionConfig,
     Scenario, Task, WorkspaceConfig, PerceptionConfig, LATE_OBSTACLE_MODES, TEACH_FROM, TOOL_ORIENTATIONS, EQ7_MARGINS, LATE_PREFIX, Robot, load_robot,
     robot_field_aliases, load_scenario, dump_scenario, late_model_names)
 
-__all__ = ['DemonstrationTask', 'GoalChange', 'LateObstacle', 'MotionConfig', 'Scenario', 'Task',
+__all__ = ['DemonstrationTask', 'GoalChange', 'LateObstacle', 'MovingObstacle', 'MotionConfig', 'Scenario', 'Task',
     'WorkspaceConfig', 'PerceptionConfig', 'LATE_OBSTACLE_MODES', 'TEACH_FROM', 'TOOL_ORIENTATIONS', 'EQ7_MARGINS', 'LATE_PREFIX', 'Robot', 'load_robot',
     'robot_field_aliases', 'load_scenario', 'dump_scenario', 'late_model_names']

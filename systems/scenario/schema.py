@@ -43,6 +43,7 @@ __all__ = [
     "DemonstrationTask",
     "GoalChange",
     "LateObstacle",
+    "MovingObstacle",
     "MotionConfig",
     "Scenario",
     "Task",
@@ -242,6 +243,28 @@ class LateObstacle:
 
 
 @dc.dataclass
+class MovingObstacle:
+    """A ``late_*`` model that appears and then moves along a path at a constant speed.
+
+    The body appears at ``appears_at`` where the directives weld it, then travels in straight
+    lines through each waypoint in turn at ``speed`` and stops at the last one; its orientation
+    stays the weld's. The station moves it as a free body of the simulated plant (gravity off),
+    so the physics and the cameras see it move.
+
+    Args:
+        model: the model instance's name (starts with ``late_``).
+        appears_at: seconds after the motion starts when it appears (0: before the first plan).
+        waypoints: (n >= 1, 3) positions of the welded body's origin in W, m, in order.
+        speed: m/s along the path.
+    """
+
+    model: str = ""
+    appears_at: float = 0.0
+    waypoints: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 3)))
+    speed: float = 0.05
+
+
+@dc.dataclass
 class GoalChange:
     """A new goal given while the arm moves.
 
@@ -267,6 +290,7 @@ class Task:
         goal: (3,) tool goal in W, m.
         goal_changes: later goals, in time order.
         late_obstacles: appearance times of the ``late_*`` models.
+        moving_obstacles: ``late_*`` models that appear, then move (:class:`MovingObstacle`).
     """
 
     demonstrations: typing.List[DemonstrationTask] = dc.field(default_factory=list)
@@ -277,6 +301,7 @@ class Task:
     goal: np.ndarray = dc.field(default_factory=lambda: np.full(3, np.nan))
     goal_changes: typing.List[GoalChange] = dc.field(default_factory=list)
     late_obstacles: typing.List[LateObstacle] = dc.field(default_factory=list)
+    moving_obstacles: typing.List[MovingObstacle] = dc.field(default_factory=list)
 
 
 @dc.dataclass
@@ -495,12 +520,39 @@ def _validate(scenario: Scenario, source: str) -> None:
                              f"'{LATE_PREFIX}' model (they add {late})")
         if not (np.isfinite(obstacle.appears_at) and obstacle.appears_at >= 0):
             raise ValueError(f"{source}: {obstacle.model} must appear at a time >= 0 s, got {obstacle.appears_at}")
+    _validate_moving(scenario, source)
     _validate_workspace(scenario, source)
     _validate_cameras(scenario, source)
     _validate_perception(scenario, source)
     motion = scenario.motion
     if not (motion.max_tool_speed > 0 and motion.max_tool_acceleration > 0 and motion.settle_time >= 0):
         raise ValueError(f"{source}: motion needs max_tool_speed > 0, max_tool_acceleration > 0, settle_time >= 0")
+
+
+def _validate_moving(scenario: Scenario, source: str) -> None:
+    task, late = scenario.task, late_model_names(scenario)
+    listed = {obstacle.model for obstacle in task.late_obstacles}
+    named = [obstacle.model for obstacle in task.moving_obstacles]
+    for i, obstacle in enumerate(task.moving_obstacles):
+        where = f"{source}: task.moving_obstacles[{i}]"
+        if obstacle.model not in late:
+            raise ValueError(f"{where}.model names {obstacle.model!r}, but the directives add no such "
+                             f"'{LATE_PREFIX}' model (they add {late})")
+        if obstacle.model in listed or named.count(obstacle.model) > 1:
+            raise ValueError(f"{where}.model: {obstacle.model!r} is listed more than once in task.late_obstacles "
+                             "and task.moving_obstacles")
+        if not (np.isfinite(obstacle.appears_at) and obstacle.appears_at >= 0):
+            raise ValueError(f"{where}.appears_at must be a time >= 0 s, got {obstacle.appears_at}")
+        waypoints = np.asarray(obstacle.waypoints, dtype=float)
+        if waypoints.ndim != 2 or waypoints.shape[1] != 3 or len(waypoints) < 1 or not np.all(np.isfinite(waypoints)):
+            raise ValueError(f"{where}.waypoints must be a list of at least one [x, y, z] (m, W), "
+                             f"got {np.asarray(obstacle.waypoints).tolist()}")
+        obstacle.waypoints = waypoints
+        if not (np.isfinite(obstacle.speed) and obstacle.speed > 0):
+            raise ValueError(f"{where}.speed must be a finite speed > 0 m/s, got {obstacle.speed}")
+    if task.moving_obstacles and not scenario.perception.perceives:
+        raise ValueError(f"{source}: task.moving_obstacles need perception.late_obstacles: perceived (an announced "
+                         "obstacle is welded in place)")
 
 
 def _validate_cameras(scenario: Scenario, source: str) -> None:

@@ -41,6 +41,7 @@ against the full true scene, late obstacles included, before and after they appe
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +62,7 @@ from fml_drake.systems.perception.cameras import add_cameras
 from fml_drake.systems.perception.occupancy import OccupancyParams, add_perceived_occupancy, scene_labels
 from fml_drake.systems.values import present
 from fml_drake.systems.station.control import DifferentialIK, add_first_order_hold
+from fml_drake.systems.station.moving import MovingTimeline
 from fml_drake.systems.planner.system import FmlPlanner, ReplanPolicy
 from fml_drake.systems.scenario.schema import Scenario, late_model_names, load_scenario
 from fml_drake.systems.scenario.scene import (
@@ -78,6 +80,8 @@ __all__ = ["LatePlacement", "MakeStation", "Station", "ToolPose", "Workcell", "m
            "PLANT_TIME_STEP"]
 
 PLANT_TIME_STEP = 0.001  # s, the simulated arm's discrete step
+# s a station with moving obstacles holds the arm without a safe plan before it ends blocked
+MOVING_BLOCKED_WAIT = 20.0
 
 
 @dataclass
@@ -95,6 +99,9 @@ class Workcell:
         taught_occupancy: bool ``grid.shape``, obstacles present while teaching.
         late_occupancy: ``late_*`` name -> bool ``grid.shape`` of its cells.
         placements: a :class:`LatePlacement` per ``late_*`` model: where its body goes, when.
+        timelines: a :class:`~fml_drake.systems.station.moving.MovingTimeline` per moving
+            obstacle (``task.moving_obstacles``); the check stages leave those models out (they
+            are nowhere for long), and the runs score them at their true pose at each step.
     """
 
     scenario: Scenario
@@ -108,6 +115,12 @@ class Workcell:
     taught_occupancy: np.ndarray
     late_occupancy: dict
     placements: tuple = ()
+    timelines: tuple = ()
+
+    @property
+    def moving_models(self) -> tuple:
+        """Names of the moving obstacles' models."""
+        return tuple(timeline.model for timeline in self.timelines)
 
     @property
     def perceives(self) -> bool:
@@ -164,8 +177,10 @@ def make_workcell(scenario, *, resolution: float | None = None) -> Workcell:
     _, controller = make_controller_plant(scene)
     grid = workspace_grid(scenario.workspace.resolution if resolution is None else resolution)
     late = late_model_names(scenario)
-    listed = {obstacle.model: float(obstacle.appears_at) for obstacle in scenario.task.late_obstacles}
+    listed = {obstacle.model: float(obstacle.appears_at)
+              for obstacle in list(scenario.task.late_obstacles) + list(scenario.task.moving_obstacles)}
     appearances = {name: listed.get(name, 0.0) for name in late}
+    moving = {obstacle.model for obstacle in scenario.task.moving_obstacles}
     checkers = {}
 
     def stage(start, models):
@@ -175,14 +190,19 @@ def make_workcell(scenario, *, resolution: float | None = None) -> Workcell:
         return CheckStage(start=start, checker=checker, late_models=models, scene=checker_scene)
 
     starts = [0.0] + sorted({t for t in appearances.values() if t > 0})
-    stages = tuple(stage(start, tuple(n for n in late if appearances[n] <= start)) for start in starts)
+    stages = tuple(stage(start, tuple(n for n in late if appearances[n] <= start and n not in moving))
+                   for start in starts)
     non_late = [name for name in scene.obstacle_models if name not in late]
+    placements = tuple(_placement(diagram, scene, scenario, name, appearances[name]) for name in late)
+    by_model = {placement.model: placement for placement in placements}
+    timelines = tuple(MovingTimeline.of(obstacle, by_model[obstacle.model].body, by_model[obstacle.model].X_WB)
+                      for obstacle in scenario.task.moving_obstacles)
     return Workcell(
         scenario=scenario, grid=grid, diagram=diagram, scene=scene, controller=controller,
         appearances=appearances, taught=stage(0.0, ()), stages=stages,
         taught_occupancy=occupancy(grid, obstacle_shapes(diagram, scene, models=non_late)),
         late_occupancy={name: occupancy(grid, obstacle_shapes(diagram, scene, models=[name])) for name in late},
-        placements=tuple(_placement(diagram, scene, scenario, name, appearances[name]) for name in late),
+        placements=placements, timelines=timelines,
     )
 
 
@@ -280,17 +300,35 @@ class Station:
     def perceives(self) -> bool:
         return self.perception is not None
 
+    @property
+    def obstacle_event_times(self) -> tuple:
+        """Times after 0 s at which :func:`~fml_drake.systems.runs.pipeline.simulate` stops to call
+        :meth:`place_late_obstacles`: each appearance, and each moving obstacle's segment ends."""
+        if not self.perceives:
+            return ()
+        times = {p.appears_at for p in self.workcell.placements}
+        for timeline in self.workcell.timelines:
+            times.update(timeline.event_times)
+        return tuple(sorted(t for t in times if t > 0))
+
     def place_late_obstacles(self, root_context, after: float, until: float) -> None:
         """Move the parked late obstacles that appear in (``after``, ``until``] s into place (a
         perceiving station; :func:`~fml_drake.systems.runs.pipeline.simulate` calls it at each
-        appearance time, between two ``AdvanceTo``)."""
+        of :attr:`obstacle_event_times`, between two ``AdvanceTo``). A moving obstacle whose
+        segment starts or ends in that interval is set at its timeline's pose at ``until`` with
+        the velocity of the segment that starts there (zero once it has stopped)."""
         if not self.perceives:
             return
         plant = self.scene.plant
         plant_context = plant.GetMyMutableContextFromRoot(root_context)
+        moving = {timeline.model: timeline for timeline in self.workcell.timelines}
         for placement in self.workcell.placements:
-            if after < placement.appears_at <= until + 1e-12:
-                body = plant.GetBodyByName(placement.body, plant.GetModelInstanceByName(placement.model))
+            body = plant.GetBodyByName(placement.body, plant.GetModelInstanceByName(placement.model))
+            timeline = moving.get(placement.model)
+            if timeline is not None:
+                if any(after < t <= until + 1e-12 for t in timeline.event_times):
+                    set_moving_body(plant, plant_context, body, timeline, until)
+            elif 0 < placement.appears_at and after < placement.appears_at <= until + 1e-12:
                 plant.SetFreeBodyPose(plant_context, body, placement.X_WB)
                 plant.SetFreeBodySpatialVelocity(plant_context, body, SpatialVelocity.Zero())
 
@@ -310,6 +348,13 @@ class Station:
         return self.check.GetOutputPort("check_history").Eval(self.check.GetMyContextFromRoot(root_context))
 
 
+def set_moving_body(plant, plant_context, body, timeline: MovingTimeline, t: float) -> None:
+    """Put a moving obstacle's free body where its timeline has it at ``t``, with the constant
+    spatial velocity of the segment starting there (the plant then carries it along)."""
+    plant.SetFreeBodyPose(plant_context, body, timeline.pose_at(t))
+    plant.SetFreeBodySpatialVelocity(plant_context, body, SpatialVelocity(np.zeros(3), timeline.velocity_at(t)))
+
+
 def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: ReplanPolicy | None = None, meshcat=None,
                 time_step: float = PLANT_TIME_STEP, on_plan=None) -> Station:
     """Build the station's Diagram for a scenario (see the module docstring for its ports).
@@ -327,6 +372,9 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     """
     workcell = workcell if isinstance(workcell, Workcell) else make_workcell(workcell)
     policy = ReplanPolicy() if policy is None else policy
+    if workcell.timelines and workcell.perceives and not policy.blocked_wait > 0:
+        # a moving obstacle may block the way for a while: hold the arm and wait for it to clear
+        policy = dataclasses.replace(policy, blocked_wait=MOVING_BLOCKED_WAIT)
     q_start = workcell.scene.q_home.copy() if q_start is None else np.asarray(q_start, dtype=float).copy()
     builder = DiagramBuilder()
     scene = _ApplyPlant(builder, workcell, q_start, time_step)
@@ -339,7 +387,7 @@ def MakeStation(workcell, *, learner, q_start=None, R_WE_goal=None, policy: Repl
     check = _ApplyWholeArmCheck(builder, workcell, planner, dik, policy, perception)
     tool = _ApplyToolPose(builder, scene)
     visualizer = _ApplyVisualizer(builder, scene, meshcat)
-    _ExportPorts(builder, scene, planner, check, dik, commanded, tool)
+    _ExportPorts(builder, workcell, scene, planner, check, dik, commanded, tool)
     _ExportCameraPorts(builder, cameras)
     if perception is not None:
         builder.ExportOutput(perception.GetOutputPort("occupancy"), "perceived_occupancy")
@@ -386,7 +434,9 @@ def _ApplyPerception(builder, workcell: Workcell, scene: Scene, cameras):
     ignore = scene_labels(plant, scene.scene_graph, [name for name in known if name not in late])
     config = workcell.scenario.perception
     params = OccupancyParams(dilation=config.dilation, support_height=config.support_height)
-    system, _ = add_perceived_occupancy(builder, cameras, grid=workcell.grid, ignore_labels=ignore, params=params)
+    # with moving obstacles, cells seen free again are forgotten (else a moving body leaves a trail)
+    system, _ = add_perceived_occupancy(builder, cameras, grid=workcell.grid, ignore_labels=ignore, params=params,
+                                        forget=bool(workcell.timelines))
     return system
 
 
@@ -428,7 +478,8 @@ def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
         plant=scene.plant, robot=scene.robot, tool_frame=scene.tool_frame, on_plan=on_plan,
-        orientation=workcell.scenario.task.orientation, perceives=perception is not None))
+        orientation=workcell.scenario.task.orientation, perceives=perception is not None,
+        repairs=bool(workcell.timelines) and perception is not None))
     planner.set_name("fml_planner")
     builder.Connect(scene.plant.get_state_output_port(scene.robot), planner.GetInputPort("robot_state"))
     if perception is not None:
@@ -466,13 +517,17 @@ def _ApplyVisualizer(builder, scene: Scene, meshcat):
     return MeshcatVisualizer.AddToBuilder(builder, scene.scene_graph, meshcat, MeshcatVisualizerParams())
 
 
-def _ExportPorts(builder, scene: Scene, planner, check, dik, commanded, tool) -> None:
+def _ExportPorts(builder, workcell: Workcell, scene: Scene, planner, check, dik, commanded, tool) -> None:
     builder.ExportInput(planner.GetInputPort("goal_position"), "goal")
     builder.ExportOutput(scene.plant.get_state_output_port(scene.robot), "robot_state")
     builder.ExportOutput(tool.GetOutputPort("X_WE"), "X_WE")
     builder.ExportOutput(planner.GetOutputPort("X_WE_desired"), "X_WE_desired")
     builder.ExportOutput(dik.GetOutputPort("joint_positions"), "joint_positions_commanded")
     builder.ExportOutput(commanded.get_output_port(), "desired_state")
+    for timeline in workcell.timelines if workcell.perceives else ():
+        # the moving bodies' true state (quaternion, position, angular then linear velocity), scored per step
+        instance = scene.plant.GetModelInstanceByName(timeline.model)
+        builder.ExportOutput(scene.plant.get_state_output_port(instance), f"{timeline.model}_state")
     for name in ("plan", "plan_history"):
         builder.ExportOutput(planner.GetOutputPort(name), name)
     for name in ("check_status", "check_history"):
