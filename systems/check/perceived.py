@@ -104,23 +104,36 @@ class PerceivedWorld:
         self.checker = checker
         self.grid = grid
         self._loaded = ()  # the changes whose boxes the checker holds, in order
+        self._forgotten = ()  # the map's forgotten cells when the boxes were last made anew
         checker.RemoveAllAddedCollisionShapes(PERCEIVED_GROUP)
 
     def checker_for(self, perceived):
-        """The checker holding exactly ``perceived``'s cells (None or an empty map: none)."""
+        """The checker holding exactly ``perceived``'s cells (None or an empty map: none).
+
+        Cells seen since the boxes were loaded are added as boxes of their own; when the map has
+        forgotten cells since (a forgetting perception), the boxes are made anew from its
+        ``seen`` cells."""
         changes = () if not perceived else perceived.changes
-        if not _same_prefix(self._loaded, changes):
+        forgotten = () if not perceived else perceived.forgotten
+        if not _same_prefix(self._loaded, changes) or not _same_prefix(self._forgotten, forgotten) \
+                or len(forgotten) != len(self._forgotten):
             self.checker.RemoveAllAddedCollisionShapes(PERCEIVED_GROUP)
-            self._loaded = ()
-        world = self.checker.plant().world_frame()
-        h = self.grid.resolution
+            self._loaded, self._forgotten = (), ()
+            if forgotten:
+                self._add_boxes(perceived.seen)
+                self._loaded, self._forgotten = changes, forgotten
         for change in changes[len(self._loaded):]:
-            for lower, upper in voxel_boxes(change[1], self.grid):
-                size = (upper - lower) * h
-                centre = self.grid.lower + (lower + upper) * (h / 2)
-                self.checker.AddCollisionShapeToFrame(PERCEIVED_GROUP, world, Box(*size), RigidTransform(centre))
+            self._add_boxes(change[1])
             self._loaded = self._loaded + (change,)
         return self.checker
+
+    def _add_boxes(self, cells) -> None:
+        world = self.checker.plant().world_frame()
+        h = self.grid.resolution
+        for lower, upper in voxel_boxes(cells, self.grid):
+            size = (upper - lower) * h
+            centre = self.grid.lower + (lower + upper) * (h / 2)
+            self.checker.AddCollisionShapeToFrame(PERCEIVED_GROUP, world, Box(*size), RigidTransform(centre))
 
     @property
     def boxes(self) -> int:

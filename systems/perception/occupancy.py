@@ -63,6 +63,7 @@ __all__ = [
     "depth_image_to_points",
     "dilate_cells",
     "fill_down",
+    "freed_cells",
     "occupancy_from_views",
     "scene_labels",
     "select_points",
@@ -108,6 +109,8 @@ class PerceivedMap(Immutable):
             camera saw once stays, so a part the arm hides later is still known.
         changes: ``(time, cells)`` each time ``seen`` grew, in time order; ``cells`` the flat
             (C-order) indices of the cells it gained then (read-only int64).
+        forgotten: ``(time, cells)`` each time remembered cells were dropped because a camera saw
+            past them (a forgetting :class:`PerceivedOccupancy`; empty otherwise).
     """
 
     mask: np.ndarray
@@ -116,17 +119,31 @@ class PerceivedMap(Immutable):
     points: tuple = ()
     seen: np.ndarray | None = None
     changes: tuple = ()
+    forgotten: tuple = ()
 
     def __post_init__(self):
         object.__setattr__(self, "mask", frozen_array(self.mask, dtype=bool))
         object.__setattr__(self, "seen", self.mask if self.seen is None else frozen_array(self.seen, dtype=bool))
         object.__setattr__(self, "changes", tuple((float(t), frozen_array(c, dtype=np.int64))
                                                   for t, c in self.changes))
+        object.__setattr__(self, "forgotten", tuple((float(t), frozen_array(c, dtype=np.int64))
+                                                    for t, c in self.forgotten))
 
     @property
     def version(self) -> int:
-        """How often ``seen`` grew (0: nothing seen yet): equal versions of one run, equal ``seen``."""
-        return len(self.changes)
+        """How often ``seen`` changed (it grew, or cells were forgotten; 0: nothing seen yet):
+        equal versions of one run, equal ``seen``."""
+        return len(self.changes) + len(self.forgotten)
+
+    def forgetting(self, freed: np.ndarray) -> "PerceivedMap":
+        """This map without the remembered cells ``freed`` (bool ``grid.shape``) that this frame's
+        ``mask`` does not occupy, with the drop recorded in ``forgotten``."""
+        gone = np.asarray(freed, dtype=bool) & self.seen & ~self.mask
+        if not gone.any():
+            return self
+        return PerceivedMap(mask=self.mask, time=self.time, cameras=self.cameras, points=self.points,
+                            seen=self.seen & ~gone, changes=self.changes,
+                            forgotten=self.forgotten + ((self.time, np.flatnonzero(gone.reshape(-1))),))
 
     def seen_at(self, time: float) -> np.ndarray:
         """Flat indices of the cells seen by ``time`` (s), in the order they were first seen."""
@@ -139,9 +156,9 @@ class PerceivedMap(Immutable):
         new = frame.mask & ~self.seen
         if not new.any():
             return PerceivedMap(mask=frame.mask, time=frame.time, cameras=frame.cameras, points=frame.points,
-                                seen=self.seen, changes=self.changes)
+                                seen=self.seen, changes=self.changes, forgotten=self.forgotten)
         return PerceivedMap(mask=frame.mask, time=frame.time, cameras=frame.cameras, points=frame.points,
-                            seen=self.seen | frame.mask,
+                            seen=self.seen | frame.mask, forgotten=self.forgotten,
                             changes=self.changes + ((frame.time, np.flatnonzero(new.reshape(-1))),))
 
     @property
@@ -396,6 +413,50 @@ def compare_occupancy(perceived, truth, grid: Grid, *, away: float = 0.03) -> Oc
                            invented_away=invented_away, away=float(away))
 
 
+def freed_cells(cells, grid: Grid, points, camera_info, X_WD: RigidTransform, margin: float) -> np.ndarray:
+    """Which of the remembered ``cells`` one camera sees past now.
+
+    Each cell centre is projected into the camera (pinhole: its intrinsics and pose X_WD); the
+    pixel it falls on holds a point of the cloud (pixel order, W; +inf where the ray met nothing
+    within range). The cell is free when that point lies farther from the camera, along its
+    optical axis, than the centre by more than ``margin``. A centre behind the camera, outside
+    the image, or on a pixel whose point is NaN or nearer (something in front hides it) is not
+    seen past: the camera cannot tell, and the cell is kept.
+
+    Args:
+        cells: (n,) flat (C-order) indices into ``grid.shape``.
+        grid: the learner's grid.
+        points: (width * height, 3) the camera's point cloud in W, pixel order (+inf: no return).
+        camera_info: the camera's ``CameraInfo`` (width, height, focal lengths, centre; pixels).
+        X_WD: the depth camera's pose in W.
+        margin: m beyond the cell centre a point must lie for the cell to count as seen free.
+
+    Returns:
+        bool (n,), True where the camera sees past the cell.
+    """
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1)
+    freed = np.zeros(len(cells), dtype=bool)
+    if len(cells) == 0:
+        return freed
+    centres = grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float))
+    X_DW = X_WD.inverse()
+    R, p = X_DW.rotation().matrix(), X_DW.translation()
+    in_camera = centres @ R.T + p
+    z = in_camera[:, 2]
+    ahead = z > 1e-6
+    width, height = camera_info.width(), camera_info.height()
+    u = np.full(len(cells), -1, dtype=np.int64)
+    v = np.full(len(cells), -1, dtype=np.int64)
+    u[ahead] = np.rint(camera_info.focal_x() * in_camera[ahead, 0] / z[ahead] + camera_info.center_x())
+    v[ahead] = np.rint(camera_info.focal_y() * in_camera[ahead, 1] / z[ahead] + camera_info.center_y())
+    inside = ahead & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    seen = np.asarray(points, dtype=float)[v[inside] * width + u[inside]]
+    with np.errstate(invalid="ignore"):
+        depth = np.where(np.isposinf(seen).any(axis=1), np.inf, (seen @ R.T + p)[:, 2])
+        freed[inside] = depth > z[inside] + margin
+    return freed
+
+
 # -- the system ------------------------------------------------------------------------------------
 class PerceivedOccupancy(LeafSystem):
     """
@@ -429,10 +490,16 @@ class PerceivedOccupancy(LeafSystem):
         ignore_labels: labels of the arm and the known scene (:func:`scene_labels`).
         params: :class:`OccupancyParams` (default: 1 cm dilation, no support fill).
         offset: s, time of the first periodic update.
+        forget: the intrinsics (``CameraInfo``) of each camera, by name, to forget what is seen
+            free again (None: a cell once seen stays). Each camera then also has an input
+            ``<camera>_X_WD`` (``RigidTransform``, its pose), and at each update a remembered
+            cell that this frame does not occupy is dropped when a camera sees past it
+            (:func:`freed_cells`, ``forget_margin``); cells hidden from every camera are kept.
+        forget_margin: m (default: the dilation plus one and a half cells).
     """
 
     def __init__(self, *, grid: Grid, cameras, period: float, ignore_labels=(), params: OccupancyParams | None = None,
-                 offset: float = 0.0):
+                 offset: float = 0.0, forget: dict | None = None, forget_margin: float | None = None):
         super().__init__()
         cameras = tuple(cameras)
         if not cameras or len(set(cameras)) != len(cameras) or not all(isinstance(c, str) and c for c in cameras):
@@ -452,6 +519,13 @@ class PerceivedOccupancy(LeafSystem):
                 self.DeclareAbstractInputPort(f"{name}_point_cloud", AbstractValue.Make(PointCloud())))
             self._label_ports.append(
                 self.DeclareAbstractInputPort(f"{name}_label_image", AbstractValue.Make(ImageLabel16I())))
+        self.forget = None if forget is None else {name: forget[name] for name in cameras}
+        self.forget_margin = (self.params.dilation + 1.5 * grid.resolution) if forget_margin is None \
+            else float(forget_margin)
+        self._pose_ports = []
+        if self.forget is not None:
+            self._pose_ports = [self.DeclareAbstractInputPort(f"{name}_X_WD", AbstractValue.Make(RigidTransform()))
+                                for name in cameras]
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(NO_OCCUPANCY))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, float(offset), self._update)
@@ -460,9 +534,10 @@ class PerceivedOccupancy(LeafSystem):
 
     def perceive(self, context) -> PerceivedMap:
         """The :class:`PerceivedMap` of the inputs in ``context`` now (what an update keeps)."""
-        points, counts = [], []
+        points, counts, clouds = [], [], []
         for name, cloud_port, label_port in zip(self.cameras, self._cloud_ports, self._label_ports):
             cloud = cloud_points(cloud_port.Eval(context))
+            clouds.append(cloud)
             labels = label_port.Eval(context)
             if len(cloud) != labels.width() * labels.height():
                 raise ValueError(f"camera {name!r}: the point cloud has {len(cloud)} points, the label image "
@@ -474,7 +549,17 @@ class PerceivedOccupancy(LeafSystem):
         frame = PerceivedMap(mask=mask, time=context.get_time(), cameras=self.cameras, points=tuple(counts),
                              seen=np.zeros(self.grid.shape, dtype=bool))
         before = self.state(context)
-        return frame.followed_by(frame) if not before else before.followed_by(frame)
+        after = frame.followed_by(frame) if not before else before.followed_by(frame)
+        if self.forget is None or not before:
+            return after
+        remembered = np.flatnonzero((after.seen & ~after.mask).reshape(-1))
+        freed = np.zeros(len(remembered), dtype=bool)
+        for name, cloud, pose_port in zip(self.cameras, clouds, self._pose_ports):
+            freed |= freed_cells(remembered, self.grid, cloud, self.forget[name], pose_port.Eval(context),
+                                 self.forget_margin)
+        mask = np.zeros(self.grid.shape, dtype=bool)
+        mask.reshape(-1)[remembered[freed]] = True
+        return after.forgetting(mask)
 
     def state(self, context):
         """The :class:`PerceivedMap` in ``context`` (:data:`NO_OCCUPANCY` before the first update)."""
@@ -490,7 +575,7 @@ class PerceivedOccupancy(LeafSystem):
 
 def add_perceived_occupancy(builder, rigs, *, grid: Grid, ignore_labels=(), params: OccupancyParams | None = None,
                             period: float | None = None, offset: float | None = None,
-                            name: str = "perceived_occupancy"):
+                            name: str = "perceived_occupancy", forget: bool = False):
     """Add a :class:`PerceivedOccupancy` fed by the cameras ``rigs``
     (:func:`~fml_drake.systems.perception.cameras.add_cameras`).
 
@@ -505,6 +590,8 @@ def add_perceived_occupancy(builder, rigs, *, grid: Grid, ignore_labels=(), para
         period: s between updates (default: 1 / the highest fps of the rigs' configs).
         offset: s, time of the first periodic update (default: the earliest ``capture_offset``).
         name: the system's name.
+        forget: forget cells a camera sees past again (the rigs' intrinsics and poses are
+            connected; see :class:`PerceivedOccupancy`).
 
     Returns:
         ``(system, converters)``: the PerceivedOccupancy and the DepthImageToPointCloud systems
@@ -515,8 +602,10 @@ def add_perceived_occupancy(builder, rigs, *, grid: Grid, ignore_labels=(), para
         period = 1.0 / max(rig.config.fps for rig in rigs)
     if offset is None:
         offset = min(rig.config.capture_offset for rig in rigs)
+    infos = {rig.name: rig.camera_info for rig in rigs} if forget else None
     system = builder.AddSystem(PerceivedOccupancy(grid=grid, cameras=[rig.name for rig in rigs], period=period,
-                                                  ignore_labels=ignore_labels, params=params, offset=offset))
+                                                  ignore_labels=ignore_labels, params=params, offset=offset,
+                                                  forget=infos))
     system.set_name(name)
     converters = {}
     for rig in rigs:
@@ -526,5 +615,7 @@ def add_perceived_occupancy(builder, rigs, *, grid: Grid, ignore_labels=(), para
         builder.Connect(rig.sensor.body_pose_in_world_output_port(), converter.camera_pose_input_port())
         builder.Connect(converter.point_cloud_output_port(), system.GetInputPort(f"{rig.name}_point_cloud"))
         builder.Connect(rig.sensor.label_image_output_port(), system.GetInputPort(f"{rig.name}_label_image"))
+        if forget:
+            builder.Connect(rig.sensor.body_pose_in_world_output_port(), system.GetInputPort(f"{rig.name}_X_WD"))
         converters[rig.name] = converter
     return system, converters
