@@ -89,6 +89,12 @@ class ReplanPolicy:
         plan_while_stopping: when a running motion is stopped for an obstacle that appeared, plan
             at once from where the stop ends (the check takes that plan when the arm is at rest,
             unless the map changed meanwhile); False plans once the arm is at rest.
+        blocked_wait: s a perceiving planner holds the arm still when no safe plan exists (no
+            path, every replan rejected, or the arm's place now among perceived cells), trying
+            again at each later change of the perceived map, before it ends ``blocked``; 0 ends
+            at once with the failure's own status.
+        blocked_retry_period: s, at most one such try per period (the map of a moving body
+            changes at nearly every frame).
     """
 
     max_replans: int = 3
@@ -101,10 +107,12 @@ class ReplanPolicy:
     check_period: float = 0.01
     rollout_settle: float = 0.1
     plan_while_stopping: bool = True
+    blocked_wait: float = 0.0
+    blocked_retry_period: float = 0.2
 
     def __post_init__(self):
         for name in ("region_radius", "keep_free_radius", "max_ik_deviation", "stop_margin",
-                     "emergency_deceleration", "check_period", "rollout_settle"):
+                     "emergency_deceleration", "check_period", "rollout_settle", "blocked_wait", "blocked_retry_period"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"ReplanPolicy.{name} must be a finite number >= 0, got {value}")
@@ -126,6 +134,7 @@ class ReplanReason(enum.Enum):
     IK_STRAYS = "ik_strays"
     OBSTACLE_APPEARED = "obstacle_appeared"
     GOAL_MOVED = "goal_moved"
+    MAP_CHANGED = "map_changed"  # tried again, the arm held still, after the perceived map changed
 
 
 class PlannerPhase(enum.Enum):
@@ -133,6 +142,7 @@ class PlannerPhase(enum.Enum):
     CHECKING = "checking"  # a plan waits for the whole-arm check; the pose is held
     MOVING = "moving"
     STOPPING = "stopping"  # braking along the current path; a replan follows
+    BLOCKED = "blocked"  # no safe plan: the arm holds still until the perceived map changes
     ARRIVED = "arrived"
     FAILED = "failed"
 
@@ -148,6 +158,7 @@ class MotionStatus(enum.Enum):
     IK_STRAYS = "ik_strays"
     GOAL_OUT_OF_REACH = "goal_out_of_reach"
     TIMED_OUT = "timed_out"
+    BLOCKED = "blocked"
 
 
 def path_times(learner, path: np.ndarray, *, max_speed: float, max_acceleration: float, min_speed: float = 0.004):
@@ -328,6 +339,11 @@ class PlannerState(Immutable):
     arrived_at: float | None = None
     prepared: Motion | None = None  # the replan made while stopping, from where the stop ends
     prepared_key: tuple = ()  # what that replan's map was made of (see FmlPlanner._map_key)
+    blocked_since: float | None = None  # when the arm began to wait for the way to clear
+    blocked_version: int = -1  # the perceived map's version it waits to change
+    blocked_status: MotionStatus | None = None  # the failure it waits on, and its text
+    blocked_text: str = ""
+    blocked_tried_at: float = -np.inf
 
 
 @dataclass(frozen=True)
@@ -398,6 +414,10 @@ class FmlPlanner(LeafSystem):
             holds the cells seen so far (``seen``, Eq. 7), and the first plan waits for the first
             frame. The added cells (perceived or announced obstacles, colliding regions) within
             ``policy.keep_free_radius`` of a plan's start and goal are left out of its map.
+        repairs: keep one learner per goal and state the added cells to it as dynamic obstacles
+            (``set_dynamic_obstacles``), so a changed map repairs the goal's waves instead of a
+            copy of the learner marching them again (the same paths); for maps that change
+            often (moving obstacles).
         plant, robot, tool_frame: optional; read the start from ``robot_state``.
         on_plan: optional callable ``f(motion, seconds)`` told the wall time of every plan
             (diagnostics only: nothing the planner decides depends on it).
@@ -406,7 +426,7 @@ class FmlPlanner(LeafSystem):
     def __init__(self, *, learner, initial_pose: RigidTransform | None = None, R_WE_goal=None,
                  max_speed: float = 0.12, max_acceleration: float = 0.25, policy: ReplanPolicy | None = None,
                  obstacle_schedule=(), goal_tolerance: float = 1e-6, plant=None, robot=None, tool_frame=None,
-                 on_plan=None, orientation: str = "held", perceives: bool = False):
+                 on_plan=None, orientation: str = "held", perceives: bool = False, repairs: bool = False):
         super().__init__()
         if orientation not in TOOL_ORIENTATIONS:
             raise ValueError(f"orientation must be one of {TOOL_ORIENTATIONS}, got {orientation!r}")
@@ -417,6 +437,8 @@ class FmlPlanner(LeafSystem):
         self._on_plan = on_plan
         self.learner = learner
         self._maps: dict = {}  # digest of the added obstacle cells -> the learner with them (working_learner)
+        self.repairs = bool(repairs)
+        self._kept: dict = {}  # goal -> the learner whose waves to it are repaired (repairs=True)
         self.policy = ReplanPolicy() if policy is None else policy
         self._max_speed, self._max_acceleration = float(max_speed), float(max_acceleration)
         self._schedule = tuple(sorted(obstacle_schedule, key=lambda item: item[0]))
@@ -465,17 +487,38 @@ class FmlPlanner(LeafSystem):
         copy it first."""
         appeared = [mask for appears_at, _, mask in self._schedule if appears_at <= time]
         masks = [m for m in appeared + list(regions) + [perceived] if m is not None and np.any(m)]
-        if not masks:
+        if not masks and not self.repairs:
             return self.learner
-        added = np.logical_or.reduce(masks)
-        if len(keep_free):
+        added = np.logical_or.reduce(masks) if masks else np.zeros(self.learner.grid.shape, dtype=bool)
+        if len(keep_free) and added.any():
             added = self._cleared(added, keep_free)
+        if self.repairs and len(keep_free):
+            kept = self._repaired(keep_free[-1], added)
+            if kept is not None:
+                return kept
         key = hashlib.blake2b(np.packbits(added).tobytes(), digest_size=16).digest()
         working = self._maps.get(key)
         if working is None:
             working = learner_with_obstacles(self.learner, [added])
             self._maps = {key: working}  # one set at a time: the obstacles only grow within a run
         return working
+
+    def _repaired(self, goal, added):
+        """The learner kept for ``goal`` with ``added`` as its dynamic obstacles: its goal's waves
+        are repaired where the cells changed instead of marched again
+        (``FastMarchingLearner.set_dynamic_obstacles``; the same path as a new learner's). None
+        when the cells cover a goal the learner keeps free (then a copy is made as without
+        repair)."""
+        key = tuple(np.asarray(goal, dtype=float).tolist())
+        kept = self._kept.get(key)
+        if kept is None:
+            kept = copy.deepcopy(self.learner)
+            self._kept = {key: kept}  # one goal at a time
+        try:
+            kept.set_dynamic_obstacles(added)
+        except ValueError:
+            return None
+        return kept
 
     def _tool_pose(self, context) -> RigidTransform:
         """The measured tool pose (orientation: the identity when only a tool position is read)."""
@@ -532,6 +575,8 @@ class FmlPlanner(LeafSystem):
             new = self._on_verdict(context, current, self._verdict(context), t)
         elif current.phase in (PlannerPhase.MOVING, PlannerPhase.STOPPING):
             new = self._on_moving(context, current, self._verdict(context), t)
+        elif current.phase is PlannerPhase.BLOCKED:
+            new = self._on_blocked(context, current, t)
         else:
             new = current
         if new is self.state(context):
@@ -557,16 +602,17 @@ class FmlPlanner(LeafSystem):
             return s
         if verdict.code is CheckCode.FREE:
             released = dataclasses.replace(s.motion, released_at=t)
-            return dataclasses.replace(s, phase=PlannerPhase.MOVING, motion=released, plans=s.plans[:-1] + (released,))
+            return dataclasses.replace(s, phase=PlannerPhase.MOVING, motion=released, plans=s.plans[:-1] + (released,),
+                                       blocked_since=None)
         if verdict.code is CheckCode.START_COLLIDES:
-            if s.motion.reason is ReplanReason.OBSTACLE_APPEARED:
-                # the obstacle appeared closer than the arm could stop
-                return self._fail(s, MotionStatus.COLLISION_UNRESOLVED,
-                                  f"the arm could not stop clear of what appeared: {verdict.text}")
+            if s.motion.reason in (ReplanReason.OBSTACLE_APPEARED, ReplanReason.MAP_CHANGED):
+                # the obstacle appeared closer than the arm could stop (or moved into it)
+                return self._fail_or_wait(context, s, t, MotionStatus.COLLISION_UNRESOLVED,
+                                          f"the arm could not stop clear of what appeared: {verdict.text}")
             return self._fail(s, MotionStatus.START_COLLIDES, verdict.text)
         if verdict.code is CheckCode.GOAL_CONFIGURATION_COLLIDES:
             if verdict.R_WE_goal is None:
-                return self._fail(s, MotionStatus.GOAL_CONFIGURATION_COLLIDES, verdict.text)
+                return self._fail_or_wait(context, s, t, MotionStatus.GOAL_CONFIGURATION_COLLIDES, verdict.text)
             s = dataclasses.replace(s, R_WE_goal=verdict.R_WE_goal)
             return self._replan(context, s, t, ReplanReason.GOAL_CONFIGURATION_COLLIDES, verdict.text,
                                 MotionStatus.GOAL_CONFIGURATION_COLLIDES)
@@ -622,7 +668,7 @@ class FmlPlanner(LeafSystem):
         key = self._map_key(context, s, t)
         trial = self._plan(context, dataclasses.replace(s, hold=stop.end_pose, attempts=0), t, s.pending.reason,
                            s.pending.text, start=np.asarray(stop.end_pose.translation()))
-        if trial.phase is PlannerPhase.FAILED:
+        if trial.phase in (PlannerPhase.FAILED, PlannerPhase.BLOCKED):
             return s  # planned again once the arm is at rest
         return dataclasses.replace(s, plans=trial.plans, replans=trial.replans, prepared=trial.motion,
                                    prepared_key=key)
@@ -639,8 +685,8 @@ class FmlPlanner(LeafSystem):
             times = path_times(self.learner, result.path, max_speed=self._max_speed,
                                max_acceleration=self._max_acceleration)
         except (ValueError, NoPathError) as error:
-            return self._fail(s, MotionStatus.NO_PLAN, f"no plan after {s.attempts} replan(s): {error}"
-                              if s.attempts else f"no plan: {error}")
+            return self._fail_or_wait(context, s, t, MotionStatus.NO_PLAN, f"no plan after {s.attempts} replan(s): "
+                                      f"{error}" if s.attempts else f"no plan: {error}")
         checked = self._check_port.HasValue(context)
         motion = Motion(id=len(s.plans), kind=MotionKind.PLAN, reason=reason, waypoints=result.path, times=times,
                         R_WE=s.hold.rotation(), R_WE_goal=s.R_WE_goal, goal=s.goal, created_at=t,
@@ -664,11 +710,39 @@ class FmlPlanner(LeafSystem):
 
     def _replan(self, context, s, t, reason, text, status_if_exhausted) -> PlannerState:
         if s.attempts > self.policy.max_replans:
-            return self._fail(s, status_if_exhausted, f"{text}; not resolved after {self.policy.max_replans} replans")
+            return self._fail_or_wait(context, s, t, status_if_exhausted,
+                                      f"{text}; not resolved after {self.policy.max_replans} replans")
         return self._plan(context, s, t, reason, text)
 
     def _fail(self, s: PlannerState, status: MotionStatus, text: str) -> PlannerState:
         return dataclasses.replace(s, phase=PlannerPhase.FAILED, status=status, status_text=text)
+
+    def _fail_or_wait(self, context, s: PlannerState, t, status: MotionStatus, text: str) -> PlannerState:
+        """No safe plan: end with ``status``, or, for a perceiving planner with
+        ``policy.blocked_wait``, hold the arm still and wait for the perceived map to change."""
+        perceived = self._perceived(context)
+        if not self.policy.blocked_wait > 0 or perceived is None or s.goal is None:
+            return self._fail(s, status, text)
+        since = t if s.blocked_since is None else s.blocked_since
+        return dataclasses.replace(s, phase=PlannerPhase.BLOCKED, blocked_since=since, blocked_version=perceived.version,
+                                   blocked_status=status, blocked_text=text, blocked_tried_at=t, pending=None,
+                                   prepared=None, prepared_key=())
+
+    def _on_blocked(self, context, s: PlannerState, t) -> PlannerState:
+        """Held still without a safe plan: plan again once the perceived map has changed, or end
+        ``blocked`` after ``policy.blocked_wait`` s."""
+        if t - s.blocked_since > self.policy.blocked_wait + 1e-9:
+            return self._fail(s, MotionStatus.BLOCKED,
+                              f"no safe plan for {t - s.blocked_since:.2f} s, the arm held still: {s.blocked_text}")
+        perceived = self._perceived(context)
+        if perceived is None or perceived.version == s.blocked_version or \
+                t - s.blocked_tried_at < self.policy.blocked_retry_period - 1e-9:
+            return s
+        # the colliding regions were found on the map that has changed: only what is seen counts now
+        s = dataclasses.replace(s, regions=(), attempts=0)
+        return self._plan(context, s, t, ReplanReason.MAP_CHANGED,
+                          f"the perceived map changed (version {perceived.version}) while the arm waited: "
+                          f"{s.blocked_text}")
 
     def _region(self, start, goal, positions) -> np.ndarray:
         region = colliding_region(self.learner.grid, positions, self.policy.region_radius,
