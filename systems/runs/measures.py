@@ -327,7 +327,41 @@ def run_summary(run, learned) -> dict:
             "first_seen_s": perceived.changes[0][0] if perceived.changes else None,
             "cells_seen": int(perceived.seen.sum()), "growths": perceived.version,
             "last_frame_s": perceived.time, "cameras": list(perceived.cameras)}
+        if run.execution is not None and run.execution.moving is not None:
+            summary["execution"]["moving_obstacles"]["stops"] = stop_timeline(run)
+        if perceived.forgotten:  # a forgetting map: its version counts the drops too
+            summary["perceived"].update(growths=len(perceived.changes), drops=len(perceived.forgotten),
+                                        version=perceived.version)
     return summary
+
+
+def stop_timeline(run) -> list:
+    """Each stop for a perceived map change, in simulated seconds: the frame whose change the check
+    found across the rest of the motion, the verdict, the stop's release, the next plan made and
+    the next plan released (None if none was)."""
+    perceived = getattr(run, "perceived", None)
+    if perceived is None or run.report is None:
+        return []
+    version_times = sorted([t for t, _ in perceived.changes] + [t for t, _ in perceived.forgotten])
+    plans = list(run.report.plans)
+    out, used = [], set()
+    for check in run.checks:
+        if check.code.value != "remaining_collides":
+            continue
+        # the stop the planner made at its next update (every 10 ms) after the verdict
+        stop = next((m for m in plans if m.kind is MotionKind.STOP and m.id not in used
+                     and check.time - 1e-9 <= m.created_at <= check.time + 0.05), None)
+        if stop is None:
+            continue
+        used.add(stop.id)
+        after = [m for m in plans if m.kind is MotionKind.PLAN and m.created_at >= stop.created_at - 1e-9]
+        released = [m for m in after if m.released_at is not None]
+        out.append({
+            "map_changed_s": version_times[check.stage - 1] if 0 < check.stage <= len(version_times) else None,
+            "check_found_s": check.time, "stop_released_s": stop.released_at,
+            "replan_made_s": after[0].created_at if after else None,
+            "replan_released_s": released[0].released_at if released else None})
+    return out
 
 
 # -- the experiments ------------------------------------------------------------------------------

@@ -333,13 +333,16 @@ def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, tim
 
 def _show_perceived(station, root_context) -> None:
     """In the meshcat recording, the cells the cameras saw (pink points, one per cell centre),
-    each from the time it was first seen."""
+    each from the time it was first seen (a forgetting map's: snapshots, each shown until the next)."""
     perceived = station.perceived(root_context)
     if perceived is None or not perceived.changes:
         return
     meshcat, grid = station.meshcat, station.workcell.grid
     recording = station.visualizer.get_mutable_recording()
-    for k, (seen_at, cells) in enumerate(perceived.changes):
+    groups = perceived.changes if not perceived.forgotten else _remembered_snapshots(perceived, grid)
+    for k, (seen_at, cells) in enumerate(groups):
+        if len(cells) == 0:
+            continue
         centres = grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float))
         cloud = PointCloud(len(centres))
         cloud.mutable_xyzs()[:] = centres.T
@@ -347,6 +350,23 @@ def _show_perceived(station, root_context) -> None:
         meshcat.SetObject(path, cloud, point_size=grid.resolution, rgba=Rgba(*rgb01("perceived"), 0.8))
         recording.SetProperty(0, path, "visible", False)
         recording.SetProperty(recording.frame(seen_at), path, "visible", True)
+        if perceived.forgotten and k + 1 < len(groups):  # a snapshot shows until the next one
+            recording.SetProperty(recording.frame(groups[k + 1][0]), path, "visible", False)
+
+
+def _remembered_snapshots(perceived, grid, period: float = 0.2) -> list:
+    """``(time, cells)``: the cells a forgetting map held, replayed from its additions and drops,
+    at most one snapshot every ``period`` s (each shown until the next)."""
+    events = sorted([(t, 0, c) for t, c in perceived.changes] + [(t, 1, c) for t, c in perceived.forgotten],
+                    key=lambda e: (e[0], e[1]))
+    seen = np.zeros(grid.shape, dtype=bool).reshape(-1)
+    snapshots = []
+    for i, (t, removal, cells) in enumerate(events):
+        seen[cells] = not removal
+        last = i + 1 == len(events)
+        if last or (events[i + 1][0] > t and (not snapshots or t - snapshots[-1][0] >= period)):
+            snapshots.append((t, np.flatnonzero(seen)))
+    return snapshots
 
 
 def _hide_until_appearance(station) -> None:
