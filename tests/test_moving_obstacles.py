@@ -162,6 +162,11 @@ def test_a_camera_sees_past_a_cell_in_front_of_the_wall_and_not_one_behind_it_or
     # no return (+inf) sees past; an invalid pixel (NaN) cannot tell
     assert mut.freed_cells(cells[:1], grid, _wall_cloud(info, X_WD, np.inf), info, X_WD, 0.025)[0]
     assert not mut.freed_cells(cells[:1], grid, _wall_cloud(info, X_WD, np.nan), info, X_WD, 0.025)[0]
+    # where the pixel sees the known scene (the table under a cell), past the centre is enough
+    known = np.ones(info.width() * info.height(), dtype=bool)
+    assert mut.freed_cells(cells[:1], grid, near, info, X_WD, 0.025, known=known)[0]
+    nearer = _wall_cloud(info, X_WD, 0.70)  # known geometry in front of the centre hides it
+    assert not mut.freed_cells(cells[:1], grid, nearer, info, X_WD, 0.025, known=known)[0]
 
 
 def test_a_forgetting_map_drops_what_is_seen_past_keeps_what_is_hidden_and_changes_its_version():

@@ -413,7 +413,8 @@ def compare_occupancy(perceived, truth, grid: Grid, *, away: float = 0.03) -> Oc
                            invented_away=invented_away, away=float(away))
 
 
-def freed_cells(cells, grid: Grid, points, camera_info, X_WD: RigidTransform, margin: float) -> np.ndarray:
+def freed_cells(cells, grid: Grid, points, camera_info, X_WD: RigidTransform, margin: float,
+                known=None) -> np.ndarray:
     """Which of the remembered ``cells`` one camera sees past now.
 
     Each cell centre is projected into the camera (pinhole: its intrinsics and pose X_WD); the
@@ -421,7 +422,9 @@ def freed_cells(cells, grid: Grid, points, camera_info, X_WD: RigidTransform, ma
     within range). The cell is free when that point lies farther from the camera, along its
     optical axis, than the centre by more than ``margin``. A centre behind the camera, outside
     the image, or on a pixel whose point is NaN or nearer (something in front hides it) is not
-    seen past: the camera cannot tell, and the cell is kept.
+    seen past: the camera cannot tell, and the cell is kept. Where the pixel sees the known scene
+    or the arm (``known``), a point beyond the centre already frees the cell: the ray reached
+    known geometry past it (a cell that rests on the table top is freed by the table seen there).
 
     Args:
         cells: (n,) flat (C-order) indices into ``grid.shape``.
@@ -430,6 +433,8 @@ def freed_cells(cells, grid: Grid, points, camera_info, X_WD: RigidTransform, ma
         camera_info: the camera's ``CameraInfo`` (width, height, focal lengths, centre; pixels).
         X_WD: the depth camera's pose in W.
         margin: m beyond the cell centre a point must lie for the cell to count as seen free.
+        known: optional bool (width * height,), True where the pixel's label is the known scene's
+            or the arm's (an ignored label).
 
     Returns:
         bool (n,), True where the camera sees past the cell.
@@ -453,7 +458,10 @@ def freed_cells(cells, grid: Grid, points, camera_info, X_WD: RigidTransform, ma
     seen = np.asarray(points, dtype=float)[v[inside] * width + u[inside]]
     with np.errstate(invalid="ignore"):
         depth = np.where(np.isposinf(seen).any(axis=1), np.inf, (seen @ R.T + p)[:, 2])
-        freed[inside] = depth > z[inside] + margin
+        beyond = depth > z[inside] + margin
+        if known is not None:
+            beyond |= np.asarray(known, dtype=bool).reshape(-1)[v[inside] * width + u[inside]] & (depth > z[inside])
+        freed[inside] = beyond
     return freed
 
 
@@ -494,7 +502,9 @@ class PerceivedOccupancy(LeafSystem):
             free again (None: a cell once seen stays). Each camera then also has an input
             ``<camera>_X_WD`` (``RigidTransform``, its pose), and at each update a remembered
             cell that this frame does not occupy is dropped when a camera sees past it
-            (:func:`freed_cells`, ``forget_margin``); cells hidden from every camera are kept.
+            (:func:`freed_cells`, ``forget_margin``; past the centre is enough where the pixel
+            sees an ignored label, the known scene or the arm); cells hidden from every camera
+            are kept.
         forget_margin: m (default: the dilation plus one and a half cells).
     """
 
@@ -534,11 +544,14 @@ class PerceivedOccupancy(LeafSystem):
 
     def perceive(self, context) -> PerceivedMap:
         """The :class:`PerceivedMap` of the inputs in ``context`` now (what an update keeps)."""
-        points, counts, clouds = [], [], []
+        points, counts, clouds, knowns = [], [], [], []
         for name, cloud_port, label_port in zip(self.cameras, self._cloud_ports, self._label_ports):
             cloud = cloud_points(cloud_port.Eval(context))
             clouds.append(cloud)
             labels = label_port.Eval(context)
+            if self.forget is not None:
+                values = _label_array(labels).view(np.uint16)
+                knowns.append(~self._keep_table[values] & (values != np.uint16(int(RenderLabel.kEmpty))))
             if len(cloud) != labels.width() * labels.height():
                 raise ValueError(f"camera {name!r}: the point cloud has {len(cloud)} points, the label image "
                                  f"{labels.width()} x {labels.height()} pixels (the cloud must keep pixel order)")
@@ -554,9 +567,9 @@ class PerceivedOccupancy(LeafSystem):
             return after
         remembered = np.flatnonzero((after.seen & ~after.mask).reshape(-1))
         freed = np.zeros(len(remembered), dtype=bool)
-        for name, cloud, pose_port in zip(self.cameras, clouds, self._pose_ports):
+        for name, cloud, known, pose_port in zip(self.cameras, clouds, knowns, self._pose_ports):
             freed |= freed_cells(remembered, self.grid, cloud, self.forget[name], pose_port.Eval(context),
-                                 self.forget_margin)
+                                 self.forget_margin, known=known)
         mask = np.zeros(self.grid.shape, dtype=bool)
         mask.reshape(-1)[remembered[freed]] = True
         return after.forgetting(mask)
