@@ -208,6 +208,11 @@ def format_summary(summary: dict) -> str:
             f"min clearance {e['min_clearance_m'] * 1000:.1f} mm{f' (after appearance: {after})' if after else ''}, "
             f"collision-free at all {e['steps_checked']} steps: {e['collision_free_every_step']}, "
             f"duration {e['duration_s']:.2f} s")
+        moving = e.get("moving_obstacles")
+        if moving is not None:
+            lines.append(f"  moving obstacles at their true pose: {moving['colliding_steps_while_arm_moves']} colliding "
+                         f"steps while the arm moves, {moving['colliding_steps_arm_at_rest']} with the arm at rest, "
+                         f"min clearance {moving['min_clearance_m'] * 1000:.1f} mm")
     if not summary["reached"]:
         lines.append(f"  NOT reached: {summary['reason']}")
     lines.append("  wall time (s): " + ", ".join(f"{k} {v:.2f}" for k, v in summary["wall_time_s"].items()))
