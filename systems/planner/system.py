@@ -587,7 +587,8 @@ class FmlPlanner(LeafSystem):
     def _on_new_goal(self, context, s: PlannerState, goal, t) -> PlannerState:
         first = s.goal is None
         s = dataclasses.replace(s, goal=goal, attempts=0, regions=() if first else s.regions,
-                                R_WE_goal=self._R_WE_goal if first else None, status=None, status_text="")
+                                R_WE_goal=self._R_WE_goal if first else None, status=None, status_text="",
+                                blocked_since=None)
         if first:
             return self._plan(context, s, t, ReplanReason.FIRST_PLAN, "the first plan to the goal")
         text = f"the goal moved to {np.round(goal, 4).tolist()} m"
