@@ -606,11 +606,14 @@ class FmlPlanner(LeafSystem):
             return dataclasses.replace(s, phase=PlannerPhase.MOVING, motion=released, plans=s.plans[:-1] + (released,),
                                        blocked_since=None)
         if verdict.code is CheckCode.START_COLLIDES:
+            if s.motion.reason is ReplanReason.FIRST_PLAN:
+                return self._fail(s, MotionStatus.START_COLLIDES, verdict.text)
             if s.motion.reason in (ReplanReason.OBSTACLE_APPEARED, ReplanReason.MAP_CHANGED):
                 # the obstacle appeared closer than the arm could stop (or moved into it)
                 return self._fail_or_wait(context, s, t, MotionStatus.COLLISION_UNRESOLVED,
                                           f"the arm could not stop clear of what appeared: {verdict.text}")
-            return self._fail(s, MotionStatus.START_COLLIDES, verdict.text)
+            # what was seen now covers the arm at rest: a moving body may leave again
+            return self._fail_or_wait(context, s, t, MotionStatus.START_COLLIDES, verdict.text)
         if verdict.code is CheckCode.GOAL_CONFIGURATION_COLLIDES:
             if verdict.R_WE_goal is None:
                 return self._fail_or_wait(context, s, t, MotionStatus.GOAL_CONFIGURATION_COLLIDES, verdict.text)
