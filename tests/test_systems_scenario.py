@@ -9,7 +9,7 @@ from fml_drake import FmlConfig
 from fml_drake.models import scenario_names, scenario_path
 from fml_drake.systems.scenario import schema as mut
 
-SHIPPED = ("default", "box_appears_mid_motion", "box_slides_across", "empty", "static_box", "box_added_later", "segregated_data",
+SHIPPED = ("default", "box_appears_mid_motion", "box_slides_across", "sweeping_arm", "empty", "static_box", "box_added_later", "segregated_data",
            "incorrect_data", "pour", "default_ur5", "default_panda")
 
 

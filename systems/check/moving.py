@@ -34,7 +34,7 @@ class MovingScore:
         colliding: bool (K,), the step's arm touches or enters a moving body.
         clearance: (K,) m, the smallest arm–moving-body signed distance (``inf`` where no body
             is present, or it is farther than the query's reach).
-        arm_moving: bool (K,), the arm moves at that step (commanded or measured joint speed).
+        arm_moving: bool (K,), the arm is commanded to move at that step.
     """
 
     colliding: np.ndarray
@@ -113,8 +113,9 @@ class MovingBodiesTruth:
             times: (K,) s. q: (K, nq) the arm's joints.
             states: name -> (K, 13) the moving body's logged plant state (quaternion w, x, y, z,
                 position, then velocities).
-            arm_velocities: (K, nq) rad/s: the larger of the commanded and the measured joint
-                speeds decides whether the arm moves (above ``rest_speed`` on any joint).
+            arm_velocities: (K, nq) rad/s, the commanded joint velocities: the arm moves where
+                one exceeds ``rest_speed`` (a body pushing the held arm does not count as the arm
+                moving).
             present_from: name -> s, when each body appears (before, it is parked away).
         """
         times = np.asarray(times, dtype=float)

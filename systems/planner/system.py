@@ -624,8 +624,8 @@ class FmlPlanner(LeafSystem):
                           else (ReplanReason.PATH_COLLIDES, MotionStatus.COLLISION_UNRESOLVED))
         region = self._region(s.motion.waypoints[0], s.goal, verdict.colliding_positions)
         if not region.any():
-            return self._fail(s, status, verdict.text + "; it lies next to the start or the goal, where no tool path "
-                                                        "can avoid it")
+            return self._fail_or_wait(context, s, t, status, verdict.text + "; it lies next to the start or the goal, "
+                                                                            "where no tool path can avoid it")
         s = dataclasses.replace(s, regions=s.regions + (region,))
         return self._replan(context, s, t, reason, verdict.text, status)
 

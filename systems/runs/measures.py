@@ -203,8 +203,8 @@ def _moving_score(workcell, logs, context, times, q):
         return None
     nq = q.shape[1]
     states = {name: logs[f"{name}_state"].FindLog(context).data().T for name in names}
-    velocities = np.maximum(np.abs(logs["desired_state"].FindLog(context).data().T[:, nq:]),
-                            np.abs(logs["robot_state"].FindLog(context).data().T[:, nq:]))
+    # the arm moves when it is commanded to (a body pushing the held arm makes it move, not the arm)
+    velocities = logs["desired_state"].FindLog(context).data().T[:, nq:]
     truth = MovingBodiesTruth(workcell.scenario, names)
     return truth.score(times, q, states, velocities, present_from={n: workcell.appearances[n] for n in names})
 
