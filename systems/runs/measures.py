@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 from fml_drake.metrics import frechet_distance, resample_by_arc_length
 from fml_drake.orientation import angles_between
 from fml_drake.paths import interpolate
+from fml_drake.systems.check.moving import MovingBodiesTruth
 from fml_drake.systems.check.whole_arm import distance_to_polyline, min_clearance
 from fml_drake.systems.planner.system import MotionKind, planned_pose
 from fml_drake.systems.scenario.scene import quaternions_of
@@ -114,6 +115,9 @@ class ExecutionResult:
             ``X_WE_desired``; includes differential IK's and the joint PD's lag).
         tool_orientations_W: (K, 4) executed tool orientations R_WE, unit quaternions (w, x, y, z).
         v: (K, nv) executed joint velocities.
+        moving: with moving obstacles, the :class:`~fml_drake.systems.check.moving.MovingScore` of
+            every step against them at their logged true pose (``collision_free`` and
+            ``colliding_steps`` count those steps too), else None.
     """
 
     times: np.ndarray
@@ -137,6 +141,17 @@ class ExecutionResult:
     orientation_error_to_plan_mean: float = float("nan")
     tool_orientations_W: np.ndarray | None = None
     v: np.ndarray | None = None
+    moving: object = None
+
+    @property
+    def moving_collisions_while_moving(self) -> int:
+        """Steps the arm, moving, touches a moving obstacle (0 without any)."""
+        return 0 if self.moving is None else self.moving.while_moving
+
+    @property
+    def moving_collisions_while_stopped(self) -> int:
+        """Steps a moving obstacle touches the arm at rest: it moved into the stopped arm."""
+        return 0 if self.moving is None else self.moving.while_stopped
 
 
 def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
@@ -161,7 +176,12 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
     sampled = np.arange(0, len(times), 20)  # every 20 ms
     clearances = np.array([min_clearance(checker, [q[i]]) for i in sampled])
     after = {name: float(clearances[times[sampled] >= at].min(initial=np.inf))
-             for name, at in workcell.appearances.items()}
+             for name, at in workcell.appearances.items() if name not in workcell.moving_models}
+    moving = _moving_score(workcell, logs, context, times, q)
+    if moving is not None:
+        free &= ~moving.colliding
+        for name in workcell.moving_models:
+            after[name] = float(moving.clearance[times >= workcell.appearances[name]].min(initial=np.inf))
     paths = [m.waypoints for m in released]
     deviation = float(np.min([distance_to_polyline(tool[sampled], p) for p in paths], axis=0).max()) if paths else np.nan
     start = released[0].released_at if released else 0.0
@@ -175,7 +195,21 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
         duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
         orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
         orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R, v=v,
+        moving=moving,
     )
+
+
+def _moving_score(workcell, logs, context, times, q):
+    """The steps against the moving obstacles at their logged true pose (None without any)."""
+    names = [name for name in workcell.moving_models if f"{name}_state" in logs]
+    if not names:
+        return None
+    nq = q.shape[1]
+    states = {name: logs[f"{name}_state"].FindLog(context).data().T for name in names}
+    # the arm moves when it is commanded to (a body pushing the held arm makes it move, not the arm)
+    velocities = logs["desired_state"].FindLog(context).data().T[:, nq:]
+    truth = MovingBodiesTruth(workcell.scenario, names)
+    return truth.score(times, q, states, velocities, present_from={n: workcell.appearances[n] for n in names})
 
 
 def rollout_errors(station, logs, context, execution) -> tuple[float, float]:
@@ -214,7 +248,7 @@ def _last_plan_rollout(station, context):
 
 
 def execution_summary(execution: ExecutionResult) -> dict:
-    return {
+    summary = {
         "tracking_error_max_mm": execution.tracking_error_max * 1000,
         "tracking_error_mean_mm": execution.tracking_error_mean * 1000,
         "final_error_mm": execution.final_error * 1000,
@@ -231,7 +265,14 @@ def execution_summary(execution: ExecutionResult) -> dict:
         "orientation_error_to_plan_max_deg": float(np.degrees(execution.orientation_error_to_plan_max)),
         "orientation_error_to_plan_mean_deg": float(np.degrees(execution.orientation_error_to_plan_mean)),
     }
-
+    if execution.moving is not None:
+        summary["moving_obstacles"] = {
+            "colliding_steps_while_arm_moves": execution.moving_collisions_while_moving,
+            "colliding_steps_arm_at_rest": execution.moving_collisions_while_stopped,
+            "min_clearance_m": float(execution.moving.clearance.min(initial=np.inf)),
+            "scored_against": "the bodies' logged true pose at every step",
+        }
+    return summary
 
 
 # -- a run's record -------------------------------------------------------------------------------
@@ -289,7 +330,41 @@ def run_summary(run, learned) -> dict:
             "first_seen_s": perceived.changes[0][0] if perceived.changes else None,
             "cells_seen": int(perceived.seen.sum()), "growths": perceived.version,
             "last_frame_s": perceived.time, "cameras": list(perceived.cameras)}
+        if run.execution is not None and run.execution.moving is not None:
+            summary["execution"]["moving_obstacles"]["stops"] = stop_timeline(run)
+        if perceived.forgotten:  # a forgetting map: its version counts the drops too
+            summary["perceived"].update(growths=len(perceived.changes), drops=len(perceived.forgotten),
+                                        version=perceived.version)
     return summary
+
+
+def stop_timeline(run) -> list:
+    """Each stop for a perceived map change, in simulated seconds: the frame whose change the check
+    found across the rest of the motion, the verdict, the stop's release, the next plan made and
+    the next plan released (None if none was)."""
+    perceived = getattr(run, "perceived", None)
+    if perceived is None or run.report is None:
+        return []
+    version_times = sorted([t for t, _ in perceived.changes] + [t for t, _ in perceived.forgotten])
+    plans = list(run.report.plans)
+    out, used = [], set()
+    for check in run.checks:
+        if check.code.value != "remaining_collides":
+            continue
+        # the stop the planner made at its next update (every 10 ms) after the verdict
+        stop = next((m for m in plans if m.kind is MotionKind.STOP and m.id not in used
+                     and check.time - 1e-9 <= m.created_at <= check.time + 0.05), None)
+        if stop is None:
+            continue
+        used.add(stop.id)
+        after = [m for m in plans if m.kind is MotionKind.PLAN and m.created_at >= stop.created_at - 1e-9]
+        released = [m for m in after if m.released_at is not None]
+        out.append({
+            "map_changed_s": version_times[check.stage - 1] if 0 < check.stage <= len(version_times) else None,
+            "check_found_s": check.time, "stop_released_s": stop.released_at,
+            "replan_made_s": after[0].created_at if after else None,
+            "replan_released_s": released[0].released_at if released else None})
+    return out
 
 
 # -- the experiments ------------------------------------------------------------------------------

@@ -281,6 +281,11 @@ def simulation_diagram(station, goal, goal_changes=()):
         logs[name] = builder.AddSystem(VectorLogSink(size, period))
         logs[name].set_name(f"{name}_log")
         builder.Connect(station.diagram.GetOutputPort(name), logs[name].get_input_port())
+    for timeline in station.workcell.timelines if station.perceives else ():
+        name = f"{timeline.model}_state"  # a moving obstacle's true pose, scored at every step
+        logs[name] = builder.AddSystem(VectorLogSink(13, 0.001))
+        logs[name].set_name(f"{name}_log")
+        builder.Connect(station.diagram.GetOutputPort(name), logs[name].get_input_port())
     return builder.Build(), logs
 
 
@@ -300,15 +305,17 @@ def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, tim
     The simulation advances ``chunk`` seconds at a time and stops at the first chunk's end where
     the planner has failed, or arrived at least ``settle_time`` earlier (and no goal change is
     still to come). A perceiving station's late obstacles are moved into place at their
-    appearance times (the simulation stops there too, :meth:`Station.place_late_obstacles`).
+    appearance times, and the moving ones set on each segment of their path at its start (the
+    simulation stops there too, :meth:`Station.place_late_obstacles`).
     """
     simulator = Simulator(diagram)
     last_change = max([at for at, _ in goal_changes], default=0.0)
     if station.visualizer is not None:
         station.visualizer.StartRecording()
+    # a moving obstacle that appears at 0 s starts moving at once
+    station.place_late_obstacles(simulator.get_mutable_context(), -1.0, 0.0)
     simulator.Initialize()
-    appearances = sorted({p.appears_at for p in station.workcell.placements if p.appears_at > 0}) \
-        if station.perceives else []
+    appearances = station.obstacle_event_times
     now = 0.0
     for step in range(1, int(np.ceil(time_limit / chunk)) + 1):
         end = step * chunk
@@ -330,13 +337,16 @@ def simulate(diagram, station, *, goal_changes=(), settle_time: float = 0.5, tim
 
 def _show_perceived(station, root_context) -> None:
     """In the meshcat recording, the cells the cameras saw (pink points, one per cell centre),
-    each from the time it was first seen."""
+    each from the time it was first seen (a forgetting map's: snapshots, each shown until the next)."""
     perceived = station.perceived(root_context)
     if perceived is None or not perceived.changes:
         return
     meshcat, grid = station.meshcat, station.workcell.grid
     recording = station.visualizer.get_mutable_recording()
-    for k, (seen_at, cells) in enumerate(perceived.changes):
+    groups = perceived.changes if not perceived.forgotten else _remembered_snapshots(perceived, grid)
+    for k, (seen_at, cells) in enumerate(groups):
+        if len(cells) == 0:
+            continue
         centres = grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float))
         cloud = PointCloud(len(centres))
         cloud.mutable_xyzs()[:] = centres.T
@@ -344,6 +354,23 @@ def _show_perceived(station, root_context) -> None:
         meshcat.SetObject(path, cloud, point_size=grid.resolution, rgba=Rgba(*rgb01("perceived"), 0.8))
         recording.SetProperty(0, path, "visible", False)
         recording.SetProperty(recording.frame(seen_at), path, "visible", True)
+        if perceived.forgotten and k + 1 < len(groups):  # a snapshot shows until the next one
+            recording.SetProperty(recording.frame(groups[k + 1][0]), path, "visible", False)
+
+
+def _remembered_snapshots(perceived, grid, period: float = 0.2) -> list:
+    """``(time, cells)``: the cells a forgetting map held, replayed from its additions and drops,
+    at most one snapshot every ``period`` s (each shown until the next)."""
+    events = sorted([(t, 0, c) for t, c in perceived.changes] + [(t, 1, c) for t, c in perceived.forgotten],
+                    key=lambda e: (e[0], e[1]))
+    seen = np.zeros(grid.shape, dtype=bool).reshape(-1)
+    snapshots = []
+    for i, (t, removal, cells) in enumerate(events):
+        seen[cells] = not removal
+        last = i + 1 == len(events)
+        if last or (events[i + 1][0] > t and (not snapshots or t - snapshots[-1][0] >= period)):
+            snapshots.append((t, np.flatnonzero(seen)))
+    return snapshots
 
 
 def _hide_until_appearance(station) -> None:
