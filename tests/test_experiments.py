@@ -310,6 +310,17 @@ def test_playback_files_are_valid_rerun_recordings(runs):
         completed = subprocess.run(["rerun", "rrd", "verify", str(out / f"experiment_{number}" / "playback.rrd")],
                                    capture_output=True, text=True, timeout=120)
         assert completed.returncode == 0, completed.stderr
+    # experiment 3 perceives its box: the cells its cameras saw are on the time line, one row per growth
+    printed = subprocess.run(["rerun", "rrd", "print", str(out / "experiment_3" / "playback.rrd")],
+                             capture_output=True, text=True, timeout=120).stdout
+    growths = [line for line in printed.splitlines() if "/world/perceived" in line and "Points3D:positions" in line]
+    assert growths and f"with {_perceived_growths(out)} rows" in growths[0]
+
+
+def _perceived_growths(out) -> int:
+    import json
+
+    return json.loads((out / "experiment_3" / "results.json").read_text())["perceived"]["growths"]
 
 
 def test_experiment_5_path_is_smooth_although_its_demonstrations_are_not(runs):
