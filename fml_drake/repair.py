@@ -173,18 +173,21 @@ def _cut(o_speed, o_blocked, o_shape3, o_h, o_has, o_kind, o_aniso_of, o_weights
                 y = x + stride
             if state[y] == KNOWN and time[y] < best:
                 best = time[y]
-        if o_has and o_kind[x] & _DIRECTION_AWARE:
-            q = o_aniso_of[x]
-            for r in range(2 * o_m):
-                y = o_neighbours[q, r]
-                if y >= 0 and state[y] == KNOWN and time[y] < best:
-                    best = time[y]
-        if n_has and n_kind[x] & _DIRECTION_AWARE:
-            q = n_aniso_of[x]
-            for r in range(2 * n_m):
-                y = n_neighbours[q, r]
-                if y >= 0 and state[y] == KNOWN and time[y] < best:
-                    best = time[y]
+        best = _stencil_min(o_has, o_kind, o_aniso_of, o_neighbours, o_m, x, time, state, best)
+        best = _stencil_min(n_has, n_kind, n_aniso_of, n_neighbours, n_m, x, time, state, best)
+    return best
+
+
+@njit(cache=True)
+def _stencil_min(has, kind, aniso_of, neighbours, m, x, time, state, best):
+    """``best`` lowered to the smallest accepted value among cell ``x``'s direction-aware stencil
+    neighbours in one cell map (unchanged if ``x`` has no stencil there)."""
+    if has and kind[x] & _DIRECTION_AWARE:
+        q = aniso_of[x]
+        for r in range(2 * m):
+            y = neighbours[q, r]
+            if y >= 0 and state[y] == KNOWN and time[y] < best:
+                best = time[y]
     return best
 
 
