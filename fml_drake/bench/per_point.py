@@ -37,17 +37,16 @@ benchmark's output folder, beside ``metrics.csv``, which they leave as it is.
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
 from fml_drake import metrics as _metrics
 
 from .data import MULTI_PATTERN_SHAPES
+from .report import read_table_csv, write_table_csv
 
 PER_POINT_METRICS = ("dtw_per_point_mm", "frechet_mm", "rmse_time_indexed_mm")
 """The per-point figures, in the order of the CSV's columns."""
@@ -134,13 +133,7 @@ def per_point_rows(shape, outcome) -> list[dict]:
 
 def write_per_point_csv(path: str | os.PathLike, rows: Sequence[dict]) -> None:
     """Write rows with the columns :data:`PER_POINT_KEYS` (floats with 10 significant digits)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=PER_POINT_KEYS)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: (f"{row[k]:.10g}" if isinstance(row[k], float) else row[k]) for k in PER_POINT_KEYS})
+    write_table_csv(path, rows, PER_POINT_KEYS)
 
 
 def read_per_point_csv(path: str | os.PathLike) -> list[dict]:
@@ -149,16 +142,7 @@ def read_per_point_csv(path: str | os.PathLike) -> list[dict]:
     Raises:
         ValueError: the header is not :data:`PER_POINT_KEYS`.
     """
-    with open(path, newline="") as handle:
-        reader = csv.DictReader(handle)
-        if tuple(reader.fieldnames or ()) != PER_POINT_KEYS:
-            raise ValueError(f"{path} does not have the per_point.csv columns {PER_POINT_KEYS}")
-        rows = []
-        for raw in reader:
-            row = dict(raw, demo=int(raw["demo"]), points=int(raw["points"]))
-            row.update({key: float(raw[key]) for key in PER_POINT_METRICS})
-            rows.append(row)
-    return rows
+    return read_table_csv(path, PER_POINT_KEYS, "per_point.csv", ints=("demo", "points"), floats=PER_POINT_METRICS)
 
 
 def per_point_means(rows: Sequence[dict], method: str, shapes=None) -> dict[str, float]:

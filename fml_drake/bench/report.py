@@ -113,14 +113,42 @@ def recompute_metrics(path: str | os.PathLike) -> list[dict]:
 
 
 # -- tables ---------------------------------------------------------------------------------------
-def write_metrics_csv(path: Path, rows: Sequence[dict]) -> None:
-    """Write rows with the columns :data:`ROW_KEYS` (floats with 10 significant digits)."""
+def write_table_csv(path: str | os.PathLike, rows: Sequence[dict], keys: Sequence[str]) -> None:
+    """Write ``rows`` with the columns ``keys`` (floats with 10 significant digits), making the
+    folder if needed."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=ROW_KEYS)
+        writer = csv.DictWriter(handle, fieldnames=keys)
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: (f"{row[k]:.10g}" if isinstance(row[k], float) else row[k]) for k in ROW_KEYS})
+            writer.writerow({k: (f"{row[k]:.10g}" if isinstance(row[k], float) else row[k]) for k in keys})
+
+
+def read_table_csv(path: str | os.PathLike, keys: Sequence[str], name: str, *, ints=(), floats=()) -> list[dict]:
+    """Read a table :func:`write_table_csv` wrote: the columns ``ints`` as ints, ``floats`` as
+    floats, the others as strings.
+
+    Raises:
+        ValueError: the header is not ``keys`` (``name``, the kind of file, and its columns said).
+    """
+    keys = tuple(keys)
+    with open(path, newline="") as handle:
+        reader = csv.DictReader(handle)
+        if tuple(reader.fieldnames or ()) != keys:
+            raise ValueError(f"{path} does not have the {name} columns {keys}")
+        rows = []
+        for raw in reader:
+            row = dict(raw)
+            row.update({key: int(raw[key]) for key in ints})
+            row.update({key: float(raw[key]) for key in floats})
+            rows.append(row)
+    return rows
+
+
+def write_metrics_csv(path: Path, rows: Sequence[dict]) -> None:
+    """Write rows with the columns :data:`ROW_KEYS` (floats with 10 significant digits)."""
+    write_table_csv(path, rows, ROW_KEYS)
 
 
 def read_metrics_csv(path: str | os.PathLike) -> list[dict]:
@@ -129,19 +157,7 @@ def read_metrics_csv(path: str | os.PathLike) -> list[dict]:
     Raises:
         ValueError: the header is not :data:`ROW_KEYS`.
     """
-    with open(path, newline="") as handle:
-        reader = csv.DictReader(handle)
-        if tuple(reader.fieldnames or ()) != ROW_KEYS:
-            raise ValueError(f"{path} does not have the metrics.csv columns {ROW_KEYS}")
-        rows = []
-        for raw in reader:
-            row = dict(raw)
-            row["demo"] = int(row["demo"])
-            row["auto_learned"] = int(row["auto_learned"])
-            for key in _metrics.METRIC_NAMES:
-                row[key] = float(row[key])
-            rows.append(row)
-    return rows
+    return read_table_csv(path, ROW_KEYS, "metrics.csv", ints=("demo", "auto_learned"), floats=_metrics.METRIC_NAMES)
 
 
 def per_shape_means(rows: Sequence[dict], key: str) -> dict[tuple[str, str], float]:
