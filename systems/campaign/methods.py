@@ -45,15 +45,16 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import BsplineBasis, RotationMatrix
-from pydrake.multibody.inverse_kinematics import (InverseKinematics, MinimumDistanceLowerBoundConstraint,
-                                                  OrientationConstraint, PositionConstraint)
+from pydrake.multibody.inverse_kinematics import (MinimumDistanceLowerBoundConstraint, OrientationConstraint,
+                                                  PositionConstraint)
 from pydrake.planning import KinematicTrajectoryOptimization
-from pydrake.solvers import IpoptSolver, SnoptSolver, Solve
+from pydrake.solvers import IpoptSolver, SnoptSolver
 from pydrake.trajectories import BsplineTrajectory
 
 from fml_drake.learning import PlanResult
 from fml_drake.metrics import path_length, resample_by_arc_length
 from fml_drake.paths import NoPathError
+from fml_drake.systems.station.kinematics import solve_tool_pose
 
 __all__ = ["DMP_DEFAULT", "DMP_TUNED", "METHODS", "DmpPlanner", "PathPlanner", "PrompPlanner", "StraightLinePlanner",
            "TrajectoryOptimizationPlanner", "make_planner", "retargeted"]
@@ -292,15 +293,7 @@ class TrajectoryOptimizationPlanner(PathPlanner):
     # -- inverse kinematics on the arm alone ---------------------------------------------------------
     def _ik(self, p_W, guess):
         controller = self.workcell.controller
-        plant = controller.plant
-        ik = InverseKinematics(plant)
-        ik.AddPositionConstraint(controller.tool_frame, np.zeros(3), plant.world_frame(), p_W - 1e-5, p_W + 1e-5)
-        ik.AddOrientationConstraint(plant.world_frame(), self._R_held, controller.tool_frame, RotationMatrix(), 1e-3)
-        program = ik.get_mutable_prog()
-        program.AddQuadraticErrorCost(np.eye(len(guess)), guess, ik.q())
-        program.SetInitialGuess(ik.q(), guess)
-        result = Solve(program)
-        return np.asarray(result.GetSolution(ik.q())) if result.is_success() else None
+        return solve_tool_pose(controller.plant, controller.tool_frame, p_W, self._R_held, 1e-3, guess, guess, 1e-5)
 
     def _start_guess(self, start):
         memory = self._memory

@@ -28,11 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.solvers import Solve
 
 from fml_drake.systems.check.whole_arm import min_clearance
 from fml_drake.systems.station.control import DifferentialIK
+from fml_drake.systems.station.kinematics import solve_tool_pose
 from fml_drake.systems.values import Immutable, frozen_array
 
 __all__ = ["GOAL_SEARCH_TILTS", "GoalConfiguration", "GoalSearch", "branch_distance", "search_goal_configurations",
@@ -159,16 +158,8 @@ def search_goal_configurations(checker, scene, goal, R_WE, *, q_guesses=(), rand
     guesses = [np.clip(q, lower, upper) for q in guesses]
 
     def solve(R, guess, avoid):
-        ik = InverseKinematics(plant, plant_context, with_joint_limits=True)
-        ik.AddPositionConstraint(scene.tool_frame, np.zeros(3), plant.world_frame(), goal - position_tolerance,
-                                 goal + position_tolerance)
-        ik.AddOrientationConstraint(plant.world_frame(), R, scene.tool_frame, RotationMatrix(), 1e-4)
-        if avoid:
-            ik.AddMinimumDistanceLowerBoundConstraint(margin)
-        program = ik.get_mutable_prog()
-        program.AddQuadraticErrorCost(np.eye(len(guess)), guess, ik.q())
-        result = Solve(program, guess)
-        return np.asarray(result.GetSolution(ik.q())) if result.is_success() else None
+        return solve_tool_pose(plant, scene.tool_frame, goal, R, 1e-4, guess, guess, position_tolerance,
+                               plant_context=plant_context, min_distance=margin if avoid else None)
 
     def clearance_of(q):
         value = min_clearance(checker, [q], influence_distance=max(0.2, 2 * margin))

@@ -24,6 +24,7 @@ __all__ = [
     "REACH_TILTS",
     "arm_reach",
     "check_reach",
+    "solve_tool_pose",
     "solve_tool_position_ik",
     "tool_position_configurations",
 ]
@@ -67,11 +68,24 @@ def arm_reach(controller) -> tuple[np.ndarray, float]:
     return points[0], float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
 
 
-def _solve_position(plant, tool_frame, p_W, R_WE, tolerance, q_nominal, guess, position_tolerance=1e-4):
-    ik = InverseKinematics(plant, with_joint_limits=True)
+def solve_tool_pose(plant, tool_frame, p_W, R_WE, tolerance, q_nominal, guess, position_tolerance=1e-4, *,
+                    plant_context=None, min_distance=None):
+    """Joint positions putting ``tool_frame`` at ``p_W`` (within ``position_tolerance``, m) turned
+    within ``tolerance`` (rad) of ``R_WE``, nearest ``q_nominal`` (a quadratic cost), solved from
+    ``guess`` within the joint limits; None when the solver fails.
+
+    With ``min_distance`` (m), every pair of geometries keeps at least that far apart
+    (``AddMinimumDistanceLowerBoundConstraint``; needs ``plant_context``, a context of the plant in
+    a diagram with its SceneGraph)."""
+    if plant_context is None:
+        ik = InverseKinematics(plant, with_joint_limits=True)
+    else:
+        ik = InverseKinematics(plant, plant_context, with_joint_limits=True)
     ik.AddPositionConstraint(tool_frame, np.zeros(3), plant.world_frame(), p_W - position_tolerance,
                              p_W + position_tolerance)
     ik.AddOrientationConstraint(plant.world_frame(), R_WE, tool_frame, RotationMatrix(), tolerance)
+    if min_distance is not None:
+        ik.AddMinimumDistanceLowerBoundConstraint(min_distance)
     program = ik.get_mutable_prog()
     program.AddQuadraticErrorCost(np.eye(len(q_nominal)), q_nominal, ik.q())
     result = Solve(program, guess)
@@ -109,7 +123,7 @@ def check_reach(controller, q_start, goal, *, R_WE=None, tilts=REACH_TILTS, gues
     starts = [q_start, controller.q_home] + [q_start + rng.uniform(-np.pi, np.pi, len(q_start)) for _ in range(guesses)]
     for tilt in tilts:
         for guess in starts:
-            q = _solve_position(plant, tool_frame, goal, R_held, tilt, q_start, guess)
+            q = solve_tool_pose(plant, tool_frame, goal, R_held, tilt, q_start, guess)
             if q is not None:
                 R_goal = controller.X_WE(q).rotation()
                 held = tilt == 0 or (R_held.inverse() @ R_goal).ToAngleAxis().angle() <= 1e-3
@@ -148,16 +162,8 @@ def tool_position_configurations(diagram, scene, p_W, *, R_WE=None, q_guess=None
     guesses = [q_nominal, scene.q_home] + [q_nominal + rng.uniform(-np.pi, np.pi, len(q_nominal)) for _ in range(attempts)]
 
     def solve(tolerance, guess, avoid_collisions):
-        ik = InverseKinematics(plant, plant_context)
-        ik.AddPositionConstraint(scene.tool_frame, np.zeros(3), plant.world_frame(), p_W - 1e-5, p_W + 1e-5)
-        ik.AddOrientationConstraint(plant.world_frame(), R_WE, scene.tool_frame, RotationMatrix(), tolerance)
-        if avoid_collisions:
-            ik.AddMinimumDistanceLowerBoundConstraint(min_distance)
-        program = ik.get_mutable_prog()
-        program.AddQuadraticErrorCost(np.eye(len(q_nominal)), q_nominal, ik.q())
-        program.SetInitialGuess(ik.q(), guess)
-        result = Solve(program)
-        return np.asarray(result.GetSolution(ik.q())) if result.is_success() else None
+        return solve_tool_pose(plant, scene.tool_frame, p_W, R_WE, tolerance, q_nominal, guess, 1e-5,
+                               plant_context=plant_context, min_distance=min_distance if avoid_collisions else None)
 
     def clear(q, margin):
         plant.SetPositions(plant_context, scene.robot, q)
