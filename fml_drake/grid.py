@@ -133,6 +133,11 @@ class Grid:
         index = as_points(index, self.ndim, "index")
         return self.lower + (index + 0.5) * self.resolution
 
+    def centres_of(self, flat) -> np.ndarray:
+        """World coordinates of the centres of the cells with flat (C-order) indices ``flat``, (n, d)."""
+        flat = np.asarray(flat, dtype=np.int64).reshape(-1)
+        return self.to_world(np.stack(np.unravel_index(flat, self.shape), axis=1).astype(float))
+
     def contains(self, points) -> np.ndarray:
         """Whether each point lies inside the box (bounds included), shape (n,)."""
         points = as_points(points, self.ndim)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Immutable", "NO_OCCUPANCY", "NO_PLAN", "NO_VERDICT", "Nothing", "frozen_array", "optional_value", "present"]
+__all__ = ["Immutable", "NO_OCCUPANCY", "NO_PLAN", "NO_VERDICT", "Nothing", "frozen_array", "kept_frozen", "optional_value", "present"]
 
 
 class Immutable:
@@ -38,6 +38,16 @@ def frozen_array(value, dtype=float) -> np.ndarray:
     array = np.array(value, dtype=dtype)
     array.flags.writeable = False
     return array
+
+
+def kept_frozen(value, dtype=float) -> np.ndarray:
+    """``value`` itself when it is already a read-only array of ``dtype`` owning its data (nothing
+    can change it), else :func:`frozen_array` of it: values passed on from one state to the next
+    are not copied."""
+    if (isinstance(value, np.ndarray) and value.dtype == np.dtype(dtype) and value.flags.owndata
+            and not value.flags.writeable):
+        return value
+    return frozen_array(value, dtype)
 
 
 @dataclass(frozen=True)

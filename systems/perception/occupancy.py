@@ -47,7 +47,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I
 
 from fml_drake.grid import Grid
 from fml_drake.waves import distance_from
-from fml_drake.systems.values import NO_OCCUPANCY, Immutable, frozen_array
+from fml_drake.systems.values import NO_OCCUPANCY, Immutable, kept_frozen
 
 __all__ = [
     "NO_OCCUPANCY",
@@ -122,12 +122,12 @@ class PerceivedMap(Immutable):
     forgotten: tuple = ()
 
     def __post_init__(self):
-        object.__setattr__(self, "mask", frozen_array(self.mask, dtype=bool))
-        object.__setattr__(self, "seen", self.mask if self.seen is None else frozen_array(self.seen, dtype=bool))
-        object.__setattr__(self, "changes", tuple((float(t), frozen_array(c, dtype=np.int64))
-                                                  for t, c in self.changes))
-        object.__setattr__(self, "forgotten", tuple((float(t), frozen_array(c, dtype=np.int64))
-                                                    for t, c in self.forgotten))
+        # a map is made from the one before it at every frame: what it carries on unchanged (the
+        # memory, read-only already) is kept as it is, not copied again
+        object.__setattr__(self, "mask", kept_frozen(self.mask, dtype=bool))
+        object.__setattr__(self, "seen", self.mask if self.seen is None else kept_frozen(self.seen, dtype=bool))
+        object.__setattr__(self, "changes", _frozen_history(self.changes))
+        object.__setattr__(self, "forgotten", _frozen_history(self.forgotten))
 
     @property
     def version(self) -> int:
@@ -165,6 +165,20 @@ class PerceivedMap(Immutable):
     def cells(self) -> int:
         """Number of occupied cells."""
         return int(np.count_nonzero(self.mask))
+
+
+def _frozen_history(entries) -> tuple:
+    """``(time, cells)`` entries with float times and read-only int64 cells; an entry that already
+    is one is kept as it is (the same object)."""
+    return tuple(_frozen_entry(entry) for entry in entries)
+
+
+def _frozen_entry(entry) -> tuple:
+    time, cells = entry
+    frozen = kept_frozen(cells, dtype=np.int64)
+    if isinstance(entry, tuple) and type(time) is float and frozen is cells:
+        return entry
+    return (float(time), frozen)
 
 
 # -- labels ----------------------------------------------------------------------------------------
@@ -443,7 +457,7 @@ def freed_cells(cells, grid: Grid, points, camera_info, X_WD: RigidTransform, ma
     freed = np.zeros(len(cells), dtype=bool)
     if len(cells) == 0:
         return freed
-    centres = grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float))
+    centres = grid.centres_of(cells)
     X_DW = X_WD.inverse()
     R, p = X_DW.rotation().matrix(), X_DW.translation()
     in_camera = centres @ R.T + p

@@ -550,7 +550,7 @@ class FmlPlanner(LeafSystem):
         ends stay free in the map; the check guards the arm against everything known)."""
         grid = self.learner.grid
         cells = np.flatnonzero(mask.reshape(-1))
-        centres = grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float))
+        centres = grid.centres_of(cells)
         near = np.zeros(len(cells), dtype=bool)
         for point in points:
             near |= np.linalg.norm(centres - np.asarray(point, dtype=float), axis=1) <= self.policy.keep_free_radius

@@ -380,8 +380,7 @@ def perceived_cells(run) -> list:
     if perceived is None:
         return []
     grid = run.station.workcell.grid
-    return [(float(t), grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float)))
-            for t, cells in perceived.changes]
+    return [(float(t), grid.centres_of(cells)) for t, cells in perceived.changes]
 
 
 def _start(playback: Playback) -> np.ndarray | None:

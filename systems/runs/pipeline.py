@@ -347,7 +347,7 @@ def _show_perceived(station, root_context) -> None:
     for k, (seen_at, cells) in enumerate(groups):
         if len(cells) == 0:
             continue
-        centres = grid.to_world(np.stack(np.unravel_index(cells, grid.shape), axis=1).astype(float))
+        centres = grid.centres_of(cells)
         cloud = PointCloud(len(centres))
         cloud.mutable_xyzs()[:] = centres.T
         path = f"perceived/{k}"
