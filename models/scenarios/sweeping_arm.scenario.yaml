@@ -1,6 +1,6 @@
 # `fml-drake loop --scenario sweeping_arm`: the default scene's table and three moves taught from
-# the home pose (as box_appears_mid_motion), and a bar that sweeps through the workspace above the
-# table while the arm moves, as a person's forearm reaching in from the table's side would.
+# the home pose (as box_appears_mid_motion), and a forearm (a cylinder) that sweeps through the
+# workspace above the table while the arm moves, as a person's reaching in from the table's side would.
 # World frame W = the planner's grid frame (the paper's 1.5 m cube spans [0, 1.5]^3 m); table top at
 # z = 0.80 m. Positions in metres, times in seconds (see fml_drake.systems.scenario for the schema).
 robot:
@@ -16,14 +16,14 @@ directives:
     child: table::table_link
     X_PC:
       translation: [0.50, 1.00, 0.80]
-# The 10 x 8 x 30 cm box turned on its side: a bar 30 cm long along x (x 0.00-0.30, y 0.71-0.79,
-# z 1.20-1.30) where it appears, held above the table (gravity off) like a forearm.
+# A cylinder of radius 4 cm and length 30 cm laid along x (x 0.00-0.30, y 0.71-0.79,
+# z 1.21-1.29) where it appears, held above the table (gravity off) like a forearm.
 - add_model:
     name: late_arm
-    file: package://fml_drake_models/box_10x08x30.sdf
+    file: package://fml_drake_models/cylinder_r04_l30.sdf
 - add_weld:
     parent: world
-    child: late_arm::box_link
+    child: late_arm::cylinder_link
     X_PC:
       translation: [0.0, 0.75, 1.25]
       rotation: !Rpy {deg: [0.0, 90.0, 0.0]}
@@ -39,7 +39,7 @@ task:
   - via_points: [[0.21, 1.07, 1.13], [0.20, 1.23, 1.04], [0.19, 1.29, 0.94]]
     speed: 0.16
   goal: [0.24, 1.30, 0.88]
-  # The bar is absent while teaching and when the first plan is made; it appears 1 s into the
+  # The forearm is absent while teaching and when the first plan is made; it appears 1 s into the
   # motion at the table's near side and sweeps along +y at 15 cm/s through the taught moves
   # (y 1.03-1.30, 2.6-4.9 s), coming to rest over the table's far edge (y 1.45) 5.67 s into the
   # motion. The cameras see its top and sides (no support fill: it does not stand on the table).
@@ -86,9 +86,9 @@ cameras:
     rotation: !Rpy {deg: [-131.9857590221241, 0.0, 135.0]}
 
 # How the station learns of the late_ obstacles: the cameras see them (announced: the scenario
-# tells the planner and the check, for comparison). Perceived cells grow by 1 cm; the bar does not
+# tells the planner and the check, for comparison). Perceived cells grow by 1 cm; the forearm does not
 # stand on the table, so they are not filled down to it.
 perception:
   late_obstacles: perceived
   dilation: 0.01
-  support_height: null  # the bar floats: a cell seen is not filled down to the table
+  support_height: null  # the forearm floats: a cell seen is not filled down to the table

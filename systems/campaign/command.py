@@ -5,6 +5,7 @@
     fml-drake campaign --scenes 20 --seed 0                      # a LocalCluster on this machine
     fml-drake campaign --scenes 500 --seed 0 --scheduler tcp://host:8786 --out out/campaign
     fml-drake campaign --scenes 4 --seed 0 --methods fml trajopt --workers 1   # here, one after the other
+    fml-drake campaign --moving --scenes 100 --seed 0            # FML against moving obstacles
 
 Each scene is one job (:func:`~fml_drake.systems.campaign.evaluate.run_scene_job`) run by the
 LASA benchmark's job machinery (:func:`fml_drake.bench.jobs.run_jobs`: a ``LocalCluster`` of
@@ -15,6 +16,10 @@ need no shared disk: ``scenes/scene_<i>.scenario.yaml`` (replay one with
 ``fml-drake loop --scenario FILE``), ``results.csv``, ``scenes.csv``, ``table.md``,
 ``failures.md``, the figures (:mod:`~fml_drake.systems.campaign.report`) and ``campaign.json``
 (the arguments, wall times, jobs that failed).
+
+``--moving`` runs the moving-obstacle campaign instead
+(:mod:`~fml_drake.systems.campaign.moving_report`): FML's perceiving station alone, since the
+other methods cannot take a perceived map.
 """
 
 from __future__ import annotations
@@ -106,6 +111,21 @@ def run_campaign(scenes: int = 20, seed: int = 0, *, methods=METHODS, out_dir="o
                           files={k: str(v) for k, v in written.items()}, wall_s=wall)
 
 
+def _run_moving(args) -> CampaignResult:
+    """The moving-obstacle campaign of ``args`` (``--methods`` other than fml are refused)."""
+    from fml_drake.systems.campaign.moving import MOVING_BASE
+    from fml_drake.systems.campaign.moving_report import run_moving_campaign
+
+    d = _defaults()
+    if list(args.methods) not in (list(d["methods"]), ["fml"]):
+        raise ValueError("--moving runs FML alone (the other methods cannot take a perceived map): "
+                         f"leave --methods out, got {' '.join(args.methods)}")
+    base = MOVING_BASE if args.base == d["base"] else args.base
+    out = "out/moving_campaign" if args.out == d["out_dir"] else args.out
+    return run_moving_campaign(scenes=args.scenes, seed=args.seed, out_dir=out, base=base, first=args.first,
+                               workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress)
+
+
 def _defaults() -> dict:
     return {name: p.default for name, p in inspect.signature(run_campaign).parameters.items()
             if p.default is not inspect.Parameter.empty}
@@ -125,13 +145,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="an existing Dask scheduler, e.g. tcp://127.0.0.1:8786 (default: a LocalCluster)")
     parser.add_argument("--out", default=d["out_dir"], help="output directory")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--moving", action="store_true",
+                        help="moving-obstacle scenes instead: FML's perceiving station alone, one body moving "
+                             "through the taught moves per scene (base scenario default: box_slides_across; "
+                             "output default: out/moving_campaign)")
 
 
 def run(args) -> int:
     try:
-        result = run_campaign(scenes=args.scenes, seed=args.seed, methods=args.methods, out_dir=args.out,
-                              base=args.base, first=args.first, workers=args.workers, scheduler=args.scheduler,
-                              progress=not args.no_progress)
+        if args.moving:
+            result = _run_moving(args)
+        else:
+            result = run_campaign(scenes=args.scenes, seed=args.seed, methods=args.methods, out_dir=args.out,
+                                  base=args.base, first=args.first, workers=args.workers, scheduler=args.scheduler,
+                                  progress=not args.no_progress)
     except (ValueError, OSError) as error:
         print(f"fml-drake campaign: {error}", file=sys.stderr)
         return 2

@@ -30,14 +30,15 @@ FIGURES = ("campaign_success_obstacles.png", "campaign_success_goal_distance.png
 GOAL_DISTANCE_BINS = (0.0, 0.08, 0.12, 0.16, 0.20, 1.0)  # m
 
 
-def write_results_csv(path, rows) -> pathlib.Path:
+def write_results_csv(path, rows, columns=COLUMNS) -> pathlib.Path:
+    """One line per row, the ``columns`` in order (floats with 6 significant digits, NaN empty)."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="", encoding="utf-8") as file:
-        writer = csv.DictWriter(file, fieldnames=list(COLUMNS))
+        writer = csv.DictWriter(file, fieldnames=list(columns))
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: _cell(row[k]) for k in COLUMNS})
+            writer.writerow({k: _cell(row[k]) for k in columns})
     return path
 
 
@@ -191,8 +192,9 @@ def _bars(axes, groups, rows, methods, key) -> None:
             rates.append(100 * np.mean([r["success"] for r in mine]) if mine else np.nan)
         axes.bar(np.arange(len(groups)) + (k - (len(methods) - 1) / 2) * width, rates, width, label=method)
     axes.set_ylabel("success (%)")
-    axes.set_ylim(0, 105)
-    axes.legend(fontsize=8, ncol=3)
+    axes.set_ylim(0, 130)  # room above 100 % for the legend, so it covers no bar
+    axes.set_yticks(range(0, 101, 20))
+    axes.legend(fontsize=8, ncol=len(methods), loc="upper center")
 
 
 def _success_by_obstacles(path, rows, methods) -> None:

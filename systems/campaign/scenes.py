@@ -181,6 +181,7 @@ def base_workcell(base: str):
     scenario = _base_scenario(base)
     scenario.directives = [d for d in scenario.directives if not _is_late(d)]
     scenario.task.late_obstacles = []
+    scenario.task.moving_obstacles = []
     return make_workcell(scenario)
 
 
