@@ -153,3 +153,19 @@ def test_a_moving_campaign_runs_each_scene_through_the_perceiving_station(tmp_pa
     again = mut.run_moving_scene(mut.MovingJob(0, 1))  # here, alone: the same run
     assert (again.row["status"], again.row["plans"], again.row["stops"]) == \
         (rows[1]["status"], int(rows[1]["plans"]), int(rows[1]["stops"]))
+
+
+def test_the_checker_shape_benchmark_prints_a_row_per_count_and_refuses_a_bad_count():
+    import pathlib
+    import subprocess
+    import sys
+
+    script = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "bench_checker_shapes.py"
+    result = subprocess.run([sys.executable, str(script), "--boxes", "3", "6"], capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    rows = [line for line in result.stdout.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert [row.split("|")[1].strip() for row in rows] == ["3", "6"]
+    assert all(float(v) >= 0 for row in rows for v in row.strip("|").split("|")[1:])
+    bad = subprocess.run([sys.executable, str(script), "--boxes", "0"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "every box count must be >= 1" in bad.stderr

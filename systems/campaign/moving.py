@@ -385,5 +385,42 @@ def run_moving_scene(job: MovingJob) -> MovingOutcome:
 
 
 def run_moving_job(job: MovingJob) -> MovingOutcome:
-    """:func:`run_moving_scene`: the function a moving campaign's workers run."""
-    return run_moving_scene(job)
+    """:func:`run_moving_scene` in a child process of its own: the function a moving campaign's
+    workers run.
+
+    A perceiving station's run leaves about 0.4 GB behind in its process (measured: a worker's
+    resident memory grew from 3.8 to 4.9 GB over its last three of ten scenes), which over a
+    campaign of a hundred scenes would fill a worker and stall it under Dask's memory pause. A
+    child process per scene gives it back; teaching and learning, once per process, are then
+    made for each scene (about 5 s of its 30-60).
+
+    Raises:
+        RuntimeError: the child failed; its last output is in the message.
+    """
+    import pickle
+    import subprocess
+    import sys
+
+    with tempfile.TemporaryDirectory() as folder:
+        out = pathlib.Path(folder) / "outcome.pickle"
+        child = subprocess.run([sys.executable, "-c", _CHILD, str(job.seed), str(job.index), job.base, str(out)],
+                               capture_output=True, text=True)
+        if child.returncode != 0 or not out.exists():
+            tail = " ".join((child.stderr or child.stdout).split()[-60:])
+            raise RuntimeError(f"the run of moving scene {job.index} (seed {job.seed}) failed in its process "
+                               f"(exit code {child.returncode}): {tail}")
+        return pickle.loads(out.read_bytes())
+
+
+# the child imports this module by its name, so the outcome it pickles is this module's classes
+_CHILD = "import sys; from fml_drake.systems.campaign.moving import _main; sys.exit(_main(sys.argv[1:]))"
+
+
+def _main(argv) -> int:
+    """The child's work: scene INDEX of SEED on BASE, its outcome pickled to OUT (``argv``: the four)."""
+    import pickle
+
+    seed, index, base, out = argv
+    outcome = run_moving_scene(MovingJob(int(seed), int(index), base))
+    pathlib.Path(out).write_bytes(pickle.dumps(outcome))
+    return 0
