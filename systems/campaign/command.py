@@ -31,25 +31,15 @@ import os
 import pathlib
 import sys
 import time
-from dataclasses import dataclass, field
 
 from fml_drake.systems.campaign.evaluate import SceneJob, run_scene_job
 from fml_drake.systems.campaign.methods import METHODS
-from fml_drake.systems.campaign.report import summarize, write_report
+from fml_drake.systems.campaign.moving import MOVING_BASE
+from fml_drake.systems.campaign.moving_report import run_moving_campaign
+from fml_drake.systems.campaign.report import CampaignResult, summarize, write_report
 from fml_drake.systems.campaign.scenes import write_scene
 
 __all__ = ["CampaignResult", "add_arguments", "run", "run_campaign"]
-
-
-@dataclass
-class CampaignResult:
-    """What :func:`run_campaign` did: the rows, scenes, jobs that failed, files, wall time (s)."""
-
-    rows: list
-    specs: list
-    failures: list
-    files: dict = field(default_factory=dict)
-    wall_s: float = 0.0
 
 
 def run_campaign(scenes: int = 20, seed: int = 0, *, methods=METHODS, out_dir="out/campaign", base: str = "default",
@@ -113,9 +103,6 @@ def run_campaign(scenes: int = 20, seed: int = 0, *, methods=METHODS, out_dir="o
 
 def _run_moving(args) -> CampaignResult:
     """The moving-obstacle campaign of ``args`` (``--methods`` other than fml are refused)."""
-    from fml_drake.systems.campaign.moving import MOVING_BASE
-    from fml_drake.systems.campaign.moving_report import run_moving_campaign
-
     d = _defaults()
     if list(args.methods) not in (list(d["methods"]), ["fml"]):
         raise ValueError("--moving runs FML alone (the other methods cannot take a perceived map): "

@@ -41,9 +41,12 @@ written as ``moving_<index>.scenario.yaml`` with its body's SDF file beside it, 
 from __future__ import annotations
 
 import dataclasses
-import functools
+import logging
 import math
 import pathlib
+import pickle
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -53,9 +56,15 @@ from pydrake.common.schema import Rotation, Transform
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import AddModel, AddWeld, ModelDirective
 
+from fml_drake.systems.campaign.evaluate import _taught as taught_once
 from fml_drake.systems.campaign.scenes import (PLACEMENT_SPREAD, SceneObstacle, _is_late, _move_polylines,
                                                _point_along, _table_top, base_workcell, goal_configuration)
+from fml_drake.systems.check.moving import MovingBodiesTruth
+from fml_drake.systems.check.whole_arm import CheckCode
+from fml_drake.systems.planner.system import MotionKind
+from fml_drake.systems.runs.pipeline import plan_checked_motion
 from fml_drake.systems.scenario.schema import MovingObstacle, Scenario, dump_scenario, load_scenario
+from fml_drake.systems.station.diagram import make_workcell
 from fml_drake.systems.station.kinematics import GoalOutOfReach
 
 __all__ = ["MOVING_BASE", "MOVING_COLUMNS", "MovingJob", "MovingOutcome", "MovingSceneSpec", "make_moving_scene",
@@ -257,8 +266,6 @@ def _clear_of_arm(workcell, spec: MovingSceneSpec, q_goal, q_home=None) -> bool:
     """Every position of the body along its path keeps :data:`SWEEP_CLEARANCE` from the arm at
     ``q_goal``, and (given ``q_home``) the body where it appears keeps :data:`APPEAR_CLEARANCE` from
     the arm at home."""
-    from fml_drake.systems.check.moving import MovingBodiesTruth
-
     R = RollPitchYaw(*spec.rpy).ToRotationMatrix()
     with tempfile.TemporaryDirectory() as folder:
         truth = MovingBodiesTruth(spec.scenario(_write_body(spec, pathlib.Path(folder))), [MOVER],
@@ -312,18 +319,8 @@ class MovingOutcome:
     row: dict
 
 
-@functools.lru_cache(maxsize=2)
-def _taught(base: str):
-    from fml_drake.systems.campaign.evaluate import _taught as taught
-
-    return taught(base)
-
-
 def moving_row(spec: MovingSceneSpec, run, wall_s: float) -> dict:
     """The measures (:data:`MOVING_COLUMNS`) of FML's MotionRun on a moving scene."""
-    from fml_drake.systems.check.whole_arm import CheckCode
-    from fml_drake.systems.planner.system import MotionKind
-
     execution = None if run is None else run.execution
     moving = None if execution is None else execution.moving
     while_moving = 0 if moving is None else moving.while_moving
@@ -362,15 +359,10 @@ def run_moving_scene(job: MovingJob) -> MovingOutcome:
     Raises:
         ValueError: no valid scene for (seed, index).
     """
-    import logging
-
-    from fml_drake.systems.runs.pipeline import plan_checked_motion
-    from fml_drake.systems.station.diagram import make_workcell
-
     logging.getLogger("drake").setLevel(logging.WARNING)
     started = time.perf_counter()
     spec = make_moving_scene(job.seed, job.index, job.base)
-    _, learner = _taught(job.base)
+    _, learner = taught_once(job.base)
     run, error = None, None
     with tempfile.TemporaryDirectory() as folder:
         try:
@@ -397,10 +389,6 @@ def run_moving_job(job: MovingJob) -> MovingOutcome:
     Raises:
         RuntimeError: the child failed; its last output is in the message.
     """
-    import pickle
-    import subprocess
-    import sys
-
     with tempfile.TemporaryDirectory() as folder:
         out = pathlib.Path(folder) / "outcome.pickle"
         child = subprocess.run([sys.executable, "-c", _CHILD, str(job.seed), str(job.index), job.base, str(out)],
@@ -418,8 +406,6 @@ _CHILD = "import sys; from fml_drake.systems.campaign.moving import _main; sys.e
 
 def _main(argv) -> int:
     """The child's work: scene INDEX of SEED on BASE, its outcome pickled to OUT (``argv``: the four)."""
-    import pickle
-
     seed, index, base, out = argv
     outcome = run_moving_scene(MovingJob(int(seed), int(index), base))
     pathlib.Path(out).write_bytes(pickle.dumps(outcome))

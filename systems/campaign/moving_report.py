@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from fml_drake.systems.campaign.moving import MOVING_BASE, MOVING_COLUMNS, MovingJob, run_moving_job, write_moving_scene
-from fml_drake.systems.campaign.report import _median, write_results_csv
+from fml_drake.systems.campaign.report import CampaignResult, _median, write_results_csv
 
 __all__ = ["MOVING_FIGURES", "run_moving_campaign", "summarize_moving", "write_moving_report"]
 
@@ -41,14 +41,13 @@ def run_moving_campaign(scenes: int = 100, seed: int = 0, *, out_dir="out/moving
     """Run FML on moving scenes ``first .. first + scenes - 1`` of ``seed`` and write ``out_dir``.
 
     Returns:
-        a :class:`~fml_drake.systems.campaign.command.CampaignResult`.
+        a :class:`~fml_drake.systems.campaign.report.CampaignResult`.
 
     Raises:
         ValueError: no scenes, a negative seed or index.
         OSError: the scheduler cannot be reached.
     """
     from fml_drake.bench.jobs import run_jobs  # lazy: the bench extra (Dask, tqdm)
-    from fml_drake.systems.campaign.command import CampaignResult
 
     if int(scenes) < 1 or int(seed) < 0 or int(first) < 0:
         raise ValueError(f"a campaign needs scenes >= 1, seed >= 0 and first >= 0, got {scenes}, {seed}, {first}")

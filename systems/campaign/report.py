@@ -19,15 +19,27 @@ from __future__ import annotations
 import csv
 import math
 import pathlib
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from fml_drake.systems.campaign.evaluate import COLUMNS
 
-__all__ = ["FIGURES", "summarize", "targets", "write_report", "write_results_csv", "write_scenes_csv"]
+__all__ = ["CampaignResult", "FIGURES", "summarize", "targets", "write_report", "write_results_csv", "write_scenes_csv"]
 
 FIGURES = ("campaign_success_obstacles.png", "campaign_success_goal_distance.png", "campaign_plan_time.png")
 GOAL_DISTANCE_BINS = (0.0, 0.08, 0.12, 0.16, 0.20, 1.0)  # m
+
+
+@dataclass
+class CampaignResult:
+    """What a campaign run did: the rows, scenes, jobs that failed, files, wall time (s)."""
+
+    rows: list
+    specs: list
+    failures: list
+    files: dict = field(default_factory=dict)
+    wall_s: float = 0.0
 
 
 def write_results_csv(path, rows, columns=COLUMNS) -> pathlib.Path:
