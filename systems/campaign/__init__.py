@@ -11,6 +11,9 @@
   station (differential IK, whole-arm check, simulation, replanning rule), and its measures.
 - :mod:`~fml_drake.systems.campaign.report` — the CSV, the markdown table, the figures.
 - :mod:`~fml_drake.systems.campaign.command` — ``fml-drake campaign`` on Dask.
+- :mod:`~fml_drake.systems.campaign.moving` — moving-obstacle scenes (one body crossing the
+  taught moves) and FML's perceiving station run on one; :mod:`~fml_drake.systems.campaign.moving_report`
+  — their campaign on Dask (``fml-drake campaign --moving``) and its files.
 
 Nothing is imported here: import the module you need.
 """
