@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import argparse
 import inspect
-import json
-import os
 import pathlib
 import sys
 import time
@@ -36,7 +34,7 @@ from fml_drake.systems.campaign.evaluate import SceneJob, run_scene_job
 from fml_drake.systems.campaign.methods import METHODS
 from fml_drake.systems.campaign.moving import MOVING_BASE
 from fml_drake.systems.campaign.moving_report import run_moving_campaign
-from fml_drake.systems.campaign.report import CampaignResult, summarize, write_report
+from fml_drake.systems.campaign.report import CampaignResult, prepare_campaign, summarize, write_record, write_report
 from fml_drake.systems.campaign.scenes import write_scene
 
 __all__ = ["CampaignResult", "add_arguments", "run", "run_campaign"]
@@ -67,12 +65,8 @@ def run_campaign(scenes: int = 20, seed: int = 0, *, methods=METHODS, out_dir="o
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
         raise ValueError(f"unknown or no method(s) {unknown}; the methods are {', '.join(METHODS)}")
-    if int(scenes) < 1 or int(seed) < 0 or int(first) < 0:
-        raise ValueError(f"a campaign needs scenes >= 1, seed >= 0 and first >= 0, got {scenes}, {seed}, {first}")
+    out_dir, scene_dir = prepare_campaign(out_dir, scenes, seed, first)
     started = time.perf_counter()
-    out_dir = pathlib.Path(out_dir)
-    scene_dir = out_dir / "scenes"
-    scene_dir.mkdir(parents=True, exist_ok=True)
     jobs = [SceneJob(seed=int(seed), index=i, base=str(base), methods=methods)
             for i in range(int(first), int(first) + int(scenes))]
     files = {}
@@ -89,14 +83,11 @@ def run_campaign(scenes: int = 20, seed: int = 0, *, methods=METHODS, out_dir="o
     header = (f"Campaign: seed {seed}, scenes {first}-{first + scenes - 1} ({len(outcomes)} run, "
               f"{len(results.failures)} failed jobs), base scenario {base!r}, {wall:.0f} s wall")
     written = write_report(out_dir, rows, specs, files, methods, header=header) if rows else {}
-    record = {"seed": int(seed), "scenes": int(scenes), "first": int(first), "base": str(base), "methods": list(methods),
-              "scheduler": scheduler, "workers": workers, "wall_s": wall,
-              "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
-              "scene_wall_s": {str(o.spec.index): o.wall_s for o in outcomes},
-              "failed_jobs": [str(f) for f in results.failures],
-              "summary": summarize(rows, methods) if rows else {}}
-    written["campaign"] = out_dir / "campaign.json"
-    written["campaign"].write_text(json.dumps(record, indent=2), encoding="utf-8")
+    written["campaign"] = write_record(out_dir, {
+        "seed": int(seed), "scenes": int(scenes), "first": int(first), "base": str(base), "methods": list(methods),
+        "scheduler": scheduler, "workers": workers, "wall_s": wall,
+        "scene_wall_s": {str(o.spec.index): o.wall_s for o in outcomes},
+        "failed_jobs": [str(f) for f in results.failures], "summary": summarize(rows, methods) if rows else {}})
     return CampaignResult(rows=rows, specs=specs, failures=results.failures,
                           files={k: str(v) for k, v in written.items()}, wall_s=wall)
 

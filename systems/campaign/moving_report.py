@@ -18,16 +18,16 @@ writes in its output folder:
 
 from __future__ import annotations
 
-import json
+import functools
 import math
-import os
 import pathlib
 import time
 
 import numpy as np
 
 from fml_drake.systems.campaign.moving import MOVING_BASE, MOVING_COLUMNS, MovingJob, run_moving_job, write_moving_scene
-from fml_drake.systems.campaign.report import CampaignResult, _median, write_results_csv
+from fml_drake.systems.campaign.report import (CampaignResult, _median, prepare_campaign, write_record,
+                                               write_results_csv, write_tables)
 
 __all__ = ["MOVING_FIGURES", "run_moving_campaign", "summarize_moving", "write_moving_report"]
 
@@ -49,12 +49,8 @@ def run_moving_campaign(scenes: int = 100, seed: int = 0, *, out_dir="out/moving
     """
     from fml_drake.bench.jobs import run_jobs  # lazy: the bench extra (Dask, tqdm)
 
-    if int(scenes) < 1 or int(seed) < 0 or int(first) < 0:
-        raise ValueError(f"a campaign needs scenes >= 1, seed >= 0 and first >= 0, got {scenes}, {seed}, {first}")
+    out_dir, scene_dir = prepare_campaign(out_dir, scenes, seed, first)
     started = time.perf_counter()
-    out_dir = pathlib.Path(out_dir)
-    scene_dir = out_dir / "scenes"
-    scene_dir.mkdir(parents=True, exist_ok=True)
     jobs = [MovingJob(seed=int(seed), index=i, base=str(base)) for i in range(int(first), int(first) + int(scenes))]
     files = {}
 
@@ -70,13 +66,10 @@ def run_moving_campaign(scenes: int = 100, seed: int = 0, *, out_dir="out/moving
     header = (f"Moving-obstacle campaign: seed {seed}, scenes {first}-{first + scenes - 1} ({len(outcomes)} run, "
               f"{len(results.failures)} failed jobs), base scenario {base!r}, {wall:.0f} s wall")
     written = write_moving_report(out_dir, rows, files, header=header) if rows else {}
-    record = {"kind": "moving", "seed": int(seed), "scenes": int(scenes), "first": int(first), "base": str(base),
-              "scheduler": scheduler, "workers": workers, "wall_s": wall,
-              "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
-              "failed_jobs": [str(f) for f in results.failures],
-              "summary": summarize_moving(rows) if rows else {}}
-    written["campaign"] = out_dir / "campaign.json"
-    written["campaign"].write_text(json.dumps(record, indent=2), encoding="utf-8")
+    written["campaign"] = write_record(out_dir, {
+        "kind": "moving", "seed": int(seed), "scenes": int(scenes), "first": int(first), "base": str(base),
+        "scheduler": scheduler, "workers": workers, "wall_s": wall, "failed_jobs": [str(f) for f in results.failures],
+        "summary": summarize_moving(rows) if rows else {}})
     return CampaignResult(rows=rows, specs=[o.spec for o in outcomes], failures=results.failures,
                           files={k: str(v) for k, v in written.items()}, wall_s=wall)
 
@@ -142,16 +135,9 @@ def write_moving_report(out_dir, rows, files: dict, *, header: str = "") -> dict
         f"| FML plan time, median of the runs' medians | {_format(s['plan_time_median_s'])} s |",
         f"| wall time per run, median / all runs | {_format(s['wall_median_s'])} s / {s['wall_total_s']:.0f} s |",
     ]
-    failures = _failures(rows, files)
-    lines += ["", f"Runs that did not reach the goal or collided ({len(failures) - 2}):", ""] + failures
-    written["table"] = out_dir / "table.md"
-    written["table"].write_text("\n".join(lines) + "\n", encoding="utf-8")
-    written["failures"] = out_dir / "failures.md"
-    written["failures"].write_text("\n".join(failures) + "\n", encoding="utf-8")
-    for name, draw in zip(MOVING_FIGURES, (_outcomes_by_speed, _clearances)):
-        written[name] = out_dir / name
-        draw(written[name], rows)
-    return written
+    return write_tables(out_dir, written, lines, _failures(rows, files), "Runs that did not reach the goal or collided",
+                        {name: functools.partial(draw, rows=rows)
+                         for name, draw in zip(MOVING_FIGURES, (_outcomes_by_speed, _clearances))})
 
 
 def _format(value) -> str:

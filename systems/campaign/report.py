@@ -17,7 +17,10 @@ Everything here reads the rows of :func:`~fml_drake.systems.campaign.evaluate.ru
 from __future__ import annotations
 
 import csv
+import functools
+import json
 import math
+import os
 import pathlib
 from dataclasses import dataclass, field
 
@@ -25,7 +28,7 @@ import numpy as np
 
 from fml_drake.systems.campaign.evaluate import COLUMNS
 
-__all__ = ["CampaignResult", "FIGURES", "summarize", "targets", "write_report", "write_results_csv", "write_scenes_csv"]
+__all__ = ["CampaignResult", "FIGURES", "prepare_campaign", "write_record", "write_tables", "summarize", "targets", "write_report", "write_results_csv", "write_scenes_csv"]
 
 FIGURES = ("campaign_success_obstacles.png", "campaign_success_goal_distance.png", "campaign_plan_time.png")
 GOAL_DISTANCE_BINS = (0.0, 0.08, 0.12, 0.16, 0.20, 1.0)  # m
@@ -40,6 +43,43 @@ class CampaignResult:
     failures: list
     files: dict = field(default_factory=dict)
     wall_s: float = 0.0
+
+
+def prepare_campaign(out_dir, scenes: int, seed: int, first: int) -> tuple[pathlib.Path, pathlib.Path]:
+    """(out_dir, its ``scenes`` folder), made; the scene range checked first.
+
+    Raises:
+        ValueError: fewer than one scene, a negative seed or first index.
+    """
+    if int(scenes) < 1 or int(seed) < 0 or int(first) < 0:
+        raise ValueError(f"a campaign needs scenes >= 1, seed >= 0 and first >= 0, got {scenes}, {seed}, {first}")
+    out_dir = pathlib.Path(out_dir)
+    scene_dir = out_dir / "scenes"
+    scene_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir, scene_dir
+
+
+def write_record(out_dir, record: dict) -> pathlib.Path:
+    """``campaign.json``: ``record`` with the machine's load average at the end."""
+    record = dict(record, load_average=list(os.getloadavg()) if hasattr(os, "getloadavg") else None)
+    path = pathlib.Path(out_dir) / "campaign.json"
+    path.write_text(json.dumps(record, indent=2), encoding="utf-8")
+    return path
+
+
+def write_tables(out_dir, written: dict, lines: list, failures: list, heading: str, figures: dict) -> dict:
+    """``table.md`` (``lines``, then ``heading`` with the count and the ``failures`` table),
+    ``failures.md``, and each figure (name -> a function of its path) into ``written``."""
+    out_dir = pathlib.Path(out_dir)
+    lines = lines + ["", f"{heading} ({len(failures) - 2}):", ""] + failures
+    written["table"] = out_dir / "table.md"
+    written["table"].write_text("\n".join(lines) + "\n", encoding="utf-8")
+    written["failures"] = out_dir / "failures.md"
+    written["failures"].write_text("\n".join(failures) + "\n", encoding="utf-8")
+    for name, draw in figures.items():
+        written[name] = out_dir / name
+        draw(written[name])
+    return written
 
 
 def write_results_csv(path, rows, columns=COLUMNS) -> pathlib.Path:
@@ -183,16 +223,10 @@ def write_report(out_dir, rows, specs, files: dict, methods, *, header: str = ""
     lines += ["", "| target | measured | met |", "|---|---|---|"]
     for target, measured, met in targets(rows, summary):
         lines.append(f"| {target} | {measured} | {'-' if met is None else ('yes' if met else 'no')} |")
-    failures = _failures(rows, files)
-    lines += ["", f"Runs that did not succeed ({len(failures) - 2}):", ""] + failures
-    written["table"] = out_dir / "table.md"
-    written["table"].write_text("\n".join(lines) + "\n", encoding="utf-8")
-    written["failures"] = out_dir / "failures.md"
-    written["failures"].write_text("\n".join(failures) + "\n", encoding="utf-8")
-    for name, draw in zip(FIGURES, (_success_by_obstacles, _success_by_goal_distance, _plan_times)):
-        written[name] = out_dir / name
-        draw(written[name], rows, methods)
-    return written
+    drawings = (_success_by_obstacles, _success_by_goal_distance, _plan_times)
+    return write_tables(out_dir, written, lines, _failures(rows, files), "Runs that did not succeed",
+                        {name: functools.partial(draw, rows=rows, methods=methods)
+                         for name, draw in zip(FIGURES, drawings)})
 
 
 def _bars(axes, groups, rows, methods, key) -> None:
