@@ -132,3 +132,46 @@ def test_the_run_refuses_only_after_the_search_and_says_what_it_searched(forearm
     assert ("the arm cannot follow those branches from the start" in run.text
             or "start(s) chosen on their branches did not reach them collision-free" in run.text)
     assert run.execution is not None and run.execution.collision_free  # nothing colliding was executed
+
+
+@pytest.fixture(scope="module")
+def wrist_blocked():
+    """static_box with a 5 cm cube at (0.4106, 0.9346, 1.0488) m, 2 cm above the forearm (80 % of the
+    way from the elbow to wrist_1) of the arm at the task's goal on the branch inverse kinematics
+    finds from home: that configuration collides, and a configuration the search finds can be
+    followed from the task's start (found by trying cubes along that arm's links; whether a
+    generic start gets round the cube instead depends on the cube's place to a fraction of a mm)."""
+    from fml_drake.systems.station.diagram import make_workcell
+    from fml_drake.systems.station.kinematics import solve_tool_position_ik
+
+    plain = make_workcell("static_box", resolution=0.03)
+    stage = plain.stages[0]
+    q_held, _ = solve_tool_position_ik(stage.checker.model(), stage.scene, plain.scenario.task.goal)
+    return with_box("static_box", "post", [0.4106, 0.9346, 1.0488]), q_held
+
+
+@pytest.mark.slow
+def test_the_run_reaches_the_goal_on_a_branch_the_search_found(wrist_blocked, tmp_path):
+    """The whole pipeline where the search pays: the held branch collides at the goal, every generic
+    start arrives there, the search finds a free configuration, the start chosen toward it reaches
+    the goal in that configuration, and every executed step is collision-free."""
+    from _systems_support import brisk
+    from fml_drake.systems.runs.pipeline import learn, plan_checked_motion
+    from fml_drake.systems.station.diagram import make_workcell
+    from fml_drake.systems.teaching.kinesthetic import teach_task
+
+    scenario, q_held = wrist_blocked
+    workcell = make_workcell(brisk(scenario), resolution=0.03)
+    stage = workcell.stages[0]
+    assert not stage.checker.CheckConfigCollisionFree(q_held)  # the held branch collides at the goal
+    learner = learn(workcell, teach_task(workcell).demonstrations)
+    run = plan_checked_motion(workcell, learner)
+    # the search is made only after a run whose goal configuration collided: it ran, so the generic starts failed
+    assert run.goal_search is not None and run.goal_search.found
+    assert run.reached, run.text
+    assert run.steered_to is not None and any(run.steered_to is g for g in run.goal_search.free)
+    assert run.execution is not None and run.execution.collision_free
+    q_end = run.execution.q[-1]
+    assert mut.branch_distance(q_end, run.steered_to.q) < 0.05  # arrived in the configuration it was steered to
+    assert mut.branch_distance(q_end, q_held) > 0.3  # not the colliding one
+    assert np.linalg.norm(_tool_position(stage, q_end).translation() - workcell.scenario.task.goal) < 0.005

@@ -219,6 +219,9 @@ class MotionRun:
             the cameras saw, when), None when the station did not perceive.
         goal_search: the :class:`~fml_drake.systems.check.goal_search.GoalSearch` made when a goal
             configuration collided (None if none did).
+        steered_to: the search's
+            :class:`~fml_drake.systems.check.goal_search.GoalConfiguration` the run's start was
+            chosen toward (None when the run started from a generic start).
     """
 
     status: MotionStatus
@@ -236,6 +239,7 @@ class MotionRun:
     wall_time: dict = field(default_factory=dict)
     perceived: object = None
     goal_search: object = None
+    steered_to: object = None
 
     @property
     def reached(self) -> bool:
@@ -448,6 +452,7 @@ def plan_checked_motion(workcell, learner, *, goal=None, start=None, policy: Rep
                                  R_WE_goal=reach.R_WE_goal if toward is None else toward.R_WE, goal_changes=changes)
         if toward is not None:
             steered_tried += 1
+            run.steered_to = toward
         if run.status is MotionStatus.GOAL_CONFIGURATION_COLLIDES and search is None and not changes:
             search, steered = _search_goal_configurations(workcell, run, goal, start, R_start, seed)
             starts, limit = itertools.chain(steered, starts), limit + len(search.free)
