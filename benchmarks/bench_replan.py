@@ -10,8 +10,9 @@ obstacle's cells, then a plan from the arm's place. Per step and obstacle, timed
 - **map update**: ``set_dynamic_obstacles`` (Eq. 7 over the old and the new obstacle's reach);
 - **planning map**: the fine and coarse cell maps of the new F (the stencils, direction-aware);
 - **repair**: the goal's kept waves repaired onto the new map (exact and experience-region
-  waves: kept cells, rebuilt front, the region wave marched on to its end);
-- **plan**: the plan from the arm's place on the repaired planner (a resumed march, the descent);
+  waves: kept cells, rebuilt front);
+- **plan**: the plan from the arm's place on the repaired planner (the repaired wave marched on
+  until the arm's place is known, the descent), so the repair's march is in this row;
 - **change -> plan**: the four together;
 - **fresh plan**: the same plan on the same map by a planner made anew (the learner's planner
   dropped), the cost the repair removes; the two paths are compared bit for bit.
@@ -127,7 +128,7 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
     rows = {name: [] for name in ("occupancy", "map update", "planning map", "repair", "plan", "change -> plan",
                                   "fresh plan", "rollout", "check", "change -> checked plan")}
     same, steps_done, modes = 0, 0, set()
-    share = {"above the cut": [], "changed": [], "up to the arm": []}
+    share = {"above the cut": [], "changed": [], "up to the arm": [], "marched": []}
     for label, size in OBSTACLES.items():
         centre, direction = _along(first.path, 0.35)
         across = np.array([-direction[1], direction[0], 0.0])
@@ -142,8 +143,10 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
             for point in (goal, arm):
                 if mask[tuple(grid.cell_of(point)[0])]:
                     raise SystemExit(f"the {label} at step {step} covers the arm or the goal: change --step-cm")
-            kept = dut._current_planner()._goal_planner(goal)._region_wave
-            before = None if kept is None else kept.known_time()  # untimed: what the change really changes
+            # untimed: what the change really changes, on the reference's whole region wave (the
+            # repaired one is marched only as far as the plan needs)
+            kept = reference._current_planner()._goal_planner(goal)._region_wave
+            before = None if kept is None else kept.known_time()
             occupied = time.perf_counter()
             dut.set_dynamic_obstacles(mask)
             updated = time.perf_counter()
@@ -164,7 +167,7 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
             steps_done += 1
             same += bool(np.array_equal(result.path, fresh.path) and result.arrival_time == fresh.arrival_time)
             modes.add(goal_planner.plan(grid.to_index(arm)[0]).mode)
-            after = goal_planner._region_wave
+            after = reference._current_planner()._goal_planner(goal)._region_wave
             if before is not None and after is not None and "region" in goal_planner.last_repair:
                 # of the region wave's cells: above the cut (marched again) and changed (any bit)
                 new = after.known_time()
@@ -175,6 +178,8 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
                 cut = goal_planner.last_repair["region"].cut
                 share["up to the arm"].append(np.count_nonzero(reached & (new >= cut) & (new <= result.arrival_time))
                                               / np.count_nonzero(reached))
+                marched = goal_planner._region_wave.accepted - goal_planner.last_repair["region"].kept
+                share["marched"].append(marched / np.count_nonzero(reached))
             for name, value in (("occupancy", occupied - begin), ("map update", updated - occupied),
                                 ("planning map", mapped - updated), ("repair", repaired - mapped),
                                 ("plan", planned - repaired), ("change -> plan", planned - occupied),
@@ -190,9 +195,9 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
     for name, values in rows.items():
         if values:
             print(_row(name, values), flush=True)
-    ratio = [f / r for f, r in zip(rows["fresh plan"], rows["repair"])]
+    ratio = [f / (r + p) for f, r, p in zip(rows["fresh plan"], rows["repair"], rows["plan"])]
     total_ratio = [f / r for f, r in zip(rows["fresh plan"], rows["change -> plan"])]
-    print(f"  fresh plan / repair alone: median {statistics.median(ratio):.1f}x (min {min(ratio):.1f}x); "
+    print(f"  fresh plan / (repair + plan): median {statistics.median(ratio):.1f}x (min {min(ratio):.1f}x); "
           f"fresh plan / (change -> plan): median {statistics.median(total_ratio):.1f}x", flush=True)
     print(f"  repaired plan = fresh plan, bit for bit: {same} of {steps_done} steps", flush=True)
     if share["changed"]:
@@ -200,7 +205,8 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
               f"whose T changed at all: median {100 * statistics.median(share['changed']):.0f} % "
               f"(the least any exact repair of the whole region wave marches); between the cut and the arm's T: "
               f"median {100 * statistics.median(share['up to the arm']):.0f} % (the least a march from the cut to "
-              f"the arm alone accepts)", flush=True)
+              f"the arm alone accepts); marched again by the repaired plan: median "
+              f"{100 * statistics.median(share['marched']):.0f} %", flush=True)
     return rows
 
 

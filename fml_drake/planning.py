@@ -271,6 +271,7 @@ class BoundedPlanner:
         self._prune_slack: float | None = 4.0
         self._exact_wave = None  # the budgeted wave from the goal, made on first use
         self._region_wave = None  # the goal's wave over the experience region, made on first use
+        self._region_partial = False  # a repaired region wave not yet marched to its end
         self._coarse_wave = None  # the coarse goal wave, made on first use
         self._opened_mask = None  # cells a continuation of the region wave opened (False between queries)
         self._coarse_sorted = None
@@ -280,8 +281,11 @@ class BoundedPlanner:
         """This goal's planner on a changed map ``space`` (same grid), its kept waves repaired.
 
         The exact wave and the experience region's wave are repaired where the change reaches
-        (:func:`fml_drake.repair.repair_wave`) instead of being marched again; the coarse wave
-        is made anew when a query needs it (it is small). Every plan of the repaired planner
+        (:func:`fml_drake.repair.repair_wave`) instead of being marched again; the repaired
+        region wave is marched on by the queries, each only until its start is known (to the
+        end before a continuation off the region needs the whole of it), so a plan from the
+        arm's place after a change between it and the goal marches only the cells between the
+        change and the arm. The coarse wave is made anew when a query needs it (it is small). Every plan of the repaired planner
         is the plan of a new planner on ``space``, bit for bit. This planner's waves are taken
         over (changed in place): use only the planner returned.
 
@@ -310,9 +314,9 @@ class BoundedPlanner:
             wave = self._region_wave
             stats = repair_wave(wave, space.cells, template, changed)
             if stats is not None:
-                wave.march()
-                wave.state[wave.state == FAR] = CLOSED
-                new._region_wave = wave
+                # marched on only as far as the queries need: the region's first query after
+                # a change often needs only the cells up to its start, not the whole region
+                new._region_wave, new._region_partial = wave, True
                 new.last_repair["region"] = stats
         self._exact_wave = self._region_wave = None  # taken over
         return new
@@ -347,8 +351,12 @@ class BoundedPlanner:
             # this query if it is the goal's first), so the exact wave is not marched too
             band = self._band(start)
             outside = band & ~space.region
-            if not outside.any() and self._known(self._region, start):
-                return self._finish(self._region, np.inf, start, "experience", region_cells)
+            if not outside.any():
+                before = self._region.accepted
+                theta = self._region_up_to(wanted)
+                region_cells += self._region.accepted - before
+                if self._known(self._region, start):
+                    return self._finish(self._region, theta, start, "experience", region_cells)
         if self.exact_estimate(start) <= self.budget:
             wave = self._exact
             before = wave.accepted
@@ -360,6 +368,9 @@ class BoundedPlanner:
         if band is None:
             band = self._band(start)
         if region_serves:
+            before = self._region.accepted
+            self._region_up_to(None)  # a continuation holds the whole region's values fixed
+            region_cells += self._region.accepted - before
             plan = self._extended(self._region, outside, start, wanted, region_cells)
             if plan is not None:
                 return plan
@@ -531,6 +542,23 @@ class BoundedPlanner:
             wave.state[wave.state == FAR] = CLOSED
             self._region_wave = wave
         return self._region_wave
+
+    def _region_up_to(self, wanted) -> float:
+        """The region wave marched until the ``wanted`` flat cells are known (None: to its end),
+        and the largest ``T`` among them, ``theta``, up to which the descent reads it.
+
+        The wave is the region's whole march, or one a repair left part of the way (a march is
+        the same accepted sequence wherever it stops), so every cell with ``T <= theta`` holds
+        its value in the whole march either way and a descent that reads only those cells
+        gives one path, as the exact branch's does.
+        """
+        wave = self._region
+        reason, theta = wave.march(wanted) if wanted is not None else wave.march()
+        if self._region_partial and (wanted is None or reason == "empty"):
+            wave.march()
+            wave.state[wave.state == FAR] = CLOSED  # as the region's own march leaves it
+            self._region_partial = False
+        return np.inf if wanted is None else theta
 
     def _coarse_goal(self) -> Wave:
         if self._coarse_wave is None:

@@ -302,3 +302,49 @@ def test_several_changes_between_two_plans_are_repaired_at_once():
     fresh = _learner(grid, demos, 4.0, static | masks[-1])
     assert np.array_equal(dut.plan(start).path, fresh.plan(start).path)
     assert dut._current_planner()._goal_planner(dut.default_goal).last_repair
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 4.0])
+def test_a_repaired_region_wave_is_marched_only_as_far_as_the_plans_need(anisotropy):
+    """After a change between the arm and the goal, the repaired experience-region wave is marched
+    on only until the arm's place is known; later plans from farther starts, off the experience
+    (a continuation, which needs the whole region) and back near the goal still give the new
+    learner's paths bit for bit."""
+    rng = np.random.default_rng(27 + int(anisotropy))
+    grid, static = _scene(3)
+    demos = _demos(3, rng)
+
+    def learner(obstacles):  # no exact wave: a start off the experience continues the region wave
+        return FastMarchingLearner(grid, obstacles=obstacles, sat=0.25, aoi=3.0, anisotropy=anisotropy,
+                                   auto_learning=False, exact_budget=0).learn(demos)
+
+    dut = learner(static)
+    goal = dut.default_goal
+    dut.plan(demos[0][0])
+    arm = demos[0][30]  # half way: the change at 45 of 60 lies between it and the goal
+    dut.plan(arm)
+    mask = _block_cells(grid, demos[0][45], (0.05, 0.05, 0.08)) & ~static
+    dut.set_dynamic_obstacles(mask)
+    fresh = learner(static | mask)
+    mine, theirs = dut.plan(arm), fresh.plan(arm)
+    assert np.array_equal(mine.path, theirs.path) and mine.arrival_time == theirs.arrival_time
+    planner, reference = (learner._current_planner()._goal_planner(goal) for learner in (dut, fresh))
+
+    def mode(goal_planner, start):  # the branch that served the query (asked again: nothing more is marched)
+        return goal_planner.plan(grid.to_index(start)[0]).mode
+
+    assert mode(planner, arm) == mode(reference, arm) == "experience"
+    repaired = planner._region_wave
+    assert planner._region_partial and "region" in planner.last_repair
+    assert planner.last_repair["region"].kept < repaired.accepted < reference._region_wave.accepted
+    off = demos[0][5] + np.array([0.0, 0.2, 0.1])  # well off the tube: a continuation of the whole region
+    modes = []
+    for start in (demos[0][0], demos[1][10], off, demos[2][55]):
+        mine, theirs = dut.plan(start), fresh.plan(start)
+        modes.append(mode(planner, start))
+        assert modes[-1] == mode(reference, start)
+        assert np.array_equal(mine.path, theirs.path) and mine.arrival_time == theirs.arrival_time
+    assert "extended" in modes, modes
+    assert not planner._region_partial  # marched to its end by then, as the new learner's is
+    assert np.array_equal(repaired.known_time(), reference._region_wave.known_time())
+    assert np.array_equal(repaired.state, reference._region_wave.state)
