@@ -38,6 +38,25 @@ def test_edges_between_free_configurations_are_checked():
         mut.check_joint_path(checker, np.zeros((3, 5)))
 
 
+def test_the_check_finds_what_drakes_check_of_every_edge_finds():
+    """Edges no longer than the checker's step are their two ends (checked with the configurations);
+    the verdicts on a path of short and long edges, through the box and beside it, are those of
+    Drake's CheckEdgeCollisionFree on every edge between free ends."""
+    scene, p_W = _forearm_point_at_home()
+    checker, _ = make_collision_checker(scene_directives(with_box("default", "blocker", p_W)))
+    rng = np.random.default_rng(5)
+    elbow = np.concatenate([np.linspace(0.9, -0.9, 40), [-0.9, 0.9], np.linspace(0.9, 0.6, 90)])
+    q_path = scene.q_home + np.outer(elbow, [0, 0, 1, 0, 0, 0]) + rng.normal(0, 1e-3, (len(elbow), 6))
+    result = mut.check_joint_path(checker, q_path)
+    free = [checker.CheckConfigCollisionFree(q) for q in q_path]
+    expected = [k for k in range(len(q_path) - 1)
+                if free[k] and free[k + 1] and not checker.CheckEdgeCollisionFree(q_path[k], q_path[k + 1])]
+    np.testing.assert_array_equal(result.colliding_configurations, np.flatnonzero(~np.asarray(free)))
+    np.testing.assert_array_equal(result.colliding_edges, expected)
+    assert 40 in expected  # the long swing back through the box, between free ends
+    assert result.colliding_configurations.size > 0  # the sweep through it, in short edges
+
+
 def test_colliding_region_is_a_ball_around_each_tool_position():
     grid = workspace_grid(0.01)
     region = mut.colliding_region(grid, [[0.5, 0.5, 0.5], [0.9, 0.9, 0.9]], 0.05)

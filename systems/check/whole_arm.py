@@ -97,10 +97,15 @@ def check_joint_path(checker, q_path) -> CheckResult:
         raise ValueError(f"q_path must have shape (K >= 1, {checker.plant().num_positions()}), got {q_path.shape}")
     free = np.asarray(checker.CheckConfigsCollisionFree(list(q_path)), dtype=bool)
     edge_free = np.ones(max(len(q_path) - 1, 0), dtype=bool)
-    for k in range(len(q_path) - 1):
-        # both ends already checked; the edge test covers the motion in between
-        if free[k] and free[k + 1]:
-            edge_free[k] = bool(checker.CheckEdgeCollisionFree(q_path[k], q_path[k + 1]))
+    # Drake checks an edge at ceil(length / edge_step_size) steps from its start, and its end: an
+    # edge no longer than one step is its two ends, checked above already. The longer ones between
+    # free ends go to Drake together (in parallel, as the configurations do).
+    step = checker.edge_step_size()
+    longer = [k for k in range(len(q_path) - 1) if free[k] and free[k + 1]
+              and checker.ComputeConfigurationDistance(q_path[k], q_path[k + 1]) > step]
+    if longer:
+        edges = [(q_path[k], q_path[k + 1]) for k in longer]
+        edge_free[longer] = np.asarray(checker.CheckEdgesCollisionFree(edges), dtype=bool)
     bad_configs = np.flatnonzero(~free)
     bad_edges = np.flatnonzero(~edge_free)
     indices = np.union1d(bad_configs, bad_edges).astype(int)
