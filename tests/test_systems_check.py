@@ -57,6 +57,24 @@ def test_the_check_finds_what_drakes_check_of_every_edge_finds():
     assert result.colliding_configurations.size > 0  # the sweep through it, in short edges
 
 
+@pytest.mark.parametrize("dimension,points,vertices", [(3, 400, 60), (6, 3000, 500), (3, 200, 2)])
+def test_distance_to_polyline_is_every_segments_distance_bit_for_bit(dimension, points, vertices):
+    rng = np.random.default_rng(dimension + vertices)
+    polyline = np.cumsum(rng.normal(0, 0.01, (vertices, dimension)), axis=0)
+    if vertices > 2:
+        polyline[vertices // 2] = polyline[vertices // 2 - 1]  # a segment of length 0
+        polyline[3] += 0.4  # and two long ones
+    query = polyline[rng.integers(0, vertices, points)] + rng.normal(0, 0.03, (points, dimension))
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    u = np.clip(np.sum((query[:, None] - a) * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0.0, 1.0)
+    every = np.min(np.linalg.norm(query[:, None] - (a + u[..., None] * ab), axis=2), axis=1)
+    np.testing.assert_array_equal(mut.distance_to_polyline(query, polyline), every)
+    np.testing.assert_array_equal(mut.distance_to_polyline(query[:0], polyline), np.zeros(0))
+    np.testing.assert_array_equal(mut.distance_to_polyline(query, polyline[:1]),
+                                  np.linalg.norm(query - polyline[0], axis=1))
+
+
 def test_colliding_region_is_a_ball_around_each_tool_position():
     grid = workspace_grid(0.01)
     region = mut.colliding_region(grid, [[0.5, 0.5, 0.5], [0.9, 0.9, 0.9]], 0.05)

@@ -29,6 +29,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.planning import RobotCollisionType
 from pydrake.solvers import Solve
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from scipy.spatial import cKDTree
 
 from fml_drake.systems.values import NO_OCCUPANCY, NO_PLAN, NO_VERDICT, Immutable, frozen_array, optional_value, present
 
@@ -125,7 +126,15 @@ def check_joint_path(checker, q_path) -> CheckResult:
 
 def distance_to_polyline(points, polyline) -> np.ndarray:
     """Distance (n,) from each point (n, d) to the nearest point of a polyline (m, d) (d = 3 by
-    default for flat input; joint paths work the same with d = nq)."""
+    default for flat input; joint paths work the same with d = nq).
+
+    Exact, and without testing every point against every segment: points are laid along the
+    segments (their ends, and more on a segment longer than the median, at most that far apart)
+    in a k-d tree; the segment of each point's nearest tree point gives a distance ``r`` that
+    bounds the answer, and a segment nearer than ``r`` has a tree point within ``r`` plus half
+    that spacing, so only those segments are measured (the same arithmetic on each pair, so the
+    same bits as measuring every segment).
+    """
     polyline = np.asarray(polyline, dtype=float)
     dimension = polyline.shape[-1] if polyline.ndim == 2 else 3
     points = np.asarray(points, dtype=float).reshape(-1, dimension)
@@ -136,12 +145,36 @@ def distance_to_polyline(points, polyline) -> np.ndarray:
     ab = b - a
     length2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
     best = np.full(len(points), np.inf)
-    for start in range(0, len(points), 256):  # chunks keep the (chunk, segments, 3) array small
-        p = points[start:start + 256, None, :]
-        u = np.clip(np.sum((p - a) * ab, axis=2) / length2, 0.0, 1.0)
-        nearest = a + u[..., None] * ab
-        best[start:start + 256] = np.min(np.linalg.norm(p - nearest, axis=2), axis=1)
+    if len(points) == 0:
+        return best
+    length = np.sqrt(length2)
+    spacing = max(float(np.median(length)), 1e-12)
+    pieces = np.maximum(np.ceil(length / spacing).astype(np.int64), 1)  # a segment's tree points: pieces + 1
+    owner = np.repeat(np.arange(len(a)), pieces + 1)
+    fraction = np.arange(len(owner)) - np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
+    fraction = fraction / np.repeat(pieces, pieces + 1)
+    tree = cKDTree(a[owner] + fraction[:, None] * ab[owner])
+    _, first = tree.query(points)
+    segment = owner[first]
+    bound = _segment_distance(points, a[segment], ab[segment], length2[segment])
+    # tree points on a segment are at most its length / pieces <= spacing apart
+    reach = bound * (1 + 1e-12) + 0.5 * float((length / pieces).max()) + 1e-12
+    for start in range(0, len(points), 512):  # chunks keep the candidate pairs few
+        near = tree.query_ball_point(points[start:start + 512], reach[start:start + 512], return_sorted=False)
+        counts = np.fromiter((len(n) for n in near), dtype=np.int64, count=len(near))
+        which = np.repeat(np.arange(start, start + len(near)), counts)
+        candidates = owner[np.fromiter((k for n in near for k in n), dtype=np.int64, count=int(counts.sum()))]
+        pairs = np.unique(which * len(a) + candidates)  # a segment once per point
+        which, candidates = pairs // len(a), pairs % len(a)
+        distance = _segment_distance(points[which], a[candidates], ab[candidates], length2[candidates])
+        np.minimum.at(best, which, distance)
     return best
+
+
+def _segment_distance(p, a, ab, length2) -> np.ndarray:
+    """Distance of each point p (k, d) from its segment [a, a + ab] (k, d)."""
+    u = np.clip(np.sum((p - a) * ab, axis=1) / length2, 0.0, 1.0)
+    return np.linalg.norm(p - (a + u[:, None] * ab), axis=1)
 
 
 def colliding_region(grid, tool_positions, radius: float, *, keep_free=(), keep_free_radius: float = 0.0) -> np.ndarray:
