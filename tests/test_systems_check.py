@@ -75,6 +75,26 @@ def test_distance_to_polyline_is_every_segments_distance_bit_for_bit(dimension, 
                                   np.linalg.norm(query - polyline[0], axis=1))
 
 
+def test_min_clearance_is_the_nearest_environment_pair_within_the_influence_distance():
+    from pydrake.planning import RobotCollisionType
+
+    checker, scene = make_collision_checker(scene_directives(load_scenario("static_box")))
+    rng = np.random.default_rng(8)
+    samples = scene.q_home + rng.uniform(-1.2, 1.2, (60, 6))  # near the box and table, far, and colliding
+
+    def asked_once(q, influence):
+        clearance = checker.CalcRobotClearance(q, influence)
+        environment = [d for d, t in zip(clearance.distances(), clearance.collision_types())
+                       if t == RobotCollisionType.kEnvironmentCollision]
+        return min(environment) if environment else influence
+
+    for influence in (0.3, 0.08, 0.03):
+        values = [mut.min_clearance(checker, [q], influence_distance=influence) for q in samples]
+        assert values == [asked_once(q, influence) for q in samples]
+        assert mut.min_clearance(checker, samples, influence_distance=influence) == min(values)
+    assert any(v < 0 for v in values) and any(v == 0.03 for v in values)
+
+
 def test_colliding_region_is_a_ball_around_each_tool_position():
     grid = workspace_grid(0.01)
     region = mut.colliding_region(grid, [[0.5, 0.5, 0.5], [0.9, 0.9, 0.9]], 0.05)

@@ -214,15 +214,24 @@ def colliding_region(grid, tool_positions, radius: float, *, keep_free=(), keep_
 
 def min_clearance(checker, q_samples, influence_distance: float = 0.3) -> float:
     """Smallest signed distance (m) between the arm and the environment over ``q_samples`` (K, nq);
-    ``influence_distance`` when nothing is that close."""
+    ``influence_distance`` when nothing is that close.
+
+    Each configuration is asked within 5 cm, then 10 cm, then ``influence_distance``, stopping at
+    the first answer that holds an environment pair: Drake reports every pair nearer than the
+    distance asked, so the nearest of them is the nearest of all (the same value as asking the
+    whole distance at once, which costs about ten times as much at 30 cm)."""
+    radii = [r for r in (0.05, 0.1) if r < influence_distance] + [influence_distance]
     best = np.inf
     for q in q_samples:
-        clearance = checker.CalcRobotClearance(np.asarray(q, dtype=float), influence_distance)
-        distances = np.asarray(clearance.distances())
-        environment = np.array([t == RobotCollisionType.kEnvironmentCollision for t in clearance.collision_types()],
-                               dtype=bool)
-        if environment.any():
-            best = min(best, float(distances[environment].min()))
+        q = np.asarray(q, dtype=float)
+        for radius in radii:
+            clearance = checker.CalcRobotClearance(q, radius)
+            distances = np.asarray(clearance.distances())
+            environment = np.array([t == RobotCollisionType.kEnvironmentCollision
+                                    for t in clearance.collision_types()], dtype=bool)
+            if environment.any():
+                best = min(best, float(distances[environment].min()))
+                break
     return best if np.isfinite(best) else influence_distance
 
 
