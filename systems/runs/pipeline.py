@@ -265,6 +265,10 @@ def simulation_diagram(station, goal, goal_changes=()):
     """The station driven by a :class:`GoalSchedule`, with loggers on ``robot_state``,
     ``desired_state`` (every 1 ms plant step) and ``joint_positions_commanded``.
 
+    The Diagram owns the station's diagram and is released with the Station
+    (:meth:`~fml_drake.systems.station.diagram.Station.built_into`): keep the station while
+    the Diagram, a Simulator of it or its contexts are in use.
+
     Returns:
         ``(diagram, logs)``: the Diagram and its VectorLogSink systems by port name.
     """
@@ -286,7 +290,9 @@ def simulation_diagram(station, goal, goal_changes=()):
         logs[name] = builder.AddSystem(VectorLogSink(13, 0.001))
         logs[name].set_name(f"{name}_log")
         builder.Connect(station.diagram.GetOutputPort(name), logs[name].get_input_port())
-    return builder.Build(), logs
+    diagram = builder.Build()
+    station.built_into(diagram)  # released with the station
+    return diagram, logs
 
 
 def _finished(station, root_context, settle_time: float, last_goal_change: float) -> bool:

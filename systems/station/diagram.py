@@ -42,6 +42,7 @@ against the full true scene, late obstacles included, before and after they appe
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,6 +63,7 @@ from fml_drake.systems.perception.cameras import add_cameras
 from fml_drake.systems.perception.occupancy import OccupancyParams, add_perceived_occupancy, scene_labels
 from fml_drake.systems.values import present
 from fml_drake.systems.station.control import DifferentialIK, add_first_order_hold
+from fml_drake.systems.station.lifetime import release_diagram
 from fml_drake.systems.station.moving import MovingTimeline
 from fml_drake.systems.planner.system import FmlPlanner, ReplanPolicy
 from fml_drake.systems.scenario.schema import Scenario, late_model_names, load_scenario
@@ -281,6 +283,11 @@ class Station:
         perception: the :class:`~fml_drake.systems.perception.occupancy.PerceivedOccupancy` when the
             station perceives its late obstacles, else None.
         meshcat: the Meshcat the visualizer draws in (None without meshcat).
+
+    When the Station is garbage-collected its diagram is released
+    (:func:`~fml_drake.systems.station.lifetime.release_diagram`; pydrake would otherwise keep it
+    and all it holds alive), or the diagram it was built into (:meth:`built_into`): keep the
+    Station while its diagram, systems or contexts are in use.
     """
 
     diagram: object
@@ -295,6 +302,15 @@ class Station:
     cameras: tuple = ()
     perception: object = None
     meshcat: object = None
+
+    def __post_init__(self):
+        self._released_with_me = [self.diagram]  # what the finalizer releases (it must not refer to self)
+        weakref.finalize(self, _release_all, self._released_with_me).atexit = False
+
+    def built_into(self, root) -> None:
+        """Say that ``root``, a Diagram built with this station's diagram in it, owns the diagram:
+        ``root`` (the station's diagram with it) is released when the Station is collected."""
+        self._released_with_me[:] = [root]
 
     @property
     def perceives(self) -> bool:
@@ -346,6 +362,11 @@ class Station:
 
     def check_history(self, root_context) -> tuple:
         return self.check.GetOutputPort("check_history").Eval(self.check.GetMyContextFromRoot(root_context))
+
+
+def _release_all(diagrams) -> None:
+    for diagram in diagrams:
+        release_diagram(diagram)
 
 
 def set_moving_body(plant, plant_context, body, timeline: MovingTimeline, t: float) -> None:
