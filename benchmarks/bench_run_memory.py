@@ -6,25 +6,27 @@ front): the scenario's workcell built anew, then
 instead a moving-obstacle campaign's scene (:func:`~fml_drake.systems.campaign.moving.run_moving_scene`
 of seed 0, scenes 0 to K - 1, as a campaign's worker runs it without a child process).
 
-After each run the run is dropped and ``gc.collect()`` called; the script prints the process's
-resident set (``/proc/self/statm``) before and after, whether the run's station diagram is still
-alive (a weak reference to it; not with ``--moving``) and how many objects the garbage
-collector tracks whose type derives from a ``pydrake`` one (pydrake's own instances are mostly
-untracked; the Python systems, e.g. the planner, are). A run that frees what it made keeps the
-resident set about flat from the second run on (the first one loads libraries, shaders and
-caches).
+After each run the run is dropped and ``gc.collect()`` called (then glibc's ``malloc_trim(0)``
+with ``--malloc-trim``); the script prints the process's resident set (``/proc/self/statm``)
+before and after, whether the run's station diagram is still alive (a weak reference to it; not
+with ``--moving``) and how many objects the garbage collector tracks whose type derives from a
+``pydrake`` one (pydrake's own instances are mostly untracked; the Python systems, e.g. the
+planner, are). A run that frees what it made keeps the resident set about flat from the second
+run on (the first one loads libraries, shaders and caches).
 
 Run (the figures in docs/moving_obstacles.md, Limits)::
 
     python3 benchmarks/bench_run_memory.py                          # box_slides_across, 4 runs, brisk
     python3 benchmarks/bench_run_memory.py --scenario default --runs 4
     python3 benchmarks/bench_run_memory.py --full-speed             # the scenario's own motion limits
+    python3 benchmarks/bench_run_memory.py --malloc-trim            # the heap glibc keeps given back
     python3 benchmarks/bench_run_memory.py --moving --runs 3        # moving campaign scenes 0-2 of seed 0
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import dataclasses
 import gc
 import logging
@@ -44,6 +46,12 @@ def rss_mib() -> float:
     """This process's resident set, MiB (the second field of /proc/self/statm, in pages)."""
     with open("/proc/self/statm") as statm:
         return int(statm.read().split()[1]) * PAGE / 2**20
+
+
+def malloc_trim() -> None:
+    """Ask glibc to give the freed heap back to the system (``malloc_trim(0)``): what the resident
+    set keeps after it is memory still in use, not the allocator's free lists."""
+    ctypes.CDLL("libc.so.6").malloc_trim(0)
 
 
 def tracked_drake_objects() -> int:
@@ -91,11 +99,14 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=4, help="runs in this process")
     parser.add_argument("--full-speed", action="store_true", help="the scenario's own motion limits (not brisk)")
     parser.add_argument("--moving", action="store_true", help="moving-obstacle campaign scenes 0.. of seed 0")
+    parser.add_argument("--malloc-trim", action="store_true", help="call glibc's malloc_trim(0) after each run's "
+                        "gc.collect(), before the resident set is read")
     args = parser.parse_args()
     if args.runs < 1:
         parser.error(f"--runs must be at least 1, not {args.runs}")
     logging.getLogger("drake").setLevel(logging.WARNING)
     what = "moving scenes of seed 0 on" if args.moving else ("full speed" if args.full_speed else "brisk")
+    what += ", malloc_trim after each run" if args.malloc_trim else ""
     print(f"scenario {args.scenario} ({what}), {args.runs} runs; "
           f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"rss at start {rss_mib():.0f} MiB")
@@ -112,6 +123,8 @@ def main() -> None:
         status, diagram = one(k)
         wall = time.perf_counter() - started
         gc.collect()
+        if args.malloc_trim:
+            malloc_trim()
         after = rss_mib()
         first = after if first is None else first
         alive = "-" if diagram is None else ("yes" if diagram() is not None else "no")

@@ -8,6 +8,8 @@
   ``add_first_order_hold``.
 - :mod:`~fml_drake.systems.station.kinematics` — inverse kinematics for a tool position and
   the reach check.
+- :mod:`~fml_drake.systems.station.lifetime` — ``release_diagram``: a Station's diagrams freed
+  with it (pydrake keeps a Diagram with Python systems alive for good).
 """
 
 from fml_drake.systems.station.diagram import (LatePlacement, MakeStation, Station, ToolPose, Workcell,

@@ -15,6 +15,8 @@ deleted once no Python handle on it or on one of its pydrake systems is left (a 
 its plant keeps it whole and usable); what stays behind is a small shell per Python system. Run
 it only when nothing will use the Diagram's Python systems, or a context or Simulator of it,
 again: :class:`~fml_drake.systems.station.diagram.Station` runs it when it is garbage-collected.
+pydrake 1.58.0 frees a simple Python system with a port or an event by itself, but still not a
+station's diagrams (measured: ``tests/test_run_memory.py`` fails there without the release).
 """
 
 from __future__ import annotations
