@@ -31,11 +31,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import pathlib
-import tempfile
+import threading
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.schema import Transform
+from pydrake.geometry import Box, Cylinder
+from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import AddModel, AddWeld, ModelDirective
 
 from fml_drake.systems.scenario.schema import LATE_PREFIX, LateObstacle, Scenario, dump_scenario, load_scenario
@@ -279,16 +281,38 @@ def _valid(workcell, spec: SceneSpec) -> bool:
         q_goal = goal_configuration(workcell, spec.goal)
     except GoalOutOfReach:
         return False
-    checker = _scene_checker(spec)
-    return all(bool(checker.CheckConfigCollisionFree(q)) for q in (workcell.scene.q_home, q_goal))
+    with _VALIDITY_LOCK:
+        checker = _scene_checker(spec)
+        try:
+            return all(bool(checker.CheckConfigCollisionFree(q)) for q in (workcell.scene.q_home, q_goal))
+        finally:
+            checker.RemoveAllAddedCollisionShapes(_SCENE_GROUP)
+
+
+_SCENE_GROUP = "campaign_scene"
+_VALIDITY_LOCK = threading.Lock()
 
 
 def _scene_checker(spec: SceneSpec):
-    """The whole-arm checker of the full scene (every obstacle present), from temporary SDF files."""
-    with tempfile.TemporaryDirectory() as folder:
-        files = write_obstacles(spec, pathlib.Path(folder))
-        scenario = load_scenario(spec.scenario(files))
-        checker, _ = make_collision_checker(scene_directives(scenario), robot=scenario.robot)
+    """The whole-arm checker of the full scene (every obstacle present): the base scene's checker,
+    parsed once per process, with each obstacle added as its solid (the shape and pose its SDF
+    file gives the scene's stations); the caller removes them (group :data:`_SCENE_GROUP`)."""
+    checker = _base_checker(spec.base)
+    world = checker.plant().world_frame()
+    for obstacle in spec.obstacles:
+        if obstacle.shape == "box":
+            shape = Box(*obstacle.size)
+        else:
+            shape = Cylinder(obstacle.size[0], obstacle.size[2])
+        checker.AddCollisionShapeToFrame(_SCENE_GROUP, world, shape, RigidTransform(list(obstacle.centre)))
+    return checker
+
+
+@functools.lru_cache(maxsize=4)
+def _base_checker(base: str):
+    scenario = _base_scenario(base)
+    scenario.directives = [d for d in scenario.directives if not _is_late(d)]
+    checker, _ = make_collision_checker(scene_directives(scenario), robot=scenario.robot)
     return checker
 
 
