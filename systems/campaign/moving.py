@@ -380,11 +380,12 @@ def run_moving_job(job: MovingJob) -> MovingOutcome:
     """:func:`run_moving_scene` in a child process of its own: the function a moving campaign's
     workers run.
 
-    A perceiving station's run leaves about 0.4 GB behind in its process (measured: a worker's
-    resident memory grew from 3.8 to 4.9 GB over its last three of ten scenes), which over a
-    campaign of a hundred scenes would fill a worker and stall it under Dask's memory pause. A
-    child process per scene gives it back; teaching and learning, once per process, are then
-    made for each scene (about 5 s of its 30-60).
+    A scene whose run ends the process (a crash in Drake's C++, say) then costs that scene
+    alone, and whatever a run leaves in the C allocator's heap is given back with the child.
+    (The child processes were first made because each perceiving run kept its whole simulation,
+    about 0.4 GB; the Station now releases its diagrams, :mod:`fml_drake.systems.station.lifetime`.)
+    Teaching and learning, once per process, are then made for each scene (about 5 s of its
+    30-60).
 
     Raises:
         RuntimeError: the child failed; its last output is in the message.
