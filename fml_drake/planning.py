@@ -285,9 +285,10 @@ class BoundedPlanner:
         region wave is marched on by the queries, each only until its start is known (to the
         end before a continuation off the region needs the whole of it), so a plan from the
         arm's place after a change between it and the goal marches only the cells between the
-        change and the arm. The coarse wave is made anew when a query needs it (it is small). Every plan of the repaired planner
-        is the plan of a new planner on ``space``, bit for bit. This planner's waves are taken
-        over (changed in place): use only the planner returned.
+        change and the arm. The coarse wave is made anew when a query needs it (it is small).
+        Every plan of the repaired planner is the plan of a new planner on ``space``, bit for
+        bit. This planner's waves are taken over (changed in place): use only the planner
+        returned.
 
         Raises:
             ValueError: the goal lies in a blocked cell of ``space``.
