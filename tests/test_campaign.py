@@ -47,6 +47,15 @@ def test_the_summary_counts_successes_and_takes_medians_over_successes():
     assert summary["trajopt"]["rejected_plans_mean"] == pytest.approx(2 / 3)
 
 
+def test_a_plan_that_failed_counts_in_the_plan_time():
+    """A solver that gave up took its time too: the run's plan time holds it, and the median takes
+    such runs; a run that never planned (an error before planning) is left out."""
+    rows = [_row(0, "trajopt", True, 1.0, 10.0), _row(1, "trajopt", False, 70.0, 0, plans=0, failed_plans=1),
+            _row(2, "trajopt", False, 80.0, 0, plans=0, failed_plans=1), _row(3, "trajopt", False, 0.0, 0, plans=0)]
+    summary = mut.summarize(rows, ("trajopt",))
+    assert summary["trajopt"]["plan_time_median_s"] == pytest.approx(70.0)
+
+
 def test_the_targets_are_measured_and_judged():
     summary = mut.summarize(ROWS, ("fml", "trajopt", "dmp"))
     judged = {target: (measured, met) for target, measured, met in mut.targets(ROWS, summary)}

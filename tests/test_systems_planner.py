@@ -87,12 +87,16 @@ def test_an_unreachable_goal_ends_in_a_failed_status_not_an_exception():
     i, j, k = grid.cell_of(GOAL)[0]
     blocked[i - 3:i + 4, j - 3:j + 4, k - 3:k + 4] = True
     blocked[i - 2:i + 3, j - 2:j + 3, k - 2:k + 3] = False  # a hollow shell around the goal
-    diagram, dut, _, _ = planner_diagram(make_learner(blocked), START, GOAL)
+    told = []
+    diagram, dut, _, _ = planner_diagram(make_learner(blocked), START, GOAL,
+                                         on_plan=lambda motion, seconds: told.append((motion, seconds)))
     simulator = Simulator(diagram)
     simulator.Initialize()
     report = dut.GetOutputPort("plan_history").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
     assert report.phase is mut.PlannerPhase.FAILED and report.status is mut.MotionStatus.NO_PLAN
     assert "cannot be reached" in report.status_text
+    # the failed plan's wall time is told too, with no motion
+    assert len(told) == 1 and told[0][0] is None and told[0][1] > 0
     # it holds the pose it had
     X = dut.GetOutputPort("X_WE_desired").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
     np.testing.assert_array_equal(X.translation(), START)

@@ -115,6 +115,11 @@ def write_scenes_csv(path, specs, files: dict) -> pathlib.Path:
     return path
 
 
+def _planned(row) -> bool:
+    """Whether the run planned at all (a plan made, or one that failed: its time counts too)."""
+    return bool(row["plans"] or row.get("failed_plans", 0))
+
+
 def _median(values) -> float:
     values = [v for v in values if not (isinstance(v, float) and math.isnan(v))]
     return float(np.median(values)) if values else math.nan
@@ -134,8 +139,8 @@ def summarize(rows, methods) -> dict:
         summary[method] = {
             "scenes": len(mine), "successes": len(good), "success_rate": len(good) / len(mine) if mine else math.nan,
             "executed_collisions": sum(1 for r in mine if r["executed_collision"]),
-            "plan_time_median_s": _median([r["plan_time_s"] for r in mine if r["plans"]]),
-            "plan_time_p90_s": _percentile([r["plan_time_s"] for r in mine if r["plans"]], 90),
+            "plan_time_median_s": _median([r["plan_time_s"] for r in mine if _planned(r)]),
+            "plan_time_p90_s": _percentile([r["plan_time_s"] for r in mine if _planned(r)], 90),
             "first_plan_time_median_s": _median([r["first_plan_time_s"] for r in mine]),
             "dtw_median_mm": _median([r["dtw_mm"] for r in good]),
             "frechet_median_mm": _median([r["frechet_mm"] for r in good]),
@@ -283,7 +288,7 @@ def _plan_times(path, rows, methods) -> None:
 
     figure = _new_figure(7, 4, layout="constrained")
     axes = figure.add_subplot()
-    data = [[max(r["plan_time_s"], 1e-4) for r in rows if r["method"] == m and r["plans"]] for m in methods]
+    data = [[max(r["plan_time_s"], 1e-4) for r in rows if r["method"] == m and _planned(r)] for m in methods]
     shown = [(m, d) for m, d in zip(methods, data) if d]
     if shown:
         axes.boxplot([d for _, d in shown], whis=(5, 95))

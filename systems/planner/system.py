@@ -420,7 +420,8 @@ class FmlPlanner(LeafSystem):
             often (moving obstacles).
         plant, robot, tool_frame: optional; read the start from ``robot_state``.
         on_plan: optional callable ``f(motion, seconds)`` told the wall time of every plan
-            (diagnostics only: nothing the planner decides depends on it).
+            (``motion`` None for a plan that failed: no path, a solver that gave up;
+            diagnostics only: nothing the planner decides depends on it).
     """
 
     def __init__(self, *, learner, initial_pose: RigidTransform | None = None, R_WE_goal=None,
@@ -689,6 +690,8 @@ class FmlPlanner(LeafSystem):
             times = path_times(self.learner, result.path, max_speed=self._max_speed,
                                max_acceleration=self._max_acceleration)
         except (ValueError, NoPathError) as error:
+            if self._on_plan is not None:
+                self._on_plan(None, time.perf_counter() - started)
             return self._fail_or_wait(context, s, t, MotionStatus.NO_PLAN, f"no plan after {s.attempts} replan(s): "
                                       f"{error}" if s.attempts else f"no plan: {error}")
         checked = self._check_port.HasValue(context)

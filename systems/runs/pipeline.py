@@ -213,6 +213,8 @@ class MotionRun:
             PD's target at every plant step) from the check's joint path of that plan.
         start_configurations_tried: how many start configurations were simulated.
         plan_seconds: motion id -> wall time of its FML plan (diagnostics).
+        failed_plan_seconds: the wall time of each plan that failed (no path, or the planner's
+            solver gave up), in order.
         wall_time: seconds per stage.
         perceived: the station's last
             :class:`~fml_drake.systems.perception.occupancy.PerceivedMap` (its ``changes``: what
@@ -236,6 +238,7 @@ class MotionRun:
     commanded_deviation: float = float("nan")
     start_configurations_tried: int = 1
     plan_seconds: dict = field(default_factory=dict)
+    failed_plan_seconds: list = field(default_factory=list)
     wall_time: dict = field(default_factory=dict)
     perceived: object = None
     goal_search: object = None
@@ -402,9 +405,16 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     if not checker.CheckConfigCollisionFree(q_start):
         return MotionRun(status=MotionStatus.START_COLLIDES, q_start=q_start, goal=np.asarray(goal),
                          text=f"the start configuration collides ({describe_collision(checker, q_start)})")
-    plan_seconds = {}
+    plan_seconds, failed_plan_seconds = {}, []
+
+    def on_plan(motion, seconds):
+        if motion is None:
+            failed_plan_seconds.append(seconds)
+        else:
+            plan_seconds[motion.id] = seconds
+
     station = MakeStation(workcell, learner=learner, q_start=q_start, R_WE_goal=R_WE_goal, policy=policy, meshcat=meshcat,
-                          on_plan=lambda motion, seconds: plan_seconds.__setitem__(motion.id, seconds))
+                          on_plan=on_plan)
     settle = workcell.scenario.motion.settle_time
     diagram, logs = simulation_diagram(station, goal, goal_changes)
     context = simulate(diagram, station, goal_changes=goal_changes, settle_time=settle)
@@ -417,7 +427,7 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     rollout_error, deviation = rollout_errors(station, logs, context, execution)
     return MotionRun(status=status, text=text, q_start=q_start, goal=final_goal, report=report, checks=checks,
                      execution=execution, station=station, rollout_error=rollout_error, commanded_deviation=deviation,
-                     plan_seconds=plan_seconds, wall_time={"station": simulated, "measure": time.perf_counter() - started},
+                     plan_seconds=plan_seconds, failed_plan_seconds=failed_plan_seconds, wall_time={"station": simulated, "measure": time.perf_counter() - started},
                      perceived=station.perceived(context))
 
 
