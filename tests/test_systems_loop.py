@@ -266,6 +266,9 @@ def test_a_goal_inside_an_obstacle_is_reported_not_executed(tmp_path, recorded):
     assert summary["status"] == "no_plan" and not summary["reached"]
     assert "goal" in summary["reason"] and "obstacle" in summary["reason"]
     assert json.loads((tmp_path / "summary.json").read_text())["reason"] == summary["reason"]
+    # the plan that failed is timed, not dropped
+    assert summary["plans"] == [] and len(summary["failed_plan_wall_time_s"]) == 1
+    assert summary["failed_plan_wall_time_s"][0] > 0
 
 
 def _stuck_after_half(rollout):

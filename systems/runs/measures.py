@@ -318,6 +318,7 @@ def run_summary(run, learned) -> dict:
         # the learner's rule on the executed plan (carried over to the map kept after the run)
         "auto_learned": bool(learned is not None and learned.plan.auto_learned),
         "plan_wall_time_s": {str(k): v for k, v in run.plan_seconds.items()},
+        "failed_plan_wall_time_s": list(run.failed_plan_seconds),
         "rollout_error_rad": run.rollout_error,
         "commanded_deviation_from_checked_path_rad": run.commanded_deviation,
     }
