@@ -56,9 +56,8 @@ __all__ = ["COLUMNS", "MEASURE_POINTS", "SceneJob", "SceneOutcome", "method_row"
 MEASURE_POINTS = 100  # points of the executed path and of each demonstration for DTW and Fréchet
 COLUMNS = ("scene", "method", "obstacles", "mid_motion_obstacle", "goal_distance_from_ends_m", "success",
            "executed_collision", "status", "reason", "plan_time_s", "first_plan_time_s", "plans", "failed_plans",
-           "rejected_plans",
-           "replans", "dtw_mm", "frechet_mm", "path_length_m", "min_clearance_mm", "duration_s", "goal_error_mm",
-           "wall_s")
+           "rejected_plans", "replans", "dtw_mm", "frechet_mm", "path_length_m", "min_clearance_mm", "duration_s",
+           "goal_error_mm", "wall_s")
 
 
 @dataclass(frozen=True)
@@ -118,7 +117,8 @@ def method_row(spec: SceneSpec, method: str, run, wall_s: float, demonstrations_
         "reason": "" if success else ("the executed motion collided" if collided and reached else
                                       ("" if run is None else run.text)),
         "plan_time_s": float(sum(seconds.values()) + sum(failed)),
-        "first_plan_time_s": float(seconds.get(0, math.nan)), "plans": len(plans), "failed_plans": len(failed), "rejected_plans": rejected, "replans": 0 if run is None else len(run.replans),
+        "first_plan_time_s": float(seconds.get(0, math.nan)), "plans": len(plans), "failed_plans": len(failed),
+        "rejected_plans": rejected, "replans": 0 if run is None else len(run.replans),
         "dtw_mm": math.nan, "frechet_mm": math.nan, "path_length_m": math.nan,
         "min_clearance_mm": math.nan if execution is None else execution.min_clearance * 1000,
         "duration_s": math.nan if execution is None else execution.duration,

@@ -28,7 +28,8 @@ import numpy as np
 
 from fml_drake.systems.campaign.evaluate import COLUMNS
 
-__all__ = ["CampaignResult", "FIGURES", "prepare_campaign", "write_record", "write_tables", "summarize", "targets", "write_report", "write_results_csv", "write_scenes_csv"]
+__all__ = ["CampaignResult", "FIGURES", "prepare_campaign", "write_record", "write_tables", "summarize", "targets",
+           "write_report", "write_results_csv", "write_scenes_csv"]
 
 FIGURES = ("campaign_success_obstacles.png", "campaign_success_goal_distance.png", "campaign_plan_time.png")
 GOAL_DISTANCE_BINS = (0.0, 0.08, 0.12, 0.16, 0.20, 1.0)  # m

@@ -89,6 +89,12 @@ class SceneObstacle:
         gap = np.abs(np.asarray(point, dtype=float) - np.asarray(self.centre)) - self.half_extent
         return float(np.linalg.norm(np.maximum(gap, 0.0)))
 
+    def drake_shape(self):
+        """The solid as a Drake shape, in a frame at its centre (the geometry of :meth:`sdf`)."""
+        if self.shape == "box":
+            return Box(*self.size)
+        return Cylinder(self.size[0], self.size[2])
+
     def sdf(self) -> str:
         """The obstacle as an SDFormat model: one link, its frame at the solid's centre."""
         if self.shape == "box":
@@ -180,11 +186,16 @@ def _base_scenario(base) -> Scenario:
 def base_workcell(base: str):
     """The base scenario's workcell (its late models removed): the arm, home, the checker of
     the scene as taught. Built once per process."""
+    return make_workcell(_taught_scenario(base))
+
+
+def _taught_scenario(base) -> Scenario:
+    """The base scenario without its late models: the scene as taught."""
     scenario = _base_scenario(base)
     scenario.directives = [d for d in scenario.directives if not _is_late(d)]
     scenario.task.late_obstacles = []
     scenario.task.moving_obstacles = []
-    return make_workcell(scenario)
+    return scenario
 
 
 def _move_polylines(workcell) -> list:
@@ -300,18 +311,14 @@ def _scene_checker(spec: SceneSpec):
     checker = _base_checker(spec.base)
     world = checker.plant().world_frame()
     for obstacle in spec.obstacles:
-        if obstacle.shape == "box":
-            shape = Box(*obstacle.size)
-        else:
-            shape = Cylinder(obstacle.size[0], obstacle.size[2])
-        checker.AddCollisionShapeToFrame(_SCENE_GROUP, world, shape, RigidTransform(list(obstacle.centre)))
+        checker.AddCollisionShapeToFrame(_SCENE_GROUP, world, obstacle.drake_shape(),
+                                         RigidTransform(list(obstacle.centre)))
     return checker
 
 
 @functools.lru_cache(maxsize=4)
 def _base_checker(base: str):
-    scenario = _base_scenario(base)
-    scenario.directives = [d for d in scenario.directives if not _is_late(d)]
+    scenario = _taught_scenario(base)
     checker, _ = make_collision_checker(scene_directives(scenario), robot=scenario.robot)
     return checker
 

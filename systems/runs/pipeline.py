@@ -427,7 +427,8 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     rollout_error, deviation = rollout_errors(station, logs, context, execution)
     return MotionRun(status=status, text=text, q_start=q_start, goal=final_goal, report=report, checks=checks,
                      execution=execution, station=station, rollout_error=rollout_error, commanded_deviation=deviation,
-                     plan_seconds=plan_seconds, failed_plan_seconds=failed_plan_seconds, wall_time={"station": simulated, "measure": time.perf_counter() - started},
+                     plan_seconds=plan_seconds, failed_plan_seconds=failed_plan_seconds,
+                     wall_time={"station": simulated, "measure": time.perf_counter() - started},
                      perceived=station.perceived(context))
 
 
