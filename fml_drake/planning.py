@@ -272,9 +272,8 @@ class BoundedPlanner:
         self._exact_wave = None  # the budgeted wave from the goal, made on first use
         self._region_wave = None  # the goal's wave over the experience region, made on first use
         self._region_partial = False  # a repaired region wave not yet marched to its end
-        self._coarse_wave = None  # the coarse goal wave, made on first use
+        self._coarse_wave = None  # the coarse goal wave, made on first use, marched as far as read
         self._opened_mask = None  # cells a continuation of the region wave opened (False between queries)
-        self._coarse_sorted = None
         self.last_repair: dict = {}  # the RepairStats of the waves repaired by :meth:`repaired`, by wave
 
     def repaired(self, space: PlanningMap) -> "BoundedPlanner":
@@ -421,14 +420,13 @@ class BoundedPlanner:
         """The corridor's coarse blocks (bool, coarse shape): see :meth:`corridor_state`."""
         space = self.space
         c = space.coarsening
-        goal_wave = self._coarse_goal()
         coarse = space.coarse
         coarse_shape = space.coarse_shape
         c_start = space.to_coarse(start)
         start_wave = Wave(coarse, c_start)
         start_flat = int(np.ravel_multi_index(space.coarse_cell(start), coarse_shape))
-        goal_time = goal_wave.known_time()
-        reach = float(goal_time[start_flat])
+        goal_wave = self._coarse_goal_known(np.array([start_flat]))
+        reach = float(goal_wave.known_time()[start_flat])
         slowness = 1.0 / _seed_speed(coarse, goal_wave) + 1.0 / _seed_speed(coarse, start_wave)
         block_time = space.h * c * slowness
         if np.isfinite(reach):
@@ -437,9 +435,18 @@ class BoundedPlanner:
             # the start wave goes on only from cells a little above it at most
             # (Wave.march_below; the slack covers the grid's departure from the continuum)
             bound = (reach + block_time) * (1.0 + self.epsilon) + self.sources_slack * block_time
+            # the goal wave is read only where T_goal <= bound (the band), and where the
+            # start wave's pruning compares with it (T_goal - prune slack <= bound): marched
+            # one block's time beyond both, a cell it leaves unknown is one the whole wave
+            # would leave out of the band and prune alike
+            prune = 0.0 if self._prune_slack is None else self._prune_slack
+            self._coarse_wave.march_below(bound + (prune + 1.0) * block_time)
+            goal_time = goal_wave.known_time()
             other = None if self._prune_slack is None else goal_time - self._prune_slack * block_time
             start_wave.march_below(bound, other)
         else:
+            goal_wave.march()  # the start's block is not reached: the whole wave, as before
+            goal_time = goal_wave.known_time()
             start_wave.march()
         total = goal_time + start_wave.known_time()
         best = float(np.min(total))
@@ -459,18 +466,17 @@ class BoundedPlanner:
         of the goal and the start alone, so the branch a query takes is too.
         """
         space = self.space
-        goal_wave = self._coarse_goal()
         c_start = space.to_coarse(start)
         lo = np.clip(np.floor(c_start).astype(int), 0, np.asarray(space.coarse_shape) - 1)
         hi = np.clip(lo + 2, 0, np.asarray(space.coarse_shape))
-        times = goal_wave.known_time().reshape(space.coarse_shape)
-        block = times[tuple(slice(a, b) for a, b in zip(lo, hi))]
-        finite = block[np.isfinite(block)]
+        box = tuple(slice(a, b) for a, b in zip(lo, hi))
+        flat = np.arange(np.prod(space.coarse_shape)).reshape(space.coarse_shape)[box].reshape(-1)
+        # the box's cells known, and with them every coarse cell up to their largest time
+        times = self._coarse_goal_known(flat).known_time()
+        finite = times[flat][np.isfinite(times[flat])]
         if finite.size == 0:
             return np.inf
-        if self._coarse_sorted is None:
-            self._coarse_sorted = np.sort(times[np.isfinite(times)])
-        return float(np.searchsorted(self._coarse_sorted, finite.max(), side="right")) * space.coarsening ** space.ndim
+        return float(np.count_nonzero(times <= finite.max())) * space.coarsening ** space.ndim
 
     # -- internals ---------------------------------------------------------------------------
     @property
@@ -561,12 +567,22 @@ class BoundedPlanner:
             self._region_partial = False
         return np.inf if wanted is None else theta
 
-    def _coarse_goal(self) -> Wave:
+    def _coarse_goal_known(self, wanted) -> Wave:
+        """The coarse goal wave, marched until the ``wanted`` flat coarse cells are known (those
+        it can reach) and every cell up to their largest time with them.
+
+        The wave is marched only as far as the queries read it, and resumed by a later query
+        that reads farther (at 150³ the whole coarse wave took about a quarter of a corridor
+        plan); its known values are the whole march's, whatever point it stopped at.
+        """
         if self._coarse_wave is None:
-            wave = Wave(self.space.coarse, self.space.to_coarse(self.goal))
-            wave.march()
-            self._coarse_wave = wave
-        return self._coarse_wave
+            self._coarse_wave = Wave(self.space.coarse, self.space.to_coarse(self.goal))
+        wave = self._coarse_wave
+        wanted = np.asarray(wanted, dtype=np.int64)
+        wanted = wanted[~self.space.coarse.blocked[wanted]]
+        if wanted.size:  # (an empty list would march the whole wave)
+            wave.march(wanted)
+        return wave
 
     def _neighbourhood(self, index):
         """Free flat cells the descent's first steps read: the 2^d block round the point and its ring."""

@@ -198,6 +198,49 @@ def test_the_pruned_coarse_start_wave_gives_the_whole_waves_corridor(anisotropy)
     assert compared == 56
 
 
+@pytest.mark.parametrize("prune_slack", [4.0, None])
+@pytest.mark.parametrize("anisotropy", [1.0, 5.0])
+def test_the_coarse_goal_wave_marched_only_as_far_as_read_gives_the_whole_waves_bands(anisotropy, prune_slack):
+    """The coarse goal wave is marched until a query's start and band are known, not over the
+    whole coarse grid: on random mazes (2-D and 3-D) and a tube scene, every start's band and
+    exact estimate (asked in random order, on one planner) equal those of a planner whose
+    coarse goal wave was marched to its end first, and the wave was left part-marched."""
+    rng = np.random.default_rng(71 + int(anisotropy))
+    scenes = []
+    for shape in [(120, 120), (36, 36, 36)] * 3:
+        speed = rng.uniform(0.05, 1.0, shape)
+        speed[rng.random(shape) < 0.3] = 0.0
+        speed = ndimage.uniform_filter(speed, 2) * (speed > 0)
+        options = {}
+        if anisotropy > 1.0:
+            cells = np.flatnonzero(speed.reshape(-1) > 0)
+            options = dict(aniso_cells=cells, aniso_dual=eikonal.direction_metric_dual(
+                speed.reshape(-1)[cells], rng.normal(size=(len(cells), len(shape))), anisotropy))
+        scenes.append((speed, _free_point(rng, speed), options, 3))
+    speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy)
+    scenes.append((speed, goal, options, 4))
+    compared = partial = 0
+    for speed, goal, options, coarsening in scenes:
+        dut = _planner(speed, goal, options, coarsening=coarsening, h=1.0, budget=0)
+        whole = _planner(speed, goal, options, coarsening=coarsening, h=1.0, budget=0)
+        dut._prune_slack = whole._prune_slack = prune_slack
+        whole._coarse_goal_known([]).march()  # (no wanted cell: the wave made, not marched)
+        reachable = np.count_nonzero(whole._coarse_wave.state == eikonal.KNOWN)
+        for k in range(8):
+            start = _free_point(rng, speed)
+            if k < 4:  # near the goal first: the wave stops well short of the whole grid
+                near = np.clip(goal + rng.uniform(-0.2, 0.2, speed.ndim) * speed.shape, 0, np.asarray(speed.shape) - 1)
+                if speed[tuple(np.floor(near + 0.5).astype(int))] > 0:
+                    start = near
+            if rng.random() < 0.5:
+                assert dut.exact_estimate(start) == whole.exact_estimate(start)
+            np.testing.assert_array_equal(dut._band(start), whole._band(start))
+            assert dut.exact_estimate(start) == whole.exact_estimate(start)
+            partial += np.count_nonzero(dut._coarse_wave.state == eikonal.KNOWN) < reachable
+            compared += 1
+    assert compared == 56 and partial >= 5, (compared, partial)  # (measured: 7-11 isotropic)
+
+
 @pytest.mark.parametrize("anisotropy", [1.0, 4.0])
 def test_a_plan_does_not_depend_on_earlier_queries_or_on_the_planner_instance(anisotropy):
     rng = np.random.default_rng(11)
