@@ -41,6 +41,10 @@ DEPTH_SCALES = ("tube", "max")
 PLANNERS = ("auto", "bounded", "semi-lagrangian")
 """The values of ``planner``: each but ``"auto"`` names a :class:`fml_drake.planners.Planner`."""
 
+PLANNING_OPTIONS = ("exact_budget", "region_budget", "coarsening", "step", "planner")
+"""The fields that say how plans are made on a map, not what the map is: a learner changes
+them in place (:meth:`fml_drake.FastMarchingLearner.set_planning`)."""
+
 MAX_EXACT_BUDGET = 10**8
 """Largest ``exact_budget`` (the most cells a grid of the core may have)."""
 

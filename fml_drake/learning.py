@@ -71,7 +71,7 @@ from scipy.spatial import cKDTree
 
 from fml_drake import persistence
 from fml_drake._deprecation import warn_deprecated
-from fml_drake.config import FmlConfig, option_names
+from fml_drake.config import PLANNING_OPTIONS, FmlConfig, option_names
 from fml_drake.grid import Grid, as_points
 from fml_drake.orientation import (check_orientations, experienced_orientations, mean_orientation, orientations_along,
                                    sample_set)
@@ -211,6 +211,29 @@ class FastMarchingLearner:
     @auto_learning.setter
     def auto_learning(self, value) -> None:
         self._config = self._config.replace(auto_learning=value)
+
+    def set_planning(self, **options) -> None:
+        """Replace parameters of how plans are made on the map: ``exact_budget``,
+        ``region_budget``, ``coarsening``, ``step`` or ``planner`` (the fields of
+        :class:`~fml_drake.FmlConfig`, checked as it checks them). The experience and the maps
+        stay; the planner and its kept waves are dropped, and the next plan makes them anew.
+
+        ``set_planning(region_budget=0)`` turns the experience region off, so every start far
+        from the goal is served by its corridor (:mod:`fml_drake.planning`): the region's wave
+        pays for itself over many starts on one map, the corridor costs each start less, which
+        suits a map that changes between plans (moving obstacles).
+
+        Raises:
+            TypeError: an option that is not one of these, or a value of the wrong kind.
+            ValueError: a value out of its range; nothing changes.
+        """
+        unknown = sorted(set(options) - set(PLANNING_OPTIONS))
+        if unknown:
+            raise TypeError(f"set_planning takes {', '.join(PLANNING_OPTIONS)}; got {', '.join(unknown)} "
+                            f"(the other parameters shape the map: make a new learner)")
+        with self._lock:
+            config = self._config.replace(**options).check_for(self.grid.ndim)
+            self._config, self._planner = config, None
 
     def __getattr__(self, name: str):
         # 0.2.0 read the parameters as attributes of the learner, and chose the solver by

@@ -4,6 +4,7 @@ moved and removed plans what a new learner with the same obstacles plans."""
 
 import numpy as np
 import pytest
+from scipy.spatial.distance import directed_hausdorff
 
 from fml_drake import FastMarchingLearner, Grid, eikonal
 from fml_drake import repair as mut
@@ -165,12 +166,22 @@ def _block_cells(grid, centre, size):
 
 # 2-D direction-aware FML plans by the semi-Lagrangian solver, made anew after a change (and slow
 # here); the repair's 2-D direction-aware march is the wave test's
-@pytest.mark.parametrize("ndim,anisotropy", [(2, 1.0), (3, 1.0), (3, 4.0)])
-def test_moving_blocks_replan_as_a_new_learner_bit_for_bit(ndim, anisotropy):
+@pytest.mark.parametrize("ndim,anisotropy,region", [(2, 1.0, True), (3, 1.0, True), (3, 4.0, True),
+                                                    (3, 1.0, False), (3, 4.0, False)])
+def test_moving_blocks_replan_as_a_new_learner_bit_for_bit(ndim, anisotropy, region):
+    """Region off (``set_planning(region_budget=0)``, as the station plans among moving bodies):
+    the goal's exact wave is the one repaired."""
     rng = np.random.default_rng(260 + 10 * ndim + int(anisotropy))
     grid, static = _scene(ndim)
     demos = _demos(ndim, rng)
-    dut = _learner(grid, demos, anisotropy, static)
+
+    def make(obstacles):
+        made = _learner(grid, demos, anisotropy, obstacles)
+        if not region:
+            made.set_planning(region_budget=0)
+        return made
+
+    dut = make(static)
     goal = dut.default_goal
     starts = [demos[0][0], demos[1][len(demos[1]) // 4]]
     dut.plan(starts[0])
@@ -194,7 +205,7 @@ def test_moving_blocks_replan_as_a_new_learner_bit_for_bit(ndim, anisotropy):
         for point in [goal] + starts:
             mask[tuple(grid.cell_of(point)[0])] = False
         dut.set_dynamic_obstacles(mask)
-        fresh = _learner(grid, demos, anisotropy, static | mask)
+        fresh = make(static | mask)
         assert np.array_equal(dut.velocity_map, fresh.velocity_map)
         assert np.array_equal(dut.obstacles, fresh.obstacles)
         start = starts[step % 2]
@@ -208,7 +219,7 @@ def test_moving_blocks_replan_as_a_new_learner_bit_for_bit(ndim, anisotropy):
         repaired += bool(planner._goal_planner(goal).last_repair)
     assert repaired >= 3
     dut.set_dynamic_obstacles(np.zeros(grid.shape, dtype=bool))  # every block removed
-    fresh = _learner(grid, demos, anisotropy, static)
+    fresh = make(static)
     assert np.array_equal(dut.velocity_map, fresh.velocity_map)
     assert np.array_equal(dut.plan(starts[0]).path, fresh.plan(starts[0]).path)
 
@@ -348,3 +359,35 @@ def test_a_repaired_region_wave_is_marched_only_as_far_as_the_plans_need(anisotr
     assert not planner._region_partial  # marched to its end by then, as the new learner's is
     assert np.array_equal(repaired.known_time(), reference._region_wave.known_time())
     assert np.array_equal(repaired.state, reference._region_wave.state)
+
+
+def test_set_planning_turns_the_region_off_keeps_the_map_and_refuses_what_shapes_it():
+    """``set_planning(region_budget=0)``: starts far from the goal take their corridor instead of
+    the experience region's wave, within a cell of the region's path; the map stays. An option
+    that shapes the map, or a value out of range, is refused and nothing changes."""
+    rng = np.random.default_rng(271)
+    grid, static = _scene(3)
+    demos = _demos(3, rng)
+    dut = _learner(grid, demos, 1.0, static)
+    dut.set_planning(exact_budget=0)  # (every start is past it: the region or the corridor serves)
+    goal, start = dut.default_goal, demos[1][5]
+    before = dut.velocity_map.copy()
+
+    def mode():
+        return dut._current_planner()._goal_planner(goal).plan(grid.to_index(start)[0]).mode
+
+    region = dut.plan(start)
+    assert mode() == "experience"
+    dut.set_planning(region_budget=0)
+    assert dut.config.region_budget == 0 and dut.config.exact_budget == 0
+    corridor = dut.plan(start)
+    assert mode() == "corridor"
+    np.testing.assert_array_equal(dut.velocity_map, before)
+    assert max(directed_hausdorff(region.path, corridor.path)[0],
+               directed_hausdorff(corridor.path, region.path)[0]) <= grid.resolution
+    with pytest.raises(TypeError, match="set_planning takes exact_budget.*got sat.*make a new learner"):
+        dut.set_planning(sat=0.3)
+    with pytest.raises(ValueError, match="region_budget"):
+        dut.set_planning(region_budget=-1)
+    assert dut.config.region_budget == 0 and dut.config.sat == 0.25
+    np.testing.assert_array_equal(dut.plan(start).path, corridor.path)
