@@ -24,9 +24,11 @@ is rolled out by the station's differential IK at its step and tool speed, and t
 with its edges goes through ``check_joint_path``; **change -> checked plan** adds both.
 
 Medians and 95th percentiles over every step of every obstacle, per variant (isotropic;
-direction-aware, a = 4). Timings are wall clock; the first step of each obstacle is a warm-up.
+direction-aware, a = 4; each with the experience region on, the learner's default, and off,
+``set_planning(region_budget=0)``, as the station plans among moving bodies: there the fresh
+plan is the corridor's too). Timings are wall clock; the first step of each obstacle is a warm-up.
 
-    python benchmarks/bench_replan.py [--steps 10] [--step-cm 1.5] [--anisotropy 1 4] [--check]
+    python benchmarks/bench_replan.py [--steps 10] [--step-cm 1.5] [--anisotropy 1 4] [--region both] [--check]
 """
 
 from __future__ import annotations
@@ -107,15 +109,18 @@ class ArmCheck:
         return rolled - begin, checked - rolled, bool(result.collision_free)
 
 
-def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck | None) -> dict:
+def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck | None, region: bool = True) -> dict:
     from fml_drake import FastMarchingLearner
     from fml_drake.obstacles import Box, occupancy
 
     grid, static, demos, scene = robot_scene()
 
     def learner():
-        return FastMarchingLearner(grid, sat=scene["sat"], aoi=scene["aoi"], anisotropy=anisotropy,
+        made = FastMarchingLearner(grid, sat=scene["sat"], aoi=scene["aoi"], anisotropy=anisotropy,
                                    auto_learning=False, obstacles=static).learn(demos)
+        if not region:
+            made.set_planning(region_budget=0)  # as the station plans among moving bodies
+        return made
 
     dut, reference = learner(), learner()
     goal = dut.default_goal
@@ -123,6 +128,7 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
     arm, _ = _along(first.path, 0.15)
     dut.plan(arm)  # the arm on its way: the kept waves cover its place
     kind = "isotropic" if anisotropy == 1.0 else f"direction-aware (a = {anisotropy:g})"
+    kind += "" if region else ", region off (each start by its corridor, as the station among moving bodies)"
     print(f"\n== {kind}: grid {'x'.join(map(str, grid.shape))}, 5 demonstrations, arm at "
           f"{np.round(arm, 3).tolist()} m, goal {np.round(goal, 3).tolist()} m", flush=True)
     rows = {name: [] for name in ("occupancy", "map update", "planning map", "repair", "plan", "change -> plan",
@@ -216,6 +222,9 @@ def main(argv=None) -> int:
     parser.add_argument("--step-cm", type=float, default=1.5, help="how far the obstacle moves per step, cm")
     parser.add_argument("--anisotropy", type=float, nargs="+", default=[1.0, 4.0])
     parser.add_argument("--check", action="store_true", help="also the station's whole-arm check of each new plan")
+    parser.add_argument("--region", choices=("on", "off", "both"), default="both",
+                        help="the experience region on (the learner's default: its wave repaired), off "
+                             "(set_planning(region_budget=0), as the station plans among moving bodies), or both")
     args = parser.parse_args(argv)
     if args.steps < 2:
         parser.error("--steps must be at least 2 (the first step of each obstacle is a warm-up)")
@@ -226,8 +235,10 @@ def main(argv=None) -> int:
     if args.check:
         grid, static, demos, scene = robot_scene()
         check = ArmCheck(np.concatenate(demos))
+    regions = {"on": [True], "off": [False], "both": [True, False]}[args.region]
     for a in args.anisotropy:
-        run_variant(a, args.steps, args.step_cm, check)
+        for region in regions:
+            run_variant(a, args.steps, args.step_cm, check, region)
     load = os.getloadavg()
     print(f"\nload average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end", flush=True)
     return 0

@@ -14,14 +14,20 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def slide_run():
+def slide():
     from fml_drake.systems.runs.pipeline import learn, plan_checked_motion
     from fml_drake.systems.station.diagram import make_workcell
     from fml_drake.systems.teaching.kinesthetic import teach_task
 
     workcell = make_workcell("box_slides_across")
     learner = learn(workcell, teach_task(workcell).demonstrations)
-    return workcell, plan_checked_motion(workcell, learner)
+    return workcell, learner, plan_checked_motion(workcell, learner)
+
+
+@pytest.fixture(scope="module")
+def slide_run(slide):
+    workcell, _, run = slide
+    return workcell, run
 
 
 def test_no_executed_step_collides_while_the_arm_moves(slide_run):
@@ -64,3 +70,17 @@ def test_the_post_moved_as_the_scenario_says_and_the_map_forgot_its_trail(slide_
     if perceived.time > timeline.appears_at + 0.2 / 0.04:  # 20 cm travelled: clear of where it was
         assert not (perceived.seen & start).any()
     assert station.obstacle_event_times == (timeline.appears_at, timeline.ends_at)
+
+
+def test_the_moving_station_plans_each_start_by_its_corridor_and_leaves_the_learner(slide):
+    """A map that moving bodies change between plans: the station plans on a copy of the learner
+    with the experience region off (``set_planning(region_budget=0)``); the learner given keeps
+    its parameters."""
+    from fml_drake import FmlConfig
+
+    workcell, learner, run = slide
+    planner = run.station.planner
+    assert planner.repairs and planner.learner is not learner
+    assert planner.learner.config.region_budget == 0
+    assert learner.config.region_budget == FmlConfig().region_budget > 0
+    np.testing.assert_array_equal(planner.learner.velocity_map, learner.velocity_map)

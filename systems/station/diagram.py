@@ -41,6 +41,7 @@ against the full true scene, late obstacles included, before and after they appe
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import weakref
 from dataclasses import dataclass
@@ -492,15 +493,34 @@ def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Sc
     return dik, commanded
 
 
+def replanning_learner(learner):
+    """A copy of ``learner`` that plans each start by its corridor (``region_budget`` 0), for a
+    map that moving bodies change between most plans.
+
+    The experience region's wave is marched once per goal and map and then serves every start
+    near the experience in milliseconds; once the map changes before the next plan, each plan
+    pays for (the repair of) that wave, and a start's corridor is cheaper: on
+    ``box_slides_across``'s post positions the corridor plans took a median of 72 ms (largest
+    170 ms) against 98 ms (largest 349 ms) for the repaired region's, with the same paths
+    (docs/moving_obstacles.md). The learner given is left as it is."""
+    if learner.config.region_budget == 0:
+        return learner
+    replanning = copy.deepcopy(learner)
+    replanning.set_planning(region_budget=0)
+    return replanning
+
+
 def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R_WE_goal, policy, dik,
                   on_plan, perception) -> FmlPlanner:
     motion = workcell.scenario.motion
+    moving = bool(workcell.timelines) and perception is not None
+    if moving:
+        learner = replanning_learner(learner)
     planner = builder.AddSystem(FmlPlanner(
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
         plant=scene.plant, robot=scene.robot, tool_frame=scene.tool_frame, on_plan=on_plan,
-        orientation=workcell.scenario.task.orientation, perceives=perception is not None,
-        repairs=bool(workcell.timelines) and perception is not None))
+        orientation=workcell.scenario.task.orientation, perceives=perception is not None, repairs=moving))
     planner.set_name("fml_planner")
     builder.Connect(scene.plant.get_state_output_port(scene.robot), planner.GetInputPort("robot_state"))
     if perception is not None:
