@@ -270,17 +270,19 @@ class BoundedPlanner:
         # 40-46 % of the time
         self._prune_slack: float | None = 4.0
         self._exact_wave = None  # the budgeted wave from the goal, made on first use
+        self._exact_stale = False  # a kept exact wave still on the map before a change (repaired on use)
         self._region_wave = None  # the goal's wave over the experience region, made on first use
         self._region_partial = False  # a repaired region wave not yet marched to its end
         self._coarse_wave = None  # the coarse goal wave, made on first use, marched as far as read
         self._opened_mask = None  # cells a continuation of the region wave opened (False between queries)
-        self.last_repair: dict = {}  # the RepairStats of the waves repaired by :meth:`repaired`, by wave
+        self.last_repair: dict = {}  # RepairStats of the waves repaired since :meth:`repaired`, by wave
 
     def repaired(self, space: PlanningMap) -> "BoundedPlanner":
         """This goal's planner on a changed map ``space`` (same grid), its kept waves repaired.
 
         The exact wave and the experience region's wave are repaired where the change reaches
-        (:func:`fml_drake.repair.repair_wave`) instead of being marched again; the repaired
+        (:func:`fml_drake.repair.repair_wave`) instead of being marched again (the exact wave by
+        the first query that takes the exact branch, from the map it was marched on); the repaired
         region wave is marched on by the queries, each only until its start is known (to the
         end before a continuation off the region needs the whole of it), so a plan from the
         arm's place after a change between it and the goal marches only the cells between the
@@ -299,11 +301,9 @@ class BoundedPlanner:
         new._prune_slack = self._prune_slack
         changed = None
         if self._exact_wave is not None:
-            changed = changed_cells(self.space.cells, space.cells)
-            stats = repair_wave(self._exact_wave, space.cells, space.fresh_state(), changed)
-            if stats is not None:
-                new._exact_wave = self._exact_wave
-                new.last_repair["exact"] = stats
+            # repaired by the first query that takes the exact branch (:attr:`_exact`), from the
+            # map it was marched on: a query the region or the corridor serves never pays for it
+            new._exact_wave, new._exact_stale = self._exact_wave, True
         if self._region_wave is not None and new._region_serves():
             if changed is None:
                 changed = changed_cells(self.space.cells, space.cells)
@@ -481,6 +481,16 @@ class BoundedPlanner:
     # -- internals ---------------------------------------------------------------------------
     @property
     def _exact(self) -> Wave:
+        """The budgeted wave from the goal: a kept one repaired onto this map on first use
+        after a change (:meth:`repaired`), or a new one."""
+        if self._exact_stale:
+            self._exact_stale = False
+            wave, cells = self._exact_wave, self.space.cells
+            stats = repair_wave(wave, cells, self.space.fresh_state(), changed_cells(wave.cells, cells))
+            if stats is None:  # the change reached the goal's seed block: marched anew
+                self._exact_wave = None
+            else:
+                self.last_repair["exact"] = stats
         if self._exact_wave is None:
             self._exact_wave = Wave(self.space.cells, self.goal, self.space.fresh_state())
         return self._exact_wave

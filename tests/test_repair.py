@@ -391,3 +391,39 @@ def test_set_planning_turns_the_region_off_keeps_the_map_and_refuses_what_shapes
         dut.set_planning(region_budget=-1)
     assert dut.config.region_budget == 0 and dut.config.sat == 0.25
     np.testing.assert_array_equal(dut.plan(start).path, corridor.path)
+
+
+def test_the_exact_wave_is_repaired_only_by_a_query_that_takes_the_exact_branch():
+    """A kept exact wave is repaired on first use after the changes, from the map it was marched
+    on: a query the corridor serves leaves it as it was, and a later query near the goal repairs
+    it across both changes and plans as a new learner does, bit for bit."""
+    rng = np.random.default_rng(281)
+    grid, static = _scene(3)
+    demos = _demos(3, rng)
+
+    def make(obstacles):
+        made = _learner(grid, demos, 1.0, obstacles)
+        made.set_planning(region_budget=0, exact_budget=5_000)
+        return made
+
+    dut = make(static)
+    goal = dut.default_goal
+    near, far = demos[0][-10], demos[0][0]
+
+    def planner():
+        return dut._current_planner()._goal_planner(goal)
+
+    def mode(point):
+        return planner().plan(grid.to_index(point)[0]).mode
+
+    dut.plan(near)
+    assert mode(near) == "exact" and mode(far) == "corridor"
+    masks = [_block_cells(grid, demos[0][20 + 6 * i], (0.05, 0.05, 0.08)) & ~static for i in range(2)]
+    for mask in masks:  # twice before the next plan
+        dut.set_dynamic_obstacles(mask)
+    fresh = make(static | masks[-1])
+    np.testing.assert_array_equal(dut.plan(far).path, fresh.plan(far).path)
+    kept = planner()
+    assert kept._exact_stale and "exact" not in kept.last_repair
+    np.testing.assert_array_equal(dut.plan(near).path, fresh.plan(near).path)
+    assert not kept._exact_stale and kept.last_repair["exact"].kept > 0
