@@ -73,9 +73,9 @@ def test_the_post_moved_as_the_scenario_says_and_the_map_forgot_its_trail(slide_
 
 
 def test_the_moving_station_plans_each_start_by_its_corridor_and_leaves_the_learner(slide):
-    """A map that moving bodies change between plans: the station plans on a copy of the learner
-    with the experience region off (``set_planning(region_budget=0)``); the learner given keeps
-    its parameters."""
+    """Among moving bodies too the station plans on a copy of the learner with the experience
+    region off (``set_planning(region_budget=0)``), and repairs; the learner given keeps its
+    parameters."""
     from fml_drake import FmlConfig
 
     workcell, learner, run = slide

@@ -47,6 +47,17 @@ def test_station_exports_named_ports_and_starts_at_its_start_configuration(cell)
     assert diagram.GetOutputPort("plan").Eval(context) is NO_PLAN  # nothing planned before initialization
 
 
+def test_the_station_plans_each_start_by_its_corridor_on_a_copy_of_the_learner(cell):
+    """The station's planner plans on a copy of the learner with the experience region off
+    (``corridor_learner``); the learner given keeps its parameters and is not the copy."""
+    workcell, learner = cell
+    dut = mut.MakeStation(workcell, learner=learner)
+    assert dut.planner.learner is not learner and dut.planner.learner.config.region_budget == 0
+    assert learner.config.region_budget > 0
+    np.testing.assert_array_equal(dut.planner.learner.velocity_map, learner.velocity_map)
+    assert mut.corridor_learner(dut.planner.learner) is dut.planner.learner  # off already: no copy
+
+
 def test_station_reaches_the_goal_releasing_only_a_checked_plan(cell):
     workcell, learner = cell
     run = run_checked_motion(workcell, learner, q_start=workcell.scene.q_home, goal=GOAL)

@@ -493,29 +493,31 @@ def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Sc
     return dik, commanded
 
 
-def replanning_learner(learner):
-    """A copy of ``learner`` that plans each start by its corridor (``region_budget`` 0), for a
-    map that moving bodies change between most plans.
+def corridor_learner(learner):
+    """A copy of ``learner`` that plans each start by its corridor (``region_budget`` 0), the
+    learner the station plans on (``learner`` itself if its region is off already); the learner
+    given is left as it is.
 
     The experience region's wave is marched once per goal and map and then serves every start
-    near the experience in milliseconds; once the map changes before the next plan, each plan
-    pays for (the repair of) that wave, and a start's corridor is cheaper: on
-    ``box_slides_across``'s post positions the corridor plans took a median of 72 ms (largest
-    170 ms) against 98 ms (largest 349 ms) for the repaired region's, with the same paths
-    (docs/moving_obstacles.md). The learner given is left as it is."""
+    near the experience in milliseconds: it pays when one map and goal serve many starts. A
+    station's plans mostly come each on a map of its own (the scene's obstacles added, an
+    obstacle that appeared, a colliding region, a moving body seen again), where a start's
+    corridor costs less: the same paths, at 20 post positions of ``box_slides_across`` a median
+    of 0.080 s (0.061-0.190 s) against 0.197 s (0.067-0.351 s) for the repaired region's, and on
+    ten campaign scenes the first plan 0.107 s against 0.253 s (docs/drake_loop.md,
+    docs/moving_obstacles.md)."""
     if learner.config.region_budget == 0:
         return learner
-    replanning = copy.deepcopy(learner)
-    replanning.set_planning(region_budget=0)
-    return replanning
+    planning = copy.deepcopy(learner)
+    planning.set_planning(region_budget=0)
+    return planning
 
 
 def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R_WE_goal, policy, dik,
                   on_plan, perception) -> FmlPlanner:
     motion = workcell.scenario.motion
     moving = bool(workcell.timelines) and perception is not None
-    if moving:
-        learner = replanning_learner(learner)
+    learner = corridor_learner(learner)
     planner = builder.AddSystem(FmlPlanner(
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
