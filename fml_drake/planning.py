@@ -361,7 +361,7 @@ class BoundedPlanner:
             wave = self._exact
             before = wave.accepted
             reason, theta = wave.march(wanted, budget=self.budget)
-            if reason != "budget" and self._known(wave, start):
+            if reason != "budget" and self._known(wave, start) and self._within_budget(wave, theta):
                 return self._finish(wave, theta, start, "exact", region_cells + wave.accepted - before)
             if reason == "empty":
                 raise NoPath("the start is not connected to the goal through free cells")
@@ -378,11 +378,14 @@ class BoundedPlanner:
         reason, theta = wave.march(wanted)
         if self._known(wave, start):
             return self._finish(wave, theta, start, "corridor", region_cells + wave.accepted)
-        wave = Wave(space.cells, self.goal, space.fresh_state())
+        # the march over the whole grid is the exact wave's, resumed past its budget (and kept:
+        # it serves a later start only as it would within the budget, :meth:`_within_budget`)
+        wave = self._exact
+        before = wave.accepted
         reason, theta = wave.march(wanted)
         if not self._known(wave, start):
             raise NoPath("the start is not connected to the goal through free cells")
-        return self._finish(wave, theta, start, "full", region_cells + wave.accepted)
+        return self._finish(wave, theta, start, "full", region_cells + wave.accepted - before)
 
     def arrival_time(self) -> np.ndarray:
         """T over the whole grid (the exact wave marched to its end); inf where unreachable."""
@@ -494,6 +497,19 @@ class BoundedPlanner:
         if self._exact_wave is None:
             self._exact_wave = Wave(self.space.cells, self.goal, self.space.fresh_state())
         return self._exact_wave
+
+    def _within_budget(self, wave: Wave, theta: float) -> bool:
+        """Whether a march of the exact wave to ``theta`` accepts at most ``budget`` cells: a
+        fresh wave would serve the query within its budget. (The kept wave may have been marched
+        past the budget by a query that fell back to the whole grid, or by :meth:`arrival_time`;
+        its cells with ``T <= theta`` are those such a march accepts, the seed block aside.)"""
+        if wave.accepted <= self.budget:
+            return True
+        arrays = wave._arrays
+        below = np.count_nonzero((arrays.state == KNOWN) & (arrays.time <= theta))
+        seeds = wave.seeds()
+        below -= np.count_nonzero(arrays.time[seeds] <= theta)
+        return below <= self.budget
 
     def _region_serves(self) -> bool:
         """Whether the experience region's wave may serve this goal: the region exists, is within

@@ -502,6 +502,37 @@ def test_no_experience_region_beyond_its_budget_or_without_the_goal():
     assert _planner(speed, far_goal, options, coarsening=4, budget=0).plan(start).mode in ("corridor", "full")
 
 
+def test_the_fallback_resumes_the_exact_wave_and_later_plans_stay_a_fresh_planners():
+    """A thin wall with a gap at one end: coarse blocks bridge it, so the corridor of a start
+    behind it does not connect and the plan falls back to the whole grid, by resuming the goal's
+    exact wave past its budget (fewer cells than a new wave; the full march's path, bit for bit).
+    Planned alone, in order or in reverse on one planner, every start keeps a fresh planner's
+    branch and path: a start the kept wave now covers but a fresh wave could not reach within
+    the budget is not served as exact."""
+    speed = np.full((60, 60), 0.6)
+    speed[31, 6:] = 0.0  # the wall, one cell thick inside a coarse block; the gap at y < 6
+    goal = np.array([45.0, 40.0])
+    # just behind the wall the coarse estimate (975 cells, through the bridged blocks) is within
+    # the budget and the fine wave, going round by the gap, is not (2758 cells)
+    behind, beside, near = np.array([29.0, 40.0]), np.array([50.0, 10.0]), np.array([42.0, 38.0])
+
+    def make():
+        return _planner(speed, goal, {}, coarsening=5, h=1.0, budget=1000)
+
+    alone, _ = _plans_alone_in_order_and_reversed(make, [behind, beside, near])
+    assert [p.mode for p in alone] == ["full", "corridor", "exact"], [p.mode for p in alone]
+    full = _planner(speed, goal, {}, h=1.0, budget=10**9).plan(behind)
+    np.testing.assert_array_equal(alone[0].path, full.path)
+    dut = make()
+    dut.plan(near)
+    assert 0 < dut.plan(behind).cells < full.cells  # the exact wave's cells are not marched again
+    # the kept wave now covers `behind`, which a fresh wave reaches only past the budget
+    assert dut.exact_estimate(behind) <= dut.budget and dut._known(dut._exact_wave, behind)
+    again = dut.plan(behind)
+    assert again.mode == "full" and again.cells == 0
+    np.testing.assert_array_equal(again.path, full.path)
+
+
 def test_an_experience_mask_of_another_shape_is_refused():
     with pytest.raises(ValueError, match="experience must have the grid's shape"):
         mut.PlanningMap(np.ones((8, 8)), 1.0, experience=np.ones((8, 9), bool))
