@@ -82,3 +82,27 @@ def test_a_handle_on_the_station_plant_keeps_its_diagrams_alive_and_usable(cell)
     del plant
     gc.collect()
     assert refs["simulation diagram"]() is None
+
+
+def test_teaching_frees_its_diagram_and_keeps_what_it_recorded(monkeypatch):
+    """Each move is taught in a diagram of its own (plant, virtual hand, recorder), freed once
+    the recording is out; what it returns stays whole."""
+    from fml_drake.systems.teaching import kinesthetic
+
+    made = []
+    build = kinesthetic._teaching_diagram
+
+    def recording(*args, **kwargs):
+        built = build(*args, **kwargs)
+        made.append(weakref.ref(built[0]))
+        return built
+
+    monkeypatch.setattr(kinesthetic, "_teaching_diagram", recording)
+    workcell = make_workcell("default", resolution=0.03)
+    demo = workcell.scenario.task.demonstrations[0]
+    result = kinesthetic.teach(workcell, demo.via_points, speed=demo.speed, tremor=demo.tremor, seed=0)
+    gc.collect()
+    assert len(made) == 1 and made[0]() is None
+    assert np.all(np.isfinite(result.q_trace)) and len(result.points_B) > 10
+    np.testing.assert_allclose(result.points_W[-1], demo.via_points[-1], atol=0.02)
+    np.testing.assert_allclose(result.tool_trace_W[-1], workcell.scene.X_WE(result.q_final).translation(), atol=1e-9)

@@ -37,6 +37,7 @@ from fml_drake.orientation import consistent_signs
 from fml_drake.systems.check.whole_arm import min_clearance
 from fml_drake.systems.teaching.demonstrations import Demonstrations
 from fml_drake.systems.station.kinematics import solve_tool_position_ik
+from fml_drake.systems.station.lifetime import release_diagram
 from fml_drake.systems.scenario.scene import add_scene, scene_directives
 
 __all__ = [
@@ -439,19 +440,28 @@ def teach(
     simulator.Initialize()
     simulator.AdvanceTo(steps * time_step)
     logged = log.FindLog(context)
-    # the state after each plant step (the log also holds the initial state, at t = 0)
-    step_times, q_trace = logged.sample_times()[1:], logged.data().T[1:, : scene.plant.num_positions(scene.robot)]
-    samples = recorder.GetOutputPort("demonstration").Eval(recorder.GetMyContextFromRoot(context))
+    # the state after each plant step (the log also holds the initial state, at t = 0); copies,
+    # so that nothing returned refers to the diagram, released below
+    step_times = np.array(logged.sample_times()[1:])
+    q_trace = np.array(logged.data().T[1:, : scene.plant.num_positions(scene.robot)])
+    samples = np.array(recorder.GetOutputPort("demonstration").Eval(recorder.GetMyContextFromRoot(context)))
     points_B = samples[:, 1:4]
-    points_W = points_B @ scene.X_WB.rotation().matrix().T + scene.X_WB.translation()
+    X_WB = RigidTransform(scene.X_WB)
+    points_W = points_B @ X_WB.rotation().matrix().T + X_WB.translation()
     end_gap = float(np.linalg.norm(points_W[-1] - via[-1])) if len(points_W) else float("inf")
-    return TeachingResult(
+    result = TeachingResult(
         points_B=points_B, times=samples[:, 0], points_W=points_W,
         tool_trace_W=scene.tool_positions(q_trace),
         hand_W=np.asarray([hand_path.position(t) for t in step_times]),
-        X_WB=scene.X_WB, q_final=q_trace[-1].copy(), q_trace=q_trace, end_gap=end_gap, stuck=bool(end_gap > stuck_gap),
+        X_WB=X_WB, q_final=q_trace[-1].copy(), q_trace=q_trace, end_gap=end_gap, stuck=bool(end_gap > stuck_gap),
         orientations_B=samples[:, 4:8],
     )
+    # pydrake would keep the teaching diagram, its plant and scene graph alive for good (its Python
+    # systems' callbacks; fml_drake.systems.station.lifetime): teaching one move after another
+    # in a process grew it by each
+    del simulator, context, logged, recorder, log
+    release_diagram(diagram)
+    return result
 
 
 @dataclass
