@@ -108,7 +108,7 @@ class _WaveArrays(NamedTuple):
 
 
 def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=None,
-             previous: CellMap | None = None) -> CellMap:
+             previous: CellMap | None = None, previous_reach: int | None = None) -> CellMap:
     """The :class:`CellMap` of a speed map, optionally with direction-aware cells.
 
     Args:
@@ -122,7 +122,15 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
             speed is the same and that has no changed blocked cell within its stencil's reach
             takes its old stencil row instead of a new Selling decomposition (the same values:
             each row depends on its cell's metric and the blocked cells its offsets cross only).
+        previous_reach: a bound on ``previous``'s :func:`stencil_reach` (None: measured).
     """
+    return _cell_map(speed, resolution, aniso_cells, aniso_dual, previous, previous_reach)[0]
+
+
+def _cell_map(speed, resolution, aniso_cells, aniso_dual, previous, previous_reach):
+    """:func:`cell_map`, and a bound on the new map's :func:`stencil_reach` when ``previous`` lent
+    it rows (the bound on the lender's, or the rows built anew's reach, whichever is larger;
+    None otherwise)."""
     speed = np.ascontiguousarray(speed, dtype=np.float64)
     flat = speed.reshape(-1)
     blocked = flat <= 0.0
@@ -132,24 +140,33 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
     if aniso_cells is None or len(aniso_cells) == 0:
         return CellMap(flat, blocked, shape3, float(resolution), False, np.zeros(1, np.uint8),
                        np.full(1, -1, np.int32), np.zeros((0, m)), np.zeros((0, 2 * m), np.int64),
-                       np.zeros((0, 3, 3)), np.zeros(2, np.int32), np.zeros(0, np.int32), m)
+                       np.zeros((0, 3, 3)), np.zeros(2, np.int32), np.zeros(0, np.int32), m), None
     cells = np.asarray(aniso_cells, dtype=np.int64)
     n = flat.size
     weights = np.zeros((len(cells), m))
     neighbours = np.zeros((len(cells), 2 * m), dtype=np.int64)
     dual = np.ascontiguousarray(aniso_dual, dtype=float)
-    fresh = _rows_to_build(previous, cells, flat, blocked, shape3) if previous is not None else None
+    inverse = np.zeros((len(cells), 3, 3))
+    reach = None
+    fresh = _rows_to_build(previous, cells, flat, blocked, shape3, previous_reach) if previous is not None else None
     if fresh is None:
         _build_stencils(cells, dual, shape3, blocked, d, weights, neighbours)
+        inverse[:, :d, :d] = np.linalg.inv(dual)
     else:
         rows = previous.aniso_of[cells]
         weights[:] = previous.weights[rows]
         neighbours[:] = previous.neighbours[rows]
+        # a lent row's cell has the same speed and direction, so the same metric: its inverse too
+        inverse[:] = previous.inverse_metric[rows]
         built_w = np.zeros((fresh.size, m))
         built_nb = np.zeros((fresh.size, 2 * m), dtype=np.int64)
         _build_stencils(cells[fresh], dual[fresh], shape3, blocked, d, built_w, built_nb)
         weights[fresh] = built_w
         neighbours[fresh] = built_nb
+        if fresh.size:
+            inverse[fresh, :d, :d] = np.linalg.inv(dual[fresh])
+        lent = stencil_reach(previous) if previous_reach is None else int(previous_reach)
+        reach = max(lent, _rows_reach(cells[fresh], built_nb, shape3))
     aniso_of = np.full(n, -1, dtype=np.int32)
     aniso_of[cells] = np.arange(len(cells), dtype=np.int32)
     owner = np.repeat(cells, 2 * m)
@@ -163,10 +180,8 @@ def cell_map(speed: np.ndarray, resolution: float, aniso_cells=None, aniso_dual=
     kind = np.zeros(n, dtype=np.uint8)
     kind[cells] |= _DIRECTION_AWARE
     kind[flat_nb] |= _IN_A_STENCIL
-    inverse = np.zeros((len(cells), 3, 3))
-    inverse[:, :d, :d] = np.linalg.inv(dual)
     return CellMap(flat, blocked, shape3, float(resolution), True, kind, aniso_of, weights, neighbours,
-                   inverse, rev_ptr, rev, m)
+                   inverse, rev_ptr, rev, m), reach
 
 
 @njit(cache=True)
@@ -190,15 +205,26 @@ def stencil_reach(cells: CellMap) -> int:
     usable = cells.neighbours >= 0
     if not usable.any():
         return 0
-    shape = tuple(int(v) for v in cells.shape3)
-    own = np.stack(np.unravel_index(np.repeat(row_cell, cells.neighbours.shape[1])[usable.reshape(-1)], shape), axis=1)
-    other = np.stack(np.unravel_index(cells.neighbours[usable], shape), axis=1)
+    return _rows_reach(row_cell, cells.neighbours, cells.shape3)
+
+
+def _rows_reach(row_cell: np.ndarray, neighbours: np.ndarray, shape3) -> int:
+    """The longest usable offset along any axis, in cells, of stencil rows ``neighbours`` whose
+    cells are ``row_cell`` (0 for no rows)."""
+    usable = neighbours >= 0
+    if not usable.any():
+        return 0
+    shape = tuple(int(v) for v in shape3)
+    own = np.stack(np.unravel_index(np.repeat(row_cell, neighbours.shape[1])[usable.reshape(-1)], shape), axis=1)
+    other = np.stack(np.unravel_index(neighbours[usable], shape), axis=1)
     return int(np.abs(own - other).max())
 
 
-def _rows_to_build(previous: CellMap, cells: np.ndarray, speed: np.ndarray, blocked: np.ndarray, shape3):
+def _rows_to_build(previous: CellMap, cells: np.ndarray, speed: np.ndarray, blocked: np.ndarray, shape3,
+                   previous_reach: int | None = None):
     """Which of ``cells`` (direction-aware on the new map) need a new stencil row, as indices into
-    ``cells``; None if the previous map cannot lend any (another grid, or no stencils)."""
+    ``cells``; None if the previous map cannot lend any (another grid, or no stencils).
+    ``previous_reach``: a bound on the previous map's stencil reach (None: measured)."""
     if (not previous.has_stencils or previous.speed.size != speed.size
             or not np.array_equal(previous.shape3, shape3)):
         return None
@@ -207,7 +233,9 @@ def _rows_to_build(previous: CellMap, cells: np.ndarray, speed: np.ndarray, bloc
     build |= previous.speed[cells] != speed[cells]
     moved = np.flatnonzero(previous.blocked != blocked)
     if moved.size:
-        reach = stencil_reach(previous)  # a row's segments stay within its longest offset
+        # a row's segments stay within its longest offset (a larger bound only rebuilds more rows,
+        # to the same values)
+        reach = stencil_reach(previous) if previous_reach is None else int(previous_reach)
         shape = tuple(int(v) for v in shape3)
         where = np.stack(np.unravel_index(moved, shape), axis=1)
         lo, hi = where.min(axis=0) - reach - 1, where.max(axis=0) + reach + 1

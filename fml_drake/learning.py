@@ -222,6 +222,9 @@ class FastMarchingLearner:
         from the goal is served by its corridor (:mod:`fml_drake.planning`): the region's wave
         pays for itself over many starts on one map, the corridor costs each start less, which
         suits a map that changes between plans (moving obstacles).
+        ``set_planning(**fml_drake.planners.replanning_options(learner.grid.shape))`` is the
+        station's setting for such maps: the region off, finer coarse blocks and a smaller
+        exact budget.
 
         Raises:
             TypeError: an option that is not one of these, or a value of the wrong kind.

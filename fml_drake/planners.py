@@ -33,7 +33,10 @@ from fml_drake.eikonal import direction_metric_dual
 from fml_drake.grid import Grid
 from fml_drake.paths import NoPathError, interpolate
 
-__all__ = ["Planner", "BoundedPlanner", "SemiLagrangianPlanner", "PLANNERS", "make_planner", "unreachable"]
+__all__ = ["Planner", "BoundedPlanner", "SemiLagrangianPlanner", "PLANNERS", "make_planner", "replanning_options",
+           "unreachable"]
+
+replanning_options = planning.replanning_options
 
 
 def unreachable(start, goal) -> NoPathError:

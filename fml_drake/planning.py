@@ -65,10 +65,18 @@ from fml_drake._heap import push as _push
 from fml_drake.paths import REACHED, UNREACHABLE, descend, interpolate_usable, lower_neighbour
 from fml_drake.repair import changed_cells, repair_wave
 
-__all__ = ["BoundedPlanner", "NoPath", "Plan", "PlanningMap", "coarse_speed_map", "default_coarsening"]
+__all__ = ["BoundedPlanner", "NoPath", "Plan", "PlanningMap", "coarse_speed_map", "default_coarsening",
+           "replanning_options"]
 
 COARSE_CELLS = 32_768
 """About how many cells the coarse grid has (see :func:`default_coarsening`)."""
+
+REPLANNING_COARSE_CELLS = 125_000
+"""About how many cells the coarse grid has when the map changes between plans (3 at 150³;
+see :func:`replanning_options`)."""
+
+REPLANNING_EXACT_BUDGET = 50_000
+"""The exact budget when the map changes between plans (see :func:`replanning_options`)."""
 
 _LOWERING_TOLERANCE = 1e-9
 """Relative change of a known value that a continuation of the region wave may make (rounding)."""
@@ -99,11 +107,32 @@ class Plan:
     cells: int
 
 
-def default_coarsening(shape) -> int:
-    """Edge of a coarse block: the smallest whole number giving at most about
-    :data:`COARSE_CELLS` coarse cells (5 at 150³, 6 at 1000², 1 on small grids)."""
+def default_coarsening(shape, coarse_cells: int = COARSE_CELLS) -> int:
+    """Edge of a coarse block: the smallest whole number giving at most about ``coarse_cells``
+    coarse cells (:data:`COARSE_CELLS`: 5 at 150³, 6 at 1000², 1 on small grids)."""
     cells = float(np.prod(shape))
-    return max(1, int(math.ceil((cells / COARSE_CELLS) ** (1.0 / len(shape)) - 1e-9)))
+    return max(1, int(math.ceil((cells / coarse_cells) ** (1.0 / len(shape)) - 1e-9)))
+
+
+def replanning_options(shape) -> dict:
+    """Planning options (``FastMarchingLearner.set_planning(**options)``) for a map that
+    changes before most plans, as among moving or perceived obstacles: the station plans so.
+
+    - ``region_budget`` 0: no experience region. Its wave is marched once per goal and map and
+      then serves every start near the experience in milliseconds, which pays when one map
+      serves many plans; when the map changes before most plans, each start's corridor costs less.
+    - ``coarsening`` for about :data:`REPLANNING_COARSE_CELLS` coarse cells (3 at 150³, against
+      5 by default): a corridor of narrower blocks holds fewer fine cells, and a block as wide
+      as a thin wall no longer bridges it, so the corridor connects where the default one fell
+      back to the whole grid.
+    - ``exact_budget`` :data:`REPLANNING_EXACT_BUDGET`: only starts near the goal take the exact
+      wave, whose repair after a change re-marches it from the change on; the others take their
+      corridor.
+
+    What it costs and how far its paths lie from the whole grid's: docs/replanning.md.
+    """
+    return {"region_budget": 0, "coarsening": default_coarsening(shape, REPLANNING_COARSE_CELLS),
+            "exact_budget": REPLANNING_EXACT_BUDGET}
 
 
 def coarse_speed_map(speed: np.ndarray, factor: int) -> np.ndarray:
@@ -144,6 +173,22 @@ def _block_max(speed, shape3, c, out, coarse3):
                 out[row + kb] = best
 
 
+@njit(cache=True)
+def _raise_blocks(out, cells, values, shape3, c, coarse3):
+    """``out`` (flat over ``coarse3``) := the larger of it and ``values`` of the flat ``cells``
+    (over ``shape3``) in each block of c^d cells."""
+    n1, n2 = shape3[1], shape3[2]
+    o1, o2 = coarse3[1], coarse3[2]
+    for r in range(cells.shape[0]):
+        x = cells[r]
+        i = x // (n1 * n2)
+        j = (x // n2) % n1
+        k = x % n2
+        b = ((i // c) * o1 + j // c) * o2 + k // c
+        if values[r] > out[b]:
+            out[b] = values[r]
+
+
 class PlanningMap:
     """What every query on one speed map shares, whatever its goal: the fine cell map and the coarse guide.
 
@@ -170,8 +215,9 @@ class PlanningMap:
         self.shape = speed.shape
         self.ndim = speed.ndim
         self.h = float(resolution)
-        self.cells = eikonal.cell_map(speed, resolution, aniso_cells, aniso_dual,
-                                      previous=None if previous is None else previous.cells)
+        lender = None if previous is None else previous.cells
+        self.cells, self._reach = eikonal._cell_map(speed, resolution, aniso_cells, aniso_dual, lender,
+                                                    None if previous is None else previous.stencil_reach)
         self.coarsening = default_coarsening(self.shape) if coarsening is None else int(coarsening)
         if self.coarsening < 1:
             raise ValueError(f"coarsening must be a positive whole number of cells, got {coarsening}")
@@ -179,14 +225,28 @@ class PlanningMap:
         self.fastest = max(1.0, float(speed.max()) if speed.size else 1.0)
         # the coarse guide is isotropic: a direction-aware cell enters it at its largest
         # speed (along the demonstrations), so the guide never prices the tube too dear
-        guide = speed
+        coarse = coarse_speed_map(speed, self.coarsening)
+        self._along = None  # the direction-aware cells' largest speeds (their order)
         if aniso_cells is not None and len(aniso_cells):
-            along = np.sqrt(np.linalg.eigvalsh(np.asarray(aniso_dual, dtype=float))[:, -1])
+            cells = np.asarray(aniso_cells, dtype=np.int64)
+            dual = np.asarray(aniso_dual, dtype=float)
+            along = np.empty(len(cells))
+            fresh = np.ones(len(cells), dtype=bool)
+            if previous is not None and previous._along is not None and previous.cells.speed.size == speed.size:
+                # a cell direction-aware before at the same speed has the same metric (its
+                # direction is its own): its largest speed is the one computed then
+                rows = previous.cells.aniso_of[cells]
+                fresh = rows < 0
+                fresh[~fresh] = previous.cells.speed[cells[~fresh]] != self.cells.speed[cells[~fresh]]
+                along[~fresh] = previous._along[rows[~fresh]]
+            if fresh.any():
+                along[fresh] = np.sqrt(np.linalg.eigvalsh(dual[fresh])[:, -1])
+            self._along = along
             self.fastest = max(self.fastest, float(along.max()))
-            guide = speed.copy().reshape(-1)
-            guide[aniso_cells] = np.maximum(guide[aniso_cells], along)
-            guide = guide.reshape(self.shape)
-        coarse = coarse_speed_map(guide, self.coarsening)
+            # the block of a direction-aware cell at its largest speed: the same blocks as the
+            # largest of a guide map holding it (the maximum is exact), without copying F
+            _raise_blocks(coarse.reshape(-1), cells, along, last_axis_inner(self.shape), self.coarsening,
+                          last_axis_inner(coarse.shape))
         self.coarse = eikonal.cell_map(coarse, self.h * self.coarsening)
         self.coarse_shape = coarse.shape
         self._closed = None  # the fine state template: CLOSED on blocked cells
@@ -194,6 +254,16 @@ class PlanningMap:
         self.region_cells = 0  # fine cells in its blocks
         if experience is not None:
             self._set_region(np.asarray(experience, dtype=bool), int(region_margin))
+
+    @property
+    def stencil_reach(self) -> int:
+        """A bound on the fine map's :func:`~fml_drake.eikonal.stencil_reach`: exact for a map made
+        anew, and for one that reused a previous map's rows the larger of that map's bound and
+        its new rows' reach (what the repair and the next map's reuse need: a larger bound only
+        widens the boxes they scan)."""
+        if self._reach is None:
+            self._reach = eikonal.stencil_reach(self.cells)
+        return self._reach
 
     def _set_region(self, experience: np.ndarray, margin: int) -> None:
         """The experience region: coarse blocks holding a free experience cell, dilated by ``margin`` blocks."""
@@ -286,7 +356,8 @@ class BoundedPlanner:
         region wave is marched on by the queries, each only until its start is known (to the
         end before a continuation off the region needs the whole of it), so a plan from the
         arm's place after a change between it and the goal marches only the cells between the
-        change and the arm. The coarse wave is made anew when a query needs it (it is small).
+        change and the arm. The coarse goal wave is repaired the same way (made anew only when
+        the change reaches its seed block).
         Every plan of the repaired planner is the plan of a new planner on ``space``, bit for
         bit. This planner's waves are taken over (changed in place): use only the planner
         returned.
@@ -312,13 +383,23 @@ class BoundedPlanner:
                 old_template = self._state_over(self.space.region, (self.goal,))
                 changed = np.union1d(changed, np.flatnonzero(old_template != template))
             wave = self._region_wave
-            stats = repair_wave(wave, space.cells, template, changed)
+            stats = repair_wave(wave, space.cells, template, changed, space.stencil_reach)
             if stats is not None:
                 # marched on only as far as the queries need: the region's first query after
                 # a change often needs only the cells up to its start, not the whole region
                 new._region_wave, new._region_partial = wave, True
                 new.last_repair["region"] = stats
-        self._exact_wave = self._region_wave = None  # taken over
+        if self._coarse_wave is not None:
+            # the coarse goal wave too: the corridors' bands and the estimates read it, and a
+            # march of it anew was about half of a replanned corridor's cost (isotropic, 150³,
+            # coarse blocks of 3 cells)
+            coarse = space.coarse
+            template = np.where(coarse.blocked, np.int8(CLOSED), np.int8(FAR))
+            stats = repair_wave(self._coarse_wave, coarse, template, changed_cells(self.space.coarse, coarse))
+            if stats is not None:
+                new._coarse_wave = self._coarse_wave
+                new.last_repair["coarse"] = stats
+        self._exact_wave = self._region_wave = self._coarse_wave = None  # taken over
         return new
 
     # -- queries ------------------------------------------------------------------------------
@@ -489,7 +570,8 @@ class BoundedPlanner:
         if self._exact_stale:
             self._exact_stale = False
             wave, cells = self._exact_wave, self.space.cells
-            stats = repair_wave(wave, cells, self.space.fresh_state(), changed_cells(wave.cells, cells))
+            stats = repair_wave(wave, cells, self.space.fresh_state(), changed_cells(wave.cells, cells),
+                                self.space.stencil_reach)
             if stats is None:  # the change reached the goal's seed block: marched anew
                 self._exact_wave = None
             else:

@@ -94,7 +94,8 @@ def _stencil_changes(old: CellMap, new: CellMap) -> np.ndarray:
     return only
 
 
-def repair_wave(wave: Wave, cells: CellMap, template: np.ndarray, changed: np.ndarray) -> RepairStats | None:
+def repair_wave(wave: Wave, cells: CellMap, template: np.ndarray, changed: np.ndarray,
+                reach: int | None = None) -> RepairStats | None:
     """Repair ``wave`` in place onto the new map ``cells``; None if it cannot be (the caller marches anew).
 
     Args:
@@ -104,6 +105,8 @@ def repair_wave(wave: Wave, cells: CellMap, template: np.ndarray, changed: np.nd
         template: the new initial state of the wave (int8, flat): ``CLOSED`` on blocked
             cells and outside the wave's domain, ``FAR`` elsewhere.
         changed: flat cells whose update differs (:func:`changed_cells`).
+        reach: a bound on the new map's :func:`~fml_drake.eikonal.stencil_reach` (None: measured;
+            a larger bound only widens the box the front is rebuilt in).
 
     Returns:
         the repair's :class:`RepairStats`, or None when a changed cell lies in the 4^d box
@@ -126,7 +129,8 @@ def repair_wave(wave: Wave, cells: CellMap, template: np.ndarray, changed: np.nd
     arrays.counter[0] = kept - seeds.size
     front = 0
     if kept:
-        reach = max(stencil_reach(cells), 1)  # face neighbours, or the longest stencil offset
+        # face neighbours, or the longest stencil offset
+        reach = max(stencil_reach(cells) if reach is None else int(reach), 1)
         lo = np.maximum(lo - reach, 0)
         hi = np.minimum(hi + reach + 1, cells.shape3)
         front = _rebuild_front(*cells, *arrays, seeds, lo, hi)

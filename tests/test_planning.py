@@ -11,7 +11,7 @@ from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import directed_hausdorff
 
-from fml_drake import eikonal
+from fml_drake import FmlConfig, eikonal
 from fml_drake import planning as mut
 from fml_drake._cells import segment_clear
 
@@ -132,6 +132,19 @@ def test_the_default_coarsening_follows_the_grid_size():
         assert coarse <= mut.COARSE_CELLS or c == 1
         finer = np.prod([-(-n // (c - 1)) for n in shape]) if c > 1 else np.inf
         assert finer > mut.COARSE_CELLS
+
+
+def test_the_replanning_options_turn_the_region_off_with_finer_blocks_and_a_smaller_exact_budget():
+    """As the station plans: about 125 k coarse cells (3 at 150³, 2 at 75³), exact budget 50 k."""
+    assert mut.default_coarsening((150, 150, 150), mut.REPLANNING_COARSE_CELLS) == 3
+    assert mut.replanning_options((150, 150, 150)) == {"region_budget": 0, "coarsening": 3, "exact_budget": 50_000}
+    assert mut.replanning_options((75, 75, 75))["coarsening"] == 2
+    assert mut.replanning_options((40, 40, 40))["coarsening"] == 1
+    for shape in [(150, 150, 150), (1000, 1000), (75, 75, 75)]:
+        c = mut.replanning_options(shape)["coarsening"]
+        assert np.prod([-(-n // c) for n in shape]) <= mut.REPLANNING_COARSE_CELLS
+        assert np.prod([-(-n // (c - 1)) for n in shape]) > mut.REPLANNING_COARSE_CELLS
+    FmlConfig(**mut.replanning_options((150, 150, 150))).check_for(3)  # options the learner accepts
 
 
 def test_the_coarse_map_takes_each_blocks_largest_speed_and_blocks_only_fully_blocked_blocks():

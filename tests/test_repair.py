@@ -10,6 +10,7 @@ from fml_drake import FastMarchingLearner, Grid, eikonal
 from fml_drake import repair as mut
 from fml_drake.eikonal import CLOSED, FAR, Wave, direction_metric_dual
 from fml_drake.planners import BoundedPlanner
+from fml_drake.planners import replanning_options
 
 
 def _template(cells):
@@ -166,19 +167,23 @@ def _block_cells(grid, centre, size):
 
 # 2-D direction-aware FML plans by the semi-Lagrangian solver, made anew after a change (and slow
 # here); the repair's 2-D direction-aware march is the wave test's
-@pytest.mark.parametrize("ndim,anisotropy,region", [(2, 1.0, True), (3, 1.0, True), (3, 4.0, True),
-                                                    (3, 1.0, False), (3, 4.0, False)])
-def test_moving_blocks_replan_as_a_new_learner_bit_for_bit(ndim, anisotropy, region):
-    """Region off (``set_planning(region_budget=0)``, as the station plans among moving bodies):
-    the goal's exact wave is the one repaired."""
+@pytest.mark.parametrize("ndim,anisotropy,planning", [(2, 1.0, "default"), (3, 1.0, "default"), (3, 4.0, "default"),
+                                                      (3, 1.0, "region off"), (3, 4.0, "region off"),
+                                                      (3, 1.0, "replanning"), (3, 4.0, "replanning")])
+def test_moving_blocks_replan_as_a_new_learner_bit_for_bit(ndim, anisotropy, planning):
+    """Region off (``set_planning(region_budget=0)``): the goal's exact wave is the one repaired;
+    "replanning": ``replanning_options``, as the station plans (region off, finer coarse blocks,
+    a smaller exact budget)."""
     rng = np.random.default_rng(260 + 10 * ndim + int(anisotropy))
     grid, static = _scene(ndim)
     demos = _demos(ndim, rng)
 
     def make(obstacles):
         made = _learner(grid, demos, anisotropy, obstacles)
-        if not region:
+        if planning == "region off":
             made.set_planning(region_budget=0)
+        elif planning == "replanning":
+            made.set_planning(**replanning_options(grid.shape))
         return made
 
     dut = make(static)
@@ -298,6 +303,70 @@ def test_a_map_made_from_the_previous_one_equals_a_new_one(ndim):
         assert np.array_equal(getattr(reused, name), getattr(new, name)), name
     rebuilt = eikonal._rows_to_build(old, cells, changed.reshape(-1), changed.reshape(-1) <= 0, old.shape3)
     assert 0 < rebuilt.size < cells.size
+
+
+def test_a_planning_map_made_from_the_previous_one_equals_a_new_one_over_a_chain_of_changes():
+    """Fine cells, coarse guide and fastest speed equal a new map's bit for bit after each of a
+    chain of changes (each map made from the one before), and the stencil reach it carries
+    bounds the map's own."""
+    from fml_drake.planning import PlanningMap, coarse_speed_map
+
+    rng = np.random.default_rng(47)
+    shape = (21, 19, 20)
+    speed = rng.uniform(0.3, 1.0, shape)
+    tangents = rng.normal(size=(speed.size, 3))
+    band = np.zeros(shape, dtype=bool)
+    band[4:17, 3:16, 4:17] = True
+
+    def planning_map(values, previous=None):
+        cells = np.flatnonzero((band & (values > 0)).reshape(-1))
+        dual = direction_metric_dual(values.reshape(-1)[cells], tangents[cells], 4.0)
+        return PlanningMap(values, 0.1, aniso_cells=cells, aniso_dual=dual, coarsening=3, experience=band,
+                           previous=previous)
+
+    previous = planning_map(speed)
+    for step in range(4):
+        changed = speed.copy()
+        changed[_random_block(rng, shape)] = 0.0
+        changed[_random_block(rng, shape)] *= 0.8
+        reused, new = planning_map(changed, previous), planning_map(changed)
+        for name in new.cells._fields:
+            assert np.array_equal(getattr(reused.cells, name), getattr(new.cells, name)), (step, name)
+        assert np.array_equal(reused.coarse.speed, new.coarse.speed), step
+        # the guide: each block at the largest speed of its cells, a direction-aware cell at its
+        # largest speed (along its direction)
+        cells = np.flatnonzero((band & (changed > 0)).reshape(-1))
+        dual = direction_metric_dual(changed.reshape(-1)[cells], tangents[cells], 4.0)
+        guide = changed.copy().reshape(-1)
+        guide[cells] = np.maximum(guide[cells], np.sqrt(np.linalg.eigvalsh(dual)[:, -1]))
+        assert np.array_equal(new.coarse.speed, coarse_speed_map(guide.reshape(shape), 3).reshape(-1))
+        assert reused.fastest == new.fastest and np.array_equal(reused.region, new.region)
+        assert reused.stencil_reach >= eikonal.stencil_reach(new.cells) == new.stencil_reach > 0
+        previous = reused
+
+
+def test_the_coarse_goal_wave_is_repaired_and_marches_on_as_a_new_one():
+    """After a change the goal's coarse wave is repaired, not marched anew: marched on to its end
+    it equals a new planner's, state and values, and the plans are a new learner's."""
+    rng = np.random.default_rng(53)
+    grid, static = _scene(3)
+    demos = _demos(3, rng)
+    dut = _learner(grid, demos, 1.0, static)
+    dut.set_planning(**{**replanning_options(grid.shape), "coarsening": 2, "exact_budget": 0})
+    start = demos[0][0]
+    dut.plan(start)
+    mask = _block_cells(grid, demos[0][30], (0.06, 0.06, 0.09)) & ~static
+    dut.set_dynamic_obstacles(mask)
+    fresh = _learner(grid, demos, 1.0, static | mask)
+    fresh.set_planning(**{**replanning_options(grid.shape), "coarsening": 2, "exact_budget": 0})
+    assert np.array_equal(dut.plan(start).path, fresh.plan(start).path)
+    mine = dut._current_planner()._goal_planner(dut.default_goal)
+    theirs = fresh._current_planner()._goal_planner(fresh.default_goal)
+    assert mine.last_repair["coarse"].kept > 0
+    for wave in (mine._coarse_wave, theirs._coarse_wave):
+        wave.march()
+    assert np.array_equal(mine._coarse_wave.known_time(), theirs._coarse_wave.known_time())
+    assert np.array_equal(mine._coarse_wave.state, theirs._coarse_wave.state)
 
 
 def test_several_changes_between_two_plans_are_repaired_at_once():
