@@ -24,11 +24,15 @@ is rolled out by the station's differential IK at its step and tool speed, and t
 with its edges goes through ``check_joint_path``; **change -> checked plan** adds both.
 
 Medians and 95th percentiles over every step of every obstacle, per variant (isotropic;
-direction-aware, a = 4; each with the experience region on, the learner's default, and off,
-``set_planning(region_budget=0)``, as the station plans among moving bodies: there the fresh
-plan is the corridor's too). Timings are wall clock; the first step of each obstacle is a warm-up.
+direction-aware, a = 4; each with the learner's default planning, the experience region on, and
+as the station plans, ``set_planning(**replanning_options(shape))``: the region off, coarse blocks
+of 3 cells, an exact budget of 50 k cells, so the fresh plan is mostly the corridor's too). With
+``--whole`` each step is also planned by the exact wave over the whole grid (untimed), and the
+plans' distance from its path is reported. Timings are wall clock; the first step of each
+obstacle is a warm-up.
 
-    python benchmarks/bench_replan.py [--steps 10] [--step-cm 1.5] [--anisotropy 1 4] [--region both] [--check]
+    python benchmarks/bench_replan.py [--steps 10] [--step-cm 1.5] [--anisotropy 1 4] [--region both]
+        [--check] [--whole] [--planning coarsening=3 exact_budget=50000]
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ import sys
 import time
 
 import numpy as np
+from scipy.spatial.distance import directed_hausdorff
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_core import _pose, robot_scene  # noqa: E402  (the 150³ scene, shared with bench_core)
@@ -109,9 +114,12 @@ class ArmCheck:
         return rolled - begin, checked - rolled, bool(result.collision_free)
 
 
-def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck | None, region: bool = True) -> dict:
+def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck | None, region: bool = True,
+                planning: dict | None = None, whole: bool = False) -> dict:
     from fml_drake import FastMarchingLearner
     from fml_drake.obstacles import Box, occupancy
+    from fml_drake.config import MAX_EXACT_BUDGET
+    from fml_drake.planners import replanning_options
 
     grid, static, demos, scene = robot_scene()
 
@@ -119,16 +127,24 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
         made = FastMarchingLearner(grid, sat=scene["sat"], aoi=scene["aoi"], anisotropy=anisotropy,
                                    auto_learning=False, obstacles=static).learn(demos)
         if not region:
-            made.set_planning(region_budget=0)  # as the station plans among moving bodies
+            made.set_planning(**replanning_options(grid.shape))  # as the station plans
+        if planning:
+            made.set_planning(**planning)
         return made
 
     dut, reference = learner(), learner()
+    if whole:  # every plan by the exact wave over the whole grid: the paths the bounded ones are measured against
+        exact = learner()
+        exact.set_planning(region_budget=0, exact_budget=MAX_EXACT_BUDGET)
+    off_whole, above_whole = [], []
     goal = dut.default_goal
     first = dut.plan(demos[0][0])
     arm, _ = _along(first.path, 0.15)
     dut.plan(arm)  # the arm on its way: the kept waves cover its place
     kind = "isotropic" if anisotropy == 1.0 else f"direction-aware (a = {anisotropy:g})"
-    kind += "" if region else ", region off (each start by its corridor, as the station among moving bodies)"
+    kind += "" if region else (", as the station plans (replanning_options: "
+                               + ", ".join(f"{k} {v}" for k, v in replanning_options(grid.shape).items()) + ")")
+    kind += "".join(f", {key} {value}" for key, value in (planning or {}).items())
     print(f"\n== {kind}: grid {'x'.join(map(str, grid.shape))}, 5 demonstrations, arm at "
           f"{np.round(arm, 3).tolist()} m, goal {np.round(goal, 3).tolist()} m", flush=True)
     rows = {name: [] for name in ("occupancy", "map update", "planning map", "repair", "plan", "change -> plan",
@@ -172,6 +188,12 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
                 continue  # warm-up (kernels, first allocations)
             steps_done += 1
             same += bool(np.array_equal(result.path, fresh.path) and result.arrival_time == fresh.arrival_time)
+            if whole:
+                exact.set_dynamic_obstacles(mask)
+                full = exact.plan(arm)
+                off_whole.append(max(directed_hausdorff(result.path, full.path)[0],
+                                     directed_hausdorff(full.path, result.path)[0]) / grid.resolution)
+                above_whole.append(result.arrival_time / full.arrival_time - 1.0)
             modes.add(goal_planner.plan(grid.to_index(arm)[0]).mode)
             after = reference._current_planner()._goal_planner(goal)._region_wave
             if before is not None and after is not None and "region" in goal_planner.last_repair:
@@ -206,6 +228,11 @@ def run_variant(anisotropy: float, steps: int, step_cm: float, check: ArmCheck |
     print(f"  fresh plan / (repair + plan): median {statistics.median(ratio):.1f}x (min {min(ratio):.1f}x); "
           f"fresh plan / (change -> plan): median {statistics.median(total_ratio):.1f}x", flush=True)
     print(f"  repaired plan = fresh plan, bit for bit: {same} of {steps_done} steps", flush=True)
+    if off_whole:
+        print(f"  against the whole grid's exact march: the path's Hausdorff distance median "
+              f"{statistics.median(off_whole):.2f}, largest {max(off_whole):.2f} cells "
+              f"({sum(d == 0.0 for d in off_whole)} of {len(off_whole)} at 0); T above it: largest "
+              f"{100 * max(above_whole):.2f} %", flush=True)
     if share["changed"]:
         print(f"  region wave's cells marched again (above the cut): median {100 * statistics.median(share['above the cut']):.0f} %; "
               f"whose T changed at all: median {100 * statistics.median(share['changed']):.0f} % "
@@ -223,9 +250,24 @@ def main(argv=None) -> int:
     parser.add_argument("--anisotropy", type=float, nargs="+", default=[1.0, 4.0])
     parser.add_argument("--check", action="store_true", help="also the station's whole-arm check of each new plan")
     parser.add_argument("--region", choices=("on", "off", "both"), default="both",
-                        help="the experience region on (the learner's default: its wave repaired), off "
-                             "(set_planning(region_budget=0), as the station plans among moving bodies), or both")
+                        help="the learner's default planning (the experience region on: its wave repaired), "
+                             "off (replanning_options: as the station plans), or both")
+    parser.add_argument("--whole", action="store_true",
+                        help="also plan each step by the exact wave over the whole grid and report how far the "
+                             "plans lie from its path (cells) and how much longer their T is")
+    parser.add_argument("--planning", nargs="+", default=[], metavar="OPTION=VALUE",
+                        help="planning options for every variant's learners (FastMarchingLearner.set_planning: "
+                             "exact_budget, coarsening, step), e.g. --planning coarsening=3 exact_budget=50000")
     args = parser.parse_args(argv)
+    planning = {}
+    for item in args.planning:
+        key, _, value = item.partition("=")
+        if key not in ("exact_budget", "coarsening", "step") or not value:
+            parser.error(f"--planning takes exact_budget=N, coarsening=N or step=X, got {item!r}")
+        try:
+            planning[key] = float(value) if key == "step" else int(value)
+        except ValueError:
+            parser.error(f"--planning {key} takes a {'number' if key == 'step' else 'whole number'}, got {value!r}")
     if args.steps < 2:
         parser.error("--steps must be at least 2 (the first step of each obstacle is a warm-up)")
     load = os.getloadavg()
@@ -238,7 +280,7 @@ def main(argv=None) -> int:
     regions = {"on": [True], "off": [False], "both": [True, False]}[args.region]
     for a in args.anisotropy:
         for region in regions:
-            run_variant(a, args.steps, args.step_cm, check, region)
+            run_variant(a, args.steps, args.step_cm, check, region, planning, args.whole)
     load = os.getloadavg()
     print(f"\nload average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end", flush=True)
     return 0

@@ -73,14 +73,15 @@ def test_the_post_moved_as_the_scenario_says_and_the_map_forgot_its_trail(slide_
 
 
 def test_the_moving_station_plans_each_start_by_its_corridor_and_leaves_the_learner(slide):
-    """Among moving bodies too the station plans on a copy of the learner with the experience
-    region off (``set_planning(region_budget=0)``), and repairs; the learner given keeps its
-    parameters."""
+    """Among moving bodies too the station plans on a copy of the learner set for a changing map
+    (``replanning_options``: the experience region off, coarse blocks of 3 cells at 150³, an exact
+    budget of 50 k cells), and repairs; the learner given keeps its parameters."""
     from fml_drake import FmlConfig
 
     workcell, learner, run = slide
     planner = run.station.planner
     assert planner.repairs and planner.learner is not learner
-    assert planner.learner.config.region_budget == 0
+    config = planner.learner.config
+    assert (config.region_budget, config.coarsening, config.exact_budget) == (0, 3, 50_000)
     assert learner.config.region_budget == FmlConfig().region_budget > 0
     np.testing.assert_array_equal(planner.learner.velocity_map, learner.velocity_map)

@@ -49,13 +49,24 @@ def test_station_exports_named_ports_and_starts_at_its_start_configuration(cell)
 
 def test_the_station_plans_each_start_by_its_corridor_on_a_copy_of_the_learner(cell):
     """The station's planner plans on a copy of the learner with the experience region off
-    (``corridor_learner``); the learner given keeps its parameters and is not the copy."""
+    (``corridor_learner``); the learner given keeps its parameters and is not the copy. Among
+    moving bodies the copy also takes ``replanning_options`` (finer coarse blocks, a smaller
+    exact budget)."""
+    from fml_drake.planners import replanning_options
+
     workcell, learner = cell
     dut = mut.MakeStation(workcell, learner=learner)
-    assert dut.planner.learner is not learner and dut.planner.learner.config.region_budget == 0
+    planning = dut.planner.learner.config
+    assert dut.planner.learner is not learner
+    assert (planning.region_budget, planning.coarsening, planning.exact_budget) == (0, None, 300_000)
     assert learner.config.region_budget > 0
     np.testing.assert_array_equal(dut.planner.learner.velocity_map, learner.velocity_map)
-    assert mut.corridor_learner(dut.planner.learner) is dut.planner.learner  # off already: no copy
+    assert mut.corridor_learner(dut.planner.learner) is dut.planner.learner  # set so already: no copy
+    moving = mut.corridor_learner(learner, moving=True)
+    assert replanning_options(learner.grid.shape) == {"region_budget": 0, "coarsening": 2, "exact_budget": 50_000}
+    assert (moving.config.region_budget, moving.config.coarsening, moving.config.exact_budget) == (0, 2, 50_000)
+    assert mut.corridor_learner(moving, moving=True) is moving and mut.corridor_learner(moving) is moving
+    assert (learner.config.coarsening, learner.config.exact_budget) == (None, 300_000)
 
 
 def test_station_reaches_the_goal_releasing_only_a_checked_plan(cell):

@@ -58,6 +58,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from fml_drake.grid import Grid
 from fml_drake.obstacles import occupancy
+from fml_drake.planners import replanning_options
 from fml_drake.systems.check.perceived import PerceivedWorld
 from fml_drake.systems.check.whole_arm import CheckStage, WholeArmCheck
 from fml_drake.systems.perception.cameras import add_cameras
@@ -493,23 +494,27 @@ def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Sc
     return dik, commanded
 
 
-def corridor_learner(learner):
-    """A copy of ``learner`` that plans each start by its corridor (``region_budget`` 0), the
-    learner the station plans on (``learner`` itself if its region is off already); the learner
-    given is left as it is.
+def corridor_learner(learner, *, moving: bool = False):
+    """A copy of ``learner`` set as the station plans (``learner`` itself if it is set so
+    already; the learner given is left as it is): each start by its corridor, the experience
+    region off (``region_budget`` 0); among moving bodies (``moving``), where one goal's
+    planner is repaired after each change, also :func:`fml_drake.planners.replanning_options`
+    (coarse blocks of 3 cells at 150³, an exact budget of 50 k cells).
 
-    The experience region's wave is marched once per goal and map and then serves every start
-    near the experience in milliseconds: it pays when one map and goal serve many starts. A
-    station's plans mostly come each on a map of its own (the scene's obstacles added, an
+    A station's plans mostly come each on a map of its own (the scene's obstacles added, an
     obstacle that appeared, a colliding region, a moving body seen again), where a start's
-    corridor costs less: the same paths, at 20 post positions of ``box_slides_across`` a median
-    of 0.080 s (0.061-0.190 s) against 0.197 s (0.067-0.351 s) for the repaired region's, and on
-    ten campaign scenes the first plan 0.107 s against 0.253 s (docs/drake_loop.md,
-    docs/moving_obstacles.md)."""
-    if learner.config.region_budget == 0:
+    corridor costs less than the experience region's wave, which is marched once per goal and
+    map. The finer blocks pay where the planner is repaired and the start is far from the goal
+    (change -> plan 90 ms against 180 ms direction-aware, docs/replanning.md); on fresh maps
+    and new goals they cost more than they save (ten campaign scenes: the runs' median plan
+    time 0.67 s against 0.47 s, docs/campaign.md), so the static station keeps the default
+    blocks."""
+    options = replanning_options(learner.grid.shape) if moving else {"region_budget": 0}
+    config = learner.config
+    if all(getattr(config, key) == value for key, value in options.items()):
         return learner
     planning = copy.deepcopy(learner)
-    planning.set_planning(region_budget=0)
+    planning.set_planning(**options)
     return planning
 
 
@@ -517,7 +522,7 @@ def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R
                   on_plan, perception) -> FmlPlanner:
     motion = workcell.scenario.motion
     moving = bool(workcell.timelines) and perception is not None
-    learner = corridor_learner(learner)
+    learner = corridor_learner(learner, moving=moving)
     planner = builder.AddSystem(FmlPlanner(
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
