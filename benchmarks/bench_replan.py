@@ -32,7 +32,7 @@ plans' distance from its path is reported. Timings are wall clock; the first ste
 obstacle is a warm-up.
 
     python benchmarks/bench_replan.py [--steps 10] [--step-cm 1.5] [--anisotropy 1 4] [--region both]
-        [--check] [--whole] [--planning coarsening=3 exact_budget=50000]
+        [--check] [--whole] [--figure PNG] [--planning coarsening=3 exact_budget=50000]
 """
 
 from __future__ import annotations
@@ -255,6 +255,7 @@ def main(argv=None) -> int:
     parser.add_argument("--whole", action="store_true",
                         help="also plan each step by the exact wave over the whole grid and report how far the "
                              "plans lie from its path (cells) and how much longer their T is")
+    parser.add_argument("--figure", metavar="PNG", help="also draw the medians of each variant's steps to this file")
     parser.add_argument("--planning", nargs="+", default=[], metavar="OPTION=VALUE",
                         help="planning options for every variant's learners (FastMarchingLearner.set_planning: "
                              "exact_budget, coarsening, step), e.g. --planning coarsening=3 exact_budget=50000")
@@ -278,12 +279,61 @@ def main(argv=None) -> int:
         grid, static, demos, scene = robot_scene()
         check = ArmCheck(np.concatenate(demos))
     regions = {"on": [True], "off": [False], "both": [True, False]}[args.region]
+    measured = []
     for a in args.anisotropy:
         for region in regions:
-            run_variant(a, args.steps, args.step_cm, check, region, planning, args.whole)
+            label = ("isotropic" if a == 1.0 else f"a = {a:g}") + ("" if region else ",\nas the station plans")
+            measured.append((label, run_variant(a, args.steps, args.step_cm, check, region, planning, args.whole)))
     load = os.getloadavg()
     print(f"\nload average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end", flush=True)
+    if args.figure:
+        write_figure(args.figure, measured)
+        print(f"figure: {args.figure}", flush=True)
     return 0
+
+
+STAGES = ("map update", "planning map", "repair", "plan", "rollout", "check")
+"""The steps of change -> checked plan, in the order they run."""
+
+
+def write_figure(path: str, measured) -> None:
+    """Stacked bars of each variant's median steps from the scene change to the checked plan,
+    beside the fresh plan's median and the targets (100 ms median, isotropic; twice that
+    direction-aware)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = dict(zip(STAGES, ("#9467bd", "#8c564b", "#2ca02c", "#1f77b4", "#ff7f0e", "#d62728")))
+    figure, axes = plt.subplots(figsize=(8.5, 0.9 + 0.75 * len(measured)))
+    for y, (label, rows) in enumerate(measured):
+        left = 0.0
+        for stage in STAGES:
+            if rows[stage]:
+                width = statistics.median(rows[stage]) * 1e3
+                axes.barh(y, width, left=left, color=colours[stage], edgecolor="white",
+                          label=stage if y == 0 else None)
+                left += width
+        fresh = statistics.median(rows["fresh plan"]) * 1e3
+        axes.plot([fresh, fresh], [y - 0.4, y + 0.4], color="black", lw=2,
+                  label="fresh plan (the planning alone)" if y == 0 else None)
+        total = rows.get("change -> checked plan") or rows.get("change -> plan")
+        axes.text(left + 4, y, f"{statistics.median(total) * 1e3:.0f} ms", va="center", fontsize=9, zorder=5,
+                  bbox={"facecolor": "white", "edgecolor": "none", "pad": 1.0})
+    for y, (label, _) in enumerate(measured):
+        target = 100.0 if label.startswith("isotropic") else 200.0
+        axes.plot([target, target], [y - 0.45, y + 0.45], color="grey", ls="--", lw=1,
+                  label="target (median)" if y == 0 else None)
+    axes.set_yticks(range(len(measured)), [label for label, _ in measured])
+    axes.invert_yaxis()
+    axes.set_xlabel("ms: each step's median over the timed steps; the figure, the median of the whole")
+    axes.set_title("Scene change -> checked plan, 150³ (benchmarks/bench_replan.py)")
+    axes.legend(loc="lower right", fontsize=8, ncol=2)
+    axes.set_xlim(0, max(axes.get_xlim()[1], 520))
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
 
 
 if __name__ == "__main__":
