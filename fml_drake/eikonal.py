@@ -147,8 +147,11 @@ def _cell_map(speed, resolution, aniso_cells, aniso_dual, previous, previous_rea
     neighbours = np.zeros((len(cells), 2 * m), dtype=np.int64)
     dual = np.ascontiguousarray(aniso_dual, dtype=float)
     inverse = np.zeros((len(cells), 3, 3))
-    reach = None
-    fresh = _rows_to_build(previous, cells, flat, blocked, shape3, previous_reach) if previous is not None else None
+    reach = fresh = None
+    if previous is not None:
+        # the lender's reach, measured once if not given: the rows to build and the new bound read it
+        lent = stencil_reach(previous) if previous_reach is None else int(previous_reach)
+        fresh = _rows_to_build(previous, cells, flat, blocked, shape3, lent)
     if fresh is None:
         _build_stencils(cells, dual, shape3, blocked, d, weights, neighbours)
         inverse[:, :d, :d] = np.linalg.inv(dual)
@@ -165,7 +168,6 @@ def _cell_map(speed, resolution, aniso_cells, aniso_dual, previous, previous_rea
         neighbours[fresh] = built_nb
         if fresh.size:
             inverse[fresh, :d, :d] = np.linalg.inv(dual[fresh])
-        lent = stencil_reach(previous) if previous_reach is None else int(previous_reach)
         reach = max(lent, _rows_reach(cells[fresh], built_nb, shape3))
     aniso_of = np.full(n, -1, dtype=np.int32)
     aniso_of[cells] = np.arange(len(cells), dtype=np.int32)

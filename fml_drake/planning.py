@@ -524,7 +524,7 @@ class BoundedPlanner:
             # one block's time beyond both, a cell it leaves unknown is one the whole wave
             # would leave out of the band and prune alike
             prune = 0.0 if self._prune_slack is None else self._prune_slack
-            self._coarse_wave.march_below(bound + (prune + 1.0) * block_time)
+            goal_wave.march_below(bound + (prune + 1.0) * block_time)
             goal_time = goal_wave.known_time()
             other = None if self._prune_slack is None else goal_time - self._prune_slack * block_time
             start_wave.march_below(bound, other)

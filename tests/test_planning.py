@@ -178,14 +178,11 @@ def test_the_block_dilation_is_scipys_over_the_whole_array(blocks, margin):
     np.testing.assert_array_equal(mut._dilated(blocks, margin), expected)
 
 
-@pytest.mark.parametrize("anisotropy", [1.0, 5.0])
-def test_the_pruned_coarse_start_wave_gives_the_whole_waves_corridor(anisotropy):
-    """The coarse start wave goes on only from cells with T_goal + T_start near the band's
-    bound: on random mazes (2-D and 3-D) and a tube scene its band is the band of a start wave
-    over the whole coarse grid."""
-    rng = np.random.default_rng(53 + int(anisotropy))
+def _maze_and_tube_scenes(rng, shapes, anisotropy):
+    """(speed, goal, planner options, coarsening): three random mazes of each shape (direction-aware
+    everywhere when ``anisotropy`` > 1, random directions), then a 48 x 48 x 40 tube scene."""
     scenes = []
-    for shape in [(40, 40), (20, 20, 20)] * 3:
+    for shape in shapes * 3:
         speed = rng.uniform(0.05, 1.0, shape)
         speed[rng.random(shape) < 0.3] = 0.0
         speed = ndimage.uniform_filter(speed, 2) * (speed > 0)
@@ -197,6 +194,16 @@ def test_the_pruned_coarse_start_wave_gives_the_whole_waves_corridor(anisotropy)
         scenes.append((speed, _free_point(rng, speed), options, 3))
     speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy)
     scenes.append((speed, goal, options, 4))
+    return scenes
+
+
+@pytest.mark.parametrize("anisotropy", [1.0, 5.0])
+def test_the_pruned_coarse_start_wave_gives_the_whole_waves_corridor(anisotropy):
+    """The coarse start wave goes on only from cells with T_goal + T_start near the band's
+    bound: on random mazes (2-D and 3-D) and a tube scene its band is the band of a start wave
+    over the whole coarse grid."""
+    rng = np.random.default_rng(53 + int(anisotropy))
+    scenes = _maze_and_tube_scenes(rng, [(40, 40), (20, 20, 20)], anisotropy)
     compared = 0
     for speed, goal, options, coarsening in scenes:
         dut = _planner(speed, goal, options, coarsening=coarsening, h=1.0, budget=0)
@@ -219,19 +226,7 @@ def test_the_coarse_goal_wave_marched_only_as_far_as_read_gives_the_whole_waves_
     exact estimate (asked in random order, on one planner) equal those of a planner whose
     coarse goal wave was marched to its end first, and the wave was left part-marched."""
     rng = np.random.default_rng(71 + int(anisotropy))
-    scenes = []
-    for shape in [(120, 120), (36, 36, 36)] * 3:
-        speed = rng.uniform(0.05, 1.0, shape)
-        speed[rng.random(shape) < 0.3] = 0.0
-        speed = ndimage.uniform_filter(speed, 2) * (speed > 0)
-        options = {}
-        if anisotropy > 1.0:
-            cells = np.flatnonzero(speed.reshape(-1) > 0)
-            options = dict(aniso_cells=cells, aniso_dual=eikonal.direction_metric_dual(
-                speed.reshape(-1)[cells], rng.normal(size=(len(cells), len(shape))), anisotropy))
-        scenes.append((speed, _free_point(rng, speed), options, 3))
-    speed, goal, options = _tube_scene((48, 48, 40), rng, anisotropy)
-    scenes.append((speed, goal, options, 4))
+    scenes = _maze_and_tube_scenes(rng, [(120, 120), (36, 36, 36)], anisotropy)
     compared = partial = 0
     for speed, goal, options, coarsening in scenes:
         dut = _planner(speed, goal, options, coarsening=coarsening, h=1.0, budget=0)
