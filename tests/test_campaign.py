@@ -90,6 +90,7 @@ def _check_campaign_output(out, scenes, methods):
     assert sorted((int(r["scene"]), r["method"]) for r in rows) == sorted((s, m) for s in scenes for m in methods)
     for r in rows:
         assert r["executed_collision"] == "False", r  # a rejected plan is a failure, never a collision
+        assert r["status"] != "error", r  # a method that raised is a fault of the campaign, not a verdict
         assert r["success"] == "True" or r["reason"], r  # every failure says why
     for s in scenes:
         assert (out / "scenes" / f"scene_{s:04d}.scenario.yaml").is_file()
@@ -151,6 +152,24 @@ def test_a_bad_campaign_is_refused_with_a_clear_error(tmp_path):
         run_campaign(scenes=1, methods=("rrt",), out_dir=tmp_path)
     with pytest.raises(ValueError, match="scenes >= 1"):
         run_campaign(scenes=0, out_dir=tmp_path)
+
+
+def test_a_run_that_raised_is_named_and_fails_the_command(monkeypatch, capsys):
+    """A method that raised on a scene is a fault of the campaign: the command names the run
+    and its exception and exits 1, where verdicts on the methods (no plan, a collision) exit 0."""
+    import argparse
+
+    from fml_drake.systems.campaign import command
+
+    raised = _row(1, "straight", False, 0.0, 0, status="error", reason="AttributeError: no attribute 'config'")
+    result = command.CampaignResult(rows=ROWS + [raised], specs=SPECS, failures=[], files={}, wall_s=1.0)
+    parser = argparse.ArgumentParser()
+    command.add_arguments(parser)
+    monkeypatch.setattr(command, "run_campaign", lambda **_: result)
+    assert command.run(parser.parse_args([])) == 1
+    assert "run raised: scene 1 straight: AttributeError: no attribute 'config'" in capsys.readouterr().err
+    result.rows.pop()
+    assert command.run(parser.parse_args([])) == 0
 
 
 def test_per_point_dtw_and_frechet_of_a_shifted_demonstration_are_the_shift():

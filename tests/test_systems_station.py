@@ -69,6 +69,21 @@ def test_the_station_plans_each_start_by_its_corridor_on_a_copy_of_the_learner(c
     assert (learner.config.coarsening, learner.config.exact_budget) == (None, 300_000)
 
 
+def test_a_planner_that_is_not_a_learner_is_planned_with_as_it_is(cell):
+    """The campaign's peers (here the straight line) have no planning settings: the station
+    plans with the planner given, not a copy, and its run ends with a verdict, not an error."""
+    from fml_drake.systems.campaign.methods import StraightLinePlanner
+
+    workcell, learner = cell
+    straight = StraightLinePlanner(workcell, [np.array([[0.4, 1.0, 1.1], [0.3, 1.2, 1.0]])])
+    assert mut.corridor_learner(straight) is straight and mut.corridor_learner(straight, moving=True) is straight
+    dut = mut.MakeStation(workcell, learner=straight)
+    assert dut.planner.learner is straight
+    run = run_checked_motion(workcell, straight, q_start=workcell.scene.q_home, goal=OTHER_GOAL)
+    np.testing.assert_allclose(run.plans[0].waypoints[-1], OTHER_GOAL, atol=1e-9)  # the segment, to the goal
+    assert run.reached or run.text, run.status
+
+
 def test_station_reaches_the_goal_releasing_only_a_checked_plan(cell):
     workcell, learner = cell
     run = run_checked_motion(workcell, learner, q_start=workcell.scene.q_home, goal=GOAL)

@@ -145,5 +145,8 @@ def run(args) -> int:
         print(pathlib.Path(table).read_text(encoding="utf-8"))
     for failure in result.failures:
         print(f"job failed: {failure}", file=sys.stderr)
+    raised = [row for row in result.rows if row.get("status") == "error"]
+    for row in raised:  # a method that raised is a fault to mend, not a verdict on the method
+        print(f"run raised: scene {row['scene']} {row['method']}: {row['reason']}", file=sys.stderr)
     print(f"files: {', '.join(result.files.values())}")
-    return 0 if not result.failures else 1
+    return 0 if not result.failures and not raised else 1

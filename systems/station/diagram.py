@@ -508,7 +508,10 @@ def corridor_learner(learner, *, moving: bool = False):
     (change -> plan 90 ms against 180 ms direction-aware, docs/replanning.md); on fresh maps
     and new goals they cost more than they save (ten campaign scenes: the runs' median plan
     time 0.67 s against 0.47 s, docs/campaign.md), so the static station keeps the default
-    blocks."""
+    blocks. A planner with no such settings (the campaign's peers: DMP, trajectory optimisation,
+    ProMP, the straight line) is returned as it is."""
+    if not hasattr(learner, "set_planning"):
+        return learner
     options = replanning_options(learner.grid.shape) if moving else {"region_budget": 0}
     config = learner.config
     if all(getattr(config, key) == value for key, value in options.items()):
