@@ -21,7 +21,8 @@ path will run, so :class:`BoundedPlanner` bounds the work of a query in two step
    it with κ within 0.01. If the corridor does not connect the start to the goal (a
    coarse block bridged a thin wall) the fine wave is marched over the whole grid, so the
    planner is complete: a path exists iff the start and the goal are face-connected
-   through free cells.
+   through free cells (which the free cells' labels tell at once, so a start with no path
+   is refused without that march).
 3. **Experience region**, tried first when the map has experience. The coarse blocks
    holding an experience cell (the demonstrations' tube), dilated by ``region_margin``
    blocks, form a region fixed by the map. A start whose corridor lies inside the region
@@ -250,6 +251,7 @@ class PlanningMap:
         self.coarse = eikonal.cell_map(coarse, self.h * self.coarsening)
         self.coarse_shape = coarse.shape
         self._closed = None  # the fine state template: CLOSED on blocked cells
+        self._labels = None  # the free cells' face-connected components (flat), made on first use
         self.region = None  # coarse blocks of the experience region (bool, coarse shape), or None
         self.region_cells = 0  # fine cells in its blocks
         if experience is not None:
@@ -285,8 +287,21 @@ class PlanningMap:
         return self._closed.copy()
 
     def blocked_at(self, index) -> bool:
+        return bool(self.cells.blocked[self._flat_cell(index)])
+
+    def connected(self, a, b) -> bool:
+        """Whether the free cells holding continuous indices ``a`` and ``b`` are face-connected
+        through free cells: exactly when a plan between them exists (the stencils join only
+        face-connected cells). The labels of the free cells are made on first use (40-80 ms at
+        150³), so a query that would find no path need not march the goal's whole component."""
+        if self._labels is None:
+            self._labels = ndimage.label(~self.cells.blocked.reshape(self.shape))[0].reshape(-1)
+        first, second = self._labels[self._flat_cell(a)], self._labels[self._flat_cell(b)]
+        return bool(first != 0 and first == second)
+
+    def _flat_cell(self, index) -> int:
         cell = np.clip(np.floor(np.asarray(index, dtype=float) + 0.5).astype(int), 0, np.asarray(self.shape) - 1)
-        return bool(self.cells.blocked[np.ravel_multi_index(tuple(cell), self.shape)])
+        return int(np.ravel_multi_index(tuple(cell), self.shape))
 
     def to_coarse(self, index) -> np.ndarray:
         """A fine continuous index in coarse continuous-index units."""
@@ -459,6 +474,9 @@ class BoundedPlanner:
         reason, theta = wave.march(wanted)
         if self._known(wave, start):
             return self._finish(wave, theta, start, "corridor", region_cells + wave.accepted)
+        # no path at all: said at once, instead of marching the goal's whole component to find it
+        if not space.connected(start, self.goal):
+            raise NoPath("the start is not connected to the goal through free cells")
         # the march over the whole grid is the exact wave's, resumed past its budget (and kept:
         # it serves a later start only as it would within the budget, :meth:`_within_budget`)
         wave = self._exact

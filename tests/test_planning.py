@@ -584,6 +584,22 @@ def test_a_path_exists_iff_connected_and_never_touches_a_blocked_cell(shape, ani
     assert n_paths > 10 and n_none > 3
 
 
+def test_a_start_with_no_path_is_refused_without_marching_the_goals_component():
+    """Past its budget, an unconnected start used to march the goal's whole component (the
+    exact wave over the whole grid) before it knew; the free cells' labels now tell at once."""
+    speed = np.ones((40, 40, 40))
+    speed[:, 19:21, :] = 0.0  # a wall across the grid: two components
+    goal, far_side = np.array([5.0, 5.0, 5.0]), np.array([35.0, 35.0, 35.0])
+    dut = _planner(speed, goal, {}, coarsening=4, h=1.0, budget=100)
+    space = dut.space
+    assert not space.connected(far_side, goal) and space.connected(np.array([5.0, 15.0, 35.0]), goal)
+    with pytest.raises(mut.NoPath, match="not connected"):
+        dut.plan(far_side)
+    exact = dut._exact_wave
+    assert exact is None or exact.accepted <= 100  # the budget's march at most, not the 30 k cells of the side
+    assert dut.plan(np.array([5.0, 15.0, 35.0])).path.shape[1] == 3
+
+
 def test_an_enclosed_goal_has_no_path():
     speed = np.ones((12, 12, 12))
     speed[4:9, 4:9, 4:9] = 0.0
