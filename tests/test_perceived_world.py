@@ -117,6 +117,8 @@ def test_late_obstacles_to_perceive_need_cameras(tmp_path):
     (lambda t: t.replace("late_obstacles: perceived", "late_obstacles: seen"), "perception.late_obstacles must be one of"),
     (lambda t: t.replace("dilation: 0.01", "dilation: -0.01"), "perception.dilation must be a finite number >= 0"),
     (lambda t: t.replace("support_height: 0.80", "support_height: .nan"), "perception.support_height must be a finite"),
+    (lambda t: t.replace("dilation: 0.01", "dilation: 0.01\n  announced_dilation: -0.04"),
+     "perception.announced_dilation must be a finite number >= 0"),
 ])
 def test_a_bad_perception_block_is_refused_naming_the_field(tmp_path, edit, message):
     from fml_drake.systems.scenario.schema import load_scenario

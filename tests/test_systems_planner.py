@@ -177,6 +177,52 @@ def test_path_times_start_and_end_at_rest():
         mut.path_times(learner, path, max_speed=0.0, max_acceleration=0.3)
 
 
+def test_a_grown_mask_holds_every_cell_within_the_radius():
+    rng = np.random.default_rng(3)
+    mask = np.zeros((14, 12, 10), dtype=bool)
+    mask[tuple(rng.integers(2, 9, size=(3, 4)))] = True
+    before = mask.copy()
+    grown = mut.grown_mask(mask, 0.02, 0.05)
+    centres = np.argwhere(mask) * 0.02
+    every = np.stack(np.meshgrid(*[np.arange(n) for n in mask.shape], indexing="ij"), axis=-1).reshape(-1, 3) * 0.02
+    near = (np.linalg.norm(every[:, None, :] - centres[None, :, :], axis=2) <= 0.05).any(axis=1)
+    np.testing.assert_array_equal(grown.reshape(-1), near)
+    np.testing.assert_array_equal(mask, before)  # the mask given is not changed
+    assert mut.grown_mask(mask, 0.02, 0.019) is mask and mut.grown_mask(mask, 0.02, 0.0) is mask
+
+
+def test_grown_obstacles_enter_the_map_and_a_plan_they_block_is_made_on_them_as_they_are():
+    """The scheduled obstacles enter the map grown by ``obstacle_dilation``; where the growth
+    closes the only way (a hole in a shell round the goal), the plan is made on the obstacles as
+    they are, and its time counts both tries."""
+    from fml_drake.paths import NoPathError
+
+    learner = make_learner()
+    grid = learner.grid
+    shell = np.zeros(grid.shape, dtype=bool)
+    i, j, k = grid.cell_of(GOAL)[0]
+    shell[i - 3:i + 4, j - 3:j + 4, k - 3:k + 4] = True
+    shell[i - 2:i + 3, j - 2:j + 3, k - 2:k + 3] = False
+    shell[i - 1:i + 2, j - 3, k - 1:k + 2] = False  # a 3 x 3 cell hole towards the start
+    told = []
+    diagram, dut, _, _ = planner_diagram(learner, START, GOAL, obstacle_schedule=[(0.0, "late_shell", shell)],
+                                         obstacle_dilation=0.04,
+                                         on_plan=lambda motion, seconds: told.append((motion, seconds)))
+    grown = dut.working_learner(0.0, grown=True).obstacles
+    assert grown[i, j - 3, k] and not dut.working_learner(0.0, grown=False).obstacles[i, j - 3, k]
+    with pytest.raises(NoPathError):  # the growth closes the hole
+        dut.working_learner(0.0, keep_free=(START, GOAL)).plan(START, GOAL)
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    report = dut.GetOutputPort("plan_history").Eval(dut.GetMyContextFromRoot(simulator.get_context()))
+    (motion,) = report.plans
+    expected = dut.working_learner(0.0, keep_free=(START, GOAL), grown=False).plan(START, GOAL)
+    np.testing.assert_array_equal(motion.waypoints, expected.path)
+    assert len(told) == 1 and told[0][0] is motion and told[0][1] > 0
+    with pytest.raises(ValueError, match="obstacle_dilation must be"):
+        mut.FmlPlanner(learner=learner, obstacle_dilation=-0.01)
+
+
 def test_policy_and_planner_reject_bad_settings():
     with pytest.raises(ValueError, match="ReplanPolicy.region_radius must be"):
         mut.ReplanPolicy(region_radius=-0.01)

@@ -19,7 +19,10 @@ moves, and adds:
 - In every odd-numbered scene one of the obstacles appears mid-motion (at
   :data:`APPEARS_AT` s after the motion starts); the others are there before the first plan.
 - The obstacles are announced (``perception.late_obstacles: announced``): every method is told
-  of each at its time, so the planners are compared on the same knowledge.
+  of each at its time, so the planners are compared on the same knowledge. In FML's map they
+  are grown by :data:`ANNOUNCED_DILATION` (``perception.announced_dilation``), about the
+  radius of the UR3's wrist round the tool point, so the planned tool path keeps the wrist
+  clear; the other methods have obstacle models of their own and are told them as they are.
 
 A scene is written as ``scene_<index>.scenario.yaml`` (``dump_scenario``) with one SDF file per
 obstacle beside it in ``obstacles/``, named by absolute ``file://`` URLs, so
@@ -55,6 +58,7 @@ START_CLEARANCE = 0.08  # m, the tool's start's least distance from any obstacle
 OBSTACLE_GAP = 0.01  # m, between obstacles' bounding boxes
 TABLE_CLEARANCE = 0.005  # m, an obstacle's bottom above the table top
 APPEARS_AT = (0.6, 2.0)  # s, range of a mid-motion obstacle's appearance time
+ANNOUNCED_DILATION = 0.04  # m, the obstacles' growth in FML's map (docs/campaign.md: 8 of 10 scenes reached at 0)
 MAX_ATTEMPTS = 40
 
 
@@ -161,7 +165,8 @@ class SceneSpec:
         # every method is told of each obstacle at its time (announced): the campaign compares the
         # planners on the same knowledge; perceiving would hand trajectory optimisation voxels it
         # has no geometry for (docs/campaign.md)
-        perception = dataclasses.replace(scenario.perception, late_obstacles="announced")
+        perception = dataclasses.replace(scenario.perception, late_obstacles="announced",
+                                         announced_dilation=ANNOUNCED_DILATION)
         return dataclasses.replace(scenario, directives=directives, task=task, name=self.name, perception=perception)
 
 

@@ -6,9 +6,9 @@ exported here.
 """
 
 from fml_drake.systems.planner.system import (FmlPlanner, Immutable, Motion, MotionKind, MotionStatus,
-    PlannerPhase, PlannerReport, PlannerState, Replan, ReplanPolicy, ReplanReason, learner_with_obstacles,
-    planned_pose, path_times)
+    PlannerPhase, PlannerReport, PlannerState, Replan, ReplanPolicy, ReplanReason, grown_mask,
+    learner_with_obstacles, planned_pose, path_times)
 
 __all__ = ['FmlPlanner', 'Immutable', 'Motion', 'MotionKind', 'MotionStatus', 'PlannerPhase', 'PlannerReport',
-    'PlannerState', 'Replan', 'ReplanPolicy', 'ReplanReason', 'learner_with_obstacles', 'planned_pose',
-    'path_times']
+    'PlannerState', 'Replan', 'ReplanPolicy', 'ReplanReason', 'grown_mask', 'learner_with_obstacles',
+    'planned_pose', 'path_times']

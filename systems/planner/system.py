@@ -37,6 +37,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
 from pydrake.common.eigen_geometry import Quaternion
@@ -62,6 +63,7 @@ __all__ = [
     "Replan",
     "ReplanPolicy",
     "ReplanReason",
+    "grown_mask",
     "learner_with_obstacles",
     "planned_pose",
     "path_times",
@@ -194,6 +196,23 @@ def learner_with_obstacles(learner, masks):
     working = copy.deepcopy(learner)
     working.add_obstacles(np.logical_or.reduce(masks))
     return working
+
+
+def grown_mask(mask: np.ndarray, resolution: float, radius: float) -> np.ndarray:
+    """``mask`` grown by ``radius`` (m): True on every cell whose centre lies within ``radius`` of
+    the centre of one of its cells (a new array; ``mask`` itself when nothing grows). The
+    distance transform runs on the box round the mask's cells only."""
+    mask = np.asarray(mask, dtype=bool)
+    reach = int(np.floor(radius / resolution)) if radius > 0 else 0
+    if reach == 0 or not mask.any():
+        return mask
+    cells = np.argwhere(mask)
+    lo = np.maximum(cells.min(axis=0) - reach, 0)
+    hi = np.minimum(cells.max(axis=0) + reach + 1, mask.shape)
+    box = tuple(slice(a, b) for a, b in zip(lo, hi))
+    grown = np.zeros_like(mask)
+    grown[box] = ndimage.distance_transform_edt(~mask[box]) * resolution <= radius
+    return grown
 
 
 @dataclass(frozen=True)
@@ -408,6 +427,9 @@ class FmlPlanner(LeafSystem):
         policy: the :class:`ReplanPolicy`.
         obstacle_schedule: ``(appears_at, name, mask)`` triples: obstacle cells (bool arrays of
             the learner's grid) that enter the map from ``appears_at`` s on.
+        obstacle_dilation: m, the scheduled obstacles enter the map grown by this radius
+            (:func:`grown_mask`); a plan the grown map leaves no path for is made again on the
+            obstacles as they are (both count in the plan's time).
         goal_tolerance: metres the goal must move to count as a new goal.
         perceives: declare the ``perceived_occupancy`` input (a
             :class:`~fml_drake.systems.perception.occupancy.PerceivedMap`): every plan's map then
@@ -427,8 +449,11 @@ class FmlPlanner(LeafSystem):
     def __init__(self, *, learner, initial_pose: RigidTransform | None = None, R_WE_goal=None,
                  max_speed: float = 0.12, max_acceleration: float = 0.25, policy: ReplanPolicy | None = None,
                  obstacle_schedule=(), goal_tolerance: float = 1e-6, plant=None, robot=None, tool_frame=None,
-                 on_plan=None, orientation: str = "held", perceives: bool = False, repairs: bool = False):
+                 on_plan=None, orientation: str = "held", perceives: bool = False, repairs: bool = False,
+                 obstacle_dilation: float = 0.0):
         super().__init__()
+        if not (np.isfinite(obstacle_dilation) and obstacle_dilation >= 0):
+            raise ValueError(f"obstacle_dilation must be a finite number >= 0 (m), got {obstacle_dilation}")
         if orientation not in TOOL_ORIENTATIONS:
             raise ValueError(f"orientation must be one of {TOOL_ORIENTATIONS}, got {orientation!r}")
         if orientation == "learned" and not learner.carries_orientations:
@@ -443,6 +468,10 @@ class FmlPlanner(LeafSystem):
         self.policy = ReplanPolicy() if policy is None else policy
         self._max_speed, self._max_acceleration = float(max_speed), float(max_acceleration)
         self._schedule = tuple(sorted(obstacle_schedule, key=lambda item: item[0]))
+        self.obstacle_dilation = float(obstacle_dilation)
+        resolution = learner.grid.resolution
+        self._grown = self._schedule if self.obstacle_dilation == 0 else tuple(
+            (at, name, grown_mask(mask, resolution, self.obstacle_dilation)) for at, name, mask in self._schedule)
         self._goal_tolerance = float(goal_tolerance)
         self._R_WE_goal = None if R_WE_goal is None else RotationMatrix(R_WE_goal)
         self._goal_port = self.DeclareVectorInputPort("goal_position", BasicVector(3))
@@ -476,17 +505,18 @@ class FmlPlanner(LeafSystem):
         """The planner's state in ``context`` (its own context)."""
         return context.get_abstract_state(self._state_index).get_value()
 
-    def working_learner(self, time: float, regions=(), perceived=None, keep_free=()):
+    def working_learner(self, time: float, regions=(), perceived=None, keep_free=(), grown: bool = True):
         """The map a plan made at ``time`` with colliding ``regions`` uses: the learner plus the
         scheduled obstacles that have appeared by then, the regions and the ``perceived`` cells
         (a bool mask), bar the added cells within ``policy.keep_free_radius`` of the points
-        ``keep_free`` (the plan's start and goal) (Eq. 7).
+        ``keep_free`` (the plan's start and goal) (Eq. 7). The scheduled obstacles are grown by
+        ``obstacle_dilation`` unless ``grown`` is False.
 
         The learner itself while nothing is added; otherwise one learner per set of obstacle
         cells, kept for the plans that follow on the same set (plans do not change it, and
         what a plan leaves cached does not change the next one's path). Do not change it:
         copy it first."""
-        appeared = [mask for appears_at, _, mask in self._schedule if appears_at <= time]
+        appeared = [mask for appears_at, _, mask in (self._grown if grown else self._schedule) if appears_at <= time]
         masks = [m for m in appeared + list(regions) + [perceived] if m is not None and np.any(m)]
         if not masks and not self.repairs:
             return self.learner
@@ -681,17 +711,27 @@ class FmlPlanner(LeafSystem):
     def _plan(self, context, s: PlannerState, t, reason: ReplanReason, text: str, *, start=None) -> PlannerState:
         start = self._tool_position(context) if start is None else start
         perceived = self._perceived(context)
-        working = self.working_learner(t, s.regions, None if perceived is None else perceived.seen,
-                                       keep_free=(start, s.goal))
-        started = time.perf_counter()
-        try:
-            result = working.plan(start, s.goal)
-            seconds = time.perf_counter() - started
-            times = path_times(self.learner, result.path, max_speed=self._max_speed,
-                               max_acceleration=self._max_acceleration)
-        except (ValueError, NoPathError) as error:
+        seen = None if perceived is None else perceived.seen
+        # the grown obstacles first; where they leave no path, the obstacles as they are
+        grown = self._grown is not self._schedule and any(at <= t for at, _, _ in self._schedule)
+        seconds = 0.0
+        for attempt in ((True, False) if grown else (False,)):
+            working = self.working_learner(t, s.regions, seen, keep_free=(start, s.goal), grown=attempt)
+            started = time.perf_counter()
+            try:
+                result = working.plan(start, s.goal)
+                planned = time.perf_counter()
+                times = path_times(self.learner, result.path, max_speed=self._max_speed,
+                                   max_acceleration=self._max_acceleration)
+            except (ValueError, NoPathError) as failure:
+                seconds += time.perf_counter() - started
+                error = failure
+                continue
+            seconds += planned - started
+            break
+        else:
             if self._on_plan is not None:
-                self._on_plan(None, time.perf_counter() - started)
+                self._on_plan(None, seconds)
             return self._fail_or_wait(context, s, t, MotionStatus.NO_PLAN, f"no plan after {s.attempts} replan(s): "
                                       f"{error}" if s.attempts else f"no plan: {error}")
         checked = self._check_port.HasValue(context)

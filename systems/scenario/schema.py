@@ -331,6 +331,11 @@ class PerceptionConfig:
             hands their models to the planner and the check at their time); see
             ``LATE_OBSTACLE_MODES``. Perceiving needs ``cameras``.
         dilation: m, perceived cells grow by this radius (sensor noise, quantisation).
+        announced_dilation: m, announced obstacles enter the planner's map grown by this radius
+            (the arm's width about the tool: the planned tool path then keeps the links near the
+            tool clear of them). A plan the grown map leaves no path for is made on the map with
+            the obstacles as they are; the whole-arm check always uses the true geometry. 0: as
+            they are.
         support_height: m (z in W), the surface objects stand on (the table top): a perceived
             cell fills its column down to it (a camera sees an object's top and sides, not
             its inside). None fills nothing.
@@ -338,6 +343,7 @@ class PerceptionConfig:
 
     late_obstacles: str = "perceived"
     dilation: float = 0.01
+    announced_dilation: float = 0.0
     support_height: typing.Optional[float] = None
 
     @property
@@ -574,6 +580,9 @@ def _validate_perception(scenario: Scenario, source: str) -> None:
                          f"got {perception.late_obstacles!r}")
     if not (np.isfinite(perception.dilation) and perception.dilation >= 0):
         raise ValueError(f"{source}: perception.dilation must be a finite number >= 0 (m), got {perception.dilation}")
+    if not (np.isfinite(perception.announced_dilation) and perception.announced_dilation >= 0):
+        raise ValueError(f"{source}: perception.announced_dilation must be a finite number >= 0 (m), "
+                         f"got {perception.announced_dilation}")
     if perception.support_height is not None and not np.isfinite(perception.support_height):
         raise ValueError(f"{source}: perception.support_height must be a finite height (m) or left out, "
                          f"got {perception.support_height}")

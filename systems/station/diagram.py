@@ -526,11 +526,15 @@ def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R
     motion = workcell.scenario.motion
     moving = bool(workcell.timelines) and perception is not None
     learner = corridor_learner(learner, moving=moving)
+    # the announced obstacles grow in an FML map; a planner with an obstacle model of its own
+    # (the campaign's peers: DMP's coupling terms take the obstacles' centres) is told them as they are
+    dilation = workcell.scenario.perception.announced_dilation if hasattr(learner, "set_planning") else 0.0
     planner = builder.AddSystem(FmlPlanner(
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
         plant=scene.plant, robot=scene.robot, tool_frame=scene.tool_frame, on_plan=on_plan,
-        orientation=workcell.scenario.task.orientation, perceives=perception is not None, repairs=moving))
+        orientation=workcell.scenario.task.orientation, perceives=perception is not None, repairs=moving,
+        obstacle_dilation=dilation))
     planner.set_name("fml_planner")
     builder.Connect(scene.plant.get_state_output_port(scene.robot), planner.GetInputPort("robot_state"))
     if perception is not None:
