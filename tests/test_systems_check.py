@@ -237,3 +237,42 @@ def test_a_start_among_perceived_cells_is_refused_by_the_check_and_nothing_moves
     assert run.status is MotionStatus.START_COLLIDES, run.text
     assert run.report is not None and run.report.released == []
     assert "start configuration collides (forearm_link - the perceived cells" in run.text
+
+
+def test_an_obstacle_that_appears_into_the_arm_is_counted_apart_from_the_motions_collisions():
+    """A box that appears mid-motion where the forearm rests collides with the resting arm at
+    every step (checked against the full scene); it appeared nearer than the arm needs to stop
+    (into it), so those steps are the scene's doing (``appeared_on_arm``). An arm swung clear of
+    the box meets none, and a box there from the start is the motion's own collision."""
+    import dataclasses
+
+    from fml_drake.systems.runs import measures
+    from fml_drake.systems.scenario.schema import LateObstacle
+    from fml_drake.systems.station.diagram import make_workcell
+
+    scene, p_W = _forearm_point_at_home()
+    base = with_box("default", "late_blocker", p_W)
+
+    def workcell_with_box_at(appears_at):
+        return make_workcell(dataclasses.replace(
+            base, perception=dataclasses.replace(base.perception, late_obstacles="announced"),
+            task=dataclasses.replace(base.task, late_obstacles=[LateObstacle(model="late_blocker",
+                                                                              appears_at=appears_at)])),
+            resolution=0.03)
+
+    workcell = workcell_with_box_at(0.5)
+    times = np.arange(0.0, 0.8, 0.001)
+    resting = np.tile(scene.q_home, (len(times), 1))
+    tool = np.tile(scene.X_WE(scene.q_home).translation(), (len(times), 1))
+    free = np.asarray(workcell.full_checker.CheckConfigsCollisionFree(list(resting)), dtype=bool)
+    assert not free.any()
+    appeared, apart = measures._appeared_on_arm(workcell, times, resting, tool, free, None)
+    assert list(appeared) == ["late_blocker"] and appeared["late_blocker"][0] < 0  # into the arm
+    assert appeared["late_blocker"][1] == 0.0  # at rest, the arm needs no room to stop
+    assert apart == len(times)
+    swung = resting + [0, 0, 0.9, 0, 0, 0]
+    free = np.asarray(workcell.full_checker.CheckConfigsCollisionFree(list(swung)), dtype=bool)
+    assert free.all() and measures._appeared_on_arm(workcell, times, swung, tool, free, None) == ({}, 0)
+    there = workcell_with_box_at(0.0)
+    free = np.asarray(there.full_checker.CheckConfigsCollisionFree(list(resting)), dtype=bool)
+    assert measures._appeared_on_arm(there, times, resting, tool, free, None) == ({}, 0)

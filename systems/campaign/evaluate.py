@@ -14,7 +14,10 @@ Measures per method (:data:`COLUMNS`; lengths in m, distances in mm, times in s)
 
 - ``success``: the goal reached and the executed motion collision-free at every 1 ms plant step
   against the full scene (every obstacle, also before it appeared); ``executed_collision``: a
-  step of the executed motion collided (the target is none, for every method).
+  step of the executed motion collided (the target is none, for every method), bar the steps
+  that touch only an obstacle that appeared mid-motion nearer the arm than it needs to stop
+  (``ExecutionResult.appeared_on_arm``): those are counted apart, in ``appeared_on_arm`` (the
+  obstacles' names), and the run is no success either.
 - ``status`` and ``reason``: how the run ended (:class:`~fml_drake.systems.planner.system.MotionStatus`)
   and why, in a sentence.
 - ``plan_time_s``: wall time of all the method's plans in the run (the station times each
@@ -45,6 +48,7 @@ from fml_drake.systems.campaign.methods import METHODS, make_planner
 from fml_drake.systems.campaign.scenes import SceneSpec, base_workcell, write_obstacles, make_scene
 from fml_drake.systems.check.whole_arm import CheckCode
 from fml_drake.systems.planner.system import MotionStatus, ReplanPolicy
+from fml_drake.systems.runs.measures import appeared_phrase
 from fml_drake.systems.runs.pipeline import learn, plan_checked_motion
 from fml_drake.systems.scenario.schema import load_scenario
 from fml_drake.systems.station.diagram import make_workcell
@@ -55,7 +59,7 @@ __all__ = ["COLUMNS", "MEASURE_POINTS", "SceneJob", "SceneOutcome", "method_row"
 
 MEASURE_POINTS = 100  # points of the executed path and of each demonstration for DTW and Fréchet
 COLUMNS = ("scene", "method", "obstacles", "mid_motion_obstacle", "goal_distance_from_ends_m", "success",
-           "executed_collision", "status", "reason", "plan_time_s", "first_plan_time_s", "plans", "failed_plans",
+           "executed_collision", "appeared_on_arm", "status", "reason", "plan_time_s", "first_plan_time_s", "plans", "failed_plans",
            "rejected_plans", "replans", "dtw_mm", "frechet_mm", "path_length_m", "min_clearance_mm", "duration_s",
            "goal_error_mm", "wall_s")
 
@@ -103,6 +107,9 @@ def method_row(spec: SceneSpec, method: str, run, wall_s: float, demonstrations_
     """The measures (:data:`COLUMNS`) of one method's MotionRun on a scene."""
     execution = None if run is None else run.execution
     collided = execution is not None and not execution.collision_free
+    # steps that touch only an obstacle that appeared within the arm's stopping reach: the scene's doing
+    by_motion = collided and execution.colliding_steps > execution.colliding_steps_appeared
+    appeared = {} if execution is None or execution.colliding_steps_appeared == 0 else execution.appeared_on_arm
     reached = run is not None and run.reached
     success = reached and not collided
     plans = [] if run is None else run.plans
@@ -112,10 +119,11 @@ def method_row(spec: SceneSpec, method: str, run, wall_s: float, demonstrations_
     row = {
         "scene": spec.index, "method": method, "obstacles": len(spec.obstacles),
         "mid_motion_obstacle": spec.has_mid_motion_obstacle, "goal_distance_from_ends_m": spec.goal_distance_from_ends,
-        "success": success, "executed_collision": collided,
+        "success": success, "executed_collision": by_motion, "appeared_on_arm": " ".join(sorted(appeared)),
         "status": "error" if run is None else run.status.value,
-        "reason": "" if success else ("the executed motion collided" if collided and reached else
-                                      ("" if run is None else run.text)),
+        "reason": "" if success else ("the executed motion collided" if by_motion and reached else
+                                      (_appeared_text(appeared) if collided and reached else
+                                       ("" if run is None else run.text))),
         "plan_time_s": float(sum(seconds.values()) + sum(failed)),
         "first_plan_time_s": float(seconds.get(0, math.nan)), "plans": len(plans), "failed_plans": len(failed),
         "rejected_plans": rejected, "replans": 0 if run is None else len(run.replans),
@@ -129,6 +137,11 @@ def method_row(spec: SceneSpec, method: str, run, wall_s: float, demonstrations_
         row["dtw_mm"], row["frechet_mm"] = _per_point_measures(execution.tool_W, demonstrations_W)
         row["path_length_m"] = path_length(execution.tool_W)
     return row
+
+
+def _appeared_text(appeared: dict) -> str:
+    return "touched only by what appeared within the arm's stopping reach: " + "; ".join(
+        appeared_phrase(name, distance, reach) for name, (distance, reach) in sorted(appeared.items()))
 
 
 def run_scene(job: SceneJob, *, policy: ReplanPolicy | None = None) -> SceneOutcome:

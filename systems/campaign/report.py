@@ -140,6 +140,7 @@ def summarize(rows, methods) -> dict:
         summary[method] = {
             "scenes": len(mine), "successes": len(good), "success_rate": len(good) / len(mine) if mine else math.nan,
             "executed_collisions": sum(1 for r in mine if r["executed_collision"]),
+            "appeared_on_arm": sum(1 for r in mine if r.get("appeared_on_arm")),
             "plan_time_median_s": _median([r["plan_time_s"] for r in mine if _planned(r)]),
             "plan_time_p90_s": _percentile([r["plan_time_s"] for r in mine if _planned(r)], 90),
             "first_plan_time_median_s": _median([r["first_plan_time_s"] for r in mine]),
@@ -200,13 +201,13 @@ def _failures(rows, files: dict) -> list:
 
 
 def markdown_table(summary) -> list:
-    lines = ["| method | scenes | success | executed collisions | plan time median (s) | plan time p90 (s) | "
-             "DTW median (mm) | Fréchet median (mm) | path length median (m) | clearance median (mm) | "
-             "rejected plans / run | wall / run median (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| method | scenes | success | executed collisions | touched by what appeared | plan time median (s) | "
+             "plan time p90 (s) | DTW median (mm) | Fréchet median (mm) | path length median (m) | "
+             "clearance median (mm) | rejected plans / run | wall / run median (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for method, s in summary.items():
         lines.append(f"| {method} | {s['scenes']} | {s['successes']} ({s['success_rate']:.0%}) | "
-                     f"{s['executed_collisions']} | {_format(s['plan_time_median_s'])} | "
+                     f"{s['executed_collisions']} | {s.get('appeared_on_arm', 0)} | {_format(s['plan_time_median_s'])} | "
                      f"{_format(s['plan_time_p90_s'])} | "
                      f"{_format(s['dtw_median_mm'])} | {_format(s['frechet_median_mm'])} | "
                      f"{_format(s['path_length_median_m'])} | {_format(s['min_clearance_median_mm'])} | "

@@ -38,7 +38,7 @@ import numpy as np
 from fml_drake.models import scenario_names
 from fml_drake.systems.planner.system import MotionStatus, ReplanPolicy
 from fml_drake.systems.playback.viewer import LOCAL_HOST, add_meshcat_host_argument
-from fml_drake.systems.runs.measures import run_summary
+from fml_drake.systems.runs.measures import appeared_phrase, run_summary
 from fml_drake.systems.runs.skeleton import Query, RunOptions, RunSkeleton, say_on_stderr
 
 __all__ = ["LoopResult", "add_arguments", "format_summary", "run", "run_loop"]
@@ -208,6 +208,9 @@ def format_summary(summary: dict) -> str:
             f"min clearance {e['min_clearance_m'] * 1000:.1f} mm{f' (after appearance: {after})' if after else ''}, "
             f"collision-free at all {e['steps_checked']} steps: {e['collision_free_every_step']}, "
             f"duration {e['duration_s']:.2f} s")
+        for name, where in e.get("appeared_within_stopping_reach", {}).items():
+            lines.append(f"  {appeared_phrase(name, where['distance_m'], where['stopping_reach_m'])}: "
+                         f"{e['colliding_steps_with_what_appeared_there']} colliding steps touch only what appeared so")
         moving = e.get("moving_obstacles")
         if moving is not None:
             lines.append(f"  moving obstacles at their true pose: {moving['colliding_steps_while_arm_moves']} colliding "

@@ -27,13 +27,14 @@ from fml_drake.orientation import angles_between
 from fml_drake.paths import interpolate
 from fml_drake.systems.check.moving import MovingBodiesTruth
 from fml_drake.systems.check.whole_arm import distance_to_polyline, min_clearance
-from fml_drake.systems.planner.system import MotionKind, planned_pose
+from fml_drake.systems.planner.system import MotionKind, ReplanPolicy, planned_pose
 from fml_drake.systems.scenario.scene import quaternions_of
 
 __all__ = [
     "ExecutionResult",
     "POSE_SPACING",
     "added_obstacle_measures",
+    "appeared_phrase",
     "demonstration_measures",
     "demonstration_spread",
     "distance_to_cells",
@@ -102,10 +103,20 @@ class ExecutionResult:
         tracking_error_max, tracking_error_mean: |tool_W - tool_desired_W|, m.
         final_error: |tool at the end - the last commanded tool position|, m.
         goal_error: |tool at the end - the final goal|, m.
-        collision_free: no logged step collides with the full scene (late obstacles included).
+        collision_free: no logged step collides with the full scene (late obstacles included,
+            also before they appear; moving ones at their logged pose).
         colliding_steps: how many logged steps do.
         min_clearance: smallest arm-environment signed distance, every 20 ms, full scene, m.
         min_clearance_after: ``late_*`` name -> smallest clearance after it appeared, m.
+        appeared_on_arm: ``late_*`` name -> ``(distance, reach)`` (m) for each obstacle that
+            appeared mid-motion nearer the arm than the arm needs to stop (``reach``: the tool's
+            speed then squared over twice the emergency deceleration, plus the distance it
+            covers in one check period; ``distance`` <= 0: it appeared into the arm): nothing
+            the station does can keep the arm off it.
+        colliding_steps_appeared: the colliding steps that touch only such obstacles (counted
+            in ``colliding_steps`` too; before the appearance the arm was where the obstacle
+            would be, after it the arm could not get off it): collisions the scene, not the
+            motion, made.
         path_deviation_max: executed tool's largest distance from the released paths, m.
         duration: s from the first release to the arrival (or the end of the run).
         orientation_tracking_error_max, orientation_tracking_error_mean: rad between the executed
@@ -142,6 +153,8 @@ class ExecutionResult:
     tool_orientations_W: np.ndarray | None = None
     v: np.ndarray | None = None
     moving: object = None
+    appeared_on_arm: dict = dataclasses.field(default_factory=dict)
+    colliding_steps_appeared: int = 0
 
     @property
     def moving_collisions_while_moving(self) -> int:
@@ -154,8 +167,11 @@ class ExecutionResult:
         return 0 if self.moving is None else self.moving.while_stopped
 
 
-def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
-    """Tracking, goal error, collisions at every logged step and clearances of a station run."""
+def measure_execution(workcell, logs, context, report, goal, policy=None) -> ExecutionResult:
+    """Tracking, goal error, collisions at every logged step and clearances of a station run.
+
+    ``policy``: the run's :class:`~fml_drake.systems.planner.system.ReplanPolicy` (default: the
+    default one), whose emergency deceleration and check period say how far the arm needs to stop."""
     scene = workcell.scene
     nq = scene.plant.num_positions(scene.robot)
     state = logs["robot_state"].FindLog(context)
@@ -177,6 +193,7 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
     clearances = np.array([min_clearance(checker, [q[i]]) for i in sampled])
     after = {name: float(clearances[times[sampled] >= at].min(initial=np.inf))
              for name, at in workcell.appearances.items() if name not in workcell.moving_models}
+    appeared, apart = _appeared_on_arm(workcell, times, q, tool, free, policy)
     moving = _moving_score(workcell, logs, context, times, q)
     if moving is not None:
         free &= ~moving.colliding
@@ -195,8 +212,53 @@ def measure_execution(workcell, logs, context, report, goal) -> ExecutionResult:
         duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
         orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
         orientation_error_to_plan_mean=float(plan_error.mean()), tool_orientations_W=executed_R, v=v,
-        moving=moving,
+        moving=moving, appeared_on_arm=appeared, colliding_steps_appeared=apart,
     )
+
+
+def _appeared_on_arm(workcell, times, q, tool, free, policy) -> tuple[dict, int]:
+    """The late obstacles that appeared mid-motion within the arm's stopping reach
+    (``ExecutionResult.appeared_on_arm``) and the colliding steps (``free`` False, against the
+    full scene) that touch only them."""
+    policy = ReplanPolicy() if policy is None else policy
+    checker = workcell.full_checker
+    plant = checker.plant()
+    appeared, bodies = {}, set()
+    for name, at in sorted(workcell.appearances.items()):
+        if at <= 0 or name in workcell.moving_models:
+            continue
+        i = int(np.searchsorted(times, at - 1e-9))
+        if i >= len(times):
+            continue
+        j = min(i + 10, len(times) - 1)  # the tool's speed over the next 10 ms
+        speed = float(np.linalg.norm(tool[j] - tool[i]) / max(times[j] - times[i], 1e-9))
+        reach = speed ** 2 / (2.0 * policy.emergency_deceleration) + speed * policy.check_period
+        mine = {int(b) for b in plant.GetBodyIndices(plant.GetModelInstanceByName(name))}
+        distance = _distance_to_bodies(checker, q[i], mine, reach)
+        if distance < reach:
+            appeared[name] = (distance, reach)
+            bodies |= mine
+    apart = 0
+    for i in np.flatnonzero(~free) if appeared else ():
+        clearance = checker.CalcRobotClearance(q[i], 1e-6)
+        touching = [int(o) for o, d in zip(clearance.other_indices(), clearance.distances()) if d <= 0]
+        if touching and all(b in bodies for b in touching):
+            apart += 1
+    return appeared, apart
+
+
+def appeared_phrase(name: str, distance: float, reach: float) -> str:
+    """A sentence part on an obstacle that appeared within the arm's stopping reach (m)."""
+    where = f"{-distance * 1000:.1f} mm into the arm" if distance <= 0 else f"{distance * 1000:.1f} mm from the arm"
+    return f"{name} appeared {where}, which needed {reach * 1000:.1f} mm to stop"
+
+
+def _distance_to_bodies(checker, q, bodies: set, radius: float) -> float:
+    """The arm's smallest signed distance (m) to ``bodies`` (body indices of ``checker``'s plant)
+    at ``q``; ``radius`` when none is nearer."""
+    clearance = checker.CalcRobotClearance(np.asarray(q, dtype=float), max(radius, 1e-6))
+    near = [d for o, d in zip(clearance.other_indices(), clearance.distances()) if int(o) in bodies]
+    return float(min(near)) if near else float(radius)
 
 
 def _moving_score(workcell, logs, context, times, q):
@@ -258,6 +320,9 @@ def execution_summary(execution: ExecutionResult) -> dict:
         "steps_checked": int(len(execution.times)),
         "min_clearance_m": execution.min_clearance,
         "min_clearance_after_appearance_m": execution.min_clearance_after,
+        "appeared_within_stopping_reach": {name: {"distance_m": d, "stopping_reach_m": r}
+                                           for name, (d, r) in execution.appeared_on_arm.items()},
+        "colliding_steps_with_what_appeared_there": execution.colliding_steps_appeared,
         "path_deviation_max_mm": execution.path_deviation_max * 1000,
         "duration_s": execution.duration,
         "orientation_tracking_error_max_deg": float(np.degrees(execution.orientation_tracking_error_max)),

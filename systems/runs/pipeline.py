@@ -423,7 +423,7 @@ def run_checked_motion(workcell, learner, *, q_start, goal, R_WE_goal=None, poli
     final_goal = np.asarray(goal_changes[-1][1] if goal_changes else goal, dtype=float)
     status, text = report.status or MotionStatus.TIMED_OUT, report.status_text or "the run did not end in time"
     started = time.perf_counter()
-    execution = measure_execution(workcell, logs, context, report, final_goal)
+    execution = measure_execution(workcell, logs, context, report, final_goal, policy)
     rollout_error, deviation = rollout_errors(station, logs, context, execution)
     return MotionRun(status=status, text=text, q_start=q_start, goal=final_goal, report=report, checks=checks,
                      execution=execution, station=station, rollout_error=rollout_error, commanded_deviation=deviation,
