@@ -154,6 +154,52 @@ def test_a_bad_campaign_is_refused_with_a_clear_error(tmp_path):
         run_campaign(scenes=0, out_dir=tmp_path)
 
 
+def _execution(present, appeared=0, full=None):
+    """An ExecutionResult-like record: ``present`` steps collide with the scene as it was,
+    ``appeared`` of them only with what appeared within the arm's stopping reach."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    full = present if full is None else full
+    return SimpleNamespace(collision_free=full == 0, colliding_steps=full, colliding_steps_present=present,
+                           colliding_steps_appeared=appeared,
+                           appeared_on_arm={"late_obstacle_0": (-0.0005, 0.0003)} if appeared else {},
+                           min_clearance=-0.0005 if full else 0.01, duration=2.0, goal_error=0.0005,
+                           tool_W=np.linspace([0.3, 1.0, 1.1], [0.25, 1.3, 0.9], 50))
+
+
+def _run(execution, reached=True):
+    from types import SimpleNamespace
+
+    from fml_drake.systems.planner.system import MotionStatus
+
+    status = MotionStatus.REACHED if reached else MotionStatus.IK_STRAYS
+    return SimpleNamespace(execution=execution, reached=reached, plans=[], plan_seconds={0: 0.1},
+                           failed_plan_seconds=[], verdict=lambda _: None, status=status,
+                           text="" if reached else "differential IK did not follow", replans=())
+
+
+def test_what_a_run_touched_is_judged_against_the_scene_as_it_was():
+    """A step where an obstacle is to appear, before it does, touches nothing (a success); a step
+    on an obstacle that appeared into the arm is counted apart; any other is an executed collision."""
+    import numpy as np
+
+    from fml_drake.systems.campaign.evaluate import method_row
+
+    demos = [np.linspace([0.3, 1.0, 1.1], [0.25, 1.3, 0.9], 80)]
+    passed_before = method_row(SPECS[1], "dmp", _run(_execution(0, full=129)), 3.0, demos)
+    assert passed_before["success"] and not passed_before["executed_collision"] and passed_before["reason"] == ""
+    into = method_row(SPECS[1], "fml", _run(_execution(119, appeared=119, full=1315), reached=False), 3.0, demos)
+    assert not into["success"] and not into["executed_collision"] and into["appeared_on_arm"] == "late_obstacle_0"
+    assert into["reason"] == "differential IK did not follow"
+    reached_into = method_row(SPECS[1], "fml", _run(_execution(119, appeared=119)), 3.0, demos)
+    assert reached_into["reason"].startswith("touched only by what appeared within the arm's stopping reach: "
+                                             "late_obstacle_0 appeared 0.5 mm into the arm")
+    hit = method_row(SPECS[1], "dmp", _run(_execution(40, appeared=10)), 3.0, demos)
+    assert hit["executed_collision"] and not hit["success"] and hit["reason"] == "the executed motion collided"
+
+
 def test_a_run_that_raised_is_named_and_fails_the_command(monkeypatch, capsys):
     """A method that raised on a scene is a fault of the campaign: the command names the run
     and its exception and exits 1, where verdicts on the methods (no plan, a collision) exit 0."""

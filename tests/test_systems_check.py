@@ -240,10 +240,11 @@ def test_a_start_among_perceived_cells_is_refused_by_the_check_and_nothing_moves
 
 
 def test_an_obstacle_that_appears_into_the_arm_is_counted_apart_from_the_motions_collisions():
-    """A box that appears mid-motion where the forearm rests collides with the resting arm at
-    every step (checked against the full scene); it appeared nearer than the arm needs to stop
-    (into it), so those steps are the scene's doing (``appeared_on_arm``). An arm swung clear of
-    the box meets none, and a box there from the start is the motion's own collision."""
+    """A box that appears mid-motion at 0.5 s where the forearm rests: against the full scene
+    every step collides, against the scene as it was only the steps from 0.5 s on; it appeared
+    nearer than the arm needs to stop (into it), so those steps are the scene's doing
+    (``appeared_on_arm``). An arm swung clear of the box meets none, and a box there from the
+    start is the motion's own collision."""
     import dataclasses
 
     from fml_drake.systems.runs import measures
@@ -260,19 +261,21 @@ def test_an_obstacle_that_appears_into_the_arm_is_counted_apart_from_the_motions
                                                                               appears_at=appears_at)])),
             resolution=0.03)
 
-    workcell = workcell_with_box_at(0.5)
+    def measured(workcell, q):
+        free = np.asarray(workcell.full_checker.CheckConfigsCollisionFree(list(q)), dtype=bool)
+        present, stage_of = measures._free_as_it_was(workcell, times, q, free)
+        return free, present, measures._appeared_on_arm(workcell, times, q, tool, present, stage_of, None)
+
     times = np.arange(0.0, 0.8, 0.001)
     resting = np.tile(scene.q_home, (len(times), 1))
     tool = np.tile(scene.X_WE(scene.q_home).translation(), (len(times), 1))
-    free = np.asarray(workcell.full_checker.CheckConfigsCollisionFree(list(resting)), dtype=bool)
+    free, present, (appeared, apart) = measured(workcell_with_box_at(0.5), resting)
     assert not free.any()
-    appeared, apart = measures._appeared_on_arm(workcell, times, resting, tool, free, None)
+    np.testing.assert_array_equal(present, times < 0.5 - 1e-9)
     assert list(appeared) == ["late_blocker"] and appeared["late_blocker"][0] < 0  # into the arm
     assert appeared["late_blocker"][1] == 0.0  # at rest, the arm needs no room to stop
-    assert apart == len(times)
-    swung = resting + [0, 0, 0.9, 0, 0, 0]
-    free = np.asarray(workcell.full_checker.CheckConfigsCollisionFree(list(swung)), dtype=bool)
-    assert free.all() and measures._appeared_on_arm(workcell, times, swung, tool, free, None) == ({}, 0)
-    there = workcell_with_box_at(0.0)
-    free = np.asarray(there.full_checker.CheckConfigsCollisionFree(list(resting)), dtype=bool)
-    assert measures._appeared_on_arm(there, times, resting, tool, free, None) == ({}, 0)
+    assert apart == np.count_nonzero(~present) == 300
+    free, present, found = measured(workcell_with_box_at(0.5), resting + [0, 0, 0.9, 0, 0, 0])
+    assert free.all() and present.all() and found == ({}, 0)
+    free, present, found = measured(workcell_with_box_at(0.0), resting)
+    assert not present.any() and found == ({}, 0)

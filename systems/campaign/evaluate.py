@@ -13,9 +13,10 @@ teaching, so every scene's map as taught is the base's).
 Measures per method (:data:`COLUMNS`; lengths in m, distances in mm, times in s):
 
 - ``success``: the goal reached and the executed motion collision-free at every 1 ms plant step
-  against the full scene (every obstacle, also before it appeared); ``executed_collision``: a
-  step of the executed motion collided (the target is none, for every method), bar the steps
-  that touch only an obstacle that appeared mid-motion nearer the arm than it needs to stop
+  against the scene as it was at that step (an obstacle from its appearance on: an arm where an
+  obstacle is to appear, before it does, touches nothing); ``executed_collision``: a step of the
+  executed motion collided so (the target is none, for every method), bar the steps that touch
+  only an obstacle that appeared mid-motion nearer the arm than it needs to stop
   (``ExecutionResult.appeared_on_arm``): those are counted apart, in ``appeared_on_arm`` (the
   obstacles' names), and the run is no success either.
 - ``status`` and ``reason``: how the run ended (:class:`~fml_drake.systems.planner.system.MotionStatus`)
@@ -106,9 +107,10 @@ def _per_point_measures(path, demonstrations_W) -> tuple[float, float]:
 def method_row(spec: SceneSpec, method: str, run, wall_s: float, demonstrations_W) -> dict:
     """The measures (:data:`COLUMNS`) of one method's MotionRun on a scene."""
     execution = None if run is None else run.execution
-    collided = execution is not None and not execution.collision_free
-    # steps that touch only an obstacle that appeared within the arm's stopping reach: the scene's doing
-    by_motion = collided and execution.colliding_steps > execution.colliding_steps_appeared
+    # against the scene as it was at each step; the steps that touch only an obstacle that
+    # appeared within the arm's stopping reach are the scene's doing
+    collided = execution is not None and execution.colliding_steps_present > 0
+    by_motion = collided and execution.colliding_steps_present > execution.colliding_steps_appeared
     appeared = {} if execution is None or execution.colliding_steps_appeared == 0 else execution.appeared_on_arm
     reached = run is not None and run.reached
     success = reached and not collided

@@ -106,6 +106,9 @@ class ExecutionResult:
         collision_free: no logged step collides with the full scene (late obstacles included,
             also before they appear; moving ones at their logged pose).
         colliding_steps: how many logged steps do.
+        colliding_steps_present: how many logged steps collide with the scene as it is at that
+            step (a ``late_*`` obstacle from its appearance on): the arm where an obstacle is to
+            appear, before it does, touches nothing.
         min_clearance: smallest arm-environment signed distance, every 20 ms, full scene, m.
         min_clearance_after: ``late_*`` name -> smallest clearance after it appeared, m.
         appeared_on_arm: ``late_*`` name -> ``(distance, reach)`` (m) for each obstacle that
@@ -113,10 +116,8 @@ class ExecutionResult:
             speed then squared over twice the emergency deceleration, plus the distance it
             covers in one check period; ``distance`` <= 0: it appeared into the arm): nothing
             the station does can keep the arm off it.
-        colliding_steps_appeared: the colliding steps that touch only such obstacles (counted
-            in ``colliding_steps`` too; before the appearance the arm was where the obstacle
-            would be, after it the arm could not get off it): collisions the scene, not the
-            motion, made.
+        colliding_steps_appeared: the steps of ``colliding_steps_present`` that touch only
+            such obstacles: collisions the scene, not the motion, made.
         path_deviation_max: executed tool's largest distance from the released paths, m.
         duration: s from the first release to the arrival (or the end of the run).
         orientation_tracking_error_max, orientation_tracking_error_mean: rad between the executed
@@ -153,6 +154,7 @@ class ExecutionResult:
     tool_orientations_W: np.ndarray | None = None
     v: np.ndarray | None = None
     moving: object = None
+    colliding_steps_present: int = 0
     appeared_on_arm: dict = dataclasses.field(default_factory=dict)
     colliding_steps_appeared: int = 0
 
@@ -193,10 +195,12 @@ def measure_execution(workcell, logs, context, report, goal, policy=None) -> Exe
     clearances = np.array([min_clearance(checker, [q[i]]) for i in sampled])
     after = {name: float(clearances[times[sampled] >= at].min(initial=np.inf))
              for name, at in workcell.appearances.items() if name not in workcell.moving_models}
-    appeared, apart = _appeared_on_arm(workcell, times, q, tool, free, policy)
+    present, stage_of = _free_as_it_was(workcell, times, q, free)
+    appeared, apart = _appeared_on_arm(workcell, times, q, tool, present, stage_of, policy)
     moving = _moving_score(workcell, logs, context, times, q)
     if moving is not None:
         free &= ~moving.colliding
+        present &= ~moving.colliding
         for name in workcell.moving_models:
             after[name] = float(moving.clearance[times >= workcell.appearances[name]].min(initial=np.inf))
     paths = [m.waypoints for m in released]
@@ -208,6 +212,7 @@ def measure_execution(workcell, logs, context, report, goal, policy=None) -> Exe
         tracking_error_max=float(error.max()), tracking_error_mean=float(error.mean()),
         final_error=float(error[-1]), goal_error=float(np.linalg.norm(tool[-1] - goal)),
         collision_free=bool(free.all()), colliding_steps=int(np.count_nonzero(~free)),
+        colliding_steps_present=int(np.count_nonzero(~present)),
         min_clearance=float(clearances.min()), min_clearance_after=after, path_deviation_max=deviation,
         duration=float(end - start), orientation_tracking_error_max=float(turn_error.max()),
         orientation_tracking_error_mean=float(turn_error.mean()), orientation_error_to_plan_max=float(plan_error.max()),
@@ -216,33 +221,54 @@ def measure_execution(workcell, logs, context, report, goal, policy=None) -> Exe
     )
 
 
-def _appeared_on_arm(workcell, times, q, tool, free, policy) -> tuple[dict, int]:
+def _free_as_it_was(workcell, times, q, free) -> tuple[np.ndarray, np.ndarray]:
+    """``(present, stage_of)``: whether each step is collision-free against the scene as it is
+    then (``workcell.stages``: a late obstacle from its appearance on), given ``free`` against
+    the full scene (the last stage's), and each step's stage."""
+    stage_of = np.searchsorted([stage.start for stage in workcell.stages], times + 1e-9, side="right") - 1
+    present = np.asarray(free, dtype=bool).copy()
+    for k, stage in enumerate(workcell.stages[:-1]):
+        steps = np.flatnonzero(stage_of == k)
+        if len(steps):
+            present[steps] = np.asarray(stage.checker.CheckConfigsCollisionFree(list(q[steps])), dtype=bool)
+    return present, stage_of
+
+
+def _appeared_on_arm(workcell, times, q, tool, present, stage_of, policy) -> tuple[dict, int]:
     """The late obstacles that appeared mid-motion within the arm's stopping reach
-    (``ExecutionResult.appeared_on_arm``) and the colliding steps (``free`` False, against the
-    full scene) that touch only them."""
+    (``ExecutionResult.appeared_on_arm``), and the steps colliding with the scene as it is then
+    (``present`` False; ``stage_of``: each step's stage) that touch only them."""
     policy = ReplanPolicy() if policy is None else policy
-    checker = workcell.full_checker
-    plant = checker.plant()
-    appeared, bodies = {}, set()
-    for name, at in sorted(workcell.appearances.items()):
-        if at <= 0 or name in workcell.moving_models:
-            continue
-        i = int(np.searchsorted(times, at - 1e-9))
-        if i >= len(times):
+    stages = workcell.stages
+
+    def bodies_of(stage, names) -> set:
+        plant = stage.checker.plant()
+        return {int(b) for name in names for b in plant.GetBodyIndices(plant.GetModelInstanceByName(name))}
+
+    appeared = {}
+    for k, stage in enumerate(stages):
+        new = [name for name in stage.late_models if k == 0 or name not in stages[k - 1].late_models]
+        i = int(np.searchsorted(times, stage.start - 1e-9))
+        if stage.start <= 0 or not new or i >= len(times):
             continue
         j = min(i + 10, len(times) - 1)  # the tool's speed over the next 10 ms
         speed = float(np.linalg.norm(tool[j] - tool[i]) / max(times[j] - times[i], 1e-9))
         reach = speed ** 2 / (2.0 * policy.emergency_deceleration) + speed * policy.check_period
-        mine = {int(b) for b in plant.GetBodyIndices(plant.GetModelInstanceByName(name))}
-        distance = _distance_to_bodies(checker, q[i], mine, reach)
-        if distance < reach:
-            appeared[name] = (distance, reach)
-            bodies |= mine
-    apart = 0
-    for i in np.flatnonzero(~free) if appeared else ():
-        clearance = checker.CalcRobotClearance(q[i], 1e-6)
+        for name in new:
+            distance = _distance_to_bodies(stage.checker, q[i], bodies_of(stage, [name]), reach)
+            if distance < reach:
+                appeared[name] = (distance, reach)
+    apart, bodies = 0, {}
+    for i in np.flatnonzero(~present) if appeared else ():
+        k = int(stage_of[i])
+        names = [name for name in appeared if name in stages[k].late_models]
+        if not names:
+            continue
+        if k not in bodies:
+            bodies[k] = bodies_of(stages[k], names)
+        clearance = stages[k].checker.CalcRobotClearance(q[i], 1e-6)
         touching = [int(o) for o, d in zip(clearance.other_indices(), clearance.distances()) if d <= 0]
-        if touching and all(b in bodies for b in touching):
+        if touching and all(b in bodies[k] for b in touching):
             apart += 1
     return appeared, apart
 
@@ -322,6 +348,7 @@ def execution_summary(execution: ExecutionResult) -> dict:
         "min_clearance_after_appearance_m": execution.min_clearance_after,
         "appeared_within_stopping_reach": {name: {"distance_m": d, "stopping_reach_m": r}
                                            for name, (d, r) in execution.appeared_on_arm.items()},
+        "colliding_steps_with_the_scene_as_it_was": execution.colliding_steps_present,
         "colliding_steps_with_what_appeared_there": execution.colliding_steps_appeared,
         "path_deviation_max_mm": execution.path_deviation_max * 1000,
         "duration_s": execution.duration,
