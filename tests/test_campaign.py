@@ -68,7 +68,8 @@ def test_the_targets_are_measured_and_judged():
 
 
 def test_the_report_writes_its_files_and_lists_each_failure_with_its_replay(tmp_path):
-    written = mut.write_report(tmp_path, ROWS, SPECS, FILES, ("fml", "trajopt", "dmp"), header="a test campaign")
+    written = mut.write_report(tmp_path, ROWS, SPECS, FILES, ("fml", "trajopt", "dmp"), header="a test campaign",
+                               wall_s=30.0)
     with open(written["results"], newline="") as file:
         rows = list(csv.DictReader(file))
     assert len(rows) == len(ROWS) and list(rows[0]) == list(COLUMNS)
@@ -76,6 +77,8 @@ def test_the_report_writes_its_files_and_lists_each_failure_with_its_replay(tmp_
     table = written["table"].read_text()
     assert table.startswith("a test campaign")
     assert "| trajopt | 3 | 1 (33%) |" in table
+    # each method's runs took 3 x 5 s of worker time; 30 s for 3 scenes is 500 scenes in 83 minutes
+    assert "| fml | 15 | 33% |" in table and "500 scenes would take about 83 minutes" in table
     failures = written["failures"].read_text().splitlines()
     assert len(failures) == 2 + 3  # header, rule, three runs that did not succeed
     assert "| 2 | fml | no_plan | no plan: it did not converge | `fml-drake loop --scenario " \

@@ -82,7 +82,7 @@ def run_campaign(scenes: int = 20, seed: int = 0, *, methods=METHODS, out_dir="o
     wall = time.perf_counter() - started
     header = (f"Campaign: seed {seed}, scenes {first}-{first + scenes - 1} ({len(outcomes)} run, "
               f"{len(results.failures)} failed jobs), base scenario {base!r}, {wall:.0f} s wall")
-    written = write_report(out_dir, rows, specs, files, methods, header=header) if rows else {}
+    written = write_report(out_dir, rows, specs, files, methods, header=header, wall_s=wall) if rows else {}
     written["campaign"] = write_record(out_dir, {
         "seed": int(seed), "scenes": int(scenes), "first": int(first), "base": str(base), "methods": list(methods),
         "scheduler": scheduler, "workers": workers, "wall_s": wall,

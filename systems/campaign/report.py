@@ -215,8 +215,26 @@ def markdown_table(summary) -> list:
     return lines
 
 
-def write_report(out_dir, rows, specs, files: dict, methods, *, header: str = "") -> dict:
+def cost_lines(rows, methods, wall_s: float, scenes: int, target_scenes: int = 500) -> list:
+    """What each method cost (the sum of its runs' wall, worker seconds) and what
+    ``target_scenes`` scenes would take at this run's rate (``wall_s`` for ``scenes`` scenes)."""
+    spent = {m: sum(float(r["wall_s"]) for r in rows if r["method"] == m) for m in methods}
+    total = sum(spent.values())
+    lines = ["What each method cost (worker time: the sum of its runs' wall, station build, simulation and "
+             "measures):", "", "| method | worker time (s) | share |", "|---|---|---|"]
+    lines += [f"| {m} | {spent[m]:.0f} | {spent[m] / total:.0%} |" if total > 0 else f"| {m} | 0 | - |" for m in methods]
+    if scenes > 0 and wall_s > 0:
+        lines += ["", f"At this run's rate ({wall_s:.0f} s of wall for {scenes} scene{'s' if scenes != 1 else ''}, "
+                      f"teaching and learning once per worker included) {target_scenes} scenes "
+                      f"would take about {wall_s / scenes * target_scenes / 60:.0f} minutes."]
+    return lines
+
+
+def write_report(out_dir, rows, specs, files: dict, methods, *, header: str = "", wall_s: float = 0.0) -> dict:
     """Write ``results.csv``, ``scenes.csv``, ``table.md``, ``failures.md`` and the figures in ``out_dir``.
+
+    ``wall_s``: the campaign's wall time, for what each method cost and what 500 scenes would take
+    (:func:`cost_lines`; 0 leaves the estimate out).
 
     Returns:
         file kind -> path.
@@ -230,6 +248,7 @@ def write_report(out_dir, rows, specs, files: dict, methods, *, header: str = ""
     lines += ["", "| target | measured | met |", "|---|---|---|"]
     for target, measured, met in targets(rows, summary):
         lines.append(f"| {target} | {measured} | {'-' if met is None else ('yes' if met else 'no')} |")
+    lines += [""] + cost_lines(rows, methods, wall_s, len({r["scene"] for r in rows}))
     drawings = (_success_by_obstacles, _success_by_goal_distance, _plan_times)
     return write_tables(out_dir, written, lines, _failures(rows, files), "Runs that did not succeed",
                         {name: functools.partial(draw, rows=rows, methods=methods)
