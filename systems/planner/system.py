@@ -469,9 +469,9 @@ class FmlPlanner(LeafSystem):
         self._max_speed, self._max_acceleration = float(max_speed), float(max_acceleration)
         self._schedule = tuple(sorted(obstacle_schedule, key=lambda item: item[0]))
         self.obstacle_dilation = float(obstacle_dilation)
-        resolution = learner.grid.resolution
         self._grown = self._schedule if self.obstacle_dilation == 0 else tuple(
-            (at, name, grown_mask(mask, resolution, self.obstacle_dilation)) for at, name, mask in self._schedule)
+            (at, name, grown_mask(mask, learner.grid.resolution, self.obstacle_dilation))
+            for at, name, mask in self._schedule)
         self._goal_tolerance = float(goal_tolerance)
         self._R_WE_goal = None if R_WE_goal is None else RotationMatrix(R_WE_goal)
         self._goal_port = self.DeclareVectorInputPort("goal_position", BasicVector(3))
