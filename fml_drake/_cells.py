@@ -23,6 +23,18 @@ def shape3_of(shape) -> np.ndarray:
     return shape3
 
 
+def widened_box(mask: np.ndarray, margin: int):
+    """The box (a tuple of slices) round ``mask``'s True cells widened by ``margin`` cells on
+    every side and clipped to the array, or None when it has none: where a dilation of
+    ``margin`` cells can reach, so it needs to run there only."""
+    cells = np.argwhere(mask)
+    if len(cells) == 0:
+        return None
+    lo = np.maximum(cells.min(axis=0) - margin, 0)
+    hi = np.minimum(cells.max(axis=0) + margin + 1, mask.shape)
+    return tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))
+
+
 def last_axis_inner(values, fill: int = 1) -> np.ndarray:
     """Per-axis values of a grid (its shape, or a box's corner) placed among three axes with
     its last axis last and the others first, ``fill`` on the axes it lacks: (n,) -> (1, 1, n),

@@ -59,7 +59,7 @@ from scipy import ndimage
 
 from fml_drake._jit import njit
 from fml_drake import eikonal
-from fml_drake._cells import last_axis_inner
+from fml_drake._cells import last_axis_inner, widened_box
 from fml_drake.eikonal import _DIRECTION_AWARE, CLOSED, FAR, KNOWN, TRIAL, CellMap, Wave
 from fml_drake.eikonal import cell_update, coords, holders_of
 from fml_drake._heap import push as _push
@@ -744,12 +744,9 @@ def _dilated(blocks: np.ndarray, margin: int) -> np.ndarray:
     """``blocks`` (bool) dilated by ``margin`` steps of the full 3^d neighbourhood; the
     dilation runs over the blocks' bounding box widened by ``margin`` only (the same result)."""
 
-    if margin <= 0 or not blocks.any():
+    box = widened_box(blocks, margin) if margin > 0 else None
+    if box is None:
         return blocks
-    where = np.argwhere(blocks)
-    lo = np.maximum(where.min(axis=0) - margin, 0)
-    hi = np.minimum(where.max(axis=0) + margin + 1, blocks.shape)
-    box = tuple(slice(a, b) for a, b in zip(lo, hi))
     out = np.zeros_like(blocks)
     out[box] = ndimage.binary_dilation(blocks[box], iterations=margin,
                                        structure=np.ones((3,) * blocks.ndim, dtype=bool))

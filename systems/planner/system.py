@@ -45,6 +45,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.trajectories import PiecewiseQuaternionSlerp
 
+from fml_drake._cells import widened_box
 from fml_drake.paths import NoPathError, interpolate, time_parametrize
 from fml_drake.systems.check.whole_arm import CheckCode, colliding_region
 from fml_drake.systems.scenario.schema import TOOL_ORIENTATIONS
@@ -204,12 +205,9 @@ def grown_mask(mask: np.ndarray, resolution: float, radius: float) -> np.ndarray
     distance transform runs on the box round the mask's cells only."""
     mask = np.asarray(mask, dtype=bool)
     reach = int(np.floor(radius / resolution)) if radius > 0 else 0
-    if reach == 0 or not mask.any():
+    box = widened_box(mask, reach) if reach > 0 else None
+    if box is None:
         return mask
-    cells = np.argwhere(mask)
-    lo = np.maximum(cells.min(axis=0) - reach, 0)
-    hi = np.minimum(cells.max(axis=0) + reach + 1, mask.shape)
-    box = tuple(slice(a, b) for a, b in zip(lo, hi))
     grown = np.zeros_like(mask)
     grown[box] = ndimage.distance_transform_edt(~mask[box]) * resolution <= radius
     return grown
