@@ -224,11 +224,12 @@ def measure_execution(workcell, logs, context, report, goal, policy=None) -> Exe
 def _free_as_it_was(workcell, times, q, free) -> tuple[np.ndarray, np.ndarray]:
     """``(present, stage_of)``: whether each step is collision-free against the scene as it is
     then (``workcell.stages``: a late obstacle from its appearance on), given ``free`` against
-    the full scene (the last stage's), and each step's stage."""
+    the full scene (the last stage's), and each step's stage. Every stage holds a part of the
+    full scene, so only the steps that collide with the full scene are checked again."""
     stage_of = np.searchsorted([stage.start for stage in workcell.stages], times + 1e-9, side="right") - 1
     present = np.asarray(free, dtype=bool).copy()
     for k, stage in enumerate(workcell.stages[:-1]):
-        steps = np.flatnonzero(stage_of == k)
+        steps = np.flatnonzero((stage_of == k) & ~present)
         if len(steps):
             present[steps] = np.asarray(stage.checker.CheckConfigsCollisionFree(list(q[steps])), dtype=bool)
     return present, stage_of
