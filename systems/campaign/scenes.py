@@ -58,7 +58,7 @@ START_CLEARANCE = 0.08  # m, the tool's start's least distance from any obstacle
 OBSTACLE_GAP = 0.01  # m, between obstacles' bounding boxes
 TABLE_CLEARANCE = 0.005  # m, an obstacle's bottom above the table top
 APPEARS_AT = (0.6, 2.0)  # s, range of a mid-motion obstacle's appearance time
-ANNOUNCED_DILATION = 0.04  # m, the obstacles' growth in FML's map (docs/campaign.md: 8 of 10 scenes reached at 0)
+ANNOUNCED_DILATION = 0.04  # m, the obstacles' growth in FML's map (docs/campaign.md: seed 0's first 20 scenes, 18 reached, 16 at 0)
 MAX_ATTEMPTS = 40
 
 

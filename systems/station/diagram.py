@@ -494,6 +494,13 @@ def _ApplyDifferentialIK(builder, scene: Scene, controller_plant, controller: Sc
     return dik, commanded
 
 
+def _is_fml(learner) -> bool:
+    """Whether the station's planner is an FML learner, whose planning settings and map the
+    station sets; the campaign's peers (DMP, trajectory optimisation, ProMP, the straight line)
+    answer ``plan`` and ``add_obstacles`` only."""
+    return hasattr(learner, "set_planning")
+
+
 def corridor_learner(learner, *, moving: bool = False):
     """A copy of ``learner`` set as the station plans (``learner`` itself if it is set so
     already; the learner given is left as it is): each start by its corridor, the experience
@@ -510,7 +517,7 @@ def corridor_learner(learner, *, moving: bool = False):
     time 0.67 s against 0.47 s, docs/campaign.md), so the static station keeps the default
     blocks. A planner with no such settings (the campaign's peers: DMP, trajectory optimisation,
     ProMP, the straight line) is returned as it is."""
-    if not hasattr(learner, "set_planning"):
+    if not _is_fml(learner):
         return learner
     options = replanning_options(learner.grid.shape) if moving else {"region_budget": 0}
     config = learner.config
@@ -528,7 +535,7 @@ def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R
     learner = corridor_learner(learner, moving=moving)
     # the announced obstacles grow in an FML map; a planner with an obstacle model of its own
     # (the campaign's peers: DMP's coupling terms take the obstacles' centres) is told them as they are
-    dilation = workcell.scenario.perception.announced_dilation if hasattr(learner, "set_planning") else 0.0
+    dilation = workcell.scenario.perception.announced_dilation if _is_fml(learner) else 0.0
     planner = builder.AddSystem(FmlPlanner(
         learner=learner, initial_pose=scene.X_WE(q_start), R_WE_goal=R_WE_goal, max_speed=motion.max_tool_speed,
         max_acceleration=motion.max_tool_acceleration, policy=policy, obstacle_schedule=workcell.obstacle_schedule(),
