@@ -20,8 +20,10 @@ obstacle's cells, then a plan from the arm's place. Per step and obstacle, timed
 With ``--check`` the new plan is also checked as the station checks one (``fml_drake.systems``):
 the tool path, mapped by a fixed similarity into the UR3's reach in the default workcell (the
 150³ scene is not the arm's workcell, so the check's verdict is not the point, its cost is),
-is rolled out by the station's differential IK at its step and tool speed, and the joint path
-with its edges goes through ``check_joint_path``; **change -> checked plan** adds both.
+is timed at the scene's top tool speed and rolled out as the station rolls a plan out
+(``fml_drake.systems.check.whole_arm.roll_out``: its differential IK steps, the tool held until
+the release, the settling steps), and the joint path with its edges goes through
+``check_joint_path``; **change -> checked plan** adds both.
 
 Medians and 95th percentiles over every step of every obstacle, per variant (isotropic;
 direction-aware, a = 4; each with the learner's default planning, the experience region on, and
@@ -74,17 +76,18 @@ class ArmCheck:
     """The station's check of a tool path: differential IK's rollout, then the whole-arm check."""
 
     def __init__(self, scene_points: np.ndarray):
-        from fml_drake.systems.check.whole_arm import check_joint_path
+        from fml_drake.systems.check.whole_arm import check_joint_path, roll_out
+        from fml_drake.systems.planner.system import ReplanPolicy
         from fml_drake.systems.scenario.schema import load_scenario
         from fml_drake.systems.scenario.scene import make_collision_checker, scene_directives
         from fml_drake.systems.station.control import DIK_TIME_STEP, DifferentialIK
 
         scenario = load_scenario("default")
         self.checker, self.scene = make_collision_checker(scene_directives(scenario))
-        self._check = check_joint_path
-        self.dik = DifferentialIK(plant=self.scene.plant, tool_frame=self.scene.tool_frame, q_start=self.scene.q_home)
+        self._check, self._roll_out, self._policy = check_joint_path, roll_out, ReplanPolicy()
+        self.dik = DifferentialIK(plant=self.scene.plant, tool_frame=self.scene.tool_frame, q_start=self.scene.q_home,
+                                  time_step=DIK_TIME_STEP)
         self.speed = scenario.motion.max_tool_speed
-        self.h = DIK_TIME_STEP
         # the similarity: the scene's points scaled by 0.25 about their centre, onto the taught
         # moves' region of the default workcell
         self.centre = scene_points.mean(axis=0)
@@ -92,24 +95,20 @@ class ArmCheck:
 
     def __call__(self, path: np.ndarray) -> tuple[float, float, bool]:
         """(rollout seconds, check seconds, collision free) of one plan's tool path (scene metres)."""
-        from pydrake.math import RigidTransform
+        from fml_drake.systems.planner.system import Motion, MotionKind, ReplanReason
 
         mapped = self.target + 0.25 * (path - self.centre)
         steps = np.linalg.norm(np.diff(mapped, axis=0), axis=1)
-        arc = np.concatenate([[0.0], np.cumsum(steps)])
-        samples = np.arange(0.0, arc[-1], self.speed * self.h)
-        points = np.stack([np.interp(samples, arc, mapped[:, a]) for a in range(3)], axis=1)
-        context = self.scene.plant.CreateDefaultContext()
-        self.scene.plant.SetPositions(context, self.scene.q_home)
-        R_WE = self.scene.tool_frame.CalcPoseInWorld(context).rotation()
+        times = np.concatenate([[0.0], np.cumsum(steps)]) / self.speed  # at the top tool speed throughout
+        X_home = self.scene.X_WE(self.scene.q_home)
+        motion = Motion(id=0, kind=MotionKind.PLAN, reason=ReplanReason.MAP_CHANGED, waypoints=mapped, times=times,
+                        R_WE=X_home.rotation(), R_WE_goal=None, goal=mapped[-1], created_at=0.0)
         begin = time.perf_counter()
-        q = self.scene.q_home.copy()
-        qs = []
-        for p in points:
-            q = self.dik.step(q, RigidTransform(R_WE, p))
-            qs.append(q)
+        # the station's rollout: released at the planner's next update, the tool held until then
+        rollout = self._roll_out(self.dik, motion, self.scene.q_home, 0.0, X_home,
+                                 check_period=self._policy.check_period, settle=self._policy.rollout_settle)
         rolled = time.perf_counter()
-        result = self._check(self.checker, np.asarray(qs))
+        result = self._check(self.checker, rollout.q)
         checked = time.perf_counter()
         return rolled - begin, checked - rolled, bool(result.collision_free)
 

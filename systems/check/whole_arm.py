@@ -380,6 +380,35 @@ class Rollout(Immutable):
         return float(np.max(np.linalg.norm(self.tool_W - self.desired_W, axis=1)))
 
 
+def roll_out(dik, motion, q0, t_check: float, X_hold: RigidTransform, *, check_period: float,
+             settle: float) -> Rollout:
+    """The joints differential IK ``dik`` commands for ``motion`` released at the planner's
+    first update after ``t_check`` (``check_period`` later), from ``q0`` with the tool held at
+    ``X_hold`` until then, and ``settle`` s past the motion's end: the station's steps exactly
+    (:meth:`~fml_drake.systems.station.control.DifferentialIK.step`, one per ``dik.time_step``).
+    The commanded poses are interpolated for all the steps at once (:meth:`Motion.poses_at`)."""
+    h = dik.time_step
+    t_release = t_check + check_period
+    end = t_release + motion.duration + settle
+    steps = np.arange(int(np.ceil((end - t_check) / h)) + 1)
+    t = t_check + steps * h
+    # the planner's update at t_release comes before differential IK's step at that time
+    moving = t >= t_release - 1e-9
+    poses, arcs = motion.poses_at(t[moving] - t_release)
+    first = len(t) - len(poses)  # the steps before the release hold the tool
+    commanded = [X_hold] * first + poses
+    qs = [np.asarray(q0, dtype=float)]
+    for X in commanded:
+        qs.append(dik.step(qs[-1], X))
+    qs = np.asarray(qs)
+    held = np.asarray(X_hold.translation())
+    desired = np.concatenate([np.tile(held, (first + 1, 1)), np.asarray([X.translation() for X in poses]).reshape(-1, 3)])
+    arc = np.concatenate([[0.0], motion.arc_offset + np.concatenate([np.zeros(first), arcs])])
+    tool = np.stack([dik.tool_position(q) for q in qs])
+    return Rollout(plan_id=motion.root, times=np.concatenate([[t_check], t]), q=qs, tool_W=tool, desired_W=desired,
+                   arc=arc)
+
+
 @dataclass(frozen=True)
 class CheckStatus(Immutable):
     """One verdict of :class:`WholeArmCheck`.
@@ -571,24 +600,8 @@ class WholeArmCheck(LeafSystem):
     def rollout(self, motion, q0, t_check: float, X_hold: RigidTransform) -> Rollout:
         """The joints the station's differential IK will produce for ``motion`` if the planner
         releases it at its next update after ``t_check``, starting from ``q0``."""
-        h, period = self._dik.time_step, self._policy.check_period
-        t_release = t_check + period
-        end = t_release + motion.duration + self._policy.rollout_settle
-        times, qs, desired, arcs = [t_check], [q0], [np.asarray(X_hold.translation())], [0.0]
-        q = q0
-        for j in range(int(np.ceil((end - t_check) / h)) + 1):
-            t_j = t_check + j * h
-            # the planner's update at t_release comes before differential IK's step at that time
-            X = X_hold if t_j < t_release - 1e-9 else motion.pose_at(t_j - t_release)
-            q = self._dik.step(q, X)
-            times.append(t_j)
-            qs.append(q)
-            desired.append(np.asarray(X.translation()))
-            arcs.append(motion.arc_offset + (0.0 if t_j < t_release - 1e-9 else motion.arc_at(t_j - t_release)))
-        qs = np.asarray(qs)
-        tool = np.stack([self._dik.tool_position(qi) for qi in qs])
-        return Rollout(plan_id=motion.root, times=np.asarray(times), q=qs, tool_W=tool, desired_W=np.asarray(desired),
-                       arc=np.asarray(arcs))
+        return roll_out(self._dik, motion, q0, t_check, X_hold, check_period=self._policy.check_period,
+                        settle=self._policy.rollout_settle)
 
     def _check_plan(self, motion, rollout: Rollout, t, world: "CheckWorld") -> CheckStatus:
         checker = world.checker

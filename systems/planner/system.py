@@ -303,9 +303,14 @@ class Motion(Immutable):
             return RotationMatrix(self._turning.orientation(float(np.clip(s, 0.0, self.length))))
         if self.R_WE_goal is None or self.length <= 0:
             return self.R_WE
-        turn = (self.R_WE.inverse() @ self.R_WE_goal).ToAngleAxis()
+        turn = self._turn
         fraction = float(np.clip(s / self.length, 0.0, 1.0))
         return self.R_WE @ RotationMatrix(AngleAxis(fraction * turn.angle(), turn.axis()))
+
+    @functools.cached_property
+    def _turn(self) -> AngleAxis:
+        """The rotation from R_WE to R_WE_goal (a held tool turns through it along the path)."""
+        return (self.R_WE.inverse() @ self.R_WE_goal).ToAngleAxis()
 
     def position_at_arc(self, s: float) -> np.ndarray:
         return np.array([np.interp(s, self.arc, self.waypoints[:, a]) for a in range(3)])
@@ -314,6 +319,16 @@ class Motion(Immutable):
         """The commanded tool pose ``tau`` s after the release (the end pose afterwards)."""
         position = np.array([np.interp(tau, self.times, self.waypoints[:, a]) for a in range(3)])
         return RigidTransform(self.orientation_at_arc(self.arc_at(tau)), position)
+
+    def poses_at(self, taus) -> tuple[list, np.ndarray]:
+        """The commanded tool poses at many times ``taus`` (K,) s after the release, each the
+        pose :meth:`pose_at` gives (the same numbers), and the arc lengths (K,) they lie at."""
+        taus = np.asarray(taus, dtype=float)
+        positions = np.stack([np.interp(taus, self.times, self.waypoints[:, a]) for a in range(3)], axis=1)
+        arcs = np.interp(taus, self.times, self.arc)
+        if self.orientations is None and (self.R_WE_goal is None or self.length <= 0):
+            return [RigidTransform(self.R_WE, p) for p in positions], arcs
+        return [RigidTransform(self.orientation_at_arc(float(s)), p) for s, p in zip(arcs, positions)], arcs
 
     @property
     def end_pose(self) -> RigidTransform:
