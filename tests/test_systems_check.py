@@ -279,3 +279,58 @@ def test_an_obstacle_that_appears_into_the_arm_is_counted_apart_from_the_motions
     assert free.all() and present.all() and found == ({}, 0)
     free, present, found = measured(workcell_with_box_at(0.0), resting)
     assert not present.any() and found == ({}, 0)
+
+
+@pytest.mark.parametrize("turning", ["held", "to a goal orientation", "per waypoint"])
+def test_a_rollout_is_the_arms_steps_one_by_one_bit_for_bit(turning):
+    """The check rolls a plan out with its poses interpolated all at once; the joints, commanded
+    positions and arcs are those of stepping the differential IK with the planner's pose of each step."""
+    import dataclasses
+
+    from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+    from fml_drake.systems.planner.system import Motion, MotionKind, ReplanPolicy, planned_pose
+    from fml_drake.systems.scenario.scene import make_controller_plant, quaternions_of
+    from fml_drake.systems.station.control import DifferentialIK
+
+    _, scene = build_scene(scene_directives(load_scenario("default")))
+    plant, controller = make_controller_plant(scene)
+    dik = DifferentialIK(plant=plant, tool_frame=controller.tool_frame, q_start=scene.q_home)
+    X_home = scene.X_WE(scene.q_home)
+    start = np.asarray(X_home.translation())
+    waypoints = start + np.array([[0.0, 0.0, 0.0], [0.02, 0.0, 0.01], [0.04, 0.015, 0.01], [0.05, 0.03, 0.0]])
+    times = np.array([0.0, 0.25, 0.45, 0.6])
+    R_goal = X_home.rotation() @ RotationMatrix(RollPitchYaw(0.0, 0.2, 0.1))
+    orientations = None
+    if turning == "per waypoint":
+        orientations = quaternions_of([X_home.rotation() @ RotationMatrix(RollPitchYaw(0.0, 0.05 * i, 0.0))
+                                       for i in range(len(waypoints))])
+    motion = Motion(id=0, kind=MotionKind.PLAN, reason=ReplanReason.FIRST_PLAN, waypoints=waypoints, times=times,
+                    R_WE=X_home.rotation(), R_WE_goal=R_goal if turning == "to a goal orientation" else None,
+                    goal=waypoints[-1], created_at=0.0, orientations=orientations)
+    policy = ReplanPolicy()
+    t_check = 0.0125  # between two of differential IK's steps
+    # held a millimetre off the path's start, so a step held or released tells apart
+    X_hold = RigidTransform(X_home.rotation(), start + [0.001, 0.0, 0.0])
+    rollout = mut.roll_out(dik, motion, scene.q_home, t_check, X_hold, check_period=policy.check_period,
+                           settle=policy.rollout_settle)
+    released = dataclasses.replace(motion, released_at=t_check + policy.check_period)
+    q, qs, desired, arcs = scene.q_home, [scene.q_home], [X_hold.translation()], [0.0]
+    for t in rollout.times[1:]:
+        held = t < released.released_at - 1e-9
+        X = X_hold if held else planned_pose((released,), t)
+        q = dik.step(q, X)
+        qs.append(q)
+        desired.append(np.asarray(X.translation()))
+        arcs.append(0.0 if held else motion.arc_at(t - released.released_at))
+    assert rollout.times[-1] >= released.released_at + motion.duration + policy.rollout_settle - dik.time_step
+    assert np.array_equal(rollout.q, np.asarray(qs))
+    assert np.array_equal(rollout.desired_W, np.asarray(desired))
+    assert np.array_equal(rollout.arc, np.asarray(arcs))
+    assert np.array_equal(rollout.tool_W, np.stack([dik.tool_position(q) for q in qs]))
+    # the arm turns as asked: the last rolled-out configuration holds the motion's end orientation
+    R_end = controller.X_WE(rollout.q[-1]).rotation()
+    assert (R_end.inverse() @ motion.end_orientation).ToAngleAxis().angle() < 0.01
+    poses, _ = motion.poses_at([0.0, 0.3, 0.6, 0.9])
+    for tau, X in zip([0.0, 0.3, 0.6, 0.9], poses):
+        assert np.array_equal(X.GetAsMatrix4(), motion.pose_at(tau).GetAsMatrix4())
