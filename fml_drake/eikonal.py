@@ -718,6 +718,35 @@ def _seed(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neig
 _NO_TIMES = np.zeros(0)
 
 
+@njit(cache=True)
+def _march_below_guided(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours, inverse_metric,
+                        rev_ptr, rev, m, time, state, hc, hk, hp, hs, counter,
+                        g_speed, g_blocked, g_shape3, g_h, g_has_stencils, g_kind, g_aniso_of, g_weights,
+                        g_neighbours, g_inverse_metric, g_rev_ptr, g_rev, g_m, g_time, g_state, g_hc, g_hk, g_hp,
+                        g_hs, g_counter, bound, slack, wanted):
+    """:meth:`Wave.march_below` with ``other = T_guide - slack``, the guide wave marched on only as
+    far as each test reads it: at a cell y whose guide value is not known yet, the guide wave is
+    marched until y is known or its smallest trial value passes what the test compares it with
+    (then ``T_guide(y)`` is larger still, and y is pruned as with the whole guide wave)."""
+    while True:
+        if hs[0] == 0 or hk[0] > bound:
+            return
+        y = _pop(hc, hk, hp, hs)
+        counter[0] += 1
+        state[y] = KNOWN
+        if g_state[y] != KNOWN:
+            # T_guide(y) - slack + T(y) <= bound needs T_guide(y) <= bound + slack - T(y); a
+            # march past that (and a little more, for the rounding of the two sides) settles it
+            reach = bound + slack - time[y]
+            wanted[0] = y
+            _march(g_speed, g_blocked, g_shape3, g_h, g_has_stencils, g_kind, g_aniso_of, g_weights, g_neighbours,
+                   g_inverse_metric, g_rev_ptr, g_rev, g_m, g_time, g_state, g_hc, g_hk, g_hp, g_hs, g_counter,
+                   wanted, np.iinfo(np.int64).max, reach + 1e-9 * (1.0 + abs(reach)), _NO_TIMES)
+        if g_state[y] == KNOWN and time[y] + (g_time[y] - slack) <= bound:
+            _relax_around(speed, blocked, shape3, h, has_stencils, kind, aniso_of, weights, neighbours,
+                          inverse_metric, rev_ptr, rev, m, time, state, hc, hk, hp, hs, y)
+
+
 # -- the wave object -------------------------------------------------------------------------------
 class Wave:
     """A resumable march from one seed point over a :class:`CellMap`.
@@ -799,6 +828,21 @@ class Wave:
         some rise well inside that set, so a caller passes ``other`` lowered by a slack."""
         other = _NO_TIMES if other is None else np.ascontiguousarray(other, dtype=float)
         _march(*self.cells, *self._arrays, np.zeros(0, dtype=np.int64), np.iinfo(np.int64).max, float(bound), other)
+
+    def march_below_guided(self, bound: float, guide: "Wave", slack: float) -> None:
+        """:meth:`march_below` with ``other`` the guide wave's times lowered by ``slack``, where
+        the guide wave (another wave over the same cells) is marched on only as far as the
+        pruning reads it, instead of being marched first to ``bound + slack`` everywhere.
+
+        The cells this wave accepts and the values it gives them are those of
+        ``march_below(bound, guide.known_time() - slack)`` after ``guide.march_below(bound +
+        slack + d)`` for any ``d > 0``: a cell's test reads the guide's value there, or knows
+        it is larger than the test's threshold (the guide marched past it). The guide is left
+        part-marched (its known values are its whole march's, as always)."""
+        if guide.cells.speed.shape != self.cells.speed.shape:
+            raise ValueError("the guide wave must cover the same cells")
+        _march_below_guided(*self.cells, *self._arrays, *guide.cells, *guide._arrays, float(bound), float(slack),
+                            np.zeros(1, dtype=np.int64))
 
     def known_time(self) -> np.ndarray:
         """Flat T of the known cells, ``inf`` elsewhere."""

@@ -537,15 +537,19 @@ class BoundedPlanner:
             # the start wave goes on only from cells a little above it at most
             # (Wave.march_below; the slack covers the grid's departure from the continuum)
             bound = (reach + block_time) * (1.0 + self.epsilon) + self.sources_slack * block_time
-            # the goal wave is read only where T_goal <= bound (the band), and where the
-            # start wave's pruning compares with it (T_goal - prune slack <= bound): marched
-            # one block's time beyond both, a cell it leaves unknown is one the whole wave
-            # would leave out of the band and prune alike
-            prune = 0.0 if self._prune_slack is None else self._prune_slack
-            goal_wave.march_below(bound + (prune + 1.0) * block_time)
+            if self._prune_slack is None:
+                # the goal wave is read where T_goal <= bound (the band): marched one block's
+                # time beyond, a cell it leaves unknown is one the whole wave leaves out
+                goal_wave.march_below(bound + block_time)
+                start_wave.march_below(bound)
+            else:
+                # the start wave prunes where T_goal - prune slack > bound - T_start, and the band
+                # reads T_goal only where T_start is known too: the goal wave is marched on only
+                # as far as those tests read it (Wave.march_below_guided). A band cell has
+                # T_goal <= bound - T_start, below what its test reads, so it is known; a cell
+                # left unknown is one the whole goal wave would prune and leave out alike
+                start_wave.march_below_guided(bound, goal_wave, self._prune_slack * block_time)
             goal_time = goal_wave.known_time()
-            other = None if self._prune_slack is None else goal_time - self._prune_slack * block_time
-            start_wave.march_below(bound, other)
         else:
             goal_wave.march()  # the start's block is not reached: the whole wave, as before
             goal_time = goal_wave.known_time()

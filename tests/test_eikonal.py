@@ -229,6 +229,45 @@ def test_a_pruned_march_only_raises_values_and_does_less_work():
     assert accepted_pruned < 0.5 * accepted_full, (accepted_pruned, accepted_full)
 
 
+@settings(max_examples=60, derandomize=True, deadline=None)
+@given(shape=st.sampled_from([(9, 12), (16, 16), (6, 7, 8), (12, 12, 12)]), data=st.data(),
+       blocked=st.floats(0.0, 0.4), scale=st.floats(0.0, 1.5), slack=st.floats(0.0, 6.0))
+def test_a_march_guided_by_a_part_marched_wave_is_the_march_pruned_by_the_whole_one(shape, data, blocked, scale,
+                                                                                   slack):
+    """march_below_guided(bound, guide, slack) accepts the cells, with the values and states, of
+    march_below(bound, guide's whole times - slack), and marches the guide only as far as it reads it."""
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    speed = _random_speed(rng, shape, blocked)
+    start, goal = (rng.uniform(0, np.asarray(shape) - 1) for _ in range(2))
+    _clear_block(speed, start)
+    _clear_block(speed, goal)
+    cells = mut.cell_map(speed, 1.0)
+    whole = mut.Wave(cells, goal)
+    whole.march()
+    finite = whole.known_time()[np.isfinite(whole.known_time())]
+    bound = scale * float(finite.max()) + 1.0
+    reference = mut.Wave(cells, start)
+    reference.march_below(bound, whole.known_time() - slack)
+    guide = mut.Wave(cells, goal)
+    premarched = bool(rng.random() < 0.5)
+    if premarched:  # part-marched already (by an earlier query), else not at all
+        guide.march(budget=int(rng.integers(1, 4)) * cells.speed.size // 8)
+    dut = mut.Wave(cells, start)
+    dut.march_below_guided(bound, guide, slack)
+    np.testing.assert_array_equal(dut.state, reference.state)
+    np.testing.assert_array_equal(dut.known_time(), reference.known_time())
+    assert dut.accepted == reference.accepted
+    # the guide's known values are its whole march's; it went no farther than the tests read
+    known = guide.state == mut.KNOWN
+    np.testing.assert_array_equal(guide.time[known], whole.time[known])
+    if not premarched:
+        # no farther than the largest value a test compares with (T(y) <= bound + slack - T_start(y))
+        needed = np.max(bound + slack - dut.time[dut.state == mut.KNOWN], initial=-np.inf)
+        beyond = known & (guide.time > needed + 1e-9 * (1.0 + abs(needed)))
+        beyond[guide.seeds()] = False
+        assert not beyond.any()
+
+
 def test_a_wave_never_enters_closed_cells():
     rng = np.random.default_rng(5)
     speed = _random_speed(rng, (30, 30), 0.0)
