@@ -171,8 +171,13 @@ class BoundedPlanner(Planner):
     def _planning_map(self) -> planning.PlanningMap:
         """The fine and coarse cell maps of F; direction-aware tube cells carry their dual metric."""
         coarsening, resolution = self.config.coarsening, self.grid.resolution
+        # with the region off (region_budget 0) no query reads it: the map is made without it
+        experience = self._tube if self.config.region_budget > 0 else None
+        # the map before the obstacles changed, if any: what did not change is taken from it
+        previous, self._previous_space = self._previous_space, None
         if self.config.anisotropy <= 1.0 or not self._paths:
-            return planning.PlanningMap(self._speed, resolution, coarsening=coarsening, experience=self._tube)
+            return planning.PlanningMap(self._speed, resolution, coarsening=coarsening, experience=experience,
+                                        previous=previous)
         cells = np.flatnonzero((self._tube & (self._speed > 0)).reshape(-1))
         if self._tube_tangents is None:
             # at every tube cell, blocked or not, so a planner repaired after an obstacle change
@@ -184,9 +189,8 @@ class BoundedPlanner(Planner):
         tube_cells, tube_tangents = self._tube_tangents
         tangents = tube_tangents[np.searchsorted(tube_cells, cells)]
         dual = direction_metric_dual(self._speed.reshape(-1)[cells], tangents, self.config.anisotropy)
-        previous, self._previous_space = self._previous_space, None
         return planning.PlanningMap(self._speed, resolution, aniso_cells=cells, aniso_dual=dual,
-                                    coarsening=coarsening, experience=self._tube, previous=previous)
+                                    coarsening=coarsening, experience=experience, previous=previous)
 
 
 class SemiLagrangianPlanner(Planner):

@@ -175,6 +175,33 @@ def _block_max(speed, shape3, c, out, coarse3):
 
 
 @njit(cache=True)
+def _remake_blocks(speed, shape3, c, cells, out, coarse3):
+    """``out`` (flat over ``coarse3``) := the largest ``speed`` (flat over ``shape3``) of each
+    block of c^d cells that holds one of the flat ``cells`` (sorted); the other blocks stay."""
+    n0, n1, n2 = shape3[0], shape3[1], shape3[2]
+    o1, o2 = coarse3[1], coarse3[2]
+    last = -1
+    for r in range(cells.shape[0]):
+        x = cells[r]
+        i = x // (n1 * n2)
+        j = (x // n2) % n1
+        k = x % n2
+        b = ((i // c) * o1 + j // c) * o2 + k // c
+        if b == last:
+            continue
+        last = b
+        best = 0.0
+        for ii in range((i // c) * c, min((i // c) * c + c, n0)):
+            for jj in range((j // c) * c, min((j // c) * c + c, n1)):
+                base = (ii * n1 + jj) * n2
+                for kk in range((k // c) * c, min((k // c) * c + c, n2)):
+                    v = speed[base + kk]
+                    if v > best:
+                        best = v
+        out[b] = best
+
+
+@njit(cache=True)
 def _raise_blocks(out, cells, values, shape3, c, coarse3):
     """``out`` (flat over ``coarse3``) := the larger of it and ``values`` of the flat ``cells``
     (over ``shape3``) in each block of c^d cells."""
@@ -226,7 +253,8 @@ class PlanningMap:
         self.fastest = max(1.0, float(speed.max()) if speed.size else 1.0)
         # the coarse guide is isotropic: a direction-aware cell enters it at its largest
         # speed (along the demonstrations), so the guide never prices the tube too dear
-        coarse = coarse_speed_map(speed, self.coarsening)
+        coarse = self._block_speeds(speed, previous)
+        self._blocks = coarse.copy()  # the blocks' largest speeds, before the direction-aware cells raise them
         self._along = None  # the direction-aware cells' largest speeds (their order)
         if aniso_cells is not None and len(aniso_cells):
             cells = np.asarray(aniso_cells, dtype=np.int64)
@@ -256,6 +284,21 @@ class PlanningMap:
         self.region_cells = 0  # fine cells in its blocks
         if experience is not None:
             self._set_region(np.asarray(experience, dtype=bool), int(region_margin))
+
+    def _block_speeds(self, speed: np.ndarray, previous: "PlanningMap | None") -> np.ndarray:
+        """:func:`coarse_speed_map` of ``speed``; from a previous map of the grid, only the blocks
+        holding a cell whose speed changed are made again (the same values: each is a maximum)."""
+        # (a previous map over the same memory, changed in place, would hide the changes)
+        usable = (previous is not None and previous.shape == self.shape and previous.coarsening == self.coarsening
+                  and not np.may_share_memory(previous.cells.speed, self.cells.speed))
+        if not usable:
+            return coarse_speed_map(speed, self.coarsening)
+        changed = np.flatnonzero(previous.cells.speed != self.cells.speed)
+        coarse = previous._blocks.copy()
+        if changed.size:
+            _remake_blocks(self.cells.speed, last_axis_inner(self.shape), self.coarsening, changed, coarse.reshape(-1),
+                           last_axis_inner(coarse.shape))
+        return coarse
 
     @property
     def stencil_reach(self) -> int:

@@ -345,6 +345,25 @@ def test_a_planning_map_made_from_the_previous_one_equals_a_new_one_over_a_chain
         previous = reused
 
 
+def test_a_2d_planning_map_made_from_the_previous_one_has_a_new_ones_coarse_guide():
+    """The guide's blocks holding a changed cell are made again, the others kept: in 2-D, with
+    blocks cut short at the grid's edges, the guide equals a new map's after each change."""
+    from fml_drake.planning import PlanningMap
+
+    rng = np.random.default_rng(48)
+    shape = (41, 38)
+    speed = rng.uniform(0.3, 1.0, shape)
+    previous = PlanningMap(speed, 0.1, coarsening=4)
+    for step in range(5):
+        changed = speed.copy()
+        changed[_random_block(rng, shape)] = 0.0
+        changed[_random_block(rng, shape)] *= 0.7
+        reused, new = PlanningMap(changed, 0.1, coarsening=4, previous=previous), PlanningMap(changed, 0.1, coarsening=4)
+        assert np.array_equal(reused.coarse.speed, new.coarse.speed), step
+        assert np.array_equal(reused.coarse.blocked, new.coarse.blocked), step
+        previous = reused
+
+
 def test_the_coarse_goal_wave_is_repaired_and_marches_on_as_a_new_one():
     """After a change the goal's coarse wave is repaired, not marched anew: marched on to its end
     it equals a new planner's, state and values, and the plans are a new learner's."""
