@@ -397,16 +397,18 @@ def roll_out(dik, motion, q0, t_check: float, X_hold: RigidTransform, *, check_p
     poses, arcs = motion.poses_at(t[moving] - t_release)
     first = len(t) - len(poses)  # the steps before the release hold the tool
     commanded = [X_hold] * first + poses
-    qs = [np.asarray(q0, dtype=float)]
-    for X in commanded:
-        qs.append(dik.step(qs[-1], X))
+    qs, tool = [np.asarray(q0, dtype=float)], []
+    for X in commanded:  # each step gives the tool position at the joints it starts from
+        q, p_WE = dik.step_with_tool_position(qs[-1], X)
+        qs.append(q)
+        tool.append(p_WE)
+    tool.append(dik.tool_position(qs[-1]))
     qs = np.asarray(qs)
     held = np.asarray(X_hold.translation())
     desired = np.concatenate([np.tile(held, (first + 1, 1)), np.asarray([X.translation() for X in poses]).reshape(-1, 3)])
     arc = np.concatenate([[0.0], motion.arc_offset + np.concatenate([np.zeros(first), arcs])])
-    tool = np.stack([dik.tool_position(q) for q in qs])
-    return Rollout(plan_id=motion.root, times=np.concatenate([[t_check], t]), q=qs, tool_W=tool, desired_W=desired,
-                   arc=arc)
+    return Rollout(plan_id=motion.root, times=np.concatenate([[t_check], t]), q=qs, tool_W=np.stack(tool),
+                   desired_W=desired, arc=arc)
 
 
 @dataclass(frozen=True)

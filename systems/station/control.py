@@ -147,6 +147,18 @@ class DifferentialIK(LeafSystem):
         """The joint positions one step after ``q`` (nq,) when the tool is asked to be at ``X_WE_desired``."""
         q = np.asarray(q, dtype=float)
         self._plant.SetPositions(self._plant_context, q)
+        return self._solve(q, X_WE_desired)
+
+    def step_with_tool_position(self, q, X_WE_desired: RigidTransform) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step`, and the tool position (3,) at ``q`` (:meth:`tool_position` of ``q``, the
+        same numbers), read from the kinematics the step computes at ``q`` anyway."""
+        q = np.asarray(q, dtype=float)
+        self._plant.SetPositions(self._plant_context, q)
+        q_next = self._solve(q, X_WE_desired)
+        return q_next, np.asarray(self._tool_frame.CalcPoseInWorld(self._plant_context).translation()).copy()
+
+    def _solve(self, q, X_WE_desired: RigidTransform) -> np.ndarray:
+        """The step from ``q``, the plant's context already at ``q``."""
         result = DoDifferentialInverseKinematics(self._plant, self._plant_context, X_WE_desired,
                                                  self._plant.world_frame(), self._tool_frame, self._parameters)
         if result.status == DifferentialInverseKinematicsStatus.kNoSolutionFound:
