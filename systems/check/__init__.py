@@ -10,9 +10,9 @@ seen cells as boxes in a collision checker (``PerceivedWorld``, ``voxel_boxes``)
 from fml_drake.systems.check.perceived import PERCEIVED_GROUP, PerceivedWorld, voxel_boxes
 from fml_drake.systems.check.whole_arm import (CheckCode, CheckResult, CheckStatus, CheckStage, CheckWorld,
     GoalRepair, Rollout, WholeArmCheck, check_joint_path, colliding_region, describe_collision,
-    distance_to_polyline, min_clearance, repair_goal_orientation)
+    distance_to_polyline, min_clearance, repair_goal_orientation, roll_out)
 
 __all__ = ['PERCEIVED_GROUP', 'PerceivedWorld', 'voxel_boxes', 'CheckCode', 'CheckResult', 'CheckStatus',
     'CheckStage', 'CheckWorld', 'GoalRepair', 'Rollout', 'WholeArmCheck',
     'check_joint_path', 'colliding_region', 'describe_collision', 'distance_to_polyline', 'min_clearance',
-    'repair_goal_orientation']
+    'repair_goal_orientation', 'roll_out']

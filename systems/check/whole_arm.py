@@ -47,6 +47,7 @@ __all__ = [
     "distance_to_polyline",
     "min_clearance",
     "repair_goal_orientation",
+    "roll_out",
 ]
 
 
