@@ -175,14 +175,16 @@ def _block_max(speed, shape3, c, out, coarse3):
 
 
 @njit(cache=True)
-def _remake_blocks(speed, shape3, c, cells, out, coarse3):
+def _remake_blocks(old, speed, shape3, c, out, coarse3):
     """``out`` (flat over ``coarse3``) := the largest ``speed`` (flat over ``shape3``) of each
-    block of c^d cells that holds one of the flat ``cells`` (sorted); the other blocks stay."""
+    block of c^d cells that holds a cell whose speed differs from ``old``'s; the other blocks
+    stay. One pass over the cells, in memory order."""
     n0, n1, n2 = shape3[0], shape3[1], shape3[2]
     o1, o2 = coarse3[1], coarse3[2]
     last = -1
-    for r in range(cells.shape[0]):
-        x = cells[r]
+    for x in range(speed.shape[0]):
+        if old[x] == speed[x]:
+            continue
         i = x // (n1 * n2)
         j = (x // n2) % n1
         k = x % n2
@@ -293,11 +295,9 @@ class PlanningMap:
                   and not np.may_share_memory(previous.cells.speed, self.cells.speed))
         if not usable:
             return coarse_speed_map(speed, self.coarsening)
-        changed = np.flatnonzero(previous.cells.speed != self.cells.speed)
         coarse = previous._blocks.copy()
-        if changed.size:
-            _remake_blocks(self.cells.speed, last_axis_inner(self.shape), self.coarsening, changed, coarse.reshape(-1),
-                           last_axis_inner(coarse.shape))
+        _remake_blocks(previous.cells.speed, self.cells.speed, last_axis_inner(self.shape), self.coarsening,
+                       coarse.reshape(-1), last_axis_inner(coarse.shape))
         return coarse
 
     @property
