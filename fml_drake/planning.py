@@ -174,21 +174,24 @@ def _block_max(speed, shape3, c, out, coarse3):
                 out[row + kb] = best
 
 
+@njit(cache=True, inline="always")
+def _block_of(i, j, k, c, coarse3):
+    """The flat coarse block (over ``coarse3``) of the cell at (i, j, k), blocks of c cells a side."""
+    return ((i // c) * coarse3[1] + j // c) * coarse3[2] + k // c
+
+
 @njit(cache=True)
 def _remake_blocks(old, speed, shape3, c, out, coarse3):
     """``out`` (flat over ``coarse3``) := the largest ``speed`` (flat over ``shape3``) of each
     block of c^d cells that holds a cell whose speed differs from ``old``'s; the other blocks
     stay. One pass over the cells, in memory order."""
     n0, n1, n2 = shape3[0], shape3[1], shape3[2]
-    o1, o2 = coarse3[1], coarse3[2]
     last = -1
     for x in range(speed.shape[0]):
         if old[x] == speed[x]:
             continue
-        i = x // (n1 * n2)
-        j = (x // n2) % n1
-        k = x % n2
-        b = ((i // c) * o1 + j // c) * o2 + k // c
+        i, j, k = coords(x, shape3)
+        b = _block_of(i, j, k, c, coarse3)
         if b == last:
             continue
         last = b
@@ -207,14 +210,9 @@ def _remake_blocks(old, speed, shape3, c, out, coarse3):
 def _raise_blocks(out, cells, values, shape3, c, coarse3):
     """``out`` (flat over ``coarse3``) := the larger of it and ``values`` of the flat ``cells``
     (over ``shape3``) in each block of c^d cells."""
-    n1, n2 = shape3[1], shape3[2]
-    o1, o2 = coarse3[1], coarse3[2]
     for r in range(cells.shape[0]):
-        x = cells[r]
-        i = x // (n1 * n2)
-        j = (x // n2) % n1
-        k = x % n2
-        b = ((i // c) * o1 + j // c) * o2 + k // c
+        i, j, k = coords(cells[r], shape3)
+        b = _block_of(i, j, k, c, coarse3)
         if values[r] > out[b]:
             out[b] = values[r]
 
