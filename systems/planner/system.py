@@ -312,19 +312,22 @@ class Motion(Immutable):
         """The rotation from R_WE to R_WE_goal (a held tool turns through it along the path)."""
         return (self.R_WE.inverse() @ self.R_WE_goal).ToAngleAxis()
 
+    def _position_at(self, tau) -> np.ndarray:
+        """The commanded tool position(s) ``tau`` s after the release: (3,) for a time, (K, 3) for (K,)."""
+        return np.array([np.interp(tau, self.times, self.waypoints[:, a]) for a in range(3)]).T
+
     def position_at_arc(self, s: float) -> np.ndarray:
         return np.array([np.interp(s, self.arc, self.waypoints[:, a]) for a in range(3)])
 
     def pose_at(self, tau: float) -> RigidTransform:
         """The commanded tool pose ``tau`` s after the release (the end pose afterwards)."""
-        position = np.array([np.interp(tau, self.times, self.waypoints[:, a]) for a in range(3)])
-        return RigidTransform(self.orientation_at_arc(self.arc_at(tau)), position)
+        return RigidTransform(self.orientation_at_arc(self.arc_at(tau)), self._position_at(tau))
 
     def poses_at(self, taus) -> tuple[list, np.ndarray]:
         """The commanded tool poses at many times ``taus`` (K,) s after the release, each the
         pose :meth:`pose_at` gives (the same numbers), and the arc lengths (K,) they lie at."""
         taus = np.asarray(taus, dtype=float)
-        positions = np.stack([np.interp(taus, self.times, self.waypoints[:, a]) for a in range(3)], axis=1)
+        positions = self._position_at(taus)
         arcs = np.interp(taus, self.times, self.arc)
         if self.orientations is None and (self.R_WE_goal is None or self.length <= 0):
             return [RigidTransform(self.R_WE, p) for p in positions], arcs
