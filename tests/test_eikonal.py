@@ -168,14 +168,18 @@ def test_march_until_wanted_cells_knows_every_cell_up_to_their_largest_time():
     np.testing.assert_array_equal(dut.time[known], full.time[known])
 
 
-def _start_and_goal_times(rng, shape, blocked_fraction):
-    """A random map (the blocks round a random start and goal cleared), the start, and the
-    goal wave's times (inf where it does not reach)."""
+def _start_and_goal(rng, shape, blocked_fraction):
+    """A random map (the blocks round a random start and goal cleared), the start and the goal."""
     speed = _random_speed(rng, shape, blocked_fraction)
     start, goal = (rng.uniform(0, np.asarray(shape) - 1) for _ in range(2))
     _clear_block(speed, start)
     _clear_block(speed, goal)
-    cells = mut.cell_map(speed, 1.0)
+    return mut.cell_map(speed, 1.0), start, goal
+
+
+def _start_and_goal_times(rng, shape, blocked_fraction):
+    """:func:`_start_and_goal`, the goal's times (inf where its wave does not reach) in its place."""
+    cells, start, goal = _start_and_goal(rng, shape, blocked_fraction)
     goal_wave = mut.Wave(cells, goal)
     goal_wave.march()
     return cells, start, goal_wave.known_time()
@@ -237,11 +241,7 @@ def test_a_march_guided_by_a_part_marched_wave_is_the_march_pruned_by_the_whole_
     """march_below_guided(bound, guide, slack) accepts the cells, with the values and states, of
     march_below(bound, guide's whole times - slack), and marches the guide only as far as it reads it."""
     rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
-    speed = _random_speed(rng, shape, blocked)
-    start, goal = (rng.uniform(0, np.asarray(shape) - 1) for _ in range(2))
-    _clear_block(speed, start)
-    _clear_block(speed, goal)
-    cells = mut.cell_map(speed, 1.0)
+    cells, start, goal = _start_and_goal(rng, shape, blocked)
     whole = mut.Wave(cells, goal)
     whole.march()
     finite = whole.known_time()[np.isfinite(whole.known_time())]
