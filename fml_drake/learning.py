@@ -62,6 +62,7 @@ computed first and committed last.
 
 from __future__ import annotations
 
+import copy as copy_module
 import dataclasses
 import threading
 from dataclasses import dataclass, field
@@ -375,6 +376,36 @@ class FastMarchingLearner:
             if update is not None:
                 self._map.apply(update)
                 self._planner = None
+
+    def derived(self, *, obstacles=None, **planning) -> "FastMarchingLearner":
+        """A copy of this learner, with ``obstacles`` added (:meth:`add_obstacles`) and the
+        planning options ``planning`` set (:meth:`set_planning`); this learner is unchanged.
+
+        The copy plans as a copy made by ``copy.deepcopy`` and changed so would, bit for bit,
+        but its planner starts from this learner's planning map (made now if it is not made
+        yet): the cells, stencil rows and coarse blocks the obstacles did not change are taken
+        from it, and the experience's directions are not worked out again. A station makes one
+        such copy per set of obstacles.
+
+        Args:
+            obstacles: optional bool array of ``grid.shape``, True on the obstacle cells to add.
+            planning: as :meth:`set_planning` takes them.
+
+        Raises:
+            TypeError, ValueError: as :meth:`add_obstacles` and :meth:`set_planning` raise them;
+                this learner is unchanged either way.
+        """
+        mask = None if obstacles is None else self._check_mask(obstacles, "obstacle mask")
+        with self._lock:
+            copy = copy_module.deepcopy(self)
+            if planning:
+                copy.set_planning(**planning)
+            if mask is not None:
+                copy.add_obstacles(mask)
+            # the map lent to the copy's planner reads this learner's F: its next change copies F first
+            self._map.detach("speed")
+            copy._planner = self._current_planner().seeded(copy._config, copy._map.speed)
+        return copy
 
     @property
     def dynamic_obstacles(self) -> np.ndarray:

@@ -28,7 +28,7 @@ import numpy as np
 
 from fml_drake import anisotropic
 from fml_drake import planning
-from fml_drake.config import FmlConfig
+from fml_drake.config import PLANNING_OPTIONS, FmlConfig
 from fml_drake.eikonal import direction_metric_dual
 from fml_drake.grid import Grid
 from fml_drake.paths import NoPathError, interpolate
@@ -89,6 +89,13 @@ class Planner(ABC):
         learner then makes a new one). This planner must not be used afterwards."""
         return None
 
+    def seeded(self, config: FmlConfig, speed: np.ndarray) -> "Planner | None":
+        """A planner of ``config`` for a copy of these maps whose F is ``speed`` (obstacles added or
+        none; the tube and the experience the same), that takes from this one's map what did
+        not change (the same plans as a new planner's, less work), or None if this kind cannot.
+        This planner stays usable; it may make its own map first."""
+        return None
+
     def dense_metric(self) -> np.ndarray | None:
         """The direction-aware metric tensors, ``grid.shape + (d, d)``, or None for isotropic FML."""
         if self.config.anisotropy <= 1.0:
@@ -137,6 +144,18 @@ class BoundedPlanner(Planner):
             new._previous_space = self._space
         else:  # changed again before a plan: the kept waves are still on the map before the first change
             new._previous, new._previous_space = self._previous, self._previous_space
+        return new
+
+    def seeded(self, config, speed):
+        same_map = config.replace(**{name: getattr(self.config, name) for name in PLANNING_OPTIONS}) == self.config
+        if not same_map or config.planner_for(self.grid.ndim) != self.name:
+            return None  # another metric (its stencil rows differ), or another kind of planner
+        lender = self._space if self._space is not None else self._previous_space
+        if lender is None:
+            lender = self._space = self._planning_map()
+        new = BoundedPlanner(self.grid, config, speed, self._tube, self._paths)
+        new._tube_tangents = self._tube_tangents  # each tube cell's tangent depends on the cell and the paths only
+        new._previous_space = lender
         return new
 
     def plan(self, start, goal):

@@ -9,6 +9,7 @@ from scipy.spatial.distance import directed_hausdorff
 from fml_drake import FastMarchingLearner, Grid, eikonal
 from fml_drake import repair as mut
 from fml_drake.eikonal import CLOSED, FAR, Wave, direction_metric_dual
+from fml_drake.paths import NoPathError
 from fml_drake.planners import BoundedPlanner
 from fml_drake.planners import replanning_options
 
@@ -515,3 +516,102 @@ def test_the_exact_wave_is_repaired_only_by_a_query_that_takes_the_exact_branch(
     assert kept._exact_stale and "exact" not in kept.last_repair
     np.testing.assert_array_equal(dut.plan(near).path, fresh.plan(near).path)
     assert not kept._exact_stale and kept.last_repair["exact"].kept > 0
+
+
+# -- copies whose planner starts from the learner's planning map (FastMarchingLearner.derived) -----
+@pytest.mark.parametrize("ndim,anisotropy,planning", [(2, 1.0, "corridor"), (3, 1.0, "corridor"),
+                                                      (3, 4.0, "corridor"), (3, 4.0, "replanning")])
+def test_a_derived_copy_plans_as_a_deep_copy_given_the_same_obstacles_bit_for_bit(ndim, anisotropy, planning):
+    """A chain of copies (each derived from the last, most before it plans), each with a block
+    more, the learner changed after lending its map: every copy's map and plans are those of
+    ``copy.deepcopy`` with the same planning options and obstacles, and the learner's own plans
+    are those of a learner never lent from. "corridor": no exact wave, so the coarse guide made
+    from the lent map's blocks shapes every path."""
+    import copy
+
+    options = {"corridor": {"region_budget": 0, "exact_budget": 0},
+               "replanning": replanning_options(_scene(ndim)[0].shape)}[planning]
+    rng = np.random.default_rng(290 + 10 * ndim + int(anisotropy))
+    grid, static = _scene(ndim)
+    demos = _demos(ndim, rng)
+    base = _learner(grid, demos, anisotropy, static)
+    untouched = copy.deepcopy(base)
+    goal = base.default_goal
+    starts = [demos[0][0], demos[1][len(demos[1]) // 4], demos[2][len(demos[2]) // 2]]
+    parent, mask, copies = base, np.zeros(grid.shape, dtype=bool), []
+    later = _block_cells(grid, demos[1][30], (0.06,) * ndim) & ~static
+    for point in [goal] + starts:
+        later[tuple(grid.cell_of(point)[0])] = False
+    for step in range(4):
+        block = _block_cells(grid, demos[step % 3][20 + 5 * step] + rng.normal(0, 0.02, ndim),
+                             rng.uniform(0.04, 0.08, ndim)) & ~static
+        for point in [goal] + starts:
+            block[tuple(grid.cell_of(point)[0])] = False
+        mask = mask | block
+        dut = parent.derived(obstacles=block, **(options if step == 0 else {}))
+        reference = copy.deepcopy(untouched)
+        reference.set_planning(**options)
+        reference.add_obstacles(mask)
+        copies.append((dut, reference))
+        if step == 1:  # the learner lent from changes after lending: its lent map keeps its values
+            base.add_obstacles(later)
+        if step == 2:
+            dut.plan(starts[0])  # planned before it lends (its own map is lent then)
+        parent = dut
+    planned = 0
+    for step, (dut, reference) in enumerate(copies):
+        assert dut.config == reference.config
+        np.testing.assert_array_equal(dut.velocity_map, reference.velocity_map)
+        for start in starts:
+            if not reference.velocity_map[tuple(grid.cell_of(start)[0])] > 0:
+                continue
+            mine, theirs = _outcome(dut, start), _outcome(reference, start)
+            assert type(mine) is type(theirs) and mine[0] == theirs[0], (step, start)
+            if mine[0] == "path":
+                assert np.array_equal(mine[1], theirs[1]) and mine[2] == theirs[2], (step, start)
+                planned += 1
+    assert planned >= 6
+    # the first copy is told the cells the learner took on after lending it its map, as dynamic
+    # obstacles: its planner repairs from that map, which must still be the map before them
+    first, reference = copies[0]
+    first.set_dynamic_obstacles(later)
+    reference.set_dynamic_obstacles(later)
+    for start in starts:
+        mine, theirs = _outcome(first, start), _outcome(reference, start)
+        assert mine[0] == theirs[0] and (mine[0] != "path" or np.array_equal(mine[1], theirs[1])), start
+    untouched.add_obstacles(later)
+    np.testing.assert_array_equal(base.plan(starts[1]).path, untouched.plan(starts[1]).path)
+
+
+def _outcome(learner, start):
+    """("path", path, T) of a plan from ``start``, or ("no path", message)."""
+    try:
+        result = learner.plan(start)
+    except NoPathError as refused:
+        return ("no path", str(refused))
+    return ("path", result.path, result.arrival_time)
+
+
+def test_a_derived_copy_takes_the_learners_directions_and_leaves_it_unchanged():
+    """The copy's planner works from the learner's map: the experience's directions are the
+    learner's (not worked out again), and the learner's F and planner are as they were."""
+    rng = np.random.default_rng(301)
+    grid, static = _scene(3)
+    demos = _demos(3, rng)
+    base = _learner(grid, demos, 4.0, static)
+    before = base.velocity_map.copy()
+    first = base.plan(demos[0][0]).path
+    lender = base._current_planner()
+    block = _block_cells(grid, demos[0][30], (0.06, 0.06, 0.06)) & ~static
+    dut = base.derived(obstacles=block, region_budget=0)
+    assert dut.config.region_budget == 0 and base.config.region_budget != 0
+    planner = dut._current_planner()
+    assert planner._previous_space is lender._space and planner._tube_tangents is lender._tube_tangents
+    dut.plan(demos[0][0])
+    assert base._current_planner() is lender
+    np.testing.assert_array_equal(base.velocity_map, before)
+    np.testing.assert_array_equal(base.plan(demos[0][0]).path, first)
+    with pytest.raises(ValueError, match="obstacle mask"):
+        base.derived(obstacles=np.zeros((3, 3), dtype=bool))
+    with pytest.raises(TypeError, match="set_planning takes"):
+        base.derived(sat=0.3)

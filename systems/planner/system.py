@@ -194,8 +194,11 @@ def learner_with_obstacles(learner, masks):
     masks = [m for m in masks if m is not None and np.any(m)]
     if not masks:
         return learner
+    added = np.logical_or.reduce(masks)
+    if hasattr(learner, "derived"):  # an FML learner: the copy's planner starts from the learner's map
+        return learner.derived(obstacles=added)
     working = copy.deepcopy(learner)
-    working.add_obstacles(np.logical_or.reduce(masks))
+    working.add_obstacles(added)
     return working
 
 
@@ -559,7 +562,8 @@ class FmlPlanner(LeafSystem):
         key = tuple(np.asarray(goal, dtype=float).tolist())
         kept = self._kept.get(key)
         if kept is None:
-            kept = copy.deepcopy(self.learner)
+            # an FML learner's copy starts its planner from the learner's map
+            kept = self.learner.derived() if hasattr(self.learner, "derived") else copy.deepcopy(self.learner)
             self._kept = {key: kept}  # one goal at a time
         try:
             kept.set_dynamic_obstacles(added)

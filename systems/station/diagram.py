@@ -41,7 +41,6 @@ against the full true scene, late obstacles included, before and after they appe
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import weakref
 from dataclasses import dataclass
@@ -523,9 +522,7 @@ def corridor_learner(learner, *, moving: bool = False):
     config = learner.config
     if all(getattr(config, key) == value for key, value in options.items()):
         return learner
-    planning = copy.deepcopy(learner)
-    planning.set_planning(**options)
-    return planning
+    return learner.derived(**options)
 
 
 def _ApplyPlanner(builder, workcell: Workcell, scene: Scene, learner, q_start, R_WE_goal, policy, dik,
