@@ -194,11 +194,18 @@ def learner_with_obstacles(learner, masks):
     masks = [m for m in masks if m is not None and np.any(m)]
     if not masks:
         return learner
-    added = np.logical_or.reduce(masks)
-    if hasattr(learner, "derived"):  # an FML learner: the copy's planner starts from the learner's map
-        return learner.derived(obstacles=added)
+    return _copy_of(learner, np.logical_or.reduce(masks))
+
+
+def _copy_of(learner, obstacles=None):
+    """A copy of ``learner``, with ``obstacles`` (a bool mask) added when given. An FML learner's
+    copy is made by ``derived``, so its planner starts from the learner's map; a peer (DMP,
+    trajectory optimisation, ...) is deep-copied."""
+    if hasattr(learner, "derived"):
+        return learner.derived(obstacles=obstacles)
     working = copy.deepcopy(learner)
-    working.add_obstacles(added)
+    if obstacles is not None:
+        working.add_obstacles(obstacles)
     return working
 
 
@@ -562,8 +569,7 @@ class FmlPlanner(LeafSystem):
         key = tuple(np.asarray(goal, dtype=float).tolist())
         kept = self._kept.get(key)
         if kept is None:
-            # an FML learner's copy starts its planner from the learner's map
-            kept = self.learner.derived() if hasattr(self.learner, "derived") else copy.deepcopy(self.learner)
+            kept = _copy_of(self.learner)
             self._kept = {key: kept}  # one goal at a time
         try:
             kept.set_dynamic_obstacles(added)
